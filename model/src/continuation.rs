@@ -1,0 +1,582 @@
+//! Pseudo-arclength continuation of periodic orbits in Ω, a_z or η_d.
+//!
+//! The unknowns are y = (x(0), λ). One step is a tangent predictor followed by a Newton
+//! corrector on [x(2π; x0, λ) − x0 = 0, t·(y − y_pred) = 0]; the driver ([`continue_branch`])
+//! owns step control, bifurcation detection and stopping, and reports each accepted point
+//! to a [`ContinuationObserver`] (progress bars and logs live there, not in the numerics).
+//!
+//! Step control halves the step when the corrector fails, moves further from the predictor
+//! than the step itself (the sign of a jump to another branch) or turns the tangent by more
+//! than `max_angle_deg`; the angle limit is what resolves the two folds of a weakly
+//! hardening curve that lie a fraction of a percent apart in frequency.
+
+use crate::error::ModelError;
+use crate::integrate::{Dopri5, Mesh};
+use crate::orbit::{
+    floquet_multipliers, flow_with_sensitivities, inf_norm, peaks_of, periodic_orbit,
+    shooting_residual, tip_history, Flow, Parameter, Peaks, ShootingSettings,
+};
+use crate::params::Excitation;
+use crate::system::{BeamModel, Tip};
+use nalgebra::{Complex, DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContinuationSettings {
+    pub parameter: Parameter,
+    pub start: f64,
+    pub end: f64,
+    pub initial_step: f64,
+    pub min_step: f64,
+    pub max_step: f64,
+    pub max_angle_deg: f64,
+    pub max_points: usize,
+    pub max_corrector_iterations: usize,
+    pub shooting: ShootingSettings,
+}
+
+impl ContinuationSettings {
+    /// Defaults for a frequency sweep from `start` to `end` (in Ω).
+    pub fn frequency_sweep(start: f64, end: f64) -> Self {
+        ContinuationSettings {
+            parameter: Parameter::Omega,
+            start,
+            end,
+            initial_step: 0.02,
+            min_step: 1e-7,
+            max_step: 0.15,
+            max_angle_deg: 8.0,
+            max_points: 2000,
+            max_corrector_iterations: 8,
+            shooting: ShootingSettings::default(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BifurcationKind {
+    /// Cyclic fold: a multiplier through +1 where the branch turns back.
+    Fold,
+    /// A multiplier through −1.
+    PeriodDoubling,
+    /// A complex pair through the unit circle.
+    NeimarkSacker,
+    /// A multiplier through +1 without a turn (symmetry-breaking branch point).
+    BranchPoint,
+}
+
+impl BifurcationKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            BifurcationKind::Fold => "fold",
+            BifurcationKind::PeriodDoubling => "period_doubling",
+            BifurcationKind::NeimarkSacker => "neimark_sacker",
+            BifurcationKind::BranchPoint => "branch_point",
+        }
+    }
+}
+
+/// A detected bifurcation, located between two branch points.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Bifurcation {
+    pub kind: BifurcationKind,
+    /// Interpolated parameter value.
+    pub parameter_value: f64,
+    /// Interpolated peak tip transverse amplitude there.
+    pub w_d_peak: f64,
+    /// Index of the branch point just after it.
+    pub after_point: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct BranchPoint {
+    pub excitation: Excitation,
+    pub parameter_value: f64,
+    pub x0: Vec<f64>,
+    pub arclength: f64,
+    pub tangent_parameter: f64,
+    pub stable: bool,
+    pub max_floquet_modulus: f64,
+    pub multipliers: Vec<Complex<f64>>,
+    pub peaks: Peaks,
+    pub tip: Vec<Tip>,
+    /// The bifurcation crossed on the way to this point, if any.
+    pub bifurcation: Option<BifurcationKind>,
+    pub corrector_iterations: usize,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Branch {
+    pub points: Vec<BranchPoint>,
+    pub bifurcations: Vec<Bifurcation>,
+    pub rejected_steps: usize,
+    pub rhs_evaluations: usize,
+}
+
+/// A continuation that stopped early: the points before it are kept.
+#[derive(Debug, Clone)]
+pub struct ContinuationError {
+    pub branch: Branch,
+    pub error: ModelError,
+}
+
+impl std::fmt::Display for ContinuationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.error.fmt(f)
+    }
+}
+
+impl std::error::Error for ContinuationError {}
+
+/// Watches a continuation.
+pub trait ContinuationObserver {
+    fn point(&mut self, _index: usize, _point: &BranchPoint, _settings: &ContinuationSettings) {}
+    fn rejected(&mut self, _parameter_value: f64, _step: f64, _reason: &str) {}
+}
+
+/// Observes nothing.
+pub struct Silent;
+impl ContinuationObserver for Silent {}
+
+struct Evaluated {
+    flow: Flow,
+    residual: Vec<f64>,
+}
+
+fn excitation_at(
+    base: &Excitation,
+    s: &ContinuationSettings,
+    y: &[f64],
+) -> Result<Excitation, ModelError> {
+    let mut exc = *base;
+    s.parameter.set(&mut exc, y[y.len() - 1]);
+    exc.validate()?;
+    Ok(exc)
+}
+
+fn evaluate<M: BeamModel>(
+    model: &M,
+    base: &Excitation,
+    s: &ContinuationSettings,
+    mesh: Mesh<'_>,
+    y: &[f64],
+    int: &mut Dopri5,
+) -> Result<Evaluated, ModelError> {
+    let m = y.len() - 1;
+    let exc = excitation_at(base, s, y)?;
+    let flow = flow_with_sensitivities(
+        model,
+        &exc,
+        s.parameter,
+        mesh,
+        &y[..m],
+        &s.shooting.tolerances,
+        s.shooting.samples,
+        int,
+    )?;
+    let residual = flow.end.iter().zip(&y[..m]).map(|(a, b)| a - b).collect();
+    Ok(Evaluated { flow, residual })
+}
+
+fn bordered(jext: &DMatrix<f64>, t: &DVector<f64>) -> DMatrix<f64> {
+    let m = jext.nrows();
+    let mut jac = DMatrix::zeros(m + 1, m + 1);
+    jac.view_mut((0, 0), (m, m + 1)).copy_from(jext);
+    jac.view_mut((m, 0), (1, m + 1)).copy_from(&t.transpose());
+    jac
+}
+
+fn extended_jacobian(flow: &Flow) -> DMatrix<f64> {
+    let m = flow.end.len();
+    let mut j = DMatrix::zeros(m, m + 1);
+    j.view_mut((0, 0), (m, m))
+        .copy_from(&(&flow.monodromy - DMatrix::identity(m, m)));
+    j.view_mut((0, m), (m, 1)).copy_from(&flow.d_parameter);
+    j
+}
+
+fn tangent(jext: &DMatrix<f64>, previous: &DVector<f64>) -> Option<DVector<f64>> {
+    let m = jext.nrows();
+    let mut b = DMatrix::zeros(m + 1, m + 1);
+    b.view_mut((0, 0), (m, m + 1)).copy_from(jext);
+    b.view_mut((m, 0), (1, m + 1))
+        .copy_from(&previous.transpose());
+    let mut rhs = DVector::zeros(m + 1);
+    rhs[m] = 1.0;
+    let t = b.lu().solve(&rhs)?;
+    let norm = t.norm();
+    if !norm.is_finite() || norm == 0.0 {
+        return None;
+    }
+    Some(t / norm)
+}
+
+fn nearest_to_unit_circle(mu: &[Complex<f64>]) -> Complex<f64> {
+    *mu.iter()
+        .min_by(|a, b| (a.norm() - 1.0).abs().total_cmp(&(b.norm() - 1.0).abs()))
+        .unwrap_or(&Complex::new(0.0, 0.0))
+}
+
+fn unstable_count(mu: &[Complex<f64>]) -> usize {
+    mu.iter().filter(|m| m.norm() > 1.0).count()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn make_point<M: BeamModel>(
+    model: &M,
+    base: &Excitation,
+    s: &ContinuationSettings,
+    y: &[f64],
+    flow: &Flow,
+    arclength: f64,
+    tangent_parameter: f64,
+    iterations: usize,
+) -> BranchPoint {
+    let m = y.len() - 1;
+    let mut exc = *base;
+    s.parameter.set(&mut exc, y[m]);
+    let multipliers = floquet_multipliers(&flow.monodromy);
+    let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
+    let tip = tip_history(model, &flow.samples);
+    BranchPoint {
+        excitation: exc,
+        parameter_value: y[m],
+        x0: y[..m].to_vec(),
+        arclength,
+        tangent_parameter,
+        stable: max_mod < 1.0,
+        max_floquet_modulus: max_mod,
+        multipliers,
+        peaks: peaks_of(&tip),
+        tip,
+        bifurcation: None,
+        corrector_iterations: iterations,
+    }
+}
+
+/// Classifies what happened between two consecutive points.
+fn detect(prev: &BranchPoint, cur: &BranchPoint, index: usize) -> Option<Bifurcation> {
+    let turned = prev.tangent_parameter.signum() != cur.tangent_parameter.signum();
+    if turned {
+        // zero of the tangent's parameter component, linearly in arclength, then a cubic
+        // Hermite interpolant of λ(s) evaluated there
+        let (t0, t1) = (prev.tangent_parameter, cur.tangent_parameter);
+        let frac = t0 / (t0 - t1);
+        let h = cur.arclength - prev.arclength;
+        let (p0, p1) = (prev.parameter_value, cur.parameter_value);
+        let x = frac;
+        let h00 = 2.0 * x * x * x - 3.0 * x * x + 1.0;
+        let h10 = x * x * x - 2.0 * x * x + x;
+        let h01 = -2.0 * x * x * x + 3.0 * x * x;
+        let h11 = x * x * x - x * x;
+        let lambda = h00 * p0 + h10 * h * t0 + h01 * p1 + h11 * h * t1;
+        return Some(Bifurcation {
+            kind: BifurcationKind::Fold,
+            parameter_value: lambda,
+            w_d_peak: prev.peaks.w_d + frac * (cur.peaks.w_d - prev.peaks.w_d),
+            after_point: index,
+        });
+    }
+    if unstable_count(&prev.multipliers) == unstable_count(&cur.multipliers) {
+        return None;
+    }
+    let a = nearest_to_unit_circle(&prev.multipliers);
+    let b = nearest_to_unit_circle(&cur.multipliers);
+    let frac = ((1.0 - a.norm()) / (b.norm() - a.norm())).clamp(0.0, 1.0);
+    let arg = b.arg().abs();
+    let kind = if arg < 1e-3 {
+        BifurcationKind::BranchPoint
+    } else if (std::f64::consts::PI - arg) < 1e-3 {
+        BifurcationKind::PeriodDoubling
+    } else {
+        BifurcationKind::NeimarkSacker
+    };
+    Some(Bifurcation {
+        kind,
+        parameter_value: prev.parameter_value + frac * (cur.parameter_value - prev.parameter_value),
+        w_d_peak: prev.peaks.w_d + frac * (cur.peaks.w_d - prev.peaks.w_d),
+        after_point: index,
+    })
+}
+
+/// Continues the branch of periodic orbits from `settings.start` to `settings.end`.
+/// `base` holds the fixed excitation values; the continued one is overwritten.
+/// `guess` is the initial state x(0) for the first orbit (zero where `None`).
+pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
+    model: &M,
+    base: &Excitation,
+    settings: &ContinuationSettings,
+    guess: Option<&[f64]>,
+    observer: &mut O,
+) -> Result<Branch, Box<ContinuationError>> {
+    let s = settings;
+    let m = 2 * model.n_modes();
+    let mut branch = Branch::default();
+    let fail =
+        |branch: Branch, error: ModelError| Err(Box::new(ContinuationError { branch, error }));
+    for (name, v) in [("start", s.start), ("end", s.end)] {
+        if !v.is_finite() {
+            return fail(
+                branch,
+                ModelError::InvalidParameter {
+                    name,
+                    value: v,
+                    reason: "must be finite",
+                },
+            );
+        }
+    }
+    if s.start == s.end {
+        return fail(
+            branch,
+            ModelError::EmptyRange {
+                name: s.parameter.name(),
+                start: s.start,
+                end: s.end,
+            },
+        );
+    }
+    if !(s.min_step > 0.0 && s.initial_step >= s.min_step && s.max_step >= s.initial_step) {
+        return fail(
+            branch,
+            ModelError::InvalidParameter {
+                name: "step",
+                value: s.initial_step,
+                reason: "need 0 < min_step <= initial_step <= max_step",
+            },
+        );
+    }
+    let direction = (s.end - s.start).signum();
+    let mut exc = *base;
+    s.parameter.set(&mut exc, s.start);
+    let zero = vec![0.0; m];
+    let first = match periodic_orbit(model, &exc, guess.unwrap_or(&zero), &s.shooting) {
+        Ok(o) => o,
+        Err(e) => return fail(branch, e),
+    };
+    let mut int = Dopri5::new(1);
+    let mut y: Vec<f64> = first.x0.clone();
+    y.push(s.start);
+    let ev = match evaluate(model, base, s, Mesh::Adaptive, &y, &mut int) {
+        Ok(e) => e,
+        Err(e) => return fail(branch, e),
+    };
+    branch.rhs_evaluations += ev.flow.stats.evaluations;
+    let mut seed = DVector::zeros(m + 1);
+    seed[m] = direction;
+    let mut last_jext = extended_jacobian(&ev.flow);
+    let Some(mut t) = tangent(&last_jext, &seed) else {
+        return fail(branch, ModelError::SingularMassMatrix);
+    };
+    if t[m] * direction < 0.0 {
+        t = -t;
+    }
+    let p0 = make_point(model, base, s, &y, &ev.flow, 0.0, t[m], first.iterations);
+    observer.point(0, &p0, s);
+    branch.points.push(p0);
+    let mut h = s.initial_step;
+    let mut arclength = 0.0;
+    let max_angle = s.max_angle_deg.to_radians();
+
+    while branch.points.len() < s.max_points {
+        let ypred: Vec<f64> = y.iter().zip(t.iter()).map(|(a, b)| a + h * b).collect();
+        let mut yk = ypred.clone();
+        let mut converged: Option<(Evaluated, usize)> = None;
+        let mut reason = String::new();
+        // Chord iterations: the previous point's bordered Jacobian with plain flows.
+        let chord = bordered(&last_jext, &t).lu();
+        let mut chord_ok = false;
+        let mut iterations = 0;
+        let mut last_r = f64::INFINITY;
+        let mut mesh: Option<Vec<f64>> = None;
+        for _ in 0..2 * s.max_corrector_iterations {
+            let res = excitation_at(base, s, &yk).and_then(|exc| {
+                let m = mesh.as_deref().map(Mesh::Replay).unwrap_or(Mesh::Adaptive);
+                shooting_residual(
+                    model,
+                    &exc,
+                    m,
+                    &yk[..yk.len() - 1],
+                    &s.shooting.tolerances,
+                    &mut int,
+                )
+            });
+            let res = match res {
+                Ok(r) => r,
+                Err(e) => {
+                    reason = e.to_string();
+                    break;
+                }
+            };
+            if mesh.is_none() {
+                mesh = Some(int.steps.clone());
+            }
+            branch.rhs_evaluations += int.stats.evaluations;
+            let r = inf_norm(&res);
+            let arc: f64 = yk
+                .iter()
+                .zip(&ypred)
+                .zip(t.iter())
+                .map(|((a, b), c)| (a - b) * c)
+                .sum();
+            if r < s.shooting.closure_tol && arc.abs() < 1e-9 * h.max(1e-3) {
+                chord_ok = true;
+                break;
+            }
+            if !r.is_finite() || r > 0.7 * last_r {
+                reason = format!("chord corrector stagnated (residual {r:.2e})");
+                break;
+            }
+            last_r = r;
+            let mut g = DVector::from_column_slice(&res).push(arc);
+            g.iter_mut().for_each(|v| *v = -*v);
+            let Some(dy) = chord.solve(&g) else {
+                reason = "singular corrector Jacobian".into();
+                break;
+            };
+            for i in 0..=m {
+                yk[i] += dy[i];
+            }
+            iterations += 1;
+        }
+        if !chord_ok {
+            // Full Newton from the predictor, fresh Jacobian at every iterate.
+            yk.copy_from_slice(&ypred);
+        }
+        for it in 0..=s.max_corrector_iterations {
+            let replay = mesh.as_deref().map(Mesh::Replay).unwrap_or(Mesh::Adaptive);
+            let ev = match evaluate(model, base, s, replay, &yk, &mut int) {
+                Ok(e) => e,
+                Err(e) => {
+                    reason = e.to_string();
+                    break;
+                }
+            };
+            if mesh.is_none() {
+                mesh = Some(int.steps.clone());
+            }
+            branch.rhs_evaluations += ev.flow.stats.evaluations;
+            let r = inf_norm(&ev.residual);
+            let arc: f64 = yk
+                .iter()
+                .zip(&ypred)
+                .zip(t.iter())
+                .map(|((a, b), c)| (a - b) * c)
+                .sum();
+            if r < s.shooting.closure_tol && arc.abs() < 1e-9 * h.max(1e-3) {
+                converged = Some((ev, iterations + it));
+                break;
+            }
+            if it == s.max_corrector_iterations {
+                reason = format!("corrector did not converge (residual {r:.2e})");
+                break;
+            }
+            let mut g = DVector::from_column_slice(&ev.residual).push(arc);
+            g.iter_mut().for_each(|v| *v = -*v);
+            let Some(dy) = bordered(&extended_jacobian(&ev.flow), &t).lu().solve(&g) else {
+                reason = "singular corrector Jacobian".into();
+                break;
+            };
+            for i in 0..=m {
+                yk[i] += dy[i];
+            }
+        }
+        if converged.is_some() {
+            let dist: f64 = yk
+                .iter()
+                .zip(&ypred)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            if dist > 0.5 * h.max(s.min_step) + 1e-8 {
+                reason = format!(
+                    "corrector left the predictor's neighbourhood ({dist:.2e} for step {h:.2e})"
+                );
+                converged = None;
+            }
+        }
+        let accepted = converged.and_then(|(ev, it)| {
+            let jext = extended_jacobian(&ev.flow);
+            let tn = tangent(&jext, &t)?;
+            let tn = if tn.dot(&t) < 0.0 { -tn } else { tn };
+            let angle = tn.dot(&t).clamp(-1.0, 1.0).acos();
+            if angle > max_angle && h > s.min_step * 2.0 {
+                reason = format!("tangent turned by {:.1} degrees", angle.to_degrees());
+                return None;
+            }
+            Some((ev, it, tn, angle, jext))
+        });
+        let Some((ev, it, tn, angle, jext)) = accepted else {
+            branch.rejected_steps += 1;
+            observer.rejected(y[m], h, &reason);
+            h *= 0.5;
+            if h < s.min_step {
+                let error = ModelError::ContinuationStalled {
+                    parameter: s.parameter.name(),
+                    value: y[m],
+                    step: h,
+                    points_kept: branch.points.len(),
+                    reason,
+                };
+                return fail(branch, error);
+            }
+            continue;
+        };
+        arclength += yk
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let mut point = make_point(model, base, s, &yk, &ev.flow, arclength, tn[m], it);
+        let index = branch.points.len();
+        if let Some(b) = detect(&branch.points[index - 1], &point, index) {
+            point.bifurcation = Some(b.kind);
+            branch.bifurcations.push(b);
+        }
+        observer.point(index, &point, s);
+        let passed_end = (yk[m] - s.end) * direction >= 0.0;
+        branch.points.push(point);
+        y = yk;
+        t = tn;
+        last_jext = jext;
+        if passed_end {
+            break;
+        }
+        // aim the next step at ~80 % of the angle limit; slow correctors shorten it
+        let mut factor = (0.8 * max_angle / angle.max(1e-6)).clamp(0.5, 1.5);
+        if it > 7 {
+            factor = factor.min(0.7);
+        }
+        h = (h * factor).clamp(s.min_step, s.max_step);
+    }
+    Ok(branch)
+}
+
+/// Re-solves a branch point's orbit exactly at a requested parameter value by Newton at
+/// fixed excitation, starting from the nearest branch point: for output at chosen frequencies.
+pub fn orbit_at<M: BeamModel>(
+    model: &M,
+    branch: &Branch,
+    value: f64,
+    parameter: Parameter,
+    shooting: &ShootingSettings,
+) -> Result<crate::orbit::PeriodicOrbit, ModelError> {
+    let nearest = branch
+        .points
+        .iter()
+        .min_by(|a, b| {
+            (a.parameter_value - value)
+                .abs()
+                .total_cmp(&(b.parameter_value - value).abs())
+        })
+        .ok_or(ModelError::EmptyRange {
+            name: parameter.name(),
+            start: value,
+            end: value,
+        })?;
+    let mut exc = nearest.excitation;
+    parameter.set(&mut exc, value);
+    periodic_orbit(model, &exc, &nearest.x0, shooting)
+}

@@ -1,0 +1,63 @@
+//! Linear analysis about the straight beam, with gravity: natural frequencies, modes and
+//! the self-weight buckling value of γ. Both come from the models' own linearisations, so
+//! they check the Galerkin matrices as much as they serve the user.
+
+use crate::system::{BeamModel, LinearParts};
+use nalgebra::{DMatrix, SymmetricEigen};
+
+#[derive(Debug, Clone)]
+pub struct LinearModes {
+    /// Dimensionless natural frequencies Ω_k, ascending (NaN where unstable).
+    pub omega: Vec<f64>,
+    /// Mode vectors in generalised coordinates, one column each, mass-normalised.
+    pub vectors: DMatrix<f64>,
+}
+
+fn mat(n: usize, v: &[f64]) -> DMatrix<f64> {
+    DMatrix::from_row_slice(n, n, v)
+}
+
+/// Solves K v = λ M v for symmetric K and symmetric positive definite M.
+fn generalized_symmetric(k: DMatrix<f64>, m: DMatrix<f64>) -> Option<(Vec<f64>, DMatrix<f64>)> {
+    let chol = m.cholesky()?;
+    let l = chol.l();
+    let linv = l.clone().try_inverse()?;
+    let a = &linv * k * linv.transpose();
+    let a = (&a + a.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(a);
+    let mut idx: Vec<usize> = (0..eig.eigenvalues.len()).collect();
+    idx.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+    let vals = idx.iter().map(|&i| eig.eigenvalues[i]).collect();
+    let vecs = linv.transpose() * eig.eigenvectors.select_columns(&idx);
+    Some((vals, vecs))
+}
+
+pub fn natural_modes<M: BeamModel>(model: &M) -> LinearModes {
+    let n = model.n_modes();
+    let LinearParts {
+        mass,
+        elastic,
+        gravity,
+    } = model.linear_parts();
+    let sg = model.groups().orientation.gravity_sign() * model.groups().gamma;
+    let k = mat(n, &elastic) - mat(n, &gravity) * sg;
+    let (vals, vectors) =
+        generalized_symmetric(k, mat(n, &mass)).expect("mass matrix is positive definite");
+    LinearModes {
+        omega: vals
+            .iter()
+            .map(|&l| if l >= 0.0 { l.sqrt() } else { f64::NAN })
+            .collect(),
+        vectors,
+    }
+}
+
+/// The value of γ at which the upright beam first buckles under its own weight, in this
+/// model's discretisation.
+pub fn self_weight_buckling_gamma<M: BeamModel>(model: &M) -> f64 {
+    let n = model.n_modes();
+    let parts = model.linear_parts();
+    let (vals, _) = generalized_symmetric(mat(n, &parts.elastic), mat(n, &parts.gravity))
+        .expect("gravity matrix is positive definite");
+    vals[0]
+}
