@@ -17,14 +17,21 @@ pub struct QuadratureOrder {
 
 impl Default for QuadratureOrder {
     fn default() -> Self {
-        QuadratureOrder {
-            panels: 4,
-            points_per_panel: 6,
-        }
+        QuadratureOrder::for_modes(6)
     }
 }
 
 impl QuadratureOrder {
+    /// The order whose error in the accelerations stays below 1e-6 at a tip rotation of
+    /// 150° (measured against 24×12 nodes: N = 6 → 4×8, 6.6e-8; N = 10 → 6×8, 1.4e-7;
+    /// N = 12 → 7×8; N = 16 → 9×8). Higher modes oscillate faster, so panels grow with N.
+    pub fn for_modes(n: usize) -> Self {
+        QuadratureOrder {
+            panels: (n + 3) / 2,
+            points_per_panel: 8,
+        }
+    }
+
     pub fn nodes(&self) -> usize {
         self.panels * self.points_per_panel
     }
