@@ -149,7 +149,7 @@ fn orbits_close_and_match_time_integration_on_both_stable_branches_at_half_g() {
         .unwrap();
         assert!(orbit.closure < 1e-9, "closure {}", orbit.closure);
         assert!(orbit.stable());
-        let (ts, _) = steady_state_peaks(&model, &exc, &vec![0.0; 12], 1e-9);
+        let (ts, _) = steady_state_peaks(&model, &exc, &[0.0; 12], 1e-9);
         assert!(
             rel(ts.w_d, orbit.peaks.w_d) < 1e-4,
             "w at {f} Hz: {} vs {}",
