@@ -209,8 +209,8 @@ fn default_quadrature_error_is_below_1e6_at_the_largest_amplitude() {
         let mut q = vec![0.0; n];
         q[0] = 2.2;
         q[1] = -0.4;
-        for k in 2..n {
-            q[k] = 0.1 / (k * k) as f64;
+        for (k, qk) in q.iter_mut().enumerate().skip(2) {
+            *qk = 0.1 / (k * k) as f64;
         }
         let tip = fine.tip(&q).rotation_rad.to_degrees();
         assert!(
