@@ -3,6 +3,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+# A second Photron reader for the MRAW writer's round trip; where it installs, the test
+# that uses it is mandatory.
+if python3 -m pip install -q --disable-pip-version-check pyMRAW >/dev/null 2>&1 && python3 -c "import pyMRAW, numpy" 2>/dev/null; then
+  export BEAMSCOPE_REQUIRE_PYMRAW=1
+else
+  echo "note: pyMRAW could not be installed; the cross-reader check will be skipped"
+fi
 export CARGO_TERM_COLOR=never
 echo "== cargo fmt --check"
 cargo fmt --all -- --check

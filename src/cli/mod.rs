@@ -1,0 +1,39 @@
+//! The `beamscope` command line: one module per subcommand, each a `run` that returns an
+//! exit code or an error with context. Parsing lives here; work lives in the stages.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+pub mod footage;
+pub mod progress;
+pub mod solve;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "beamscope",
+    version,
+    about = "Cantilever footage → centrelines, frequency responses and calibrated models"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Solve the exact or third-order model: frequency response with stability and folds.
+    Solve(Box<solve::SolveArgs>),
+    /// Print a footage file's metadata as JSON.
+    Probe(footage::ProbeArgs),
+    /// Write one frame of a footage file as PNG.
+    Frame(footage::FrameArgs),
+}
+
+pub fn run() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Solve(a) => solve::run(*a),
+        Command::Probe(a) => footage::probe(a),
+        Command::Frame(a) => footage::frame(a),
+    }
+}

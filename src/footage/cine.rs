@@ -1,0 +1,330 @@
+//! Phantom CINE footage: unpacked 8/16-bit, packed 10-bit (with the camera's 10→12-bit
+//! table) and packed 12-bit; bottom-up rows (unpacked images) flipped to top-first; recording rate, shutter,
+//! black and white levels from the setup block (only fields below its own length are read).
+//!
+//! Layout (little-endian): a 44-byte file header ("CI", ImageCount @20, OffSetup @28,
+//! OffImageOffsets @32), a 40-byte bitmap header at OffImageHeader @24 (width @4, height @8
+//! — positive means bottom-up —, bit count @14, compression @16), the setup block, then
+//! ImageCount 64-bit image offsets; each image is a u32 annotation size (counting itself
+//! and the image-size field), the annotation, a u32 image size and the pixels.
+
+use super::{
+    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, Pixels, Result,
+};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// The Phantom 10→12-bit table (1024 entries) as pycine uses it; provenance in
+/// `fixtures/external/PROVENANCE.md`.
+const P10_LUT_TEXT: &str = include_str!("phantom_p10_to_12bit_lut.txt");
+
+fn p10_lut() -> Vec<u16> {
+    P10_LUT_TEXT
+        .lines()
+        .filter_map(|l| l.trim().parse::<u16>().ok())
+        .collect()
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CinePacking {
+    Unpacked8,
+    Unpacked16,
+    Packed10,
+    Packed12,
+}
+
+/// The parsed header: everything needed to find and decode frames.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CineHeader {
+    pub width: usize,
+    pub height: usize,
+    pub bottom_up: bool,
+    pub packing: CinePacking,
+    pub real_bpp: u32,
+    pub frame_rate_hz: Option<f64>,
+    pub shutter_s: Option<f64>,
+    pub black_level: Option<u32>,
+    pub white_level: Option<u32>,
+    pub image_offsets: Vec<u64>,
+}
+
+fn read_u16(b: &[u8], o: usize) -> Option<u16> {
+    b.get(o..o + 2).map(|s| u16::from_le_bytes([s[0], s[1]]))
+}
+fn read_u32(b: &[u8], o: usize) -> Option<u32> {
+    b.get(o..o + 4)
+        .map(|s| u32::from_le_bytes(s.try_into().unwrap()))
+}
+fn read_i32(b: &[u8], o: usize) -> Option<i32> {
+    read_u32(b, o).map(|v| v as i32)
+}
+fn read_u64(b: &[u8], o: usize) -> Option<u64> {
+    b.get(o..o + 8)
+        .map(|s| u64::from_le_bytes(s.try_into().unwrap()))
+}
+
+/// Parses the header from the file's bytes (the whole file or at least its first part up
+/// to the end of the offset table).
+pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
+    let bad = |field: &str, reason: String| FootageError::header(path, field, reason);
+    let trunc = |field: &str| FootageError::header(path, field, "the file ends inside the header");
+    if b.get(0..2) != Some(b"CI") {
+        return Err(bad("Type", "not a CINE file (no \"CI\" signature)".into()));
+    }
+    let count = read_u32(b, 20).ok_or_else(|| trunc("ImageCount"))? as usize;
+    let off_bih = read_u32(b, 24).ok_or_else(|| trunc("OffImageHeader"))? as usize;
+    let off_setup = read_u32(b, 28).ok_or_else(|| trunc("OffSetup"))? as usize;
+    let off_offsets = read_u32(b, 32).ok_or_else(|| trunc("OffImageOffsets"))? as usize;
+    let width = read_i32(b, off_bih + 4).ok_or_else(|| trunc("biWidth"))?;
+    let height = read_i32(b, off_bih + 8).ok_or_else(|| trunc("biHeight"))?;
+    let bit_count = read_u16(b, off_bih + 14).ok_or_else(|| trunc("biBitCount"))?;
+    let compression = read_u32(b, off_bih + 16).ok_or_else(|| trunc("biCompression"))?;
+    if width <= 0 || width > 1 << 16 || height == 0 || height.unsigned_abs() > 1 << 16 {
+        return Err(bad(
+            "biWidth/biHeight",
+            format!("implausible size {width}x{height}"),
+        ));
+    }
+    let packing = match (compression, bit_count) {
+        (0, 8) => CinePacking::Unpacked8,
+        (0, 16) => CinePacking::Unpacked16,
+        (256, _) => CinePacking::Packed10,
+        (1024, _) => CinePacking::Packed12,
+        (c, bits) => {
+            return Err(FootageError::Unsupported {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "CINE biCompression {c} with biBitCount {bits} (colour or compressed data)"
+                ),
+            })
+        }
+    };
+    let setup_len = read_u16(b, off_setup + 142).unwrap_or(0) as usize;
+    let field = |o: usize| -> Option<u32> {
+        if o + 4 <= setup_len {
+            read_u32(b, off_setup + o)
+        } else {
+            None
+        }
+    };
+    let frame_rate_hz = field(768).filter(|&r| r > 0).map(|r| r as f64);
+    let real_bpp = field(896)
+        .filter(|&v| (8..=16).contains(&v))
+        .unwrap_or(match packing {
+            CinePacking::Unpacked8 => 8,
+            CinePacking::Unpacked16 => 16,
+            CinePacking::Packed10 => 10,
+            CinePacking::Packed12 => 12,
+        });
+    let shutter_s = field(1568).filter(|&v| v > 0).map(|ns| ns as f64 * 1e-9);
+    let black_level = field(5732);
+    let white_level = field(5736).filter(|&v| v > 0);
+    let table_end = count
+        .checked_mul(8)
+        .and_then(|n| n.checked_add(off_offsets))
+        .ok_or_else(|| {
+            bad(
+                "ImageCount",
+                format!("{count} images overflow the offset table"),
+            )
+        })?;
+    if table_end > b.len() {
+        return Err(bad(
+            "OffImageOffsets",
+            format!("table of {count} offsets at {off_offsets} runs past the end of the file ({} bytes)", b.len()),
+        ));
+    }
+    let image_offsets: Vec<u64> = (0..count)
+        .map(|i| read_u64(b, off_offsets + 8 * i).unwrap())
+        .collect();
+    Ok(CineHeader {
+        width: width as usize,
+        height: height.unsigned_abs() as usize,
+        bottom_up: height > 0,
+        packing,
+        real_bpp,
+        frame_rate_hz,
+        shutter_s,
+        black_level,
+        white_level,
+        image_offsets,
+    })
+}
+
+pub struct Cine {
+    info: FootageInfo,
+    header: CineHeader,
+    map: memmap2::Mmap,
+    lut: Vec<u16>,
+}
+
+impl Cine {
+    pub fn open(path: &Path) -> Result<Self> {
+        let file = std::fs::File::open(path).map_err(|e| FootageError::io(path, e))?;
+        // SAFETY: read-only map of a camera file we do not write.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| FootageError::io(path, e))?;
+        let header = parse_header(path, &map)?;
+        let mut sources = BTreeMap::new();
+        sources.insert("frames".into(), "cine: ImageCount".into());
+        sources.insert("width".into(), "cine: biWidth".into());
+        sources.insert("height".into(), "cine: biHeight".into());
+        sources.insert(
+            "bits".into(),
+            "cine: biCompression, biBitCount, RealBPP".into(),
+        );
+        if header.frame_rate_hz.is_some() {
+            sources.insert("recording_rate_hz".into(), "cine setup: FrameRate".into());
+        }
+        if header.shutter_s.is_some() {
+            sources.insert("shutter_s".into(), "cine setup: ShutterNs".into());
+        }
+        let mut warnings = Vec::new();
+        if let (Some(bl), Some(wl)) = (header.black_level, header.white_level) {
+            sources.insert(
+                "levels".into(),
+                format!("cine setup: BlackLevel {bl}, WhiteLevel {wl}"),
+            );
+        }
+        let frame_len = frame_bytes(&header);
+        let len = map.len() as u64;
+        let mut frames = header.image_offsets.len();
+        for (i, &off) in header.image_offsets.iter().enumerate() {
+            let ann = read_u32(&map, off as usize).map(|a| a as u64);
+            let ok = ann
+                .map(|a| off + a + frame_len as u64 <= len && a >= 8)
+                .unwrap_or(false);
+            if !ok {
+                warnings.push(format!(
+                    "{}: image {i} at offset {off} lies outside the file ({len} bytes); {i} of {} images are readable",
+                    path.display(),
+                    header.image_offsets.len()
+                ));
+                frames = i;
+                break;
+            }
+        }
+        if frames == 0 && !header.image_offsets.is_empty() {
+            return Err(FootageError::header(
+                path,
+                "image offset table",
+                warnings.join("; "),
+            ));
+        }
+        let (storage_bits, effective_bits) = match header.packing {
+            CinePacking::Unpacked8 => (8, 8),
+            CinePacking::Unpacked16 => (16, header.real_bpp),
+            CinePacking::Packed10 => (10, 12),
+            CinePacking::Packed12 => (12, 12),
+        };
+        let info = FootageInfo {
+            format: format!("phantom-cine-{storage_bits}bit"),
+            path: path.to_path_buf(),
+            width: header.width,
+            height: header.height,
+            frames,
+            storage_bits,
+            effective_bits,
+            recording_rate_hz: header.frame_rate_hz,
+            shutter_s: header.shutter_s,
+            sources,
+            warnings,
+        };
+        Ok(Cine {
+            info,
+            header,
+            map,
+            lut: p10_lut(),
+        })
+    }
+
+    pub fn header(&self) -> &CineHeader {
+        &self.header
+    }
+}
+
+fn frame_bytes(h: &CineHeader) -> usize {
+    let n = h.width * h.height;
+    match h.packing {
+        CinePacking::Unpacked8 => n,
+        CinePacking::Unpacked16 => 2 * n,
+        CinePacking::Packed10 => n * 5 / 4,
+        CinePacking::Packed12 => n * 3 / 2,
+    }
+}
+
+impl FrameSource for Cine {
+    fn info(&self) -> &FootageInfo {
+        &self.info
+    }
+
+    fn read_frame(&mut self, index: usize) -> Result<Frame> {
+        check_index(&self.info, index)?;
+        let h = &self.header;
+        let off = h.image_offsets[index] as usize;
+        let ann = read_u32(&self.map, off).unwrap_or(0) as usize;
+        let start = off + ann;
+        let bytes = &self.map[start..start + frame_bytes(h)];
+        let (w, rows) = (h.width, h.height);
+        let mut pixels = match h.packing {
+            CinePacking::Unpacked8 => Pixels::U8(bytes.to_vec()),
+            CinePacking::Unpacked16 => Pixels::U16(
+                bytes
+                    .chunks_exact(2)
+                    .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                    .collect(),
+            ),
+            CinePacking::Packed10 => {
+                let mut out = Vec::with_capacity(w * rows);
+                for c in bytes.chunks_exact(5) {
+                    let v = ((c[0] as u64) << 32)
+                        | ((c[1] as u64) << 24)
+                        | ((c[2] as u64) << 16)
+                        | ((c[3] as u64) << 8)
+                        | c[4] as u64;
+                    for k in 0..4 {
+                        let p = ((v >> (30 - 10 * k)) & 0x3ff) as usize;
+                        out.push(self.lut[p]);
+                    }
+                }
+                Pixels::U16(out)
+            }
+            CinePacking::Packed12 => {
+                let mut out = Vec::with_capacity(w * rows);
+                for c in bytes.chunks_exact(3) {
+                    out.push(((c[0] as u16) << 4) | ((c[1] as u16) >> 4));
+                    out.push((((c[1] & 0x0f) as u16) << 8) | c[2] as u16);
+                }
+                Pixels::U16(out)
+            }
+        };
+        // Only unpacked images are stored bottom-up: the packed P10/P12 layouts are written
+        // top row first whatever biHeight says (pycine treats them the same way, and the
+        // ColorChecker in chart1.cine then has its grey row at the bottom, as it should).
+        let unpacked = matches!(h.packing, CinePacking::Unpacked8 | CinePacking::Unpacked16);
+        if h.bottom_up && unpacked {
+            match &mut pixels {
+                Pixels::U8(p) => flip_rows(p, w, rows),
+                Pixels::U16(p) => flip_rows(p, w, rows),
+            }
+        }
+        Ok(Frame {
+            index,
+            time_s: time_of(index, self.info.recording_rate_hz),
+            width: w,
+            height: rows,
+            bit_depth: self.info.effective_bits,
+            pixels,
+        })
+    }
+
+    fn set_recording_rate(&mut self, fps: f64) -> Option<String> {
+        apply_rate(&mut self.info, fps)
+    }
+}
+
+fn flip_rows<T: Copy>(p: &mut [T], w: usize, rows: usize) {
+    for r in 0..rows / 2 {
+        let (top, bottom) = p.split_at_mut((rows - 1 - r) * w);
+        top[r * w..(r + 1) * w].swap_with_slice(&mut bottom[..w]);
+    }
+}

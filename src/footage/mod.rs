@@ -1,0 +1,205 @@
+//! Footage in and out: every camera format behind one streaming interface.
+//!
+//! A [`FrameSource`] yields grey [`Frame`]s one at a time, by index (random access where the
+//! format allows), with the recording rate and bit depths taken from the camera's own
+//! header. Nothing here knows about beams. Formats: Photron MRAW with CIH/CIHX headers
+//! ([`photron`]), Phantom CINE ([`cine`]), TIFF/PNG sequences ([`sequence`]).
+//!
+//! Files are memory-mapped or read one frame at a time: footage is never loaded whole.
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+pub mod cine;
+pub mod photron;
+pub mod sequence;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FootageError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: header field {field}: {reason}")]
+    Header {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
+    #[error("{path}: {reason}")]
+    Unsupported { path: PathBuf, reason: String },
+    #[error("{path}: no {expected} beside it (looked for {candidates})")]
+    MissingPartner {
+        path: PathBuf,
+        expected: &'static str,
+        candidates: String,
+    },
+    #[error("{path}: frame {index} requested, the footage has {frames} frames")]
+    OutOfRange {
+        path: PathBuf,
+        index: usize,
+        frames: usize,
+    },
+    #[error("{path}: frame {index}: {reason}")]
+    BadFrame {
+        path: PathBuf,
+        index: usize,
+        reason: String,
+    },
+}
+
+impl FootageError {
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
+        FootageError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+    pub fn header(path: &Path, field: &str, reason: impl Into<String>) -> Self {
+        FootageError::Header {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, FootageError>;
+
+/// Pixels of one grey frame, row-major, top row first.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Pixels {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub index: usize,
+    /// Exposure centre in seconds from the first frame, where the recording rate is known.
+    pub time_s: Option<f64>,
+    pub width: usize,
+    pub height: usize,
+    /// Significant bits per pixel (8, 10, 12, 16).
+    pub bit_depth: u32,
+    pub pixels: Pixels,
+}
+
+impl Frame {
+    pub fn get(&self, row: usize, col: usize) -> u32 {
+        let i = row * self.width + col;
+        match &self.pixels {
+            Pixels::U8(p) => p[i] as u32,
+            Pixels::U16(p) => p[i] as u32,
+        }
+    }
+
+    /// Pixels scaled to [0, 1] by the bit depth.
+    pub fn to_unit_f32(&self) -> Vec<f32> {
+        let scale = 1.0 / ((1u32 << self.bit_depth) - 1) as f32;
+        match &self.pixels {
+            Pixels::U8(p) => p.iter().map(|&v| v as f32 * scale).collect(),
+            Pixels::U16(p) => p.iter().map(|&v| v as f32 * scale).collect(),
+        }
+    }
+}
+
+/// Where a metadata value came from.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FootageInfo {
+    pub format: String,
+    pub path: PathBuf,
+    pub width: usize,
+    pub height: usize,
+    pub frames: usize,
+    /// Bits per stored pixel (8, 10, 12, 16).
+    pub storage_bits: u32,
+    /// Significant bits.
+    pub effective_bits: u32,
+    pub recording_rate_hz: Option<f64>,
+    pub shutter_s: Option<f64>,
+    /// Field name → where its value was read (header key, file size, …).
+    pub sources: BTreeMap<String, String>,
+    pub warnings: Vec<String>,
+}
+
+/// A stream of frames.
+pub trait FrameSource: Send {
+    fn info(&self) -> &FootageInfo;
+    fn read_frame(&mut self, index: usize) -> Result<Frame>;
+    /// Overrides (or supplies) the recording rate; returns a note when it contradicts the header.
+    fn set_recording_rate(&mut self, fps: f64) -> Option<String>;
+}
+
+pub(crate) fn time_of(index: usize, rate: Option<f64>) -> Option<f64> {
+    rate.map(|r| index as f64 / r)
+}
+
+pub(crate) fn check_index(info: &FootageInfo, index: usize) -> Result<()> {
+    if index >= info.frames {
+        return Err(FootageError::OutOfRange {
+            path: info.path.clone(),
+            index,
+            frames: info.frames,
+        });
+    }
+    Ok(())
+}
+
+pub(crate) fn apply_rate(info: &mut FootageInfo, fps: f64) -> Option<String> {
+    let note = match info.recording_rate_hz {
+        Some(r) if ((r - fps) / r).abs() > 1e-6 => Some(format!(
+            "recording rate {fps} fps given, the header says {r} fps; using {fps}"
+        )),
+        _ => None,
+    };
+    info.recording_rate_hz = Some(fps);
+    info.sources.insert(
+        "recording_rate_hz".into(),
+        "given (--fps or manifest)".into(),
+    );
+    if let Some(n) = &note {
+        info.warnings.push(n.clone());
+    }
+    note
+}
+
+/// Opens any supported footage: `.mraw`, `.cih`, `.cihx`, `.cine`, a folder or glob of
+/// TIFF/PNG images, or a single image.
+pub fn open(path: &Path) -> Result<Box<dyn FrameSource>> {
+    let s = path.to_string_lossy();
+    if s.contains('*') || s.contains('?') || path.is_dir() {
+        return Ok(Box::new(sequence::ImageSequence::open(path)?));
+    }
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "mraw" | "cih" | "cihx" => Ok(Box::new(photron::Mraw::open(path)?)),
+        "cine" => Ok(Box::new(cine::Cine::open(path)?)),
+        "png" | "tif" | "tiff" => Ok(Box::new(sequence::ImageSequence::open(path)?)),
+        "avi" | "mkv" | "mp4" | "mov" => Err(FootageError::Unsupported {
+            path: path.to_path_buf(),
+            reason:
+                "video containers are read through OpenCV, which this build does not include yet; \
+                     export the recording as MRAW, CINE or an image sequence"
+                    .into(),
+        }),
+        _ => {
+            if !path.exists() {
+                return Err(FootageError::io(
+                    path,
+                    std::io::Error::from(std::io::ErrorKind::NotFound),
+                ));
+            }
+            Err(FootageError::Unsupported {
+                path: path.to_path_buf(),
+                reason: format!("unknown footage type {ext:?}"),
+            })
+        }
+    }
+}

@@ -1,0 +1,437 @@
+//! Footage readers against real camera files with independently read reference values
+//! (fixtures/external/PROVENANCE.md), round trips of every writer, and bad input.
+
+use beamscope::footage::photron::{parse_cih_text, parse_cihx, MrawWriter};
+use beamscope::footage::sequence::{write_sequence, ImageFormat};
+use beamscope::footage::{self, cine, FootageError, Frame, Pixels};
+use std::path::{Path, PathBuf};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/external")
+        .join(name)
+}
+
+#[test]
+fn photron_16bit_binary_wrapped_cihx_matches_reference_pixels() {
+    let mut src = footage::open(&fixture("beam.mraw")).unwrap();
+    let info = src.info().clone();
+    assert_eq!((info.width, info.height, info.frames), (1024, 80, 4));
+    assert_eq!((info.storage_bits, info.effective_bits), (16, 12));
+    assert_eq!(info.recording_rate_hz, Some(50000.0));
+    assert!((info.shutter_s.unwrap() - 5e-6).abs() < 1e-12);
+    let f0 = src.read_frame(0).unwrap();
+    let first: Vec<u32> = (0..5).map(|c| f0.get(0, c)).collect();
+    assert_eq!(first, [76, 83, 79, 63, 45]);
+    assert_eq!(f0.get(40, 512), 2697);
+    let f3 = src.read_frame(3).unwrap();
+    assert_eq!(f3.get(79, 1023), 922);
+    assert!((f3.time_s.unwrap() - 3.0 / 50000.0).abs() < 1e-15);
+    // opening by the header finds the same footage
+    let mut by_header = footage::open(&fixture("beam.cihx")).unwrap();
+    assert_eq!(by_header.read_frame(3).unwrap(), f3);
+}
+
+#[test]
+fn photron_12bit_packed_matches_reference_pixels() {
+    let mut src = footage::open(&fixture("ball_12bit.mraw")).unwrap();
+    let info = src.info().clone();
+    assert_eq!((info.width, info.height, info.frames), (384, 384, 15));
+    assert_eq!(info.storage_bits, 12);
+    assert_eq!(info.recording_rate_hz, Some(30000.0));
+    let f0 = src.read_frame(0).unwrap();
+    assert_eq!((f0.get(0, 0), f0.get(0, 1)), (4095, 4095));
+    let f14 = src.read_frame(14).unwrap();
+    assert_eq!(f14.get(383, 383), 161);
+    assert!(matches!(
+        src.read_frame(15),
+        Err(FootageError::OutOfRange { frames: 15, .. })
+    ));
+}
+
+#[test]
+fn text_cih_header_is_parsed_and_a_missing_mraw_is_named() {
+    let path = fixture("sample_60k_16bit.cih");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let h = parse_cih_text(&path, &text).unwrap();
+    assert_eq!((h.width, h.height, h.frames), (896, 368, 12));
+    assert_eq!((h.storage_bits, h.effective_bits), (16, 12));
+    assert_eq!(h.recording_rate_hz, Some(60000.0));
+    assert!((h.shutter_s.unwrap() - 1.0 / 800000.0).abs() < 1e-15);
+    // `Key :Value` spacing and CRLF line ends
+    let odd = text.replace(" : ", " :").replace('\n', "\r\n");
+    assert_eq!(parse_cih_text(&path, &odd).unwrap().width, 896);
+    let e = footage::open(&path).err().unwrap();
+    let msg = e.to_string();
+    assert!(matches!(e, FootageError::MissingPartner { .. }), "{msg}");
+    assert!(msg.contains("sample_60k_16bit.mraw"), "{msg}");
+}
+
+#[test]
+fn phantom_cine_packed_10bit_matches_reference_and_stands_the_right_way_up() {
+    let path = fixture("chart1.cine");
+    let bytes = std::fs::read(&path).unwrap();
+    let h = cine::parse_header(&path, &bytes).unwrap();
+    assert_eq!(h.image_offsets, vec![10520]);
+    assert_eq!(
+        u32::from_le_bytes(bytes[10520..10524].try_into().unwrap()),
+        8,
+        "annotation size"
+    );
+    assert_eq!(
+        (h.width, h.height, h.packing),
+        (2048, 1080, cine::CinePacking::Packed10)
+    );
+    assert_eq!(
+        (h.real_bpp, h.black_level, h.white_level),
+        (10, Some(64), Some(1014))
+    );
+    assert_eq!(h.frame_rate_hz, Some(25.0));
+    let mut src = footage::open(&path).unwrap();
+    let f = src.read_frame(0).unwrap();
+    assert_eq!(f.bit_depth, 12);
+    let Pixels::U16(p) = &f.pixels else {
+        panic!("16-bit pixels expected")
+    };
+    assert!(p.iter().all(|&v| v <= 4095));
+    // The ColorChecker's grey row is at the bottom: white patch left, black patch right.
+    let mean = |x0: usize, y0: usize| -> f64 {
+        let mut s = 0.0;
+        for y in y0..y0 + 40 {
+            for x in x0..x0 + 40 {
+                s += f.get(y, x) as f64;
+            }
+        }
+        s / 1600.0
+    };
+    let (white, black) = (mean(150, 960), mean(1700, 960));
+    assert!(
+        white > 3.0 * black,
+        "white patch {white}, black patch {black}"
+    );
+}
+
+fn synthetic_frame(index: usize, w: usize, h: usize, bits: u32) -> Frame {
+    let max = (1u32 << bits) - 1;
+    let v = |i: usize| ((i * 2654435761 + index * 40503) as u32 % (max + 1)) as u16;
+    let pixels = if bits == 8 {
+        Pixels::U8((0..w * h).map(|i| v(i) as u8).collect())
+    } else {
+        Pixels::U16((0..w * h).map(v).collect())
+    };
+    Frame {
+        index,
+        time_s: None,
+        width: w,
+        height: h,
+        bit_depth: bits,
+        pixels,
+    }
+}
+
+#[test]
+fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    for (storage, effective) in [(8, 8), (12, 12), (16, 12), (16, 16)] {
+        let stem = dir.path().join(format!("rt{storage}_{effective}"));
+        let frames: Vec<Frame> = (0..3)
+            .map(|i| synthetic_frame(i, 34, 20, effective))
+            .collect();
+        let mut w =
+            MrawWriter::create(&stem, 34, 20, storage, effective, 1600.0, 1.0 / 8000.0).unwrap();
+        for f in &frames {
+            w.write(f).unwrap();
+        }
+        let raw = w.finish().unwrap();
+        let mut src = footage::open(&raw).unwrap();
+        assert_eq!(src.info().recording_rate_hz, Some(1600.0));
+        assert!((src.info().shutter_s.unwrap() - 1.0 / 8000.0).abs() < 1e-12);
+        assert_eq!(src.info().frames, 3);
+        for f in &frames {
+            let back = src.read_frame(f.index).unwrap();
+            let a: Vec<u32> = (0..20 * 34).map(|i| f.get(i / 34, i % 34)).collect();
+            let b: Vec<u32> = (0..20 * 34).map(|i| back.get(i / 34, i % 34)).collect();
+            assert_eq!(
+                a, b,
+                "{storage}-bit storage, {effective} effective, frame {}",
+                f.index
+            );
+        }
+        let header = std::fs::read(stem.with_extension("cihx")).unwrap();
+        assert_eq!(parse_cihx(&stem, &header).unwrap().storage_bits, storage);
+    }
+}
+
+/// A Photron-format reader other than ours accepts our files: pyMRAW, where installed.
+/// scripts/test.sh installs it and sets BEAMSCOPE_REQUIRE_PYMRAW=1, making it mandatory.
+#[test]
+fn pymraw_reads_our_mraw_files() {
+    let available = std::process::Command::new("python3")
+        .args(["-c", "import pyMRAW, numpy"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !available {
+        assert!(
+            std::env::var_os("BEAMSCOPE_REQUIRE_PYMRAW").is_none(),
+            "pyMRAW required but not importable"
+        );
+        eprintln!("pyMRAW not installed: cross-reader check not run");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    for (storage, effective) in [(8, 8), (12, 12), (16, 12)] {
+        let stem = dir.path().join(format!("py{storage}"));
+        let frames: Vec<Frame> = (0..2)
+            .map(|i| synthetic_frame(i, 32, 16, effective))
+            .collect();
+        let mut w =
+            MrawWriter::create(&stem, 32, 16, storage, effective, 1600.0, 1.0 / 8000.0).unwrap();
+        for f in &frames {
+            w.write(f).unwrap();
+        }
+        w.finish().unwrap();
+        let script = format!(
+            "import pyMRAW,sys\nimages, info = pyMRAW.load_video({:?})\nprint(int(info['Record Rate(fps)']), images.shape[0], images.shape[1], images.shape[2], int(images[1].astype('int64').sum()), int(images[0][3][5]))",
+            stem.with_extension("cihx").display().to_string()
+        );
+        let out = std::process::Command::new("python3")
+            .args(["-c", &script])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "pyMRAW failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let v: Vec<i64> = text
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
+        let sum: i64 = (0..16 * 32)
+            .map(|i| frames[1].get(i / 32, i % 32) as i64)
+            .sum();
+        assert_eq!(
+            v,
+            vec![1600, 2, 16, 32, sum, frames[0].get(3, 5) as i64],
+            "{storage}-bit"
+        );
+    }
+}
+
+#[test]
+fn png_and_tiff_sequences_round_trip_bit_exactly_in_frame_order() {
+    let dir = tempfile::tempdir().unwrap();
+    for (fmt, bits) in [
+        (ImageFormat::Png, 8),
+        (ImageFormat::Png, 16),
+        (ImageFormat::Tiff, 8),
+        (ImageFormat::Tiff, 16),
+    ] {
+        let sub = dir.path().join(format!("{fmt:?}{bits}"));
+        // indices 2 and 10: numeric order must put frame 2 first
+        let frames: Vec<Frame> = [0, 2, 10]
+            .iter()
+            .map(|&i| synthetic_frame(i, 17, 9, bits))
+            .collect();
+        write_sequence(&frames, &sub, fmt).unwrap();
+        let mut src = footage::open(&sub).unwrap();
+        assert_eq!(src.info().frames, 3);
+        assert_eq!(src.info().recording_rate_hz, None);
+        assert!(src.set_recording_rate(1600.0).is_none());
+        for (k, f) in frames.iter().enumerate() {
+            let back = src.read_frame(k).unwrap();
+            assert_eq!(back.pixels, f.pixels, "{fmt:?} {bits}-bit frame {k}");
+            assert!((back.time_s.unwrap() - k as f64 / 1600.0).abs() < 1e-15);
+        }
+        let glob = sub.join(format!(
+            "frame_*.{}",
+            if fmt == ImageFormat::Png {
+                "png"
+            } else {
+                "tif"
+            }
+        ));
+        assert_eq!(footage::open(&glob).unwrap().info().frames, 3);
+    }
+}
+
+#[test]
+fn truncated_or_contradicted_mraw_and_bad_headers_are_named_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let raw = std::fs::read(fixture("beam.mraw")).unwrap();
+    let header = std::fs::read(fixture("beam.cihx")).unwrap();
+    let frame_bytes = 1024 * 80 * 2;
+    // truncated: 2.5 frames on disk of 4
+    let t = dir.path().join("trunc.mraw");
+    std::fs::write(&t, &raw[..frame_bytes * 5 / 2]).unwrap();
+    std::fs::write(t.with_extension("cihx"), &header).unwrap();
+    let mut src = footage::open(&t).unwrap();
+    assert_eq!(src.info().frames, 2);
+    let w = src.info().warnings.join(" ");
+    assert!(
+        w.contains("truncated") && w.contains("2 missing") && w.contains("partial"),
+        "{w}"
+    );
+    assert_eq!(
+        src.read_frame(1).unwrap().get(0, 0),
+        footage::open(&fixture("beam.mraw"))
+            .unwrap()
+            .read_frame(1)
+            .unwrap()
+            .get(0, 0)
+    );
+    // longer than the header says: the header contradicts the file
+    let l = dir.path().join("long.mraw");
+    let mut longer = raw.clone();
+    longer.extend_from_slice(&raw[..frame_bytes]);
+    std::fs::write(&l, &longer).unwrap();
+    std::fs::write(l.with_extension("cihx"), &header).unwrap();
+    let e = footage::open(&l).err().unwrap().to_string();
+    assert!(
+        e.contains("long.cihx") && e.contains("frame count") && e.contains("bytes"),
+        "{e}"
+    );
+    // unknown bit depth
+    let cih = std::fs::read_to_string(fixture("sample_60k_16bit.cih"))
+        .unwrap()
+        .replace("Color Bit : 16", "Color Bit : 10");
+    let e = parse_cih_text(Path::new("x.cih"), &cih)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("x.cih") && e.contains("bit depth") && e.contains("10"),
+        "{e}"
+    );
+    // a .mraw with no header beside it
+    let lone = dir.path().join("lone.mraw");
+    std::fs::write(&lone, &raw[..frame_bytes]).unwrap();
+    let e = footage::open(&lone).err().unwrap().to_string();
+    assert!(e.contains("lone.mraw") && e.contains("lone.cihx"), "{e}");
+    // garbage XML
+    let e = parse_cihx(Path::new("bad.cihx"), b"<cih><imageDataInfo>")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bad.cihx") && e.contains("XML"), "{e}");
+    // wrapped CIHX whose XML block points past the end
+    let mut w = header.clone();
+    w[276..284].copy_from_slice(&(1u64 << 40).to_le_bytes());
+    let e = parse_cihx(Path::new("wrap.cihx"), &w)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("CIHX XML block") && e.contains("past the end"),
+        "{e}"
+    );
+}
+
+#[test]
+fn corrupt_cine_offset_tables_are_named_errors() {
+    let path = fixture("chart1.cine");
+    let bytes = std::fs::read(&path).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    // image count far beyond the file
+    let mut b = bytes.clone();
+    b[20..24].copy_from_slice(&u32::MAX.to_le_bytes());
+    let e = cine::parse_header(Path::new("c.cine"), &b)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("c.cine") && e.contains("OffImageOffsets"), "{e}");
+    // the single image offset points past the end
+    let off_table = u32::from_le_bytes(bytes[32..36].try_into().unwrap()) as usize;
+    let mut b = bytes.clone();
+    b[off_table..off_table + 8].copy_from_slice(&(bytes.len() as u64 + 100).to_le_bytes());
+    let p = dir.path().join("off.cine");
+    std::fs::write(&p, &b).unwrap();
+    let e = footage::open(&p).err().unwrap().to_string();
+    assert!(
+        e.contains("off.cine")
+            && e.contains("image offset table")
+            && e.contains("outside the file"),
+        "{e}"
+    );
+    // not a CINE at all
+    let e = cine::parse_header(Path::new("n.cine"), b"XX nothing")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("signature"), "{e}");
+    // truncated inside the header
+    assert!(cine::parse_header(Path::new("t.cine"), &bytes[..30]).is_err());
+}
+
+/// A minimal CINE file: header, bitmap header, a setup block with FrameRate, one offset table.
+fn tiny_cine(w: usize, h: i32, bit_count: u16, compression: u32, rows: &[Vec<u8>]) -> Vec<u8> {
+    let mut b = vec![0u8; 44 + 40];
+    b[0..2].copy_from_slice(b"CI");
+    b[20..24].copy_from_slice(&1u32.to_le_bytes());
+    b[24..28].copy_from_slice(&44u32.to_le_bytes());
+    let setup_off = 84usize;
+    let setup_len = 900usize;
+    b[28..32].copy_from_slice(&(setup_off as u32).to_le_bytes());
+    let offsets_off = setup_off + setup_len;
+    b[32..36].copy_from_slice(&(offsets_off as u32).to_le_bytes());
+    b[44 + 4..44 + 8].copy_from_slice(&(w as i32).to_le_bytes());
+    b[44 + 8..44 + 12].copy_from_slice(&h.to_le_bytes());
+    b[44 + 14..44 + 16].copy_from_slice(&bit_count.to_le_bytes());
+    b[44 + 16..44 + 20].copy_from_slice(&compression.to_le_bytes());
+    let mut setup = vec![0u8; setup_len];
+    setup[142..144].copy_from_slice(&(setup_len as u16).to_le_bytes());
+    setup[768..772].copy_from_slice(&1600u32.to_le_bytes());
+    b.extend_from_slice(&setup);
+    let image_off = offsets_off + 8;
+    b.extend_from_slice(&(image_off as u64).to_le_bytes());
+    let data: Vec<u8> = rows.concat();
+    b.extend_from_slice(&8u32.to_le_bytes());
+    b.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    b.extend_from_slice(&data);
+    b
+}
+
+#[test]
+fn cine_unpacked_rows_are_flipped_and_packed_12bit_decodes_msb_first() {
+    let dir = tempfile::tempdir().unwrap();
+    // unpacked 8-bit, bottom-up: stored rows [bottom, top]
+    let p = dir.path().join("u8.cine");
+    std::fs::write(
+        &p,
+        tiny_cine(4, 2, 8, 0, &[vec![1, 2, 3, 4], vec![9, 8, 7, 6]]),
+    )
+    .unwrap();
+    let mut src = footage::open(&p).unwrap();
+    assert_eq!(src.info().recording_rate_hz, Some(1600.0));
+    let f = src.read_frame(0).unwrap();
+    assert_eq!(f.pixels, Pixels::U8(vec![9, 8, 7, 6, 1, 2, 3, 4]));
+    // unpacked 16-bit little-endian, top-down (negative height)
+    let p = dir.path().join("u16.cine");
+    let row: Vec<u8> = [1000u16, 2000]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    std::fs::write(&p, tiny_cine(2, -1, 16, 0, &[row])).unwrap();
+    assert_eq!(
+        footage::open(&p).unwrap().read_frame(0).unwrap().pixels,
+        Pixels::U16(vec![1000, 2000])
+    );
+    // packed 12-bit: 0xABC, 0x123 in three bytes
+    let p = dir.path().join("p12.cine");
+    std::fs::write(&p, tiny_cine(2, 1, 12, 1024, &[vec![0xAB, 0xC1, 0x23]])).unwrap();
+    assert_eq!(
+        footage::open(&p).unwrap().read_frame(0).unwrap().pixels,
+        Pixels::U16(vec![0xABC, 0x123])
+    );
+}
+
+#[test]
+fn video_containers_and_unknown_files_get_clear_errors() {
+    let e = footage::open(Path::new("run.avi"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("run.avi") && e.contains("OpenCV"), "{e}");
+    let e = footage::open(Path::new("nothing-here.xyz"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("nothing-here.xyz"), "{e}");
+}
