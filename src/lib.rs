@@ -9,3 +9,5 @@
 pub mod cli;
 pub mod footage;
 pub mod io;
+pub mod records;
+pub mod synth;

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 pub mod footage;
 pub mod progress;
 pub mod solve;
+pub mod synth;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -23,6 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Solve the exact or third-order model: frequency response with stability and folds.
     Solve(Box<solve::SolveArgs>),
+    /// Render footage of the experiment with known truth from a scene file.
+    Synth(synth::SynthArgs),
     /// Print a footage file's metadata as JSON.
     Probe(footage::ProbeArgs),
     /// Write one frame of a footage file as PNG.
@@ -33,6 +36,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
         Command::Solve(a) => solve::run(*a),
+        Command::Synth(a) => synth::run(a),
         Command::Probe(a) => footage::probe(a),
         Command::Frame(a) => footage::frame(a),
     }

@@ -1,0 +1,43 @@
+//! `beamscope synth SCENE.toml --out DIR`: render footage with known truth.
+
+use crate::synth::{render, Scene};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    pub scene: PathBuf,
+    #[arg(long, default_value = "out/synth")]
+    pub out: PathBuf,
+    /// Override the scene's frame count.
+    #[arg(long)]
+    pub frames: Option<usize>,
+}
+
+pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
+    let mut scene = Scene::from_toml_file(&a.scene)?;
+    if let Some(n) = a.frames {
+        scene.frames = n;
+    }
+    let bar = ProgressBar::new(scene.frames as u64);
+    if !crate::cli::progress::interactive() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} frames {per_sec} ETA {eta}")
+            .unwrap(),
+    );
+    bar.set_prefix(scene.name.clone());
+    let summary = render(&scene, &a.out, |done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    eprintln!(
+        "beamscope synth: {} frames at {:.0} frames/s -> {} (truth in {})",
+        scene.frames,
+        summary.frames_per_second_rendered,
+        summary.footage.display(),
+        summary.truth_frames.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,231 @@
+//! The per-frame and per-shape records of DESIGN.md's file formats, shared by the extract
+//! stage (measurements) and the renderer (truth), so both write exactly the same columns.
+//!
+//! `<stem>.frames.csv`: `frame,t_s,base_mm,tip_w_mm,tip_u_mm,tip_rot_deg,length_mm,quality,status`
+//! `<stem>.shapes.csv`: `frame,k,s_d,w_d,u_d` at 51 equally spaced arc-length stations.
+
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::path::Path;
+
+pub const SHAPE_STATIONS: usize = 51;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameStatus {
+    Ok,
+    LowQuality,
+    Lost,
+}
+
+impl FrameStatus {
+    pub fn name(self) -> &'static str {
+        match self {
+            FrameStatus::Ok => "ok",
+            FrameStatus::LowQuality => "low_quality",
+            FrameStatus::Lost => "lost",
+        }
+    }
+}
+
+/// One row of `<stem>.frames.csv`. Measured values are `None` on a lost frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    pub frame: usize,
+    pub t_s: f64,
+    pub base_mm: Option<f64>,
+    pub tip_w_mm: Option<f64>,
+    pub tip_u_mm: Option<f64>,
+    pub tip_rot_deg: Option<f64>,
+    pub length_mm: Option<f64>,
+    pub quality: f64,
+    pub status: FrameStatus,
+}
+
+/// One shape: (w_d, u_d) at the 51 stations s_d = k/50.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShapeRecord {
+    pub frame: usize,
+    pub stations: Vec<[f64; 2]>,
+}
+
+pub const FRAMES_HEADER: &str =
+    "frame,t_s,base_mm,tip_w_mm,tip_u_mm,tip_rot_deg,length_mm,quality,status";
+pub const SHAPES_HEADER: &str = "frame,k,s_d,w_d,u_d";
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}")).unwrap_or_default()
+}
+
+pub fn frames_csv(rows: &[FrameRecord]) -> String {
+    let mut s = String::from(FRAMES_HEADER);
+    s.push('\n');
+    for r in rows {
+        let _ = writeln!(
+            s,
+            "{},{:.9},{},{},{},{},{},{:.4},{}",
+            r.frame,
+            r.t_s,
+            opt(r.base_mm, 6),
+            opt(r.tip_w_mm, 6),
+            opt(r.tip_u_mm, 6),
+            opt(r.tip_rot_deg, 5),
+            opt(r.length_mm, 5),
+            r.quality,
+            r.status.name()
+        );
+    }
+    s
+}
+
+pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
+    let mut s = String::from(SHAPES_HEADER);
+    s.push('\n');
+    for r in rows {
+        let n = r.stations.len().max(2) - 1;
+        for (k, [w, u]) in r.stations.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "{},{k},{:.4},{w:.9},{u:.9}",
+                r.frame,
+                k as f64 / n as f64
+            );
+        }
+    }
+    s
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: line {line}: {reason}")]
+    Parse {
+        path: String,
+        line: usize,
+        reason: String,
+    },
+}
+
+fn parse_field(path: &Path, line: usize, name: &str, v: &str) -> Result<Option<f64>, RecordError> {
+    if v.trim().is_empty() {
+        return Ok(None);
+    }
+    v.trim()
+        .parse::<f64>()
+        .map(Some)
+        .map_err(|_| RecordError::Parse {
+            path: path.display().to_string(),
+            line,
+            reason: format!("{name}: not a number: {v:?}"),
+        })
+}
+
+/// Reads a `frames.csv` (ours, or a truth file with the first six columns only).
+pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
+    let text = std::fs::read_to_string(path).map_err(|e| RecordError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(|s| s.trim().to_string())
+        .collect();
+    let col = |name: &str| header.iter().position(|h| h == name);
+    let need = |name: &str| {
+        col(name).ok_or_else(|| RecordError::Parse {
+            path: path.display().to_string(),
+            line: 1,
+            reason: format!("no column {name}"),
+        })
+    };
+    let (cf, ct) = (need("frame")?, need("t_s")?);
+    let (cb, cw, cu, cr) = (
+        need("base_mm")?,
+        need("tip_w_mm")?,
+        need("tip_u_mm")?,
+        need("tip_rot_deg")?,
+    );
+    let (cl, cq, cs) = (col("length_mm"), col("quality"), col("status"));
+    let mut out = Vec::new();
+    for (i, l) in lines.enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = l.split(',').collect();
+        let line = i + 2;
+        let get = |c: usize| f.get(c).copied().unwrap_or("");
+        let frame = parse_field(path, line, "frame", get(cf))?.unwrap_or(f64::NAN);
+        let status = match cs.map(get).unwrap_or("ok").trim() {
+            "ok" => FrameStatus::Ok,
+            "low_quality" => FrameStatus::LowQuality,
+            "lost" => FrameStatus::Lost,
+            other => {
+                return Err(RecordError::Parse {
+                    path: path.display().to_string(),
+                    line,
+                    reason: format!("unknown status {other:?}"),
+                })
+            }
+        };
+        out.push(FrameRecord {
+            frame: frame as usize,
+            t_s: parse_field(path, line, "t_s", get(ct))?.unwrap_or(f64::NAN),
+            base_mm: parse_field(path, line, "base_mm", get(cb))?,
+            tip_w_mm: parse_field(path, line, "tip_w_mm", get(cw))?,
+            tip_u_mm: parse_field(path, line, "tip_u_mm", get(cu))?,
+            tip_rot_deg: parse_field(path, line, "tip_rot_deg", get(cr))?,
+            length_mm: match cl {
+                Some(c) => parse_field(path, line, "length_mm", get(c))?,
+                None => None,
+            },
+            quality: match cq {
+                Some(c) => parse_field(path, line, "quality", get(c))?.unwrap_or(1.0),
+                None => 1.0,
+            },
+            status,
+        });
+    }
+    Ok(out)
+}
+
+/// Reads a `shapes.csv` into one record per frame.
+pub fn read_shapes_csv(path: &Path) -> Result<Vec<ShapeRecord>, RecordError> {
+    let text = std::fs::read_to_string(path).map_err(|e| RecordError::Io {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    let mut out: Vec<ShapeRecord> = Vec::new();
+    for (i, l) in text.lines().enumerate().skip(1) {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = l.split(',').collect();
+        if f.len() < 5 {
+            return Err(RecordError::Parse {
+                path: path.display().to_string(),
+                line: i + 1,
+                reason: "expected frame,k,s_d,w_d,u_d".into(),
+            });
+        }
+        let num = |k: usize, name: &str| {
+            parse_field(path, i + 1, name, f[k]).map(|v| v.unwrap_or(f64::NAN))
+        };
+        let frame = num(0, "frame")? as usize;
+        let (w, u) = (num(3, "w_d")?, num(4, "u_d")?);
+        match out.last_mut() {
+            Some(r) if r.frame == frame => r.stations.push([w, u]),
+            _ => out.push(ShapeRecord {
+                frame,
+                stations: vec![[w, u]],
+            }),
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,692 @@
+//! `beamscope synth`: footage of the shaker experiment with known truth, the yardstick of
+//! every accuracy claim in beamscope.
+//!
+//! A [`Scene`] (TOML) says what moves ([`motion`]: the model's periodic orbit at a level and
+//! frequency, or prescribed shapes), how the camera sees it ([`Camera`], [`Optics`]) and
+//! what to write. [`render`] draws each frame ([`raster`]), streams it to the chosen writer,
+//! and writes the truth in the extract stage's own formats (`<stem>.truth.frames.csv`,
+//! `<stem>.truth.shapes.csv`) and the resolved scene as JSON. Frames are rendered in
+//! parallel in small batches; each frame's noise is seeded by (seed, frame), so the output
+//! does not depend on the thread count.
+
+pub mod motion;
+pub mod raster;
+
+use crate::footage::photron::MrawWriter;
+use crate::footage::sequence::{write_image, ImageFormat};
+use crate::footage::{Frame, Pixels};
+use crate::io::write_atomic;
+use crate::records::{
+    frames_csv, shapes_csv, FrameRecord, FrameStatus, ShapeRecord, SHAPE_STATIONS,
+};
+use anyhow::{bail, Context};
+use beamscope_model::BeamGroups;
+use motion::{ModelMotion, Motion, Prescribed, Sweep};
+use raster::{rectangle_cover, CoverageCanvas, NormalTable, Profile, Rng};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Camera {
+    pub width: usize,
+    pub height: usize,
+    /// Recording rate, frames/s.
+    pub fps: f64,
+    pub mm_per_px: f64,
+    /// Camera roll: the beam's rest axis is turned by this angle from the image vertical.
+    pub roll_deg: f64,
+    /// Exposure time (shutter), s.
+    pub shutter_s: f64,
+    /// Clamp root (beam axis at the clamp face) at rest, pixels (x = column, y = row).
+    /// Default: centred, 8 % above the bottom edge.
+    pub root_px: Option<[f64; 2]>,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Camera {
+            width: 1024,
+            height: 1024,
+            fps: 1600.0,
+            mm_per_px: 0.14,
+            roll_deg: 0.0,
+            shutter_s: 1.0 / 8000.0,
+            root_px: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Polarity {
+    /// Backlit: a dark beam on a bright background.
+    #[default]
+    Dark,
+    /// Front-lit: a bright beam on a dark background.
+    Bright,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Optics {
+    /// Sub-pixel samples per axis for pixel integration.
+    pub supersample: usize,
+    /// Gaussian optical blur, px.
+    pub blur_sigma_px: f64,
+    /// Sub-exposures averaged over the shutter time.
+    pub motion_samples: usize,
+    pub polarity: Polarity,
+    /// Background level (dark beam) or beam level (bright beam), 8-bit DN.
+    pub light_dn: f64,
+    /// Level of the unlit side (beam if dark, background if bright), 8-bit DN.
+    pub dark_dn: f64,
+    /// Fall-off of illumination towards the corners (fraction at the corner).
+    pub vignette: f64,
+    /// Left-to-right illumination gradient (fraction across the frame).
+    pub gradient: f64,
+    /// Lighting flicker amplitude (fraction) and frequency.
+    pub flicker: f64,
+    pub flicker_hz: f64,
+    /// Electrons at 255 DN; shot noise σ = √(signal·255/full_well) DN. 0 disables it.
+    pub full_well_e: f64,
+    pub read_noise_dn: f64,
+    pub hot_pixels: usize,
+    pub seed: u64,
+    /// A window-frame edge and bar in the background.
+    pub clutter: bool,
+}
+
+impl Default for Optics {
+    fn default() -> Self {
+        Optics {
+            supersample: 4,
+            blur_sigma_px: 0.8,
+            motion_samples: 8,
+            polarity: Polarity::Dark,
+            light_dn: 200.0,
+            dark_dn: 20.0,
+            vignette: 0.15,
+            gradient: 0.08,
+            flicker: 0.01,
+            flicker_hz: 100.0,
+            full_well_e: 60_000.0,
+            read_noise_dn: 0.6,
+            hot_pixels: 4,
+            seed: 1,
+            clutter: false,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BeamGeometry {
+    pub length_mm: f64,
+    pub thickness_mm: f64,
+}
+
+impl Default for BeamGeometry {
+    fn default() -> Self {
+        BeamGeometry {
+            length_mm: 81.5,
+            thickness_mm: 0.0762,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClampBlock {
+    /// Transverse width and height of the clamp block, mm.
+    pub width_mm: f64,
+    pub height_mm: f64,
+    /// Its grey level, 8-bit DN.
+    pub level_dn: f64,
+}
+
+impl Default for ClampBlock {
+    fn default() -> Self {
+        ClampBlock {
+            width_mm: 14.0,
+            height_mm: 12.0,
+            level_dn: 45.0,
+        }
+    }
+}
+
+// No deny_unknown_fields here: serde does not support it together with `flatten`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum MotionSpec {
+    /// The exact model's periodic orbit.
+    Model {
+        base_rms_g: f64,
+        f_hz: f64,
+        #[serde(default = "default_eta")]
+        eta_d: f64,
+        #[serde(default)]
+        sweep: Sweep,
+        #[serde(default = "default_modes")]
+        modes: usize,
+    },
+    /// Prescribed shapes.
+    Prescribed {
+        #[serde(flatten)]
+        shape: Prescribed,
+        #[serde(default)]
+        base_amplitude_mm: f64,
+        #[serde(default = "default_base_hz")]
+        base_frequency_hz: f64,
+    },
+}
+
+fn default_eta() -> f64 {
+    0.0037
+}
+fn default_modes() -> usize {
+    6
+}
+fn default_base_hz() -> f64 {
+    9.0
+}
+
+impl Default for MotionSpec {
+    fn default() -> Self {
+        MotionSpec::Model {
+            base_rms_g: 0.2,
+            f_hz: 9.2,
+            eta_d: 0.0037,
+            sweep: Sweep::Up,
+            modes: 6,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputFormat {
+    #[default]
+    Mraw8,
+    Mraw12,
+    Mraw16,
+    Png,
+    Tiff,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scene {
+    pub name: String,
+    pub frames: usize,
+    /// Time of frame 0's exposure centre, s.
+    pub start_time_s: f64,
+    pub format: OutputFormat,
+    pub camera: Camera,
+    pub optics: Optics,
+    pub beam: BeamGeometry,
+    pub clamp: ClampBlock,
+    pub motion: MotionSpec,
+}
+
+impl Default for Scene {
+    fn default() -> Self {
+        Scene {
+            name: "scene".into(),
+            frames: 32,
+            start_time_s: 0.0,
+            format: OutputFormat::Mraw8,
+            camera: Camera::default(),
+            optics: Optics::default(),
+            beam: BeamGeometry::default(),
+            clamp: ClampBlock::default(),
+            motion: MotionSpec::default(),
+        }
+    }
+}
+
+impl Scene {
+    pub fn from_toml_file(path: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let scene: Scene =
+            toml::from_str(&text).with_context(|| format!("{}: invalid scene", path.display()))?;
+        scene
+            .validate()
+            .with_context(|| format!("{}: invalid scene", path.display()))?;
+        Ok(scene)
+    }
+
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let c = &self.camera;
+        if c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192 {
+            bail!("camera size {}x{} outside 16..8192", c.width, c.height);
+        }
+        for (name, v) in [
+            ("camera.fps", c.fps),
+            ("camera.mm_per_px", c.mm_per_px),
+            ("camera.shutter_s", c.shutter_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{name} must be positive, got {v}");
+            }
+        }
+        if c.shutter_s > 1.0 / c.fps {
+            bail!(
+                "camera.shutter_s {} is longer than the frame interval 1/{}",
+                c.shutter_s,
+                c.fps
+            );
+        }
+        if self.frames == 0 {
+            bail!("frames must be at least 1");
+        }
+        if self.optics.supersample == 0 || self.optics.motion_samples == 0 {
+            bail!("optics.supersample and optics.motion_samples must be at least 1");
+        }
+        if matches!(self.format, OutputFormat::Mraw12) && c.width % 2 == 1 {
+            bail!("12-bit MRAW needs an even width");
+        }
+        Ok(())
+    }
+
+    fn root_px(&self) -> [f64; 2] {
+        self.camera.root_px.unwrap_or([
+            0.5 * (self.camera.width as f64 - 1.0),
+            0.92 * self.camera.height as f64,
+        ])
+    }
+
+    /// Image directions of the beam's rest axis (clamp → tip) and of +w.
+    pub fn directions(&self) -> ([f64; 2], [f64; 2]) {
+        let r = self.camera.roll_deg.to_radians();
+        ([-r.sin(), -r.cos()], [r.cos(), -r.sin()])
+    }
+}
+
+/// What the render wrote and the derived numbers a reader of the scene needs.
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderSummary {
+    pub scene: Scene,
+    pub footage: PathBuf,
+    pub truth_frames: PathBuf,
+    pub truth_shapes: PathBuf,
+    pub clamp_root_px: [f64; 2],
+    pub beam_up_unit_px: [f64; 2],
+    pub w_positive_unit_px: [f64; 2],
+    pub base_amplitude_mm: f64,
+    pub beam_width_px: f64,
+    /// Depth of the line's centre below (or above) the background, 8-bit DN.
+    pub line_contrast_dn: f64,
+    /// Noise σ at the background level, 8-bit DN.
+    pub noise_dn: f64,
+    pub model_peak_w_d: Option<f64>,
+    pub model_peak_rotation_deg: Option<f64>,
+    pub frames_per_second_rendered: f64,
+}
+
+fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
+    Ok(match &scene.motion {
+        MotionSpec::Model {
+            base_rms_g,
+            f_hz,
+            eta_d,
+            sweep,
+            modes,
+        } => {
+            let g = BeamGroups::reference();
+            let groups = BeamGroups {
+                length_m: scene.beam.length_mm * 1e-3,
+                time_scale_s: (g.gamma * scene.beam.length_mm * 1e-3
+                    / beamscope_model::params::GRAVITY_M_S2)
+                    .sqrt(),
+                ..g
+            };
+            let a_z = groups.a_z_from_rms_g(*base_rms_g);
+            Motion::Model(Box::new(ModelMotion::solve(
+                groups, a_z, *eta_d, *f_hz, *sweep, *modes,
+            )?))
+        }
+        MotionSpec::Prescribed {
+            shape,
+            base_amplitude_mm,
+            base_frequency_hz,
+        } => Motion::Prescribed {
+            shape: *shape,
+            base_amplitude_m: base_amplitude_mm * 1e-3,
+            base_frequency_hz: *base_frequency_hz,
+        },
+    })
+}
+
+/// Points of the beam in pixel coordinates at time t (clamp → tip), extended into the
+/// clamp by a few pixels so the strip has no visible end there.
+fn curve_px(scene: &Scene, motion: &Motion, t: f64, stations: usize) -> Vec<[f64; 2]> {
+    let (up, wdir) = scene.directions();
+    let root = scene.root_px();
+    let scale = scene.beam.length_mm / scene.camera.mm_per_px;
+    let base_px = motion.base_m(t) * 1e3 / scene.camera.mm_per_px;
+    let c = motion.centreline(t, stations);
+    let mut pts = Vec::with_capacity(stations + 1);
+    let inside = 6.0;
+    pts.push([
+        root[0] + base_px * wdir[0] - inside * up[0],
+        root[1] + base_px * wdir[1] - inside * up[1],
+    ]);
+    for k in 0..stations {
+        let s = k as f64 / (stations - 1) as f64;
+        let x = (s + c.u_d[k]) * scale;
+        let w = c.w_d[k] * scale + base_px;
+        pts.push([
+            root[0] + x * up[0] + w * wdir[0],
+            root[1] + x * up[1] + w * wdir[1],
+        ]);
+    }
+    pts
+}
+
+struct Renderer<'a> {
+    scene: &'a Scene,
+    motion: &'a Motion,
+    profile: Profile,
+    normals: NormalTable,
+    hot: Vec<usize>,
+    /// background illumination (before flicker), per pixel
+    illumination: Vec<f32>,
+}
+
+impl<'a> Renderer<'a> {
+    fn new(scene: &'a Scene, motion: &'a Motion) -> Self {
+        let (w, h) = (scene.camera.width, scene.camera.height);
+        let o = &scene.optics;
+        let mut rng = Rng::new(o.seed.wrapping_mul(31).wrapping_add(7));
+        let hot = (0..o.hot_pixels)
+            .map(|_| (rng.next_u64() % (w * h) as u64) as usize)
+            .collect();
+        let (cx, cy) = (0.5 * w as f64, 0.5 * h as f64);
+        let r2max = cx * cx + cy * cy;
+        let mut illumination = vec![0.0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - cx, y as f64 - cy);
+                let v = (1.0 - o.vignette * (dx * dx + dy * dy) / r2max)
+                    * (1.0 + o.gradient * (x as f64 / w as f64 - 0.5));
+                illumination[y * w + x] = v as f32;
+            }
+        }
+        Renderer {
+            scene,
+            motion,
+            profile: Profile::new(
+                scene.beam.thickness_mm / scene.camera.mm_per_px,
+                o.blur_sigma_px,
+            ),
+            normals: NormalTable::new(o.seed),
+            hot,
+            illumination,
+        }
+    }
+
+    fn frame(&self, index: usize, canvas: &mut CoverageCanvas) -> Frame {
+        let s = self.scene;
+        let o = &s.optics;
+        let (w, h) = (s.camera.width, s.camera.height);
+        let t = s.start_time_s + index as f64 / s.camera.fps;
+        canvas.clear();
+        let m = o.motion_samples;
+        let stations = 241;
+        for k in 0..m {
+            let tk = t + s.camera.shutter_s * ((k as f64 + 0.5) / m as f64 - 0.5);
+            let curve = curve_px(s, self.motion, tk, stations);
+            canvas.add_curve(&curve, &self.profile, o.supersample, 1.0 / m as f32);
+        }
+        let flicker = 1.0 + o.flicker * (2.0 * std::f64::consts::PI * o.flicker_hz * t).sin();
+        let (up, wdir) = s.directions();
+        let root = s.root_px();
+        let base_px = self.motion.base_m(t) * 1e3 / s.camera.mm_per_px;
+        let clamp_half_len = 0.5 * s.clamp.height_mm / s.camera.mm_per_px;
+        let clamp_half_w = 0.5 * s.clamp.width_mm / s.camera.mm_per_px;
+        let clamp_centre = [
+            root[0] + base_px * wdir[0] - clamp_half_len * up[0],
+            root[1] + base_px * wdir[1] - clamp_half_len * up[1],
+        ];
+        let clamp_axis = [up[0], up[1]];
+        let clamp_r = clamp_half_len.max(clamp_half_w) * 1.5 + 2.0;
+        let clutter_x = 0.12 * w as f64;
+        let clutter_y = 0.10 * h as f64;
+        let mut rng = Rng::new(o.seed ^ (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let shot_gain = if o.full_well_e > 0.0 {
+            255.0 / o.full_well_e
+        } else {
+            0.0
+        };
+        let mut out = vec![0.0f32; w * h];
+        let (light, dark) = (o.light_dn as f32, o.dark_dn as f32);
+        let ramp = |d: f64| {
+            (0.5 * (1.0 + raster::erf(d / (o.blur_sigma_px.max(0.3) * std::f64::consts::SQRT_2))))
+                as f32
+        };
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let illum = self.illumination[i] * flicker as f32;
+                let cov = canvas.coverage[i].min(1.0);
+                let mut v = match o.polarity {
+                    Polarity::Dark => illum * (light - (light - dark) * cov),
+                    Polarity::Bright => illum * (dark + (light - dark) * cov),
+                };
+                if o.clutter {
+                    // a dark window-frame post on the left and a bar across the top
+                    let post = ramp(clutter_x - x as f64) * 0.6;
+                    let bar = ramp(8.0 - (y as f64 - clutter_y).abs()) * 0.4;
+                    let shade = 1.0 - post.max(bar);
+                    v *= shade;
+                }
+                let (fx, fy) = (x as f64, y as f64);
+                if (fx - clamp_centre[0]).abs() < clamp_r && (fy - clamp_centre[1]).abs() < clamp_r
+                {
+                    let c = rectangle_cover(
+                        fx,
+                        fy,
+                        clamp_centre,
+                        clamp_axis,
+                        clamp_half_len,
+                        clamp_half_w,
+                    ) as f32;
+                    v = v * (1.0 - c) + c * s.clamp.level_dn as f32 * illum;
+                }
+                out[i] = v;
+            }
+        }
+        let read2 = (o.read_noise_dn * o.read_noise_dn) as f32;
+        for v in out.iter_mut() {
+            let sigma = (v.max(0.0) * shot_gain as f32 + read2).sqrt();
+            let (n1, _) = self.normals.sample(&mut rng);
+            *v += sigma * n1;
+        }
+        for &p in &self.hot {
+            out[p] = 255.0;
+        }
+        let (bits, scale, max) = match s.format {
+            OutputFormat::Mraw8 | OutputFormat::Png | OutputFormat::Tiff => (8, 1.0f32, 255.0f32),
+            OutputFormat::Mraw12 | OutputFormat::Mraw16 => (12, 16.0, 4095.0),
+        };
+        let quant = |v: f32| (v * scale).round().clamp(0.0, max);
+        let pixels = if bits == 8 {
+            Pixels::U8(out.iter().map(|&v| quant(v) as u8).collect())
+        } else {
+            Pixels::U16(out.iter().map(|&v| quant(v) as u16).collect())
+        };
+        Frame {
+            index,
+            time_s: Some(t - s.start_time_s),
+            width: w,
+            height: h,
+            bit_depth: bits,
+            pixels,
+        }
+    }
+}
+
+fn truth(scene: &Scene, motion: &Motion) -> (Vec<FrameRecord>, Vec<ShapeRecord>) {
+    let l = scene.beam.length_mm;
+    let mut frames = Vec::with_capacity(scene.frames);
+    let mut shapes = Vec::with_capacity(scene.frames);
+    for i in 0..scene.frames {
+        let t = scene.start_time_s + i as f64 / scene.camera.fps;
+        let c = motion.centreline(t, SHAPE_STATIONS);
+        frames.push(FrameRecord {
+            frame: i,
+            t_s: i as f64 / scene.camera.fps,
+            base_mm: Some(motion.base_m(t) * 1e3),
+            tip_w_mm: Some(c.w_d[SHAPE_STATIONS - 1] * l),
+            tip_u_mm: Some(c.u_d[SHAPE_STATIONS - 1] * l),
+            tip_rot_deg: Some(c.tip_rotation_rad.to_degrees()),
+            length_mm: Some(l),
+            quality: 1.0,
+            status: FrameStatus::Ok,
+        });
+        shapes.push(ShapeRecord {
+            frame: i,
+            stations: (0..SHAPE_STATIONS).map(|k| [c.w_d[k], c.u_d[k]]).collect(),
+        });
+    }
+    (frames, shapes)
+}
+
+/// Renders a scene into `out_dir`: footage, truth files and `<name>.scene.json`.
+pub fn render(
+    scene: &Scene,
+    out_dir: &Path,
+    mut progress: impl FnMut(usize, usize),
+) -> anyhow::Result<RenderSummary> {
+    scene.validate()?;
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let motion = build_motion(scene).context("solving the scene's motion")?;
+    let renderer = Renderer::new(scene, &motion);
+    let stem = out_dir.join(&scene.name);
+    let started = std::time::Instant::now();
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    enum Sink {
+        Mraw(MrawWriter),
+        Images(PathBuf, ImageFormat),
+    }
+    let mut sink = match scene.format {
+        OutputFormat::Mraw8 => Sink::Mraw(MrawWriter::create(
+            &stem,
+            w,
+            h,
+            8,
+            8,
+            scene.camera.fps,
+            scene.camera.shutter_s,
+        )?),
+        OutputFormat::Mraw12 => Sink::Mraw(MrawWriter::create(
+            &stem,
+            w,
+            h,
+            12,
+            12,
+            scene.camera.fps,
+            scene.camera.shutter_s,
+        )?),
+        OutputFormat::Mraw16 => Sink::Mraw(MrawWriter::create(
+            &stem,
+            w,
+            h,
+            16,
+            12,
+            scene.camera.fps,
+            scene.camera.shutter_s,
+        )?),
+        OutputFormat::Png => Sink::Images(
+            out_dir.join(format!("{}_png", scene.name)),
+            ImageFormat::Png,
+        ),
+        OutputFormat::Tiff => Sink::Images(
+            out_dir.join(format!("{}_tif", scene.name)),
+            ImageFormat::Tiff,
+        ),
+    };
+    let batch = 2 * rayon::current_num_threads().max(1);
+    let mut done = 0;
+    while done < scene.frames {
+        let end = (done + batch).min(scene.frames);
+        let frames: Vec<Frame> = (done..end)
+            .into_par_iter()
+            .map_init(
+                || CoverageCanvas::new(w, h),
+                |canvas, i| renderer.frame(i, canvas),
+            )
+            .collect();
+        for f in &frames {
+            match &mut sink {
+                Sink::Mraw(m) => m.write(f)?,
+                Sink::Images(dir, fmt) => {
+                    let ext = if *fmt == ImageFormat::Png {
+                        "png"
+                    } else {
+                        "tif"
+                    };
+                    write_image(f, &dir.join(format!("frame_{:06}.{ext}", f.index)), *fmt)?
+                }
+            }
+        }
+        done = end;
+        progress(done, scene.frames);
+    }
+    let footage = match sink {
+        Sink::Mraw(m) => m.finish()?,
+        Sink::Images(dir, _) => dir,
+    };
+    let elapsed = started.elapsed().as_secs_f64();
+    let (frames, shapes) = truth(scene, &motion);
+    let truth_frames = out_dir.join(format!("{}.truth.frames.csv", scene.name));
+    let truth_shapes = out_dir.join(format!("{}.truth.shapes.csv", scene.name));
+    write_atomic(&truth_frames, frames_csv(&frames).as_bytes())?;
+    write_atomic(&truth_shapes, shapes_csv(&shapes).as_bytes())?;
+    let (up, wdir) = scene.directions();
+    let o = &scene.optics;
+    let peak = renderer.profile.peak() as f64;
+    let noise = ((o.light_dn
+        * if o.full_well_e > 0.0 {
+            255.0 / o.full_well_e
+        } else {
+            0.0
+        })
+        + o.read_noise_dn.powi(2))
+    .sqrt();
+    let summary = RenderSummary {
+        scene: scene.clone(),
+        footage,
+        truth_frames,
+        truth_shapes,
+        clamp_root_px: scene.root_px(),
+        beam_up_unit_px: up,
+        w_positive_unit_px: wdir,
+        base_amplitude_mm: match &motion {
+            Motion::Model(m) => m.base_amplitude_m * 1e3,
+            Motion::Prescribed {
+                base_amplitude_m, ..
+            } => base_amplitude_m * 1e3,
+        },
+        beam_width_px: scene.beam.thickness_mm / scene.camera.mm_per_px,
+        line_contrast_dn: peak * (o.light_dn - o.dark_dn),
+        noise_dn: noise,
+        model_peak_w_d: match &motion {
+            Motion::Model(m) => Some(m.peak_w_d),
+            _ => None,
+        },
+        model_peak_rotation_deg: match &motion {
+            Motion::Model(m) => Some(m.peak_rotation_deg),
+            _ => None,
+        },
+        frames_per_second_rendered: scene.frames as f64 / elapsed.max(1e-9),
+    };
+    write_atomic(
+        &out_dir.join(format!("{}.scene.json", scene.name)),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    Ok(summary)
+}

@@ -1,0 +1,271 @@
+//! What moves in a rendered scene: the beam's centreline and the base, as functions of
+//! time. Either the model's periodic orbit at a level and frequency (with the base motion
+//! z0·sin(ωt) that forces it), or prescribed shapes ψ(ς, t) with known geometry.
+//!
+//! Shapes are evaluated exactly (no interpolation between frames): ψ from the modal
+//! coordinates, positions by 8-point Gauss integration of cos ψ and sin ψ per interval.
+
+use beamscope_model::basis::modes;
+use beamscope_model::continuation::{continue_branch, ContinuationSettings, Silent};
+use beamscope_model::orbit::{periodic_orbit, ShootingSettings};
+use beamscope_model::quadrature::{gauss_legendre, QuadratureOrder};
+use beamscope_model::{BeamGroups, ExactModel, Excitation};
+use serde::{Deserialize, Serialize};
+
+/// The centreline at one instant, relative to the clamp, dimensionless (÷ L), at
+/// `n` equally spaced arc-length stations: (u_d, w_d) with x_d = ς + u_d along the axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Centreline {
+    pub w_d: Vec<f64>,
+    pub u_d: Vec<f64>,
+    /// Tangent angle at the tip, rad.
+    pub tip_rotation_rad: f64,
+}
+
+/// ψ(ς) → centreline at `n` stations.
+pub fn integrate_centreline(psi: impl Fn(f64) -> f64, n: usize) -> Centreline {
+    let (gx, gw) = gauss_legendre(8);
+    let h = 1.0 / (n - 1) as f64;
+    let mut w = vec![0.0; n];
+    let mut u = vec![0.0; n];
+    for k in 1..n {
+        let (mut sw, mut su) = (0.0, 0.0);
+        for i in 0..8 {
+            let s = h * ((k - 1) as f64 + 0.5 * (gx[i] + 1.0));
+            let (sn, cs) = psi(s).sin_cos();
+            sw += 0.5 * h * gw[i] * sn;
+            su += 0.5 * h * gw[i] * (cs - 1.0);
+        }
+        w[k] = w[k - 1] + sw;
+        u[k] = u[k - 1] + su;
+    }
+    Centreline {
+        w_d: w,
+        u_d: u,
+        tip_rotation_rad: psi(1.0),
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Sweep {
+    /// Reached by sweeping up in frequency: the upper branch inside an overhang.
+    #[default]
+    Up,
+    /// Reached by sweeping down: the lower branch.
+    Down,
+}
+
+/// Prescribed shape families with closed-form geometry.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case")]
+pub enum Prescribed {
+    /// Straight, tilted by `angle_deg`.
+    Straight { angle_deg: f64 },
+    /// Constant curvature: ψ = Θ ς, a circular arc with tip angle Θ.
+    Arc { tip_rotation_deg: f64 },
+    /// A free-end bend ψ = Θ(t)(2ς − ς²) (zero moment at the tip), Θ(t) = Θ_max sin(2π f t):
+    /// bends past horizontal to Θ_max and back.
+    Bend {
+        max_tip_rotation_deg: f64,
+        frequency_hz: f64,
+    },
+}
+
+impl Prescribed {
+    pub fn psi_at(&self, s: f64, t: f64) -> f64 {
+        match *self {
+            Prescribed::Straight { angle_deg } => angle_deg.to_radians(),
+            Prescribed::Arc { tip_rotation_deg } => tip_rotation_deg.to_radians() * s,
+            Prescribed::Bend {
+                max_tip_rotation_deg,
+                frequency_hz,
+            } => {
+                let theta = max_tip_rotation_deg.to_radians()
+                    * (2.0 * std::f64::consts::PI * frequency_hz * t).sin();
+                theta * (2.0 * s - s * s)
+            }
+        }
+    }
+}
+
+/// The model's periodic motion at one level and frequency.
+pub struct ModelMotion {
+    xi: Vec<beamscope_model::basis::CantileverMode>,
+    /// q at phases 2π i/n, i < n.
+    q: Vec<Vec<f64>>,
+    pub omega_rad_s: f64,
+    pub base_amplitude_m: f64,
+    pub groups: BeamGroups,
+    pub excitation: Excitation,
+    pub peak_w_d: f64,
+    pub peak_rotation_deg: f64,
+}
+
+impl ModelMotion {
+    /// Solves the orbit: continuation from 8 Hz up (or 11 Hz down) to `f_hz`, then Newton
+    /// at exactly `f_hz` from the nearest point, so the branch is the one a sweep reaches.
+    pub fn solve(
+        groups: BeamGroups,
+        a_z: f64,
+        eta_d: f64,
+        f_hz: f64,
+        sweep: Sweep,
+        n_modes: usize,
+    ) -> anyhow::Result<Self> {
+        let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
+        let target = groups.omega_from_hz(f_hz);
+        let start = match sweep {
+            Sweep::Up => groups.omega_from_hz(f_hz.min(8.0) - 0.3),
+            Sweep::Down => groups.omega_from_hz(f_hz.max(11.0) + 0.3),
+        };
+        let exc = Excitation {
+            a_z,
+            eta_d,
+            omega: start,
+        };
+        let mut shooting = ShootingSettings {
+            samples: 2048,
+            ..Default::default()
+        };
+        let settings = ContinuationSettings::frequency_sweep(start, target);
+        let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
+            .map_err(|e| anyhow::anyhow!("{}", e.error))?;
+        let pts = &branch.points;
+        let last = pts.len() - 1;
+        let (a, b) = if last == 0 {
+            (&pts[0], &pts[0])
+        } else {
+            (&pts[last - 1], &pts[last])
+        };
+        let (wa, wb) = (a.excitation.omega, b.excitation.omega);
+        let frac = if wb != wa {
+            ((target - wa) / (wb - wa)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let guess: Vec<f64> =
+            a.x0.iter()
+                .zip(&b.x0)
+                .map(|(x, y)| x + frac * (y - x))
+                .collect();
+        shooting.samples = 2048;
+        let exc = Excitation {
+            omega: target,
+            ..exc
+        };
+        let orbit = periodic_orbit(&model, &exc, &guess, &shooting)?;
+        let n = n_modes;
+        Ok(ModelMotion {
+            xi: modes(n),
+            q: orbit.samples.iter().map(|s| s[..n].to_vec()).collect(),
+            omega_rad_s: 2.0 * std::f64::consts::PI * f_hz,
+            base_amplitude_m: groups.base_amplitude_m(a_z, target),
+            groups,
+            excitation: exc,
+            peak_w_d: orbit.peaks.w_d,
+            peak_rotation_deg: orbit.peaks.rotation_deg,
+        })
+    }
+
+    /// Modal coordinates at forcing phase θ, by periodic cubic (Catmull–Rom) interpolation.
+    fn q_at(&self, theta: f64) -> Vec<f64> {
+        let n = self.q.len();
+        let x =
+            theta.rem_euclid(2.0 * std::f64::consts::PI) / (2.0 * std::f64::consts::PI) * n as f64;
+        let i = x.floor() as usize % n;
+        let f = x - x.floor();
+        let p = |k: isize| &self.q[((i as isize + k).rem_euclid(n as isize)) as usize];
+        let (p0, p1, p2, p3) = (p(-1), p(0), p(1), p(2));
+        (0..p1.len())
+            .map(|m| {
+                let (a, b, c, d) = (p0[m], p1[m], p2[m], p3[m]);
+                b + 0.5
+                    * f
+                    * (c - a + f * (2.0 * a - 5.0 * b + 4.0 * c - d + f * (3.0 * (b - c) + d - a)))
+            })
+            .collect()
+    }
+
+    /// Phase θ = ωt of the forcing at time t (s).
+    pub fn phase(&self, t_s: f64) -> f64 {
+        self.omega_rad_s * t_s
+    }
+
+    pub fn psi_at(&self, s: f64, t_s: f64) -> f64 {
+        let q = self.q_at(self.phase(t_s));
+        self.xi
+            .iter()
+            .zip(&q)
+            .map(|(m, qk)| m.xi_derivative(0, s) * qk)
+            .sum()
+    }
+
+    pub fn centreline(&self, t_s: f64, n: usize) -> Centreline {
+        let q = self.q_at(self.phase(t_s));
+        integrate_centreline(
+            |s| {
+                self.xi
+                    .iter()
+                    .zip(&q)
+                    .map(|(m, qk)| m.xi_derivative(0, s) * qk)
+                    .sum()
+            },
+            n,
+        )
+    }
+
+    /// Base displacement along +w, m: z0 sin(ωt).
+    pub fn base_m(&self, t_s: f64) -> f64 {
+        self.base_amplitude_m * self.phase(t_s).sin()
+    }
+}
+
+/// Either source of motion.
+pub enum Motion {
+    Model(Box<ModelMotion>),
+    Prescribed {
+        shape: Prescribed,
+        base_amplitude_m: f64,
+        base_frequency_hz: f64,
+    },
+}
+
+impl Motion {
+    pub fn centreline(&self, t_s: f64, n: usize) -> Centreline {
+        match self {
+            Motion::Model(m) => m.centreline(t_s, n),
+            Motion::Prescribed { shape, .. } => integrate_centreline(|s| shape.psi_at(s, t_s), n),
+        }
+    }
+
+    pub fn base_m(&self, t_s: f64) -> f64 {
+        match self {
+            Motion::Model(m) => m.base_m(t_s),
+            Motion::Prescribed {
+                base_amplitude_m,
+                base_frequency_hz,
+                ..
+            } => base_amplitude_m * (2.0 * std::f64::consts::PI * base_frequency_hz * t_s).sin(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arc_centreline_matches_the_circle() {
+        let theta: f64 = 1.2;
+        let c = integrate_centreline(|s| theta * s, 51);
+        for k in 0..51 {
+            let s = k as f64 / 50.0;
+            let r = 1.0 / theta;
+            let w = r * (1.0 - (theta * s).cos());
+            let x = r * (theta * s).sin();
+            assert!((c.w_d[k] - w).abs() < 1e-13);
+            assert!((c.u_d[k] - (x - s)).abs() < 1e-13);
+        }
+    }
+}

@@ -1,0 +1,300 @@
+//! Drawing one exposure: the beam as a strip of its physical thickness seen through a
+//! Gaussian point-spread function, integrated over each pixel by supersampling and over
+//! the shutter by averaging sub-exposures; then the clamp block, background illumination,
+//! clutter, flicker, shot and read noise and hot pixels.
+//!
+//! Across a locally straight strip of width t blurred by G_σ the blocked fraction at
+//! distance d from its centre is ½[erf((d + t/2)/(σ√2)) − erf((d − t/2)/(σ√2))]; it is
+//! tabulated once per scene. Only pixels within a few σ of the curve are visited.
+
+/// Error function, |error| < 1.5e-7 (Abramowitz & Stegun 7.1.26).
+pub fn erf(x: f64) -> f64 {
+    let s = x.signum();
+    let x = x.abs();
+    let t = 1.0 / (1.0 + 0.327_591_1 * x);
+    let y = 1.0
+        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t
+            + 0.254_829_592)
+            * t
+            * (-x * x).exp();
+    s * y
+}
+
+/// Tabulated cross-profile of the blurred strip.
+pub struct Profile {
+    step: f64,
+    table: Vec<f32>,
+    pub radius: f64,
+}
+
+impl Profile {
+    pub fn new(width_px: f64, sigma_px: f64) -> Self {
+        let sigma = sigma_px.max(1e-3);
+        let radius = 0.5 * width_px + 4.5 * sigma + 0.5;
+        let step = 1.0 / 512.0;
+        let n = (radius / step) as usize + 2;
+        let k = 1.0 / (sigma * std::f64::consts::SQRT_2);
+        let table = (0..n)
+            .map(|i| {
+                let d = i as f64 * step;
+                (0.5 * (erf((d + 0.5 * width_px) * k) - erf((d - 0.5 * width_px) * k))) as f32
+            })
+            .collect();
+        Profile {
+            step,
+            table,
+            radius,
+        }
+    }
+
+    #[inline]
+    pub fn at(&self, d: f64) -> f32 {
+        let x = d / self.step;
+        let i = x as usize;
+        if i + 1 >= self.table.len() {
+            return 0.0;
+        }
+        let f = (x - i as f64) as f32;
+        self.table[i] * (1.0 - f) + self.table[i + 1] * f
+    }
+
+    /// Peak blocked fraction (at the centre).
+    pub fn peak(&self) -> f32 {
+        self.table[0]
+    }
+}
+
+#[inline]
+fn seg_dist2(px: f64, py: f64, a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((px - a[0]) * dx + (py - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (ex, ey) = (a[0] + t * dx - px, a[1] + t * dy - py);
+    ex * ex + ey * ey
+}
+
+/// Per-frame scratch buffers for the curve coverage.
+pub struct CoverageCanvas {
+    pub width: usize,
+    pub height: usize,
+    /// Accumulated blocked fraction, averaged over sub-exposures.
+    pub coverage: Vec<f32>,
+    best: Vec<f32>,
+    seg: Vec<u32>,
+    stamp: Vec<u32>,
+    touched: Vec<u32>,
+    all_touched: Vec<u32>,
+    pass: u32,
+}
+
+impl CoverageCanvas {
+    pub fn new(width: usize, height: usize) -> Self {
+        let n = width * height;
+        CoverageCanvas {
+            width,
+            height,
+            coverage: vec![0.0; n],
+            best: vec![f32::INFINITY; n],
+            seg: vec![0; n],
+            stamp: vec![0; n],
+            touched: Vec::new(),
+            all_touched: Vec::new(),
+            pass: 0,
+        }
+    }
+
+    /// Clears what the last frame drew.
+    pub fn clear(&mut self) {
+        for &i in &self.all_touched {
+            self.coverage[i as usize] = 0.0;
+        }
+        self.all_touched.clear();
+    }
+
+    /// Adds `weight` × the blurred strip along `curve` (pixel coordinates, x = column,
+    /// y = row, pixel centres at integers), each pixel integrated on an s×s grid.
+    pub fn add_curve(
+        &mut self,
+        curve: &[[f64; 2]],
+        profile: &Profile,
+        supersample: usize,
+        weight: f32,
+    ) {
+        self.pass = self.pass.wrapping_add(1).max(1);
+        self.touched.clear();
+        let r = profile.radius;
+        let (w, h) = (self.width as i64, self.height as i64);
+        for (si, pair) in curve.windows(2).enumerate() {
+            let (a, b) = (pair[0], pair[1]);
+            let x0 = ((a[0].min(b[0]) - r).floor() as i64).max(0);
+            let x1 = ((a[0].max(b[0]) + r).ceil() as i64).min(w - 1);
+            let y0 = ((a[1].min(b[1]) - r).floor() as i64).max(0);
+            let y1 = ((a[1].max(b[1]) + r).ceil() as i64).min(h - 1);
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let d2 = seg_dist2(x as f64, y as f64, a, b);
+                    if d2 > (r + 1.0) * (r + 1.0) {
+                        continue;
+                    }
+                    let i = (y * w + x) as usize;
+                    if self.stamp[i] != self.pass {
+                        self.stamp[i] = self.pass;
+                        self.best[i] = f32::INFINITY;
+                        self.touched.push(i as u32);
+                    }
+                    if (d2 as f32) < self.best[i] {
+                        self.best[i] = d2 as f32;
+                        self.seg[i] = si as u32;
+                    }
+                }
+            }
+        }
+        let s = supersample.max(1);
+        let inv = 1.0 / (s * s) as f32;
+        let nseg = curve.len() - 1;
+        for &i in &self.touched {
+            let i = i as usize;
+            let (px, py) = ((i % self.width) as f64, (i / self.width) as f64);
+            let k = self.seg[i] as usize;
+            let lo = k.saturating_sub(1);
+            let hi = (k + 1).min(nseg - 1);
+            let mut acc = 0.0f32;
+            for sy in 0..s {
+                for sx in 0..s {
+                    let qx = px + (sx as f64 + 0.5) / s as f64 - 0.5;
+                    let qy = py + (sy as f64 + 0.5) / s as f64 - 0.5;
+                    let mut d2 = f64::INFINITY;
+                    for j in lo..=hi {
+                        d2 = d2.min(seg_dist2(qx, qy, curve[j], curve[j + 1]));
+                    }
+                    acc += profile.at(d2.sqrt());
+                }
+            }
+            if self.coverage[i] == 0.0 {
+                self.all_touched.push(i as u32);
+            }
+            self.coverage[i] += weight * acc * inv;
+        }
+    }
+}
+
+/// Area of a pixel inside a rotated rectangle, approximated by clamped signed distances
+/// to its four edges (exact for axis-aligned edges crossing a pixel).
+pub fn rectangle_cover(
+    px: f64,
+    py: f64,
+    centre: [f64; 2],
+    axis: [f64; 2],
+    half_len: f64,
+    half_width: f64,
+) -> f64 {
+    let (dx, dy) = (px - centre[0], py - centre[1]);
+    let along = dx * axis[0] + dy * axis[1];
+    let across = -dx * axis[1] + dy * axis[0];
+    let a = (half_len - along.abs() + 0.5).clamp(0.0, 1.0);
+    let b = (half_width - across.abs() + 0.5).clamp(0.0, 1.0);
+    a * b
+}
+
+/// xoshiro256** seeded by splitmix64: fast, deterministic per (seed, frame).
+pub struct Rng {
+    s: [u64; 4],
+}
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        let mut z = seed;
+        let mut next = || {
+            z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut x = z;
+            x = (x ^ (x >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            x = (x ^ (x >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            x ^ (x >> 31)
+        };
+        Rng {
+            s: [next(), next(), next(), next()],
+        }
+    }
+
+    #[inline]
+    pub fn next_u64(&mut self) -> u64 {
+        let result = self.s[1].wrapping_mul(5).rotate_left(7).wrapping_mul(9);
+        let t = self.s[1] << 17;
+        self.s[2] ^= self.s[0];
+        self.s[3] ^= self.s[1];
+        self.s[1] ^= self.s[2];
+        self.s[0] ^= self.s[3];
+        self.s[2] ^= t;
+        self.s[3] = self.s[3].rotate_left(45);
+        result
+    }
+
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+/// A table of standard normal deviates, indexed by a fast stream: per-pixel noise at the
+/// cost of one RNG step.
+pub struct NormalTable {
+    table: Vec<f32>,
+}
+
+impl NormalTable {
+    pub fn new(seed: u64) -> Self {
+        let mut rng = Rng::new(seed ^ 0x005e_ed0f_f00d);
+        NormalTable {
+            table: (0..1 << 16).map(|_| rng.normal() as f32).collect(),
+        }
+    }
+
+    #[inline]
+    pub fn sample(&self, rng: &mut Rng) -> (f32, f32) {
+        let r = rng.next_u64();
+        (
+            self.table[(r & 0xffff) as usize],
+            self.table[((r >> 16) & 0xffff) as usize],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn erf_is_accurate() {
+        for (x, v) in [
+            (0.0, 0.0),
+            (0.5, 0.520_499_877_8),
+            (1.0, 0.842_700_792_9),
+            (2.0, 0.995_322_265),
+            (-1.0, -0.842_700_792_9),
+        ] {
+            assert!((erf(x) - v).abs() < 2e-7, "erf({x})");
+        }
+    }
+
+    #[test]
+    fn strip_profile_integrates_to_its_width() {
+        let p = Profile::new(0.55, 0.8);
+        let mut s = 0.0;
+        let h = 1e-3;
+        let mut d = -p.radius;
+        while d < p.radius {
+            s += p.at(d.abs()) as f64 * h;
+            d += h;
+        }
+        assert!((s - 0.55).abs() < 2e-3, "area {s}");
+    }
+}
