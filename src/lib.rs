@@ -6,7 +6,12 @@
 //! report; the theory comes from the `beamscope-model` crate. [`cli`] holds one module
 //! per subcommand; [`io`] the atomic file writes every stage uses.
 
+// Image kernels index parallel arrays (kernel taps, rows, pixels) with one counter;
+// iterator chains over zipped slices would hide the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
+pub mod extract;
 pub mod footage;
 pub mod io;
 pub mod records;

@@ -4,6 +4,8 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+pub mod evaluate;
+pub mod extract;
 pub mod footage;
 pub mod progress;
 pub mod solve;
@@ -24,6 +26,10 @@ pub struct Cli {
 pub enum Command {
     /// Solve the exact or third-order model: frequency response with stability and folds.
     Solve(Box<solve::SolveArgs>),
+    /// Extract centrelines and tip motion from footage.
+    Extract(extract::ExtractArgs),
+    /// Accuracy of an extraction of rendered footage against its exact truth.
+    Evaluate(evaluate::EvaluateArgs),
     /// Render footage of the experiment with known truth from a scene file.
     Synth(synth::SynthArgs),
     /// Print a footage file's metadata as JSON.
@@ -37,6 +43,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Solve(a) => solve::run(*a),
         Command::Synth(a) => synth::run(a),
+        Command::Extract(a) => extract::run(a),
+        Command::Evaluate(a) => evaluate::run(a),
         Command::Probe(a) => footage::probe(a),
         Command::Frame(a) => footage::frame(a),
     }

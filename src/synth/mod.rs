@@ -9,6 +9,7 @@
 //! parallel in small batches; each frame's noise is seeded by (seed, frame), so the output
 //! does not depend on the thread count.
 
+pub mod evaluate;
 pub mod motion;
 pub mod raster;
 
@@ -326,7 +327,8 @@ pub struct RenderSummary {
     pub frames_per_second_rendered: f64,
 }
 
-fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
+/// The scene's motion, solved (for a model scene) as the renderer uses it.
+pub fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
     Ok(match &scene.motion {
         MotionSpec::Model {
             base_rms_g,
@@ -439,7 +441,13 @@ impl<'a> Renderer<'a> {
         for k in 0..m {
             let tk = t + s.camera.shutter_s * ((k as f64 + 0.5) / m as f64 - 0.5);
             let curve = curve_px(s, self.motion, tk, stations);
-            canvas.add_curve(&curve, &self.profile, o.supersample, 1.0 / m as f32);
+            canvas.add_curve(
+                &curve,
+                &self.profile,
+                o.supersample,
+                1.0 / m as f32,
+                o.blur_sigma_px,
+            );
         }
         let flicker = 1.0 + o.flicker * (2.0 * std::f64::consts::PI * o.flicker_hz * t).sin();
         let (up, wdir) = s.directions();
@@ -493,6 +501,7 @@ impl<'a> Renderer<'a> {
                         clamp_axis,
                         clamp_half_len,
                         clamp_half_w,
+                        o.blur_sigma_px,
                     ) as f32;
                     v = v * (1.0 - c) + c * s.clamp.level_dn as f32 * illum;
                 }

@@ -117,12 +117,15 @@ impl CoverageCanvas {
 
     /// Adds `weight` × the blurred strip along `curve` (pixel coordinates, x = column,
     /// y = row, pixel centres at integers), each pixel integrated on an s×s grid.
+    /// The free end (the curve's last point) is a flat cut seen through the PSF of scale
+    /// `end_sigma`: the across-profile times Φ(−along/σ), half strength at the end itself.
     pub fn add_curve(
         &mut self,
         curve: &[[f64; 2]],
         profile: &Profile,
         supersample: usize,
         weight: f32,
+        end_sigma: f64,
     ) {
         self.pass = self.pass.wrapping_add(1).max(1);
         self.touched.clear();
@@ -156,6 +159,12 @@ impl CoverageCanvas {
         let s = supersample.max(1);
         let inv = 1.0 / (s * s) as f32;
         let nseg = curve.len() - 1;
+        let end = curve[nseg];
+        let before = curve[nseg - 1];
+        let (ex, ey) = (end[0] - before[0], end[1] - before[1]);
+        let el = (ex * ex + ey * ey).sqrt().max(1e-12);
+        let dir = [ex / el, ey / el];
+        let k_end = 1.0 / (end_sigma.max(0.05) * std::f64::consts::SQRT_2);
         for &i in &self.touched {
             let i = i as usize;
             let (px, py) = ((i % self.width) as f64, (i / self.width) as f64);
@@ -167,11 +176,19 @@ impl CoverageCanvas {
                 for sx in 0..s {
                     let qx = px + (sx as f64 + 0.5) / s as f64 - 0.5;
                     let qy = py + (sy as f64 + 0.5) / s as f64 - 0.5;
+                    let along = (qx - end[0]) * dir[0] + (qy - end[1]) * dir[1];
                     let mut d2 = f64::INFINITY;
                     for j in lo..=hi {
                         d2 = d2.min(seg_dist2(qx, qy, curve[j], curve[j + 1]));
                     }
-                    acc += profile.at(d2.sqrt());
+                    if along > -4.0 / k_end {
+                        // near the free end: distance to the last segment's line, not its cap
+                        let across = -(qx - end[0]) * dir[1] + (qy - end[1]) * dir[0];
+                        d2 = d2.min(across * across);
+                        acc += profile.at(d2.sqrt()) * (0.5 * (1.0 - erf(along * k_end))) as f32;
+                    } else {
+                        acc += profile.at(d2.sqrt());
+                    }
                 }
             }
             if self.coverage[i] == 0.0 {
@@ -182,8 +199,9 @@ impl CoverageCanvas {
     }
 }
 
-/// Area of a pixel inside a rotated rectangle, approximated by clamped signed distances
-/// to its four edges (exact for axis-aligned edges crossing a pixel).
+/// A rectangle seen through the optics: the product of blurred steps across its two pairs
+/// of sides (exact for a Gaussian PSF and a rectangle aligned with its own axes), with
+/// σ including the pixel's box integration (σ² + 1/12).
 pub fn rectangle_cover(
     px: f64,
     py: f64,
@@ -191,13 +209,14 @@ pub fn rectangle_cover(
     axis: [f64; 2],
     half_len: f64,
     half_width: f64,
+    sigma: f64,
 ) -> f64 {
     let (dx, dy) = (px - centre[0], py - centre[1]);
     let along = dx * axis[0] + dy * axis[1];
     let across = -dx * axis[1] + dy * axis[0];
-    let a = (half_len - along.abs() + 0.5).clamp(0.0, 1.0);
-    let b = (half_width - across.abs() + 0.5).clamp(0.0, 1.0);
-    a * b
+    let k = 1.0 / ((sigma * sigma + 1.0 / 12.0).sqrt() * std::f64::consts::SQRT_2);
+    let step = |d: f64| 0.5 * (1.0 + erf(d * k));
+    step(half_len - along.abs()) * step(half_width - across.abs())
 }
 
 /// xoshiro256** seeded by splitmix64: fast, deterministic per (seed, frame).

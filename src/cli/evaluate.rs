@@ -1,0 +1,46 @@
+//! `beamscope evaluate SCENE.toml --extracted DIR`: accuracy of an extraction of rendered
+//! footage against the scene's exact truth, as JSON.
+
+use crate::records::{read_frames_csv, read_shapes_csv};
+use crate::synth::{build_motion, evaluate::evaluate, Scene};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args, Debug)]
+pub struct EvaluateArgs {
+    pub scene: PathBuf,
+    /// Folder with `<name>.frames.csv` and `<name>.shapes.csv` from `beamscope extract`.
+    #[arg(long)]
+    pub extracted: PathBuf,
+    /// Stem of the extracted files (default: the scene's name).
+    #[arg(long)]
+    pub stem: Option<String>,
+    #[arg(long)]
+    pub frames: Option<usize>,
+}
+
+pub fn run(a: EvaluateArgs) -> anyhow::Result<ExitCode> {
+    let mut scene = Scene::from_toml_file(&a.scene)?;
+    if let Some(n) = a.frames {
+        scene.frames = n;
+    }
+    let stem = a.stem.unwrap_or_else(|| scene.name.clone());
+    let frames = read_frames_csv(&a.extracted.join(format!("{stem}.frames.csv")))
+        .context("reading frames")?;
+    let shapes = read_shapes_csv(&a.extracted.join(format!("{stem}.shapes.csv")))
+        .context("reading shapes")?;
+    let motion = build_motion(&scene)?;
+    let mut acc = evaluate(&scene, &motion, &frames, &shapes, false);
+    let over = acc
+        .frame_max_px
+        .iter()
+        .zip(&acc.status)
+        .filter(|(m, s)| **m > 1.0 && **s == crate::records::FrameStatus::Ok)
+        .count();
+    acc.frame_max_px.clear();
+    let v = serde_json::json!({ "accuracy": acc, "ok_frames_over_1px": over });
+    println!("{}", serde_json::to_string_pretty(&v)?);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,269 @@
+//! From detected line points to the beam's centreline: ordered by arc length from the
+//! root, lightly smoothed, measured, resampled, and reduced to tip quantities.
+//!
+//! Points arrive ordered along the beam (tracking stations or an acquisition walk), so the
+//! order survives shapes that fold past horizontal. Arc length is the cumulative chord of
+//! the smoothed points from the root; the tip is taken at arc length L (the beam is
+//! inextensible) and the detected free end is kept beside it. Tip rotation is the
+//! direction of a straight line fitted to the last 5 % of the length, as in the paper.
+
+use super::image::Image;
+use super::ridge::Polarity;
+
+/// A measured centreline in image coordinates, root first.
+#[derive(Debug, Clone)]
+pub struct Curve {
+    pub points: Vec<[f64; 2]>,
+    /// Arc length of each point from the root, px.
+    pub s: Vec<f64>,
+    /// Arc length of the detected free end, px.
+    pub end_s: f64,
+    /// RMS distance of the raw points from the smoothed curve, px.
+    pub residual_px: f64,
+}
+
+/// Local quadratic smoothing in the arc-length parameter over ±`half` points.
+fn smooth(points: &[[f64; 2]], s: &[f64], half: usize) -> Vec<[f64; 2]> {
+    let n = points.len();
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let lo = i.saturating_sub(half);
+        let hi = (i + half + 1).min(n);
+        if hi - lo < 4 {
+            out.push(points[i]);
+            continue;
+        }
+        // fit x(s), y(s) = a + b(s−s_i) + c(s−s_i)² by least squares
+        let (mut m00, mut m01, mut m02, mut m11, mut m12, mut m22) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (mut bx, mut by) = ([0.0; 3], [0.0; 3]);
+        for j in lo..hi {
+            let t = s[j] - s[i];
+            let (t2, t3, t4) = (t * t, t * t * t, t * t * t * t);
+            m00 += 1.0;
+            m01 += t;
+            m02 += t2;
+            m11 += t2;
+            m12 += t3;
+            m22 += t4;
+            for (b, v) in [(&mut bx, points[j][0]), (&mut by, points[j][1])] {
+                b[0] += v;
+                b[1] += v * t;
+                b[2] += v * t2;
+            }
+        }
+        let m = nalgebra::Matrix3::new(m00, m01, m02, m01, m11, m12, m02, m12, m22);
+        match m.try_inverse() {
+            Some(inv) => {
+                let ax = (inv * nalgebra::Vector3::from(bx))[0];
+                let ay = (inv * nalgebra::Vector3::from(by))[0];
+                out.push([ax, ay]);
+            }
+            None => out.push(points[i]),
+        }
+    }
+    out
+}
+
+fn chord_lengths(root: [f64; 2], pts: &[[f64; 2]]) -> Vec<f64> {
+    let mut s = Vec::with_capacity(pts.len());
+    let mut prev = root;
+    let mut acc = 0.0;
+    for p in pts {
+        acc += ((p[0] - prev[0]).powi(2) + (p[1] - prev[1]).powi(2)).sqrt();
+        s.push(acc);
+        prev = *p;
+    }
+    s
+}
+
+/// Line depth at c across normal n: |extremum within ±1 px − mean of samples at ±4 px|.
+fn depth_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> f64 {
+    let bg = 0.5
+        * (img.bilinear(c[0] + 4.0 * n[0], c[1] + 4.0 * n[1])
+            + img.bilinear(c[0] - 4.0 * n[0], c[1] - 4.0 * n[1])) as f64;
+    let mut ext = f64::INFINITY;
+    for k in -4..=4 {
+        let o = k as f64 * 0.25;
+        let v = pol.sign() * img.bilinear(c[0] + o * n[0], c[1] + o * n[1]) as f64;
+        ext = ext.min(v);
+    }
+    pol.sign() * bg - ext
+}
+
+/// Builds the curve from root and ordered raw points; finds the free end by the
+/// half-depth criterion along the last tangent.
+pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Option<Curve> {
+    if raw.len() < 8 {
+        return None;
+    }
+    let s_raw = chord_lengths(root, raw);
+    let sm = smooth(raw, &s_raw, 3);
+    let residual = (raw
+        .iter()
+        .zip(&sm)
+        .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
+        .sum::<f64>()
+        / raw.len() as f64)
+        .sqrt();
+    let mut points = vec![root];
+    points.extend_from_slice(&sm);
+    let mut s = vec![0.0];
+    s.extend(chord_lengths(root, &sm));
+    // free end: walk past the last point along the tangent of the last 6 px
+    let n = points.len();
+    let last = points[n - 1];
+    let back = (0..n).rev().find(|&i| s[n - 1] - s[i] >= 6.0).unwrap_or(0);
+    let (tx, ty) = (last[0] - points[back][0], last[1] - points[back][1]);
+    let tl = (tx * tx + ty * ty).sqrt().max(1e-9);
+    let t = [tx / tl, ty / tl];
+    let nrm = [-t[1], t[0]];
+    let mut inside: Vec<f64> = (2..10)
+        .map(|k| {
+            depth_at(
+                img,
+                pol,
+                [last[0] - k as f64 * t[0], last[1] - k as f64 * t[1]],
+                nrm,
+            )
+        })
+        .collect();
+    inside.sort_by(|a, b| a.total_cmp(b));
+    let reference = inside[inside.len() / 2];
+    let mut end_s = s[n - 1];
+    if reference > 0.0 {
+        let mut prev = (
+            -2.0,
+            depth_at(img, pol, [last[0] - 2.0 * t[0], last[1] - 2.0 * t[1]], nrm),
+        );
+        let mut tau = -2.0;
+        while tau < 15.0 {
+            tau += 0.25;
+            let c = [last[0] + tau * t[0], last[1] + tau * t[1]];
+            if !img.inside(c[0], c[1], 5.0) {
+                break;
+            }
+            let d = depth_at(img, pol, c, nrm);
+            if d < 0.5 * reference {
+                let f = (prev.1 - 0.5 * reference) / (prev.1 - d).max(1e-12);
+                end_s = s[n - 1] + prev.0 + f * (tau - prev.0);
+                break;
+            }
+            prev = (tau, d);
+        }
+    }
+    // Points within a few smoothing scales of the free end are pulled by the end itself
+    // (the Hessian of a line's end is blob-like); the tip is reached by extrapolation from
+    // the points before them, where the free end's vanishing curvature makes it straight.
+    let keep = points
+        .iter()
+        .zip(&s)
+        .take_while(|(_, &si)| si <= end_s - END_TRIM_PX)
+        .count()
+        .max(points.len().min(8));
+    points.truncate(keep);
+    s.truncate(keep);
+    Some(Curve {
+        points,
+        s,
+        end_s,
+        residual_px: residual,
+    })
+}
+
+/// Points closer than this to the detected free end are dropped, px.
+pub const END_TRIM_PX: f64 = 3.5;
+
+impl Curve {
+    /// Position at arc length `at` (px), extrapolating along the last tangent past the end.
+    pub fn at(&self, at: f64) -> [f64; 2] {
+        let n = self.points.len();
+        if at <= 0.0 {
+            return self.points[0];
+        }
+        match self.s.iter().position(|&v| v >= at) {
+            Some(i) if i > 0 => {
+                let f = (at - self.s[i - 1]) / (self.s[i] - self.s[i - 1]).max(1e-12);
+                let (a, b) = (self.points[i - 1], self.points[i]);
+                [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
+            }
+            Some(_) => self.points[0],
+            None => {
+                // along the line fitted to the last 10 px
+                let tail: Vec<[f64; 2]> = (0..n)
+                    .filter(|&i| self.s[n - 1] - self.s[i] <= 10.0)
+                    .map(|i| self.points[i])
+                    .collect();
+                let b = self.points[n - 1];
+                let a = self.points[(0..n)
+                    .rev()
+                    .find(|&i| self.s[n - 1] - self.s[i] >= 4.0)
+                    .unwrap_or(0)];
+                let mut d =
+                    super::clamp::line_direction(&tail).unwrap_or([b[0] - a[0], b[1] - a[1]]);
+                if d[0] * (b[0] - a[0]) + d[1] * (b[1] - a[1]) < 0.0 {
+                    d = [-d[0], -d[1]];
+                }
+                let dl = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-12);
+                let f = at - self.s[n - 1];
+                [b[0] + f * d[0] / dl, b[1] + f * d[1] / dl]
+            }
+        }
+    }
+
+    /// Direction (unit) of the TLS line through the curve between arc lengths a and b,
+    /// oriented from a to b.
+    pub fn direction_between(&self, a: f64, b: f64) -> [f64; 2] {
+        let mut pts: Vec<[f64; 2]> = self
+            .s
+            .iter()
+            .zip(&self.points)
+            .filter(|(s, _)| **s >= a && **s <= b)
+            .map(|(_, p)| *p)
+            .collect();
+        if b > self.s[self.s.len() - 1] {
+            pts.push(self.at(b));
+        }
+        if pts.len() < 2 {
+            pts = vec![self.at(a), self.at(b)];
+        }
+        let d = super::clamp::line_direction(&pts).unwrap_or([1.0, 0.0]);
+        let (p0, p1) = (self.at(a), self.at(b));
+        if d[0] * (p1[0] - p0[0]) + d[1] * (p1[1] - p0[1]) < 0.0 {
+            [-d[0], -d[1]]
+        } else {
+            d
+        }
+    }
+
+    /// Transverse offset (px, along `w_dir`) of the root that the beam near the clamp
+    /// implies: a fit of w = a + c h² + d h³ over 2.5–25 px above the root (no linear term:
+    /// the clamp holds the tangent along the axis).
+    pub fn root_offset(&self, axis: [f64; 2], w_dir: [f64; 2]) -> Option<f64> {
+        let r = self.points[0];
+        let mut m = nalgebra::Matrix3::<f64>::zeros();
+        let mut v = nalgebra::Vector3::<f64>::zeros();
+        let mut count = 0;
+        for p in &self.points[1..] {
+            let (dx, dy) = (p[0] - r[0], p[1] - r[1]);
+            let h = dx * axis[0] + dy * axis[1];
+            if !(2.5..=25.0).contains(&h) {
+                continue;
+            }
+            let w = dx * w_dir[0] + dy * w_dir[1];
+            let b = nalgebra::Vector3::new(1.0, h * h, h * h * h);
+            m += b * b.transpose();
+            v += b * w;
+            count += 1;
+        }
+        if count < 6 {
+            return None;
+        }
+        m.try_inverse().map(|inv| (inv * v)[0])
+    }
+
+    /// Stations every `step` px from the root to the detected end (for prediction).
+    pub fn stations(&self, step: f64) -> Vec<[f64; 2]> {
+        let n = (self.end_s / step).floor() as usize;
+        (0..=n).map(|k| self.at(k as f64 * step)).collect()
+    }
+}

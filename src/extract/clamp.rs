@@ -1,0 +1,413 @@
+//! The clamp block, the undeformed axis and the base motion.
+//!
+//! In a setup frame the block is found beyond the root end of the beam; its face (where
+//! the beam leaves it) and its two side edges are located to sub-pixel by mid-level
+//! crossings, and the side edges, parallel to the beam's rest axis, give the axis even when
+//! the camera is rolled. The root is where the beam meets the face.
+//!
+//! Per frame the base displacement comes from row centroids of the block's contrast: along
+//! any image row the section of a rectangle whose sides are parallel to the axis is
+//! centred on its midline, and the centroid integrates the block's blurred edges whole, so
+//! it is free of edge-interpolation bias. The row shifts, projected on +w, average to the
+//! base displacement.
+
+use super::image::Image;
+use serde::Serialize;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ClampGeometry {
+    /// Unit vector of the rest axis in the image, clamp → tip.
+    pub axis: [f64; 2],
+    /// Unit vector of +w: the axis turned so that +w points to image +x when upright.
+    pub w_dir: [f64; 2],
+    /// The root (beam at the clamp face) in the setup frame.
+    pub root: [f64; 2],
+    pub block_half_width_px: f64,
+    /// Depth of block below the face used for tracking, px.
+    pub block_depth_px: f64,
+    pub block_level: f32,
+    pub background_level: f32,
+    /// Camera roll measured from the axis, degrees (0 when the beam stands upright).
+    pub roll_deg: f64,
+    /// Reference midline x at each tracked row (setup frame), keyed by row.
+    #[serde(skip)]
+    reference_rows: Vec<(i64, f64)>,
+}
+
+/// The image's +w for a given axis: the axis turned a quarter turn so that an upright
+/// beam (axis towards −y) has +w towards +x.
+pub fn w_of_axis(a: [f64; 2]) -> [f64; 2] {
+    [-a[1], a[0]]
+}
+
+fn normalize(v: [f64; 2]) -> [f64; 2] {
+    let n = (v[0] * v[0] + v[1] * v[1]).sqrt();
+    [v[0] / n, v[1] / n]
+}
+
+/// First crossing of `level` walking from `from` along `dir` in steps of 0.25 px, up to
+/// `max` px: linear interpolation between the two samples around it.
+fn crossing(img: &Image, from: [f64; 2], dir: [f64; 2], max: f64, level: f32) -> Option<f64> {
+    let step = 0.25;
+    let mut prev = img.bilinear(from[0], from[1]) - level;
+    let mut t = 0.0;
+    while t < max {
+        let t1 = t + step;
+        let (x, y) = (from[0] + t1 * dir[0], from[1] + t1 * dir[1]);
+        if !img.inside(x, y, 1.0) {
+            return None;
+        }
+        let v = img.bilinear(x, y) - level;
+        if (prev <= 0.0) != (v <= 0.0) {
+            return Some(t + step * (prev / (prev - v)) as f64);
+        }
+        prev = v;
+        t = t1;
+    }
+    None
+}
+
+/// Total-least-squares line through points: (centroid, unit direction).
+fn fit_line(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let cx = pts.iter().map(|p| p[0]).sum::<f64>() / n;
+    let cy = pts.iter().map(|p| p[1]).sum::<f64>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let (dx, dy) = (p[0] - cx, p[1] - cy);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    Some(([cx, cy], [theta.cos(), theta.sin()]))
+}
+
+pub fn line_direction(pts: &[[f64; 2]]) -> Option<[f64; 2]> {
+    fit_line(pts).map(|(_, d)| d)
+}
+
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum ClampError {
+    #[error("no clamp found: {0}")]
+    NotFound(String),
+}
+
+impl ClampGeometry {
+    /// Finds the block beyond `root_end` (the beam's end point nearest the clamp), with
+    /// `into_clamp` the beam's direction there pointing into the clamp, and `beam` the
+    /// beam's points ordered from the root end.
+    pub fn find(
+        img: &Image,
+        root_end: [f64; 2],
+        into_clamp: [f64; 2],
+        beam: &[[f64; 2]],
+    ) -> Result<Self, ClampError> {
+        let d = normalize(into_clamp);
+        let side = [-d[1], d[0]];
+        let bg = img.median_level();
+        let probe = |t: f64, o: f64| {
+            img.bilinear(
+                root_end[0] + t * d[0] + o * side[0],
+                root_end[1] + t * d[1] + o * side[1],
+            )
+        };
+        let mut inside: Vec<f32> = Vec::new();
+        for t in [6.0, 8.0, 10.0] {
+            for o in [-3.0, 0.0, 3.0] {
+                inside.push(probe(t, o));
+            }
+        }
+        inside.sort_by(|a, b| a.total_cmp(b));
+        let block = inside[inside.len() / 2];
+        if (block - bg).abs() < 0.08 {
+            return Err(ClampError::NotFound(format!(
+                "the region beyond the beam's root end at ({:.0}, {:.0}) has level {block:.2}, too close to the background {bg:.2}",
+                root_end[0], root_end[1]
+            )));
+        }
+        let mid = 0.5 * (block + bg);
+        // coarse side edges at 8 px depth
+        let c8 = [root_end[0] + 8.0 * d[0], root_end[1] + 8.0 * d[1]];
+        let left = crossing(img, c8, [-side[0], -side[1]], 200.0, mid);
+        let right = crossing(img, c8, side, 200.0, mid);
+        let (Some(l0), Some(r0)) = (left, right) else {
+            return Err(ClampError::NotFound(
+                "the block beyond the root has no side edges in view".into(),
+            ));
+        };
+        let hw0 = 0.5 * (l0 + r0);
+        let centre_off = 0.5 * (r0 - l0);
+        if hw0 < 3.0 {
+            return Err(ClampError::NotFound(format!(
+                "the dark region beyond the root is only {:.1} px wide",
+                2.0 * hw0
+            )));
+        }
+        // depth of the block along d
+        let cmid = [c8[0] + centre_off * side[0], c8[1] + centre_off * side[1]];
+        let depth_end = crossing(img, cmid, d, 400.0, mid).map(|t| t + 8.0);
+        // face: crossings walking from the beam side into the block, off the beam
+        let mut face_pts = Vec::new();
+        for frac in [-0.7, -0.5, -0.3, 0.3, 0.5, 0.7] {
+            let o = centre_off + frac * hw0;
+            let start = [
+                root_end[0] - 8.0 * d[0] + o * side[0],
+                root_end[1] - 8.0 * d[1] + o * side[1],
+            ];
+            if let Some(t) = crossing(img, start, d, 30.0, mid) {
+                face_pts.push([start[0] + t * d[0], start[1] + t * d[1]]);
+            }
+        }
+        let Some((face_c, _)) = fit_line(&face_pts) else {
+            return Err(ClampError::NotFound(
+                "no clamp face found at the beam's root".into(),
+            ));
+        };
+        let face_t = (face_c[0] - root_end[0]) * d[0] + (face_c[1] - root_end[1]) * d[1];
+        // side edges over the block's depth
+        let depth = depth_end
+            .map(|e| e - face_t)
+            .unwrap_or(60.0)
+            .clamp(6.0, 60.0);
+        let (mut lp, mut rp) = (Vec::new(), Vec::new());
+        let mut t = face_t + 3.0;
+        while t < face_t + depth - 3.0 {
+            let c = [
+                root_end[0] + t * d[0] + centre_off * side[0],
+                root_end[1] + t * d[1] + centre_off * side[1],
+            ];
+            if !img.inside(c[0], c[1], 2.0) {
+                break;
+            }
+            if let Some(a) = crossing(img, c, [-side[0], -side[1]], hw0 + 10.0, mid) {
+                lp.push([c[0] - a * side[0], c[1] - a * side[1]]);
+            }
+            if let Some(b) = crossing(img, c, side, hw0 + 10.0, mid) {
+                rp.push([c[0] + b * side[0], c[1] + b * side[1]]);
+            }
+            t += 1.0;
+        }
+        let (Some((lc, ld)), Some((rc, rd))) = (fit_line(&lp), fit_line(&rp)) else {
+            return Err(ClampError::NotFound(
+                "the clamp block's side edges could not be traced".into(),
+            ));
+        };
+        // axis: mean of both edge directions, pointing away from the clamp (−d)
+        let orient = |v: [f64; 2]| {
+            if v[0] * -d[0] + v[1] * -d[1] < 0.0 {
+                [-v[0], -v[1]]
+            } else {
+                v
+            }
+        };
+        let (ld, rd) = (orient(ld), orient(rd));
+        let axis = normalize([ld[0] + rd[0], ld[1] + rd[1]]);
+        let w_dir = w_of_axis(axis);
+        let half_width = 0.5 * ((rc[0] - lc[0]) * w_dir[0] + (rc[1] - lc[1]) * w_dir[1]).abs();
+        // root: the beam's line just above the face, met with the face line (⟂ axis)
+        let face = [root_end[0] + face_t * d[0], root_end[1] + face_t * d[1]];
+        let near: Vec<[f64; 2]> = beam
+            .iter()
+            .copied()
+            .filter(|p| {
+                let h = (p[0] - face[0]) * axis[0] + (p[1] - face[1]) * axis[1];
+                (2.5..14.0).contains(&h)
+            })
+            .collect();
+        let root = match fit_line(&near) {
+            Some((c, dir)) => {
+                // solve c + λ dir on the face line: (q − face)·axis = 0
+                let denom = dir[0] * axis[0] + dir[1] * axis[1];
+                let lam = -((c[0] - face[0]) * axis[0] + (c[1] - face[1]) * axis[1]) / denom;
+                [c[0] + lam * dir[0], c[1] + lam * dir[1]]
+            }
+            None => face,
+        };
+        let mut g = ClampGeometry {
+            axis,
+            w_dir,
+            root,
+            block_half_width_px: half_width,
+            block_depth_px: depth,
+            block_level: block,
+            background_level: bg,
+            roll_deg: (-axis[0]).atan2(-axis[1]).to_degrees(),
+            reference_rows: Vec::new(),
+        };
+        // Refine the axis from the block's midline: row centroids lie on it exactly for
+        // any block symmetric about its midline, and they use the whole block area rather
+        // than two edges, so sampling and aliasing of the edges do not tilt it.
+        for _ in 0..2 {
+            let rows = g.row_centroids(img, 0.0);
+            if rows.len() < 8 {
+                break;
+            }
+            let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
+            if let Some(dir) = line_direction(&pts) {
+                let dir = if dir[0] * g.axis[0] + dir[1] * g.axis[1] < 0.0 {
+                    [-dir[0], -dir[1]]
+                } else {
+                    dir
+                };
+                g.axis = dir;
+                g.w_dir = w_of_axis(dir);
+                g.roll_deg = (-dir[0]).atan2(-dir[1]).to_degrees();
+            }
+        }
+        let rows = g.row_centroids(img, 0.0);
+        if rows.len() < 3 {
+            return Err(ClampError::NotFound(
+                "fewer than 3 image rows cross the clamp block".into(),
+            ));
+        }
+        g.reference_rows = rows;
+        Ok(g)
+    }
+
+    /// Per image row through the block, the x of the contrast centroid, with the block
+    /// predicted `delta_px` along +w from the setup frame.
+    fn row_centroids(&self, img: &Image, delta_px: f64) -> Vec<(i64, f64)> {
+        let a = self.axis;
+        let w = self.w_dir;
+        let root = [
+            self.root[0] + delta_px * w[0],
+            self.root[1] + delta_px * w[1],
+        ];
+        let sign = if self.block_level < self.background_level {
+            1.0f64
+        } else {
+            -1.0
+        };
+        let cos = w[0].abs().max(0.2);
+        let half = self.block_half_width_px / cos;
+        let margin = 12.0;
+        let mut out = Vec::new();
+        // rows whose midline point lies 3 px below the face to the tracked depth
+        let (t0, t1) = (3.0, (self.block_depth_px - 3.0).max(4.0));
+        let ya = root[1] - t0 * a[1];
+        let yb = root[1] - t1 * a[1];
+        let (ylo, yhi) = (ya.min(yb).ceil() as i64, ya.max(yb).floor() as i64);
+        for y in ylo..=yhi {
+            if y < 1 || y >= img.height as i64 - 1 {
+                continue;
+            }
+            // midline x at this row: root − λ a with root_y − λ a_y = y
+            let lam = (root[1] - y as f64) / a[1];
+            let xm = root[0] - lam * a[0];
+            let (x0, x1) = (
+                (xm - half - margin).floor() as i64,
+                (xm + half + margin).ceil() as i64,
+            );
+            if x0 < 0 || x1 >= img.width as i64 {
+                continue;
+            }
+            // background from the outer 6 px of each margin, as a straight line across
+            let bl = (0..6).map(|i| img.at(x0 + i, y)).sum::<f32>() as f64 / 6.0;
+            let br = (0..6).map(|i| img.at(x1 - i, y)).sum::<f32>() as f64 / 6.0;
+            let (xl, xr) = (x0 as f64 + 2.5, x1 as f64 - 2.5);
+            let (mut sw, mut swx) = (0.0, 0.0);
+            for x in x0..=x1 {
+                let bgx = bl + (br - bl) * (x as f64 - xl) / (xr - xl);
+                let v = sign * (bgx - img.at(x, y) as f64);
+                sw += v;
+                swx += v * x as f64;
+            }
+            if sw > 0.0 {
+                out.push((y, swx / sw));
+            }
+        }
+        out
+    }
+
+    /// The block midline's direction in one frame (block near `predicted_px`), from a line
+    /// through its row centroids.
+    pub fn midline_direction(&self, img: &Image, predicted_px: f64) -> Option<[f64; 2]> {
+        let rows = self.row_centroids(img, predicted_px);
+        if rows.len() < 8 {
+            return None;
+        }
+        let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
+        let dir = line_direction(&pts)?;
+        Some(if dir[0] * self.axis[0] + dir[1] * self.axis[1] < 0.0 {
+            [-dir[0], -dir[1]]
+        } else {
+            dir
+        })
+    }
+
+    /// Sets the axis to the mean of per-frame midline directions (the axis does not move,
+    /// so averaging frames beats down each frame's noise) and re-references the rows on the
+    /// setup frame `reference`.
+    pub fn set_axis(&mut self, directions: &[[f64; 2]], reference: &Image) {
+        if directions.is_empty() {
+            return;
+        }
+        let (sx, sy) = directions
+            .iter()
+            .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
+        let axis = normalize([sx, sy]);
+        self.axis = axis;
+        self.w_dir = w_of_axis(axis);
+        self.roll_deg = (-axis[0]).atan2(-axis[1]).to_degrees();
+        self.reference_rows = self.row_centroids(reference, 0.0);
+    }
+
+    /// Base displacement along +w (px) from the setup frame, measured in `img`, with the
+    /// block expected near `predicted_px`.
+    pub fn base_displacement(&self, img: &Image, predicted_px: f64) -> Option<f64> {
+        let rows = self.row_centroids(img, predicted_px);
+        let mut shifts: Vec<f64> = Vec::with_capacity(rows.len());
+        for (y, x) in rows {
+            // the midline's x at row y moves by Δ/cos(roll) when the block moves Δ along +w
+            let lam = (self.root[1] - y as f64) / self.axis[1];
+            let x_ref = self.root[0] - lam * self.axis[0];
+            shifts.push(x - x_ref);
+        }
+        if shifts.len() < 3 {
+            return None;
+        }
+        // the reference rows' own centroid offsets from the geometric midline
+        let ref_offset = self.reference_offset();
+        let mut v: Vec<f64> = shifts.iter().map(|s| s - ref_offset).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let med = v[v.len() / 2];
+        let kept: Vec<f64> = v
+            .iter()
+            .copied()
+            .filter(|s| (s - med).abs() < 1.0)
+            .collect();
+        let mean = kept.iter().sum::<f64>() / kept.len().max(1) as f64;
+        // horizontal shift at fixed row → displacement along +w: Δ = Δx · (a_y … ) (= Δx cos roll)
+        Some(mean * self.horizontal_to_w())
+    }
+
+    fn reference_offset(&self) -> f64 {
+        let n = self.reference_rows.len().max(1) as f64;
+        self.reference_rows
+            .iter()
+            .map(|(y, x)| {
+                let lam = (self.root[1] - *y as f64) / self.axis[1];
+                x - (self.root[0] - lam * self.axis[0])
+            })
+            .sum::<f64>()
+            / n
+    }
+
+    /// A shift Δ along +w moves the midline's x at a fixed row by Δ/(w_x − w_y a_x/a_y).
+    fn horizontal_to_w(&self) -> f64 {
+        let (a, w) = (self.axis, self.w_dir);
+        w[0] - w[1] * a[0] / a[1]
+    }
+
+    /// Root at base displacement Δ (px along +w).
+    pub fn root_at(&self, delta_px: f64) -> [f64; 2] {
+        [
+            self.root[0] + delta_px * self.w_dir[0],
+            self.root[1] + delta_px * self.w_dir[1],
+        ]
+    }
+}

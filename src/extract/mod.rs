@@ -1,0 +1,916 @@
+//! The measurement core: footage in, per-frame centrelines and tip quantities out.
+//!
+//! Data flow for one file: a setup frame gives the polarity, the beam, the clamp block, the
+//! rest axis and the root ([`clamp`]); frames are then tracked in a few contiguous chunks in
+//! parallel (one decoder shared behind a lock, each chunk acquiring once by full-frame
+//! detection and then searching only along the normals of the centreline predicted from
+//! its previous frames, [`ridge`]); each frame's points become a centreline ([`centreline`]);
+//! finally the scale (given, or inferred from the known length over all frames), the lab
+//! frame relative to the moving clamp, the unwrapped tip rotation, quality and status turn
+//! them into the records of DESIGN.md ([`crate::records`]).
+
+pub mod centreline;
+pub mod clamp;
+pub mod image;
+pub mod ridge;
+
+use crate::footage::FrameSource;
+use crate::records::{FrameRecord, FrameStatus, ShapeRecord, SHAPE_STATIONS};
+use centreline::Curve;
+use clamp::{ClampError, ClampGeometry};
+use image::{Image, Kernels};
+use rayon::prelude::*;
+use ridge::{detect_all, Polarity};
+use serde::Serialize;
+use std::collections::VecDeque;
+use std::sync::Mutex;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    Ridge,
+    Auto,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ExtractOptions {
+    pub method: Method,
+    /// Recording rate where the footage has none (or to override it).
+    pub fps: Option<f64>,
+    pub mm_per_px: Option<f64>,
+    /// Known beam length, for the tip at arc length L and for inferring the scale.
+    pub length_mm: f64,
+    /// Gaussian smoothing scale of the line detector, px.
+    pub sigma_px: f64,
+    /// Half-width of the search band around the prediction, px (grows with the motion).
+    pub band_px: f64,
+    /// Spacing of the search stations along the beam, px.
+    pub station_px: f64,
+    /// Chunks tracked in parallel (0: one per thread).
+    pub chunks: usize,
+}
+
+impl Default for ExtractOptions {
+    fn default() -> Self {
+        ExtractOptions {
+            method: Method::Ridge,
+            fps: None,
+            mm_per_px: None,
+            length_mm: 81.5,
+            sigma_px: 1.2,
+            band_px: 4.0,
+            station_px: 1.5,
+            chunks: 0,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExtractError {
+    #[error(transparent)]
+    Footage(#[from] crate::footage::FootageError),
+    #[error("{path}: {0}", path = .1)]
+    Clamp(ClampError, String),
+    #[error(
+        "{0}: no beam found in the first frames (no line longer than 40 px of either polarity)"
+    )]
+    NoBeam(String),
+    #[error("{0}: the footage has no recording rate; give it with --fps (or in the manifest)")]
+    NoRate(String),
+    #[error("{0}: {1}")]
+    Invalid(String, String),
+}
+
+/// What setup learned from the first frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct Setup {
+    pub frame: usize,
+    pub polarity: Polarity,
+    pub clamp: ClampGeometry,
+    /// Noise floor of the line strength (robust σ), for quality.
+    pub strength_noise: f64,
+    pub beam_strength: f64,
+}
+
+/// One tracked frame before the scale is known.
+#[derive(Debug, Clone)]
+pub struct Tracked {
+    pub frame: usize,
+    pub base_px: Option<f64>,
+    pub curve: Option<Curve>,
+    pub found_fraction: f64,
+    pub median_strength: f64,
+    pub acquired: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ScaleReport {
+    pub mm_per_px: f64,
+    pub source: String,
+    /// Relative spread (MAD / median) of the per-frame lengths it was inferred from.
+    pub spread: Option<f64>,
+    pub frames_used: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct Extraction {
+    pub setup: Setup,
+    pub scale: ScaleReport,
+    pub fps: f64,
+    pub fps_source: String,
+    pub frames: Vec<FrameRecord>,
+    pub shapes: Vec<ShapeRecord>,
+    /// Detected free-end arc length minus L, px, per frame (None where lost).
+    pub end_minus_length_px: Vec<Option<f64>>,
+    pub seconds: f64,
+    pub method_note: String,
+}
+
+fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
+    let n = map.points.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn find(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    let (w, h) = (map.width, map.height);
+    for y in 0..h {
+        for x in 0..w {
+            let a = map.at[y * w + x];
+            if a == 0 {
+                continue;
+            }
+            for (dx, dy) in [(1i64, 0i64), (0, 1), (1, 1), (-1, 1)] {
+                let (xx, yy) = (x as i64 + dx, y as i64 + dy);
+                if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
+                    continue;
+                }
+                let b = map.at[yy as usize * w + xx as usize];
+                if b > 0 {
+                    let (ra, rb) = (
+                        find(&mut parent, a as usize - 1),
+                        find(&mut parent, b as usize - 1),
+                    );
+                    if ra != rb {
+                        parent[ra] = rb;
+                    }
+                }
+            }
+        }
+    }
+    let mut groups: std::collections::HashMap<usize, Vec<usize>> = std::collections::HashMap::new();
+    for i in 0..n {
+        let r = find(&mut parent, i);
+        groups.entry(r).or_default().push(i);
+    }
+    groups.into_values().collect()
+}
+
+/// Geodesic end points of a component: farthest from an arbitrary point, then farthest
+/// from that, along links between points within 1.6 px.
+fn component_ends(map: &ridge::PointMap, comp: &[usize]) -> ([f64; 2], [f64; 2]) {
+    let set: std::collections::HashSet<usize> = comp.iter().copied().collect();
+    let bfs = |start: usize| -> usize {
+        let mut seen = std::collections::HashSet::new();
+        let mut q = VecDeque::new();
+        q.push_back(start);
+        seen.insert(start);
+        let mut last = start;
+        while let Some(i) = q.pop_front() {
+            last = i;
+            for j in map.near(map.points[i].p, 1.6) {
+                if set.contains(&j) && seen.insert(j) {
+                    q.push_back(j);
+                }
+            }
+        }
+        last
+    };
+    let a = bfs(comp[0]);
+    let b = bfs(a);
+    (map.points[a].p, map.points[b].p)
+}
+
+fn noise_floor(map_strengths: &[f64]) -> f64 {
+    let mut v = map_strengths.to_vec();
+    if v.is_empty() {
+        return 1e-3;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2].max(1e-6)
+}
+
+/// Finds the beam, its polarity and the clamp in one frame.
+pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup, ExtractError> {
+    let mut best: Option<(usize, Polarity, ridge::PointMap, Vec<usize>)> = None;
+    for pol in [Polarity::Dark, Polarity::Bright] {
+        let map = detect_all(img, k, pol, None, |_, _| true);
+        let comps = union_find_components(&map);
+        if let Some(c) = comps.into_iter().max_by_key(|c| c.len()) {
+            if best.as_ref().map(|b| c.len() > b.0).unwrap_or(true) {
+                best = Some((c.len(), pol, map, c));
+            }
+        }
+    }
+    let Some((len, pol, map, comp)) = best else {
+        return Err(ExtractError::NoBeam(path.into()));
+    };
+    if len < 40 {
+        return Err(ExtractError::NoBeam(path.into()));
+    }
+    let (e1, e2) = component_ends(&map, &comp);
+    let mut errors = Vec::new();
+    let mut found: Option<(f32, ClampGeometry)> = None;
+    for (end, other) in [(e1, e2), (e2, e1)] {
+        // the beam's direction near this end, pointing out of the beam
+        let dir0 = [other[0] - end[0], other[1] - end[1]];
+        let l = (dir0[0] * dir0[0] + dir0[1] * dir0[1]).sqrt();
+        let chain = map.walk(end, [dir0[0] / l, dir0[1] / l], 4.0, 60.0);
+        if chain.len() < 8 {
+            continue;
+        }
+        let inner = chain[chain.len().min(12) - 1];
+        let into = [end[0] - inner[0], end[1] - inner[1]];
+        let il = (into[0] * into[0] + into[1] * into[1]).sqrt();
+        match ClampGeometry::find(img, end, [into[0] / il, into[1] / il], &chain) {
+            Ok(g) => {
+                let contrast = (g.block_level - g.background_level).abs();
+                if found.as_ref().map(|f| contrast > f.0).unwrap_or(true) {
+                    found = Some((contrast, g));
+                }
+            }
+            Err(e) => errors.push(e),
+        }
+    }
+    let Some((_, clamp)) = found else {
+        let e = errors.into_iter().next().unwrap_or(ClampError::NotFound(
+            "no clamp at either end of the beam".into(),
+        ));
+        return Err(ExtractError::Clamp(e, path.into()));
+    };
+    let strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
+    let beam_strength = noise_floor(&strengths);
+    // noise floor of the strength: the threshold was median + 10 σ of the background
+    let bg_strengths: Vec<f64> = map.points.iter().map(|p| p.strength).collect();
+    let _ = bg_strengths;
+    Ok(Setup {
+        frame,
+        polarity: pol,
+        clamp,
+        strength_noise: strength_noise(img, k, pol),
+        beam_strength,
+    })
+}
+
+/// Robust σ of the line strength over background pixels (a grid of samples).
+fn strength_noise(img: &Image, k: &Kernels, pol: Polarity) -> f64 {
+    let mut v = Vec::new();
+    let step = (img.width.max(img.height) / 48).max(4);
+    for y in (k.radius as usize..img.height - k.radius as usize).step_by(step) {
+        for x in (k.radius as usize..img.width - k.radius as usize).step_by(step) {
+            let j = image::Jet::at(img, k, x as i64, y as i64);
+            let (l, _) = j.principal();
+            v.push((l * pol.sign()).abs() * k.sigma * k.sigma);
+        }
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    (v[v.len() / 2] * 1.4826).max(1e-6)
+}
+
+struct Tracker<'a> {
+    setup: &'a Setup,
+    opts: &'a ExtractOptions,
+    k: Kernels,
+    reach_px: f64,
+    history: VecDeque<Vec<[f64; 2]>>,
+    base: VecDeque<f64>,
+}
+
+fn extrapolate(h: &VecDeque<f64>) -> Option<f64> {
+    match h.len() {
+        0 => None,
+        1 => Some(h[0]),
+        2 => Some(2.0 * h[1] - h[0]),
+        _ => {
+            let n = h.len();
+            Some(3.0 * h[n - 1] - 3.0 * h[n - 2] + h[n - 3])
+        }
+    }
+}
+
+impl<'a> Tracker<'a> {
+    /// The centreline predicted for the next frame, relative to the root. Each frame's
+    /// tangent angles at the stations are extrapolated in time (quadratically from three
+    /// frames) and integrated from the root: length is kept and the shape cannot fold,
+    /// which point-wise extrapolation of positions does at low frame rates.
+    fn predicted(&self) -> Option<(Vec<[f64; 2]>, Vec<f64>)> {
+        let n = self.history.len();
+        if n == 0 {
+            return None;
+        }
+        let angles = |c: &Vec<[f64; 2]>| -> Vec<f64> {
+            let mut out: Vec<f64> = Vec::with_capacity(c.len());
+            for w in c.windows(2) {
+                let mut a = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
+                if let Some(&prev) = out.last() {
+                    a += std::f64::consts::TAU * ((prev - a) / std::f64::consts::TAU).round();
+                }
+                out.push(a);
+            }
+            out
+        };
+        let hist: Vec<Vec<f64>> = self.history.iter().map(angles).collect();
+        let cur = &hist[n - 1];
+        let m = hist.iter().map(|h| h.len()).min().unwrap();
+        let step = self.opts.station_px;
+        let mut pred = vec![[0.0, 0.0]];
+        let mut motion = vec![0.0];
+        let mut p = [0.0, 0.0];
+        for i in 0..cur.len() {
+            let a = cur[i];
+            let align =
+                |b: f64| b + std::f64::consts::TAU * ((a - b) / std::f64::consts::TAU).round();
+            let th = if i < m && n >= 3 {
+                let (b, c) = (align(hist[n - 2][i]), align(hist[n - 3][i]));
+                3.0 * a - 3.0 * b + c
+            } else if i < m && n == 2 {
+                2.0 * a - align(hist[0][i])
+            } else {
+                a
+            };
+            p = [p[0] + step * th.cos(), p[1] + step * th.sin()];
+            pred.push(p);
+            let prev = if n >= 2 && i + 1 < self.history[n - 2].len() {
+                self.history[n - 2][i + 1]
+            } else {
+                self.history[n - 1][i + 1]
+            };
+            let now = self.history[n - 1][i + 1];
+            motion.push(if n >= 2 {
+                ((now[0] - prev[0]).powi(2) + (now[1] - prev[1]).powi(2)).sqrt()
+            } else {
+                3.0
+            });
+        }
+        Some((pred, motion))
+    }
+
+    fn acquire(&self, img: &Image, root: [f64; 2]) -> Vec<[f64; 2]> {
+        let axis = self.setup.clamp.axis;
+        let r = self.reach_px;
+        let (x0, y0) = (
+            ((root[0] - r).floor().max(0.0)) as usize,
+            ((root[1] - r).floor().max(0.0)) as usize,
+        );
+        let (x1, y1) = (
+            ((root[0] + r).ceil() as usize).min(img.width - 1),
+            ((root[1] + r).ceil() as usize).min(img.height - 1),
+        );
+        let crop = Image {
+            width: x1 - x0 + 1,
+            height: y1 - y0 + 1,
+            data: (y0..=y1)
+                .flat_map(|y| {
+                    img.data[y * img.width + x0..=y * img.width + x1]
+                        .iter()
+                        .copied()
+                })
+                .collect(),
+        };
+        let croot = [root[0] - x0 as f64, root[1] - y0 as f64];
+        let map = detect_all(
+            &crop,
+            &self.k,
+            self.setup.polarity,
+            Some(0.35 * self.setup.beam_strength),
+            |x, y| {
+                let (dx, dy) = (x as f64 - croot[0], y as f64 - croot[1]);
+                dx * axis[0] + dy * axis[1] > 1.5 && dx * dx + dy * dy < r * r
+            },
+        );
+        let start = [croot[0] + 1.0 * axis[0], croot[1] + 1.0 * axis[1]];
+        let chain = map.walk(start, axis, 7.0, 2.0 * r);
+        chain
+            .iter()
+            .skip(1)
+            .map(|p| [p[0] + x0 as f64, p[1] + y0 as f64])
+            .collect()
+    }
+
+    fn track(
+        &self,
+        img: &Image,
+        root: [f64; 2],
+        pred_rel: &[[f64; 2]],
+        motion: &[f64],
+    ) -> (Vec<[f64; 2]>, f64, f64) {
+        let step = self.opts.station_px;
+        let pol = self.setup.polarity;
+        let mut pts = Vec::new();
+        let mut strengths = Vec::new();
+        let (mut searched, mut found) = (0usize, 0usize);
+        let n = pred_rel.len();
+        if n < 3 {
+            return (pts, 0.0, 0.0);
+        }
+        let abs = |p: [f64; 2]| [p[0] + root[0], p[1] + root[1]];
+        let skip = (4.0 / step).ceil() as usize;
+        let mut misses = 0;
+        let mut i = skip;
+        let mut last_dir = [0.0, 0.0];
+        let mut extra: Vec<[f64; 2]> = Vec::new();
+        loop {
+            let (c, t) = if i < n {
+                let a = pred_rel[i.saturating_sub(1)];
+                let b = pred_rel[(i + 1).min(n - 1)];
+                (abs(pred_rel[i]), [b[0] - a[0], b[1] - a[1]])
+            } else {
+                // beyond the prediction: continue along the last direction from the last point
+                let Some(&lp) = pts.last() else { break };
+                let j = extra.len() + 1;
+                (
+                    [
+                        lp[0] + last_dir[0] * step * j as f64,
+                        lp[1] + last_dir[1] * step * j as f64,
+                    ],
+                    last_dir,
+                )
+            };
+            let tl = (t[0] * t[0] + t[1] * t[1]).sqrt();
+            if tl < 1e-9 {
+                break;
+            }
+            let nrm = [-t[1] / tl, t[0] / tl];
+            let band = (self.opts.band_px + 0.6 * motion.get(i).copied().unwrap_or(3.0)).min(20.0);
+            if i < n {
+                searched += 1;
+            }
+            let band = if i < n { band } else { 2.0 };
+            let hit = ridge::search_normal(img, &self.k, pol, c, nrm, band).filter(|lp| {
+                if lp.strength <= 0.25 * self.setup.beam_strength {
+                    return false;
+                }
+                // every point must advance from the last one along the chain, or the
+                // search would turn round at the tip and run back along the beam
+                let Some(&prev) = pts.last() else { return true };
+                let (dx, dy) = (lp.p[0] - prev[0], lp.p[1] - prev[1]);
+                if last_dir == [0.0, 0.0] {
+                    return true;
+                }
+                let ahead = dx * last_dir[0] + dy * last_dir[1];
+                let gap = if i >= n { extra.len() + 1 } else { misses + 1 };
+                ahead > 0.3 * step && (dx * dx + dy * dy).sqrt() < 2.5 * step * gap as f64
+            });
+            match hit {
+                Some(lp) => {
+                    if let Some(&prev) = pts.last() {
+                        let (dx, dy) = (lp.p[0] - prev[0], lp.p[1] - prev[1]);
+                        let d = (dx * dx + dy * dy).sqrt();
+                        if d > 0.3 {
+                            last_dir = [dx / d, dy / d];
+                        }
+                    }
+                    pts.push(lp.p);
+                    strengths.push(lp.strength);
+                    if i < n {
+                        found += 1;
+                    } else {
+                        extra.clear();
+                    }
+                    misses = 0;
+                }
+                _ => {
+                    misses += 1;
+                    if i >= n {
+                        extra.push(c);
+                        if misses >= 3 {
+                            break;
+                        }
+                    }
+                }
+            }
+            i += 1;
+            if i > n + 40 {
+                break;
+            }
+        }
+        // drop points that jump against their neighbours (a station caught on another
+        // part of the beam)
+        let mut clean = Vec::with_capacity(pts.len());
+        for j in 0..pts.len() {
+            let ok = if j > 0 && j + 1 < pts.len() {
+                let (a, b, c) = (pts[j - 1], pts[j], pts[j + 1]);
+                let mx = [0.5 * (a[0] + c[0]), 0.5 * (a[1] + c[1])];
+                ((b[0] - mx[0]).powi(2) + (b[1] - mx[1]).powi(2)).sqrt() < 1.5
+            } else {
+                true
+            };
+            if ok {
+                clean.push(pts[j]);
+            }
+        }
+        strengths.sort_by(|a, b| a.total_cmp(b));
+        let med = strengths.get(strengths.len() / 2).copied().unwrap_or(0.0);
+        (clean, found as f64 / searched.max(1) as f64, med)
+    }
+
+    fn frame(&mut self, index: usize, img: &Image) -> Tracked {
+        let clamp = &self.setup.clamp;
+        let pred_base = extrapolate(&self.base).unwrap_or(0.0);
+        let base = clamp.base_displacement(img, pred_base);
+        let delta = base.unwrap_or(pred_base);
+        let root = clamp.root_at(delta);
+        let mut acquired = false;
+        let (mut raw, mut frac, mut med) = (Vec::new(), 0.0, 0.0);
+        if let Some((pred, motion)) = self.predicted() {
+            (raw, frac, med) = self.track(img, root, &pred, &motion);
+        }
+        if frac < 0.7 {
+            raw = self.acquire(img, root);
+            acquired = true;
+            frac = if raw.len() > 8 { 1.0 } else { 0.0 };
+            med = self.setup.beam_strength;
+            // one tracking pass on the same frame with the acquired curve as prediction,
+            // so acquired frames get the same station-wise refinement as tracked ones
+            if let Some(c) = centreline::build(img, self.setup.polarity, root, &raw) {
+                let rel: Vec<[f64; 2]> = c
+                    .stations(self.opts.station_px)
+                    .iter()
+                    .map(|p| [p[0] - root[0], p[1] - root[1]])
+                    .collect();
+                let motion = vec![0.0; rel.len()];
+                let (r2, f2, m2) = self.track(img, root, &rel, &motion);
+                if f2 >= 0.7 {
+                    (raw, frac, med) = (r2, f2, m2);
+                }
+            }
+        }
+        let curve = centreline::build(img, self.setup.polarity, root, &raw);
+        if std::env::var("BEAMSCOPE_DUMP")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            == Some(index)
+        {
+            for p in &raw {
+                eprintln!("pt {:.2} {:.2}", p[0], p[1]);
+            }
+        }
+        if std::env::var_os("BEAMSCOPE_DEBUG").is_some() {
+            eprintln!(
+                "frame {index}: acquired {acquired} frac {frac:.3} raw {} first {:?} last {:?} end_s {:?} root {:?}",
+                raw.len(),
+                raw.first(),
+                raw.last(),
+                curve.as_ref().map(|c| c.end_s),
+                root
+            );
+        }
+        if let Some(b) = base {
+            self.base.push_back(b);
+            if self.base.len() > 3 {
+                self.base.pop_front();
+            }
+        }
+        match &curve {
+            Some(c) => {
+                let rel: Vec<[f64; 2]> = c
+                    .stations(self.opts.station_px)
+                    .iter()
+                    .map(|p| [p[0] - root[0], p[1] - root[1]])
+                    .collect();
+                self.history.push_back(rel);
+                if self.history.len() > 3 {
+                    self.history.pop_front();
+                }
+            }
+            None => self.history.clear(),
+        }
+        Tracked {
+            frame: index,
+            base_px: base,
+            curve,
+            found_fraction: frac,
+            median_strength: med,
+            acquired,
+        }
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+/// Centre of the base oscillation: the offset of a least-squares sinusoid at the dominant
+/// frequency (a plain mean is biased by a fraction of a cycle), or the mean when the
+/// motion is not periodic enough to fit.
+fn base_centre(t: &[f64], b: &[f64]) -> f64 {
+    let n = b.len();
+    let mean = b.iter().sum::<f64>() / n.max(1) as f64;
+    if n < 8 {
+        return mean;
+    }
+    let span = t[n - 1] - t[0];
+    let mut best = (f64::INFINITY, mean);
+    // scan frequencies from half a cycle over the record to 40 Hz
+    let f_lo = 0.5 / span.max(1e-9);
+    let mut f = f_lo;
+    while f < 40.0 {
+        let w = 2.0 * std::f64::consts::PI * f;
+        let mut m = nalgebra::Matrix3::zeros();
+        let mut r = nalgebra::Vector3::zeros();
+        for (ti, bi) in t.iter().zip(b) {
+            let v = nalgebra::Vector3::new((w * ti).sin(), (w * ti).cos(), 1.0);
+            m += v * v.transpose();
+            r += v * *bi;
+        }
+        if let Some(inv) = m.try_inverse() {
+            let c = inv * r;
+            let res: f64 = t
+                .iter()
+                .zip(b)
+                .map(|(ti, bi)| (bi - c[0] * (w * ti).sin() - c[1] * (w * ti).cos() - c[2]).powi(2))
+                .sum();
+            if res < best.0 {
+                best = (res, c[2]);
+            }
+        }
+        f *= 1.003;
+    }
+    let var: f64 = b.iter().map(|v| (v - mean).powi(2)).sum();
+    if best.0 < 0.05 * var {
+        best.1
+    } else {
+        mean
+    }
+}
+
+/// Runs the whole extraction on one source.
+pub fn extract(
+    src: Box<dyn FrameSource>,
+    opts: &ExtractOptions,
+    mut progress: impl FnMut(usize, usize) + Send,
+) -> Result<Extraction, ExtractError> {
+    let started = std::time::Instant::now();
+    let path = src.info().path.display().to_string();
+    let mut src = src;
+    let (fps, fps_source) = match (opts.fps, src.info().recording_rate_hz) {
+        (Some(f), _) => {
+            src.set_recording_rate(f);
+            (f, "given (--fps)".to_string())
+        }
+        (None, Some(r)) => (
+            r,
+            src.info()
+                .sources
+                .get("recording_rate_hz")
+                .cloned()
+                .unwrap_or_else(|| "header".into()),
+        ),
+        (None, None) => return Err(ExtractError::NoRate(path)),
+    };
+    if !(opts.length_mm > 0.0 && opts.length_mm.is_finite()) {
+        return Err(ExtractError::Invalid(
+            path,
+            format!("beam length {} mm must be positive", opts.length_mm),
+        ));
+    }
+    if let Some(s) = opts.mm_per_px {
+        if !(s > 0.0 && s.is_finite()) {
+            return Err(ExtractError::Invalid(
+                path,
+                format!("scale {s} mm/px must be positive"),
+            ));
+        }
+    }
+    let frames = src.info().frames;
+    let k = Kernels::new(opts.sigma_px);
+    // setup on the first frame with a beam and a clamp
+    let mut setup_result = None;
+    let mut last_err = None;
+    for i in 0..frames.min(5) {
+        let img = Image::from_frame(&src.read_frame(i)?);
+        match setup(&img, &k, i, &path) {
+            Ok(s) => {
+                setup_result = Some(s);
+                break;
+            }
+            Err(e) => last_err = Some(e),
+        }
+    }
+    let Some(mut su) = setup_result else {
+        return Err(last_err.unwrap_or(ExtractError::NoBeam(path)));
+    };
+    // The rest axis from the clamp's midline, averaged over up to 64 frames spread over the
+    // recording; the block is followed from frame to frame so each frame's window is right.
+    {
+        let reference = Image::from_frame(&src.read_frame(su.frame)?);
+        let step = (frames / 64).max(1);
+        let mut dirs = Vec::new();
+        let mut delta = 0.0;
+        for i in (0..frames).step_by(step).take(64) {
+            let img = Image::from_frame(&src.read_frame(i)?);
+            // follow the block in small steps: frames may be far apart in time
+            for _ in 0..3 {
+                if let Some(d) = su.clamp.base_displacement(&img, delta) {
+                    delta = d;
+                }
+            }
+            if let Some(d) = su.clamp.midline_direction(&img, delta) {
+                dirs.push(d);
+            }
+        }
+        su.clamp.set_axis(&dirs, &reference);
+    }
+    let (w, h) = (src.info().width as f64, src.info().height as f64);
+    let reach_px = match opts.mm_per_px {
+        Some(s) => 1.15 * opts.length_mm / s,
+        None => (w * w + h * h).sqrt(),
+    };
+    let threads = rayon::current_num_threads().max(1);
+    let chunks = if opts.chunks > 0 {
+        opts.chunks
+    } else {
+        threads.min((frames / 150).max(1))
+    };
+    let per = frames.div_ceil(chunks);
+    let shared = Mutex::new(src);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let progress = Mutex::new(&mut progress);
+    let results: Vec<Result<Vec<Tracked>, ExtractError>> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut tr = Tracker {
+                setup: &su,
+                opts,
+                k: k.clone(),
+                reach_px,
+                history: VecDeque::new(),
+                base: VecDeque::new(),
+            };
+            let mut out = Vec::new();
+            for i in c * per..((c + 1) * per).min(frames) {
+                let frame = shared.lock().unwrap().read_frame(i)?;
+                let img = Image::from_frame(&frame);
+                out.push(tr.frame(i, &img));
+                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if d.is_multiple_of(64) || d == frames {
+                    (progress.lock().unwrap())(d, frames);
+                }
+            }
+            Ok(out)
+        })
+        .collect();
+    let mut tracked = Vec::with_capacity(frames);
+    for r in results {
+        tracked.extend(r?);
+    }
+    // scale
+    let l_mm = opts.length_mm;
+    let scale = match opts.mm_per_px {
+        Some(s) => ScaleReport {
+            mm_per_px: s,
+            source: "given (--mm-per-px)".into(),
+            spread: None,
+            frames_used: 0,
+        },
+        None => {
+            let mut lens: Vec<f64> = tracked
+                .iter()
+                .filter_map(|t| t.curve.as_ref().map(|c| c.end_s))
+                .collect();
+            if lens.is_empty() {
+                return Err(ExtractError::NoBeam(path));
+            }
+            let med = median(&mut lens);
+            let mut dev: Vec<f64> = lens.iter().map(|l| (l - med).abs()).collect();
+            let mad = median(&mut dev);
+            ScaleReport {
+                mm_per_px: l_mm / med,
+                source: format!("inferred from the beam length {l_mm} mm and the median detected length {med:.2} px"),
+                spread: Some(1.4826 * mad / med),
+                frames_used: lens.len(),
+            }
+        }
+    };
+    let s_mm = scale.mm_per_px;
+    let l_px = l_mm / s_mm;
+    let clamp = &su.clamp;
+    // base centre
+    let tb: Vec<(f64, f64)> = tracked
+        .iter()
+        .filter_map(|t| t.base_px.map(|b| (t.frame as f64 / fps, b)))
+        .collect();
+    let (tt, bb): (Vec<f64>, Vec<f64>) = tb.iter().copied().unzip();
+    let centre = base_centre(&tt, &bb);
+    // the root's transverse position, corrected by the clamp condition (median over frames)
+    let mut offsets: Vec<f64> = tracked
+        .iter()
+        .filter_map(|t| t.curve.as_ref()?.root_offset(clamp.axis, clamp.w_dir))
+        .collect();
+    let root_offset = if offsets.len() >= 3 {
+        median(&mut offsets)
+    } else {
+        0.0
+    };
+    let mut records = Vec::with_capacity(frames);
+    let mut shapes = Vec::with_capacity(frames);
+    let mut end_minus = Vec::with_capacity(frames);
+    let mut last_rot: Option<f64> = None;
+    for t in &tracked {
+        let time = t.frame as f64 / fps;
+        let base_mm = t.base_px.map(|b| (b - centre) * s_mm);
+        let Some(c) = &t.curve else {
+            records.push(FrameRecord {
+                frame: t.frame,
+                t_s: time,
+                base_mm,
+                tip_w_mm: None,
+                tip_u_mm: None,
+                tip_rot_deg: None,
+                length_mm: None,
+                quality: 0.0,
+                status: FrameStatus::Lost,
+            });
+            end_minus.push(None);
+            continue;
+        };
+        let root = [
+            c.points[0][0] + root_offset * clamp.w_dir[0],
+            c.points[0][1] + root_offset * clamp.w_dir[1],
+        ];
+        let mut c = c.clone();
+        c.points[0] = root;
+        let c = &c;
+        let lab = |p: [f64; 2]| {
+            let d = [p[0] - root[0], p[1] - root[1]];
+            (
+                d[0] * clamp.axis[0] + d[1] * clamp.axis[1],
+                d[0] * clamp.w_dir[0] + d[1] * clamp.w_dir[1],
+            )
+        };
+        let mut st = Vec::with_capacity(SHAPE_STATIONS);
+        for kk in 0..SHAPE_STATIONS {
+            let s = kk as f64 / (SHAPE_STATIONS - 1) as f64 * l_px;
+            let (x, wv) = lab(c.at(s));
+            st.push([wv / l_px, (x - s) / l_px]);
+        }
+        let dir = c.direction_between(0.95 * l_px, l_px);
+        let mut rot = (dir[0] * clamp.w_dir[0] + dir[1] * clamp.w_dir[1])
+            .atan2(dir[0] * clamp.axis[0] + dir[1] * clamp.axis[1]);
+        if let Some(prev) = last_rot {
+            rot += (2.0 * std::f64::consts::PI)
+                * ((prev - rot) / (2.0 * std::f64::consts::PI)).round();
+        }
+        last_rot = Some(rot);
+        let dev = c.end_s - l_px;
+        let snr = t.median_strength / su.strength_noise;
+        let q_found = ((t.found_fraction - 0.85) / 0.1).clamp(0.0, 1.0);
+        let q_res = (1.0 - (c.residual_px - 0.15) / 0.35).clamp(0.0, 1.0);
+        let q_len = (1.0 - (dev.abs() - 1.5) / 2.0).clamp(0.0, 1.0);
+        let q_snr = ((snr - 4.0) / 6.0).clamp(0.0, 1.0);
+        let quality = q_found.min(q_res).min(q_len).min(q_snr);
+        let status = if quality >= 0.5 {
+            FrameStatus::Ok
+        } else {
+            FrameStatus::LowQuality
+        };
+        records.push(FrameRecord {
+            frame: t.frame,
+            t_s: time,
+            base_mm,
+            tip_w_mm: Some(st[SHAPE_STATIONS - 1][0] * l_mm),
+            tip_u_mm: Some(st[SHAPE_STATIONS - 1][1] * l_mm),
+            tip_rot_deg: Some(rot.to_degrees()),
+            length_mm: Some(c.end_s * s_mm),
+            quality,
+            status,
+        });
+        shapes.push(ShapeRecord {
+            frame: t.frame,
+            stations: st,
+        });
+        end_minus.push(Some(dev));
+    }
+    Ok(Extraction {
+        setup: su,
+        scale,
+        fps,
+        fps_source,
+        frames: records,
+        shapes,
+        end_minus_length_px: end_minus,
+        seconds: started.elapsed().as_secs_f64(),
+        method_note: match opts.method {
+            Method::Ridge => "ridge: Steger line detector tracked along predicted normals".into(),
+            Method::Auto => "auto chose ridge: the beam images as a thin line, which the ridge detector is built for".into(),
+        },
+    })
+}

@@ -1,0 +1,337 @@
+//! The `ridge` detector: a sub-pixel curvilinear-line detector of Steger's kind.
+//!
+//! At a pixel the Gaussian-derivative Hessian gives the direction across the line (its
+//! eigenvector of largest |λ|, with the sign fixed by the polarity: a dark line is a
+//! valley, λ > 0) and the line centre is where the first directional derivative vanishes,
+//! t = −(n·∇r)/(nᵀHn) from the pixel; the point is accepted when it falls inside the pixel.
+//! The beam is thinner than a pixel at usual scales, so it images as one blurred line, not
+//! as two edges: one extremum across it, which this criterion finds directly.
+//!
+//! Tracking searches only along the normals of the centreline predicted from earlier
+//! frames; [`acquire`] runs the detector over the whole frame and links points from the
+//! root outwards when there is no prediction.
+
+use super::image::{Image, Jet, Kernels};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Polarity {
+    /// Dark beam on a bright background.
+    Dark,
+    /// Bright beam on a dark background.
+    Bright,
+}
+
+impl Polarity {
+    /// +1 for a valley (dark line), −1 for a ridge.
+    pub fn sign(self) -> f64 {
+        match self {
+            Polarity::Dark => 1.0,
+            Polarity::Bright => -1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinePoint {
+    pub p: [f64; 2],
+    /// Unit normal across the line.
+    pub n: [f64; 2],
+    /// Scale-normalised line strength σ²|λ| (in image units, 0..1 full scale).
+    pub strength: f64,
+}
+
+/// Refines a guess to the line centre by Steger's criterion, moving at most two pixels.
+pub fn refine(img: &Image, k: &Kernels, pol: Polarity, guess: [f64; 2]) -> Option<LinePoint> {
+    let (mut qx, mut qy) = (guess[0].round() as i64, guess[1].round() as i64);
+    for _ in 0..3 {
+        if qx < 1 || qy < 1 || qx >= img.width as i64 - 1 || qy >= img.height as i64 - 1 {
+            return None;
+        }
+        let jet = Jet::at(img, k, qx, qy);
+        let (l, n) = jet.principal();
+        if l * pol.sign() <= 0.0 {
+            return None;
+        }
+        let t = jet.line_offset(n)?;
+        let (dx, dy) = (t * n[0], t * n[1]);
+        // 0.55, not 0.5: a line exactly between two pixel centres is ±0.5 from both, and a
+        // strict test would reject it from both sides
+        if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
+            return Some(LinePoint {
+                p: [qx as f64 + dx, qy as f64 + dy],
+                n,
+                strength: l.abs() * k.sigma * k.sigma,
+            });
+        }
+        if dx.abs() > 2.5 || dy.abs() > 2.5 {
+            return None;
+        }
+        qx += dx.round() as i64;
+        qy += dy.round() as i64;
+    }
+    None
+}
+
+/// Searches along `n` from `c` within ±`band` px for the line, then refines it.
+/// The coarse search takes the extremum of the raw profile (three samples along the
+/// tangent averaged), preferring positions near the prediction.
+pub fn search_normal(
+    img: &Image,
+    k: &Kernels,
+    pol: Polarity,
+    c: [f64; 2],
+    n: [f64; 2],
+    band: f64,
+) -> Option<LinePoint> {
+    let steps = band.ceil() as i64;
+    let t = [-n[1], n[0]];
+    let mut best = (f64::INFINITY, 0i64);
+    let mut prof = Vec::with_capacity((2 * steps + 1) as usize);
+    for j in -steps..=steps {
+        let (x, y) = (c[0] + j as f64 * n[0], c[1] + j as f64 * n[1]);
+        if !img.inside(x, y, 1.0) {
+            prof.push(f64::NAN);
+            continue;
+        }
+        let v = (img.bilinear(x - t[0], y - t[1])
+            + img.bilinear(x, y)
+            + img.bilinear(x + t[0], y + t[1])) as f64;
+        prof.push(v);
+    }
+    for (i, j) in (-steps..=steps).enumerate() {
+        let v = prof[i];
+        if v.is_nan() {
+            continue;
+        }
+        let score = pol.sign() * v + 1e-4 * (j as f64).abs();
+        if score < best.0 {
+            best = (score, j);
+        }
+    }
+    if !best.0.is_finite() {
+        return None;
+    }
+    let j = best.1 as f64;
+    let lp = refine(img, k, pol, [c[0] + j * n[0], c[1] + j * n[1]])?;
+    // must lie within the band of the prediction
+    let off = (lp.p[0] - c[0]) * n[0] + (lp.p[1] - c[1]) * n[1];
+    (off.abs() <= band + 0.5).then_some(lp)
+}
+
+/// All Steger points of a frame whose strength exceeds `threshold`, as a per-pixel map.
+pub struct PointMap {
+    pub width: usize,
+    pub height: usize,
+    pub points: Vec<LinePoint>,
+    /// index into `points` + 1, per pixel (0: none)
+    pub at: Vec<u32>,
+}
+
+/// Runs the detector at every pixel (separable filtering), keeping points of the given
+/// polarity above `threshold`, or above a noise-based threshold when `None`.
+pub fn detect_all(
+    img: &Image,
+    k: &Kernels,
+    pol: Polarity,
+    threshold: Option<f64>,
+    keep: impl Fn(usize, usize) -> bool,
+) -> PointMap {
+    let (w, h) = (img.width, img.height);
+    let r = k.radius as usize;
+    let n = 2 * r + 1;
+    let ker = |kk: &[f64], i: usize| kk[i];
+    let (g, g1, g2) = kernels_of(k);
+    // horizontal pass: smooth, d/dx, d²/dx²
+    let mut hs = vec![0.0f32; w * h];
+    let mut hd = vec![0.0f32; w * h];
+    let mut hdd = vec![0.0f32; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (mut a, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64);
+            for i in 0..n {
+                let xx = (x as i64 + i as i64 - r as i64).clamp(0, w as i64 - 1) as usize;
+                let v = img.data[y * w + xx] as f64;
+                a += ker(&g, i) * v;
+                b += ker(&g1, n - 1 - i) * v;
+                c += ker(&g2, i) * v;
+            }
+            hs[y * w + x] = a as f32;
+            hd[y * w + x] = b as f32;
+            hdd[y * w + x] = c as f32;
+        }
+    }
+    let mut jets = vec![[0.0f32; 5]; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut j = [0.0f64; 5];
+            for i in 0..n {
+                let yy = (y as i64 + i as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
+                let idx = yy * w + x;
+                j[0] += g[i] * hd[idx] as f64; // rx
+                j[1] += g1[n - 1 - i] * hs[idx] as f64; // ry
+                j[2] += g[i] * hdd[idx] as f64; // rxx
+                j[3] += g1[n - 1 - i] * hd[idx] as f64; // rxy
+                j[4] += g2[i] * hs[idx] as f64; // ryy
+            }
+            jets[y * w + x] = [
+                j[0] as f32,
+                j[1] as f32,
+                j[2] as f32,
+                j[3] as f32,
+                j[4] as f32,
+            ];
+        }
+    }
+    let mut strength = vec![0.0f32; w * h];
+    let mut cand = Vec::new();
+    for y in r..h.saturating_sub(r) {
+        for x in r..w.saturating_sub(r) {
+            if !keep(x, y) {
+                continue;
+            }
+            let j = jets[y * w + x];
+            let jet = Jet {
+                v: 0.0,
+                rx: j[0] as f64,
+                ry: j[1] as f64,
+                rxx: j[2] as f64,
+                rxy: j[3] as f64,
+                ryy: j[4] as f64,
+            };
+            let (l, nn) = jet.principal();
+            if l * pol.sign() <= 0.0 {
+                continue;
+            }
+            let s = (l.abs() * k.sigma * k.sigma) as f32;
+            strength[y * w + x] = s;
+            if let Some(t) = jet.line_offset(nn) {
+                let (dx, dy) = (t * nn[0], t * nn[1]);
+                if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
+                    cand.push((x, y, [x as f64 + dx, y as f64 + dy], nn, s as f64));
+                }
+            }
+        }
+    }
+    let thr = threshold.unwrap_or_else(|| {
+        let mut v: Vec<f32> = strength
+            .iter()
+            .step_by(7)
+            .copied()
+            .filter(|s| *s > 0.0)
+            .collect();
+        if v.is_empty() {
+            return f64::INFINITY;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        let med = v[v.len() / 2] as f64;
+        let mad = {
+            let mut d: Vec<f64> = v.iter().map(|s| (*s as f64 - med).abs()).collect();
+            d.sort_by(|a, b| a.total_cmp(b));
+            d[d.len() / 2]
+        };
+        med + 10.0 * 1.4826 * mad.max(1e-6)
+    });
+    let mut map = PointMap {
+        width: w,
+        height: h,
+        points: Vec::new(),
+        at: vec![0; w * h],
+    };
+    for (x, y, p, nn, s) in cand {
+        if s >= thr {
+            map.points.push(LinePoint {
+                p,
+                n: nn,
+                strength: s,
+            });
+            map.at[y * w + x] = map.points.len() as u32;
+        }
+    }
+    map
+}
+
+fn kernels_of(k: &Kernels) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    k.parts()
+}
+
+impl PointMap {
+    /// Points within `radius` of `c`.
+    pub fn near(&self, c: [f64; 2], radius: f64) -> Vec<usize> {
+        let r = radius.ceil() as i64;
+        let (cx, cy) = (c[0].round() as i64, c[1].round() as i64);
+        let mut out = Vec::new();
+        for y in (cy - r).max(0)..=(cy + r).min(self.height as i64 - 1) {
+            for x in (cx - r).max(0)..=(cx + r).min(self.width as i64 - 1) {
+                let id = self.at[y as usize * self.width + x as usize];
+                if id > 0 {
+                    let p = self.points[id as usize - 1].p;
+                    if (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) <= radius * radius {
+                        out.push(id as usize - 1);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Walks from `start` in direction `dir`, step by step to the next point ahead, allowing
+    /// gaps up to `max_gap` px and turns up to 35° per step. Returns the ordered chain.
+    pub fn walk(
+        &self,
+        start: [f64; 2],
+        dir: [f64; 2],
+        max_gap: f64,
+        max_len: f64,
+    ) -> Vec<[f64; 2]> {
+        let mut chain = vec![start];
+        let mut used = std::collections::HashSet::new();
+        let mut p = start;
+        let mut d = dir;
+        let mut len = 0.0;
+        while len < max_len {
+            let mut best: Option<(f64, usize)> = None;
+            let mut radius = 2.0;
+            while radius <= max_gap && best.is_none() {
+                for id in self.near(p, radius) {
+                    if used.contains(&id) {
+                        continue;
+                    }
+                    let q = self.points[id].p;
+                    let (vx, vy) = (q[0] - p[0], q[1] - p[1]);
+                    let dist = (vx * vx + vy * vy).sqrt();
+                    if dist < 0.6 {
+                        continue;
+                    }
+                    let cos = (vx * d[0] + vy * d[1]) / dist;
+                    if cos < 0.82 {
+                        continue;
+                    }
+                    let score = dist * (2.0 - cos);
+                    if best.map(|b| score < b.0).unwrap_or(true) {
+                        best = Some((score, id));
+                    }
+                }
+                radius += 1.0;
+            }
+            let Some((_, id)) = best else { break };
+            // mark everything close behind as used so the walk cannot turn back
+            for j in self.near(p, 1.2) {
+                used.insert(j);
+            }
+            used.insert(id);
+            let q = self.points[id].p;
+            let (vx, vy) = (q[0] - p[0], q[1] - p[1]);
+            let dist = (vx * vx + vy * vy).sqrt();
+            // smooth the direction over the last few steps
+            d = [0.6 * d[0] + 0.4 * vx / dist, 0.6 * d[1] + 0.4 * vy / dist];
+            let dn = (d[0] * d[0] + d[1] * d[1]).sqrt();
+            d = [d[0] / dn, d[1] / dn];
+            len += dist;
+            p = q;
+            chain.push(q);
+        }
+        chain
+    }
+}
