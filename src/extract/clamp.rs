@@ -130,10 +130,12 @@ impl ClampGeometry {
             )));
         }
         let mid = 0.5 * (block + bg);
-        // coarse side edges at 8 px depth
-        let c8 = [root_end[0] + 8.0 * d[0], root_end[1] + 8.0 * d[1]];
-        let left = crossing(img, c8, [-side[0], -side[1]], 200.0, mid);
-        let right = crossing(img, c8, side, 200.0, mid);
+        // coarse side edges well inside the block, so a tilted scan cannot leave it through
+        // its face before reaching a side
+        let depth0 = 15.0;
+        let c0 = [root_end[0] + depth0 * d[0], root_end[1] + depth0 * d[1]];
+        let left = crossing(img, c0, [-side[0], -side[1]], 250.0, mid);
+        let right = crossing(img, c0, side, 250.0, mid);
         let (Some(l0), Some(r0)) = (left, right) else {
             return Err(ClampError::NotFound(
                 "the block beyond the root has no side edges in view".into(),
@@ -147,47 +149,62 @@ impl ClampGeometry {
                 2.0 * hw0
             )));
         }
-        // depth of the block along d
-        let cmid = [c8[0] + centre_off * side[0], c8[1] + centre_off * side[1]];
-        let depth_end = crossing(img, cmid, d, 400.0, mid).map(|t| t + 8.0);
-        // face: crossings walking from the beam side into the block, off the beam
+        // the face: crossings walking from the beam's side into the block, off the beam
         let mut face_pts = Vec::new();
-        for frac in [-0.7, -0.5, -0.3, 0.3, 0.5, 0.7] {
+        for frac in [-0.75, -0.6, -0.45, -0.3, 0.3, 0.45, 0.6, 0.75] {
             let o = centre_off + frac * hw0;
             let start = [
                 root_end[0] - 8.0 * d[0] + o * side[0],
                 root_end[1] - 8.0 * d[1] + o * side[1],
             ];
-            if let Some(t) = crossing(img, start, d, 30.0, mid) {
+            if let Some(t) = crossing(img, start, d, 40.0, mid) {
                 face_pts.push([start[0] + t * d[0], start[1] + t * d[1]]);
             }
         }
-        let Some((face_c, _)) = fit_line(&face_pts) else {
+        let Some((face_c, face_dir)) = fit_line(&face_pts) else {
             return Err(ClampError::NotFound(
                 "no clamp face found at the beam's root".into(),
             ));
         };
-        let face_t = (face_c[0] - root_end[0]) * d[0] + (face_c[1] - root_end[1]) * d[1];
-        // side edges over the block's depth
-        let depth = depth_end
-            .map(|e| e - face_t)
-            .unwrap_or(60.0)
-            .clamp(6.0, 60.0);
+        // the face is perpendicular to the rest axis: a first axis from the face itself
+        let mut axis0 = [-face_dir[1], face_dir[0]];
+        if axis0[0] * -d[0] + axis0[1] * -d[1] < 0.0 {
+            axis0 = [-axis0[0], -axis0[1]];
+        }
+        // the face point under the block's centre
+        let centre_pt = [
+            root_end[0] + centre_off * side[0],
+            root_end[1] + centre_off * side[1],
+        ];
+        let along_face =
+            (centre_pt[0] - face_c[0]) * face_dir[0] + (centre_pt[1] - face_c[1]) * face_dir[1];
+        let face_mid = [
+            face_c[0] + along_face * face_dir[0],
+            face_c[1] + along_face * face_dir[1],
+        ];
+        // block depth along the axis
+        let depth_end = crossing(
+            img,
+            [face_mid[0] - 3.0 * axis0[0], face_mid[1] - 3.0 * axis0[1]],
+            [-axis0[0], -axis0[1]],
+            400.0,
+            mid,
+        )
+        .map(|t| t + 3.0);
+        let depth = depth_end.unwrap_or(60.0).clamp(6.0, 60.0);
+        // side edges over the block's depth, scanned along the face
         let (mut lp, mut rp) = (Vec::new(), Vec::new());
-        let mut t = face_t + 3.0;
-        while t < face_t + depth - 3.0 {
-            let c = [
-                root_end[0] + t * d[0] + centre_off * side[0],
-                root_end[1] + t * d[1] + centre_off * side[1],
-            ];
+        let mut t = 3.0;
+        while t < depth - 3.0 {
+            let c = [face_mid[0] - t * axis0[0], face_mid[1] - t * axis0[1]];
             if !img.inside(c[0], c[1], 2.0) {
                 break;
             }
-            if let Some(a) = crossing(img, c, [-side[0], -side[1]], hw0 + 10.0, mid) {
-                lp.push([c[0] - a * side[0], c[1] - a * side[1]]);
+            if let Some(a) = crossing(img, c, [-face_dir[0], -face_dir[1]], hw0 + 12.0, mid) {
+                lp.push([c[0] - a * face_dir[0], c[1] - a * face_dir[1]]);
             }
-            if let Some(b) = crossing(img, c, side, hw0 + 10.0, mid) {
-                rp.push([c[0] + b * side[0], c[1] + b * side[1]]);
+            if let Some(b) = crossing(img, c, face_dir, hw0 + 12.0, mid) {
+                rp.push([c[0] + b * face_dir[0], c[1] + b * face_dir[1]]);
             }
             t += 1.0;
         }
@@ -196,9 +213,9 @@ impl ClampGeometry {
                 "the clamp block's side edges could not be traced".into(),
             ));
         };
-        // axis: mean of both edge directions, pointing away from the clamp (−d)
+        // axis: mean of both edge directions, pointing away from the clamp
         let orient = |v: [f64; 2]| {
-            if v[0] * -d[0] + v[1] * -d[1] < 0.0 {
+            if v[0] * axis0[0] + v[1] * axis0[1] < 0.0 {
                 [-v[0], -v[1]]
             } else {
                 v
@@ -208,24 +225,35 @@ impl ClampGeometry {
         let axis = normalize([ld[0] + rd[0], ld[1] + rd[1]]);
         let w_dir = w_of_axis(axis);
         let half_width = 0.5 * ((rc[0] - lc[0]) * w_dir[0] + (rc[1] - lc[1]) * w_dir[1]).abs();
-        // root: the beam's line just above the face, met with the face line (⟂ axis)
-        let face = [root_end[0] + face_t * d[0], root_end[1] + face_t * d[1]];
-        let near: Vec<[f64; 2]> = beam
-            .iter()
-            .copied()
-            .filter(|p| {
-                let h = (p[0] - face[0]) * axis[0] + (p[1] - face[1]) * axis[1];
-                (2.5..14.0).contains(&h)
-            })
-            .collect();
-        let root = match fit_line(&near) {
-            Some((c, dir)) => {
-                // solve c + λ dir on the face line: (q − face)·axis = 0
-                let denom = dir[0] * axis[0] + dir[1] * axis[1];
-                let lam = -((c[0] - face[0]) * axis[0] + (c[1] - face[1]) * axis[1]) / denom;
-                [c[0] + lam * dir[0], c[1] + lam * dir[1]]
+        // root: where the beam meets the face. Near the clamp the beam leaves along the axis,
+        // so its transverse offset is a + c h² (no linear term) in the height h above the face.
+        let mut m = nalgebra::Matrix2::<f64>::zeros();
+        let mut v = nalgebra::Vector2::<f64>::zeros();
+        for p in beam {
+            let (dx, dy) = (p[0] - face_mid[0], p[1] - face_mid[1]);
+            let h = dx * axis[0] + dy * axis[1];
+            if (2.5..16.0).contains(&h) {
+                let w = dx * w_dir[0] + dy * w_dir[1];
+                let b = nalgebra::Vector2::new(1.0, h * h);
+                m += b * b.transpose();
+                v += b * w;
             }
-            None => face,
+        }
+        let offset = m
+            .try_inverse()
+            .map(|inv| (inv * v)[0])
+            .unwrap_or(centre_off);
+        // the root on the face line at that transverse offset
+        let root = {
+            let q = [
+                face_mid[0] + offset * w_dir[0],
+                face_mid[1] + offset * w_dir[1],
+            ];
+            // slide along the axis back onto the face line (q − face_c)·n = 0, n ⟂ face
+            let n = [-face_dir[1], face_dir[0]];
+            let dist = (q[0] - face_c[0]) * n[0] + (q[1] - face_c[1]) * n[1];
+            let denom = axis[0] * n[0] + axis[1] * n[1];
+            [q[0] - dist / denom * axis[0], q[1] - dist / denom * axis[1]]
         };
         let mut g = ClampGeometry {
             axis,
@@ -306,8 +334,14 @@ impl ClampGeometry {
                 continue;
             }
             // background from the outer 6 px of each margin, as a straight line across
-            let bl = (0..6).map(|i| img.at(x0 + i, y)).sum::<f32>() as f64 / 6.0;
-            let br = (0..6).map(|i| img.at(x1 - i, y)).sum::<f32>() as f64 / 6.0;
+            // medians: a hot pixel in a margin must not tilt the row's background
+            let med6 = |f: &dyn Fn(i64) -> f32| -> f64 {
+                let mut v: Vec<f32> = (0..6).map(f).collect();
+                v.sort_by(|a, b| a.total_cmp(b));
+                0.5 * (v[2] + v[3]) as f64
+            };
+            let bl = med6(&|i| img.at(x0 + i, y));
+            let br = med6(&|i| img.at(x1 - i, y));
             let (xl, xr) = (x0 as f64 + 2.5, x1 as f64 - 2.5);
             let (mut sw, mut swx) = (0.0, 0.0);
             for x in x0..=x1 {
@@ -331,7 +365,22 @@ impl ClampGeometry {
             return None;
         }
         let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
-        let dir = line_direction(&pts)?;
+        let (c, dir) = fit_line(&pts)?;
+        // refit without rows a hot pixel or dirt pulled off the line
+        let resid: Vec<f64> = pts
+            .iter()
+            .map(|p| ((p[0] - c[0]) * -dir[1] + (p[1] - c[1]) * dir[0]).abs())
+            .collect();
+        let mut sorted = resid.clone();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let cut = (4.0 * sorted[sorted.len() / 2]).max(0.05);
+        let kept: Vec<[f64; 2]> = pts
+            .iter()
+            .zip(&resid)
+            .filter(|(_, r)| **r <= cut)
+            .map(|(p, _)| *p)
+            .collect();
+        let dir = line_direction(&kept).unwrap_or(dir);
         Some(if dir[0] * self.axis[0] + dir[1] * self.axis[1] < 0.0 {
             [-dir[0], -dir[1]]
         } else {

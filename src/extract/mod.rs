@@ -225,8 +225,17 @@ pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup
     let mut errors = Vec::new();
     let mut found: Option<(f32, ClampGeometry)> = None;
     for (end, other) in [(e1, e2), (e2, e1)] {
-        // the beam's direction near this end, pointing out of the beam
-        let dir0 = [other[0] - end[0], other[1] - end[1]];
+        // the beam's local direction at this end, from the points within 6 px of it (the
+        // direction to the other end can be far off on a strongly bent beam)
+        let near = map.near(end, 6.0);
+        let (cx, cy) = near.iter().fold((0.0, 0.0), |a, &i| {
+            (a.0 + map.points[i].p[0], a.1 + map.points[i].p[1])
+        });
+        let cnt = near.len().max(1) as f64;
+        let mut dir0 = [cx / cnt - end[0], cy / cnt - end[1]];
+        if dir0[0].hypot(dir0[1]) < 0.5 {
+            dir0 = [other[0] - end[0], other[1] - end[1]];
+        }
         let l = (dir0[0] * dir0[0] + dir0[1] * dir0[1]).sqrt();
         let chain = map.walk(end, [dir0[0] / l, dir0[1] / l], 4.0, 60.0);
         if chain.len() < 8 {
@@ -285,6 +294,11 @@ struct Tracker<'a> {
     opts: &'a ExtractOptions,
     k: Kernels,
     reach_px: f64,
+    /// The beam's length in px where the scale is known; otherwise learnt as the longest
+    /// recent detection. Predictions reach it: the beam is inextensible, and a tip that a
+    /// frame's motion blur hid must still be searched for in the next.
+    length_px: Option<f64>,
+    recent_lengths: VecDeque<f64>,
     history: VecDeque<Vec<[f64; 2]>>,
     base: VecDeque<f64>,
 }
@@ -354,6 +368,23 @@ impl<'a> Tracker<'a> {
             } else {
                 3.0
             });
+        }
+        // reach the beam's length along the last predicted direction
+        let target = self
+            .length_px
+            .or_else(|| self.recent_lengths.iter().copied().reduce(f64::max))
+            .unwrap_or(0.0);
+        let have = step * (pred.len() - 1) as f64;
+        if pred.len() >= 3 && target > have {
+            let k = pred.len();
+            let (a, b) = (pred[k - 3], pred[k - 1]);
+            let d = [(b[0] - a[0]) / (2.0 * step), (b[1] - a[1]) / (2.0 * step)];
+            let extra = ((target - have) / step).ceil() as usize;
+            let last_motion = *motion.last().unwrap();
+            for j in 1..=extra {
+                pred.push([b[0] + d[0] * step * j as f64, b[1] + d[1] * step * j as f64]);
+                motion.push(last_motion + 0.5 * step * j as f64);
+            }
         }
         Some((pred, motion))
     }
@@ -450,7 +481,9 @@ impl<'a> Tracker<'a> {
             }
             let band = if i < n { band } else { 2.0 };
             let hit = ridge::search_normal(img, &self.k, pol, c, nrm, band).filter(|lp| {
-                if lp.strength <= 0.25 * self.setup.beam_strength {
+                if lp.strength
+                    <= (0.12 * self.setup.beam_strength).max(5.0 * self.setup.strength_noise)
+                {
                     return false;
                 }
                 // every point must advance from the last one along the chain, or the
@@ -572,6 +605,12 @@ impl<'a> Tracker<'a> {
             self.base.push_back(b);
             if self.base.len() > 3 {
                 self.base.pop_front();
+            }
+        }
+        if let Some(c) = &curve {
+            self.recent_lengths.push_back(c.end_s);
+            if self.recent_lengths.len() > 30 {
+                self.recent_lengths.pop_front();
             }
         }
         match &curve {
@@ -752,6 +791,8 @@ pub fn extract(
                 opts,
                 k: k.clone(),
                 reach_px,
+                length_px: opts.mm_per_px.map(|s| opts.length_mm / s),
+                recent_lengths: VecDeque::new(),
                 history: VecDeque::new(),
                 base: VecDeque::new(),
             };
@@ -789,12 +830,15 @@ pub fn extract(
             if lens.is_empty() {
                 return Err(ExtractError::NoBeam(path));
             }
-            let med = median(&mut lens);
+            // the upper quartile: motion blur hides a moving tip and shortens detections,
+            // while frames near the turning points, where the tip is nearly still, are right
+            lens.sort_by(|a, b| a.total_cmp(b));
+            let med = lens[(3 * lens.len()) / 4];
             let mut dev: Vec<f64> = lens.iter().map(|l| (l - med).abs()).collect();
             let mad = median(&mut dev);
             ScaleReport {
                 mm_per_px: l_mm / med,
-                source: format!("inferred from the beam length {l_mm} mm and the median detected length {med:.2} px"),
+                source: format!("inferred from the beam length {l_mm} mm and the upper-quartile detected length {med:.2} px"),
                 spread: Some(1.4826 * mad / med),
                 frames_used: lens.len(),
             }
@@ -869,7 +913,6 @@ pub fn extract(
             rot += (2.0 * std::f64::consts::PI)
                 * ((prev - rot) / (2.0 * std::f64::consts::PI)).round();
         }
-        last_rot = Some(rot);
         let dev = c.end_s - l_px;
         let snr = t.median_strength / su.strength_noise;
         let q_found = ((t.found_fraction - 0.85) / 0.1).clamp(0.0, 1.0);
@@ -882,6 +925,10 @@ pub fn extract(
         } else {
             FrameStatus::LowQuality
         };
+        // unwrap against good frames only, so one bad frame cannot shift all later ones
+        if status == FrameStatus::Ok {
+            last_rot = Some(rot);
+        }
         records.push(FrameRecord {
             frame: t.frame,
             t_s: time,
