@@ -109,6 +109,34 @@ impl ClampGeometry {
         let d = normalize(into_clamp);
         let side = [-d[1], d[0]];
         let bg = img.median_level();
+        // the detected beam may stop short of the face: walk on until the block starts
+        let probe0 = |t: f64| -> f32 {
+            let mut v: Vec<f32> = [-2.0, 0.0, 2.0]
+                .iter()
+                .map(|o| {
+                    img.bilinear(
+                        root_end[0] + t * d[0] + o * side[0],
+                        root_end[1] + t * d[1] + o * side[1],
+                    )
+                })
+                .collect();
+            v.sort_by(|a, b| a.total_cmp(b));
+            v[1]
+        };
+        let mut gap = 0.0;
+        let mut t = 2.0;
+        while t < 40.0 {
+            let (x, y) = (root_end[0] + t * d[0], root_end[1] + t * d[1]);
+            if !img.inside(x, y, 3.0) {
+                break;
+            }
+            if (probe0(t) - bg).abs() > 0.15 {
+                gap = (t - 3.0).max(0.0);
+                break;
+            }
+            t += 1.0;
+        }
+        let root_end = [root_end[0] + gap * d[0], root_end[1] + gap * d[1]];
         let probe = |t: f64, o: f64| {
             img.bilinear(
                 root_end[0] + t * d[0] + o * side[0],
