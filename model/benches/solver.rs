@@ -1,1 +1,101 @@
-fn main() {}
+//! Solver benchmark (`cargo bench -p beamscope-model`): the whole 8–11 Hz curve at
+//! a_z = 0.3027 with N = 6 and stability by continuation, the same curve by brute force
+//! (time integration to steady state, sweeping up and down), and time against accuracy
+//! over the number of modes, the quadrature order and the integration tolerance.
+//! Writes bench/solver.json at the workspace root.
+
+use beamscope_model::continuation::{continue_branch, ContinuationSettings, Silent};
+use beamscope_model::integrate::Tolerances;
+use beamscope_model::orbit::{peaks_of, periodic_orbit, simulate, tip_history, ShootingSettings};
+use beamscope_model::quadrature::QuadratureOrder;
+use beamscope_model::{BeamGroups, Excitation, ExactModel};
+use std::time::Instant;
+
+fn main() {
+    let quick = std::env::var_os("BEAMSCOPE_BENCH_QUICK").is_some();
+    let g = BeamGroups::reference();
+    let a_z = 0.3027;
+    let (w0, w1) = (g.omega_from_hz(8.0), g.omega_from_hz(11.0));
+    let model = ExactModel::new(g, 6, QuadratureOrder::for_modes(6));
+    let exc = Excitation { a_z, eta_d: 0.0037, omega: w0 };
+    let t = Instant::now();
+    let branch = continue_branch(&model, &exc, &ContinuationSettings::frequency_sweep(w0, w1), None, &mut Silent).unwrap();
+    let continuation_s = t.elapsed().as_secs_f64();
+    let peak = branch.points.iter().map(|p| p.peaks.w_d).fold(0.0, f64::max);
+    println!("continuation, N=6, a_z=0.3027, 8-11 Hz: {continuation_s:.2} s, {} points, peak w_d {peak:.5}", branch.points.len());
+
+    // brute force: up and down sweeps, each frequency integrated until the peaks settle
+    let n_freq = if quick { 8 } else { 31 };
+    let tol = Tolerances::default();
+    let t = Instant::now();
+    let mut brute = Vec::new();
+    for dir in [1.0, -1.0] {
+        let mut x = vec![0.0; 12];
+        for i in 0..n_freq {
+            let f = if dir > 0.0 { i } else { n_freq - 1 - i } as f64;
+            let omega = w0 + (w1 - w0) * f / (n_freq - 1) as f64;
+            let e = Excitation { omega, ..exc };
+            let mut last = f64::NAN;
+            for _ in 0..60 {
+                let sim = simulate(&model, &e, &x, 10, 256, &tol).unwrap();
+                let p = peaks_of(&tip_history(&model, sim.periods.last().unwrap()));
+                x = sim.end;
+                if ((p.w_d - last) / p.w_d).abs() < 1e-6 {
+                    break;
+                }
+                last = p.w_d;
+            }
+            brute.push((omega, dir, last));
+        }
+    }
+    let brute_s = t.elapsed().as_secs_f64();
+    println!("brute force, {n_freq} frequencies up and down: {brute_s:.2} s");
+
+    // time against accuracy at 9.45 Hz on the upper branch (reference: N = 12, fine rule)
+    let omega = g.omega_from_hz(9.45);
+    let near = branch.points.iter().min_by(|a, b| (a.parameter_value - omega).abs().total_cmp(&(b.parameter_value - omega).abs())).unwrap();
+    let orbit_for = |n: usize, order: QuadratureOrder, rtol: f64| {
+        let m = ExactModel::new(g, n, order);
+        let mut guess = vec![0.0; 2 * n];
+        for k in 0..n.min(6) {
+            guess[k] = near.x0[k];
+            guess[n + k] = near.x0[6 + k];
+        }
+        let s = ShootingSettings {
+            tolerances: Tolerances { rtol, atol: rtol, max_steps: 2_000_000 },
+            ..Default::default()
+        };
+        let t = Instant::now();
+        let o = periodic_orbit(&m, &Excitation { omega, ..exc }, &guess, &s).unwrap();
+        (t.elapsed().as_secs_f64(), o.peaks)
+    };
+    let n_ref = if quick { 8 } else { 12 };
+    let (_, reference) = orbit_for(n_ref, QuadratureOrder { panels: 12, points_per_panel: 8 }, 1e-10);
+    let mut rows = Vec::new();
+    let modes: &[usize] = if quick { &[2, 4, 6] } else { &[2, 4, 6, 8, 10] };
+    for &n in modes {
+        let (s, p) = orbit_for(n, QuadratureOrder::for_modes(n), 1e-8);
+        rows.push(format!("{{\"setting\":\"modes\",\"value\":{n},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+        println!("N={n}: {s:.3} s per orbit, w_d error {:.2e}", (p.w_d / reference.w_d - 1.0).abs());
+    }
+    for panels in [2, 3, 4, 6] {
+        let (s, p) = orbit_for(6, QuadratureOrder { panels, points_per_panel: 8 }, 1e-8);
+        rows.push(format!("{{\"setting\":\"quadrature_panels_x8\",\"value\":{panels},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+    }
+    for rtol in [1e-6, 1e-7, 1e-8, 1e-9] {
+        let (s, p) = orbit_for(6, QuadratureOrder::for_modes(6), rtol);
+        rows.push(format!("{{\"setting\":\"rtol\",\"value\":{rtol:e},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+    }
+    let brute_json: Vec<String> = brute.iter().map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]")).collect();
+    let json = format!(
+        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"seconds\": {continuation_s:.3}, \"points\": {}, \"peak_w_d\": {peak:.6}, \"target_seconds\": 2.0}},\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        branch.points.len(),
+        brute_json.join(","),
+        rows.join(",\n")
+    );
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench");
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(root.join("solver.json"), json).unwrap();
+    println!("wrote bench/solver.json");
+}

@@ -348,10 +348,13 @@ pub fn read_header(header_path: &Path) -> Result<PhotronHeader> {
     }
 }
 
+/// Frames are read with positional reads into one reused buffer: memory stays at one
+/// frame whatever the file's size (a memory map would grow the resident set with it).
 pub struct Mraw {
     info: FootageInfo,
     header: PhotronHeader,
-    map: memmap2::Mmap,
+    file: std::fs::File,
+    buf: Vec<u8>,
     frame_bytes: usize,
 }
 
@@ -419,10 +422,7 @@ impl Mraw {
         } else {
             header.frames
         };
-        // SAFETY: read-only map of a file we do not write; a concurrent truncation by another
-        // process is the only hazard, as for any reader of camera files.
-        let map =
-            unsafe { memmap2::Mmap::map(&file) }.map_err(|e| FootageError::io(&raw_path, e))?;
+        
         let sources = header.sources.clone();
         let info = FootageInfo {
             format: format!("photron-mraw-{}bit", header.storage_bits),
@@ -437,10 +437,11 @@ impl Mraw {
             sources,
             warnings,
         };
-        Ok(Mraw {
+                Ok(Mraw {
             info,
             header,
-            map,
+            file,
+            buf: vec![0; frame_bytes],
             frame_bytes,
         })
     }
@@ -453,7 +454,11 @@ impl FrameSource for Mraw {
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
         check_index(&self.info, index)?;
-        let bytes = &self.map[index * self.frame_bytes..(index + 1) * self.frame_bytes];
+                use std::os::unix::fs::FileExt;
+        self.file
+            .read_exact_at(&mut self.buf, (index * self.frame_bytes) as u64)
+            .map_err(|e| FootageError::io(&self.info.path, e))?;
+        let bytes = &self.buf[..];
         let n = self.header.width * self.header.height;
         let pixels = match self.header.storage_bits {
             8 => Pixels::U8(bytes.to_vec()),
