@@ -8,7 +8,7 @@ use beamscope_model::continuation::{continue_branch, ContinuationSettings, Silen
 use beamscope_model::integrate::Tolerances;
 use beamscope_model::orbit::{peaks_of, periodic_orbit, simulate, tip_history, ShootingSettings};
 use beamscope_model::quadrature::QuadratureOrder;
-use beamscope_model::{BeamGroups, Excitation, ExactModel};
+use beamscope_model::{BeamGroups, ExactModel, Excitation};
 use std::time::Instant;
 
 fn main() {
@@ -17,11 +17,26 @@ fn main() {
     let a_z = 0.3027;
     let (w0, w1) = (g.omega_from_hz(8.0), g.omega_from_hz(11.0));
     let model = ExactModel::new(g, 6, QuadratureOrder::for_modes(6));
-    let exc = Excitation { a_z, eta_d: 0.0037, omega: w0 };
+    let exc = Excitation {
+        a_z,
+        eta_d: 0.0037,
+        omega: w0,
+    };
     let t = Instant::now();
-    let branch = continue_branch(&model, &exc, &ContinuationSettings::frequency_sweep(w0, w1), None, &mut Silent).unwrap();
+    let branch = continue_branch(
+        &model,
+        &exc,
+        &ContinuationSettings::frequency_sweep(w0, w1),
+        None,
+        &mut Silent,
+    )
+    .unwrap();
     let continuation_s = t.elapsed().as_secs_f64();
-    let peak = branch.points.iter().map(|p| p.peaks.w_d).fold(0.0, f64::max);
+    let peak = branch
+        .points
+        .iter()
+        .map(|p| p.peaks.w_d)
+        .fold(0.0, f64::max);
     println!("continuation, N=6, a_z=0.3027, 8-11 Hz: {continuation_s:.2} s, {} points, peak w_d {peak:.5}", branch.points.len());
 
     // brute force: up and down sweeps, each frequency integrated until the peaks settle
@@ -53,7 +68,15 @@ fn main() {
 
     // time against accuracy at 9.45 Hz on the upper branch (reference: N = 12, fine rule)
     let omega = g.omega_from_hz(9.45);
-    let near = branch.points.iter().min_by(|a, b| (a.parameter_value - omega).abs().total_cmp(&(b.parameter_value - omega).abs())).unwrap();
+    let near = branch
+        .points
+        .iter()
+        .min_by(|a, b| {
+            (a.parameter_value - omega)
+                .abs()
+                .total_cmp(&(b.parameter_value - omega).abs())
+        })
+        .unwrap();
     let orbit_for = |n: usize, order: QuadratureOrder, rtol: f64| {
         let m = ExactModel::new(g, n, order);
         let mut guess = vec![0.0; 2 * n];
@@ -62,7 +85,11 @@ fn main() {
             guess[n + k] = near.x0[6 + k];
         }
         let s = ShootingSettings {
-            tolerances: Tolerances { rtol, atol: rtol, max_steps: 2_000_000 },
+            tolerances: Tolerances {
+                rtol,
+                atol: rtol,
+                max_steps: 2_000_000,
+            },
             ..Default::default()
         };
         let t = Instant::now();
@@ -70,23 +97,43 @@ fn main() {
         (t.elapsed().as_secs_f64(), o.peaks)
     };
     let n_ref = if quick { 8 } else { 12 };
-    let (_, reference) = orbit_for(n_ref, QuadratureOrder { panels: 12, points_per_panel: 8 }, 1e-10);
+    let (_, reference) = orbit_for(
+        n_ref,
+        QuadratureOrder {
+            panels: 12,
+            points_per_panel: 8,
+        },
+        1e-10,
+    );
     let mut rows = Vec::new();
     let modes: &[usize] = if quick { &[2, 4, 6] } else { &[2, 4, 6, 8, 10] };
     for &n in modes {
         let (s, p) = orbit_for(n, QuadratureOrder::for_modes(n), 1e-8);
         rows.push(format!("{{\"setting\":\"modes\",\"value\":{n},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
-        println!("N={n}: {s:.3} s per orbit, w_d error {:.2e}", (p.w_d / reference.w_d - 1.0).abs());
+        println!(
+            "N={n}: {s:.3} s per orbit, w_d error {:.2e}",
+            (p.w_d / reference.w_d - 1.0).abs()
+        );
     }
     for panels in [2, 3, 4, 6] {
-        let (s, p) = orbit_for(6, QuadratureOrder { panels, points_per_panel: 8 }, 1e-8);
+        let (s, p) = orbit_for(
+            6,
+            QuadratureOrder {
+                panels,
+                points_per_panel: 8,
+            },
+            1e-8,
+        );
         rows.push(format!("{{\"setting\":\"quadrature_panels_x8\",\"value\":{panels},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
     }
     for rtol in [1e-6, 1e-7, 1e-8, 1e-9] {
         let (s, p) = orbit_for(6, QuadratureOrder::for_modes(6), rtol);
         rows.push(format!("{{\"setting\":\"rtol\",\"value\":{rtol:e},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
     }
-    let brute_json: Vec<String> = brute.iter().map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]")).collect();
+    let brute_json: Vec<String> = brute
+        .iter()
+        .map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]"))
+        .collect();
     let json = format!(
         "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"seconds\": {continuation_s:.3}, \"points\": {}, \"peak_w_d\": {peak:.6}, \"target_seconds\": 2.0}},\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),

@@ -422,7 +422,7 @@ impl Mraw {
         } else {
             header.frames
         };
-        
+
         let sources = header.sources.clone();
         let info = FootageInfo {
             format: format!("photron-mraw-{}bit", header.storage_bits),
@@ -437,7 +437,7 @@ impl Mraw {
             sources,
             warnings,
         };
-                Ok(Mraw {
+        Ok(Mraw {
             info,
             header,
             file,
@@ -454,7 +454,7 @@ impl FrameSource for Mraw {
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
         check_index(&self.info, index)?;
-                use std::os::unix::fs::FileExt;
+        use std::os::unix::fs::FileExt;
         self.file
             .read_exact_at(&mut self.buf, (index * self.frame_bytes) as u64)
             .map_err(|e| FootageError::io(&self.info.path, e))?;
