@@ -80,10 +80,9 @@ fn main() {
     let orbit_for = |n: usize, order: QuadratureOrder, rtol: f64| {
         let m = ExactModel::new(g, n, order);
         let mut guess = vec![0.0; 2 * n];
-        for k in 0..n.min(6) {
-            guess[k] = near.x0[k];
-            guess[n + k] = near.x0[6 + k];
-        }
+        let k = n.min(6);
+        guess[..k].copy_from_slice(&near.x0[..k]);
+        guess[n..n + k].copy_from_slice(&near.x0[6..6 + k]);
         let s = ShootingSettings {
             tolerances: Tolerances {
                 rtol,
