@@ -170,3 +170,45 @@ fn a_frame_with_no_beam_and_no_clamp_is_an_error_naming_the_file() {
         .to_string();
     assert!(e.contains("no beam found"), "{e}");
 }
+
+/// Degraded footage: whatever the errors, a frame more than 1 px off the truth is never
+/// reported `ok`.
+fn assert_bad_frames_flagged(name: &str, frames: usize, mm_per_px: f64) -> (usize, usize) {
+    let mut scene =
+        Scene::from_toml_file(&fixtures().join("scenes").join(format!("{name}.toml"))).unwrap();
+    scene.frames = frames;
+    let dir = tempfile::tempdir().unwrap();
+    let summary = render(&scene, dir.path(), |_, _| {}).unwrap();
+    let opts = ExtractOptions {
+        mm_per_px: Some(mm_per_px),
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {}).unwrap();
+    let motion = build_motion(&scene).unwrap();
+    let acc = evaluate(&scene, &motion, &ex.frames, &ex.shapes, false);
+    let mut ok = 0;
+    for ((worst, status), rec) in acc.frame_max_px.iter().zip(&acc.status).zip(&ex.frames) {
+        if *status == FrameStatus::Ok {
+            ok += 1;
+            assert!(
+                *worst <= 1.0,
+                "{name}: frame {} is {worst:.2} px off but reported ok",
+                rec.frame
+            );
+        }
+    }
+    eprintln!("{name}: {ok} of {} frames ok; {acc:?}", ex.frames.len());
+    (ok, ex.frames.len())
+}
+
+#[test]
+fn long_exposure_frames_with_more_than_a_pixel_of_error_are_flagged() {
+    // frames 40–80 include the fastest part of the swing, smeared over ~15 px at 1/1600 s
+    let (ok, n) = assert_bad_frames_flagged("long_exposure", 80, 0.15);
+    assert!(ok < n, "the fast, smeared frames must not all pass");
+}
+
+#[test]
+fn low_contrast_frames_are_flagged_rather_than_guessed() {
+    assert_bad_frames_flagged("low_contrast", 24, 0.14);
+}

@@ -108,7 +108,31 @@ impl ClampGeometry {
     ) -> Result<Self, ClampError> {
         let d = normalize(into_clamp);
         let side = [-d[1], d[0]];
-        let bg = img.median_level();
+        // the background beside the beam's end, off the beam, and its noise
+        let mut ring: Vec<f32> = Vec::new();
+        for t in [-12.0, -8.0, -4.0] {
+            for o in [-9.0, -6.0, 6.0, 9.0] {
+                let (x, y) = (
+                    root_end[0] + t * d[0] + o * side[0],
+                    root_end[1] + t * d[1] + o * side[1],
+                );
+                if img.inside(x, y, 1.0) {
+                    ring.push(img.bilinear(x, y));
+                }
+            }
+        }
+        ring.sort_by(|a, b| a.total_cmp(b));
+        let bg = if ring.len() >= 4 {
+            ring[ring.len() / 2]
+        } else {
+            img.median_level()
+        };
+        let spread = if ring.len() >= 4 {
+            (ring[3 * ring.len() / 4] - ring[ring.len() / 4]) / 1.35
+        } else {
+            0.01
+        };
+        let contrast_floor = (8.0 * spread).max(0.04);
         // the detected beam may stop short of the face: walk on until the block starts
         let probe0 = |t: f64| -> f32 {
             let mut v: Vec<f32> = [-2.0, 0.0, 2.0]
@@ -125,12 +149,12 @@ impl ClampGeometry {
         };
         let mut gap = 0.0;
         let mut t = 2.0;
-        while t < 40.0 {
+        while t < 100.0 {
             let (x, y) = (root_end[0] + t * d[0], root_end[1] + t * d[1]);
             if !img.inside(x, y, 3.0) {
                 break;
             }
-            if (probe0(t) - bg).abs() > 0.15 {
+            if (probe0(t) - bg).abs() > contrast_floor {
                 gap = (t - 3.0).max(0.0);
                 break;
             }
@@ -151,7 +175,7 @@ impl ClampGeometry {
         }
         inside.sort_by(|a, b| a.total_cmp(b));
         let block = inside[inside.len() / 2];
-        if (block - bg).abs() < 0.08 {
+        if (block - bg).abs() < contrast_floor {
             return Err(ClampError::NotFound(format!(
                 "the region beyond the beam's root end at ({:.0}, {:.0}) has level {block:.2}, too close to the background {bg:.2}",
                 root_end[0], root_end[1]

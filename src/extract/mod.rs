@@ -205,9 +205,27 @@ fn noise_floor(map_strengths: &[f64]) -> f64 {
 
 /// Finds the beam, its polarity and the clamp in one frame.
 pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup, ExtractError> {
+    // a strict noise threshold first; dim, noisy footage needs a lower one
+    let mut last = ExtractError::NoBeam(path.into());
+    for k_mad in [10.0, 7.0, 5.0] {
+        match setup_at(img, k, frame, path, k_mad) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = e,
+        }
+    }
+    Err(last)
+}
+
+fn setup_at(
+    img: &Image,
+    k: &Kernels,
+    frame: usize,
+    path: &str,
+    k_mad: f64,
+) -> Result<Setup, ExtractError> {
     let mut best: Option<(usize, Polarity, ridge::PointMap, Vec<usize>)> = None;
     for pol in [Polarity::Dark, Polarity::Bright] {
-        let map = detect_all(img, k, pol, None, |_, _| true);
+        let map = ridge::detect_all_mad(img, k, pol, None, k_mad, |_, _| true);
         let comps = union_find_components(&map);
         if let Some(c) = comps.into_iter().max_by_key(|c| c.len()) {
             if best.as_ref().map(|b| c.len() > b.0).unwrap_or(true) {
@@ -919,7 +937,11 @@ pub fn extract(
         let q_res = (1.0 - (c.residual_px - 0.15) / 0.35).clamp(0.0, 1.0);
         let q_len = (1.0 - (dev.abs() - 1.5) / 2.0).clamp(0.0, 1.0);
         let q_snr = ((snr - 4.0) / 6.0).clamp(0.0, 1.0);
-        let quality = q_found.min(q_res).min(q_len).min(q_snr);
+        // how far the tip at arc length L lies past the last detected point: normally the
+        // end trim (3.5 px) plus a station; long where motion blur hid the tip
+        let extrapolated = l_px - c.s.last().copied().unwrap_or(0.0);
+        let q_tip = (1.0 - (extrapolated - 6.0) / 8.0).clamp(0.0, 1.0);
+        let quality = q_found.min(q_res).min(q_len).min(q_snr).min(q_tip);
         let status = if quality >= 0.5 {
             FrameStatus::Ok
         } else {

@@ -138,6 +138,18 @@ pub fn detect_all(
     threshold: Option<f64>,
     keep: impl Fn(usize, usize) -> bool,
 ) -> PointMap {
+    detect_all_mad(img, k, pol, threshold, 10.0, keep)
+}
+
+/// As [`detect_all`], with the noise threshold at `k_mad` robust σ above the median.
+pub fn detect_all_mad(
+    img: &Image,
+    k: &Kernels,
+    pol: Polarity,
+    threshold: Option<f64>,
+    k_mad: f64,
+    keep: impl Fn(usize, usize) -> bool,
+) -> PointMap {
     let (w, h) = (img.width, img.height);
     let r = k.radius as usize;
     let n = 2 * r + 1;
@@ -231,7 +243,7 @@ pub fn detect_all(
             d.sort_by(|a, b| a.total_cmp(b));
             d[d.len() / 2]
         };
-        med + 10.0 * 1.4826 * mad.max(1e-6)
+        med + k_mad * 1.4826 * mad.max(1e-6)
     });
     let mut map = PointMap {
         width: w,
