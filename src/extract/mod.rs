@@ -97,6 +97,8 @@ pub struct Setup {
 pub struct Tracked {
     pub frame: usize,
     pub base_px: Option<f64>,
+    /// Direction of the clamp block's midline in this frame.
+    pub midline: Option<[f64; 2]>,
     pub curve: Option<Curve>,
     pub found_fraction: f64,
     pub median_strength: f64,
@@ -574,6 +576,7 @@ impl<'a> Tracker<'a> {
         let base = clamp.base_displacement(img, pred_base);
         let delta = base.unwrap_or(pred_base);
         let root = clamp.root_at(delta);
+        let midline = clamp.midline_direction(img, delta);
         let mut acquired = false;
         let (mut raw, mut frac, mut med) = (Vec::new(), 0.0, 0.0);
         if let Some((pred, motion)) = self.predicted() {
@@ -648,6 +651,7 @@ impl<'a> Tracker<'a> {
         Tracked {
             frame: index,
             base_px: base,
+            midline,
             curve,
             found_fraction: frac,
             median_strength: med,
@@ -864,6 +868,19 @@ pub fn extract(
     };
     let s_mm = scale.mm_per_px;
     let l_px = l_mm / s_mm;
+    // the rest axis from every frame's clamp midline: the axis does not move, and a
+    // sample of 64 frames left it 0.01° off (0.1 px at the tip)
+    let dirs: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();
+    if dirs.len() >= 8 {
+        let (sx, sy) = dirs
+            .iter()
+            .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
+        let n = (sx * sx + sy * sy).sqrt();
+        let axis = [sx / n, sy / n];
+        su.clamp.axis = axis;
+        su.clamp.w_dir = clamp::w_of_axis(axis);
+        su.clamp.roll_deg = (-axis[0]).atan2(-axis[1]).to_degrees();
+    }
     let clamp = &su.clamp;
     // base centre
     let tb: Vec<(f64, f64)> = tracked
