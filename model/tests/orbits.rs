@@ -422,3 +422,67 @@ fn bad_input_is_refused_and_a_stalled_continuation_keeps_its_points() {
     }
     assert!(e.to_string().contains("omega = 3.0"), "{e}");
 }
+
+#[test]
+fn continuation_in_excitation_level_and_damping_meets_fixed_parameter_orbits() {
+    let model = exact(4);
+    let g = *model.groups();
+    let omega = g.omega_from_hz(8.6);
+    // a_z from 0.05 to 0.15 at fixed Ω, then an independent Newton solve at the end value
+    let base = Excitation {
+        a_z: 0.05,
+        eta_d: ETA,
+        omega,
+    };
+    let mut s = ContinuationSettings::frequency_sweep(0.05, 0.15);
+    s.parameter = beamscope_model::orbit::Parameter::AZ;
+    let branch = continue_branch(&model, &base, &s, None, &mut Silent).expect("a_z continuation");
+    let last = branch.points.last().unwrap();
+    assert!(last.parameter_value >= 0.15);
+    let direct = periodic_orbit(
+        &model,
+        &Excitation {
+            a_z: last.parameter_value,
+            ..base
+        },
+        &[0.0; 8],
+        &ShootingSettings::default(),
+    )
+    .unwrap();
+    assert!(
+        rel(direct.peaks.w_d, last.peaks.w_d) < 1e-6,
+        "{} vs {}",
+        direct.peaks.w_d,
+        last.peaks.w_d
+    );
+    // the response grows monotonically with the level below resonance
+    assert!(branch
+        .points
+        .windows(2)
+        .all(|w| w[1].peaks.w_d > w[0].peaks.w_d));
+    // η_d from 0.002 to 0.008: more damping, less response
+    let base = Excitation {
+        a_z: 0.1,
+        eta_d: 0.002,
+        omega,
+    };
+    let mut s = ContinuationSettings::frequency_sweep(0.002, 0.008);
+    s.parameter = beamscope_model::orbit::Parameter::EtaD;
+    s.initial_step = 0.001;
+    s.max_step = 0.002;
+    s.min_step = 1e-7;
+    let branch = continue_branch(&model, &base, &s, None, &mut Silent).expect("eta_d continuation");
+    let last = branch.points.last().unwrap();
+    let direct = periodic_orbit(
+        &model,
+        &Excitation {
+            eta_d: last.parameter_value,
+            ..base
+        },
+        &[0.0; 8],
+        &ShootingSettings::default(),
+    )
+    .unwrap();
+    assert!(rel(direct.peaks.w_d, last.peaks.w_d) < 1e-6);
+    assert!(branch.points.first().unwrap().peaks.w_d > last.peaks.w_d);
+}
