@@ -225,19 +225,40 @@ fn setup_at(
     path: &str,
     k_mad: f64,
 ) -> Result<Setup, ExtractError> {
-    let mut best: Option<(usize, Polarity, ridge::PointMap, Vec<usize>)> = None;
+    // backlit (dark) beams are the common case: a long dark line with a clamp at one end
+    // settles it without running the detector for the other polarity
+    let mut best: Option<(usize, Setup)> = None;
+    let mut last_err = ExtractError::NoBeam(path.into());
     for pol in [Polarity::Dark, Polarity::Bright] {
-        let map = ridge::detect_all_mad(img, k, pol, None, k_mad, |_, _| true);
-        let comps = union_find_components(&map);
-        if let Some(c) = comps.into_iter().max_by_key(|c| c.len()) {
-            if best.as_ref().map(|b| c.len() > b.0).unwrap_or(true) {
-                best = Some((c.len(), pol, map, c));
+        match setup_polarity(img, k, frame, path, k_mad, pol) {
+            Ok((len, s)) if len >= 150 => return Ok(s),
+            Ok((len, s)) => {
+                if best.as_ref().map(|b| len > b.0).unwrap_or(true) {
+                    best = Some((len, s));
+                }
             }
+            Err(e) => last_err = e,
         }
     }
-    let Some((len, pol, map, comp)) = best else {
+    best.map(|b| b.1).ok_or(last_err)
+}
+
+fn setup_polarity(
+    img: &Image,
+    k: &Kernels,
+    frame: usize,
+    path: &str,
+    k_mad: f64,
+    pol: Polarity,
+) -> Result<(usize, Setup), ExtractError> {
+    let map = ridge::detect_all_mad(img, k, pol, None, k_mad, |_, _| true);
+    let Some(comp) = union_find_components(&map)
+        .into_iter()
+        .max_by_key(|c| c.len())
+    else {
         return Err(ExtractError::NoBeam(path.into()));
     };
+    let len = comp.len();
     if len < 40 {
         return Err(ExtractError::NoBeam(path.into()));
     }
@@ -282,16 +303,16 @@ fn setup_at(
     };
     let strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
     let beam_strength = noise_floor(&strengths);
-    // noise floor of the strength: the threshold was median + 10 σ of the background
-    let bg_strengths: Vec<f64> = map.points.iter().map(|p| p.strength).collect();
-    let _ = bg_strengths;
-    Ok(Setup {
-        frame,
-        polarity: pol,
-        clamp,
-        strength_noise: strength_noise(img, k, pol),
-        beam_strength,
-    })
+    Ok((
+        len,
+        Setup {
+            frame,
+            polarity: pol,
+            clamp,
+            strength_noise: strength_noise(img, k, pol),
+            beam_strength,
+        },
+    ))
 }
 
 /// Robust σ of the line strength over background pixels (a grid of samples).
@@ -500,23 +521,35 @@ impl<'a> Tracker<'a> {
                 searched += 1;
             }
             let band = if i < n { band } else { 2.0 };
-            let hit = ridge::search_normal(img, &self.k, pol, c, nrm, band).filter(|lp| {
-                if lp.strength
-                    <= (0.12 * self.setup.beam_strength).max(5.0 * self.setup.strength_noise)
-                {
-                    return false;
-                }
-                // every point must advance from the last one along the chain, or the
-                // search would turn round at the tip and run back along the beam
-                let Some(&prev) = pts.last() else { return true };
-                let (dx, dy) = (lp.p[0] - prev[0], lp.p[1] - prev[1]);
-                if last_dir == [0.0, 0.0] {
-                    return true;
-                }
-                let ahead = dx * last_dir[0] + dy * last_dir[1];
-                let gap = if i >= n { extra.len() + 1 } else { misses + 1 };
-                ahead > 0.3 * step && (dx * dx + dy * dy).sqrt() < 2.5 * step * gap as f64
-            });
+            // a good prediction needs no coarse search: refine from it directly (Steger's
+            // step moves up to two pixels), and search only where that fails
+            let direct = if i < n && motion.get(i).copied().unwrap_or(9.0) < 3.0 {
+                ridge::refine(img, &self.k, pol, c).filter(|lp| {
+                    let off = (lp.p[0] - c[0]) * nrm[0] + (lp.p[1] - c[1]) * nrm[1];
+                    off.abs() <= 1.5
+                })
+            } else {
+                None
+            };
+            let hit = direct
+                .or_else(|| ridge::search_normal(img, &self.k, pol, c, nrm, band))
+                .filter(|lp| {
+                    if lp.strength
+                        <= (0.12 * self.setup.beam_strength).max(5.0 * self.setup.strength_noise)
+                    {
+                        return false;
+                    }
+                    // every point must advance from the last one along the chain, or the
+                    // search would turn round at the tip and run back along the beam
+                    let Some(&prev) = pts.last() else { return true };
+                    let (dx, dy) = (lp.p[0] - prev[0], lp.p[1] - prev[1]);
+                    if last_dir == [0.0, 0.0] {
+                        return true;
+                    }
+                    let ahead = dx * last_dir[0] + dy * last_dir[1];
+                    let gap = if i >= n { extra.len() + 1 } else { misses + 1 };
+                    ahead > 0.3 * step && (dx * dx + dy * dy).sqrt() < 2.5 * step * gap as f64
+                });
             match hit {
                 Some(lp) => {
                     if let Some(&prev) = pts.last() {
