@@ -72,8 +72,12 @@ pub enum Polarity {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Optics {
-    /// Sub-pixel samples per axis for pixel integration.
+    /// Sub-pixel samples per axis for pixel integration near the free end, and everywhere
+    /// when `analytic_pixels` is off.
     pub supersample: usize,
+    /// Integrate the beam over each pixel exactly by a tabulated profile (away from the
+    /// free end), instead of by supersampling.
+    pub analytic_pixels: bool,
     /// Gaussian optical blur, px.
     pub blur_sigma_px: f64,
     /// Sub-exposures averaged over the shutter time.
@@ -103,6 +107,7 @@ impl Default for Optics {
     fn default() -> Self {
         Optics {
             supersample: 4,
+            analytic_pixels: true,
             blur_sigma_px: 0.8,
             motion_samples: 8,
             polarity: Polarity::Dark,
@@ -392,6 +397,7 @@ struct Renderer<'a> {
     scene: &'a Scene,
     motion: &'a Motion,
     profile: Profile,
+    pixel_profile: Option<raster::PixelProfile>,
     normals: NormalTable,
     hot: Vec<usize>,
     /// background illumination (before flicker), per pixel
@@ -417,13 +423,17 @@ impl<'a> Renderer<'a> {
                 illumination[y * w + x] = v as f32;
             }
         }
+        let profile = Profile::new(
+            scene.beam.thickness_mm / scene.camera.mm_per_px,
+            o.blur_sigma_px,
+        );
         Renderer {
             scene,
             motion,
-            profile: Profile::new(
-                scene.beam.thickness_mm / scene.camera.mm_per_px,
-                o.blur_sigma_px,
-            ),
+            pixel_profile: o
+                .analytic_pixels
+                .then(|| raster::PixelProfile::new(&profile)),
+            profile,
             normals: NormalTable::new(o.seed),
             hot,
             illumination,
@@ -444,6 +454,7 @@ impl<'a> Renderer<'a> {
             canvas.add_curve(
                 &curve,
                 &self.profile,
+                self.pixel_profile.as_ref(),
                 o.supersample,
                 1.0 / m as f32,
                 o.blur_sigma_px,

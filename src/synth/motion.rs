@@ -23,7 +23,7 @@ pub struct Centreline {
 }
 
 /// ψ(ς) → centreline at `n` stations.
-pub fn integrate_centreline(psi: impl Fn(f64) -> f64, n: usize) -> Centreline {
+pub fn integrate_centreline(mut psi: impl FnMut(f64) -> f64, n: usize) -> Centreline {
     let (gx, gw) = gauss_legendre(8);
     let h = 1.0 / (n - 1) as f64;
     let mut w = vec![0.0; n];
@@ -92,6 +92,9 @@ impl Prescribed {
 /// The model's periodic motion at one level and frequency.
 pub struct ModelMotion {
     xi: Vec<beamscope_model::basis::CantileverMode>,
+    /// Ξ_k at the Gauss points of `integrate_centreline` per station count, computed on
+    /// first use: evaluating the mode shapes costs exponentials and sines at every point.
+    tables: std::sync::Mutex<std::collections::HashMap<usize, std::sync::Arc<Vec<f64>>>>,
     /// q at phases 2π i/n, i < n.
     q: Vec<Vec<f64>>,
     pub omega_rad_s: f64,
@@ -158,6 +161,7 @@ impl ModelMotion {
         let n = n_modes;
         Ok(ModelMotion {
             xi: modes(n),
+            tables: Default::default(),
             q: orbit.samples.iter().map(|s| s[..n].to_vec()).collect(),
             omega_rad_s: 2.0 * std::f64::consts::PI * f_hz,
             base_amplitude_m: groups.base_amplitude_m(a_z, target),
@@ -203,16 +207,46 @@ impl ModelMotion {
 
     pub fn centreline(&self, t_s: f64, n: usize) -> Centreline {
         let q = self.q_at(self.phase(t_s));
+        let table = self.table(n);
+        let nm = self.xi.len();
+        let rows = table.len() / nm;
+        let mut idx = 0;
+        // integrate_centreline asks for ψ at its Gauss points in order, then at the tip
         integrate_centreline(
             |s| {
-                self.xi
-                    .iter()
-                    .zip(&q)
-                    .map(|(m, qk)| m.xi_derivative(0, s) * qk)
-                    .sum()
+                if idx < rows {
+                    let row = &table[idx * nm..(idx + 1) * nm];
+                    idx += 1;
+                    row.iter().zip(&q).map(|(x, qk)| x * qk).sum()
+                } else {
+                    self.xi
+                        .iter()
+                        .zip(&q)
+                        .map(|(m, qk)| m.xi_derivative(0, s) * qk)
+                        .sum()
+                }
             },
             n,
         )
+    }
+
+    fn table(&self, n: usize) -> std::sync::Arc<Vec<f64>> {
+        let mut tables = self.tables.lock().unwrap();
+        tables
+            .entry(n)
+            .or_insert_with(|| {
+                let (gx, _) = gauss_legendre(8);
+                let h = 1.0 / (n - 1) as f64;
+                let mut t = Vec::with_capacity((n - 1) * 8 * self.xi.len());
+                for k in 1..n {
+                    for g in &gx {
+                        let s = h * ((k - 1) as f64 + 0.5 * (g + 1.0));
+                        t.extend(self.xi.iter().map(|m| m.xi_derivative(0, s)));
+                    }
+                }
+                std::sync::Arc::new(t)
+            })
+            .clone()
     }
 
     /// Base displacement along +w, m: z0 sin(ωt).

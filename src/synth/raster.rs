@@ -64,6 +64,69 @@ impl Profile {
     }
 }
 
+/// The strip's profile integrated over a whole pixel, for a locally straight line at
+/// distance d from the pixel centre whose normal makes angle θ with the pixel axes:
+/// (P ∗ K_θ)(d), K_θ the distribution of x cos θ + y sin θ over the unit box. Exact pixel
+/// integration with one lookup, instead of s² samples per pixel.
+pub struct PixelProfile {
+    step: f64,
+    nd: usize,
+    nang: usize,
+    table: Vec<f32>,
+}
+
+impl PixelProfile {
+    pub fn new(profile: &Profile) -> Self {
+        let step = 1.0 / 128.0;
+        let nd = ((profile.radius + 1.0) / step) as usize + 2;
+        let nang = 33;
+        let m = 48;
+        let mut table = vec![0.0f32; nd * nang];
+        for a in 0..nang {
+            let th = a as f64 / (nang - 1) as f64 * std::f64::consts::FRAC_PI_4;
+            let (c, sn) = (th.cos(), th.sin());
+            // the projection of m×m uniform points of the box onto the normal
+            let proj: Vec<f64> = (0..m * m)
+                .map(|k| {
+                    let (x, y) = ((k % m) as f64 + 0.5, (k / m) as f64 + 0.5);
+                    (x / m as f64 - 0.5) * c + (y / m as f64 - 0.5) * sn
+                })
+                .collect();
+            for i in 0..nd {
+                let d = i as f64 * step;
+                let sum: f64 = proj.iter().map(|t| profile.at((d - t).abs()) as f64).sum();
+                table[a * nd + i] = (sum / proj.len() as f64) as f32;
+            }
+        }
+        PixelProfile {
+            step,
+            nd,
+            nang,
+            table,
+        }
+    }
+
+    /// At distance d from a line with unit normal n.
+    #[inline]
+    pub fn at(&self, d: f64, n: [f64; 2]) -> f32 {
+        let (a, b) = (n[0].abs(), n[1].abs());
+        let th = a.min(b).atan2(a.max(b));
+        let fa = th / std::f64::consts::FRAC_PI_4 * (self.nang - 1) as f64;
+        let ia = (fa as usize).min(self.nang - 2);
+        let wa = (fa - ia as f64) as f32;
+        let x = d / self.step;
+        let i = x as usize;
+        if i + 1 >= self.nd {
+            return 0.0;
+        }
+        let f = (x - i as f64) as f32;
+        let row = |k: usize| {
+            self.table[k * self.nd + i] * (1.0 - f) + self.table[k * self.nd + i + 1] * f
+        };
+        row(ia) * (1.0 - wa) + row(ia + 1) * wa
+    }
+}
+
 #[inline]
 fn seg_dist2(px: f64, py: f64, a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
@@ -123,6 +186,7 @@ impl CoverageCanvas {
         &mut self,
         curve: &[[f64; 2]],
         profile: &Profile,
+        pixel: Option<&PixelProfile>,
         supersample: usize,
         weight: f32,
         end_sigma: f64,
@@ -172,6 +236,29 @@ impl CoverageCanvas {
             let lo = k.saturating_sub(1);
             let hi = (k + 1).min(nseg - 1);
             let mut acc = 0.0f32;
+            let along_c = (px - end[0]) * dir[0] + (py - end[1]) * dir[1];
+            if let (Some(pp), true) = (pixel, along_c < -4.0 / k_end - 1.0) {
+                // away from the free end: exact pixel integration by table
+                let (mut d2, mut best) = (f64::INFINITY, k);
+                for j in lo..=hi {
+                    let dj = seg_dist2(px, py, curve[j], curve[j + 1]);
+                    if dj < d2 {
+                        d2 = dj;
+                        best = j;
+                    }
+                }
+                let (ex, ey) = (
+                    curve[best + 1][0] - curve[best][0],
+                    curve[best + 1][1] - curve[best][1],
+                );
+                let el = (ex * ex + ey * ey).sqrt().max(1e-12);
+                acc = pp.at(d2.sqrt(), [-ey / el, ex / el]) * (s * s) as f32;
+                if self.coverage[i] == 0.0 {
+                    self.all_touched.push(i as u32);
+                }
+                self.coverage[i] += weight * acc * inv;
+                continue;
+            }
             for sy in 0..s {
                 for sx in 0..s {
                     let qx = px + (sx as f64 + 0.5) / s as f64 - 0.5;
