@@ -180,7 +180,14 @@ pub fn parse_cih_text(path: &Path, text: &str) -> Result<PhotronHeader> {
 /// The XML of a `.cihx`: plain, or inside the binary wrapper (256 bytes of text, `CIHX`,
 /// u32 version, u32 block count, then {u64 type, u64 offset, u64 size} blocks; type 0 is XML).
 pub fn cihx_xml(path: &Path, bytes: &[u8]) -> Result<String> {
-    let wrapped = bytes.len() >= 264 && &bytes[256..260] == b"CIHX";
+    let wrapped = bytes.len() >= 260 && &bytes[256..260] == b"CIHX";
+    if wrapped && bytes.len() < 268 {
+        return Err(hdr_err(
+            path,
+            "CIHX block table",
+            "the file ends inside the wrapper's header",
+        ));
+    }
     let xml = if wrapped {
         let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
         let blocks = u32_at(264) as usize;
