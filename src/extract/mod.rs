@@ -636,25 +636,6 @@ impl<'a> Tracker<'a> {
             }
         }
         let curve = centreline::build(img, self.setup.polarity, root, &raw);
-        if std::env::var("BEAMSCOPE_DUMP")
-            .ok()
-            .and_then(|v| v.parse::<usize>().ok())
-            == Some(index)
-        {
-            for p in &raw {
-                eprintln!("pt {:.2} {:.2}", p[0], p[1]);
-            }
-        }
-        if std::env::var_os("BEAMSCOPE_DEBUG").is_some() {
-            eprintln!(
-                "frame {index}: acquired {acquired} frac {frac:.3} raw {} first {:?} last {:?} end_s {:?} root {:?}",
-                raw.len(),
-                raw.first(),
-                raw.last(),
-                curve.as_ref().map(|c| c.end_s),
-                root
-            );
-        }
         if let Some(b) = base {
             self.base.push_back(b);
             if self.base.len() > 3 {
