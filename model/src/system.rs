@@ -99,6 +99,15 @@ pub fn stable_phase_step<M: BeamModel>(model: &M, omega: f64, eta_d: f64) -> f64
     2.5 * omega / w.max(eta_d * w * w)
 }
 
+/// The dense rule for constant matrices (stiffness, Gram, linear parts, ∫Φ), independent
+/// of the rule the dynamic equations use.
+fn constants_rule() -> Quadrature {
+    Quadrature::new(QuadratureOrder {
+        panels: 16,
+        points_per_panel: 12,
+    })
+}
+
 /// Gauss points for the shape integrals: 8 per station interval.
 fn shape_points(stations: usize) -> Vec<(f64, f64, usize)> {
     let (gx, gw) = crate::quadrature::gauss_legendre(8);
@@ -163,11 +172,7 @@ impl ExactModel {
             .zip(&quad.weights)
             .map(|(&x, &w)| (1.0 - x) * w)
             .collect();
-        // Dense-enough rule for the constant matrices, independent of the dynamic rule.
-        let fine = Quadrature::new(QuadratureOrder {
-            panels: 16,
-            points_per_panel: 12,
-        });
+        let fine = constants_rule();
         let mut stiffness = vec![0.0; n_modes * n_modes];
         let mut gram = vec![0.0; n_modes * n_modes];
         for j in 0..n_modes {
@@ -421,10 +426,7 @@ impl BeamModel for ExactModel {
 
     fn linear_parts(&self) -> LinearParts {
         let n = self.n;
-        let fine = Quadrature::new(QuadratureOrder {
-            panels: 16,
-            points_per_panel: 12,
-        });
+        let fine = constants_rule();
         let mut mass = vec![0.0; n * n];
         let mut gravity = vec![0.0; n * n];
         for j in 0..n {
@@ -504,10 +506,7 @@ impl ThirdOrderModel {
                 }
             }
         }
-        let fine = Quadrature::new(QuadratureOrder {
-            panels: 16,
-            points_per_panel: 12,
-        });
+        let fine = constants_rule();
         let phi_integral = modes
             .iter()
             .map(|m| {
@@ -701,10 +700,7 @@ impl BeamModel for ThirdOrderModel {
 
     fn linear_parts(&self) -> LinearParts {
         let n = self.n;
-        let fine = Quadrature::new(QuadratureOrder {
-            panels: 16,
-            points_per_panel: 12,
-        });
+        let fine = constants_rule();
         let mut mass = vec![0.0; n * n];
         let mut elastic = vec![0.0; n * n];
         let mut gravity = vec![0.0; n * n];

@@ -196,15 +196,6 @@ fn component_ends(map: &ridge::PointMap, comp: &[usize]) -> ([f64; 2], [f64; 2])
     (map.points[a].p, map.points[b].p)
 }
 
-fn noise_floor(map_strengths: &[f64]) -> f64 {
-    let mut v = map_strengths.to_vec();
-    if v.is_empty() {
-        return 1e-3;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2].max(1e-6)
-}
-
 /// Finds the beam, its polarity and the clamp in one frame.
 pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup, ExtractError> {
     // a strict noise threshold first; dim, noisy footage needs a lower one
@@ -301,8 +292,8 @@ fn setup_polarity(
         ));
         return Err(ExtractError::Clamp(e, path.into()));
     };
-    let strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
-    let beam_strength = noise_floor(&strengths);
+    let mut strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
+    let beam_strength = median(&mut strengths).max(1e-6);
     Ok((
         len,
         Setup {
