@@ -2,9 +2,11 @@
 # Installs the system packages beamscope needs, only where they are missing.
 # Debian: apt-get is available as root; run `apt-get update` once before installing.
 set -euo pipefail
+# Always: OpenCV (video files, Canny, overlay videos) and the clang the opencv crate's
+# binding generator needs. Callers add more (test.sh adds chromium for the report test).
+packages=(libopencv-dev clang libclang-dev pkg-config "$@")
 need=()
-# (OpenCV-backed video I/O is not built yet; when it is, its -dev packages go here.)
-for pkg in "$@"; do
+for pkg in "${packages[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then

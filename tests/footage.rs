@@ -423,12 +423,85 @@ fn cine_unpacked_rows_are_flipped_and_packed_12bit_decodes_msb_first() {
 }
 
 #[test]
-fn video_containers_and_unknown_files_get_clear_errors() {
-    let e = footage::open(Path::new("run.avi"))
-        .err()
+fn ffv1_mkv_round_trips_bit_exactly_and_never_takes_the_recording_rate_from_the_container() {
+    use beamscope::footage::video::{Codec, VideoWriter};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("clip.mkv");
+    let (w, h) = (64, 48);
+    // A gradient with a moving dark line: every grey level and spatial detail must survive.
+    let frames: Vec<Vec<u8>> = (0..7)
+        .map(|k| {
+            (0..w * h)
+                .map(|i| {
+                    let (r, c) = (i / w, i % w);
+                    if c == 10 + 3 * k {
+                        7
+                    } else {
+                        ((r * 5 + c * 3 + k) % 256) as u8
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut writer = VideoWriter::create(&path, Codec::Ffv1, 30.0, w, h, false).unwrap();
+    for f in &frames {
+        writer.write(f).unwrap();
+    }
+    assert_eq!(writer.finish().unwrap(), 7);
+    let mut src = footage::open(&path).unwrap();
+    let info = src.info().clone();
+    assert_eq!((info.width, info.height, info.frames), (w, h, 7));
+    assert_eq!(info.recording_rate_hz, None, "{:?}", info.sources);
+    assert!(info.sources["recording_rate_hz"].contains("30"));
+    // Random access both ways, bit-exact.
+    for k in [3usize, 0, 6, 1] {
+        let f = src.read_frame(k).unwrap();
+        assert_eq!(f.pixels, Pixels::U8(frames[k].clone()), "frame {k}");
+        assert_eq!(f.time_s, None);
+    }
+    let note = src.set_recording_rate(1600.0).unwrap();
+    assert!(note.contains("30") && note.contains("1600"), "{note}");
+    assert!((src.read_frame(4).unwrap().time_s.unwrap() - 4.0 / 1600.0).abs() < 1e-15);
+    assert!(src.read_frame(7).is_err());
+}
+
+#[test]
+fn colour_video_is_read_as_grey_and_an_unfinished_writer_leaves_no_file() {
+    use beamscope::footage::video::{Codec, VideoWriter};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("colour.mkv");
+    let (w, h) = (32, 16);
+    // Pure grey BGR pixels convert to exactly their grey value.
+    let grey: Vec<u8> = (0..w * h).map(|i| (i * 7 % 256) as u8).collect();
+    let bgr: Vec<u8> = grey.iter().flat_map(|&g| [g, g, g]).collect();
+    let mut writer = VideoWriter::create(&path, Codec::Ffv1, 25.0, w, h, true).unwrap();
+    writer.write(&bgr).unwrap();
+    assert!(writer.write(&bgr[1..]).is_err(), "a short frame is refused");
+    writer.finish().unwrap();
+    let f = footage::open(&path).unwrap().read_frame(0).unwrap();
+    assert_eq!(f.pixels, Pixels::U8(grey));
+
+    let dropped = dir.path().join("dropped.mkv");
+    let mut writer = VideoWriter::create(&dropped, Codec::Ffv1, 25.0, w, h, false).unwrap();
+    writer.write(&vec![0u8; w * h]).unwrap();
+    drop(writer);
+    let left: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
-        .to_string();
-    assert!(e.contains("run.avi") && e.contains("OpenCV"), "{e}");
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(!left.iter().any(|n| n.contains("dropped")), "{left:?}");
+}
+
+#[test]
+fn unreadable_videos_and_unknown_files_get_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("run.avi");
+    let e = footage::open(&missing).err().unwrap().to_string();
+    assert!(e.contains("run.avi"), "{e}");
+    let garbage = dir.path().join("garbage.mp4");
+    std::fs::write(&garbage, b"this is not a video file at all").unwrap();
+    let e = footage::open(&garbage).err().unwrap().to_string();
+    assert!(e.contains("garbage.mp4"), "{e}");
     let e = footage::open(Path::new("nothing-here.xyz"))
         .err()
         .unwrap()

@@ -3,7 +3,8 @@
 //! A [`FrameSource`] yields grey [`Frame`]s one at a time, by index (random access where the
 //! format allows), with the recording rate and bit depths taken from the camera's own
 //! header. Nothing here knows about beams. Formats: Photron MRAW with CIH/CIHX headers
-//! ([`photron`]), Phantom CINE ([`cine`]), TIFF/PNG sequences ([`sequence`]).
+//! ([`photron`]), Phantom CINE ([`cine`]), TIFF/PNG sequences ([`sequence`]), and ordinary video files through
+//! OpenCV ([`video`]).
 //!
 //! Files are memory-mapped or read one frame at a time: footage is never loaded whole.
 
@@ -14,6 +15,7 @@ use std::path::{Path, PathBuf};
 pub mod cine;
 pub mod photron;
 pub mod sequence;
+pub mod video;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FootageError {
@@ -182,13 +184,9 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>> {
         "mraw" | "cih" | "cihx" => Ok(Box::new(photron::Mraw::open(path)?)),
         "cine" => Ok(Box::new(cine::Cine::open(path)?)),
         "png" | "tif" | "tiff" => Ok(Box::new(sequence::ImageSequence::open(path)?)),
-        "avi" | "mkv" | "mp4" | "mov" => Err(FootageError::Unsupported {
-            path: path.to_path_buf(),
-            reason:
-                "video containers are read through OpenCV, which this build does not include yet; \
-                     export the recording as MRAW, CINE or an image sequence"
-                    .into(),
-        }),
+        "avi" | "mkv" | "mp4" | "mov" | "m4v" | "webm" => {
+            Ok(Box::new(video::VideoFile::open(path)?))
+        }
         _ => {
             if !path.exists() {
                 return Err(FootageError::io(

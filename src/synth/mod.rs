@@ -15,6 +15,7 @@ pub mod raster;
 
 use crate::footage::photron::MrawWriter;
 use crate::footage::sequence::{write_image, ImageFormat};
+use crate::footage::video::{Codec, VideoWriter};
 use crate::footage::{Frame, Pixels};
 use crate::io::write_atomic;
 use crate::records::{
@@ -219,6 +220,9 @@ pub enum OutputFormat {
     Mraw16,
     Png,
     Tiff,
+    /// Lossless FFV1 in Matroska, through OpenCV (8-bit grey). The container's rate is the
+    /// recording rate rounded by the muxer; readers must take the rate from elsewhere.
+    Mkv,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -529,7 +533,9 @@ impl<'a> Renderer<'a> {
             out[p] = 255.0;
         }
         let (bits, scale, max) = match s.format {
-            OutputFormat::Mraw8 | OutputFormat::Png | OutputFormat::Tiff => (8, 1.0f32, 255.0f32),
+            OutputFormat::Mraw8 | OutputFormat::Png | OutputFormat::Tiff | OutputFormat::Mkv => {
+                (8, 1.0f32, 255.0f32)
+            }
             OutputFormat::Mraw12 | OutputFormat::Mraw16 => (12, 16.0, 4095.0),
         };
         let quant = |v: f32| (v * scale).round().clamp(0.0, max);
@@ -591,6 +597,7 @@ pub fn render(
     enum Sink {
         Mraw(MrawWriter),
         Images(PathBuf, ImageFormat),
+        Video(VideoWriter, PathBuf),
     }
     let mut sink = match scene.format {
         OutputFormat::Mraw8 => Sink::Mraw(MrawWriter::create(
@@ -628,6 +635,15 @@ pub fn render(
             out_dir.join(format!("{}_tif", scene.name)),
             ImageFormat::Tiff,
         ),
+        OutputFormat::Mkv => {
+            let path = out_dir.join(format!("{}.mkv", scene.name));
+            // Muxers mangle rates above 1000 fps; the playback rate is only for viewing.
+            let playback = scene.camera.fps.min(1000.0);
+            Sink::Video(
+                VideoWriter::create(&path, Codec::Ffv1, playback, w, h, false)?,
+                path,
+            )
+        }
     };
     let batch = 2 * rayon::current_num_threads().max(1);
     let mut done = 0;
@@ -643,6 +659,7 @@ pub fn render(
         for f in &frames {
             match &mut sink {
                 Sink::Mraw(m) => m.write(f)?,
+                Sink::Video(v, _) => v.write_frame(f)?,
                 Sink::Images(dir, fmt) => {
                     let ext = if *fmt == ImageFormat::Png {
                         "png"
@@ -659,6 +676,10 @@ pub fn render(
     let footage = match sink {
         Sink::Mraw(m) => m.finish()?,
         Sink::Images(dir, _) => dir,
+        Sink::Video(v, path) => {
+            v.finish()?;
+            path
+        }
     };
     let elapsed = started.elapsed().as_secs_f64();
     let (frames, shapes) = truth(scene, &motion);
