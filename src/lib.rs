@@ -11,6 +11,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cli;
+pub mod experiment;
 pub mod extract;
 pub mod footage;
 pub mod io;

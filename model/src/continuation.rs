@@ -580,3 +580,42 @@ pub fn orbit_at<M: BeamModel>(
     parameter.set(&mut exc, value);
     periodic_orbit(model, &exc, &nearest.x0, shooting)
 }
+
+/// Every orbit of the branch at `value` of `parameter`, one per branch segment that crosses
+/// it, in the order the branch passes them: inside an overhang of a frequency sweep the
+/// first is the branch a sweep up reaches and the last the one a sweep down reaches.
+/// Each is Newton-solved exactly at `value` from the interpolated neighbours; a crossing
+/// whose Newton fails is left out.
+pub fn orbits_crossing<M: BeamModel>(
+    model: &M,
+    branch: &Branch,
+    value: f64,
+    parameter: Parameter,
+    shooting: &ShootingSettings,
+) -> Vec<crate::orbit::PeriodicOrbit> {
+    let mut out = Vec::new();
+    let segments = branch.points.len().saturating_sub(1);
+    for (i, w) in branch.points.windows(2).enumerate() {
+        let (a, b) = (w[0].parameter_value, w[1].parameter_value);
+        if (a - value) * (b - value) > 0.0 || a == b {
+            continue;
+        }
+        // A value exactly on a point lies on two segments: the next segment takes it.
+        if b == value && i + 1 < segments {
+            continue;
+        }
+        let frac = (value - a) / (b - a);
+        let guess: Vec<f64> = w[0]
+            .x0
+            .iter()
+            .zip(&w[1].x0)
+            .map(|(x, y)| x + frac * (y - x))
+            .collect();
+        let mut exc = w[0].excitation;
+        parameter.set(&mut exc, value);
+        if let Ok(o) = periodic_orbit(model, &exc, &guess, shooting) {
+            out.push(o);
+        }
+    }
+    out
+}

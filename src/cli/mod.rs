@@ -7,6 +7,7 @@ use std::process::ExitCode;
 pub mod evaluate;
 pub mod extract;
 pub mod footage;
+pub mod frf;
 pub mod progress;
 pub mod solve;
 pub mod synth;
@@ -32,6 +33,10 @@ pub enum Command {
     Evaluate(evaluate::EvaluateArgs),
     /// Render footage of the experiment with known truth from a scene file.
     Synth(synth::SynthArgs),
+    /// Render a whole experiment (every run of every level) from the model, with its manifest.
+    SynthExperiment(synth::SynthExperimentArgs),
+    /// Measured frequency responses from a manifest's runs (extract, steady state, peaks).
+    Frf(frf::FrfArgs),
     /// Print a footage file's metadata as JSON.
     Probe(footage::ProbeArgs),
     /// Write one frame of a footage file as PNG.
@@ -45,6 +50,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Synth(a) => synth::run(a),
         Command::Extract(a) => extract::run(a),
         Command::Evaluate(a) => evaluate::run(a),
+        Command::SynthExperiment(a) => synth::run_experiment(a),
+        Command::Frf(a) => frf::run(a),
         Command::Probe(a) => footage::probe(a),
         Command::Frame(a) => footage::frame(a),
     }

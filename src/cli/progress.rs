@@ -55,3 +55,30 @@ impl ContinuationObserver for ContinuationProgress {
         ));
     }
 }
+
+/// A spinner with a message, hidden off a terminal.
+pub fn spinner(prefix: &str) -> ProgressBar {
+    let bar = ProgressBar::new_spinner();
+    if !interactive() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(ProgressStyle::with_template("{spinner} {prefix} {msg} [{elapsed}]").unwrap());
+    bar.set_prefix(prefix.to_string());
+    bar
+}
+
+/// A bar over `n` items, hidden off a terminal.
+pub fn bar(prefix: &str, n: usize, unit: &str) -> ProgressBar {
+    let bar = ProgressBar::new(n as u64);
+    if !interactive() {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{prefix}} [{{bar:30}}] {{pos}}/{{len}} {unit} {{msg}} ETA {{eta}}"
+        ))
+        .unwrap(),
+    );
+    bar.set_prefix(prefix.to_string());
+    bar
+}

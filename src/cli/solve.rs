@@ -8,7 +8,7 @@ use crate::io::write_atomic;
 use anyhow::{bail, Context};
 use beamscope_model::continuation::{continue_branch, Bifurcation, Branch, ContinuationSettings};
 use beamscope_model::frf;
-use beamscope_model::orbit::{periodic_orbit, tip_history, PeriodicOrbit};
+use beamscope_model::orbit::{periodic_orbit, tip_history, Parameter, PeriodicOrbit};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::{
     with_model, AnyModel, Beam, BeamGroups, BeamModel, Excitation, ModelKind, Orientation,
@@ -239,30 +239,15 @@ fn write_orbit<M: BeamModel>(model: &M, orbit: &PeriodicOrbit, path: &Path) -> a
     Ok(())
 }
 
-/// Orbits at `f_hz` on every segment of the branch that crosses it.
+/// Orbits at Ω on every segment of the branch that crosses it.
 fn orbits_crossing<M: BeamModel>(model: &M, branch: &Branch, omega: f64) -> Vec<PeriodicOrbit> {
-    let pts = &branch.points;
-    let mut out = Vec::new();
-    for w in pts.windows(2) {
-        let (a, b) = (w[0].excitation.omega, w[1].excitation.omega);
-        if (a - omega) * (b - omega) <= 0.0 && a != b {
-            let frac = (omega - a) / (b - a);
-            let guess: Vec<f64> = w[0]
-                .x0
-                .iter()
-                .zip(&w[1].x0)
-                .map(|(x, y)| x + frac * (y - x))
-                .collect();
-            let exc = Excitation {
-                omega,
-                ..w[0].excitation
-            };
-            if let Ok(o) = periodic_orbit(model, &exc, &guess, &Default::default()) {
-                out.push(o);
-            }
-        }
-    }
-    out
+    beamscope_model::continuation::orbits_crossing(
+        model,
+        branch,
+        omega,
+        Parameter::Omega,
+        &Default::default(),
+    )
 }
 
 pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {

@@ -41,3 +41,27 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
     );
     Ok(ExitCode::SUCCESS)
 }
+
+#[derive(Args, Debug)]
+pub struct SynthExperimentArgs {
+    /// Experiment spec (TOML): η_d, cycles per run, a scene template, levels and runs.
+    pub spec: PathBuf,
+    #[arg(long, default_value = "out/experiment")]
+    pub out: PathBuf,
+}
+
+/// `beamscope synth-experiment SPEC --out DIR`: every run's footage and the manifest.
+pub fn run_experiment(a: SynthExperimentArgs) -> anyhow::Result<ExitCode> {
+    let spec = crate::synth::experiment::ExperimentSpec::load(&a.spec)?;
+    let bar = crate::cli::progress::spinner("synth-experiment");
+    let manifest = crate::synth::experiment::render_experiment(&spec, &a.out, |m| {
+        bar.set_message(m.to_string());
+        bar.tick();
+    })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "beamscope synth-experiment: manifest -> {}",
+        manifest.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -223,12 +223,20 @@ impl Curve {
         if b > self.s[self.s.len() - 1] {
             pts.push(self.at(b));
         }
-        if pts.len() < 2 {
-            pts = vec![self.at(a), self.at(b)];
-        }
-        let d = super::clamp::line_direction(&pts).unwrap_or([1.0, 0.0]);
         let (p0, p1) = (self.at(a), self.at(b));
-        if d[0] * (p1[0] - p0[0]) + d[1] * (p1[1] - p0[1]) < 0.0 {
+        // Too few detected points in the span (a short tail, a coarse scale): fit the curve's
+        // own samples instead, so the direction is never a default.
+        if pts.len() < 3 {
+            pts = (0..=4)
+                .map(|i| self.at(a + (b - a) * i as f64 / 4.0))
+                .collect();
+        }
+        let chord = [p1[0] - p0[0], p1[1] - p0[1]];
+        let d = super::clamp::line_direction(&pts).unwrap_or_else(|| {
+            let l = chord[0].hypot(chord[1]).max(1e-12);
+            [chord[0] / l, chord[1] / l]
+        });
+        if d[0] * chord[0] + d[1] * chord[1] < 0.0 {
             [-d[0], -d[1]]
         } else {
             d

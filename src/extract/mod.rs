@@ -11,6 +11,7 @@
 
 pub mod centreline;
 pub mod clamp;
+pub mod files;
 pub mod image;
 pub mod ridge;
 
@@ -138,28 +139,13 @@ fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
         }
         i
     }
-    let (w, h) = (map.width, map.height);
-    for y in 0..h {
-        for x in 0..w {
-            let a = map.at[y * w + x];
-            if a == 0 {
-                continue;
-            }
-            for (dx, dy) in [(1i64, 0i64), (0, 1), (1, 1), (-1, 1)] {
-                let (xx, yy) = (x as i64 + dx, y as i64 + dy);
-                if xx < 0 || yy < 0 || xx >= w as i64 || yy >= h as i64 {
-                    continue;
-                }
-                let b = map.at[yy as usize * w + xx as usize];
-                if b > 0 {
-                    let (ra, rb) = (
-                        find(&mut parent, a as usize - 1),
-                        find(&mut parent, b as usize - 1),
-                    );
-                    if ra != rb {
-                        parent[ra] = rb;
-                    }
-                }
+    // Points within LINK_PX are linked, not only pixel neighbours: a thin, faint line
+    // leaves gaps of a pixel or two where it crosses pixel boundaries.
+    for i in 0..n {
+        for j in map.near(map.points[i].p, LINK_PX) {
+            let (ra, rb) = (find(&mut parent, i), find(&mut parent, j));
+            if ra != rb {
+                parent[ra] = rb;
             }
         }
     }
@@ -171,8 +157,11 @@ fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
     groups.into_values().collect()
 }
 
+/// Largest gap bridged between detected points of one line, px.
+const LINK_PX: f64 = 3.5;
+
 /// Geodesic end points of a component: farthest from an arbitrary point, then farthest
-/// from that, along links between points within 1.6 px.
+/// from that, along links between points within `LINK_PX`.
 fn component_ends(map: &ridge::PointMap, comp: &[usize]) -> ([f64; 2], [f64; 2]) {
     let set: std::collections::HashSet<usize> = comp.iter().copied().collect();
     let bfs = |start: usize| -> usize {
@@ -183,7 +172,7 @@ fn component_ends(map: &ridge::PointMap, comp: &[usize]) -> ([f64; 2], [f64; 2])
         let mut last = start;
         while let Some(i) = q.pop_front() {
             last = i;
-            for j in map.near(map.points[i].p, 1.6) {
+            for j in map.near(map.points[i].p, LINK_PX) {
                 if set.contains(&j) && seen.insert(j) {
                     q.push_back(j);
                 }
@@ -203,7 +192,11 @@ pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup
     for k_mad in [10.0, 7.0, 5.0] {
         match setup_at(img, k, frame, path, k_mad) {
             Ok(s) => return Ok(s),
-            Err(e) => last = e,
+            Err(e) => {
+                if !matches!(last, ExtractError::Clamp(..)) {
+                    last = e
+                }
+            }
         }
     }
     Err(last)
@@ -228,7 +221,12 @@ fn setup_at(
                     best = Some((len, s));
                 }
             }
-            Err(e) => last_err = e,
+            // a clamp problem says more than "no line" from the other polarity
+            Err(e) => {
+                if !matches!(last_err, ExtractError::Clamp(..)) {
+                    last_err = e
+                }
+            }
         }
     }
     best.map(|b| b.1).ok_or(last_err)

@@ -10,6 +10,7 @@
 //! does not depend on the thread count.
 
 pub mod evaluate;
+pub mod experiment;
 pub mod motion;
 pub mod raster;
 
@@ -585,12 +586,24 @@ fn truth(scene: &Scene, motion: &Motion) -> (Vec<FrameRecord>, Vec<ShapeRecord>)
 pub fn render(
     scene: &Scene,
     out_dir: &Path,
+    progress: impl FnMut(usize, usize),
+) -> anyhow::Result<RenderSummary> {
+    scene.validate()?;
+    let motion = build_motion(scene).context("solving the scene's motion")?;
+    render_motion(scene, &motion, out_dir, progress)
+}
+
+/// Renders a scene whose motion is already solved (the experiment renderer solves one
+/// continuation per level and renders every run from it).
+pub fn render_motion(
+    scene: &Scene,
+    motion: &Motion,
+    out_dir: &Path,
     mut progress: impl FnMut(usize, usize),
 ) -> anyhow::Result<RenderSummary> {
     scene.validate()?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let motion = build_motion(scene).context("solving the scene's motion")?;
-    let renderer = Renderer::new(scene, &motion);
+    let renderer = Renderer::new(scene, motion);
     let stem = out_dir.join(&scene.name);
     let started = std::time::Instant::now();
     let (w, h) = (scene.camera.width, scene.camera.height);
@@ -682,7 +695,7 @@ pub fn render(
         }
     };
     let elapsed = started.elapsed().as_secs_f64();
-    let (frames, shapes) = truth(scene, &motion);
+    let (frames, shapes) = truth(scene, motion);
     let truth_frames = out_dir.join(format!("{}.truth.frames.csv", scene.name));
     let truth_shapes = out_dir.join(format!("{}.truth.shapes.csv", scene.name));
     write_atomic(&truth_frames, frames_csv(&frames).as_bytes())?;
@@ -706,7 +719,7 @@ pub fn render(
         clamp_root_px: scene.root_px(),
         beam_up_unit_px: up,
         w_positive_unit_px: wdir,
-        base_amplitude_mm: match &motion {
+        base_amplitude_mm: match motion {
             Motion::Model(m) => m.base_amplitude_m * 1e3,
             Motion::Prescribed {
                 base_amplitude_m, ..
@@ -715,11 +728,11 @@ pub fn render(
         beam_width_px: scene.beam.thickness_mm / scene.camera.mm_per_px,
         line_contrast_dn: peak * (o.light_dn - o.dark_dn),
         noise_dn: noise,
-        model_peak_w_d: match &motion {
+        model_peak_w_d: match motion {
             Motion::Model(m) => Some(m.peak_w_d),
             _ => None,
         },
-        model_peak_rotation_deg: match &motion {
+        model_peak_rotation_deg: match motion {
             Motion::Model(m) => Some(m.peak_rotation_deg),
             _ => None,
         },

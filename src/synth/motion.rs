@@ -6,8 +6,13 @@
 //! coordinates, positions by 8-point Gauss integration of cos ψ and sin ψ per interval.
 
 use beamscope_model::basis::modes;
-use beamscope_model::continuation::{continue_branch, ContinuationSettings, Silent};
-use beamscope_model::orbit::{periodic_orbit, ShootingSettings};
+use beamscope_model::continuation::{
+    continue_branch, orbits_crossing, ContinuationSettings, Silent,
+};
+use beamscope_model::integrate::Tolerances;
+use beamscope_model::orbit::{
+    peaks_of, simulate, tip_history, Parameter, PeriodicOrbit, ShootingSettings,
+};
 use beamscope_model::quadrature::{gauss_legendre, QuadratureOrder};
 use beamscope_model::{BeamGroups, ExactModel, Excitation};
 use serde::{Deserialize, Serialize};
@@ -89,14 +94,18 @@ impl Prescribed {
     }
 }
 
-/// The model's periodic motion at one level and frequency.
+/// The model's motion at one level and frequency: its periodic orbit, or the transient
+/// from rest when the base starts moving at t = 0.
 pub struct ModelMotion {
     xi: Vec<beamscope_model::basis::CantileverMode>,
     /// Ξ_k at the Gauss points of `integrate_centreline` per station count, computed on
     /// first use: evaluating the mode shapes costs exponentials and sines at every point.
     tables: std::sync::Mutex<std::collections::HashMap<usize, std::sync::Arc<Vec<f64>>>>,
-    /// q at phases 2π i/n, i < n.
+    /// q at phases 2π i/`samples_per_period`, over one period (periodic) or over the
+    /// whole transient.
     q: Vec<Vec<f64>>,
+    samples_per_period: usize,
+    periodic: bool,
     pub omega_rad_s: f64,
     pub base_amplitude_m: f64,
     pub groups: BeamGroups,
@@ -107,7 +116,7 @@ pub struct ModelMotion {
 
 impl ModelMotion {
     /// Solves the orbit: continuation from 8 Hz up (or 11 Hz down) to `f_hz`, then Newton
-    /// at exactly `f_hz` from the nearest point, so the branch is the one a sweep reaches.
+    /// at exactly `f_hz`, so the branch is the one a sweep reaches.
     pub fn solve(
         groups: BeamGroups,
         a_z: f64,
@@ -127,59 +136,104 @@ impl ModelMotion {
             eta_d,
             omega: start,
         };
-        let mut shooting = ShootingSettings {
-            samples: 2048,
-            ..Default::default()
-        };
         let settings = ContinuationSettings::frequency_sweep(start, target);
         let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
             .map_err(|e| anyhow::anyhow!("{}", e.error))?;
-        let pts = &branch.points;
-        let last = pts.len() - 1;
-        let (a, b) = if last == 0 {
-            (&pts[0], &pts[0])
-        } else {
-            (&pts[last - 1], &pts[last])
+        let shooting = ShootingSettings {
+            samples: 2048,
+            ..Default::default()
         };
-        let (wa, wb) = (a.excitation.omega, b.excitation.omega);
-        let frac = if wb != wa {
-            ((target - wa) / (wb - wa)).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let guess: Vec<f64> =
-            a.x0.iter()
-                .zip(&b.x0)
-                .map(|(x, y)| x + frac * (y - x))
-                .collect();
-        shooting.samples = 2048;
-        let exc = Excitation {
-            omega: target,
-            ..exc
-        };
-        let orbit = periodic_orbit(&model, &exc, &guess, &shooting)?;
-        let n = n_modes;
-        Ok(ModelMotion {
-            xi: modes(n),
+        // The sweep ends at the target, so the last crossing is the one it reached.
+        let orbit = orbits_crossing(&model, &branch, target, Parameter::Omega, &shooting)
+            .pop()
+            .ok_or_else(|| anyhow::anyhow!("no orbit found at {f_hz} Hz"))?;
+        Ok(Self::from_orbit(groups, &orbit, n_modes))
+    }
+
+    /// The motion on a solved orbit (sampled densely: 2048 samples keep the cubic
+    /// interpolation well below the extraction's errors).
+    pub fn from_orbit(groups: BeamGroups, orbit: &PeriodicOrbit, n_modes: usize) -> Self {
+        let exc = orbit.excitation;
+        ModelMotion {
+            xi: modes(n_modes),
             tables: Default::default(),
-            q: orbit.samples.iter().map(|s| s[..n].to_vec()).collect(),
-            omega_rad_s: 2.0 * std::f64::consts::PI * f_hz,
-            base_amplitude_m: groups.base_amplitude_m(a_z, target),
+            q: orbit
+                .samples
+                .iter()
+                .map(|s| s[..n_modes].to_vec())
+                .collect(),
+            samples_per_period: orbit.samples.len(),
+            periodic: true,
+            omega_rad_s: exc.omega / groups.time_scale_s,
+            base_amplitude_m: groups.base_amplitude_m(exc.a_z, exc.omega),
             groups,
             excitation: exc,
             peak_w_d: orbit.peaks.w_d,
             peak_rotation_deg: orbit.peaks.rotation_deg,
+        }
+    }
+
+    /// The transient from rest: the base starts moving as z0·sin(ωt) at t = 0 with the
+    /// beam straight and still; integrated over `periods` forcing periods.
+    pub fn from_rest(
+        groups: BeamGroups,
+        exc: Excitation,
+        n_modes: usize,
+        periods: usize,
+    ) -> anyhow::Result<Self> {
+        let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
+        let samples = 512;
+        let sim = simulate(
+            &model,
+            &exc,
+            &vec![0.0; 2 * n_modes],
+            periods.max(1),
+            samples,
+            &Tolerances::default(),
+        )?;
+        let q: Vec<Vec<f64>> = sim
+            .periods
+            .iter()
+            .flatten()
+            .map(|s| s[..n_modes].to_vec())
+            .collect();
+        let tips = tip_history(&model, &sim.periods.concat());
+        let peaks = peaks_of(&tips);
+        Ok(ModelMotion {
+            xi: modes(n_modes),
+            tables: Default::default(),
+            q,
+            samples_per_period: samples,
+            periodic: false,
+            omega_rad_s: exc.omega / groups.time_scale_s,
+            base_amplitude_m: groups.base_amplitude_m(exc.a_z, exc.omega),
+            groups,
+            excitation: exc,
+            peak_w_d: peaks.w_d,
+            peak_rotation_deg: peaks.rotation_deg,
         })
     }
 
-    /// Modal coordinates at forcing phase θ, by periodic cubic (Catmull–Rom) interpolation.
+    /// Modal coordinates at forcing phase θ, by cubic (Catmull–Rom) interpolation,
+    /// periodic over one period or along the transient (held at its ends).
     fn q_at(&self, theta: f64) -> Vec<f64> {
         let n = self.q.len();
-        let x =
-            theta.rem_euclid(2.0 * std::f64::consts::PI) / (2.0 * std::f64::consts::PI) * n as f64;
-        let i = x.floor() as usize % n;
+        let two_pi = 2.0 * std::f64::consts::PI;
+        let x = if self.periodic {
+            theta.rem_euclid(two_pi) / two_pi * n as f64
+        } else {
+            (theta / two_pi * self.samples_per_period as f64).clamp(0.0, (n - 1) as f64)
+        };
+        let i = x.floor() as isize;
         let f = x - x.floor();
-        let p = |k: isize| &self.q[((i as isize + k).rem_euclid(n as isize)) as usize];
+        let p = |k: isize| {
+            let j = if self.periodic {
+                (i + k).rem_euclid(n as isize)
+            } else {
+                (i + k).clamp(0, n as isize - 1)
+            };
+            &self.q[j as usize]
+        };
         let (p0, p1, p2, p3) = (p(-1), p(0), p(1), p(2));
         (0..p1.len())
             .map(|m| {

@@ -1,0 +1,82 @@
+//! `beamscope frf MANIFEST --out DIR`: extract every run (skipping those up to date),
+//! find each run's steady state and write `frf.csv` with one row per run.
+
+use crate::experiment::batch::{process, BatchResult, BatchSettings};
+use crate::experiment::frf::RunStatus;
+use crate::experiment::manifest::Manifest;
+use crate::experiment::steady::SteadySettings;
+use crate::extract::{ExtractOptions, Method};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Args, Debug, Clone)]
+pub struct FrfArgs {
+    pub manifest: PathBuf,
+    #[arg(long, default_value = "out/frf")]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value_t = Method::Auto)]
+    pub method: Method,
+    /// Largest cycle-to-cycle change of the peak amplitudes in a steady state (relative).
+    #[arg(long, default_value_t = 0.01)]
+    pub steady_tolerance: f64,
+    /// Re-extract every run even where its outputs are up to date.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Runs the batch and prints one line per run that is not `ok`. Returns the batch and
+/// whether every run and level is usable.
+pub fn run_batch(a: &FrfArgs, manifest: &Manifest) -> anyhow::Result<(BatchResult, bool)> {
+    for p in &manifest.problems {
+        eprintln!("beamscope frf: {}: {p}", manifest.path.display());
+    }
+    let total: usize = manifest.levels.iter().map(|l| l.runs.len()).sum();
+    let bar = crate::cli::progress::bar("frf", total, "runs");
+    let settings = BatchSettings {
+        extract: ExtractOptions {
+            method: a.method,
+            ..Default::default()
+        },
+        steady: SteadySettings {
+            tolerance: a.steady_tolerance,
+            ..Default::default()
+        },
+        force: a.force,
+    };
+    let result = process(manifest, &a.out, &settings, |d, _, id| {
+        bar.set_position(d as u64);
+        bar.set_message(id.to_string());
+    })?;
+    bar.finish_and_clear();
+    let mut all_ok = manifest.problems.is_empty();
+    for r in &result.rows {
+        if r.status != RunStatus::Ok {
+            all_ok = false;
+            eprintln!("beamscope frf: {}: {}: {}", r.run, r.status.name(), r.note);
+        }
+    }
+    let ok = result.rows.iter().filter(|r| r.usable()).count();
+    eprintln!(
+        "beamscope frf: {} runs ({ok} ok; {} extracted, {} up to date) -> {}",
+        result.rows.len(),
+        result.extracted,
+        result.reused,
+        result.frf_csv.display()
+    );
+    Ok((result, all_ok))
+}
+
+pub fn load_manifest(path: &Path) -> anyhow::Result<Manifest> {
+    Ok(Manifest::load(path)?)
+}
+
+pub fn run(a: FrfArgs) -> anyhow::Result<ExitCode> {
+    let manifest = load_manifest(&a.manifest)?;
+    let (_, all_ok) = run_batch(&a, &manifest)?;
+    Ok(if all_ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}

@@ -1,0 +1,253 @@
+//! Every run of a manifest through extraction and steady-state analysis, in parallel,
+//! skipping runs whose outputs are up to date for the same footage and settings.
+//!
+//! Layout under the output folder: `runs/<level>/<stem>.{frames,shapes}.csv`,
+//! `<stem>.summary.json` (with the steady-state result filled in), `<stem>.period.csv` and
+//! `<stem>.period_shapes.csv` (the steady cycle averaged in base-phase bins), then
+//! `frf.csv` with one row per run. A run that fails keeps its row (status and note) and
+//! never stops the others; rerunning the batch redoes only what is missing or stale.
+
+use super::frf::{write_frf_csv, FrfRow, RunStatus};
+use super::manifest::{Level, Manifest, Run, SweepDirection};
+use super::steady::{analyse, PeriodAverage, SteadySettings, SteadyState};
+use crate::extract::files::{extract_to_dir, Fingerprint, Outputs};
+use crate::extract::ExtractOptions;
+use crate::io::write_atomic;
+use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus, SHAPE_STATIONS};
+use anyhow::Context;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+#[derive(Debug, Clone)]
+pub struct BatchSettings {
+    /// Options for every run; fps, scale and length come from the manifest.
+    pub extract: ExtractOptions,
+    pub steady: SteadySettings,
+    /// Re-extract even where outputs are up to date.
+    pub force: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct BatchResult {
+    pub rows: Vec<FrfRow>,
+    pub extracted: usize,
+    pub reused: usize,
+    pub frf_csv: PathBuf,
+}
+
+pub fn run_dir(out: &Path, level: &Level) -> PathBuf {
+    out.join("runs").join(&level.name)
+}
+
+/// The extract options a run uses.
+pub fn run_options(manifest: &Manifest, template: &ExtractOptions) -> ExtractOptions {
+    ExtractOptions {
+        fps: manifest.camera.fps.or(template.fps),
+        mm_per_px: manifest.camera.mm_per_px.or(template.mm_per_px),
+        length_mm: manifest.beam.length_m * 1e3,
+        ..template.clone()
+    }
+}
+
+fn base_row(level: &Level, run: &Run) -> FrfRow {
+    FrfRow {
+        level: level.name.clone(),
+        base_rms_g: level.base_rms_g,
+        run: run.id.clone(),
+        footage: run.footage.display().to_string(),
+        f_hz: run.f_hz,
+        f_measured_hz: None,
+        sweep: run.sweep.map(|s| match s {
+            SweepDirection::Up => "up".to_string(),
+            SweepDirection::Down => "down".to_string(),
+        }),
+        status: RunStatus::Failed,
+        note: String::new(),
+        cycles_steady: None,
+        frames_ok: None,
+        frames_low_quality: None,
+        frames_lost: None,
+        mm_per_px: None,
+        w_d_peak: None,
+        w_d_spread: None,
+        u_d_peak: None,
+        u_d_spread: None,
+        rot_peak_deg: None,
+        rot_spread_deg: None,
+        branch: None,
+        w_d_model: None,
+        u_d_model: None,
+        rot_model_deg: None,
+    }
+}
+
+fn period_csv(p: &PeriodAverage) -> String {
+    let mut s = String::from("phase_d,tip_w_mm,tip_u_mm,tip_rot_deg,base_mm\n");
+    for i in 0..p.phase.len() {
+        s.push_str(&format!(
+            "{:.6},{:.6},{:.6},{:.5},{:.6}\n",
+            p.phase[i], p.tip_w_mm[i], p.tip_u_mm[i], p.tip_rot_deg[i], p.base_mm[i]
+        ));
+    }
+    s
+}
+
+fn period_shapes_csv(p: &PeriodAverage) -> String {
+    let mut s = String::from("phase_d,k,s_d,w_d,u_d\n");
+    for (i, shape) in p.shapes.iter().enumerate() {
+        let n = shape.len();
+        for (k, st) in shape.iter().enumerate() {
+            s.push_str(&format!(
+                "{:.6},{k},{:.6},{:.7},{:.7}\n",
+                p.phase[i],
+                k as f64 / (n.max(2) - 1) as f64,
+                st[0],
+                st[1]
+            ));
+        }
+    }
+    s
+}
+
+/// Analyses an extracted run and writes its period files and steady state.
+pub fn analyse_run(
+    level: &Level,
+    run: &Run,
+    outputs: &Outputs,
+    length_mm: f64,
+    steady: &SteadySettings,
+) -> anyhow::Result<(FrfRow, SteadyState)> {
+    let mut row = base_row(level, run);
+    let frames = read_frames_csv(&outputs.frames_csv)?;
+    let shapes = read_shapes_csv(&outputs.shapes_csv)?;
+    let summary_text = std::fs::read_to_string(&outputs.summary_json)
+        .with_context(|| format!("reading {}", outputs.summary_json.display()))?;
+    let mut summary: serde_json::Value = serde_json::from_str(&summary_text)
+        .with_context(|| format!("{}: invalid JSON", outputs.summary_json.display()))?;
+    let mm_per_px = summary["scale"]["mm_per_px"].as_f64().unwrap_or(0.14);
+    let count = |s: FrameStatus| frames.iter().filter(|r| r.status == s).count();
+    row.frames_ok = Some(count(FrameStatus::Ok));
+    row.frames_low_quality = Some(count(FrameStatus::LowQuality));
+    row.frames_lost = Some(count(FrameStatus::Lost));
+    row.mm_per_px = Some(mm_per_px);
+    // The extraction's tip noise is about 0.1 px; three times it bounds a peak's jitter.
+    let st = analyse(&frames, Some(&shapes), run.f_hz, 0.3 * mm_per_px, steady)
+        .with_context(|| format!("{}: steady state", run.id))?;
+    row.f_measured_hz = Some(st.f_measured_hz);
+    row.cycles_steady = Some(st.cycles_steady);
+    row.note = st.reason.clone().unwrap_or_default();
+    row.status = if st.frequency_mismatch {
+        RunStatus::FrequencyMismatch
+    } else if !st.steady {
+        RunStatus::Transient
+    } else {
+        RunStatus::Ok
+    };
+    if st.steady {
+        row.w_d_peak = Some(st.w_peak_mm / length_mm);
+        row.w_d_spread = Some(st.w_spread_mm / length_mm);
+        row.u_d_peak = Some(st.u_peak_mm / length_mm);
+        row.u_d_spread = Some(st.u_spread_mm / length_mm);
+        row.rot_peak_deg = Some(st.rot_peak_deg);
+        row.rot_spread_deg = Some(st.rot_spread_deg);
+    }
+    let dir = outputs.frames_csv.parent().unwrap_or(Path::new("."));
+    let stem = crate::extract::files::stem_of(&run.footage);
+    if let Some(p) = &st.period {
+        write_atomic(
+            &dir.join(format!("{stem}.period.csv")),
+            period_csv(p).as_bytes(),
+        )?;
+        if p.shapes.iter().all(|s| s.len() == SHAPE_STATIONS) && !p.shapes.is_empty() {
+            write_atomic(
+                &dir.join(format!("{stem}.period_shapes.csv")),
+                period_shapes_csv(p).as_bytes(),
+            )?;
+        }
+    }
+    summary["steady_state"] = serde_json::to_value(&st)?;
+    write_atomic(
+        &outputs.summary_json,
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    Ok((row, st))
+}
+
+/// Extracts (where needed) and analyses every run. `progress(done, total, run_id)` is
+/// called as runs finish.
+pub fn process(
+    manifest: &Manifest,
+    out: &Path,
+    settings: &BatchSettings,
+    progress: impl Fn(usize, usize, &str) + Sync,
+) -> anyhow::Result<BatchResult> {
+    let opts = run_options(manifest, &settings.extract);
+    let length_mm = manifest.beam.length_m * 1e3;
+    let jobs: Vec<(&Level, &Run)> = manifest
+        .levels
+        .iter()
+        .flat_map(|l| l.runs.iter().map(move |r| (l, r)))
+        .collect();
+    let total = jobs.len();
+    let done = AtomicUsize::new(0);
+    let extracted = AtomicUsize::new(0);
+    let reused = AtomicUsize::new(0);
+    let length_note = if manifest.beam_is_default {
+        "reference beam (the manifest gives no [beam])"
+    } else {
+        "manifest [beam]"
+    };
+    let rows: Vec<FrfRow> = jobs
+        .par_iter()
+        .map(|&(level, run)| {
+            let mut row = base_row(level, run);
+            let problems = manifest.run_problems(run);
+            let result = if !problems.is_empty() {
+                row.status = RunStatus::Skipped;
+                row.note = problems
+                    .iter()
+                    .map(|p| p.to_string())
+                    .collect::<Vec<_>>()
+                    .join("; ");
+                row
+            } else {
+                let dir = run_dir(out, level);
+                let stem = crate::extract::files::stem_of(&run.footage);
+                let outputs = Outputs::in_dir(&dir, &stem);
+                let fresh =
+                    Fingerprint::of(&run.footage, &opts).is_some_and(|fp| outputs.up_to_date(&fp));
+                let extraction = if fresh && !settings.force {
+                    reused.fetch_add(1, Ordering::Relaxed);
+                    Ok(())
+                } else {
+                    extract_to_dir(&run.footage, &opts, &dir, length_note, |_, _| {}).map(|_| {
+                        extracted.fetch_add(1, Ordering::Relaxed);
+                    })
+                };
+                match extraction
+                    .and_then(|_| analyse_run(level, run, &outputs, length_mm, &settings.steady))
+                {
+                    Ok((r, _)) => r,
+                    Err(e) => {
+                        row.status = RunStatus::Failed;
+                        row.note = format!("{e:#}");
+                        row
+                    }
+                }
+            };
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            progress(d, total, &run.id);
+            result
+        })
+        .collect();
+    let frf_csv = out.join("frf.csv");
+    write_atomic(&frf_csv, write_frf_csv(&rows)?.as_bytes())
+        .with_context(|| format!("writing {}", frf_csv.display()))?;
+    Ok(BatchResult {
+        rows,
+        extracted: extracted.into_inner(),
+        reused: reused.into_inner(),
+        frf_csv,
+    })
+}

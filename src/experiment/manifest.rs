@@ -1,0 +1,467 @@
+//! The experiment manifest (TOML): the beam, the camera, and the excitation levels with
+//! their runs (one footage file per excitation frequency).
+//!
+//! ```toml
+//! [beam]                 # the reference beam when omitted
+//! length_mm = 81.5
+//! thickness_mm = 0.0762
+//! width_mm = 10.0
+//! youngs_modulus_gpa = 201.0
+//! density_kg_m3 = 7850.0
+//! orientation = "upright"
+//!
+//! [camera]
+//! fps = 1600.0           # recording rate; overrides the footage's header
+//! mm_per_px = 0.14       # optional: otherwise inferred from the beam length
+//!
+//! [[levels]]
+//! name = "0.2g"
+//! base_rms_g = 0.2
+//! runs = [
+//!   { footage = "runs/0.2g_9.20Hz.mraw", f_hz = 9.20, sweep = "up", order = 7 },
+//! ]
+//! ```
+//!
+//! Paths are relative to the manifest. [`Manifest::load`] reports every problem at once,
+//! each with its line and field; problems that concern one run (a missing footage file, a
+//! duplicate frequency) or one level (fewer than three runs) are kept with the manifest as
+//! [`RunProblem`]s, so the other runs can still be processed.
+
+use beamscope_model::{Beam, BeamGroups, Orientation};
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawManifest {
+    #[serde(default)]
+    beam: Option<Spanned<RawBeam>>,
+    #[serde(default)]
+    camera: RawCamera,
+    #[serde(default)]
+    levels: Vec<Spanned<RawLevel>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBeam {
+    length_mm: Spanned<f64>,
+    thickness_mm: Spanned<f64>,
+    width_mm: Spanned<f64>,
+    youngs_modulus_gpa: Spanned<f64>,
+    density_kg_m3: Spanned<f64>,
+    #[serde(default)]
+    orientation: Option<Spanned<String>>,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    fps: Option<Spanned<f64>>,
+    mm_per_px: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLevel {
+    name: Spanned<String>,
+    base_rms_g: Spanned<f64>,
+    #[serde(default)]
+    runs: Vec<Spanned<RawRun>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRun {
+    footage: Spanned<String>,
+    f_hz: Spanned<f64>,
+    #[serde(default)]
+    sweep: Option<Spanned<String>>,
+    #[serde(default)]
+    order: Option<usize>,
+}
+
+/// Sweep direction of a run: which branch it reaches inside an overhang.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SweepDirection {
+    Up,
+    Down,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Run {
+    /// `<level>/<footage stem>`: unique within the manifest.
+    pub id: String,
+    pub footage: PathBuf,
+    pub f_hz: f64,
+    pub sweep: Option<SweepDirection>,
+    pub order: Option<usize>,
+    /// Line of the run in the manifest.
+    pub line: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Level {
+    pub name: String,
+    pub base_rms_g: f64,
+    pub runs: Vec<Run>,
+    pub line: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Camera {
+    pub fps: Option<f64>,
+    pub mm_per_px: Option<f64>,
+}
+
+/// A problem that stops one run or one level, not the whole manifest.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RunProblem {
+    /// The run's id, or the level's name for a level problem.
+    pub subject: String,
+    pub line: usize,
+    pub field: String,
+    pub message: String,
+}
+
+impl std::fmt::Display for RunProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "line {}: {}: {}: {}",
+            self.line, self.subject, self.field, self.message
+        )
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Manifest {
+    pub path: PathBuf,
+    pub beam: Beam,
+    /// True where the manifest gave no beam and the reference beam is assumed.
+    pub beam_is_default: bool,
+    pub camera: Camera,
+    pub levels: Vec<Level>,
+    /// Runs and levels that cannot be processed, with why.
+    pub problems: Vec<RunProblem>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Every problem found, one per line of the message.
+    #[error("{path}: {} problem(s):\n{}", .problems.len(), .problems.join("\n"))]
+    Invalid {
+        path: PathBuf,
+        problems: Vec<String>,
+    },
+}
+
+fn line_of(text: &str, span: Range<usize>) -> usize {
+    text[..span.start.min(text.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
+}
+
+impl Manifest {
+    pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates; `path` names the file in messages and anchors relative paths.
+    pub fn parse(text: &str, path: &Path) -> Result<Manifest, ManifestError> {
+        let invalid = |problems: Vec<String>| ManifestError::Invalid {
+            path: path.to_path_buf(),
+            problems,
+        };
+        let raw: RawManifest = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| line_of(text, s)).unwrap_or(0);
+            invalid(vec![format!("line {line}: {}", e.message())])
+        })?;
+        let base_dir = path.parent().unwrap_or(Path::new("."));
+        let mut fatal = Vec::new();
+        let mut problems = Vec::new();
+        let at = |s: &Range<usize>| line_of(text, s.clone());
+        let positive = |fatal: &mut Vec<String>, field: &str, v: &Spanned<f64>| {
+            let x = *v.get_ref();
+            if !(x.is_finite() && x > 0.0) {
+                fatal.push(format!(
+                    "line {}: {field} = {x}: must be a positive number",
+                    at(&v.span())
+                ));
+            }
+            x
+        };
+        let (beam, beam_is_default) = match &raw.beam {
+            None => (Beam::default(), true),
+            Some(b) => {
+                let line = at(&b.span());
+                let b = b.get_ref();
+                let orientation = match b.orientation.as_ref().map(|o| o.get_ref().as_str()) {
+                    None | Some("upright") => Orientation::Upright,
+                    Some("hanging") => Orientation::Hanging,
+                    Some(other) => {
+                        fatal.push(format!(
+                            "line {}: beam.orientation = {other:?}: must be \"upright\" or \"hanging\"",
+                            at(&b.orientation.as_ref().unwrap().span())
+                        ));
+                        Orientation::Upright
+                    }
+                };
+                let beam = Beam {
+                    length_m: positive(&mut fatal, "beam.length_mm", &b.length_mm) * 1e-3,
+                    thickness_m: positive(&mut fatal, "beam.thickness_mm", &b.thickness_mm) * 1e-3,
+                    width_m: positive(&mut fatal, "beam.width_mm", &b.width_mm) * 1e-3,
+                    youngs_modulus_pa: positive(
+                        &mut fatal,
+                        "beam.youngs_modulus_gpa",
+                        &b.youngs_modulus_gpa,
+                    ) * 1e9,
+                    density_kg_m3: positive(&mut fatal, "beam.density_kg_m3", &b.density_kg_m3),
+                    orientation,
+                };
+                if fatal.is_empty() {
+                    if let Err(e) = beam.dimensionless() {
+                        fatal.push(format!("line {line}: beam: {e}"));
+                    }
+                }
+                (beam, false)
+            }
+        };
+        let camera = Camera {
+            fps: raw
+                .camera
+                .fps
+                .as_ref()
+                .map(|v| positive(&mut fatal, "camera.fps", v)),
+            mm_per_px: raw
+                .camera
+                .mm_per_px
+                .as_ref()
+                .map(|v| positive(&mut fatal, "camera.mm_per_px", v)),
+        };
+        if raw.levels.is_empty() {
+            fatal.push("no [[levels]]: the manifest lists no excitation level".into());
+        }
+        let mut levels = Vec::new();
+        let mut names = std::collections::HashMap::new();
+        for lv in &raw.levels {
+            let line = at(&lv.span());
+            let lv = lv.get_ref();
+            let name = lv.name.get_ref().trim().to_string();
+            if name.is_empty() || name.contains(['/', '\\']) {
+                fatal.push(format!(
+                    "line {}: levels.name = {name:?}: must be non-empty and contain no slash",
+                    at(&lv.name.span())
+                ));
+            }
+            if let Some(prev) = names.insert(name.clone(), line) {
+                fatal.push(format!(
+                    "line {line}: level {name:?} is listed twice (first at line {prev})"
+                ));
+            }
+            let g = *lv.base_rms_g.get_ref();
+            if !(g.is_finite() && g > 0.0) {
+                fatal.push(format!(
+                    "line {}: level {name:?}: base_rms_g = {g}: must be a positive number",
+                    at(&lv.base_rms_g.span())
+                ));
+            }
+            let mut runs: Vec<Run> = Vec::new();
+            let mut ids = std::collections::HashMap::new();
+            for r in &lv.runs {
+                let rline = at(&r.span());
+                let r = r.get_ref();
+                let rel = PathBuf::from(r.footage.get_ref());
+                let footage = if rel.is_absolute() {
+                    rel.clone()
+                } else {
+                    base_dir.join(&rel)
+                };
+                let stem = crate::extract::files::stem_of(&footage);
+                let id = format!("{name}/{stem}");
+                let f = *r.f_hz.get_ref();
+                if !(f.is_finite() && f > 0.0) {
+                    fatal.push(format!(
+                        "line {}: run {id}: f_hz = {f}: must be a positive number",
+                        at(&r.f_hz.span())
+                    ));
+                    continue;
+                }
+                let sweep = match r.sweep.as_ref().map(|s| s.get_ref().as_str()) {
+                    None => None,
+                    Some("up") => Some(SweepDirection::Up),
+                    Some("down") => Some(SweepDirection::Down),
+                    Some(other) => {
+                        fatal.push(format!(
+                            "line {}: run {id}: sweep = {other:?}: must be \"up\" or \"down\"",
+                            at(&r.sweep.as_ref().unwrap().span())
+                        ));
+                        None
+                    }
+                };
+                if let Some(prev) = ids.insert(id.clone(), rline) {
+                    fatal.push(format!(
+                        "line {rline}: run {id}: the same footage stem is listed twice in level {name:?} (first at line {prev})"
+                    ));
+                    continue;
+                }
+                let s = footage.to_string_lossy();
+                if !(s.contains('*') || s.contains('?') || footage.exists()) {
+                    problems.push(RunProblem {
+                        subject: id.clone(),
+                        line: at(&r.footage.span()),
+                        field: "footage".into(),
+                        message: format!("{} does not exist", footage.display()),
+                    });
+                }
+                // A duplicate frequency (same direction) is two measurements of one point:
+                // both are kept out until the manifest says which one is meant.
+                if let Some(other) = runs
+                    .iter()
+                    .find(|o| (o.f_hz - f).abs() < 1e-9 && o.sweep == sweep)
+                {
+                    for (subject, l) in [(other.id.clone(), other.line), (id.clone(), rline)] {
+                        problems.push(RunProblem {
+                            subject,
+                            line: l,
+                            field: "f_hz".into(),
+                            message: format!(
+                                "duplicate frequency {f} Hz in level {name:?} (runs {} and {id})",
+                                other.id
+                            ),
+                        });
+                    }
+                }
+                runs.push(Run {
+                    id,
+                    footage,
+                    f_hz: f,
+                    sweep,
+                    order: r.order,
+                    line: rline,
+                });
+            }
+            if runs.len() < 3 {
+                problems.push(RunProblem {
+                    subject: name.clone(),
+                    line,
+                    field: "runs".into(),
+                    message: format!(
+                        "level has {} run(s); a frequency response needs at least three",
+                        runs.len()
+                    ),
+                });
+            }
+            levels.push(Level {
+                name,
+                base_rms_g: g,
+                runs,
+                line,
+            });
+        }
+        if !fatal.is_empty() {
+            return Err(invalid(fatal));
+        }
+        Ok(Manifest {
+            path: path.to_path_buf(),
+            beam,
+            beam_is_default,
+            camera,
+            levels,
+            problems,
+        })
+    }
+
+    /// The beam in the model's groups (validated at load).
+    pub fn groups(&self) -> BeamGroups {
+        self.beam
+            .dimensionless()
+            .expect("validated when the manifest was loaded")
+    }
+
+    /// Problems that stop this run.
+    pub fn run_problems(&self, run: &Run) -> Vec<&RunProblem> {
+        self.problems
+            .iter()
+            .filter(|p| p.subject == run.id)
+            .collect()
+    }
+
+    /// Problems of the level itself (too few runs).
+    pub fn level_problems(&self, level: &Level) -> Vec<&RunProblem> {
+        self.problems
+            .iter()
+            .filter(|p| p.subject == level.name)
+            .collect()
+    }
+
+    /// Writes a manifest in this format (paths relative to the manifest's folder where
+    /// they lie below it).
+    pub fn to_toml(&self) -> String {
+        let base = self.path.parent().unwrap_or(Path::new("."));
+        let b = &self.beam;
+        let mut s = String::new();
+        s.push_str("[beam]\n");
+        s.push_str(&format!("length_mm = {}\n", b.length_m * 1e3));
+        s.push_str(&format!("thickness_mm = {}\n", b.thickness_m * 1e3));
+        s.push_str(&format!("width_mm = {}\n", b.width_m * 1e3));
+        s.push_str(&format!(
+            "youngs_modulus_gpa = {}\n",
+            b.youngs_modulus_pa * 1e-9
+        ));
+        s.push_str(&format!("density_kg_m3 = {}\n", b.density_kg_m3));
+        s.push_str(&format!(
+            "orientation = \"{}\"\n\n[camera]\n",
+            match b.orientation {
+                Orientation::Upright => "upright",
+                Orientation::Hanging => "hanging",
+            }
+        ));
+        if let Some(f) = self.camera.fps {
+            s.push_str(&format!("fps = {f}\n"));
+        }
+        if let Some(m) = self.camera.mm_per_px {
+            s.push_str(&format!("mm_per_px = {m}\n"));
+        }
+        for lv in &self.levels {
+            s.push_str(&format!(
+                "\n[[levels]]\nname = \"{}\"\nbase_rms_g = {}\nruns = [\n",
+                lv.name, lv.base_rms_g
+            ));
+            for r in &lv.runs {
+                let p = r.footage.strip_prefix(base).unwrap_or(&r.footage);
+                s.push_str(&format!(
+                    "  {{ footage = \"{}\", f_hz = {}",
+                    p.display(),
+                    r.f_hz
+                ));
+                if let Some(sw) = r.sweep {
+                    s.push_str(match sw {
+                        SweepDirection::Up => ", sweep = \"up\"",
+                        SweepDirection::Down => ", sweep = \"down\"",
+                    });
+                }
+                if let Some(o) = r.order {
+                    s.push_str(&format!(", order = {o}"));
+                }
+                s.push_str(" },\n");
+            }
+            s.push_str("]\n");
+        }
+        s
+    }
+}

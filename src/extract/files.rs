@@ -1,0 +1,192 @@
+//! One footage file in, its three files out: `<stem>.frames.csv`, `<stem>.shapes.csv` and
+//! `<stem>.summary.json` of DESIGN.md, written atomically into a folder. Shared by
+//! `beamscope extract` and the experiment stage, which also records in the summary what
+//! the outputs were computed from, so a batch can skip files that are up to date.
+
+use super::{extract, ExtractOptions};
+use crate::footage;
+use crate::io::write_atomic;
+use crate::records::{frames_csv, shapes_csv, FrameStatus};
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+
+/// The output name of a footage path: its file stem, or the folder/glob with wildcards
+/// replaced.
+pub fn stem_of(p: &Path) -> String {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "footage".into());
+    match p.extension() {
+        Some(_) if !p.is_dir() => p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or(name),
+        _ => name.replace(['*', '?'], "_"),
+    }
+}
+
+/// What an extraction's outputs were computed from: the footage's size and modification
+/// time, and the options. Equal fingerprints mean the outputs are up to date.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fingerprint {
+    pub footage: PathBuf,
+    pub bytes: u64,
+    pub modified_ns: u128,
+    pub options: serde_json::Value,
+}
+
+impl Fingerprint {
+    pub fn of(path: &Path, opts: &ExtractOptions) -> Option<Fingerprint> {
+        let meta = std::fs::metadata(path).ok()?;
+        // A folder of images: its listing's total size and latest change.
+        let (bytes, modified) = if meta.is_dir() {
+            let mut b = 0;
+            let mut m = meta.modified().ok()?;
+            for e in std::fs::read_dir(path).ok()?.flatten() {
+                if let Ok(md) = e.metadata() {
+                    b += md.len();
+                    if let Ok(t) = md.modified() {
+                        m = m.max(t);
+                    }
+                }
+            }
+            (b, m)
+        } else {
+            (meta.len(), meta.modified().ok()?)
+        };
+        // The partner .cihx/.cih of an .mraw can change the result too.
+        let mut bytes = bytes;
+        for ext in ["cihx", "cih"] {
+            if let Ok(m) = std::fs::metadata(path.with_extension(ext)) {
+                bytes = bytes.wrapping_add(m.len());
+            }
+        }
+        Some(Fingerprint {
+            footage: path.to_path_buf(),
+            bytes,
+            modified_ns: modified
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()?
+                .as_nanos(),
+            options: serde_json::to_value(opts).ok()?,
+        })
+    }
+}
+
+/// Where one file's outputs are.
+#[derive(Debug, Clone)]
+pub struct Outputs {
+    pub frames_csv: PathBuf,
+    pub shapes_csv: PathBuf,
+    pub summary_json: PathBuf,
+}
+
+impl Outputs {
+    pub fn in_dir(out: &Path, stem: &str) -> Outputs {
+        Outputs {
+            frames_csv: out.join(format!("{stem}.frames.csv")),
+            shapes_csv: out.join(format!("{stem}.shapes.csv")),
+            summary_json: out.join(format!("{stem}.summary.json")),
+        }
+    }
+
+    /// True when all three exist and the summary's fingerprint equals `fp`.
+    pub fn up_to_date(&self, fp: &Fingerprint) -> bool {
+        if !(self.frames_csv.exists() && self.shapes_csv.exists()) {
+            return false;
+        }
+        let Ok(text) = std::fs::read_to_string(&self.summary_json) else {
+            return false;
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+            return false;
+        };
+        serde_json::from_value::<Fingerprint>(v["fingerprint"].clone()).ok() == Some(fp.clone())
+    }
+}
+
+/// A one-line account of a finished extraction.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub frames: usize,
+    pub ok: usize,
+    pub low_quality: usize,
+    pub lost: usize,
+    pub frames_per_second: f64,
+    pub mm_per_px: f64,
+    pub scale_source: String,
+    pub outputs: Outputs,
+}
+
+/// Extracts `path` into `out`; `length_note` says where the beam length came from.
+pub fn extract_to_dir(
+    path: &Path,
+    opts: &ExtractOptions,
+    out: &Path,
+    length_note: &str,
+    progress: impl FnMut(usize, usize) + Send,
+) -> anyhow::Result<Report> {
+    let fingerprint = Fingerprint::of(path, opts);
+    let src = footage::open(path)?;
+    let info = src.info().clone();
+    let ex =
+        extract(src, opts, progress).with_context(|| format!("extracting {}", path.display()))?;
+    let stem = stem_of(path);
+    let outputs = Outputs::in_dir(out, &stem);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let count = |s: FrameStatus| ex.frames.iter().filter(|r| r.status == s).count();
+    write_atomic(&outputs.frames_csv, frames_csv(&ex.frames).as_bytes())
+        .with_context(|| format!("writing {}", outputs.frames_csv.display()))?;
+    write_atomic(&outputs.shapes_csv, shapes_csv(&ex.shapes).as_bytes())
+        .with_context(|| format!("writing {}", outputs.shapes_csv.display()))?;
+    let ends: Vec<f64> = ex.end_minus_length_px.iter().flatten().copied().collect();
+    let median_end = if ends.is_empty() {
+        None
+    } else {
+        let mut v = ends.clone();
+        v.sort_by(|a, b| a.total_cmp(b));
+        Some(v[v.len() / 2])
+    };
+    let fps = info.frames as f64 / ex.seconds.max(1e-9);
+    let summary = json!({
+        "footage": path,
+        "format": info.format,
+        "frames": info.frames,
+        "width": info.width,
+        "height": info.height,
+        "footage_warnings": info.warnings,
+        "method": opts.method,
+        "method_note": ex.method_note,
+        "options": opts,
+        "beam_length_mm": opts.length_mm,
+        "beam_length_source": length_note,
+        "recording_rate_hz": ex.fps,
+        "recording_rate_source": ex.fps_source,
+        "scale": ex.scale,
+        "setup": ex.setup,
+        "status_counts": { "ok": count(FrameStatus::Ok), "low_quality": count(FrameStatus::LowQuality), "lost": count(FrameStatus::Lost) },
+        "detected_end_minus_length_px": { "median": median_end },
+        "seconds": ex.seconds,
+        "frames_per_second": fps,
+        "steady_state": serde_json::Value::Null,
+        "fingerprint": fingerprint,
+    });
+    write_atomic(
+        &outputs.summary_json,
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )
+    .with_context(|| format!("writing {}", outputs.summary_json.display()))?;
+    Ok(Report {
+        frames: info.frames,
+        ok: count(FrameStatus::Ok),
+        low_quality: count(FrameStatus::LowQuality),
+        lost: count(FrameStatus::Lost),
+        frames_per_second: fps,
+        mm_per_px: ex.scale.mm_per_px,
+        scale_source: ex.scale.source.clone(),
+        outputs,
+    })
+}

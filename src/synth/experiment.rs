@@ -1,0 +1,261 @@
+//! A whole experiment rendered from the model: every run of every level as footage with
+//! truth, and the manifest that lists them, so the experiment stage can be measured end to
+//! end against a known damping.
+//!
+//! One continuation per level (exact model, the spec's η_d and N) gives the branch; each
+//! run's orbit is Newton-solved at its frequency on the branch its sweep direction reaches
+//! (first crossing going up, last going down). A run may instead start from rest, so its
+//! footage shows the transient still decaying, or state a wrong frequency in the manifest:
+//! both are how the experiment stage's checks are tested.
+
+use super::motion::{ModelMotion, Motion, Sweep};
+use super::{render_motion, MotionSpec, Scene};
+use crate::experiment::manifest::{Camera, Level, Manifest, Run, SweepDirection};
+use crate::io::write_atomic;
+use anyhow::{bail, Context};
+use beamscope_model::continuation::{
+    continue_branch, orbits_crossing, ContinuationSettings, Silent,
+};
+use beamscope_model::orbit::{Parameter, ShootingSettings};
+use beamscope_model::quadrature::QuadratureOrder;
+use beamscope_model::{Beam, ExactModel, Excitation};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// On the periodic orbit: steady from the first frame.
+    #[default]
+    Orbit,
+    /// From rest at t = 0: the transient is still decaying in the footage.
+    Rest,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecRun {
+    pub f_hz: f64,
+    #[serde(default)]
+    pub sweep: Sweep,
+    #[serde(default)]
+    pub start: Start,
+    /// The frequency the manifest states, where it should differ from the true one.
+    #[serde(default)]
+    pub stated_f_hz: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecLevel {
+    pub name: String,
+    pub base_rms_g: f64,
+    pub runs: Vec<SpecRun>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    pub eta_d: f64,
+    #[serde(default = "six")]
+    pub modes: usize,
+    /// Base cycles recorded per run.
+    pub cycles: f64,
+    /// Camera, optics, clamp and output format of every run (frames and motion are set
+    /// per run).
+    #[serde(default)]
+    pub scene: Scene,
+    /// Whether the manifest states the scale (otherwise it is inferred from the length).
+    #[serde(default)]
+    pub state_scale: bool,
+    pub levels: Vec<SpecLevel>,
+}
+
+fn six() -> usize {
+    6
+}
+
+impl ExperimentSpec {
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let spec: ExperimentSpec =
+            toml::from_str(&text).with_context(|| format!("{}: invalid spec", path.display()))?;
+        if spec.levels.is_empty() || spec.cycles <= 0.0 || spec.eta_d <= 0.0 {
+            bail!("{}: needs levels, cycles > 0 and eta_d > 0", path.display());
+        }
+        Ok(spec)
+    }
+
+    /// The manifest's beam: the reference beam with the scene's length and thickness.
+    pub fn beam(&self) -> Beam {
+        Beam {
+            length_m: self.scene.beam.length_mm * 1e-3,
+            thickness_m: self.scene.beam.thickness_mm * 1e-3,
+            ..Beam::default()
+        }
+    }
+}
+
+/// The run's file stem: frequency in mHz and sweep direction, no dots.
+pub fn run_stem(run: &SpecRun) -> String {
+    format!(
+        "f{:05}mHz_{}{}",
+        (run.f_hz * 1000.0).round() as i64,
+        match run.sweep {
+            Sweep::Up => "up",
+            Sweep::Down => "down",
+        },
+        match run.start {
+            Start::Orbit => "",
+            Start::Rest => "_from_rest",
+        }
+    )
+}
+
+/// Renders every run into `out/footage/<level>/` and writes `out/manifest.toml`.
+/// Runs already rendered (their scene.json present) are kept.
+pub fn render_experiment(
+    spec: &ExperimentSpec,
+    out: &Path,
+    progress: impl Fn(&str) + Sync,
+) -> anyhow::Result<PathBuf> {
+    let beam = spec.beam();
+    let groups = beam.dimensionless()?;
+    let model = ExactModel::new(groups, spec.modes, QuadratureOrder::for_modes(spec.modes));
+    let mut levels = Vec::new();
+    for lv in &spec.levels {
+        let a_z = groups.a_z_from_rms_g(lv.base_rms_g);
+        let dir = out.join("footage").join(&lv.name);
+        let (fmin, fmax) = lv.runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
+            (a.min(r.f_hz), b.max(r.f_hz))
+        });
+        let pending: Vec<&SpecRun> = lv
+            .runs
+            .iter()
+            .filter(|r| !dir.join(format!("{}.scene.json", run_stem(r))).exists())
+            .collect();
+        if !pending.is_empty() {
+            progress(&format!("solving the {} response", lv.name));
+            let start = groups.omega_from_hz(fmin - 0.3);
+            let exc = Excitation {
+                a_z,
+                eta_d: spec.eta_d,
+                omega: start,
+            };
+            let settings =
+                ContinuationSettings::frequency_sweep(start, groups.omega_from_hz(fmax + 0.3));
+            let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
+                .map_err(|e| anyhow::anyhow!("level {}: {}", lv.name, e.error))?;
+            let shooting = ShootingSettings {
+                samples: 2048,
+                ..Default::default()
+            };
+            pending.par_iter().try_for_each(|r| -> anyhow::Result<()> {
+                let omega = groups.omega_from_hz(r.f_hz);
+                let motion = match r.start {
+                    Start::Orbit => {
+                        let mut orbits =
+                            orbits_crossing(&model, &branch, omega, Parameter::Omega, &shooting);
+                        if orbits.is_empty() {
+                            bail!("level {}: no orbit at {} Hz", lv.name, r.f_hz);
+                        }
+                        let o = match r.sweep {
+                            Sweep::Up => orbits.remove(0),
+                            Sweep::Down => orbits.pop().unwrap(),
+                        };
+                        ModelMotion::from_orbit(groups, &o, spec.modes)
+                    }
+                    Start::Rest => {
+                        let periods = (spec.cycles.ceil() as usize) + 2;
+                        ModelMotion::from_rest(
+                            groups,
+                            Excitation {
+                                a_z,
+                                eta_d: spec.eta_d,
+                                omega,
+                            },
+                            spec.modes,
+                            periods,
+                        )?
+                    }
+                };
+                let mut scene = spec.scene.clone();
+                scene.name = run_stem(r);
+                scene.frames = (spec.cycles * scene.camera.fps / r.f_hz).ceil() as usize;
+                scene.start_time_s = 0.0;
+                scene.motion = MotionSpec::Model {
+                    base_rms_g: lv.base_rms_g,
+                    f_hz: r.f_hz,
+                    eta_d: spec.eta_d,
+                    sweep: r.sweep,
+                    modes: spec.modes,
+                };
+                // Different noise per run, deterministic per spec.
+                scene.optics.seed = spec
+                    .scene
+                    .optics
+                    .seed
+                    .wrapping_mul(1_000_003)
+                    .wrapping_add((r.f_hz * 1000.0) as u64 + lv.base_rms_g.to_bits() % 997);
+                render_motion(&scene, &Motion::Model(Box::new(motion)), &dir, |_, _| {})
+                    .with_context(|| format!("rendering {}/{}", lv.name, scene.name))?;
+                progress(&format!("rendered {}/{}", lv.name, scene.name));
+                Ok(())
+            })?;
+        }
+        let runs = lv
+            .runs
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let stem = run_stem(r);
+                let footage = match spec.scene.format {
+                    super::OutputFormat::Png => dir.join(format!("{stem}_png")),
+                    super::OutputFormat::Tiff => dir.join(format!("{stem}_tif")),
+                    super::OutputFormat::Mkv => dir.join(format!("{stem}.mkv")),
+                    _ => dir.join(format!("{stem}.mraw")),
+                };
+                Run {
+                    id: format!("{}/{stem}", lv.name),
+                    footage,
+                    f_hz: r.stated_f_hz.unwrap_or(r.f_hz),
+                    sweep: Some(match r.sweep {
+                        Sweep::Up => SweepDirection::Up,
+                        Sweep::Down => SweepDirection::Down,
+                    }),
+                    order: Some(i + 1),
+                    line: 0,
+                }
+            })
+            .collect();
+        levels.push(Level {
+            name: lv.name.clone(),
+            base_rms_g: lv.base_rms_g,
+            runs,
+            line: 0,
+        });
+    }
+    let manifest_path = out.join("manifest.toml");
+    let manifest = Manifest {
+        path: manifest_path.clone(),
+        beam,
+        beam_is_default: false,
+        camera: Camera {
+            fps: Some(spec.scene.camera.fps),
+            mm_per_px: spec.state_scale.then_some(spec.scene.camera.mm_per_px),
+        },
+        levels,
+        problems: Vec::new(),
+    };
+    let header = format!(
+        "# Rendered by `beamscope synth-experiment` from the exact model (N = {}, eta_d = {}).\n",
+        spec.modes, spec.eta_d
+    );
+    write_atomic(
+        &manifest_path,
+        format!("{header}{}", manifest.to_toml()).as_bytes(),
+    )?;
+    Ok(manifest_path)
+}
