@@ -10,6 +10,7 @@
 // iterator chains over zipped slices would hide the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod calibrate;
 pub mod cli;
 pub mod experiment;
 pub mod extract;

@@ -4,11 +4,13 @@
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+pub mod calibrate;
 pub mod evaluate;
 pub mod extract;
 pub mod footage;
 pub mod frf;
 pub mod progress;
+pub mod run;
 pub mod solve;
 pub mod synth;
 
@@ -37,6 +39,10 @@ pub enum Command {
     SynthExperiment(synth::SynthExperimentArgs),
     /// Measured frequency responses from a manifest's runs (extract, steady state, peaks).
     Frf(frf::FrfArgs),
+    /// The whole job on a manifest: frequency responses, calibration, validation.
+    Run(run::RunArgs),
+    /// Calibrate the Kelvin–Voigt damping against the model at one level; validate at the others.
+    Calibrate(calibrate::CalibrateArgs),
     /// Print a footage file's metadata as JSON.
     Probe(footage::ProbeArgs),
     /// Write one frame of a footage file as PNG.
@@ -52,6 +58,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Evaluate(a) => evaluate::run(a),
         Command::SynthExperiment(a) => synth::run_experiment(a),
         Command::Frf(a) => frf::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
+        Command::Run(a) => run::run(a),
         Command::Probe(a) => footage::probe(a),
         Command::Frame(a) => footage::frame(a),
     }

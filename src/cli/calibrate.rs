@@ -1,0 +1,209 @@
+//! `beamscope calibrate MANIFEST --out DIR [--level NAME] [--objective peak|curve]`: the
+//! η_d that makes the model match one level, validated at every other level without
+//! refitting. Uses `DIR/frf.csv` when it is there (from `beamscope frf`), otherwise runs
+//! the frequency-response batch first. Writes `calibration.json`, the model responses
+//! (`model/<level>.frf.csv`) and `frf.csv` again with the model columns filled.
+
+use crate::calibrate::{
+    calibrate, model_at_runs, model_response, validate, CalibrationSettings, ModelResponse,
+    ModelSpec, Objective,
+};
+use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
+use crate::experiment::frf::{read_frf_csv, write_frf_csv, FrfRow};
+use crate::experiment::manifest::Manifest;
+use crate::io::write_atomic;
+use anyhow::{bail, Context};
+use beamscope_model::ModelKind;
+use clap::{Args, ValueEnum};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModelChoice {
+    Exact,
+    ThirdOrder,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct CalibrateArgs {
+    pub manifest: PathBuf,
+    #[arg(long, default_value = "out/frf")]
+    pub out: PathBuf,
+    /// The level to fit (default: the lowest base acceleration).
+    #[arg(long)]
+    pub level: Option<String>,
+    #[arg(long, value_enum, default_value_t = Objective::Peak)]
+    pub objective: Objective,
+    #[arg(long, value_enum, default_value_t = ModelChoice::Exact)]
+    pub model: ModelChoice,
+    #[arg(long, default_value_t = 6)]
+    pub modes: usize,
+}
+
+pub fn model_file(out: &Path, level: &str) -> PathBuf {
+    out.join("model").join(format!("{level}.frf.csv"))
+}
+
+fn response_csv(r: &ModelResponse) -> String {
+    let mut s = String::from("f_hz,w_d_peak,u_d_peak,rot_peak_deg,stable\n");
+    for p in &r.points {
+        s.push_str(&format!(
+            "{:.7},{:.7e},{:.7e},{:.5},{}\n",
+            p.f_hz, p.w_d, p.u_d, p.rot_deg, p.stable
+        ));
+    }
+    s
+}
+
+/// Calibrates and validates; returns whether it succeeded for the chosen level.
+pub fn calibrate_manifest(
+    manifest: &Manifest,
+    out: &Path,
+    a: &CalibrateArgs,
+    mut rows: Vec<FrfRow>,
+) -> anyhow::Result<bool> {
+    let groups = manifest.groups();
+    let level = match &a.level {
+        Some(n) => manifest
+            .levels
+            .iter()
+            .find(|l| &l.name == n)
+            .with_context(|| format!("no level {n:?} in {}", manifest.path.display()))?,
+        None => manifest
+            .levels
+            .iter()
+            .min_by(|x, y| x.base_rms_g.total_cmp(&y.base_rms_g))
+            .context("the manifest has no level")?,
+    };
+    if let Some(p) = manifest.level_problems(level).first() {
+        bail!("cannot calibrate at level {}: {p}", level.name);
+    }
+    let model = ModelSpec {
+        kind: match a.model {
+            ModelChoice::Exact => ModelKind::Exact,
+            ModelChoice::ThirdOrder => ModelKind::ThirdOrder,
+        },
+        n_modes: a.modes,
+    };
+    let settings = CalibrationSettings {
+        objective: a.objective,
+        model,
+        ..Default::default()
+    };
+    let level_rows: Vec<FrfRow> = rows
+        .iter()
+        .filter(|r| r.level == level.name)
+        .cloned()
+        .collect();
+    let a_z = groups.a_z_from_rms_g(level.base_rms_g);
+    let bar = crate::cli::progress::spinner("calibrate");
+    let (cal, _) = calibrate(groups, a_z, &level_rows, &settings, |m| {
+        bar.set_message(m.to_string());
+        bar.tick();
+    })
+    .with_context(|| format!("calibrating at level {}", level.name))?;
+    // The response at the calibrated η for every level: comparison and validation.
+    let mut validations = Vec::new();
+    let mut responses = Vec::new();
+    for lv in &manifest.levels {
+        let fs: Vec<f64> = lv.runs.iter().map(|r| r.f_hz).collect();
+        let (lo, hi) = fs
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(x, y), &f| (x.min(f), y.max(f)));
+        if fs.is_empty() {
+            continue;
+        }
+        bar.set_message(format!(
+            "model response at {} (eta_d = {:.5})",
+            lv.name, cal.eta_d
+        ));
+        let az = groups.a_z_from_rms_g(lv.base_rms_g);
+        let resp = model_response(groups, az, cal.eta_d, &model, lo - 0.15, hi + 0.15)
+            .with_context(|| format!("model response at level {}", lv.name))?;
+        write_atomic(&model_file(out, &lv.name), response_csv(&resp).as_bytes())?;
+        let lv_rows: Vec<FrfRow> = rows
+            .iter()
+            .filter(|r| r.level == lv.name)
+            .cloned()
+            .collect();
+        for (i, label, p) in model_at_runs(&resp, &lv_rows) {
+            if let Some(r) = rows.iter_mut().find(|r| r.run == lv_rows[i].run) {
+                r.branch = Some(label);
+                r.w_d_model = Some(p.w_d);
+                r.u_d_model = Some(p.u_d);
+                r.rot_model_deg = Some(p.rot_deg);
+            }
+        }
+        if let Some(v) = validate(&lv.name, &resp, &lv_rows) {
+            validations.push(v);
+        }
+        responses.push(json!({
+            "level": lv.name, "a_z": az, "source": resp.source, "seconds": resp.seconds,
+            "folds_hz": resp.folds_hz, "file": model_file(out, &lv.name),
+        }));
+    }
+    bar.finish_and_clear();
+    write_atomic(&out.join("frf.csv"), write_frf_csv(&rows)?.as_bytes())?;
+    let doc = json!({
+        "level": level.name,
+        "base_rms_g": level.base_rms_g,
+        "eta_d": cal.eta_d,
+        "eta_d_sigma": cal.eta_d_sigma,
+        "objective": cal.objective,
+        "objective_value": cal.objective_value,
+        "reduced_chi2": cal.reduced_chi2,
+        "model": { "kind": model.kind.to_string(), "n_modes": model.n_modes },
+        "settings": settings,
+        "calibration": cal,
+        "validation": validations,
+        "model_responses": responses,
+        "beam_groups": groups,
+    });
+    write_atomic(
+        &out.join("calibration.json"),
+        serde_json::to_string_pretty(&doc)?.as_bytes(),
+    )?;
+    eprintln!(
+        "beamscope calibrate: level {}: eta_d = {:.5} ± {:.5} ({:?} objective, {}, {:.1} s) -> {}",
+        level.name,
+        cal.eta_d,
+        cal.eta_d_sigma,
+        cal.objective,
+        model.name(),
+        cal.seconds,
+        out.join("calibration.json").display()
+    );
+    for v in &validations {
+        eprintln!(
+            "  {}: peak w_d measured {:.4} at {} Hz, model {:.4} ({:+.2} %); RMS w_d {:.4}; model from {}",
+            v.level,
+            v.measured_peak_w_d,
+            v.measured_peak_f_hz,
+            v.model_w_d_at_peak_run,
+            100.0 * v.peak_amplitude_error,
+            v.rms_w_d,
+            v.model_source
+        );
+    }
+    Ok(true)
+}
+
+pub fn run(a: CalibrateArgs) -> anyhow::Result<ExitCode> {
+    let manifest = load_manifest(&a.manifest)?;
+    let frf = a.out.join("frf.csv");
+    let rows = if frf.exists() {
+        read_frf_csv(&frf)?
+    } else {
+        let fa = FrfArgs {
+            manifest: a.manifest.clone(),
+            out: a.out.clone(),
+            method: crate::extract::Method::Auto,
+            steady_tolerance: 0.01,
+            force: false,
+        };
+        run_batch(&fa, &manifest)?.0.rows
+    };
+    calibrate_manifest(&manifest, &a.out, &a, rows)?;
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,225 @@
+//! The experiment stage and the damping calibration, end to end on an experiment rendered
+//! from the exact model with a known η_d (fixtures/experiments/ci.toml), and the
+//! manifest's validation on bad input.
+
+use beamscope::calibrate::{
+    calibrate, model_response, validate, CalibrationSettings, ModelSpec, Objective,
+};
+use beamscope::experiment::batch::{process, BatchSettings};
+use beamscope::experiment::frf::RunStatus;
+use beamscope::experiment::manifest::{Manifest, ManifestError};
+use beamscope::experiment::steady::SteadySettings;
+use beamscope::extract::ExtractOptions;
+use beamscope::synth::experiment::{render_experiment, ExperimentSpec};
+use beamscope_model::ModelKind;
+use std::path::Path;
+
+const TRUE_ETA: f64 = 0.0037;
+
+#[test]
+fn manifest_problems_are_all_reported_with_their_lines() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.toml");
+    let text = r#"
+[beam]
+length_mm = 81.5
+thickness_mm = -0.0762
+width_mm = 10.0
+youngs_modulus_gpa = 201.0
+density_kg_m3 = 7850.0
+orientation = "sideways"
+
+[camera]
+fps = 0
+
+[[levels]]
+name = "0.2g"
+base_rms_g = 0.2
+runs = [ { footage = "a.mraw", f_hz = 9.0 } ]
+"#;
+    let e = Manifest::parse(text, &path).unwrap_err();
+    let ManifestError::Invalid { problems, .. } = &e else {
+        panic!("{e}")
+    };
+    let all = problems.join("\n");
+    assert_eq!(problems.len(), 3, "{all}");
+    assert!(all.contains("line 4: beam.thickness_mm"), "{all}");
+    assert!(all.contains("line 8: beam.orientation"), "{all}");
+    assert!(all.contains("line 11: camera.fps"), "{all}");
+    assert!(e.to_string().contains("m.toml"));
+
+    // A beam that buckles under its own weight is refused, saying so.
+    let long = text
+        .replace("-0.0762", "0.0762")
+        .replace("\"sideways\"", "\"upright\"")
+        .replace("fps = 0", "fps = 1600")
+        .replace("length_mm = 81.5", "length_mm = 300");
+    let e = Manifest::parse(&long, &path).unwrap_err().to_string();
+    assert!(e.contains("buckl"), "{e}");
+
+    // Run-level problems keep the manifest usable: missing footage, a duplicate frequency,
+    // a level with too few runs.
+    std::fs::write(dir.path().join("b.mraw"), b"").unwrap();
+    let ok_beam = text
+        .replace("-0.0762", "0.0762")
+        .replace("\"sideways\"", "\"upright\"")
+        .replace("fps = 0", "fps = 1600");
+    let runs = ok_beam.replace(
+        r#"runs = [ { footage = "a.mraw", f_hz = 9.0 } ]"#,
+        r#"runs = [ { footage = "a.mraw", f_hz = 9.0 }, { footage = "b.mraw", f_hz = 9.0 } ]"#,
+    );
+    let m = Manifest::parse(&runs, &path).unwrap();
+    let listed: Vec<String> = m.problems.iter().map(|p| p.to_string()).collect();
+    let all = listed.join("\n");
+    assert!(
+        all.contains("0.2g/a: footage") && all.contains("does not exist"),
+        "{all}"
+    );
+    assert!(all.contains("duplicate frequency 9 Hz"), "{all}");
+    assert!(all.contains("0.2g: runs: level has 2 run(s)"), "{all}");
+    assert!(m.problems.iter().all(|p| p.line > 0), "{all}");
+}
+
+#[test]
+fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = ExperimentSpec::load(&root.join("fixtures/experiments/ci.toml")).unwrap();
+    assert_eq!(spec.eta_d, TRUE_ETA);
+    let dir = tempfile::tempdir().unwrap();
+    let manifest_path = render_experiment(&spec, dir.path(), |_| {}).unwrap();
+    let manifest = Manifest::load(&manifest_path).unwrap();
+    assert!(manifest.problems.is_empty(), "{:?}", manifest.problems);
+    let out = dir.path().join("out");
+    let settings = BatchSettings {
+        extract: ExtractOptions::default(),
+        steady: SteadySettings::default(),
+        force: false,
+    };
+    let batch = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
+    assert_eq!(batch.extracted, batch.rows.len());
+
+    // The checks: the run from rest is flagged, not averaged; the mislabelled run is
+    // reported with both frequencies.
+    let row = |id: &str| batch.rows.iter().find(|r| r.run == id).unwrap();
+    let transient = row("0.2g/f09150mHz_up_from_rest");
+    assert_eq!(transient.status, RunStatus::Transient, "{}", transient.note);
+    assert!(transient.w_d_peak.is_none());
+    let wrong = row("0.2g/f08650mHz_up");
+    assert_eq!(wrong.status, RunStatus::FrequencyMismatch);
+    assert!(
+        wrong.note.contains("8.65") && wrong.note.contains("8.82"),
+        "{}",
+        wrong.note
+    );
+
+    // Every other run is steady and its peaks agree with the rendered orbit's.
+    for r in batch.rows.iter().filter(|r| r.status == RunStatus::Ok) {
+        let stem = Path::new(&r.footage).file_stem().unwrap().to_string_lossy();
+        let scene: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(
+                Path::new(&r.footage).with_file_name(format!("{stem}.scene.json")),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let truth_w = scene["model_peak_w_d"].as_f64().unwrap();
+        let truth_rot = scene["model_peak_rotation_deg"].as_f64().unwrap();
+        let w = r.w_d_peak.unwrap();
+        assert!(
+            ((w - truth_w) / truth_w).abs() < 5e-3,
+            "{}: w_d {w} vs {truth_w}",
+            r.run
+        );
+        assert!(
+            (r.rot_peak_deg.unwrap() - truth_rot).abs() < 0.6,
+            "{}: rotation {} vs {truth_rot}",
+            r.run,
+            r.rot_peak_deg.unwrap()
+        );
+    }
+    assert_eq!(
+        batch
+            .rows
+            .iter()
+            .filter(|r| r.status == RunStatus::Ok)
+            .count(),
+        26
+    );
+
+    // A second pass redoes nothing.
+    let again = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
+    assert_eq!((again.extracted, again.reused), (0, batch.rows.len()));
+
+    // Calibration at 0.2 g with both objectives, validated at 0.5 g.
+    let groups = manifest.groups();
+    let level_rows = |name: &str| -> Vec<_> {
+        batch
+            .rows
+            .iter()
+            .filter(|r| r.level == name)
+            .cloned()
+            .collect()
+    };
+    let model = ModelSpec {
+        kind: ModelKind::Exact,
+        n_modes: 6,
+    };
+    let a_z_02 = groups.a_z_from_rms_g(0.2);
+    for objective in [Objective::Peak, Objective::Curve] {
+        let settings = CalibrationSettings {
+            objective,
+            model,
+            ..Default::default()
+        };
+        let (cal, _) = calibrate(groups, a_z_02, &level_rows("0.2g"), &settings, |_| {}).unwrap();
+        let err = (cal.eta_d - TRUE_ETA) / TRUE_ETA;
+        assert!(
+            err.abs() < 0.03,
+            "{objective:?}: eta_d {} ({err:+.4})",
+            cal.eta_d
+        );
+        assert!(cal.eta_d_sigma.is_finite() && cal.eta_d_sigma > 0.0);
+        if objective == Objective::Curve {
+            let branch = |id: &str| {
+                cal.assignments
+                    .iter()
+                    .find(|a| a.run == id)
+                    .map(|a| a.branch.clone())
+                    .unwrap()
+            };
+            assert_eq!(branch("0.2g/f09320mHz_up"), "upper");
+            assert_eq!(branch("0.2g/f09310mHz_down"), "lower");
+            // The prediction at 0.5 g with this η, without refitting.
+            let a_z_05 = groups.a_z_from_rms_g(0.5);
+            let resp = model_response(groups, a_z_05, cal.eta_d, &model, 7.85, 11.15).unwrap();
+            let v = validate("0.5g", &resp, &level_rows("0.5g")).unwrap();
+            assert!(
+                v.peak_amplitude_error.abs() < 0.02,
+                "0.5 g peak: measured {} model {}",
+                v.measured_peak_w_d,
+                v.model_w_d_at_peak_run
+            );
+        }
+    }
+
+    // A run whose footage disappears fails alone; the others keep their results.
+    let victim = manifest.levels[1].runs[0].footage.clone();
+    std::fs::remove_file(&victim).unwrap();
+    let reloaded = Manifest::load(&manifest_path).unwrap();
+    let third = process(&reloaded, &out, &settings, |_, _, _| {}).unwrap();
+    let missing = third
+        .rows
+        .iter()
+        .find(|r| Path::new(&r.footage) == victim)
+        .unwrap();
+    assert_eq!(missing.status, RunStatus::Skipped);
+    assert!(missing.note.contains("does not exist"), "{}", missing.note);
+    assert_eq!(
+        third
+            .rows
+            .iter()
+            .filter(|r| r.status == RunStatus::Ok)
+            .count(),
+        25
+    );
+}
