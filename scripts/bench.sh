@@ -30,3 +30,33 @@ print(json.dumps({"method": "ridge", "frames": int(sys.argv[2]), "frames_per_sec
                   "accuracy": acc}, indent=1))
 PY
 cat bench/extract.json
+echo "== calibration from precomputed per-run results (fixtures/experiments/ci.toml)"
+exp=${BEAMSCOPE_BENCH_EXPERIMENT:-out/bench-experiment}
+CI=1 target/release/beamscope synth-experiment fixtures/experiments/ci.toml --out "$exp" 2>/dev/null
+CI=1 target/release/beamscope frf "$exp/manifest.toml" --out "$exp/run" 2>/dev/null || true  # two runs are bad on purpose
+for objective in peak curve; do
+  start=$(date +%s.%N)
+  CI=1 target/release/beamscope calibrate "$exp/manifest.toml" --out "$exp/run" --objective $objective 2>/dev/null
+  end=$(date +%s.%N)
+  cp "$exp/run/calibration.json" "$work/calibration-$objective.json"
+  echo "$objective $(python3 -c "print($end-$start)")" >> "$work/cal-times"
+done
+python3 - "$work" <<'PY' > bench/calibrate.json
+import json, sys
+work = sys.argv[1]
+out = {"experiment": "fixtures/experiments/ci.toml (exact model, eta_d = 0.0037, 0.2 g and 0.5 g)",
+       "target_seconds": 30, "objectives": {}}
+times = dict(l.split() for l in open(f"{work}/cal-times"))
+for o in ["peak", "curve"]:
+    c = json.load(open(f"{work}/calibration-{o}.json"))
+    out["objectives"][o] = {
+        "eta_d": c["eta_d"], "eta_d_sigma": c["eta_d_sigma"],
+        "eta_d_error_vs_rendered": c["eta_d"] / 0.0037 - 1,
+        "calibration_seconds": c["calibration"]["seconds"],
+        "command_seconds_including_validation": float(times[o]),
+        "stages_seconds": c["calibration"]["stages"],
+        "validation": [{k: v[k] for k in ["level", "peak_amplitude_error", "peak_frequency_error", "rms_w_d", "model_source"]} for v in c["validation"]],
+    }
+print(json.dumps(out, indent=1))
+PY
+cat bench/calibrate.json

@@ -106,8 +106,10 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     assert!(transient.w_d_peak.is_none());
     let wrong = row("0.2g/f08650mHz_up");
     assert_eq!(wrong.status, RunStatus::FrequencyMismatch);
+    let measured = wrong.f_measured_hz.unwrap();
+    assert!((measured - 8.65).abs() < 0.005, "{measured}");
     assert!(
-        wrong.note.contains("8.65") && wrong.note.contains("8.82"),
+        wrong.note.contains(&format!("{measured:.4}")) && wrong.note.contains("8.82"),
         "{}",
         wrong.note
     );
