@@ -16,5 +16,6 @@ pub mod experiment;
 pub mod extract;
 pub mod footage;
 pub mod io;
+pub mod minimise;
 pub mod records;
 pub mod synth;

@@ -16,6 +16,7 @@
 //! the bundled output) the response at the calibrated η for comparison and validation.
 
 use crate::experiment::frf::FrfRow;
+use crate::minimise::golden_section_min;
 use beamscope_model::continuation::{
     continue_branch, orbits_crossing, Branch, ContinuationObserver, ContinuationSettings, Silent,
 };
@@ -381,28 +382,6 @@ fn objective_value(
     }
 }
 
-fn golden_min(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    for _ in 0..80 {
-        if f1 < f2 {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - g * (b - a);
-            f1 = f(x1);
-        } else {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + g * (b - a);
-            f2 = f(x2);
-        }
-    }
-    0.5 * (a + b)
-}
-
 /// Calibrates η_d at one level from its frequency-response rows.
 pub fn calibrate(
     groups: BeamGroups,
@@ -599,7 +578,7 @@ pub fn calibrate(
 
     // 3. Minimise over the bracket (in log η).
     let obj = |eta: f64| objective_value(settings.objective, &tables, &points, peak, eta);
-    let x = golden_min(|x| obj(x.exp()), lo.ln(), hi.ln());
+    let x = golden_section_min(|x| obj(x.exp()), lo.ln(), hi.ln(), 80);
     let eta = x.exp();
     let best = obj(eta);
     let at_edge = (eta / lo).ln().abs() < 0.01 || (eta / hi).ln().abs() < 0.01;

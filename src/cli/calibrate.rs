@@ -56,13 +56,13 @@ fn response_csv(r: &ModelResponse) -> String {
     s
 }
 
-/// Calibrates and validates; returns whether it succeeded for the chosen level.
+/// Calibrates at one level and validates at every level.
 pub fn calibrate_manifest(
     manifest: &Manifest,
     out: &Path,
     a: &CalibrateArgs,
     mut rows: Vec<FrfRow>,
-) -> anyhow::Result<bool> {
+) -> anyhow::Result<()> {
     let groups = manifest.groups();
     let level = match &a.level {
         Some(n) => manifest
@@ -186,7 +186,7 @@ pub fn calibrate_manifest(
             v.model_source
         );
     }
-    Ok(true)
+    Ok(())
 }
 
 pub fn run(a: CalibrateArgs) -> anyhow::Result<ExitCode> {

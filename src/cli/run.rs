@@ -45,7 +45,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
     let calibrated = match calibrate_manifest(&manifest, &a.out, &ca, batch.rows) {
-        Ok(ok) => ok,
+        Ok(()) => true,
         Err(e) => {
             eprintln!("beamscope run: calibration failed: {e:#}");
             false

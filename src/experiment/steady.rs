@@ -11,6 +11,7 @@
 //! 4. Steady cycles are averaged in phase bins locked to the base; the peaks (maxima of |·|
 //!    over the averaged cycle) come with the cycle-to-cycle spread of the per-cycle peaks.
 
+use crate::minimise::golden_section_min;
 use crate::records::{FrameRecord, FrameStatus, ShapeRecord};
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -158,29 +159,10 @@ pub fn base_frequency(t: &[f64], b: &[f64], f_guess_hz: f64) -> (f64, f64, f64) 
         .map(|i| lo + i as f64 * step)
         .min_by(|a, b| res(*a).total_cmp(&res(*b)))
         .unwrap_or(f_guess_hz);
-    let (mut a, mut c) = (best - step, best + step);
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut x1, mut x2) = (c - g * (c - a), a + g * (c - a));
-    let (mut f1, mut f2) = (res(x1), res(x2));
-    for _ in 0..60 {
-        if f1 < f2 {
-            c = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = c - g * (c - a);
-            f1 = res(x1);
-        } else {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + g * (c - a);
-            f2 = res(x2);
-        }
-    }
-    let f = 0.5 * (a + c);
+    let f = golden_section_min(res, best - step, best + step, 60);
     let (_, s, co) = sine_fit(t, b, 2.0 * PI * f);
     // a sin + c cos = A sin(ωt + φ) with A cos φ = a, A sin φ = c.
-    ((f), s.hypot(co), co.atan2(s))
+    (f, s.hypot(co), co.atan2(s))
 }
 
 /// max |y(θ)| of the least-squares series c₀ + Σₕ aₕ cos hθ + bₕ sin hθ (h ≤ `harmonics`).
