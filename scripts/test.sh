@@ -2,7 +2,9 @@
 # Runs every check CI runs: formatting, clippy with warnings as errors, and all tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh
+# chromium: the report test opens report.html in a headless browser.
+scripts/setup.sh chromium
+export BEAMSCOPE_REQUIRE_CHROMIUM=1
 # A second Photron reader for the MRAW writer's round trip; where it installs, the test
 # that uses it is mandatory.
 if python3 -m pip install -q --disable-pip-version-check pyMRAW >/dev/null 2>&1 && python3 -c "import pyMRAW, numpy" 2>/dev/null; then

@@ -18,4 +18,5 @@ pub mod footage;
 pub mod io;
 pub mod minimise;
 pub mod records;
+pub mod report;
 pub mod synth;

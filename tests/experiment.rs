@@ -5,14 +5,18 @@
 use beamscope::calibrate::{
     calibrate, model_response, validate, CalibrationSettings, ModelSpec, Objective,
 };
+use beamscope::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice};
 use beamscope::experiment::batch::{process, BatchSettings};
 use beamscope::experiment::frf::RunStatus;
 use beamscope::experiment::manifest::{Manifest, ManifestError};
 use beamscope::experiment::steady::SteadySettings;
 use beamscope::extract::ExtractOptions;
+use beamscope::report::{build_report, ReportOptions};
 use beamscope::synth::experiment::{render_experiment, ExperimentSpec};
 use beamscope_model::ModelKind;
 use std::path::Path;
+
+mod report_checks;
 
 const TRUE_ETA: f64 = 0.0037;
 
@@ -152,7 +156,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     let again = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
     assert_eq!((again.extracted, again.reused), (0, batch.rows.len()));
 
-    // Calibration at 0.2 g with both objectives, validated at 0.5 g.
+    // Calibration at 0.2 g with the `curve` objective, validated at 0.5 g.
     let groups = manifest.groups();
     let level_rows = |name: &str| -> Vec<_> {
         batch
@@ -167,41 +171,95 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         n_modes: 6,
     };
     let a_z_02 = groups.a_z_from_rms_g(0.2);
-    for objective in [Objective::Peak, Objective::Curve] {
-        let settings = CalibrationSettings {
-            objective,
-            model,
-            ..Default::default()
-        };
-        let (cal, _) = calibrate(groups, a_z_02, &level_rows("0.2g"), &settings, |_| {}).unwrap();
-        let err = (cal.eta_d - TRUE_ETA) / TRUE_ETA;
+    let settings_curve = CalibrationSettings {
+        objective: Objective::Curve,
+        model,
+        ..Default::default()
+    };
+    let (cal, _) = calibrate(groups, a_z_02, &level_rows("0.2g"), &settings_curve, |_| {}).unwrap();
+    let err = (cal.eta_d - TRUE_ETA) / TRUE_ETA;
+    assert!(err.abs() < 0.03, "curve: eta_d {} ({err:+.4})", cal.eta_d);
+    assert!(cal.eta_d_sigma.is_finite() && cal.eta_d_sigma > 0.0);
+    let branch = |id: &str| {
+        cal.assignments
+            .iter()
+            .find(|a| a.run == id)
+            .map(|a| a.branch.clone())
+            .unwrap()
+    };
+    assert_eq!(branch("0.2g/f09320mHz_up"), "upper");
+    assert_eq!(branch("0.2g/f09310mHz_down"), "lower");
+    // The prediction at 0.5 g with this η, without refitting.
+    let a_z_05 = groups.a_z_from_rms_g(0.5);
+    let resp = model_response(groups, a_z_05, cal.eta_d, &model, 7.85, 11.15).unwrap();
+    let v = validate("0.5g", &resp, &level_rows("0.5g")).unwrap();
+    assert!(
+        v.peak_amplitude_error.abs() < 0.02,
+        "0.5 g peak: measured {} model {}",
+        v.measured_peak_w_d,
+        v.model_w_d_at_peak_run
+    );
+
+    // The calibrate stage as `beamscope run` does it (the `peak` objective, validation at
+    // every level, the model orbits at the peak runs), then the report from its files.
+    let ca = CalibrateArgs {
+        manifest: manifest_path.clone(),
+        out: out.clone(),
+        level: None,
+        objective: Objective::Peak,
+        model: ModelChoice::Exact,
+        modes: 6,
+    };
+    calibrate_manifest(&manifest, &out, &ca, batch.rows.clone()).unwrap();
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap())
+            .unwrap();
+    let eta = written["eta_d"].as_f64().unwrap();
+    assert!(
+        ((eta - TRUE_ETA) / TRUE_ETA).abs() < 0.03,
+        "peak: eta_d {eta}"
+    );
+    assert!(written["eta_d_sigma"].as_f64().unwrap() > 0.0);
+    let v05 = written["validation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["level"] == "0.5g")
+        .unwrap();
+    assert!(
+        v05["peak_amplitude_error"].as_f64().unwrap().abs() < 0.02,
+        "{v05}"
+    );
+    let report = build_report(&manifest, &out, &[], &ReportOptions::default(), |_| {}).unwrap();
+    report_checks::check_report(&out, &manifest, &report);
+    assert_eq!(report.overlays.len(), 4);
+    for v in &report.overlays {
+        // <level>_<stem>.overlay.mp4: every recorded frame, in order
+        let name = v.file_name().unwrap().to_string_lossy().to_string();
+        let run = manifest
+            .levels
+            .iter()
+            .flat_map(|l| &l.runs)
+            .find(|r| {
+                let stem = r.footage.file_stem().unwrap().to_string_lossy().to_string();
+                name.starts_with(&format!("{}_{stem}.", r.id.split('/').next().unwrap()))
+            })
+            .unwrap_or_else(|| panic!("no run for overlay {name}"));
+        let recorded = beamscope::footage::open(&run.footage)
+            .unwrap()
+            .info()
+            .frames;
+        let video = beamscope::footage::open(v).unwrap();
+        assert_eq!(video.info().frames, recorded, "{name}");
+    }
+    let page = std::fs::read_to_string(&report.html).unwrap();
+    for bad in ["0.2g/f09150mHz_up_from_rest", "0.2g/f08650mHz_up"] {
+        let problems =
+            &page[page.find("id=\"problems\"").unwrap()..page.find("id=\"calibration\"").unwrap()];
         assert!(
-            err.abs() < 0.03,
-            "{objective:?}: eta_d {} ({err:+.4})",
-            cal.eta_d
+            problems.contains(bad),
+            "{bad} not listed among the problems"
         );
-        assert!(cal.eta_d_sigma.is_finite() && cal.eta_d_sigma > 0.0);
-        if objective == Objective::Curve {
-            let branch = |id: &str| {
-                cal.assignments
-                    .iter()
-                    .find(|a| a.run == id)
-                    .map(|a| a.branch.clone())
-                    .unwrap()
-            };
-            assert_eq!(branch("0.2g/f09320mHz_up"), "upper");
-            assert_eq!(branch("0.2g/f09310mHz_down"), "lower");
-            // The prediction at 0.5 g with this η, without refitting.
-            let a_z_05 = groups.a_z_from_rms_g(0.5);
-            let resp = model_response(groups, a_z_05, cal.eta_d, &model, 7.85, 11.15).unwrap();
-            let v = validate("0.5g", &resp, &level_rows("0.5g")).unwrap();
-            assert!(
-                v.peak_amplitude_error.abs() < 0.02,
-                "0.5 g peak: measured {} model {}",
-                v.measured_peak_w_d,
-                v.model_w_d_at_peak_run
-            );
-        }
     }
 
     // A run whose footage disappears fails alone; the others keep their results.
@@ -224,4 +282,24 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
             .count(),
         25
     );
+    // ... and the report is still written, with the failure on the page.
+    let report = build_report(
+        &reloaded,
+        &out,
+        &[],
+        &ReportOptions {
+            overlays: false,
+            ..Default::default()
+        },
+        |_| {},
+    )
+    .unwrap();
+    let page = std::fs::read_to_string(&report.html).unwrap();
+    let problems =
+        &page[page.find("id=\"problems\"").unwrap()..page.find("id=\"calibration\"").unwrap()];
+    assert!(
+        problems.contains(&missing.run) && problems.contains("skipped"),
+        "{problems}"
+    );
+    report_checks::check_links(&report.html);
 }

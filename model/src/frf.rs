@@ -99,3 +99,49 @@ pub fn from_csv(text: &str) -> Result<Vec<FrfRow>, String> {
     }
     Ok(out)
 }
+
+/// One period of an orbit's tip histories, `t_n,tip_w_d,tip_u_d,tip_rot_deg,base_d`, with
+/// t_n = t/T_period in [0, 1) and the base displacement z0·sin(2π t_n) of the same phase.
+pub fn orbit_tip_csv<M: crate::system::BeamModel>(
+    model: &M,
+    orbit: &crate::orbit::PeriodicOrbit,
+) -> String {
+    let tips = crate::orbit::tip_history(model, &orbit.samples);
+    let mut tip = String::from("t_n,tip_w_d,tip_u_d,tip_rot_deg,base_d\n");
+    let ns = orbit.samples.len();
+    let z0 = orbit.excitation.a_z / orbit.excitation.omega.powi(2);
+    for (i, t) in tips.iter().enumerate() {
+        let tn = i as f64 / ns as f64;
+        tip.push_str(&format!(
+            "{tn:.6},{:.10e},{:.10e},{:.8},{:.10e}\n",
+            t.w_d,
+            t.u_d,
+            t.rotation_rad.to_degrees(),
+            z0 * (2.0 * std::f64::consts::PI * tn).sin()
+        ));
+    }
+    tip
+}
+
+/// Shapes at 51 arc-length stations for `phases` equally spaced instants of one period,
+/// `t_n,k,s_d,w_d,u_d`.
+pub fn orbit_shapes_csv<M: crate::system::BeamModel>(
+    model: &M,
+    orbit: &crate::orbit::PeriodicOrbit,
+    phases: usize,
+) -> String {
+    let n = model.n_modes();
+    let ns = orbit.samples.len();
+    let mut shapes = String::from("t_n,k,s_d,w_d,u_d\n");
+    let every = (ns / phases.max(1)).max(1);
+    for i in (0..ns).step_by(every) {
+        let tn = i as f64 / ns as f64;
+        for (k, [w, u]) in model.shape(&orbit.samples[i][..n], 51).iter().enumerate() {
+            shapes.push_str(&format!(
+                "{tn:.6},{k},{:.4},{w:.10e},{u:.10e}\n",
+                k as f64 / 50.0
+            ));
+        }
+    }
+    shapes
+}

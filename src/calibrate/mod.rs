@@ -843,3 +843,76 @@ pub fn model_response(
     }
     solve_response(groups, a_z, eta_d, model, f_lo, f_hi, &mut Silent)
 }
+
+/// The model at one excitation level and damping.
+#[derive(Debug, Clone, Copy)]
+pub struct LevelModel {
+    pub groups: BeamGroups,
+    pub a_z: f64,
+    pub eta_d: f64,
+    pub model: ModelSpec,
+}
+
+/// The model's periodic orbit at one run: at that frequency, on the stable branch whose
+/// w_d is nearest the measured one (the branch the run is assigned to). Solves the branch
+/// up to the run's frequency when `response` has none (bundled output holds no states).
+pub fn orbit_for_run(
+    at: &LevelModel,
+    response: &ModelResponse,
+    f_hz: f64,
+    w_d_measured: f64,
+    f_lo: f64,
+) -> anyhow::Result<(AnyModel, PeriodicOrbit)> {
+    let LevelModel {
+        groups,
+        a_z,
+        eta_d,
+        ref model,
+    } = *at;
+    let solved;
+    let branch = match &response.branch {
+        Some(b) => b,
+        None => {
+            solved = solve_response(
+                groups,
+                a_z,
+                eta_d,
+                model,
+                f_lo.min(f_hz - 0.2),
+                f_hz + 0.05,
+                &mut Silent,
+            )?;
+            solved
+                .branch
+                .as_ref()
+                .expect("solved responses keep their branch")
+        }
+    };
+    let m = model.build(groups);
+    let omega = groups.omega_from_hz(f_hz);
+    let shooting = ShootingSettings::default();
+    let mut orbits: Vec<PeriodicOrbit> =
+        with_model!(&m, mm => orbits_crossing(mm, branch, omega, Parameter::Omega, &shooting))
+            .into_iter()
+            .filter(|o| o.stable())
+            .collect();
+    if orbits.is_empty() {
+        let exc = Excitation { a_z, eta_d, omega };
+        let zero = vec![0.0; 2 * model.n_modes];
+        orbits.push(
+            with_model!(&m, mm => periodic_orbit(mm, &exc, &zero, &shooting))
+                .map_err(|e| anyhow::anyhow!("model orbit at {f_hz} Hz: {e}"))?,
+        );
+    }
+    let w = w_d_measured.max(1e-9);
+    let best = orbits
+        .into_iter()
+        .min_by(|a, b| {
+            (a.peaks.w_d / w)
+                .ln()
+                .abs()
+                .total_cmp(&(b.peaks.w_d / w).ln().abs())
+        })
+        .ok_or_else(|| anyhow::anyhow!("no model orbit at {f_hz} Hz"))?;
+    Ok((m, best))
+}

@@ -5,14 +5,16 @@
 //! (`model/<level>.frf.csv`) and `frf.csv` again with the model columns filled.
 
 use crate::calibrate::{
-    calibrate, model_at_runs, model_response, validate, CalibrationSettings, ModelResponse,
-    ModelSpec, Objective,
+    calibrate, model_at_runs, model_response, orbit_for_run, validate, CalibrationSettings,
+    LevelModel, ModelResponse, ModelSpec, Objective,
 };
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
 use crate::experiment::frf::{read_frf_csv, write_frf_csv, FrfRow};
 use crate::experiment::manifest::Manifest;
 use crate::io::write_atomic;
 use anyhow::{bail, Context};
+use beamscope_model::frf::{orbit_shapes_csv, orbit_tip_csv};
+use beamscope_model::with_model;
 use beamscope_model::ModelKind;
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -54,6 +56,40 @@ fn response_csv(r: &ModelResponse) -> String {
         ));
     }
     s
+}
+
+/// The model's tip histories and shapes over one period (64 phases) at the frequency of
+/// the level's largest measured w_d, on the branch that run lies on:
+/// `model/<level>.peak.tip.csv` and `model/<level>.peak.shapes.csv`.
+fn write_peak_orbit(
+    out: &Path,
+    level: &str,
+    at: &LevelModel,
+    response: &ModelResponse,
+    rows: &[FrfRow],
+    f_lo: f64,
+) -> anyhow::Result<serde_json::Value> {
+    let peak = rows
+        .iter()
+        .filter(|r| r.usable())
+        .max_by(|a, b| {
+            a.w_d_peak
+                .unwrap_or(0.0)
+                .total_cmp(&b.w_d_peak.unwrap_or(0.0))
+        })
+        .context("no usable run")?;
+    let (m, orbit) = orbit_for_run(at, response, peak.f_hz, peak.w_d_peak.unwrap_or(0.0), f_lo)?;
+    let tip = out.join("model").join(format!("{level}.peak.tip.csv"));
+    let shapes = out.join("model").join(format!("{level}.peak.shapes.csv"));
+    let (tip_text, shapes_text) =
+        with_model!(&m, mm => (orbit_tip_csv(mm, &orbit), orbit_shapes_csv(mm, &orbit, 64)));
+    write_atomic(&tip, tip_text.as_bytes())?;
+    write_atomic(&shapes, shapes_text.as_bytes())?;
+    Ok(json!({
+        "run": peak.run, "f_hz": peak.f_hz, "w_d_peak": orbit.peaks.w_d,
+        "u_d_peak": orbit.peaks.u_d, "rot_peak_deg": orbit.peaks.rotation_deg,
+        "stable": orbit.stable(), "tip_file": tip, "shapes_file": shapes,
+    }))
 }
 
 /// Calibrates at one level and validates at every level.
@@ -138,9 +174,27 @@ pub fn calibrate_manifest(
         if let Some(v) = validate(&lv.name, &resp, &lv_rows) {
             validations.push(v);
         }
+        bar.set_message(format!("model orbit at the peak run of {}", lv.name));
+        let at = LevelModel {
+            groups,
+            a_z: az,
+            eta_d: cal.eta_d,
+            model,
+        };
+        let peak_orbit = match write_peak_orbit(out, &lv.name, &at, &resp, &lv_rows, lo - 0.15) {
+            Ok(v) => v,
+            Err(e) => {
+                eprintln!(
+                    "beamscope calibrate: no model orbit at the peak run of {}: {e:#}",
+                    lv.name
+                );
+                json!({ "error": format!("{e:#}") })
+            }
+        };
         responses.push(json!({
             "level": lv.name, "a_z": az, "source": resp.source, "seconds": resp.seconds,
             "folds_hz": resp.folds_hz, "file": model_file(out, &lv.name),
+            "peak_orbit": peak_orbit,
         }));
     }
     bar.finish_and_clear();

@@ -5,11 +5,13 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 pub mod calibrate;
+pub mod demo;
 pub mod evaluate;
 pub mod extract;
 pub mod footage;
 pub mod frf;
 pub mod progress;
+pub mod report;
 pub mod run;
 pub mod solve;
 pub mod synth;
@@ -39,8 +41,12 @@ pub enum Command {
     SynthExperiment(synth::SynthExperimentArgs),
     /// Measured frequency responses from a manifest's runs (extract, steady state, peaks).
     Frf(frf::FrfArgs),
-    /// The whole job on a manifest: frequency responses, calibration, validation.
+    /// The whole job on a manifest: frequency responses, calibration, validation, report.
     Run(run::RunArgs),
+    /// The whole pipeline on the bundled default experiment, rendered on first use.
+    Demo(demo::DemoArgs),
+    /// Redraw the figures, overlay videos and report.html from a results folder.
+    Report(report::ReportArgs),
     /// Calibrate the Kelvin–Voigt damping against the model at one level; validate at the others.
     Calibrate(calibrate::CalibrateArgs),
     /// Print a footage file's metadata as JSON.
@@ -60,6 +66,8 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Frf(a) => frf::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Run(a) => run::run(a),
+        Command::Report(a) => report::run(a),
+        Command::Demo(a) => demo::run(a),
         Command::Probe(a) => footage::probe(a),
         Command::Frame(a) => footage::frame(a),
     }

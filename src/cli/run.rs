@@ -1,12 +1,14 @@
-//! `beamscope run MANIFEST --out DIR`: the frequency responses of every run, then the
-//! damping calibration at one level with its validation at the others. Resumable: runs
-//! whose outputs are up to date are not extracted again. (The figures and the HTML report
-//! of the report stage are not built yet.)
+//! `beamscope run MANIFEST --out DIR`: the frequency responses of every run, the damping
+//! calibration at one level with its validation at the others, then the figures, overlay
+//! videos and `report.html`. Resumable: runs whose outputs are up to date are not extracted
+//! again. A failed calibration still gets a report, with the failure on the page.
 
 use crate::calibrate::Objective;
 use crate::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice};
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
+use crate::cli::report::report_manifest;
 use crate::extract::Method;
+use crate::report::{ReportOptions, ReportResult};
 use clap::Args;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,9 +25,29 @@ pub struct RunArgs {
     pub level: Option<String>,
     #[arg(long, value_enum, default_value_t = Objective::Peak)]
     pub objective: Objective,
+    /// Leave out the overlay videos.
+    #[arg(long)]
+    pub no_overlays: bool,
+}
+
+/// How a whole run went; the report (when it was written) lists the details.
+pub struct Outcome {
+    pub all_runs_ok: bool,
+    pub calibrated: bool,
+    pub report: Option<ReportResult>,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
+    let o = run_pipeline(&a)?;
+    Ok(if o.all_runs_ok && o.calibrated && o.report.is_some() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// Frequency responses, calibration and report; errors only where nothing could be done.
+pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
     let manifest = load_manifest(&a.manifest)?;
     let fa = FrfArgs {
         manifest: a.manifest.clone(),
@@ -44,20 +66,38 @@ pub fn run(a: RunArgs) -> anyhow::Result<ExitCode> {
         modes: 6,
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
+    let mut notes = Vec::new();
     let calibrated = match calibrate_manifest(&manifest, &a.out, &ca, batch.rows) {
         Ok(()) => true,
         Err(e) => {
             eprintln!("beamscope run: calibration failed: {e:#}");
+            let earlier = if a.out.join("calibration.json").exists() {
+                " (the calibration shown is from an earlier run)"
+            } else {
+                ""
+            };
+            notes.push(format!("calibration failed: {e:#}{earlier}"));
             false
         }
     };
+    let opts = ReportOptions {
+        overlays: !a.no_overlays,
+        ..Default::default()
+    };
+    let report = match report_manifest(&manifest, &a.out, &notes, &opts) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            eprintln!("beamscope run: the report failed: {e:#}");
+            None
+        }
+    };
     eprintln!(
-        "beamscope run: results in {} (frf.csv, calibration.json, model/, runs/)",
+        "beamscope run: results in {} (report.html, frf.csv, calibration.json, figures/, overlays/, model/, runs/)",
         a.out.display()
     );
-    Ok(if all_ok && calibrated {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
+    Ok(Outcome {
+        all_runs_ok: all_ok,
+        calibrated,
+        report,
     })
 }

@@ -8,7 +8,7 @@ use crate::io::write_atomic;
 use anyhow::{bail, Context};
 use beamscope_model::continuation::{continue_branch, Bifurcation, Branch, ContinuationSettings};
 use beamscope_model::frf;
-use beamscope_model::orbit::{periodic_orbit, tip_history, Parameter, PeriodicOrbit};
+use beamscope_model::orbit::{periodic_orbit, Parameter, PeriodicOrbit};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::{
     with_model, AnyModel, Beam, BeamGroups, BeamModel, Excitation, ModelKind, Orientation,
@@ -206,36 +206,15 @@ fn bifurcations(b: &Branch, g: &BeamGroups) -> Vec<BifurcationRecord> {
 
 /// One period of an orbit: tip histories at every sample, shapes at 32 phases.
 fn write_orbit<M: BeamModel>(model: &M, orbit: &PeriodicOrbit, path: &Path) -> anyhow::Result<()> {
-    let n = model.n_modes();
-    let tips = tip_history(model, &orbit.samples);
-    let mut tip = String::from("t_n,tip_w_d,tip_u_d,tip_rot_deg,base_d\n");
-    let ns = orbit.samples.len();
-    let z0 = orbit.excitation.a_z / orbit.excitation.omega.powi(2);
-    for (i, t) in tips.iter().enumerate() {
-        let tn = i as f64 / ns as f64;
-        let _ = writeln!(
-            tip,
-            "{tn:.6},{:.10e},{:.10e},{:.8},{:.10e}",
-            t.w_d,
-            t.u_d,
-            t.rotation_rad.to_degrees(),
-            z0 * (2.0 * std::f64::consts::PI * tn).sin()
-        );
-    }
-    write_atomic(&path.with_extension("tip.csv"), tip.as_bytes())?;
-    let mut shapes = String::from("t_n,k,s_d,w_d,u_d\n");
-    let every = (ns / 32).max(1);
-    for i in (0..ns).step_by(every) {
-        let tn = i as f64 / ns as f64;
-        for (k, [w, u]) in model.shape(&orbit.samples[i][..n], 51).iter().enumerate() {
-            let _ = writeln!(
-                shapes,
-                "{tn:.6},{k},{:.4},{w:.10e},{u:.10e}",
-                k as f64 / 50.0
-            );
-        }
-    }
-    write_atomic(&path.with_extension("shapes.csv"), shapes.as_bytes())?;
+    use beamscope_model::frf::{orbit_shapes_csv, orbit_tip_csv};
+    write_atomic(
+        &path.with_extension("tip.csv"),
+        orbit_tip_csv(model, orbit).as_bytes(),
+    )?;
+    write_atomic(
+        &path.with_extension("shapes.csv"),
+        orbit_shapes_csv(model, orbit, 32).as_bytes(),
+    )?;
     Ok(())
 }
 

@@ -82,6 +82,8 @@ pub struct Outputs {
     pub frames_csv: PathBuf,
     pub shapes_csv: PathBuf,
     pub summary_json: PathBuf,
+    /// `frame,root_x_px,root_y_px`: where the shapes are anchored in the image.
+    pub root_px_csv: PathBuf,
 }
 
 impl Outputs {
@@ -90,12 +92,13 @@ impl Outputs {
             frames_csv: out.join(format!("{stem}.frames.csv")),
             shapes_csv: out.join(format!("{stem}.shapes.csv")),
             summary_json: out.join(format!("{stem}.summary.json")),
+            root_px_csv: out.join(format!("{stem}.root_px.csv")),
         }
     }
 
     /// True when all three exist and the summary's fingerprint equals `fp`.
     pub fn up_to_date(&self, fp: &Fingerprint) -> bool {
-        if !(self.frames_csv.exists() && self.shapes_csv.exists()) {
+        if !(self.frames_csv.exists() && self.shapes_csv.exists() && self.root_px_csv.exists()) {
             return false;
         }
         let Ok(text) = std::fs::read_to_string(&self.summary_json) else {
@@ -142,6 +145,15 @@ pub fn extract_to_dir(
         .with_context(|| format!("writing {}", outputs.frames_csv.display()))?;
     write_atomic(&outputs.shapes_csv, shapes_csv(&ex.shapes).as_bytes())
         .with_context(|| format!("writing {}", outputs.shapes_csv.display()))?;
+    let mut roots = String::from("frame,root_x_px,root_y_px\n");
+    for (frame, r) in &ex.root_px {
+        match r {
+            Some([x, y]) => roots.push_str(&format!("{frame},{x:.4},{y:.4}\n")),
+            None => roots.push_str(&format!("{frame},,\n")),
+        }
+    }
+    write_atomic(&outputs.root_px_csv, roots.as_bytes())
+        .with_context(|| format!("writing {}", outputs.root_px_csv.display()))?;
     let ends: Vec<f64> = ex.end_minus_length_px.iter().flatten().copied().collect();
     let median_end = if ends.is_empty() {
         None

@@ -125,6 +125,9 @@ pub struct Extraction {
     pub shapes: Vec<ShapeRecord>,
     /// Detected free-end arc length minus L, px, per frame (None where lost).
     pub end_minus_length_px: Vec<Option<f64>>,
+    /// The beam's root in image pixels per frame (None where lost): with the clamp's axis
+    /// and w directions and the scale, it maps a shape back onto the frame.
+    pub root_px: Vec<(usize, Option<[f64; 2]>)>,
     pub seconds: f64,
     pub method_note: String,
 }
@@ -905,6 +908,7 @@ pub fn extract(
     let mut records = Vec::with_capacity(frames);
     let mut shapes = Vec::with_capacity(frames);
     let mut end_minus = Vec::with_capacity(frames);
+    let mut root_px = Vec::with_capacity(frames);
     let mut last_rot: Option<f64> = None;
     for t in &tracked {
         let time = t.frame as f64 / fps;
@@ -922,12 +926,14 @@ pub fn extract(
                 status: FrameStatus::Lost,
             });
             end_minus.push(None);
+            root_px.push((t.frame, None));
             continue;
         };
         let root = [
             c.points[0][0] + root_offset * clamp.w_dir[0],
             c.points[0][1] + root_offset * clamp.w_dir[1],
         ];
+        root_px.push((t.frame, Some(root)));
         let mut c = c.clone();
         c.points[0] = root;
         let c = &c;
@@ -996,6 +1002,7 @@ pub fn extract(
         frames: records,
         shapes,
         end_minus_length_px: end_minus,
+        root_px,
         seconds: started.elapsed().as_secs_f64(),
         method_note: match opts.method {
             Method::Ridge => "ridge: Steger line detector tracked along predicted normals".into(),

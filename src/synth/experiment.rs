@@ -80,10 +80,15 @@ impl ExperimentSpec {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses a spec's text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> anyhow::Result<Self> {
         let spec: ExperimentSpec =
-            toml::from_str(&text).with_context(|| format!("{}: invalid spec", path.display()))?;
+            toml::from_str(text).with_context(|| format!("{origin}: invalid spec"))?;
         if spec.levels.is_empty() || spec.cycles <= 0.0 || spec.eta_d <= 0.0 {
-            bail!("{}: needs levels, cycles > 0 and eta_d > 0", path.display());
+            bail!("{origin}: needs levels, cycles > 0 and eta_d > 0");
         }
         Ok(spec)
     }

@@ -1,0 +1,595 @@
+//! The paper's figures for any experiment, each built from result files only (never from
+//! in-memory state of an earlier stage), so a report can be redrawn from a results folder:
+//! - [`frequency_response`]: measured peaks as circles, the model as lines (stable solid,
+//!   unstable dashed), w_d and u_d (Figs. 4 and 7);
+//! - [`shapes_over_period`]: superposed shapes over one period at the peak run (Figs. 5, 8);
+//! - [`tip_histories`]: tip w, u and rotation over one period (Figs. 6 and 10);
+//! - [`frame_with_centreline`]: a recorded frame with the extracted centreline as red
+//!   circles beside the model's shape at the same base phase (Figs. 3 and 9);
+//! - [`exact_vs_third_order`] and [`convergence_in_modes`] from the bundled model output
+//!   (Figs. 11 and 12); [`bench_extract`] and [`bench_solver`] from `bench/*.json`.
+
+use super::plot::{palette, Figure, Mark, Panel, Picture, Series, BLUE, GREY, ORANGE, RED};
+use super::tables::{ResponseCurve, ShapePeriod, TipPeriod};
+use crate::experiment::frf::FrfRow;
+use anyhow::{bail, Context};
+use std::path::Path;
+
+/// Phases drawn in the shapes figure.
+pub const SHAPE_PHASES: usize = 8;
+
+fn model_series(curve: &ResponseCurve, y: &[f64], name: &str) -> Vec<Series> {
+    let (stable, unstable) = curve.pieces(y);
+    let mut s = Series::new(format!("{name} stable"), Mark::Line, ORANGE);
+    s.polylines = stable;
+    let mut u = Series::new(format!("{name} unstable"), Mark::Dashed, ORANGE);
+    u.polylines = unstable;
+    vec![s, u]
+}
+
+/// Measured w_d and u_d peaks of one level's usable runs against the model response.
+pub fn frequency_response(
+    level: &str,
+    base_rms_g: f64,
+    rows: &[FrfRow],
+    model: Option<&ResponseCurve>,
+) -> Figure {
+    let usable: Vec<&FrfRow> = rows.iter().filter(|r| r.usable()).collect();
+    let measured = |down: bool, pick: fn(&FrfRow) -> Option<f64>| -> Vec<(f64, f64)> {
+        usable
+            .iter()
+            .filter(|r| (r.sweep.as_deref() == Some("down")) == down)
+            .filter_map(|r| Some((r.f_hz, pick(r)?)))
+            .collect()
+    };
+    let mut panels = Vec::new();
+    for (quantity, pick, model_y) in [
+        (
+            "w_d",
+            (|r: &FrfRow| r.w_d_peak) as fn(&FrfRow) -> Option<f64>,
+            model.map(|m| m.w_d.clone()),
+        ),
+        ("u_d", |r: &FrfRow| r.u_d_peak, model.map(|m| m.u_d.clone())),
+    ] {
+        let mut series = vec![
+            Series::new("measured, sweep up", Mark::Circle, BLUE)
+                .with_points(measured(false, pick)),
+            Series::new("measured, sweep down", Mark::Circle, RED)
+                .with_points(measured(true, pick)),
+        ];
+        series.retain(|s| !s.polylines.is_empty());
+        if let (Some(m), Some(y)) = (model, model_y) {
+            series.extend(model_series(m, &y, "model"));
+        }
+        panels.push(Panel {
+            title: format!("peak tip {quantity}"),
+            x_label: "excitation frequency (Hz)".into(),
+            y_label: format!("{quantity} = {}/L", &quantity[..1]),
+            series,
+            ..Default::default()
+        });
+    }
+    Figure {
+        name: format!("frf_{}", file_safe(level)),
+        caption: format!("Frequency response at {level} ({base_rms_g} g RMS)"),
+        columns: 2,
+        size: (1400, 560),
+        panels,
+    }
+}
+
+/// The measured phase bins nearest j/`n` of the period, j = 0..n.
+fn chosen_phases(phases: &[f64], n: usize) -> Vec<usize> {
+    (0..n)
+        .filter_map(|j| {
+            let target = j as f64 / n as f64;
+            phases
+                .iter()
+                .enumerate()
+                .min_by(|a, b| {
+                    let d = |p: f64| ((p - target + 0.5).rem_euclid(1.0) - 0.5).abs();
+                    d(*a.1).total_cmp(&d(*b.1))
+                })
+                .map(|(i, _)| i)
+        })
+        .collect()
+}
+
+/// Lab-frame shape points: (w_d, x_d) with x_d = s_d + u_d along the undeformed axis.
+fn lab_points(shape: &[[f64; 2]], every: usize) -> Vec<(f64, f64)> {
+    let n = shape.len();
+    shape
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| k % every == 0 || *k == n - 1)
+        .map(|(k, p)| (p[0], k as f64 / (n.max(2) - 1) as f64 + p[1]))
+        .collect()
+}
+
+/// Superposed shapes at `SHAPE_PHASES` phases of the period: measured circles, model lines
+/// at the same phases.
+pub fn shapes_over_period(
+    level: &str,
+    run: &str,
+    measured: &ShapePeriod,
+    model: Option<&ShapePeriod>,
+) -> Figure {
+    let mut series = Vec::new();
+    for (j, &i) in chosen_phases(&measured.phase, SHAPE_PHASES)
+        .iter()
+        .enumerate()
+    {
+        let colour = palette(j);
+        let phase = measured.phase[i];
+        let mut m = Series::new(format!("measured t/T = {phase:.3}"), Mark::Circle, colour)
+            .with_points(lab_points(&measured.shapes[i], 2));
+        m.legend = false;
+        series.push(m);
+        if let Some(shape) = model.and_then(|mp| mp.at(phase)) {
+            let mut s = Series::new(format!("model t/T = {phase:.3}"), Mark::Line, colour)
+                .with_points(lab_points(&shape, 1));
+            s.legend = false;
+            series.push(s);
+        }
+    }
+    // legend entries for the two marks, in grey
+    let mut key = vec![Series::new("measured (circles)", Mark::Circle, GREY)];
+    if model.is_some() {
+        key.push(Series::new("model (lines)", Mark::Line, GREY));
+    }
+    for k in &mut key {
+        k.polylines.push(Vec::new());
+    }
+    series.extend(key);
+    Figure {
+        name: format!("shapes_{}", file_safe(level)),
+        caption: format!("Shapes over one period at {level}, run {run}"),
+        columns: 1,
+        size: (760, 760),
+        panels: vec![Panel {
+            title: format!("{SHAPE_PHASES} instants of the period, relative to the clamp"),
+            x_label: "w/L".into(),
+            y_label: "x/L along the undeformed axis".into(),
+            series,
+            equal_aspect: true,
+            ..Default::default()
+        }],
+    }
+}
+
+/// Tip w, u and rotation over one period, measured against model.
+pub fn tip_histories(
+    level: &str,
+    run: &str,
+    measured: &TipPeriod,
+    model: Option<&TipPeriod>,
+) -> Figure {
+    let pair = |a: &[f64], b: &[f64]| -> Vec<(f64, f64)> {
+        a.iter().zip(b).map(|(&x, &y)| (x, y)).collect()
+    };
+    let mut panels = Vec::new();
+    for (title, y_label, m, md) in [
+        (
+            "tip transverse displacement",
+            "w/L",
+            &measured.w_d,
+            model.map(|p| &p.w_d),
+        ),
+        (
+            "tip longitudinal displacement",
+            "u/L",
+            &measured.u_d,
+            model.map(|p| &p.u_d),
+        ),
+        (
+            "tip rotation",
+            "rotation (deg)",
+            &measured.rot_deg,
+            model.map(|p| &p.rot_deg),
+        ),
+    ] {
+        let mut series =
+            vec![Series::new("measured", Mark::Circle, BLUE).with_points(pair(&measured.phase, m))];
+        if let (Some(p), Some(y)) = (model, md) {
+            series.push(Series::new("model", Mark::Line, ORANGE).with_points(pair(&p.phase, y)));
+        }
+        panels.push(Panel {
+            title: title.into(),
+            x_label: "t/T (from the base's upward zero crossing)".into(),
+            y_label: y_label.into(),
+            x_range: Some((0.0, 1.0)),
+            series,
+            ..Default::default()
+        });
+    }
+    Figure {
+        name: format!("tip_{}", file_safe(level)),
+        caption: format!("Tip motion over one period at {level}, run {run}"),
+        columns: 3,
+        size: (1500, 500),
+        panels,
+    }
+}
+
+/// Where a lab-frame shape lies in the image.
+#[derive(Debug, Clone, Copy)]
+pub struct ImageFrame {
+    pub root_px: [f64; 2],
+    pub axis: [f64; 2],
+    pub w_dir: [f64; 2],
+    pub length_px: f64,
+}
+
+impl ImageFrame {
+    /// Image point (x, y) of station k of n with (w_d, u_d).
+    pub fn to_image(&self, k: usize, n: usize, p: [f64; 2]) -> [f64; 2] {
+        let x = (k as f64 / (n.max(2) - 1) as f64 + p[1]) * self.length_px;
+        let w = p[0] * self.length_px;
+        [
+            self.root_px[0] + x * self.axis[0] + w * self.w_dir[0],
+            self.root_px[1] + x * self.axis[1] + w * self.w_dir[1],
+        ]
+    }
+}
+
+/// A grey frame crop with the extracted centreline as red circles, beside the measured and
+/// the model shape at the frame's base phase.
+pub struct FrameFigure<'a> {
+    pub level: &'a str,
+    pub run: &'a str,
+    pub frame: usize,
+    pub phase: f64,
+    /// Grey values in [0, 1], row-major.
+    pub grey: &'a [f32],
+    pub width: usize,
+    pub height: usize,
+    pub image_frame: ImageFrame,
+    pub measured: &'a [[f64; 2]],
+    pub model: Option<Vec<[f64; 2]>>,
+}
+
+pub fn frame_with_centreline(f: &FrameFigure) -> Figure {
+    let n = f.measured.len();
+    let pts: Vec<[f64; 2]> = (0..n)
+        .map(|k| f.image_frame.to_image(k, n, f.measured[k]))
+        .collect();
+    // crop around the beam and the clamp, with a margin
+    let margin = 0.12 * f.image_frame.length_px;
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for p in &pts {
+        x0 = x0.min(p[0]);
+        x1 = x1.max(p[0]);
+        y0 = y0.min(p[1]);
+        y1 = y1.max(p[1]);
+    }
+    let clamp_side = [
+        f.image_frame.root_px[0] - 0.15 * f.image_frame.length_px * f.image_frame.axis[0],
+        f.image_frame.root_px[1] - 0.15 * f.image_frame.length_px * f.image_frame.axis[1],
+    ];
+    x0 = x0.min(clamp_side[0]);
+    x1 = x1.max(clamp_side[0]);
+    y0 = y0.min(clamp_side[1]);
+    y1 = y1.max(clamp_side[1]);
+    let c0 = ((x0 - margin).floor().max(0.0) as usize).min(f.width - 1);
+    let c1 = ((x1 + margin).ceil().max(0.0) as usize).min(f.width - 1);
+    let r0 = ((y0 - margin).floor().max(0.0) as usize).min(f.height - 1);
+    let r1 = ((y1 + margin).ceil().max(0.0) as usize).min(f.height - 1);
+    let (cw, ch) = (c1 - c0 + 1, r1 - r0 + 1);
+    // contrast stretch between the 1st and 99th percentiles of the crop
+    let mut vals: Vec<f32> = (r0..=r1)
+        .flat_map(|r| f.grey[r * f.width + c0..=r * f.width + c1].iter().copied())
+        .collect();
+    vals.sort_by(|a, b| a.total_cmp(b));
+    let lo = vals[vals.len() / 100];
+    let hi = vals[vals.len() * 99 / 100].max(lo + 1e-6);
+    let mut rgb = Vec::with_capacity(cw * ch * 3);
+    for r in r0..=r1 {
+        for c in c0..=c1 {
+            let v = ((f.grey[r * f.width + c] - lo) / (hi - lo)).clamp(0.0, 1.0);
+            let b = (v * 255.0) as u8;
+            rgb.extend_from_slice(&[b, b, b]);
+        }
+    }
+    // Pixel centres are at integer coordinates; a pixel spans ±0.5 around its centre.
+    let picture = Picture {
+        width: cw as u32,
+        height: ch as u32,
+        rgb,
+        x_range: (c0 as f64 - 0.5, c1 as f64 + 0.5),
+        y_range: (-(r1 as f64 + 0.5), -(r0 as f64 - 0.5)),
+    };
+    let image_pts: Vec<(f64, f64)> = pts.iter().map(|p| (p[0], -p[1])).collect();
+    let left = Panel {
+        title: format!("frame {} (t/T = {:.3})", f.frame, f.phase),
+        x_label: "image x (px)".into(),
+        y_label: "image y (px)".into(),
+        series: vec![Series {
+            size: 3,
+            ..Series::new(
+                format!("extracted centreline, frame {}", f.frame),
+                Mark::Circle,
+                RED,
+            )
+            .with_points(image_pts)
+        }],
+        equal_aspect: true,
+        y_negated: true,
+        picture: Some(picture),
+        ..Default::default()
+    };
+    let mut right_series =
+        vec![Series::new("measured", Mark::Circle, BLUE).with_points(lab_points(f.measured, 2))];
+    if let Some(m) = &f.model {
+        right_series.push(
+            Series::new("model, same phase", Mark::Line, ORANGE).with_points(lab_points(m, 1)),
+        );
+    }
+    let right = Panel {
+        title: "shape relative to the clamp".into(),
+        x_label: "w/L".into(),
+        y_label: "x/L".into(),
+        series: right_series,
+        equal_aspect: true,
+        x_range: Some((-1.05, 1.05)),
+        y_range: Some((-0.3, 1.05)),
+        ..Default::default()
+    };
+    Figure {
+        name: format!("frame_{}", file_safe(f.level)),
+        caption: format!(
+            "Recorded frame with the extracted centreline, {}, run {}",
+            f.level, f.run
+        ),
+        columns: 2,
+        size: (1400, 680),
+        panels: vec![left, right],
+    }
+}
+
+/// The bundled model output's folders for one figure, as (label, response).
+fn bundled(root: &Path, prefix: &str) -> anyhow::Result<Vec<(String, ResponseCurve)>> {
+    let mut out = Vec::new();
+    let mut dirs: Vec<_> = std::fs::read_dir(root)
+        .with_context(|| format!("reading {}", root.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(prefix))
+        })
+        .collect();
+    dirs.sort();
+    for d in dirs {
+        let name = d
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("")
+            .to_string();
+        out.push((name, ResponseCurve::read(&d.join("frf.csv"))?));
+    }
+    if out.is_empty() {
+        bail!("no bundled output {prefix}* in {}", root.display());
+    }
+    Ok(out)
+}
+
+/// Fig. 11: exact and third-order responses at each bundled a_z.
+pub fn exact_vs_third_order(model_frf: &Path) -> anyhow::Result<Figure> {
+    let all = bundled(model_frf, "fig11-")?;
+    let mut levels: Vec<String> = all
+        .iter()
+        .filter_map(|(n, _)| n.rsplit("-az").next().map(str::to_string))
+        .collect();
+    levels.sort_by(|a, b| {
+        a.parse::<f64>()
+            .unwrap_or(0.0)
+            .total_cmp(&b.parse::<f64>().unwrap_or(0.0))
+    });
+    levels.dedup();
+    let mut panels = Vec::new();
+    for az in &levels {
+        let mut series = Vec::new();
+        for (name, curve) in all.iter().filter(|(n, _)| n.ends_with(&format!("-az{az}"))) {
+            let (label, colour) = if name.contains("third-order") {
+                ("third order", ORANGE)
+            } else {
+                ("exact", BLUE)
+            };
+            let (st, un) = curve.pieces(&curve.w_d);
+            let mut s = Series::new(format!("{label} stable"), Mark::Line, colour);
+            s.polylines = st;
+            let mut u = Series::new(format!("{label} unstable"), Mark::Dashed, colour);
+            u.polylines = un;
+            series.push(s);
+            series.push(u);
+        }
+        panels.push(Panel {
+            title: format!("a_z = {az}"),
+            x_label: "excitation frequency (Hz)".into(),
+            y_label: "peak w/L".into(),
+            series,
+            ..Default::default()
+        });
+    }
+    Ok(Figure {
+        name: "fig11_exact_vs_third_order".into(),
+        caption: "Exact against third-order model, N = 6 (bundled solver output)".into(),
+        columns: 2,
+        size: (1400, 1000),
+        panels,
+    })
+}
+
+/// Fig. 12: the exact model's response for N = 1…8 modes at the largest bundled a_z.
+pub fn convergence_in_modes(model_frf: &Path) -> anyhow::Result<Figure> {
+    let all = bundled(model_frf, "fig12-")?;
+    let mut all: Vec<(usize, ResponseCurve)> = all
+        .into_iter()
+        .filter_map(|(n, c)| {
+            let modes = n.split("-n").nth(1)?.split('-').next()?.parse().ok()?;
+            Some((modes, c))
+        })
+        .collect();
+    all.sort_by_key(|(n, _)| *n);
+    let mut series = Vec::new();
+    for (i, (n, curve)) in all.iter().enumerate() {
+        let (st, un) = curve.pieces(&curve.w_d);
+        let mut s = Series::new(format!("N = {n}"), Mark::Line, palette(i));
+        s.polylines = st;
+        let mut u = Series::new(format!("N = {n} unstable"), Mark::Dashed, palette(i));
+        u.polylines = un;
+        u.legend = false;
+        series.push(s);
+        series.push(u);
+    }
+    Ok(Figure {
+        name: "fig12_convergence_in_modes".into(),
+        caption: "Convergence in the number of modes N, exact model, a_z = 0.40 (bundled)".into(),
+        columns: 1,
+        size: (1000, 650),
+        panels: vec![Panel {
+            title: "stable solid, unstable dashed".into(),
+            x_label: "excitation frequency (Hz)".into(),
+            y_label: "peak w/L".into(),
+            series,
+            ..Default::default()
+        }],
+    })
+}
+
+/// Extraction speed against accuracy from `bench/extract.json` (one point per method and
+/// scene recorded there).
+pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))?;
+    let entries: Vec<&serde_json::Value> = match v.as_array() {
+        Some(a) => a.iter().collect(),
+        None => vec![&v],
+    };
+    let mut series = Vec::new();
+    let mut target = None;
+    for (i, e) in entries.iter().enumerate() {
+        let fps = e["frames_per_second_end_to_end"].as_f64();
+        let rms = e["accuracy"]["centreline_rms_px"].as_f64();
+        if let (Some(fps), Some(rms)) = (fps, rms) {
+            let name = format!(
+                "{} ({})",
+                e["method"].as_str().unwrap_or("?"),
+                e["footage"].as_str().unwrap_or("")
+            );
+            series.push(Series::new(name, Mark::Circle, palette(i)).with_points(vec![(fps, rms)]));
+        }
+        target = target.or(e["target_frames_per_second"].as_f64());
+    }
+    if series.is_empty() {
+        bail!(
+            "{}: no frames_per_second_end_to_end with centreline_rms_px",
+            path.display()
+        );
+    }
+    if let Some(t) = target {
+        let ys: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.polylines.iter().flatten().map(|p| p.1))
+            .collect();
+        let (lo, hi) = ys
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &y| (a.min(y), b.max(y)));
+        series.push(
+            Series::new(format!("target {t} frames/s"), Mark::Dashed, GREY)
+                .with_points(vec![(t, 0.5 * lo), (t, 2.0 * hi)]),
+        );
+    }
+    Ok(Figure {
+        name: "bench_extract".into(),
+        caption: "Extraction: speed against centreline accuracy on rendered footage".into(),
+        columns: 1,
+        size: (900, 600),
+        panels: vec![Panel {
+            title: "end-to-end frames per second (2 cores) against RMS centreline error".into(),
+            x_label: "frames per second".into(),
+            y_label: "centreline RMS error (px)".into(),
+            x_log: true,
+            y_log: true,
+            series,
+            ..Default::default()
+        }],
+    })
+}
+
+/// Solver time against accuracy from `bench/solver.json` (`time_vs_accuracy`), one series
+/// per setting that was varied.
+pub fn bench_solver(path: &Path) -> anyhow::Result<Figure> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))?;
+    let Some(points) = v["time_vs_accuracy"].as_array() else {
+        bail!("{}: no time_vs_accuracy", path.display());
+    };
+    let mut settings: Vec<String> = Vec::new();
+    for p in points {
+        let s = p["setting"].as_str().unwrap_or("?").to_string();
+        if !settings.contains(&s) {
+            settings.push(s);
+        }
+    }
+    let series = settings
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let pts = points
+                .iter()
+                .filter(|p| p["setting"].as_str() == Some(s))
+                .filter_map(|p| {
+                    Some((
+                        p["seconds"].as_f64()?,
+                        p["w_d_rel_error"].as_f64()?.max(1e-12),
+                    ))
+                })
+                .collect();
+            Series::new(format!("varying {s}"), Mark::Circle, palette(i)).with_points(pts)
+        })
+        .collect();
+    Ok(Figure {
+        name: "bench_solver".into(),
+        caption: "Solver: time per periodic orbit against accuracy".into(),
+        columns: 1,
+        size: (900, 600),
+        panels: vec![Panel {
+            title: format!("reference: {}", v["reference"].as_str().unwrap_or("?")),
+            x_label: "seconds per orbit".into(),
+            y_label: "relative error of peak w_d".into(),
+            x_log: true,
+            y_log: true,
+            series,
+            ..Default::default()
+        }],
+    })
+}
+
+/// A name usable in a file name (levels are named like "0.2g").
+pub fn file_safe(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// Reads one level's model response (if calibration wrote it).
+pub fn model_curve(out: &Path, level: &str) -> Option<ResponseCurve> {
+    ResponseCurve::read(&out.join("model").join(format!("{level}.frf.csv"))).ok()
+}

@@ -1,0 +1,600 @@
+//! The report stage: experiment against theory, drawn from the result files of a results
+//! folder (`frf.csv`, `calibration.json`, `model/`, `runs/`), so it can be rebuilt at any
+//! time without extracting or solving again.
+//!
+//! [`build_report`] draws every figure of [`figures`] that the folder has data for (PNG, SVG
+//! and the plotted numbers as CSV in `figures/`), writes the overlay videos of [`overlay`]
+//! for each level's peak run into `overlays/`, and writes `report.html`: one offline page
+//! with the figures, the calibration and its validation, the model used, a table of every
+//! run with links to its files, and every problem met on the way. A figure that cannot be
+//! drawn is listed as a problem; it never stops the others.
+
+pub mod figures;
+pub mod overlay;
+pub mod plot;
+pub mod tables;
+
+use crate::experiment::batch::run_dir;
+use crate::experiment::frf::{read_frf_csv, FrfRow};
+use crate::experiment::manifest::{Level, Manifest, Run};
+use crate::extract::files::{stem_of, Outputs};
+use crate::io::write_atomic;
+use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus};
+use anyhow::Context;
+use figures::{file_safe, FrameFigure, ImageFrame};
+use plot::{write_figure, Figure, WrittenFigure};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use tables::{ShapePeriod, TipPeriod};
+
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    /// Write the overlay videos (the slowest part of the report).
+    pub overlays: bool,
+    /// Playback rate of the overlay videos, frames per second.
+    pub overlay_playback_fps: f64,
+    /// Where the bundled model output and the benchmark results live (the source tree).
+    pub bundled_root: Option<PathBuf>,
+}
+
+impl Default for ReportOptions {
+    fn default() -> Self {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        ReportOptions {
+            overlays: true,
+            overlay_playback_fps: 30.0,
+            bundled_root: root.exists().then_some(root),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct ReportResult {
+    pub html: PathBuf,
+    pub figures: Vec<WrittenFigure>,
+    pub overlays: Vec<PathBuf>,
+    /// Problems other than failed runs (those are in `failed_runs` and on the page).
+    pub problems: Vec<String>,
+    pub failed_runs: usize,
+}
+
+/// Everything the report knows of one level's peak run.
+struct PeakRun<'a> {
+    level: &'a Level,
+    run: &'a Run,
+    outputs: Outputs,
+    stem: String,
+    dir: PathBuf,
+    model_tip: PathBuf,
+    model_shapes: PathBuf,
+}
+
+fn peak_run<'a>(out: &Path, level: &'a Level, rows: &[FrfRow]) -> Option<PeakRun<'a>> {
+    let row = rows
+        .iter()
+        .filter(|r| r.level == level.name && r.usable())
+        .max_by(|a, b| {
+            a.w_d_peak
+                .unwrap_or(0.0)
+                .total_cmp(&b.w_d_peak.unwrap_or(0.0))
+        })?;
+    let run = level.runs.iter().find(|r| r.id == row.run)?;
+    let dir = run_dir(out, level);
+    let stem = stem_of(&run.footage);
+    Some(PeakRun {
+        level,
+        run,
+        outputs: Outputs::in_dir(&dir, &stem),
+        stem,
+        dir,
+        model_tip: out
+            .join("model")
+            .join(format!("{}.peak.tip.csv", level.name)),
+        model_shapes: out
+            .join("model")
+            .join(format!("{}.peak.shapes.csv", level.name)),
+    })
+}
+
+/// The model orbit files belong to the run calibration solved them for; they are only used
+/// with that run.
+fn model_orbit_run(calibration: Option<&serde_json::Value>, level: &str) -> Option<String> {
+    calibration?["model_responses"]
+        .as_array()?
+        .iter()
+        .find(|r| r["level"].as_str() == Some(level))?["peak_orbit"]["run"]
+        .as_str()
+        .map(str::to_string)
+}
+
+/// Steady-state phase of a run's frames: θ/2π = f·t + φ/2π, from the summary.
+fn base_phase(summary: &serde_json::Value) -> Option<(f64, f64)> {
+    let s = &summary["steady_state"];
+    Some((s["f_measured_hz"].as_f64()?, s["base_phase_rad"].as_f64()?))
+}
+
+fn read_json(path: &Path) -> anyhow::Result<serde_json::Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))
+}
+
+fn image_frame(summary: &serde_json::Value, root: [f64; 2]) -> Option<ImageFrame> {
+    let c = &summary["setup"]["clamp"];
+    let v2 = |v: &serde_json::Value| Some([v[0].as_f64()?, v[1].as_f64()?]);
+    let mm_per_px = summary["scale"]["mm_per_px"].as_f64()?;
+    let length_mm = summary["beam_length_mm"].as_f64()?;
+    Some(ImageFrame {
+        root_px: root,
+        axis: v2(&c["axis"])?,
+        w_dir: v2(&c["w_dir"])?,
+        length_px: length_mm / mm_per_px,
+    })
+}
+
+/// Per-frame roots from `<stem>.root_px.csv`.
+pub fn read_roots(path: &Path) -> anyhow::Result<Vec<(usize, Option<[f64; 2]>)>> {
+    let t = tables::Table::read(path)?;
+    let f = t.column("frame")?;
+    let x = t.column("root_x_px")?;
+    let y = t.column("root_y_px")?;
+    Ok((0..f.len())
+        .map(|i| {
+            let p = (x[i].is_finite() && y[i].is_finite()).then_some([x[i], y[i]]);
+            (f[i] as usize, p)
+        })
+        .collect())
+}
+
+fn frame_figure(p: &PeakRun, model_shapes: Option<&ShapePeriod>) -> anyhow::Result<Figure> {
+    let summary = read_json(&p.outputs.summary_json)?;
+    let (f_hz, phi) = base_phase(&summary).context("the run has no steady state")?;
+    let frames = read_frames_csv(&p.outputs.frames_csv)?;
+    let last_t = frames.last().map(|r| r.t_s).unwrap_or(0.0);
+    // the frame of the last full cycle where the tip is furthest out: the most telling shape
+    let pick = frames
+        .iter()
+        .filter(|r| r.status == FrameStatus::Ok && r.t_s >= last_t - 1.0 / f_hz)
+        .max_by(|a, b| {
+            a.tip_w_mm
+                .unwrap_or(0.0)
+                .abs()
+                .total_cmp(&b.tip_w_mm.unwrap_or(0.0).abs())
+        })
+        .context("no good frame in the last cycle")?;
+    let shapes = read_shapes_csv(&p.outputs.shapes_csv)?;
+    let shape = shapes
+        .iter()
+        .find(|s| s.frame == pick.frame)
+        .context("the chosen frame has no shape")?;
+    let roots = read_roots(&p.outputs.root_px_csv)?;
+    let root = roots
+        .iter()
+        .find(|(f, _)| *f == pick.frame)
+        .and_then(|(_, r)| *r)
+        .context("the chosen frame has no root position")?;
+    let ifr = image_frame(&summary, root).context("the summary lacks the clamp geometry")?;
+    let mut src = crate::footage::open(&p.run.footage)?;
+    let frame = src.read_frame(pick.frame)?;
+    let grey = frame.to_unit_f32();
+    let phase = (f_hz * pick.t_s + phi / std::f64::consts::TAU).rem_euclid(1.0);
+    Ok(figures::frame_with_centreline(&FrameFigure {
+        level: &p.level.name,
+        run: &p.run.id,
+        frame: pick.frame,
+        phase,
+        grey: &grey,
+        width: frame.width,
+        height: frame.height,
+        image_frame: ifr,
+        measured: &shape.stations,
+        model: model_shapes.and_then(|m| m.at(phase)),
+    }))
+}
+
+/// Draws every figure the results folder has data for and writes `report.html`.
+/// `notes` are problems met before the report (a failed calibration, say), shown on the
+/// page.
+pub fn build_report(
+    manifest: &Manifest,
+    out: &Path,
+    notes: &[String],
+    opts: &ReportOptions,
+    mut progress: impl FnMut(&str),
+) -> anyhow::Result<ReportResult> {
+    let fig_dir = out.join("figures");
+    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
+    let mut problems: Vec<String> = notes.to_vec();
+    let frf_path = out.join("frf.csv");
+    let rows = match read_frf_csv(&frf_path) {
+        Ok(r) => r,
+        Err(e) => {
+            problems.push(format!("{e:#}"));
+            Vec::new()
+        }
+    };
+    let cal_path = out.join("calibration.json");
+    let calibration = if cal_path.exists() {
+        match read_json(&cal_path) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                problems.push(format!("{e:#}"));
+                None
+            }
+        }
+    } else {
+        problems.push("no calibration.json: the damping was not calibrated".into());
+        None
+    };
+    let mut written = Vec::new();
+    let mut draw = |fig: anyhow::Result<Figure>, what: &str, problems: &mut Vec<String>| match fig
+        .and_then(|f| write_figure(&f, &fig_dir))
+    {
+        Ok(w) => written.push(w),
+        Err(e) => problems.push(format!("figure {what} not drawn: {e:#}")),
+    };
+    let mut overlays = Vec::new();
+    for level in &manifest.levels {
+        progress(&format!("figures for {}", level.name));
+        let level_rows: Vec<FrfRow> = rows
+            .iter()
+            .filter(|r| r.level == level.name)
+            .cloned()
+            .collect();
+        let curve = figures::model_curve(out, &level.name);
+        draw(
+            Ok(figures::frequency_response(
+                &level.name,
+                level.base_rms_g,
+                &level_rows,
+                curve.as_ref(),
+            )),
+            &format!("frequency response {}", level.name),
+            &mut problems,
+        );
+        let Some(p) = peak_run(out, level, &rows) else {
+            problems.push(format!(
+                "level {}: no usable run, so no shapes, tip or frame figures",
+                level.name
+            ));
+            continue;
+        };
+        let with_model = model_orbit_run(calibration.as_ref(), &level.name).as_deref()
+            == Some(p.run.id.as_str());
+        let model_tip = with_model
+            .then(|| TipPeriod::model(&p.model_tip).ok())
+            .flatten();
+        let model_shapes = with_model
+            .then(|| ShapePeriod::read(&p.model_shapes).ok())
+            .flatten();
+        if !with_model {
+            problems.push(format!(
+                "level {}: no model orbit for the peak run {}; shapes and tip figures show the measurement only",
+                level.name, p.run.id
+            ));
+        }
+        let period = p.dir.join(format!("{}.period.csv", p.stem));
+        let length_mm = manifest.beam.length_m * 1e3;
+        draw(
+            TipPeriod::measured(&period, length_mm)
+                .map(|m| figures::tip_histories(&level.name, &p.run.id, &m, model_tip.as_ref())),
+            &format!("tip histories {}", level.name),
+            &mut problems,
+        );
+        let period_shapes = p.dir.join(format!("{}.period_shapes.csv", p.stem));
+        draw(
+            ShapePeriod::read(&period_shapes).map(|m| {
+                figures::shapes_over_period(&level.name, &p.run.id, &m, model_shapes.as_ref())
+            }),
+            &format!("shapes {}", level.name),
+            &mut problems,
+        );
+        draw(
+            frame_figure(&p, model_shapes.as_ref()),
+            &format!("frame {}", level.name),
+            &mut problems,
+        );
+        if opts.overlays {
+            progress(&format!("overlay videos for {}", p.run.id));
+            let dir = out.join("overlays");
+            match overlay::write_overlays(
+                &p.run.footage,
+                &p.outputs,
+                model_shapes.as_ref(),
+                &dir,
+                &format!("{}_{}", file_safe(&level.name), p.stem),
+                opts.overlay_playback_fps,
+            ) {
+                Ok(v) => overlays.extend(v),
+                Err(e) => problems.push(format!("overlay video for {}: {e:#}", p.run.id)),
+            }
+        }
+    }
+    if let Some(root) = &opts.bundled_root {
+        progress("figures from the bundled model output and the benchmarks");
+        let frf = root.join("model").join("frf");
+        draw(
+            figures::exact_vs_third_order(&frf),
+            "Fig. 11",
+            &mut problems,
+        );
+        draw(
+            figures::convergence_in_modes(&frf),
+            "Fig. 12",
+            &mut problems,
+        );
+        draw(
+            figures::bench_extract(&root.join("bench").join("extract.json")),
+            "extraction benchmark",
+            &mut problems,
+        );
+        draw(
+            figures::bench_solver(&root.join("bench").join("solver.json")),
+            "solver benchmark",
+            &mut problems,
+        );
+    } else {
+        problems.push(
+            "the source tree is not here, so Figs. 11, 12 and the benchmark charts are left out"
+                .into(),
+        );
+    }
+    progress("report.html");
+    let html = out.join("report.html");
+    let page = html_page(
+        manifest,
+        out,
+        &rows,
+        calibration.as_ref(),
+        &written,
+        &overlays,
+        &problems,
+    );
+    write_atomic(&html, page.as_bytes())?;
+    Ok(ReportResult {
+        html,
+        figures: written,
+        overlays,
+        failed_runs: rows.iter().filter(|r| !r.usable()).count(),
+        problems,
+    })
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// A link relative to the report, with '%' and spaces escaped for a URL.
+fn rel(out: &Path, p: &Path) -> String {
+    let r = p.strip_prefix(out).unwrap_or(p);
+    let s = r.to_string_lossy().replace('\\', "/");
+    s.replace('%', "%25")
+        .replace(' ', "%20")
+        .replace('#', "%23")
+}
+
+fn num(v: Option<f64>, digits: usize) -> String {
+    v.map(|x| format!("{x:.digits$}")).unwrap_or_default()
+}
+
+fn html_page(
+    manifest: &Manifest,
+    out: &Path,
+    rows: &[FrfRow],
+    calibration: Option<&serde_json::Value>,
+    figures: &[WrittenFigure],
+    overlays: &[PathBuf],
+    problems: &[String],
+) -> String {
+    let mut h = String::new();
+    let b = &manifest.beam;
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+<title>beamscope report: {title}</title>\n<style>\
+body{{font-family:sans-serif;max-width:1500px;margin:1em auto;padding:0 1em;color:#222}}\
+table{{border-collapse:collapse;font-size:13px}}td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}\
+th{{background:#f2f2f2}}td.l{{text-align:left}}tr.bad td{{background:#fff0f0}}\
+figure{{margin:1em 0}}figure img{{max-width:100%;border:1px solid #ddd}}\
+.problems li{{color:#a00}}code{{background:#f5f5f5;padding:0 3px}}</style></head><body>\n\
+<h1>beamscope report</h1>\n<p>Manifest <code>{manifest_path}</code>. Beam: length {len:.1} mm, \
+thickness {th:.4} mm, width {wd:.2} mm, E = {e:.0} GPa, ρ = {rho:.0} kg/m³, {orient}. \
+Camera: {fps}.</p>\n",
+        title = esc(&manifest.path.display().to_string()),
+        manifest_path = esc(&manifest.path.display().to_string()),
+        len = b.length_m * 1e3,
+        th = b.thickness_m * 1e3,
+        wd = b.width_m * 1e3,
+        e = b.youngs_modulus_pa / 1e9,
+        rho = b.density_kg_m3,
+        orient = esc(&format!("{:?}", b.orientation).to_lowercase()),
+        fps = manifest
+            .camera
+            .fps
+            .map(|f| format!("{f} frames/s recording rate"))
+            .unwrap_or_else(|| "recording rate from each file's header".into()),
+    );
+    // problems first: a reader must not miss them
+    h.push_str("<h2 id=\"problems\">Problems</h2>\n");
+    let bad: Vec<&FrfRow> = rows.iter().filter(|r| !r.usable()).collect();
+    if problems.is_empty() && bad.is_empty() {
+        h.push_str("<p>None: every run was measured and the calibration succeeded.</p>\n");
+    } else {
+        h.push_str("<ul class=\"problems\">\n");
+        for r in &bad {
+            let _ = writeln!(
+                h,
+                "<li>run <code>{}</code> ({} Hz): {}{}</li>",
+                esc(&r.run),
+                r.f_hz,
+                esc(r.status.name()),
+                if r.note.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", esc(&r.note))
+                }
+            );
+        }
+        for p in problems {
+            let _ = writeln!(h, "<li>{}</li>", esc(p));
+        }
+        h.push_str("</ul>\n");
+    }
+    h.push_str("<h2 id=\"calibration\">Calibration</h2>\n");
+    match calibration {
+        Some(c) => {
+            let _ = writeln!(
+                h,
+                "<p>η<sub>d</sub> = <b>{:.5} ± {:.5}</b> at level <b>{}</b> ({} g RMS), objective \
+<code>{}</code>, value {:.4e}; model <code>{}</code> with N = {}.</p>",
+                c["eta_d"].as_f64().unwrap_or(f64::NAN),
+                c["eta_d_sigma"].as_f64().unwrap_or(f64::NAN),
+                esc(c["level"].as_str().unwrap_or("?")),
+                c["base_rms_g"].as_f64().unwrap_or(f64::NAN),
+                esc(&c["objective"].to_string().replace('"', "")),
+                c["objective_value"].as_f64().unwrap_or(f64::NAN),
+                esc(c["model"]["kind"].as_str().unwrap_or("?")),
+                c["model"]["n_modes"].as_u64().unwrap_or(0),
+            );
+            if let Some(choice) = c.get("model_choice") {
+                let _ = writeln!(h, "<p>Model choice: {}</p>", esc(&choice.to_string()));
+            }
+            h.push_str(
+                "<table><tr><th>level</th><th>runs compared</th><th>peak run</th>\
+<th>measured peak w_d</th><th>model w_d there</th><th>peak amplitude error</th>\
+<th>model peak f (Hz)</th><th>peak frequency error</th><th>RMS w_d</th><th>RMS u_d</th>\
+<th class=\"l\">model source</th></tr>\n",
+            );
+            for v in c["validation"].as_array().into_iter().flatten() {
+                let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+                let _ = writeln!(
+                    h,
+                    "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td>{:.4}</td><td>{:.4}</td>\
+<td>{:+.2} %</td><td>{:.3}</td><td>{:+.2} %</td><td>{:.4}</td><td>{:.4}</td><td class=\"l\">{}</td></tr>",
+                    esc(v["level"].as_str().unwrap_or("")),
+                    v["runs_compared"].as_u64().unwrap_or(0),
+                    esc(v["peak_run"].as_str().unwrap_or("")),
+                    f("measured_peak_w_d"),
+                    f("model_w_d_at_peak_run"),
+                    100.0 * f("peak_amplitude_error"),
+                    f("model_peak_f_hz"),
+                    100.0 * f("peak_frequency_error"),
+                    f("rms_w_d"),
+                    f("rms_u_d"),
+                    esc(v["model_source"].as_str().unwrap_or("")),
+                );
+            }
+            h.push_str("</table>\n");
+        }
+        None => h.push_str("<p>Not calibrated (see the problems above).</p>\n"),
+    }
+    h.push_str("<h2 id=\"figures\">Figures</h2>\n");
+    for f in figures {
+        let _ = writeln!(
+            h,
+            "<figure id=\"{id}\"><img src=\"{png}\" alt=\"{cap}\"><figcaption>{cap} — \
+<a href=\"{svg}\">SVG</a>, <a href=\"{data}\">plotted data (CSV)</a></figcaption></figure>",
+            id = esc(&f.name),
+            png = rel(out, &f.png),
+            svg = rel(out, &f.svg),
+            data = rel(out, &f.data),
+            cap = esc(&f.caption),
+        );
+    }
+    if !overlays.is_empty() {
+        h.push_str("<h2 id=\"overlays\">Overlay videos</h2>\n<ul>\n");
+        for o in overlays {
+            let _ = writeln!(
+                h,
+                "<li><a href=\"{}\">{}</a></li>",
+                rel(out, o),
+                esc(&o.file_name().unwrap_or_default().to_string_lossy())
+            );
+        }
+        h.push_str("</ul>\n");
+    }
+    h.push_str("<h2 id=\"runs\">Runs</h2>\n<table><tr><th class=\"l\">run</th><th>f (Hz)</th>\
+<th>f measured (Hz)</th><th>sweep</th><th class=\"l\">status</th><th>frames ok / low / lost</th>\
+<th>mm/px</th><th>w_d peak</th><th>u_d peak</th><th>rotation peak (°)</th><th class=\"l\">branch</th>\
+<th>model w_d</th><th class=\"l\">files</th></tr>\n");
+    for r in rows {
+        let files = manifest
+            .levels
+            .iter()
+            .find(|l| l.name == r.level)
+            .and_then(|l| Some((l, l.runs.iter().find(|x| x.id == r.run)?)))
+            .map(|(l, run)| {
+                let dir = run_dir(out, l);
+                let stem = stem_of(&run.footage);
+                [
+                    "frames.csv",
+                    "shapes.csv",
+                    "summary.json",
+                    "period.csv",
+                    "period_shapes.csv",
+                ]
+                .iter()
+                .map(|ext| dir.join(format!("{stem}.{ext}")))
+                .filter(|p| p.exists())
+                .map(|p| {
+                    format!(
+                        "<a href=\"{}\">{}</a>",
+                        rel(out, &p),
+                        esc(p
+                            .file_name()
+                            .unwrap_or_default()
+                            .to_string_lossy()
+                            .rsplit_once(&stem)
+                            .map(|x| x.1.trim_start_matches('.'))
+                            .unwrap_or(""))
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join(" ")
+            })
+            .unwrap_or_default();
+        let _ = writeln!(
+            h,
+            "<tr{cls}><td class=\"l\">{run}</td><td>{f}</td><td>{fm}</td><td>{sw}</td><td class=\"l\">{st}</td>\
+<td>{ok} / {lq} / {lost}</td><td>{mm}</td><td>{w}</td><td>{u}</td><td>{rot}</td><td class=\"l\">{br}</td>\
+<td>{wm}</td><td class=\"l\">{files}</td></tr>",
+            cls = if r.usable() { "" } else { " class=\"bad\"" },
+            run = esc(&r.run),
+            f = r.f_hz,
+            fm = num(r.f_measured_hz, 4),
+            sw = esc(r.sweep.as_deref().unwrap_or("")),
+            st = esc(r.status.name()),
+            ok = r.frames_ok.map(|v| v.to_string()).unwrap_or_default(),
+            lq = r.frames_low_quality.map(|v| v.to_string()).unwrap_or_default(),
+            lost = r.frames_lost.map(|v| v.to_string()).unwrap_or_default(),
+            mm = num(r.mm_per_px, 4),
+            w = num(r.w_d_peak, 4),
+            u = num(r.u_d_peak, 4),
+            rot = num(r.rot_peak_deg, 2),
+            br = esc(r.branch.as_deref().unwrap_or("")),
+            wm = num(r.w_d_model, 4),
+        );
+    }
+    h.push_str("</table>\n<h2 id=\"files\">Files</h2>\n<ul>\n");
+    let mut files: Vec<PathBuf> = vec![out.join("frf.csv"), out.join("calibration.json")];
+    if let Ok(rd) = std::fs::read_dir(out.join("model")) {
+        let mut m: Vec<PathBuf> = rd.flatten().map(|e| e.path()).collect();
+        m.sort();
+        files.extend(m);
+    }
+    for p in files.iter().filter(|p| p.exists()) {
+        let _ = writeln!(
+            h,
+            "<li><a href=\"{}\">{}</a></li>",
+            rel(out, p),
+            esc(&rel(out, p))
+        );
+    }
+    h.push_str("</ul>\n<p>Written by beamscope ");
+    h.push_str(env!("CARGO_PKG_VERSION"));
+    h.push_str(".</p>\n</body></html>\n");
+    h
+}
