@@ -200,20 +200,34 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         v.model_w_d_at_peak_run
     );
 
-    // The calibrate stage as `beamscope run` does it (the `peak` objective, validation at
-    // every level, the model orbits at the peak runs), then the report from its files.
+    // The calibrate stage as `beamscope run` does it (the model chosen, the `peak` objective,
+    // validation at every level, the model orbits at the peak runs), then the report.
     let ca = CalibrateArgs {
         manifest: manifest_path.clone(),
         out: out.clone(),
         level: None,
         objective: Objective::Peak,
-        model: ModelChoice::Exact,
+        model: ModelChoice::Auto,
         modes: 6,
+        model_tolerance: 0.005,
     };
     calibrate_manifest(&manifest, &out, &ca, batch.rows.clone()).unwrap();
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap())
             .unwrap();
+    // `--model auto`: an exact model (the third-order one disagrees at these amplitudes),
+    // chosen with its evidence.
+    let choice = &written["model_choice"];
+    assert_eq!(choice["chosen"]["kind"], "exact", "{choice}");
+    assert!(
+        choice["chosen"]["n_modes"].as_u64().unwrap() >= 2,
+        "{choice}"
+    );
+    let comparisons = choice["comparisons"].as_array().unwrap();
+    assert!(comparisons
+        .iter()
+        .any(|c| c["candidate"].as_str().unwrap().starts_with("third") && c["passes"] == false));
+    assert!(comparisons.iter().any(|c| c["passes"] == true));
     let eta = written["eta_d"].as_f64().unwrap();
     assert!(
         ((eta - TRUE_ETA) / TRUE_ETA).abs() < 0.03,

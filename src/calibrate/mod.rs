@@ -15,6 +15,8 @@
 //! where the fit is worse than the spread says). [`model_response`] solves (or takes from
 //! the bundled output) the response at the calibrated η for comparison and validation.
 
+pub mod choice;
+
 use crate::experiment::frf::FrfRow;
 use crate::minimise::golden_section_min;
 use beamscope_model::continuation::{
@@ -106,6 +108,10 @@ pub struct ModelResponse {
     pub seconds: f64,
     #[serde(skip)]
     pub branch: Option<Branch>,
+    /// The model and beam a solved branch belongs to: with them, values at a run's
+    /// frequency are Newton-solved there instead of interpolated between branch points.
+    #[serde(skip)]
+    pub solved_with: Option<(BeamGroups, ModelSpec)>,
 }
 
 impl ModelResponse {
@@ -143,6 +149,7 @@ impl ModelResponse {
 
 fn response_from_branch(
     groups: &BeamGroups,
+    model: &ModelSpec,
     branch: Branch,
     source: String,
     seconds: f64,
@@ -168,6 +175,7 @@ fn response_from_branch(
         source,
         seconds,
         branch: Some(branch),
+        solved_with: Some((*groups, *model)),
     }
 }
 
@@ -200,6 +208,7 @@ pub fn solve_response(
         })?;
     Ok(response_from_branch(
         &groups,
+        model,
         branch,
         format!("solved ({}, eta_d = {eta_d:.6})", model.name()),
         started.elapsed().as_secs_f64(),
@@ -660,14 +669,47 @@ pub fn calibrate(
     Ok((cal, first))
 }
 
+/// The stable model values at each run's frequency, in branch order: Newton-solved at
+/// exactly that frequency from the neighbouring branch points where the response has its
+/// branch, interpolated between branch points otherwise (bundled output keeps no states).
+fn stable_at_runs(response: &ModelResponse, rows: &[FrfRow]) -> Vec<Vec<ResponsePoint>> {
+    let (Some(branch), Some((groups, spec))) = (&response.branch, &response.solved_with) else {
+        return rows.iter().map(|r| response.stable_at(r.f_hz)).collect();
+    };
+    let model = spec.build(*groups);
+    let shooting = ShootingSettings::default();
+    rows.par_iter()
+        .map(|r| {
+            let omega = groups.omega_from_hz(r.f_hz);
+            let exact: Vec<ResponsePoint> = with_model!(&model, m => orbits_crossing(
+                m, branch, omega, Parameter::Omega, &shooting
+            ))
+            .into_iter()
+            .filter(|o| o.stable())
+            .map(|o| ResponsePoint {
+                f_hz: r.f_hz,
+                w_d: o.peaks.w_d,
+                u_d: o.peaks.u_d,
+                rot_deg: o.peaks.rotation_deg,
+                stable: true,
+            })
+            .collect();
+            if exact.is_empty() {
+                response.stable_at(r.f_hz)
+            } else {
+                exact
+            }
+        })
+        .collect()
+}
+
 /// Where the model lies for each run, on the branch the run is assigned to.
 pub fn model_at_runs(
     response: &ModelResponse,
     rows: &[FrfRow],
 ) -> Vec<(usize, String, ResponsePoint)> {
     let mut out = Vec::new();
-    for (i, r) in rows.iter().enumerate() {
-        let cands = response.stable_at(r.f_hz);
+    for (i, (r, cands)) in rows.iter().zip(stable_at_runs(response, rows)).enumerate() {
         if cands.is_empty() {
             continue;
         }
@@ -717,8 +759,22 @@ pub struct Validation {
 }
 
 pub fn validate(level: &str, response: &ModelResponse, rows: &[FrfRow]) -> Option<Validation> {
-    let usable: Vec<FrfRow> = rows.iter().filter(|r| r.usable()).cloned().collect();
-    let at = model_at_runs(response, &usable);
+    validate_at(level, response, rows, &model_at_runs(response, rows))
+}
+
+/// [`validate`] with the model's values at the runs already found (indices into `rows`).
+pub fn validate_at(
+    level: &str,
+    response: &ModelResponse,
+    rows: &[FrfRow],
+    at: &[(usize, String, ResponsePoint)],
+) -> Option<Validation> {
+    let usable = rows;
+    let at: Vec<(usize, String, ResponsePoint)> = at
+        .iter()
+        .filter(|(i, _, _)| rows[*i].usable())
+        .cloned()
+        .collect();
     if at.is_empty() {
         return None;
     }
@@ -758,17 +814,37 @@ pub fn validate(level: &str, response: &ModelResponse, rows: &[FrfRow]) -> Optio
     })
 }
 
+/// How close a bundled output's parameters must be to be used instead of solving.
+#[derive(Debug, Clone, Copy)]
+pub struct BundleTolerance {
+    /// γ, χ and the time scale T: away from resonance the response moves ~10× as fast as
+    /// the natural frequency, so these must agree far better than the measurement.
+    pub groups: f64,
+    /// a_z and η_d: the response is at most proportional to them.
+    pub forcing: f64,
+}
+
+impl Default for BundleTolerance {
+    fn default() -> Self {
+        BundleTolerance {
+            groups: 1e-4,
+            forcing: 1e-3,
+        }
+    }
+}
+
 /// The bundled solver output (`model/frf/`) that matches a level, if any: same model and
-/// N, and γ, χ, T, a_z and η_d within `tol` (relative).
+/// N, γ, χ and T within `tol.groups` and a_z, η_d within `tol.forcing` (relative).
 pub fn bundled_response(
     groups: &BeamGroups,
     a_z: f64,
     eta_d: f64,
     model: &ModelSpec,
-    tol: f64,
+    tol: BundleTolerance,
 ) -> Option<ModelResponse> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("model/frf");
-    let close = |a: f64, b: f64| ((a - b) / b).abs() <= tol;
+    let close_with = |t: f64| move |a: f64, b: f64| ((a - b) / b).abs() <= t;
+    let (close, close_forcing) = (close_with(tol.groups), close_with(tol.forcing));
     for entry in std::fs::read_dir(&root).ok()?.flatten() {
         let dir = entry.path();
         let Ok(text) = std::fs::read_to_string(dir.join("solve.json")) else {
@@ -785,8 +861,8 @@ pub fn bundled_response(
             && close(num(&b["gamma"]), groups.gamma)
             && close(num(&b["chi"]), groups.chi)
             && close(num(&b["time_scale_s"]), groups.time_scale_s)
-            && close(num(&v["a_z"]), a_z)
-            && close(num(&v["eta_d"]), eta_d))
+            && close_forcing(num(&v["a_z"]), a_z)
+            && close_forcing(num(&v["eta_d"]), eta_d))
         {
             continue;
         }
@@ -823,13 +899,14 @@ pub fn bundled_response(
             ),
             seconds: 0.0,
             branch: None,
+            solved_with: None,
         });
     }
     None
 }
 
-/// The response at (a_z, η_d): from the bundled output where one matches within 0.2 %,
-/// otherwise solved over [f_lo, f_hi].
+/// The response at (a_z, η_d): from the bundled output where one matches (see
+/// [`BundleTolerance`]), otherwise solved over [f_lo, f_hi].
 pub fn model_response(
     groups: BeamGroups,
     a_z: f64,
@@ -838,7 +915,7 @@ pub fn model_response(
     f_lo: f64,
     f_hi: f64,
 ) -> anyhow::Result<ModelResponse> {
-    if let Some(r) = bundled_response(&groups, a_z, eta_d, model, 2e-3) {
+    if let Some(r) = bundled_response(&groups, a_z, eta_d, model, BundleTolerance::default()) {
         return Ok(r);
     }
     solve_response(groups, a_z, eta_d, model, f_lo, f_hi, &mut Silent)
@@ -915,4 +992,47 @@ pub fn orbit_for_run(
         })
         .ok_or_else(|| anyhow::anyhow!("no model orbit at {f_hz} Hz"))?;
     Ok((m, best))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bundled_output_is_used_only_for_the_same_beam_and_forcing() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let solve: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(root.join("model/frf/fig4-exact-n6-az0.1211/solve.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        let a_z = solve["a_z"].as_f64().unwrap();
+        let eta = solve["eta_d"].as_f64().unwrap();
+        let groups = BeamGroups::reference();
+        let model = ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 6,
+        };
+        let tol = BundleTolerance::default();
+        let r = bundled_response(&groups, a_z, eta, &model, tol).expect("the fig4 output");
+        assert!(r.source.contains("fig4"), "{}", r.source);
+        assert!(r.points.len() > 50 && r.folds_hz.len() == 2);
+        // Another N, another model, or a time scale 0.07 % off (the beam of DESIGN.md's E,
+        // ρ and h against the paper's γ): solved, not reused.
+        let n4 = ModelSpec {
+            n_modes: 4,
+            ..model
+        };
+        assert!(bundled_response(&groups, a_z, eta, &n4, tol).is_none());
+        let third = ModelSpec {
+            kind: ModelKind::ThirdOrder,
+            ..model
+        };
+        assert!(bundled_response(&groups, a_z, eta, &third, tol).is_none());
+        let mut slower = groups;
+        slower.time_scale_s *= 1.0007;
+        assert!(bundled_response(&slower, a_z, eta, &model, tol).is_none());
+        assert!(bundled_response(&groups, a_z, eta * 1.01, &model, tol).is_none());
+        assert!(bundled_response(&groups, a_z, eta * 1.0005, &model, tol).is_some());
+    }
 }

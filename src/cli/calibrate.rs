@@ -4,8 +4,9 @@
 //! the frequency-response batch first. Writes `calibration.json`, the model responses
 //! (`model/<level>.frf.csv`) and `frf.csv` again with the model columns filled.
 
+use crate::calibrate::choice::{choose_model, ChoiceSettings, LevelRuns};
 use crate::calibrate::{
-    calibrate, model_at_runs, model_response, orbit_for_run, validate, CalibrationSettings,
+    calibrate, model_at_runs, model_response, orbit_for_run, validate_at, CalibrationSettings,
     LevelModel, ModelResponse, ModelSpec, Objective,
 };
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
@@ -23,6 +24,8 @@ use std::process::ExitCode;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum ModelChoice {
+    /// The cheapest model and smallest N that the measured amplitudes allow, with evidence.
+    Auto,
     Exact,
     ThirdOrder,
 }
@@ -37,10 +40,15 @@ pub struct CalibrateArgs {
     pub level: Option<String>,
     #[arg(long, value_enum, default_value_t = Objective::Peak)]
     pub objective: Objective,
-    #[arg(long, value_enum, default_value_t = ModelChoice::Exact)]
+    #[arg(long, value_enum, default_value_t = ModelChoice::Auto)]
     pub model: ModelChoice,
+    /// Modes for `exact` and `third-order` (auto chooses its own).
     #[arg(long, default_value_t = 6)]
     pub modes: usize,
+    /// `auto`: largest difference allowed between a model and the next richer one,
+    /// relative to the measured values.
+    #[arg(long, default_value_t = 0.005)]
+    pub model_tolerance: f64,
 }
 
 pub fn model_file(out: &Path, level: &str) -> PathBuf {
@@ -115,12 +123,51 @@ pub fn calibrate_manifest(
     if let Some(p) = manifest.level_problems(level).first() {
         bail!("cannot calibrate at level {}: {p}", level.name);
     }
-    let model = ModelSpec {
-        kind: match a.model {
-            ModelChoice::Exact => ModelKind::Exact,
-            ModelChoice::ThirdOrder => ModelKind::ThirdOrder,
-        },
-        n_modes: a.modes,
+    let bar = crate::cli::progress::spinner("calibrate");
+    let (model, choice) = match a.model {
+        ModelChoice::Exact | ModelChoice::ThirdOrder => (
+            ModelSpec {
+                kind: if a.model == ModelChoice::Exact {
+                    ModelKind::Exact
+                } else {
+                    ModelKind::ThirdOrder
+                },
+                n_modes: a.modes,
+            },
+            None,
+        ),
+        ModelChoice::Auto => {
+            let levels: Vec<LevelRuns> = manifest
+                .levels
+                .iter()
+                .filter(|l| manifest.level_problems(l).is_empty())
+                .map(|l| LevelRuns {
+                    name: l.name.clone(),
+                    a_z: groups.a_z_from_rms_g(l.base_rms_g),
+                    rows: rows.iter().filter(|r| r.level == l.name).cloned().collect(),
+                })
+                .collect();
+            let at = levels
+                .iter()
+                .position(|l| l.name == level.name)
+                .context("the calibration level has problems")?;
+            let settings = ChoiceSettings {
+                tolerance: a.model_tolerance,
+                ..Default::default()
+            };
+            let report = choose_model(groups, &levels, at, &settings, |m| {
+                bar.set_message(m.to_string());
+                bar.tick();
+            })
+            .context("choosing the model")?;
+            eprintln!(
+                "beamscope calibrate: model {} ({:.0} s): {}",
+                report.chosen.name(),
+                report.seconds,
+                report.reason
+            );
+            (report.chosen, Some(report))
+        }
     };
     let settings = CalibrationSettings {
         objective: a.objective,
@@ -133,7 +180,6 @@ pub fn calibrate_manifest(
         .cloned()
         .collect();
     let a_z = groups.a_z_from_rms_g(level.base_rms_g);
-    let bar = crate::cli::progress::spinner("calibrate");
     let (cal, _) = calibrate(groups, a_z, &level_rows, &settings, |m| {
         bar.set_message(m.to_string());
         bar.tick();
@@ -163,7 +209,8 @@ pub fn calibrate_manifest(
             .filter(|r| r.level == lv.name)
             .cloned()
             .collect();
-        for (i, label, p) in model_at_runs(&resp, &lv_rows) {
+        let at = model_at_runs(&resp, &lv_rows);
+        for (i, label, p) in at.iter().cloned() {
             if let Some(r) = rows.iter_mut().find(|r| r.run == lv_rows[i].run) {
                 r.branch = Some(label);
                 r.w_d_model = Some(p.w_d);
@@ -171,7 +218,7 @@ pub fn calibrate_manifest(
                 r.rot_model_deg = Some(p.rot_deg);
             }
         }
-        if let Some(v) = validate(&lv.name, &resp, &lv_rows) {
+        if let Some(v) = validate_at(&lv.name, &resp, &lv_rows, &at) {
             validations.push(v);
         }
         bar.set_message(format!("model orbit at the peak run of {}", lv.name));
@@ -208,6 +255,7 @@ pub fn calibrate_manifest(
         "objective_value": cal.objective_value,
         "reduced_chi2": cal.reduced_chi2,
         "model": { "kind": model.kind.to_string(), "n_modes": model.n_modes },
+        "model_choice": choice,
         "settings": settings,
         "calibration": cal,
         "validation": validations,

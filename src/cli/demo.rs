@@ -7,6 +7,7 @@
 //! mislabelled frequency); the demo succeeds when they are found and reported.
 
 use crate::calibrate::Objective;
+use crate::cli::calibrate::ModelChoice;
 use crate::cli::run::{run_pipeline, RunArgs};
 use crate::extract::Method;
 use crate::synth::experiment::{render_experiment, ExperimentSpec};
@@ -74,6 +75,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         level: None,
         objective: Objective::Peak,
         no_overlays: a.no_overlays,
+        model: ModelChoice::Auto,
+        modes: 6,
     })?;
     eprintln!(
         "beamscope demo: {:.0} s (footage ready after {rendered_s:.0} s)",

@@ -28,6 +28,11 @@ pub struct RunArgs {
     /// Leave out the overlay videos.
     #[arg(long)]
     pub no_overlays: bool,
+    #[arg(long, value_enum, default_value_t = ModelChoice::Auto)]
+    pub model: ModelChoice,
+    /// Modes for `--model exact` or `third-order`.
+    #[arg(long, default_value_t = 6)]
+    pub modes: usize,
 }
 
 /// How a whole run went; the report (when it was written) lists the details.
@@ -62,8 +67,9 @@ pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
         out: a.out.clone(),
         level: a.level.clone(),
         objective: a.objective,
-        model: ModelChoice::Exact,
-        modes: 6,
+        model: a.model,
+        modes: a.modes,
+        model_tolerance: 0.005,
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
     let mut notes = Vec::new();

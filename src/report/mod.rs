@@ -459,8 +459,44 @@ Camera: {fps}.</p>\n",
                 esc(c["model"]["kind"].as_str().unwrap_or("?")),
                 c["model"]["n_modes"].as_u64().unwrap_or(0),
             );
-            if let Some(choice) = c.get("model_choice") {
-                let _ = writeln!(h, "<p>Model choice: {}</p>", esc(&choice.to_string()));
+            match c.get("model_choice").filter(|v| v.is_object()) {
+                Some(choice) => {
+                    let _ = writeln!(
+                        h,
+                        "<p>Model chosen by <code>--model auto</code> ({:.0} s, at η<sub>d</sub> \
+≈ {:.5}, tolerance {:.2} %): {}.</p>\n<table><tr><th class=\"l\">candidate</th>\
+<th class=\"l\">compared with</th><th>largest Δw_d</th><th>largest Δu_d</th>\
+<th class=\"l\">at run</th><th>runs</th><th class=\"l\">verdict</th></tr>",
+                        choice["seconds"].as_f64().unwrap_or(f64::NAN),
+                        choice["eta_d_used"].as_f64().unwrap_or(f64::NAN),
+                        100.0 * choice["settings"]["tolerance"].as_f64().unwrap_or(f64::NAN),
+                        esc(choice["reason"].as_str().unwrap_or("")),
+                    );
+                    for k in choice["comparisons"].as_array().into_iter().flatten() {
+                        let pct = |key: &str| {
+                            k[key]
+                                .as_f64()
+                                .map(|v| format!("{:.3} %", 100.0 * v))
+                                .unwrap_or_else(|| "no stable orbit".into())
+                        };
+                        let _ = writeln!(
+                            h,
+                            "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td>\
+<td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+                            esc(k["candidate"].as_str().unwrap_or("")),
+                            esc(k["reference"].as_str().unwrap_or("")),
+                            pct("max_w_d_difference"),
+                            pct("max_u_d_difference"),
+                            esc(k["worst_run"].as_str().unwrap_or("")),
+                            k["runs_compared"].as_u64().unwrap_or(0),
+                            if k["passes"] == true { "matches" } else { "differs" },
+                        );
+                    }
+                    h.push_str("</table>\n");
+                }
+                None => {
+                    h.push_str("<p>Model given on the command line (no automatic choice).</p>\n")
+                }
             }
             h.push_str(
                 "<table><tr><th>level</th><th>runs compared</th><th>peak run</th>\

@@ -203,13 +203,16 @@ pub fn check_tip_histories(
             .sum();
         rms[panel] = (sq / phase.len() as f64).sqrt();
     }
+    // Next to the 0.2 g fold the orbit's phase is very sensitive to the model (N = 4 against
+    // the N = 6 it was rendered from moves the fold by a few mHz): about 1 % L RMS. A wrong
+    // phase convention (sign, half or quarter period) would give 50–110 % L.
     assert!(
-        rms[0] < 0.01,
+        rms[0] < 0.03,
         "{level}: tip w/L measured against model RMS {}",
         rms[0]
     );
     assert!(
-        rms[2] < 1.5,
+        rms[2] < 4.0,
         "{level}: tip rotation measured against model RMS {} deg",
         rms[2]
     );
@@ -260,11 +263,11 @@ pub fn check_shapes(out: &Path, level: &str) -> f64 {
         phases += 1;
     }
     assert_eq!(phases, beamscope::report::figures::SHAPE_PHASES);
-    // The model at the calibrated η (0.1 % from the rendered one) differs from the rendered
-    // orbit by up to 1.5 % L next to the 0.2 g fold, where the response is most sensitive;
-    // a wrong phase convention would put shapes a good fraction of L apart.
+    // The chosen model (N = 4, at the calibrated η) differs from the rendered orbit (N = 6)
+    // by a few % L at worst next to the 0.2 g fold, where the phase is most sensitive; a
+    // wrong phase convention would put shapes a good fraction of L apart.
     assert!(
-        worst < 0.03,
+        worst < 0.06,
         "{level}: a measured shape point lies {worst} L from the model's"
     );
     worst

@@ -1,0 +1,343 @@
+//! No more model than the scene needs: `--model auto`.
+//!
+//! The candidates, cheapest first, are the exact model with N = 1, 2, … modes and the
+//! third-order model. At a damping estimated cheaply (the `peak` secant with the exact
+//! N = 2 model, which lands within a few per cent of the final η and so at the measured
+//! amplitudes), each candidate's response is solved at every level over the measured
+//! frequencies and compared, run by run on the branch each run lies on, with the next
+//! richer model:
+//! - the exact model's N is the smallest whose response matches N + 1's within the
+//!   tolerance at every measured run of every level;
+//! - the third-order model with that N is taken only where it matches the exact model with
+//!   the same N within the same tolerance: it is never used where the two disagree.
+//!
+//! The difference at a run is |a − b| / max(measured, 5 % of the level's measured peak):
+//! relative to what was measured, with a floor so runs far from resonance, where w and u
+//! are tiny, do not decide alone. Every comparison is kept as evidence.
+
+use super::{
+    calibrate, model_at_runs, solve_response, CalibrationSettings, ModelResponse, ModelSpec,
+    Objective,
+};
+use crate::experiment::frf::FrfRow;
+use beamscope_model::continuation::Silent;
+use beamscope_model::{BeamGroups, ModelKind};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ChoiceSettings {
+    /// Largest difference between a model and the next richer one, relative to the
+    /// measured value at each run.
+    pub tolerance: f64,
+    /// The richest exact model tried.
+    pub max_modes: usize,
+}
+
+impl Default for ChoiceSettings {
+    fn default() -> Self {
+        // Half the extraction's worst per-run peak error on rendered footage (≈ 0.3 %) is
+        // about what a model may add without being seen; 0.5 % keeps it below that scale.
+        ChoiceSettings {
+            tolerance: 0.005,
+            max_modes: 8,
+        }
+    }
+}
+
+/// One level's measured runs, as the choice needs them.
+#[derive(Debug, Clone)]
+pub struct LevelRuns {
+    pub name: String,
+    pub a_z: f64,
+    pub rows: Vec<FrfRow>,
+}
+
+/// A candidate compared with its reference at every level.
+#[derive(Debug, Clone, Serialize)]
+pub struct Comparison {
+    pub candidate: String,
+    pub reference: String,
+    /// Largest relative difference of w_d and of u_d over every run of every level.
+    pub max_w_d_difference: f64,
+    pub max_u_d_difference: f64,
+    /// The run where the larger of the two occurs.
+    pub worst_run: String,
+    pub runs_compared: usize,
+    pub passes: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelChoiceReport {
+    pub chosen: ModelSpec,
+    pub reason: String,
+    pub eta_d_used: f64,
+    pub settings: ChoiceSettings,
+    pub comparisons: Vec<Comparison>,
+    /// Seconds to solve each candidate's responses at all levels.
+    pub solve_seconds: BTreeMap<String, f64>,
+    pub seconds: f64,
+}
+
+fn frequency_span(rows: &[FrfRow]) -> (f64, f64) {
+    let (lo, hi) = rows.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
+        (a.min(r.f_hz), b.max(r.f_hz))
+    });
+    (lo - 0.15, hi + 0.15)
+}
+
+/// Compares two models' responses at every measured run of every level.
+fn compare(
+    levels: &[LevelRuns],
+    a: (&ModelSpec, &[ModelResponse]),
+    b: (&ModelSpec, &[ModelResponse]),
+    tolerance: f64,
+) -> Comparison {
+    let (mut max_w, mut max_u, mut worst, mut worst_value, mut runs) =
+        (0.0f64, 0.0f64, String::new(), -1.0f64, 0);
+    for (i, lv) in levels.iter().enumerate() {
+        let usable: Vec<FrfRow> = lv.rows.iter().filter(|r| r.usable()).cloned().collect();
+        let peak_w = usable.iter().filter_map(|r| r.w_d_peak).fold(0.0, f64::max);
+        let peak_u = usable.iter().filter_map(|r| r.u_d_peak).fold(0.0, f64::max);
+        let at_a = model_at_runs(&a.1[i], &usable);
+        let at_b = model_at_runs(&b.1[i], &usable);
+        for (k, r) in usable.iter().enumerate() {
+            let pa = at_a.iter().find(|x| x.0 == k).map(|x| x.2);
+            let pb = at_b.iter().find(|x| x.0 == k).map(|x| x.2);
+            let (dw, du) = match (pa, pb) {
+                (Some(pa), Some(pb)) => {
+                    let nw = r.w_d_peak.unwrap_or(0.0).abs().max(0.05 * peak_w).max(1e-9);
+                    let nu = r.u_d_peak.unwrap_or(0.0).abs().max(0.05 * peak_u).max(1e-9);
+                    ((pa.w_d - pb.w_d).abs() / nw, (pa.u_d - pb.u_d).abs() / nu)
+                }
+                // one model has no stable orbit where the run was measured: they disagree
+                _ => (f64::INFINITY, f64::INFINITY),
+            };
+            runs += 1;
+            max_w = max_w.max(dw);
+            max_u = max_u.max(du);
+            if dw.max(du) > worst_value {
+                worst_value = dw.max(du);
+                worst = r.run.clone();
+            }
+        }
+    }
+    Comparison {
+        candidate: a.0.name(),
+        reference: b.0.name(),
+        max_w_d_difference: max_w,
+        max_u_d_difference: max_u,
+        worst_run: worst,
+        runs_compared: runs,
+        passes: runs > 0 && max_w <= tolerance && max_u <= tolerance,
+    }
+}
+
+/// Chooses the model for a calibration at `levels[calibration_level]`, with the evidence.
+pub fn choose_model(
+    groups: BeamGroups,
+    levels: &[LevelRuns],
+    calibration_level: usize,
+    settings: &ChoiceSettings,
+    mut progress: impl FnMut(&str),
+) -> anyhow::Result<ModelChoiceReport> {
+    let started = std::time::Instant::now();
+    anyhow::ensure!(
+        calibration_level < levels.len(),
+        "no level to choose the model at"
+    );
+    let exact = |n| ModelSpec {
+        kind: ModelKind::Exact,
+        n_modes: n,
+    };
+    progress("model choice: damping estimate with the exact model, N = 2");
+    let (estimate, _) = calibrate(
+        groups,
+        levels[calibration_level].a_z,
+        &levels[calibration_level].rows,
+        &CalibrationSettings {
+            objective: Objective::Peak,
+            model: exact(2),
+            ..Default::default()
+        },
+        |_| {},
+    )?;
+    let eta = estimate.eta_d;
+    let mut solve_seconds = BTreeMap::new();
+    let mut solve_all = |spec: ModelSpec, progress: &mut dyn FnMut(&str)| {
+        progress(&format!("model choice: responses of {}", spec.name()));
+        let t = std::time::Instant::now();
+        let r: anyhow::Result<Vec<ModelResponse>> = levels
+            .par_iter()
+            .map(|lv| {
+                let (lo, hi) = frequency_span(&lv.rows);
+                solve_response(groups, lv.a_z, eta, &spec, lo, hi, &mut Silent)
+            })
+            .collect();
+        solve_seconds.insert(spec.name(), t.elapsed().as_secs_f64());
+        r
+    };
+    let mut comparisons = Vec::new();
+    let mut current = exact(1);
+    let mut current_resp = solve_all(current, &mut progress)?;
+    let mut chosen = None;
+    while current.n_modes < settings.max_modes {
+        let next = exact(current.n_modes + 1);
+        let next_resp = solve_all(next, &mut progress)?;
+        let c = compare(
+            levels,
+            (&current, &current_resp),
+            (&next, &next_resp),
+            settings.tolerance,
+        );
+        let passes = c.passes;
+        comparisons.push(c);
+        if passes {
+            chosen = Some(current);
+            break;
+        }
+        current = next;
+        current_resp = next_resp;
+    }
+    let converged = chosen.is_some();
+    let (exact_choice, exact_resp) = (current, current_resp);
+    let third = ModelSpec {
+        kind: ModelKind::ThirdOrder,
+        n_modes: exact_choice.n_modes,
+    };
+    let third_resp = solve_all(third, &mut progress)?;
+    let c = compare(
+        levels,
+        (&third, &third_resp),
+        (&exact_choice, &exact_resp),
+        settings.tolerance,
+    );
+    let third_ok = c.passes;
+    let third_note = format!(
+        "the third-order model with N = {} {} the exact one (largest difference {:.2} % in w_d, {:.2} % in u_d, at {})",
+        third.n_modes,
+        if third_ok { "matches" } else { "disagrees with" },
+        100.0 * c.max_w_d_difference,
+        100.0 * c.max_u_d_difference,
+        c.worst_run
+    );
+    comparisons.push(c);
+    let exact_note = if converged {
+        format!(
+            "the exact model with N = {} matches N = {} within {:.2} % at every measured run",
+            exact_choice.n_modes,
+            exact_choice.n_modes + 1,
+            100.0 * settings.tolerance
+        )
+    } else {
+        format!(
+            "no N up to {} matches N + 1 within {:.2} %: the richest was taken",
+            settings.max_modes,
+            100.0 * settings.tolerance
+        )
+    };
+    let (chosen, reason) = if third_ok {
+        (
+            third,
+            format!("{exact_note}, and {third_note}: third order is enough"),
+        )
+    } else {
+        (exact_choice, format!("{exact_note}; {third_note}"))
+    };
+    Ok(ModelChoiceReport {
+        chosen,
+        reason,
+        eta_d_used: eta,
+        settings: *settings,
+        comparisons,
+        solve_seconds,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiment::frf::RunStatus;
+
+    /// Rows "measured" from an exact-model response: the model is its own truth.
+    fn rows_from(resp: &ModelResponse, level: &str, fs: &[f64]) -> Vec<FrfRow> {
+        fs.iter()
+            .map(|&f| {
+                let p = resp.stable_at(f)[0];
+                let mut r: FrfRow = serde_json::from_value(serde_json::json!({
+                    "level": level, "base_rms_g": 0.0, "run": format!("{level}/{f}"),
+                    "footage": "", "f_hz": f, "status": "ok", "note": "",
+                }))
+                .unwrap();
+                r.w_d_peak = Some(p.w_d);
+                r.u_d_peak = Some(p.u_d);
+                r.w_d_spread = Some(0.0);
+                r.u_d_spread = Some(0.0);
+                r.status = RunStatus::Ok;
+                r
+            })
+            .collect()
+    }
+
+    #[test]
+    fn tiny_amplitudes_take_the_third_order_model_and_large_ones_refuse_it() {
+        let groups = BeamGroups::reference();
+        let fs = [8.6, 8.9, 9.05, 9.12, 9.2, 9.4, 9.7];
+        let truth = |a_z: f64| {
+            solve_response(
+                groups,
+                a_z,
+                0.0037,
+                &ModelSpec {
+                    kind: ModelKind::Exact,
+                    n_modes: 3,
+                },
+                8.4,
+                9.9,
+                &mut Silent,
+            )
+            .unwrap()
+        };
+        // a_z = 0.004: peak w/L of about 4 %, where the third-order expansion is exact
+        // to far better than 0.5 %.
+        let small = LevelRuns {
+            name: "tiny".into(),
+            a_z: 0.004,
+            rows: rows_from(&truth(0.004), "tiny", &fs),
+        };
+        let settings = ChoiceSettings {
+            tolerance: 0.005,
+            max_modes: 4,
+        };
+        let r = choose_model(groups, std::slice::from_ref(&small), 0, &settings, |_| {}).unwrap();
+        assert_eq!(r.chosen.kind, ModelKind::ThirdOrder, "{}", r.reason);
+        assert!(
+            (r.eta_d_used / 0.0037 - 1.0).abs() < 0.05,
+            "{}",
+            r.eta_d_used
+        );
+        // At 0.1 (the 0.2 g level) the third-order model overshoots the peak by several %.
+        let large = LevelRuns {
+            name: "large".into(),
+            a_z: 0.10,
+            rows: rows_from(&truth(0.10), "large", &fs),
+        };
+        let r = choose_model(groups, &[large], 0, &settings, |_| {}).unwrap();
+        assert_eq!(r.chosen.kind, ModelKind::Exact, "{}", r.reason);
+        let third = r.comparisons.last().unwrap();
+        assert!(
+            !third.passes && third.max_w_d_difference > 0.01,
+            "{third:?}"
+        );
+        // every exact step before the choice failed, the one chosen passed
+        let exact: Vec<&Comparison> = r
+            .comparisons
+            .iter()
+            .filter(|c| c.candidate.starts_with("exact"))
+            .collect();
+        assert!(exact.last().unwrap().passes);
+        assert!(exact[..exact.len() - 1].iter().all(|c| !c.passes));
+    }
+}
