@@ -1,45 +1,75 @@
 #!/usr/bin/env bash
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
-# Writes bench/solver.json and bench/extract.json. BEAMSCOPE_BENCH_QUICK=1 for a short run.
+# Writes bench/solver.json, bench/extract.json and bench/calibrate.json.
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|extract|calibrate
+# for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 cargo build --release -q
-echo "== solver"
-cargo bench -q -p beamscope-model --bench solver
-echo "== extraction speed"
-frames=${BEAMSCOPE_BENCH_FRAMES:-1600}
+only=${BEAMSCOPE_BENCH_ONLY:-all}
+want() { [ "$only" = all ] || [ "$only" = "$1" ]; }
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
+if want solver; then
+echo "== solver"
+cargo bench -q -p beamscope-model --bench solver
+fi
+if want extract; then
+echo "== extraction speed"
+frames=${BEAMSCOPE_BENCH_FRAMES:-1600}
 sed "s/^frames = .*/frames = $frames/" fixtures/scenes/moderate.toml > "$work/scene.toml"
 CI=1 target/release/beamscope synth "$work/scene.toml" --out "$work" >/dev/null 2>&1
 cat "$work/moderate.mraw" > /dev/null   # into the page cache
-start=$(date +%s.%N)
-CI=1 target/release/beamscope extract "$work/moderate.mraw" --mm-per-px 0.14 --out "$work/ex" 2> "$work/log"
-end=$(date +%s.%N)
-fps=$(python3 -c "print(round($frames/($end-$start), 1))")
-acc=$(CI=1 target/release/beamscope evaluate "$work/scene.toml" --extracted "$work/ex")
+# every method and its main settings, each a full end-to-end extraction of the same file
+: > "$work/extract-runs"
+for variant in "ridge" "ridge --sigma-px 0.8" "ridge --sigma-px 1.6" "ridge --band-px 2.5" \
+               "ridge --band-px 8" "ridge --station-px 1.0" "ridge --station-px 3.0" \
+               "canny" "canny --sigma-px 0.8" "canny --sigma-px 1.6"; do
+  set -- $variant
+  method=$1; shift
+  start=$(date +%s.%N)
+  CI=1 target/release/beamscope extract "$work/moderate.mraw" --method "$method" "$@" --mm-per-px 0.14 --out "$work/ex" 2> "$work/log"
+  end=$(date +%s.%N)
+  acc=$(CI=1 target/release/beamscope evaluate "$work/scene.toml" --extracted "$work/ex" \
+        | python3 -c "import json, sys; print(json.dumps(json.load(sys.stdin)))")
+  echo "$method|$*|$(python3 -c "print($end-$start)")|$acc" >> "$work/extract-runs"
+  echo "  $variant: $(python3 -c "print(round($frames/($end-$start)))") frames/s"
+done
 mkdir -p bench
-python3 - "$fps" "$frames" <<PY > bench/extract.json
+python3 - "$frames" "$work/extract-runs" <<'PY' > bench/extract.json
 import json, sys
-acc = json.loads('''$acc''')["accuracy"]
-acc.pop("status", None); acc.pop("frame_max_px", None)
-print(json.dumps({"method": "ridge", "frames": int(sys.argv[2]), "frames_per_second_end_to_end": float(sys.argv[1]),
-                  "target_frames_per_second": 3200, "footage": "moderate scene, 1024x1024 mraw8, page cache",
-                  "accuracy": acc}, indent=1))
+frames = int(sys.argv[1])
+out = []
+for line in open(sys.argv[2]):
+    method, setting, seconds, acc = line.rstrip("\n").split("|", 3)
+    a = json.loads(acc)["accuracy"]
+    a.pop("status", None); a.pop("frame_max_px", None)
+    s = float(seconds)
+    out.append({"method": method, "setting": setting or "defaults", "frames": frames,
+                "frames_per_second_end_to_end": round(frames / s, 1), "ms_per_frame": round(1e3 * s / frames, 4),
+                "target_frames_per_second": 3200, "footage": "moderate scene, 1024x1024 mraw8, page cache",
+                "accuracy": a})
+print(json.dumps(out, indent=1))
 PY
 cat bench/extract.json
+fi
+if want calibrate; then
 echo "== calibration from precomputed per-run results (fixtures/experiments/ci.toml)"
 exp=${BEAMSCOPE_BENCH_EXPERIMENT:-out/bench-experiment}
 CI=1 target/release/beamscope synth-experiment fixtures/experiments/ci.toml --out "$exp" 2>/dev/null
 CI=1 target/release/beamscope frf "$exp/manifest.toml" --out "$exp/run" 2>/dev/null || true  # two runs are bad on purpose
-for objective in peak curve; do
+# --model auto (the default) with both objectives, and the exact model with N = 6 always
+for variant in "peak" "curve" "peak --model exact --modes 6"; do
+  set -- $variant
+  objective=$1; shift
+  key=$(echo "$variant" | tr ' ' '_' | tr -d '-')
   start=$(date +%s.%N)
-  CI=1 target/release/beamscope calibrate "$exp/manifest.toml" --out "$exp/run" --objective $objective 2>/dev/null
+  CI=1 target/release/beamscope calibrate "$exp/manifest.toml" --out "$exp/run" --objective $objective "$@" 2>/dev/null
   end=$(date +%s.%N)
-  cp "$exp/run/calibration.json" "$work/calibration-$objective.json"
-  echo "$objective $(python3 -c "print($end-$start)")" >> "$work/cal-times"
+  cp "$exp/run/calibration.json" "$work/calibration-$key.json"
+  echo "$key $(python3 -c "print($end-$start)")" >> "$work/cal-times"
 done
 python3 - "$work" <<'PY' > bench/calibrate.json
 import json, sys
@@ -47,9 +77,13 @@ work = sys.argv[1]
 out = {"experiment": "fixtures/experiments/ci.toml (exact model, eta_d = 0.0037, 0.2 g and 0.5 g)",
        "target_seconds": 30, "objectives": {}}
 times = dict(l.split() for l in open(f"{work}/cal-times"))
-for o in ["peak", "curve"]:
+for o in ["peak", "curve", "peak_model_exact_modes_6"]:
     c = json.load(open(f"{work}/calibration-{o}.json"))
+    choice = c.get("model_choice") or {}
     out["objectives"][o] = {
+        "model": c["model"],
+        "model_choice_seconds": choice.get("seconds"),
+        "model_choice_reason": choice.get("reason"),
         "eta_d": c["eta_d"], "eta_d_sigma": c["eta_d_sigma"],
         "eta_d_error_vs_rendered": c["eta_d"] / 0.0037 - 1,
         "calibration_seconds": c["calibration"]["seconds"],
@@ -57,6 +91,13 @@ for o in ["peak", "curve"]:
         "stages_seconds": c["calibration"]["stages"],
         "validation": [{k: v[k] for k in ["level", "peak_amplitude_error", "peak_frequency_error", "rms_w_d", "model_source"]} for v in c["validation"]],
     }
+a, e = out["objectives"]["peak"], out["objectives"]["peak_model_exact_modes_6"]
+out["auto_against_exact_n6_peak"] = {
+    "calibration_seconds_saved": e["calibration_seconds"] - a["calibration_seconds"],
+    "command_seconds_saved": e["command_seconds_including_validation"] - a["command_seconds_including_validation"],
+    "eta_d_relative_difference": a["eta_d"] / e["eta_d"] - 1,
+}
 print(json.dumps(out, indent=1))
 PY
 cat bench/calibrate.json
+fi

@@ -166,9 +166,11 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
             .cloned()
             .collect()
     };
+    // N = 4: what `--model auto` chooses for this experiment (checked below); the footage
+    // was rendered with N = 6.
     let model = ModelSpec {
         kind: ModelKind::Exact,
-        n_modes: 6,
+        n_modes: 4,
     };
     let a_z_02 = groups.a_z_from_rms_g(0.2);
     let settings_curve = CalibrationSettings {
@@ -316,4 +318,59 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         "{problems}"
     );
     report_checks::check_links(&report.html);
+}
+
+/// An unreadable run (its MRAW cut short mid-frame) fails alone with an error naming the
+/// file; the other runs keep their results, and once the file is whole again a rerun
+/// extracts that run only.
+#[test]
+fn a_corrupt_run_fails_alone_and_a_rerun_finishes_only_it() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut spec = ExperimentSpec::load(&root.join("fixtures/experiments/ci.toml")).unwrap();
+    spec.levels.truncate(1);
+    spec.levels[0]
+        .runs
+        .retain(|r| [8.0, 8.5, 10.3, 11.0].contains(&r.f_hz));
+    spec.cycles = 2.5;
+    let dir = tempfile::tempdir().unwrap();
+    let manifest_path = render_experiment(&spec, dir.path(), |_| {}).unwrap();
+    let manifest = Manifest::load(&manifest_path).unwrap();
+    assert_eq!(manifest.levels[0].runs.len(), 4);
+    let victim = manifest.levels[0].runs[1].footage.clone();
+    let whole = std::fs::read(&victim).unwrap();
+    std::fs::write(&victim, &whole[..whole.len() / 2 + 17]).unwrap();
+    let settings = BatchSettings {
+        extract: ExtractOptions::default(),
+        steady: SteadySettings {
+            min_cycles: 1,
+            ..Default::default()
+        },
+        force: false,
+    };
+    let out = dir.path().join("out");
+    let first = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
+    let bad = first
+        .rows
+        .iter()
+        .find(|r| Path::new(&r.footage) == victim)
+        .unwrap();
+    assert_eq!(bad.status, RunStatus::Failed, "{}", bad.note);
+    let name = victim.file_name().unwrap().to_string_lossy().to_string();
+    // The reader keeps the whole frames of a cut-short recording and says so; too few
+    // cycles remain for a steady state, and the note says both, naming the run and file.
+    assert!(
+        bad.note.contains(&name) && bad.note.contains("truncated") && bad.note.contains(&bad.run),
+        "the error names the run and the file: {}",
+        bad.note
+    );
+    let good: Vec<_> = first.rows.iter().filter(|r| r.w_d_peak.is_some()).collect();
+    assert_eq!(good.len(), 3, "{:?}", first.rows);
+    std::fs::write(&victim, &whole).unwrap();
+    let second = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
+    assert_eq!((second.extracted, second.reused), (1, 3));
+    assert!(
+        second.rows.iter().all(|r| r.w_d_peak.is_some()),
+        "{:?}",
+        second.rows
+    );
 }

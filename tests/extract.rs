@@ -2,7 +2,7 @@
 //! (fixtures/independent-render, which settles the sign and time conventions) and footage
 //! rendered by `beamscope synth` with the exact truth of its motion.
 
-use beamscope::extract::{extract, ExtractError, ExtractOptions};
+use beamscope::extract::{extract, ExtractError, ExtractOptions, Method};
 use beamscope::footage;
 use beamscope::records::{read_frames_csv, FrameStatus};
 use beamscope::synth::{build_motion, evaluate::evaluate, render, Scene};
@@ -51,6 +51,7 @@ fn independent_render_is_reproduced_to_a_small_fraction_of_a_pixel() {
     );
 }
 
+#[derive(Debug)]
 struct Figures {
     centreline: f64,
     tip_w: f64,
@@ -101,6 +102,100 @@ fn moderate_scene_meets_the_ridge_targets_with_the_scale_inferred_from_length() 
     );
     assert!(f.tip_rot < 0.2, "tip rotation {} deg", f.tip_rot);
     assert_eq!(f.lost, 0);
+}
+
+// The baseline's stated accuracy on these scenes (measured 0.14 and 0.18 px, tip w 0.23 and
+// 0.49 px, u 0.24 and 0.27 px, rotation 0.53° and 0.71° on 32 frames): whole-pixel edges,
+// about six times the ridge detector's centreline error.
+const CANNY_CENTRELINE_PX: f64 = 0.25;
+const CANNY_TIP_PX: f64 = 0.8;
+const CANNY_ROTATION_DEG: f64 = 1.2;
+
+/// The paper's edge-detection way, the baseline: whole-pixel edges paired across the line.
+#[test]
+fn canny_baseline_measures_both_scenes_to_its_own_stated_accuracy() {
+    for (name, mm_per_px) in [("moderate", None), ("extreme", Some(0.15))] {
+        let f = run_scene(
+            name,
+            32,
+            ExtractOptions {
+                method: Method::Canny,
+                mm_per_px,
+                ..Default::default()
+            },
+        );
+        eprintln!("canny {name}: {f:?}");
+        assert_eq!(f.lost, 0, "{name}");
+        assert!(
+            f.centreline < CANNY_CENTRELINE_PX,
+            "{name}: centreline RMS {} px",
+            f.centreline
+        );
+        assert!(
+            f.tip_rot < CANNY_ROTATION_DEG,
+            "{name}: tip rotation {} deg",
+            f.tip_rot
+        );
+        assert!(
+            f.tip_w < CANNY_TIP_PX && f.tip_u < CANNY_TIP_PX,
+            "{name}: tip w {} u {} px",
+            f.tip_w,
+            f.tip_u
+        );
+    }
+}
+
+/// A beam imaged as a band 6 px wide: at the default scale the ridge detector sees its two
+/// edges and no clamp behind either; `auto` measures the width, widens σ and meets the
+/// centreline target, saying what it chose and why.
+#[test]
+fn auto_widens_the_detector_scale_for_a_beam_imaged_as_a_wide_band() {
+    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/thick.toml")).unwrap();
+    scene.frames = 16;
+    let dir = tempfile::tempdir().unwrap();
+    let summary = render(&scene, dir.path(), |_, _| {}).unwrap();
+    let opts = |method| ExtractOptions {
+        method,
+        mm_per_px: Some(0.15),
+        ..Default::default()
+    };
+    let fixed = extract(
+        footage::open(&summary.footage).unwrap(),
+        &opts(Method::Ridge),
+        |_, _| {},
+    );
+    assert!(
+        matches!(fixed, Err(ExtractError::Clamp(..))),
+        "{:?}",
+        fixed.err()
+    );
+    let ex = extract(
+        footage::open(&summary.footage).unwrap(),
+        &opts(Method::Auto),
+        |_, _| {},
+    )
+    .unwrap();
+    assert!(ex.sigma_px > 2.0, "sigma {}", ex.sigma_px);
+    assert!(
+        (ex.setup.line_width_px - 6.0).abs() < 1.0,
+        "width {}",
+        ex.setup.line_width_px
+    );
+    assert!(ex.method_note.contains("band"), "{}", ex.method_note);
+    let motion = build_motion(&scene).unwrap();
+    let acc = evaluate(&scene, &motion, &ex.frames, &ex.shapes, false);
+    eprintln!("thick: {acc:?}");
+    assert!(ex.frames.iter().all(|f| f.status != FrameStatus::Lost));
+    assert!(
+        acc.centreline_rms_px < 0.05,
+        "centreline RMS {} px",
+        acc.centreline_rms_px
+    );
+    assert!(
+        acc.tip_rotation_rms_deg < 0.3,
+        "tip rotation {} deg",
+        acc.tip_rotation_rms_deg
+    );
 }
 
 #[test]

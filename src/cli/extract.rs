@@ -28,6 +28,9 @@ pub struct ExtractArgs {
     /// Search band half-width around the prediction, px.
     #[arg(long, default_value_t = 4.0)]
     pub band_px: f64,
+    /// Spacing of the tracker's search stations along the beam, px.
+    #[arg(long, default_value_t = 1.5)]
+    pub station_px: f64,
     #[arg(long, default_value = "out/extract")]
     pub out: PathBuf,
 }
@@ -42,6 +45,7 @@ pub fn run(a: ExtractArgs) -> anyhow::Result<ExitCode> {
         length_mm: a.length_mm.unwrap_or(81.5),
         sigma_px: a.sigma_px,
         band_px: a.band_px,
+        station_px: a.station_px,
         ..Default::default()
     };
     let mut failures = 0;

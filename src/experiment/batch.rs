@@ -174,6 +174,21 @@ pub fn analyse_run(
     Ok((row, st))
 }
 
+/// The footage reader's warnings recorded in a run's summary.
+fn footage_warnings(outputs: &Outputs) -> Vec<String> {
+    std::fs::read_to_string(&outputs.summary_json)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| {
+            v["footage_warnings"].as_array().map(|a| {
+                a.iter()
+                    .filter_map(|w| w.as_str().map(str::to_string))
+                    .collect()
+            })
+        })
+        .unwrap_or_default()
+}
+
 /// Extracts (where needed) and analyses every run. `progress(done, total, run_id)` is
 /// called as runs finish.
 pub fn process(
@@ -225,7 +240,7 @@ pub fn process(
                         extracted.fetch_add(1, Ordering::Relaxed);
                     })
                 };
-                match extraction
+                let mut r = match extraction
                     .and_then(|_| analyse_run(level, run, &outputs, length_mm, &settings.steady))
                 {
                     Ok((r, _)) => r,
@@ -234,7 +249,15 @@ pub fn process(
                         row.note = format!("{e:#}");
                         row
                     }
+                };
+                // What the reader noticed (a recording cut short, say) explains a failure
+                // and qualifies a success: it goes into the note either way.
+                let warnings = footage_warnings(&outputs);
+                if !warnings.is_empty() {
+                    let sep = if r.note.is_empty() { "" } else { "; " };
+                    r.note = format!("{}{sep}footage: {}", r.note, warnings.join("; "));
                 }
+                r
             };
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             progress(d, total, &run.id);

@@ -172,6 +172,7 @@ pub fn extract_to_dir(
         "footage_warnings": info.warnings,
         "method": opts.method,
         "method_note": ex.method_note,
+        "sigma_px_used": ex.sigma_px,
         "options": opts,
         "beam_length_mm": opts.length_mm,
         "beam_length_source": length_note,

@@ -9,6 +9,7 @@
 //! frame relative to the moving clamp, the unwrapped tip rotation, quality and status turn
 //! them into the records of DESIGN.md ([`crate::records`]).
 
+pub mod canny;
 pub mod centreline;
 pub mod clamp;
 pub mod files;
@@ -30,6 +31,8 @@ use std::sync::Mutex;
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     Ridge,
+    /// The reference paper's approach: Canny edges paired into a line, every frame anew.
+    Canny,
     Auto,
 }
 
@@ -91,6 +94,8 @@ pub struct Setup {
     /// Noise floor of the line strength (robust σ), for quality.
     pub strength_noise: f64,
     pub beam_strength: f64,
+    /// Full width at half depth of the beam's image across it, px (median along the beam).
+    pub line_width_px: f64,
 }
 
 /// One tracked frame before the scale is known.
@@ -130,6 +135,8 @@ pub struct Extraction {
     pub root_px: Vec<(usize, Option<[f64; 2]>)>,
     pub seconds: f64,
     pub method_note: String,
+    /// The detector scale used (auto may widen the one given).
+    pub sigma_px: f64,
 }
 
 fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
@@ -295,6 +302,7 @@ fn setup_polarity(
     };
     let mut strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
     let beam_strength = median(&mut strengths).max(1e-6);
+    let line_width_px = line_width(img, pol, &map, &comp, clamp.root);
     Ok((
         len,
         Setup {
@@ -303,8 +311,70 @@ fn setup_polarity(
             clamp,
             strength_noise: strength_noise(img, k, pol),
             beam_strength,
+            line_width_px,
         },
     ))
+}
+
+/// Full width at half depth of the line across it (median over points spread along the
+/// component, away from the clamp): what sets the detector's scale.
+fn line_width(
+    img: &Image,
+    pol: Polarity,
+    map: &ridge::PointMap,
+    comp: &[usize],
+    root: [f64; 2],
+) -> f64 {
+    let mut widths = Vec::new();
+    let step = (comp.len() / 24).max(1);
+    for &i in comp.iter().step_by(step) {
+        let lp = map.points[i];
+        if (lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) < 40.0
+            || !img.inside(lp.p[0], lp.p[1], 14.0)
+        {
+            continue;
+        }
+        let at =
+            |d: f64| pol.sign() * img.bilinear(lp.p[0] + d * lp.n[0], lp.p[1] + d * lp.n[1]) as f64;
+        let ds: Vec<f64> = (-48..=48).map(|j| j as f64 * 0.25).collect();
+        let mut outer: Vec<f64> = ds
+            .iter()
+            .filter(|d| d.abs() >= 9.0)
+            .map(|&d| at(d))
+            .collect();
+        let bg = median(&mut outer);
+        let depth: Vec<f64> = ds.iter().map(|&d| bg - at(d)).collect();
+        // the deepest point within 8 px (a wide bar's ridge points may sit at an edge)
+        let (jm, &peak) = depth
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| ds[*j].abs() <= 8.0)
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .unwrap();
+        if peak <= 0.0 {
+            continue;
+        }
+        let half = 0.5 * peak;
+        let cross = |range: &mut dyn Iterator<Item = usize>| -> Option<f64> {
+            let mut prev = jm;
+            for j in range {
+                if depth[j] < half {
+                    let f = (depth[prev] - half) / (depth[prev] - depth[j]).max(1e-12);
+                    return Some(ds[prev] + f * (ds[j] - ds[prev]));
+                }
+                prev = j;
+            }
+            None
+        };
+        if let (Some(a), Some(b)) = (cross(&mut (0..jm).rev()), cross(&mut (jm + 1..ds.len()))) {
+            widths.push(b - a);
+        }
+    }
+    if widths.is_empty() {
+        f64::NAN
+    } else {
+        median(&mut widths)
+    }
 }
 
 /// Robust σ of the line strength over background pixels (a grid of samples).
@@ -445,21 +515,46 @@ impl<'a> Tracker<'a> {
                 .collect(),
         };
         let croot = [root[0] - x0 as f64, root[1] - y0 as f64];
-        let map = detect_all(
-            &crop,
-            &self.k,
-            self.setup.polarity,
-            Some(0.35 * self.setup.beam_strength),
-            |x, y| {
-                let (dx, dy) = (x as f64 - croot[0], y as f64 - croot[1]);
-                dx * axis[0] + dy * axis[1] > 1.5 && dx * dx + dy * dy < r * r
-            },
-        );
+        // the clamp is removed: only what lies beyond the root's face is searched
+        let keep = |x: usize, y: usize| {
+            let (dx, dy) = (x as f64 - croot[0], y as f64 - croot[1]);
+            dx * axis[0] + dy * axis[1] > 1.5 && dx * dx + dy * dy < r * r
+        };
+        let map = if self.opts.method == Method::Canny {
+            let empty = || ridge::PointMap {
+                width: crop.width,
+                height: crop.height,
+                points: Vec::new(),
+                at: vec![0; crop.width * crop.height],
+            };
+            canny::detect(
+                &crop,
+                &self.k,
+                self.setup.polarity,
+                &canny::EdgeSettings::default(),
+                keep,
+            )
+            .unwrap_or_else(|_| empty())
+        } else {
+            detect_all(
+                &crop,
+                &self.k,
+                self.setup.polarity,
+                Some(0.35 * self.setup.beam_strength),
+                keep,
+            )
+        };
         let start = [croot[0] + 1.0 * axis[0], croot[1] + 1.0 * axis[1]];
         let chain = map.walk(start, axis, 7.0, 2.0 * r);
+        let chain: Vec<[f64; 2]> = if self.opts.method == Method::Canny {
+            // Edge midpoints sit on a half-pixel grid and zigzag from one to the next; the
+            // zigzag would lengthen the curve. Averaged over arc-length bins of a station.
+            canny::bin_along(&chain[1..], 2.0 * self.opts.station_px.max(1.0))
+        } else {
+            chain[1..].to_vec()
+        };
         chain
             .iter()
-            .skip(1)
             .map(|p| [p[0] + x0 as f64, p[1] + y0 as f64])
             .collect()
     }
@@ -604,10 +699,16 @@ impl<'a> Tracker<'a> {
         let midline = clamp.midline_direction(img, delta);
         let mut acquired = false;
         let (mut raw, mut frac, mut med) = (Vec::new(), 0.0, 0.0);
-        if let Some((pred, motion)) = self.predicted() {
+        if self.opts.method == Method::Canny {
+            // Frame by frame, as the paper does: no prediction, no ridge refinement.
+            raw = self.acquire(img, root);
+            acquired = true;
+            frac = if raw.len() > 8 { 1.0 } else { 0.0 };
+            med = self.setup.beam_strength;
+        } else if let Some((pred, motion)) = self.predicted() {
             (raw, frac, med) = self.track(img, root, &pred, &motion);
         }
-        if frac < 0.7 {
+        if frac < 0.7 && self.opts.method != Method::Canny {
             raw = self.acquire(img, root);
             acquired = true;
             frac = if raw.len() > 8 { 1.0 } else { 0.0 };
@@ -758,22 +859,64 @@ pub fn extract(
         }
     }
     let frames = src.info().frames;
-    let k = Kernels::new(opts.sigma_px);
-    // setup on the first frame with a beam and a clamp
+    // setup on the first frame with a beam and a clamp; `auto` tries larger scales where
+    // the default finds none (a beam imaged as a wide band shows the default two edges)
+    let scales: Vec<f64> = if opts.method == Method::Auto {
+        vec![opts.sigma_px, 2.5 * opts.sigma_px, 4.0 * opts.sigma_px]
+    } else {
+        vec![opts.sigma_px]
+    };
     let mut setup_result = None;
     let mut last_err = None;
-    for i in 0..frames.min(5) {
-        let img = Image::from_frame(&src.read_frame(i)?);
-        match setup(&img, &k, i, &path) {
-            Ok(s) => {
-                setup_result = Some(s);
-                break;
+    let mut k = Kernels::new(opts.sigma_px);
+    'scales: for &sigma in &scales {
+        k = Kernels::new(sigma);
+        for i in 0..frames.min(5) {
+            let img = Image::from_frame(&src.read_frame(i)?);
+            match setup(&img, &k, i, &path) {
+                Ok(s) => {
+                    setup_result = Some(s);
+                    break 'scales;
+                }
+                // the first scale's error is the one worth reporting
+                Err(e) => {
+                    if last_err.is_none() {
+                        last_err = Some(e)
+                    }
+                }
             }
-            Err(e) => last_err = Some(e),
         }
     }
     let Some(mut su) = setup_result else {
         return Err(last_err.unwrap_or(ExtractError::NoBeam(path)));
+    };
+    // `auto`: the ridge detector sees a bar of width W as one line only when σ ≥ W/(2√3);
+    // a beam imaged wider than the default scale allows gets a larger σ (and the setup is
+    // redone with it). Canny is never chosen: on every scene measured it is several times
+    // less exact than the ridge detector and slower (bench/extract.json).
+    let mut sigma_px = k.sigma;
+    let needed = 1.15 * su.line_width_px / (2.0 * 3f64.sqrt());
+    let method_note = match opts.method {
+        Method::Ridge => "ridge: Steger line detector tracked along predicted normals".to_string(),
+        Method::Canny => "canny: OpenCV Canny edges (Gaussian-derivative gradients), the line's two edges paired into midpoints, every frame anew".to_string(),
+        Method::Auto if needed > sigma_px => {
+            sigma_px = needed;
+            k = Kernels::new(sigma_px);
+            let img = Image::from_frame(&src.read_frame(su.frame)?);
+            su = setup(&img, &k, su.frame, &path)?;
+            format!(
+                "auto chose ridge at sigma = {sigma_px:.2} px: the beam images as a band {:.1} px wide (full width at half depth), too wide for the default sigma = {:.2} px to see as one line",
+                su.line_width_px, opts.sigma_px
+            )
+        }
+        Method::Auto if sigma_px > opts.sigma_px => format!(
+            "auto chose ridge at sigma = {sigma_px:.2} px: no beam with a clamp was found at the default sigma = {:.2} px, and the beam images as a band {:.1} px wide (full width at half depth), which this scale sees as one line",
+            opts.sigma_px, su.line_width_px
+        ),
+        Method::Auto => format!(
+            "auto chose ridge at sigma = {sigma_px:.2} px: the beam images as a line {:.1} px wide (full width at half depth), which the ridge detector is built for; canny measured several times less exact on such lines",
+            su.line_width_px
+        ),
     };
     // The rest axis from the clamp's midline, averaged over up to 64 frames spread over the
     // recording; the block is followed from frame to frame so each frame's window is right.
@@ -1004,9 +1147,7 @@ pub fn extract(
         end_minus_length_px: end_minus,
         root_px,
         seconds: started.elapsed().as_secs_f64(),
-        method_note: match opts.method {
-            Method::Ridge => "ridge: Steger line detector tracked along predicted normals".into(),
-            Method::Auto => "auto chose ridge: the beam images as a thin line, which the ridge detector is built for".into(),
-        },
+        method_note,
+        sigma_px,
     })
 }

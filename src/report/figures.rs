@@ -463,8 +463,8 @@ pub fn convergence_in_modes(model_frf: &Path) -> anyhow::Result<Figure> {
     })
 }
 
-/// Extraction speed against accuracy from `bench/extract.json` (one point per method and
-/// scene recorded there).
+/// Extraction speed against accuracy from `bench/extract.json`: one point per method and
+/// setting, as ms per frame against the centreline and the tip-rotation error.
 pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -474,54 +474,74 @@ pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
         Some(a) => a.iter().collect(),
         None => vec![&v],
     };
-    let mut series = Vec::new();
-    let mut target = None;
-    for (i, e) in entries.iter().enumerate() {
-        let fps = e["frames_per_second_end_to_end"].as_f64();
-        let rms = e["accuracy"]["centreline_rms_px"].as_f64();
-        if let (Some(fps), Some(rms)) = (fps, rms) {
-            let name = format!(
-                "{} ({})",
-                e["method"].as_str().unwrap_or("?"),
-                e["footage"].as_str().unwrap_or("")
-            );
-            series.push(Series::new(name, Mark::Circle, palette(i)).with_points(vec![(fps, rms)]));
+    let mut panels = Vec::new();
+    for (key, title, y_label) in [
+        (
+            "centreline_rms_px",
+            "centreline",
+            "centreline RMS error (px)",
+        ),
+        (
+            "tip_rotation_rms_deg",
+            "tip rotation",
+            "tip rotation RMS error (deg)",
+        ),
+    ] {
+        let mut series = Vec::new();
+        let mut target = None;
+        let mut ys = Vec::new();
+        for e in &entries {
+            let ms = e["ms_per_frame"]
+                .as_f64()
+                .or_else(|| e["frames_per_second_end_to_end"].as_f64().map(|f| 1e3 / f));
+            let err = e["accuracy"][key].as_f64();
+            let (Some(ms), Some(err)) = (ms, err) else {
+                continue;
+            };
+            let method = e["method"].as_str().unwrap_or("?");
+            let colour = if method == "canny" { ORANGE } else { BLUE };
+            let name = format!("{method} {}", e["setting"].as_str().unwrap_or("defaults"));
+            let mut s =
+                Series::new(name, Mark::Circle, colour).with_points(vec![(ms, err.max(1e-6))]);
+            s.legend = panels.is_empty();
+            series.push(s);
+            ys.push(err.max(1e-6));
+            target = target.or(e["target_frames_per_second"].as_f64());
         }
-        target = target.or(e["target_frames_per_second"].as_f64());
-    }
-    if series.is_empty() {
-        bail!(
-            "{}: no frames_per_second_end_to_end with centreline_rms_px",
-            path.display()
-        );
-    }
-    if let Some(t) = target {
-        let ys: Vec<f64> = series
-            .iter()
-            .flat_map(|s| s.polylines.iter().flatten().map(|p| p.1))
-            .collect();
-        let (lo, hi) = ys
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), &y| (a.min(y), b.max(y)));
-        series.push(
-            Series::new(format!("target {t} frames/s"), Mark::Dashed, GREY)
-                .with_points(vec![(t, 0.5 * lo), (t, 2.0 * hi)]),
-        );
-    }
-    Ok(Figure {
-        name: "bench_extract".into(),
-        caption: "Extraction: speed against centreline accuracy on rendered footage".into(),
-        columns: 1,
-        size: (900, 600),
-        panels: vec![Panel {
-            title: "end-to-end frames per second (2 cores) against RMS centreline error".into(),
-            x_label: "frames per second".into(),
-            y_label: "centreline RMS error (px)".into(),
+        if series.is_empty() {
+            bail!("{}: no entries with ms_per_frame and {key}", path.display());
+        }
+        if let Some(t) = target {
+            let (lo, hi) = ys
+                .iter()
+                .fold((f64::INFINITY, 0.0f64), |(a, b), &y| (a.min(y), b.max(y)));
+            let mut s = Series::new(format!("target: {t} frames/s"), Mark::Dashed, GREY)
+                .with_points(vec![(1e3 / t, 0.7 * lo), (1e3 / t, 1.4 * hi)]);
+            s.legend = panels.is_empty();
+            series.push(s);
+        }
+        panels.push(Panel {
+            title: title.into(),
+            x_label: "ms per frame, end to end (2 cores)".into(),
+            y_label: y_label.into(),
             x_log: true,
             y_log: true,
             series,
             ..Default::default()
-        }],
+        });
+    }
+    let footage = entries
+        .first()
+        .and_then(|e| e["footage"].as_str())
+        .unwrap_or("");
+    Ok(Figure {
+        name: "bench_extract".into(),
+        caption: format!(
+            "Extraction: speed against accuracy, every method and setting ({footage})"
+        ),
+        columns: 2,
+        size: (1500, 640),
+        panels,
     })
 }
 
