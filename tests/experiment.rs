@@ -3,7 +3,7 @@
 //! manifest's validation on bad input.
 
 use beamscope::calibrate::{
-    calibrate, model_response, validate, CalibrationSettings, ModelSpec, Objective,
+    calibrate, model_response, validate, CalibrationSettings, LevelModel, ModelSpec, Objective,
 };
 use beamscope::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice};
 use beamscope::experiment::batch::{process, BatchSettings};
@@ -193,7 +193,13 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     assert_eq!(branch("0.2g/f09310mHz_down"), "lower");
     // The prediction at 0.5 g with this η, without refitting.
     let a_z_05 = groups.a_z_from_rms_g(0.5);
-    let resp = model_response(groups, a_z_05, cal.eta_d, &model, 7.85, 11.15).unwrap();
+    let at_05 = LevelModel {
+        groups,
+        a_z: a_z_05,
+        eta_d: cal.eta_d,
+        model,
+    };
+    let resp = model_response(&at_05, 7.85, 11.15).unwrap();
     let v = validate("0.5g", &resp, &level_rows("0.5g")).unwrap();
     assert!(
         v.peak_amplitude_error.abs() < 0.02,

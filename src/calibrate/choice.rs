@@ -16,8 +16,8 @@
 //! are tiny, do not decide alone. Every comparison is kept as evidence.
 
 use super::{
-    calibrate, model_at_runs, solve_response, CalibrationSettings, ModelResponse, ModelSpec,
-    Objective,
+    calibrate, model_at_runs, solve_response, CalibrationSettings, LevelModel, ModelResponse,
+    ModelSpec, Objective,
 };
 use crate::experiment::frf::FrfRow;
 use beamscope_model::continuation::Silent;
@@ -172,7 +172,13 @@ pub fn choose_model(
             .par_iter()
             .map(|lv| {
                 let (lo, hi) = frequency_span(&lv.rows);
-                solve_response(groups, lv.a_z, eta, &spec, lo, hi, &mut Silent)
+                let at = LevelModel {
+                    groups,
+                    a_z: lv.a_z,
+                    eta_d: eta,
+                    model: spec,
+                };
+                solve_response(&at, lo, hi, &mut Silent)
             })
             .collect();
         solve_seconds.insert(spec.name(), t.elapsed().as_secs_f64());
@@ -286,19 +292,16 @@ mod tests {
         let groups = BeamGroups::reference();
         let fs = [8.6, 8.9, 9.05, 9.12, 9.2, 9.4, 9.7];
         let truth = |a_z: f64| {
-            solve_response(
+            let at = LevelModel {
                 groups,
                 a_z,
-                0.0037,
-                &ModelSpec {
+                eta_d: 0.0037,
+                model: ModelSpec {
                     kind: ModelKind::Exact,
                     n_modes: 3,
                 },
-                8.4,
-                9.9,
-                &mut Silent,
-            )
-            .unwrap()
+            };
+            solve_response(&at, 8.4, 9.9, &mut Silent).unwrap()
         };
         // a_z = 0.004: peak w/L of about 4 %, where the third-order expansion is exact
         // to far better than 0.5 %.

@@ -55,6 +55,15 @@ impl ModelSpec {
     }
 }
 
+/// The model at one excitation level and damping.
+#[derive(Debug, Clone, Copy)]
+pub struct LevelModel {
+    pub groups: BeamGroups,
+    pub a_z: f64,
+    pub eta_d: f64,
+    pub model: ModelSpec,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct CalibrationSettings {
     pub objective: Objective,
@@ -181,15 +190,18 @@ fn response_from_branch(
 
 /// Solves the frequency response over [f_lo, f_hi] Hz.
 pub fn solve_response(
-    groups: BeamGroups,
-    a_z: f64,
-    eta_d: f64,
-    model: &ModelSpec,
+    at: &LevelModel,
     f_lo: f64,
     f_hi: f64,
     observer: &mut impl ContinuationObserver,
 ) -> anyhow::Result<ModelResponse> {
     let started = std::time::Instant::now();
+    let LevelModel {
+        groups,
+        a_z,
+        eta_d,
+        ref model,
+    } = *at;
     let m = model.build(groups);
     let (w0, w1) = (groups.omega_from_hz(f_lo), groups.omega_from_hz(f_hi));
     let exc = Excitation {
@@ -432,7 +444,13 @@ pub fn calibrate(
             "model response at eta_d = {eta:.5} (estimate {iteration})"
         ));
         let t = std::time::Instant::now();
-        let resp = solve_response(groups, a_z, eta, &settings.model, r_lo, r_hi, &mut Silent)?;
+        let at = LevelModel {
+            groups,
+            a_z,
+            eta_d: eta,
+            model: settings.model,
+        };
+        let resp = solve_response(&at, r_lo, r_hi, &mut Silent)?;
         stages.push((
             format!("response at eta_d = {eta:.5}"),
             t.elapsed().as_secs_f64(),
@@ -907,27 +925,12 @@ pub fn bundled_response(
 
 /// The response at (a_z, η_d): from the bundled output where one matches (see
 /// [`BundleTolerance`]), otherwise solved over [f_lo, f_hi].
-pub fn model_response(
-    groups: BeamGroups,
-    a_z: f64,
-    eta_d: f64,
-    model: &ModelSpec,
-    f_lo: f64,
-    f_hi: f64,
-) -> anyhow::Result<ModelResponse> {
-    if let Some(r) = bundled_response(&groups, a_z, eta_d, model, BundleTolerance::default()) {
+pub fn model_response(at: &LevelModel, f_lo: f64, f_hi: f64) -> anyhow::Result<ModelResponse> {
+    let tol = BundleTolerance::default();
+    if let Some(r) = bundled_response(&at.groups, at.a_z, at.eta_d, &at.model, tol) {
         return Ok(r);
     }
-    solve_response(groups, a_z, eta_d, model, f_lo, f_hi, &mut Silent)
-}
-
-/// The model at one excitation level and damping.
-#[derive(Debug, Clone, Copy)]
-pub struct LevelModel {
-    pub groups: BeamGroups,
-    pub a_z: f64,
-    pub eta_d: f64,
-    pub model: ModelSpec,
+    solve_response(at, f_lo, f_hi, &mut Silent)
 }
 
 /// The model's periodic orbit at one run: at that frequency, on the stable branch whose
@@ -950,15 +953,7 @@ pub fn orbit_for_run(
     let branch = match &response.branch {
         Some(b) => b,
         None => {
-            solved = solve_response(
-                groups,
-                a_z,
-                eta_d,
-                model,
-                f_lo.min(f_hz - 0.2),
-                f_hz + 0.05,
-                &mut Silent,
-            )?;
+            solved = solve_response(at, f_lo.min(f_hz - 0.2), f_hz + 0.05, &mut Silent)?;
             solved
                 .branch
                 .as_ref()

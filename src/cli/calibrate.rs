@@ -201,7 +201,13 @@ pub fn calibrate_manifest(
             lv.name, cal.eta_d
         ));
         let az = groups.a_z_from_rms_g(lv.base_rms_g);
-        let resp = model_response(groups, az, cal.eta_d, &model, lo - 0.15, hi + 0.15)
+        let level_model = LevelModel {
+            groups,
+            a_z: az,
+            eta_d: cal.eta_d,
+            model,
+        };
+        let resp = model_response(&level_model, lo - 0.15, hi + 0.15)
             .with_context(|| format!("model response at level {}", lv.name))?;
         write_atomic(&model_file(out, &lv.name), response_csv(&resp).as_bytes())?;
         let lv_rows: Vec<FrfRow> = rows
@@ -222,22 +228,17 @@ pub fn calibrate_manifest(
             validations.push(v);
         }
         bar.set_message(format!("model orbit at the peak run of {}", lv.name));
-        let at = LevelModel {
-            groups,
-            a_z: az,
-            eta_d: cal.eta_d,
-            model,
-        };
-        let peak_orbit = match write_peak_orbit(out, &lv.name, &at, &resp, &lv_rows, lo - 0.15) {
-            Ok(v) => v,
-            Err(e) => {
-                eprintln!(
-                    "beamscope calibrate: no model orbit at the peak run of {}: {e:#}",
-                    lv.name
-                );
-                json!({ "error": format!("{e:#}") })
-            }
-        };
+        let peak_orbit =
+            match write_peak_orbit(out, &lv.name, &level_model, &resp, &lv_rows, lo - 0.15) {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!(
+                        "beamscope calibrate: no model orbit at the peak run of {}: {e:#}",
+                        lv.name
+                    );
+                    json!({ "error": format!("{e:#}") })
+                }
+            };
         responses.push(json!({
             "level": lv.name, "a_z": az, "source": resp.source, "seconds": resp.seconds,
             "folds_hz": resp.folds_hz, "file": model_file(out, &lv.name),
