@@ -558,22 +558,11 @@ pub fn calibrate(
                 orbits
             };
             let n = orbits.len();
-            let nearest = orbits.iter().enumerate().min_by(|a, b| {
-                let d = |o: &PeriodicOrbit| (o.peaks.w_d / p.w_d).ln().abs();
-                d(a.1).total_cmp(&d(b.1))
-            });
+            let ws: Vec<f64> = orbits.iter().map(|o| o.peaks.w_d).collect();
+            let nearest = nearest_branch(&ws, p.w_d).map(|(i, label)| (label, &orbits[i]));
             let (label, samples) = match nearest {
                 None => ("none".to_string(), Vec::new()),
-                Some((i, o)) => {
-                    let label = if n == 1 {
-                        "single".to_string()
-                    } else if orbits.iter().all(|x| x.peaks.w_d <= o.peaks.w_d) {
-                        "upper".to_string()
-                    } else if i == n - 1 || orbits.iter().all(|x| x.peaks.w_d >= o.peaks.w_d) {
-                        "lower".to_string()
-                    } else {
-                        format!("stable orbit {} of {n}", i + 1)
-                    };
+                Some((label, o)) => {
                     let mut down = continue_in_eta(&model, o, lo);
                     let up = continue_in_eta(&model, o, hi);
                     down.reverse();
@@ -721,6 +710,29 @@ fn stable_at_runs(response: &ModelResponse, rows: &[FrfRow]) -> Vec<Vec<Response
         .collect()
 }
 
+/// Of the stable orbits at one frequency (peak w_d each, in branch order), the one nearest
+/// a measured w_d in ratio, and the branch that makes it: `single`, `upper`, `lower`, or
+/// its place among several.
+fn nearest_branch(w_d: &[f64], measured: f64) -> Option<(usize, String)> {
+    let (j, &best) = w_d.iter().enumerate().min_by(|a, b| {
+        (a.1 / measured)
+            .ln()
+            .abs()
+            .total_cmp(&(b.1 / measured).ln().abs())
+    })?;
+    let n = w_d.len();
+    let label = if n == 1 {
+        "single".to_string()
+    } else if w_d.iter().all(|&w| w <= best) {
+        "upper".to_string()
+    } else if j == n - 1 || w_d.iter().all(|&w| w >= best) {
+        "lower".to_string()
+    } else {
+        format!("stable orbit {} of {n}", j + 1)
+    };
+    Some((j, label))
+}
+
 /// Where the model lies for each run, on the branch the run is assigned to.
 pub fn model_at_runs(
     response: &ModelResponse,
@@ -732,25 +744,11 @@ pub fn model_at_runs(
             continue;
         }
         let w = r.w_d_peak.unwrap_or(cands[0].w_d);
-        let (j, best) = cands
-            .iter()
-            .enumerate()
-            .min_by(|a, b| {
-                (a.1.w_d / w)
-                    .ln()
-                    .abs()
-                    .total_cmp(&(b.1.w_d / w).ln().abs())
-            })
-            .unwrap();
-        let label = if cands.len() == 1 {
-            "single".to_string()
-        } else if cands.iter().all(|c| c.w_d <= best.w_d) {
-            "upper".to_string()
-        } else if j == cands.len() - 1 || cands.iter().all(|c| c.w_d >= best.w_d) {
-            "lower".to_string()
-        } else {
-            format!("stable orbit {} of {}", j + 1, cands.len())
+        let ws: Vec<f64> = cands.iter().map(|c| c.w_d).collect();
+        let Some((j, label)) = nearest_branch(&ws, w) else {
+            continue;
         };
+        let best = &cands[j];
         out.push((i, label, *best));
     }
     out
@@ -976,16 +974,10 @@ pub fn orbit_for_run(
                 .map_err(|e| anyhow::anyhow!("model orbit at {f_hz} Hz: {e}"))?,
         );
     }
-    let w = w_d_measured.max(1e-9);
-    let best = orbits
-        .into_iter()
-        .min_by(|a, b| {
-            (a.peaks.w_d / w)
-                .ln()
-                .abs()
-                .total_cmp(&(b.peaks.w_d / w).ln().abs())
-        })
+    let ws: Vec<f64> = orbits.iter().map(|o| o.peaks.w_d).collect();
+    let (j, _) = nearest_branch(&ws, w_d_measured.max(1e-9))
         .ok_or_else(|| anyhow::anyhow!("no model orbit at {f_hz} Hz"))?;
+    let best = orbits.swap_remove(j);
     Ok((m, best))
 }
 
