@@ -122,11 +122,7 @@ pub fn write_overlays(
     playback_fps: f64,
 ) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&outputs.summary_json)
-            .with_context(|| format!("reading {}", outputs.summary_json.display()))?,
-    )
-    .with_context(|| format!("{}: invalid JSON", outputs.summary_json.display()))?;
+    let summary = super::read_json(&outputs.summary_json)?;
     let shapes: HashMap<usize, Vec<[f64; 2]>> = read_shapes_csv(&outputs.shapes_csv)?
         .into_iter()
         .map(|s| (s.frame, s.stations))
