@@ -378,14 +378,21 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
     let mut h = s.initial_step;
     let mut arclength = 0.0;
     let max_angle = s.max_angle_deg.to_radians();
+    let mut bend: Option<DVector<f64>> = None;
 
     while branch.points.len() < s.max_points {
-        let ypred: Vec<f64> = y.iter().zip(t.iter()).map(|(a, b)| a + h * b).collect();
+        // Second-order predictor: the tangent bent by the curvature of the last step.
+        let ypred: Vec<f64> = (0..=m)
+            .map(|i| y[i] + h * t[i] + 0.5 * h * h * bend.as_ref().map_or(0.0, |b| b[i]))
+            .collect();
         let mut yk = ypred.clone();
         let mut converged: Option<(Evaluated, usize)> = None;
         let mut reason = String::new();
-        // Chord iterations: the previous point's bordered Jacobian with plain flows.
-        let chord = bordered(&last_jext, &t).lu();
+        // Chord iterations with plain flows: the previous point's bordered Jacobian,
+        // improved by Broyden's rank-one update after every step, which turns the chord's
+        // linear convergence superlinear without a single variational integration.
+        let mut secant_jacobian = bordered(&last_jext, &t);
+        let mut last_step: Option<(DVector<f64>, DVector<f64>)> = None;
         let mut chord_ok = false;
         let mut iterations = 0;
         let mut last_r = f64::INFINITY;
@@ -429,15 +436,19 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
                 break;
             }
             last_r = r;
-            let mut g = DVector::from_column_slice(&res).push(arc);
-            g.iter_mut().for_each(|v| *v = -*v);
-            let Some(dy) = chord.solve(&g) else {
+            let g = DVector::from_column_slice(&res).push(arc);
+            if let Some((g_before, step)) = &last_step {
+                let miss = (&g - g_before) - &secant_jacobian * step;
+                secant_jacobian += miss * (step.transpose() / step.norm_squared());
+            }
+            let Some(dy) = secant_jacobian.clone().lu().solve(&(-&g)) else {
                 reason = "singular corrector Jacobian".into();
                 break;
             };
             for i in 0..=m {
                 yk[i] += dy[i];
             }
+            last_step = Some((g, dy));
             iterations += 1;
         }
         if !chord_ok {
@@ -538,6 +549,13 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
         observer.point(index, &point, s);
         let passed_end = (yk[m] - s.end) * direction >= 0.0;
         branch.points.push(point);
+        let travelled = yk
+            .iter()
+            .zip(&y)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        bend = Some((&tn - &t) / travelled.max(1e-12));
         y = yk;
         t = tn;
         last_jext = jext;

@@ -18,8 +18,8 @@ pub struct Tolerances {
 impl Default for Tolerances {
     fn default() -> Self {
         Tolerances {
-            rtol: 1e-8,
-            atol: 1e-8,
+            rtol: 1e-7,
+            atol: 1e-7,
             max_steps: 200_000,
         }
     }

@@ -83,7 +83,7 @@ pub struct SolveArgs {
     #[arg(long)]
     pub quad_panels: Option<usize>,
     /// Relative (and absolute) integration tolerance.
-    #[arg(long, default_value_t = 1e-8)]
+    #[arg(long, default_value_t = 1e-7)]
     pub rtol: f64,
     /// Largest turn of the branch tangent per continuation step, degrees.
     #[arg(long, default_value_t = 8.0)]
