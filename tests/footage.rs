@@ -157,9 +157,35 @@ fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
                 f.index
             );
         }
+        // reading part of a frame into a frame that holds another one: the rows asked
+        // for are this frame's, bit for bit
+        let mut into = src.read_frame(2).unwrap();
+        for f in &frames[..2] {
+            src.read_rows_into(f.index, 5..13, &mut into).unwrap();
+            assert_eq!(into.index, f.index);
+            for row in 0..20 {
+                let want = if (5..13).contains(&row) {
+                    f
+                } else {
+                    &frames[2]
+                };
+                let a: Vec<u32> = (0..34).map(|c| want.get(row, c)).collect();
+                let b: Vec<u32> = (0..34).map(|c| into.get(row, c)).collect();
+                assert_eq!(a, b, "{storage}-bit, frame {}, row {row}", f.index);
+            }
+            frames_kept_after_partial_reads(&mut *src, f);
+        }
         let header = std::fs::read(stem.with_extension("cihx")).unwrap();
         assert_eq!(parse_cihx(&stem, &header).unwrap().storage_bits, storage);
     }
+}
+
+/// A whole-frame read after partial ones is still the whole frame.
+fn frames_kept_after_partial_reads(src: &mut dyn footage::FrameSource, f: &Frame) {
+    let back = src.read_frame(f.index).unwrap();
+    let a: Vec<u32> = (0..20 * 34).map(|i| f.get(i / 34, i % 34)).collect();
+    let b: Vec<u32> = (0..20 * 34).map(|i| back.get(i / 34, i % 34)).collect();
+    assert_eq!(a, b, "frame {} read whole after partial reads", f.index);
 }
 
 /// A Photron-format reader other than ours accepts our files: pyMRAW, where installed.

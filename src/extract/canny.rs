@@ -214,11 +214,7 @@ mod tests {
                 data[y * w + x] -= (0.3 * (-d * d / (2.0 * 0.8 * 0.8)).exp()) as f32;
             }
         }
-        Image {
-            width: w,
-            height: h,
-            data,
-        }
+        Image::new(w, h, data)
     }
 
     #[test]

@@ -180,7 +180,9 @@ impl Curve {
         if at <= 0.0 {
             return self.points[0];
         }
-        match self.s.iter().position(|&v| v >= at) {
+        // s is non-decreasing: the first station at or past `at` by bisection
+        let first = self.s.partition_point(|&v| v < at);
+        match (first < n).then_some(first) {
             Some(i) if i > 0 => {
                 let f = (at - self.s[i - 1]) / (self.s[i] - self.s[i - 1]).max(1e-12);
                 let (a, b) = (self.points[i - 1], self.points[i]);

@@ -350,6 +350,19 @@ impl ClampGeometry {
 
     /// Per image row through the block, the x of the contrast centroid, with the block
     /// predicted `delta_px` along +w from the setup frame.
+    /// Bounding box [xmin, ymin, xmax, ymax] of the pixels [`Self::row_centroids`] reads
+    /// with the block displaced by `delta_px`.
+    pub fn window(&self, delta_px: f64) -> [f64; 4] {
+        let a = self.axis;
+        let root = self.root_at(delta_px);
+        let half = self.block_half_width_px / self.w_dir[0].abs().max(0.2) + 12.0;
+        let (t0, t1) = (3.0, (self.block_depth_px - 3.0).max(4.0));
+        let (ya, yb) = (root[1] - t0 * a[1], root[1] - t1 * a[1]);
+        let xm = |y: f64| root[0] - (root[1] - y) / a[1] * a[0];
+        let (xa, xb) = (xm(ya), xm(yb));
+        [xa.min(xb) - half, ya.min(yb), xa.max(xb) + half, ya.max(yb)]
+    }
+
     fn row_centroids(&self, img: &Image, delta_px: f64) -> Vec<(i64, f64)> {
         let a = self.axis;
         let w = self.w_dir;

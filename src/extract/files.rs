@@ -173,6 +173,7 @@ pub fn extract_to_dir(
         "method": opts.method,
         "method_note": ex.method_note,
         "sigma_px_used": ex.sigma_px,
+        "reacquired_frames": ex.reacquired_frames,
         "options": opts,
         "beam_length_mm": opts.length_mm,
         "beam_length_source": length_note,

@@ -4,40 +4,138 @@
 
 use crate::footage::{Frame, Pixels};
 
+/// A pixel rectangle, ends exclusive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rect {
+    pub x0: usize,
+    pub y0: usize,
+    pub x1: usize,
+    pub y1: usize,
+}
+
+impl Rect {
+    pub fn full(width: usize, height: usize) -> Self {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: width,
+            y1: height,
+        }
+    }
+
+    /// The rectangle holding the points [xmin, xmax] × [ymin, ymax], grown by `margin` and
+    /// clipped to a width × height frame.
+    pub fn around(b: [f64; 4], margin: f64, width: usize, height: usize) -> Self {
+        let lo = |v: f64| (v - margin).floor().max(0.0) as usize;
+        let hi = |v: f64, n: usize| ((v + margin).ceil().max(0.0) as usize + 1).min(n);
+        Rect {
+            x0: lo(b[0]).min(width),
+            y0: lo(b[1]).min(height),
+            x1: hi(b[2], width),
+            y1: hi(b[3], height),
+        }
+    }
+
+    pub fn union(self, o: Rect) -> Rect {
+        Rect {
+            x0: self.x0.min(o.x0),
+            y0: self.y0.min(o.y0),
+            x1: self.x1.max(o.x1),
+            y1: self.y1.max(o.y1),
+        }
+    }
+}
+
+/// A frame's pixels, of which only `valid` need have been decoded: reads outside it are
+/// clamped to its edge as reads outside the frame are clamped to the frame's edge, and
+/// the tracker checks that nothing it measured came near an edge that is not the frame's.
 #[derive(Debug, Clone)]
 pub struct Image {
     pub width: usize,
     pub height: usize,
     pub data: Vec<f32>,
+    pub valid: Rect,
 }
 
 impl Image {
-    pub fn from_frame(f: &Frame) -> Self {
-        let scale = 1.0 / ((1u32 << f.bit_depth) - 1) as f32;
-        let data = match &f.pixels {
-            Pixels::U8(p) => p.iter().map(|&v| v as f32 * scale).collect(),
-            Pixels::U16(p) => p.iter().map(|&v| v as f32 * scale).collect(),
-        };
+    pub fn new(width: usize, height: usize, data: Vec<f32>) -> Self {
         Image {
-            width: f.width,
-            height: f.height,
+            width,
+            height,
             data,
+            valid: Rect::full(width, height),
         }
+    }
+
+    pub fn from_frame(f: &Frame) -> Self {
+        let mut img = Image::new(0, 0, Vec::new());
+        img.fill_from(f, Rect::full(f.width, f.height));
+        img
+    }
+
+    /// Converts the pixels of `rect` of `f` into this image, reusing its buffer: the
+    /// tracker decodes only the region its prediction needs, not the whole frame.
+    pub fn fill_from(&mut self, f: &Frame, rect: Rect) {
+        let (w, h) = (f.width, f.height);
+        if self.width != w || self.height != h || self.data.len() != w * h {
+            self.width = w;
+            self.height = h;
+            self.data = vec![0.0; w * h];
+        }
+        let rect = Rect {
+            x0: rect.x0.min(w),
+            y0: rect.y0.min(h),
+            x1: rect.x1.min(w),
+            y1: rect.y1.min(h),
+        };
+        let scale = 1.0 / ((1u64 << f.bit_depth) - 1) as f32;
+        for y in rect.y0..rect.y1 {
+            let out = &mut self.data[y * w + rect.x0..y * w + rect.x1];
+            match &f.pixels {
+                Pixels::U8(p) => {
+                    for (o, &v) in out.iter_mut().zip(&p[y * w + rect.x0..y * w + rect.x1]) {
+                        *o = v as f32 * scale;
+                    }
+                }
+                Pixels::U16(p) => {
+                    for (o, &v) in out.iter_mut().zip(&p[y * w + rect.x0..y * w + rect.x1]) {
+                        *o = v as f32 * scale;
+                    }
+                }
+            }
+        }
+        self.valid = rect;
+    }
+
+    pub fn is_whole(&self) -> bool {
+        self.valid == Rect::full(self.width, self.height)
+    }
+
+    /// Whether (x, y) lies at least `margin` px inside the decoded region, on every side
+    /// where that region is not bounded by the frame's own edge.
+    pub fn clear_of_cut(&self, x: f64, y: f64, margin: f64) -> bool {
+        let v = self.valid;
+        (v.x0 == 0 || x >= v.x0 as f64 + margin)
+            && (v.y0 == 0 || y >= v.y0 as f64 + margin)
+            && (v.x1 == self.width || x <= v.x1 as f64 - 1.0 - margin)
+            && (v.y1 == self.height || y <= v.y1 as f64 - 1.0 - margin)
     }
 
     #[inline]
     pub fn at(&self, x: i64, y: i64) -> f32 {
-        let x = x.clamp(0, self.width as i64 - 1) as usize;
-        let y = y.clamp(0, self.height as i64 - 1) as usize;
+        let v = self.valid;
+        let x = x.clamp(v.x0 as i64, v.x1 as i64 - 1) as usize;
+        let y = y.clamp(v.y0 as i64, v.y1 as i64 - 1) as usize;
         self.data[y * self.width + x]
     }
 
     #[inline]
     pub fn inside(&self, x: f64, y: f64, margin: f64) -> bool {
-        x >= margin
-            && y >= margin
-            && x <= self.width as f64 - 1.0 - margin
-            && y <= self.height as f64 - 1.0 - margin
+        let v = self.valid;
+        x >= v.x0 as f64 + margin
+            && y >= v.y0 as f64 + margin
+            && x <= v.x1 as f64 - 1.0 - margin
+            && y <= v.y1 as f64 - 1.0 - margin
     }
 
     /// Bilinear sample at (x, y), pixel centres at integers.
@@ -132,8 +230,11 @@ impl Jet {
         let r = k.radius;
         let n = (2 * r + 1) as usize;
         let mut rows = [[0.0f64; 3]; 32];
-        let interior =
-            x - r >= 0 && y - r >= 0 && x + r < img.width as i64 && y + r < img.height as i64;
+        let v = img.valid;
+        let interior = x - r >= v.x0 as i64
+            && y - r >= v.y0 as i64
+            && x + r < v.x1 as i64
+            && y + r < v.y1 as i64;
         for j in 0..n {
             let yy = y + j as i64 - r;
             let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
@@ -212,11 +313,7 @@ mod tests {
                 0.3 + 0.01 * x - 0.02 * y + 0.001 * x * x + 0.002 * x * y - 0.0005 * y * y
             })
             .collect();
-        Image {
-            width: w,
-            height: h,
-            data,
-        }
+        Image::new(w, h, data)
     }
 
     #[test]

@@ -16,11 +16,11 @@ pub mod files;
 pub mod image;
 pub mod ridge;
 
-use crate::footage::FrameSource;
+use crate::footage::{Frame, FrameSource};
 use crate::records::{FrameRecord, FrameStatus, ShapeRecord, SHAPE_STATIONS};
 use centreline::Curve;
 use clamp::{ClampError, ClampGeometry};
-use image::{Image, Kernels};
+use image::{Image, Kernels, Rect};
 use rayon::prelude::*;
 use ridge::{detect_all, Polarity};
 use serde::Serialize;
@@ -137,6 +137,9 @@ pub struct Extraction {
     pub method_note: String,
     /// The detector scale used (auto may widen the one given).
     pub sigma_px: f64,
+    /// Frames searched whole (the first of each decoder's run and every frame the track
+    /// was lost on) rather than along the predicted line.
+    pub reacquired_frames: usize,
 }
 
 fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
@@ -423,7 +426,7 @@ impl<'a> Tracker<'a> {
     /// tangent angles at the stations are extrapolated in time (quadratically from three
     /// frames) and integrated from the root: length is kept and the shape cannot fold,
     /// which point-wise extrapolation of positions does at low frame rates.
-    fn predicted(&self) -> Option<(Vec<[f64; 2]>, Vec<f64>)> {
+    fn predicted(&self) -> Option<Prediction> {
         let n = self.history.len();
         if n == 0 {
             return None;
@@ -445,6 +448,7 @@ impl<'a> Tracker<'a> {
         let step = self.opts.station_px;
         let mut pred = vec![[0.0, 0.0]];
         let mut motion = vec![0.0];
+        let mut acceleration = vec![0.0];
         let mut p = [0.0, 0.0];
         for i in 0..cur.len() {
             let a = cur[i];
@@ -471,6 +475,17 @@ impl<'a> Tracker<'a> {
             } else {
                 3.0
             });
+            // the station's acceleration per frame² : what a straight-line extrapolation
+            // would miss by, and a bound on what the quadratic one misses
+            let before =
+                (n >= 3 && i + 1 < self.history[n - 3].len()).then(|| self.history[n - 3][i + 1]);
+            acceleration.push(match before {
+                Some(b) if i + 1 < self.history[n - 2].len() => ((now[0] - 2.0 * prev[0] + b[0])
+                    .powi(2)
+                    + (now[1] - 2.0 * prev[1] + b[1]).powi(2))
+                .sqrt(),
+                _ => f64::INFINITY,
+            });
         }
         // reach the beam's length along the last predicted direction
         let target = self
@@ -487,9 +502,14 @@ impl<'a> Tracker<'a> {
             for j in 1..=extra {
                 pred.push([b[0] + d[0] * step * j as f64, b[1] + d[1] * step * j as f64]);
                 motion.push(last_motion + 0.5 * step * j as f64);
+                acceleration.push(f64::INFINITY);
             }
         }
-        Some((pred, motion))
+        Some(Prediction {
+            points: pred,
+            motion,
+            acceleration,
+        })
     }
 
     fn acquire(&self, img: &Image, root: [f64; 2]) -> Vec<[f64; 2]> {
@@ -503,17 +523,17 @@ impl<'a> Tracker<'a> {
             ((root[0] + r).ceil() as usize).min(img.width - 1),
             ((root[1] + r).ceil() as usize).min(img.height - 1),
         );
-        let crop = Image {
-            width: x1 - x0 + 1,
-            height: y1 - y0 + 1,
-            data: (y0..=y1)
+        let crop = Image::new(
+            x1 - x0 + 1,
+            y1 - y0 + 1,
+            (y0..=y1)
                 .flat_map(|y| {
                     img.data[y * img.width + x0..=y * img.width + x1]
                         .iter()
                         .copied()
                 })
                 .collect(),
-        };
+        );
         let croot = [root[0] - x0 as f64, root[1] - y0 as f64];
         // the clamp is removed: only what lies beyond the root's face is searched
         let keep = |x: usize, y: usize| {
@@ -563,9 +583,9 @@ impl<'a> Tracker<'a> {
         &self,
         img: &Image,
         root: [f64; 2],
-        pred_rel: &[[f64; 2]],
-        motion: &[f64],
+        prediction: &Prediction,
     ) -> (Vec<[f64; 2]>, f64, f64) {
+        let (pred_rel, motion) = (&prediction.points[..], &prediction.motion[..]);
         let step = self.opts.station_px;
         let pol = self.setup.polarity;
         let mut pts = Vec::new();
@@ -610,7 +630,12 @@ impl<'a> Tracker<'a> {
             let band = if i < n { band } else { 2.0 };
             // a good prediction needs no coarse search: refine from it directly (Steger's
             // step moves up to two pixels), and search only where that fails
-            let direct = if i < n && motion.get(i).copied().unwrap_or(9.0) < 3.0 {
+            let steady = prediction
+                .acceleration
+                .get(i)
+                .copied()
+                .unwrap_or(f64::INFINITY);
+            let direct = if i < n && steady < 1.5 {
                 ridge::refine(img, &self.k, pol, c).filter(|lp| {
                     let off = (lp.p[0] - c[0]) * nrm[0] + (lp.p[1] - c[1]) * nrm[1];
                     off.abs() <= 1.5
@@ -690,7 +715,56 @@ impl<'a> Tracker<'a> {
         (clean, found as f64 / searched.max(1) as f64, med)
     }
 
-    fn frame(&mut self, index: usize, img: &Image) -> Tracked {
+    /// What the next frame needs: the predicted centreline and the region of the frame
+    /// that tracking it can touch (None: the whole frame, to search it afresh).
+    fn plan(&self, width: usize, height: usize) -> Plan {
+        let prediction = match self.opts.method {
+            Method::Canny => None,
+            _ => self.predicted(),
+        };
+        let region = prediction
+            .as_ref()
+            .and_then(|Prediction { points: pred, .. }| {
+                let delta = extrapolate(&self.base).unwrap_or(0.0);
+                let root = self.setup.clamp.root_at(delta);
+                let mut b = [
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ];
+                for p in pred {
+                    let q = [root[0] + p[0], root[1] + p[1]];
+                    b = [
+                        b[0].min(q[0]),
+                        b[1].min(q[1]),
+                        b[2].max(q[0]),
+                        b[3].max(q[1]),
+                    ];
+                }
+                let tip = pred.last().map(|p| [root[0] + p[0], root[1] + p[1]])?;
+                // the widest normal search (20 px), the detector's kernel, Steger's step and the
+                // intensity profile across the line all fit in the margin; past the predicted tip
+                // the search may run on for 40 stations
+                let margin = 20.0 + self.k.radius as f64 + 12.0;
+                let past_tip = 40.0 * self.opts.station_px + margin;
+                let beam = Rect::around(b, margin, width, height).union(Rect::around(
+                    [tip[0], tip[1], tip[0], tip[1]],
+                    past_tip,
+                    width,
+                    height,
+                ));
+                let clamp = Rect::around(self.setup.clamp.window(delta), 16.0, width, height);
+                let r = beam.union(clamp);
+                (r.x1 > r.x0 && r.y1 > r.y0).then_some(r)
+            });
+        Plan { prediction, region }
+    }
+
+    /// Tracks one frame. With a partial image it returns None instead of a result where it
+    /// needs the whole frame: to search the frame afresh, or because the line reached the
+    /// edge of the decoded region.
+    fn frame(&mut self, index: usize, img: &Image, plan: &Plan) -> Option<Tracked> {
         let clamp = &self.setup.clamp;
         let pred_base = extrapolate(&self.base).unwrap_or(0.0);
         let base = clamp.base_displacement(img, pred_base);
@@ -705,8 +779,11 @@ impl<'a> Tracker<'a> {
             acquired = true;
             frac = if raw.len() > 8 { 1.0 } else { 0.0 };
             med = self.setup.beam_strength;
-        } else if let Some((pred, motion)) = self.predicted() {
-            (raw, frac, med) = self.track(img, root, &pred, &motion);
+        } else if let Some(prediction) = &plan.prediction {
+            (raw, frac, med) = self.track(img, root, prediction);
+        }
+        if frac < 0.7 && self.opts.method != Method::Canny && !img.is_whole() {
+            return None;
         }
         if frac < 0.7 && self.opts.method != Method::Canny {
             raw = self.acquire(img, root);
@@ -721,14 +798,26 @@ impl<'a> Tracker<'a> {
                     .iter()
                     .map(|p| [p[0] - root[0], p[1] - root[1]])
                     .collect();
-                let motion = vec![0.0; rel.len()];
-                let (r2, f2, m2) = self.track(img, root, &rel, &motion);
+                // the same frame's detection: no motion to allow for
+                let still = Prediction {
+                    motion: vec![0.0; rel.len()],
+                    acceleration: vec![0.0; rel.len()],
+                    points: rel,
+                };
+                let (r2, f2, m2) = self.track(img, root, &still);
                 if f2 >= 0.7 {
                     (raw, frac, med) = (r2, f2, m2);
                 }
             }
         }
         let curve = centreline::build(img, self.setup.polarity, root, &raw);
+        if !img.is_whole() {
+            let margin = self.k.radius as f64 + 6.0;
+            let cut = |p: &[f64; 2]| !img.clear_of_cut(p[0], p[1], margin);
+            if raw.iter().any(cut) || curve.as_ref().is_some_and(|c| c.points.iter().any(cut)) {
+                return None;
+            }
+        }
         if let Some(b) = base {
             self.base.push_back(b);
             if self.base.len() > 3 {
@@ -755,7 +844,7 @@ impl<'a> Tracker<'a> {
             }
             None => self.history.clear(),
         }
-        Tracked {
+        Some(Tracked {
             frame: index,
             base_px: base,
             midline,
@@ -763,8 +852,22 @@ impl<'a> Tracker<'a> {
             found_fraction: frac,
             median_strength: med,
             acquired,
-        }
+        })
     }
+}
+
+/// The centreline expected in the next frame, relative to the root, with each station's
+/// motion over the last frame and its acceleration (second difference over the last
+/// three), px.
+struct Prediction {
+    points: Vec<[f64; 2]>,
+    motion: Vec<f64>,
+    acceleration: Vec<f64>,
+}
+
+struct Plan {
+    prediction: Option<Prediction>,
+    region: Option<Rect>,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -925,8 +1028,23 @@ pub fn extract(
         let step = (frames / 64).max(1);
         let mut dirs = Vec::new();
         let mut delta = 0.0;
+        let (width, height) = (src.info().width, src.info().height);
+        let mut frame = src.read_frame(su.frame)?;
+        let mut img = Image::new(0, 0, Vec::new());
         for i in (0..frames).step_by(step).take(64) {
-            let img = Image::from_frame(&src.read_frame(i)?);
+            // only the block is looked at: its window, grown by what the three steps below
+            // can follow it (each reaches at most the window's own half width further)
+            let travel = 3.0 * (su.clamp.block_half_width_px + 12.0);
+            let mut b = su.clamp.window(delta);
+            b = [b[0] - travel, b[1] - travel, b[2] + travel, b[3] + travel];
+            let r = Rect::around(b, 4.0, width, height);
+            let r = if r.x1 > r.x0 && r.y1 > r.y0 {
+                r
+            } else {
+                Rect::full(width, height)
+            };
+            src.read_rows_into(i, r.y0..r.y1, &mut frame)?;
+            img.fill_from(&frame, r);
             // follow the block in small steps: frames may be far apart in time
             for _ in 0..3 {
                 if let Some(d) = su.clamp.base_displacement(&img, delta) {
@@ -939,7 +1057,8 @@ pub fn extract(
         }
         su.clamp.set_axis(&dirs, &reference);
     }
-    let (w, h) = (src.info().width as f64, src.info().height as f64);
+    let (width, height) = (src.info().width, src.info().height);
+    let (w, h) = (width as f64, height as f64);
     let reach_px = match opts.mm_per_px {
         Some(s) => 1.15 * opts.length_mm / s,
         None => (w * w + h * h).sqrt(),
@@ -968,10 +1087,41 @@ pub fn extract(
                 base: VecDeque::new(),
             };
             let mut out = Vec::new();
+            // one frame and one image buffer per decoder thread, reused: only the region
+            // the prediction needs is read and converted
+            let mut frame = Frame {
+                index: 0,
+                time_s: None,
+                width: 0,
+                height: 0,
+                bit_depth: 8,
+                pixels: crate::footage::Pixels::U8(Vec::new()),
+            };
+            let mut img = Image::new(0, 0, Vec::new());
             for i in c * per..((c + 1) * per).min(frames) {
-                let frame = shared.lock().unwrap().read_frame(i)?;
-                let img = Image::from_frame(&frame);
-                out.push(tr.frame(i, &img));
+                let plan = tr.plan(width, height);
+                let mut tracked = None;
+                if let Some(r) = plan.region {
+                    shared
+                        .lock()
+                        .unwrap()
+                        .read_rows_into(i, r.y0..r.y1, &mut frame)?;
+                    img.fill_from(&frame, r);
+                    tracked = tr.frame(i, &img, &plan);
+                }
+                let tracked = match tracked {
+                    Some(t) => t,
+                    None => {
+                        shared
+                            .lock()
+                            .unwrap()
+                            .read_rows_into(i, 0..height, &mut frame)?;
+                        img.fill_from(&frame, Rect::full(width, height));
+                        tr.frame(i, &img, &plan)
+                            .expect("a whole frame is always tracked")
+                    }
+                };
+                out.push(tracked);
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if d.is_multiple_of(64) || d == frames {
                     (progress.lock().unwrap())(d, frames);
@@ -984,6 +1134,7 @@ pub fn extract(
     for r in results {
         tracked.extend(r?);
     }
+    let reacquired_frames = tracked.iter().filter(|t| t.acquired).count();
     // scale
     let l_mm = opts.length_mm;
     let scale = match opts.mm_per_px {
@@ -1149,5 +1300,6 @@ pub fn extract(
         seconds: started.elapsed().as_secs_f64(),
         method_note,
         sigma_px,
+        reacquired_frames,
     })
 }

@@ -46,7 +46,12 @@ pub struct LinePoint {
 pub fn refine(img: &Image, k: &Kernels, pol: Polarity, guess: [f64; 2]) -> Option<LinePoint> {
     let (mut qx, mut qy) = (guess[0].round() as i64, guess[1].round() as i64);
     for _ in 0..3 {
-        if qx < 1 || qy < 1 || qx >= img.width as i64 - 1 || qy >= img.height as i64 - 1 {
+        let v = img.valid;
+        if qx < v.x0 as i64 + 1
+            || qy < v.y0 as i64 + 1
+            || qx >= v.x1 as i64 - 1
+            || qy >= v.y1 as i64 - 1
+        {
             return None;
         }
         let jet = Jet::at(img, k, qx, qy);
@@ -151,50 +156,74 @@ pub fn detect_all_mad(
     keep: impl Fn(usize, usize) -> bool,
 ) -> PointMap {
     let (w, h) = (img.width, img.height);
+    if w == 0 || h == 0 {
+        return PointMap {
+            width: w,
+            height: h,
+            points: Vec::new(),
+            at: Vec::new(),
+        };
+    }
     let r = k.radius as usize;
     let n = 2 * r + 1;
-    let ker = |kk: &[f64], i: usize| kk[i];
     let (g, g1, g2) = kernels_of(k);
-    // horizontal pass: smooth, d/dx, d²/dx²
+    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+    // correlation with the mirrored derivative kernel is convolution with it
+    let (g, g1m, g2) = (
+        f32s(&g),
+        f32s(&g1.iter().rev().copied().collect::<Vec<f64>>()),
+        f32s(&g2),
+    );
+    // Separable passes tap by tap over whole rows, borders replicated: the inner loops
+    // are plain multiply-adds over contiguous memory, which the compiler vectorises.
     let mut hs = vec![0.0f32; w * h];
     let mut hd = vec![0.0f32; w * h];
     let mut hdd = vec![0.0f32; w * h];
+    let mut padded = vec![0.0f32; w + 2 * r];
     for y in 0..h {
-        for x in 0..w {
-            let (mut a, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64);
-            for i in 0..n {
-                let xx = (x as i64 + i as i64 - r as i64).clamp(0, w as i64 - 1) as usize;
-                let v = img.data[y * w + xx] as f64;
-                a += ker(&g, i) * v;
-                b += ker(&g1, n - 1 - i) * v;
-                c += ker(&g2, i) * v;
+        let row = &img.data[y * w..(y + 1) * w];
+        padded[r..r + w].copy_from_slice(row);
+        for i in 0..r {
+            padded[i] = row[0];
+            padded[r + w + i] = row[w - 1];
+        }
+        let (a, b, c) = (
+            &mut hs[y * w..(y + 1) * w],
+            &mut hd[y * w..(y + 1) * w],
+            &mut hdd[y * w..(y + 1) * w],
+        );
+        for i in 0..n {
+            let src = &padded[i..i + w];
+            let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
+            for x in 0..w {
+                a[x] += ka * src[x];
+                b[x] += kb * src[x];
+                c[x] += kc * src[x];
             }
-            hs[y * w + x] = a as f32;
-            hd[y * w + x] = b as f32;
-            hdd[y * w + x] = c as f32;
         }
     }
     let mut jets = vec![[0.0f32; 5]; w * h];
+    let mut acc = vec![[0.0f32; 5]; w];
     for y in 0..h {
-        for x in 0..w {
-            let mut j = [0.0f64; 5];
-            for i in 0..n {
-                let yy = (y as i64 + i as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
-                let idx = yy * w + x;
-                j[0] += g[i] * hd[idx] as f64; // rx
-                j[1] += g1[n - 1 - i] * hs[idx] as f64; // ry
-                j[2] += g[i] * hdd[idx] as f64; // rxx
-                j[3] += g1[n - 1 - i] * hd[idx] as f64; // rxy
-                j[4] += g2[i] * hs[idx] as f64; // ryy
+        acc.iter_mut().for_each(|a| *a = [0.0; 5]);
+        for i in 0..n {
+            let yy = (y as i64 + i as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
+            let (s_row, d_row, dd_row) = (
+                &hs[yy * w..(yy + 1) * w],
+                &hd[yy * w..(yy + 1) * w],
+                &hdd[yy * w..(yy + 1) * w],
+            );
+            let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
+            for x in 0..w {
+                let a = &mut acc[x];
+                a[0] += ka * d_row[x]; // rx
+                a[1] += kb * s_row[x]; // ry
+                a[2] += ka * dd_row[x]; // rxx
+                a[3] += kb * d_row[x]; // rxy
+                a[4] += kc * s_row[x]; // ryy
             }
-            jets[y * w + x] = [
-                j[0] as f32,
-                j[1] as f32,
-                j[2] as f32,
-                j[3] as f32,
-                j[4] as f32,
-            ];
         }
+        jets[y * w..(y + 1) * w].copy_from_slice(&acc);
     }
     let mut strength = vec![0.0f32; w * h];
     let mut cand = Vec::new();

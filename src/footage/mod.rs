@@ -132,6 +132,19 @@ pub struct FootageInfo {
 pub trait FrameSource: Send {
     fn info(&self) -> &FootageInfo;
     fn read_frame(&mut self, index: usize) -> Result<Frame>;
+    /// Reads at least rows `rows` of frame `index` into `into`, reusing its buffers. Rows
+    /// outside the range may keep another frame's pixels: callers read only what they
+    /// asked for. Formats that cannot read part of a frame read all of it.
+    fn read_rows_into(
+        &mut self,
+        index: usize,
+        rows: std::ops::Range<usize>,
+        into: &mut Frame,
+    ) -> Result<()> {
+        let _ = rows;
+        *into = self.read_frame(index)?;
+        Ok(())
+    }
     /// Overrides (or supplies) the recording rate; returns a note when it contradicts the header.
     fn set_recording_rate(&mut self, fps: f64) -> Option<String>;
 }

@@ -459,6 +459,65 @@ impl FrameSource for Mraw {
         &self.info
     }
 
+    fn read_rows_into(
+        &mut self,
+        index: usize,
+        rows: std::ops::Range<usize>,
+        into: &mut Frame,
+    ) -> Result<()> {
+        check_index(&self.info, index)?;
+        let (w, h) = (self.header.width, self.header.height);
+        let bits = self.header.storage_bits;
+        // rows start on byte (and, packed, on pixel-pair) boundaries only for these
+        let row_aligned = bits == 8 || bits == 16 || (bits == 12 && w % 2 == 0);
+        let same_shape = into.width == w
+            && into.height == h
+            && match &into.pixels {
+                Pixels::U8(p) => bits == 8 && p.len() == w * h,
+                Pixels::U16(p) => bits != 8 && p.len() == w * h,
+            };
+        if !row_aligned || !same_shape {
+            *into = self.read_frame(index)?;
+            return Ok(());
+        }
+        let (y0, y1) = (rows.start.min(h), rows.end.min(h));
+        if y0 >= y1 {
+            into.index = index;
+            into.time_s = time_of(index, self.info.recording_rate_hz);
+            return Ok(());
+        }
+        let row_bytes = w * bits as usize / 8;
+        let start = (index * self.frame_bytes + y0 * row_bytes) as u64;
+        let bytes = &mut self.buf[..(y1 - y0) * row_bytes];
+        use std::os::unix::fs::FileExt;
+        self.file
+            .read_exact_at(bytes, start)
+            .map_err(|e| FootageError::io(&self.info.path, e))?;
+        match &mut into.pixels {
+            Pixels::U8(p) => p[y0 * w..y1 * w].copy_from_slice(bytes),
+            Pixels::U16(p) => {
+                let out = &mut p[y0 * w..y1 * w];
+                if bits == 12 {
+                    for (o, c) in out.chunks_exact_mut(2).zip(bytes.chunks_exact(3)) {
+                        o[0] = ((c[0] as u16) << 4) | ((c[1] as u16) >> 4);
+                        o[1] = (((c[1] & 0x0f) as u16) << 8) | c[2] as u16;
+                    }
+                } else {
+                    let shift = match self.header.side {
+                        EffectiveSide::Lower => 0,
+                        EffectiveSide::Higher => 16 - self.header.effective_bits,
+                    };
+                    for (o, c) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                        *o = u16::from_le_bytes([c[0], c[1]]) >> shift;
+                    }
+                }
+            }
+        }
+        into.index = index;
+        into.time_s = time_of(index, self.info.recording_rate_hz);
+        Ok(())
+    }
+
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
         check_index(&self.info, index)?;
         use std::os::unix::fs::FileExt;
