@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
-# Writes bench/solver.json, bench/extract.json and bench/calibrate.json.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|extract|calibrate
+# Writes bench/solver.json, bench/extract.json, bench/calibrate.json and
+# bench/boundaries.json, and draws
+# bench/bench_extract.png and bench/bench_solver.png from them.
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|extract|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,18 +39,37 @@ for variant in "ridge" "ridge --sigma-px 0.8" "ridge --sigma-px 1.6" "ridge --ba
   echo "$method|$*|$(python3 -c "print($end-$start)")|$acc" >> "$work/extract-runs"
   echo "  $variant: $(python3 -c "print(round($frames/($end-$start)))") frames/s"
 done
+# a longer clip (5 s of recording by default): the fixed costs (process start, setup,
+# writing) spread over more frames, as in a real run
+long=${BEAMSCOPE_BENCH_LONG_FRAMES:-8000}
+if [ "$long" -gt 0 ]; then
+  rm -f "$work/moderate.mraw"
+  mkdir -p "$work/long"
+  sed "s/^frames = .*/frames = $long/" fixtures/scenes/moderate.toml > "$work/long/scene.toml"
+  CI=1 target/release/beamscope synth "$work/long/scene.toml" --out "$work/long" >/dev/null 2>&1
+  cat "$work/long/moderate.mraw" > /dev/null
+  start=$(date +%s.%N)
+  CI=1 /usr/bin/time -f "%M" -o "$work/long/rss" target/release/beamscope extract "$work/long/moderate.mraw" --method ridge --mm-per-px 0.14 --out "$work/long/ex" 2> "$work/log"
+  end=$(date +%s.%N)
+  acc=$(CI=1 target/release/beamscope evaluate "$work/long/scene.toml" --extracted "$work/long/ex" \
+        | python3 -c "import json, sys; print(json.dumps(json.load(sys.stdin)))")
+  echo "ridge|defaults, $long-frame clip, peak RSS $(cat "$work/long/rss") KB|$(python3 -c "print($end-$start)")|$acc|$long" >> "$work/extract-runs"
+  echo "  ridge on $long frames: $(python3 -c "print(round($long/($end-$start)))") frames/s, peak RSS $(cat "$work/long/rss") KB"
+  rm -rf "$work/long"
+fi
 mkdir -p bench
 python3 - "$frames" "$work/extract-runs" <<'PY' > bench/extract.json
 import json, sys
 frames = int(sys.argv[1])
 out = []
 for line in open(sys.argv[2]):
-    method, setting, seconds, acc = line.rstrip("\n").split("|", 3)
+    method, setting, seconds, acc, *n = line.rstrip("\n").split("|")
     a = json.loads(acc)["accuracy"]
     a.pop("status", None); a.pop("frame_max_px", None)
     s = float(seconds)
-    out.append({"method": method, "setting": setting or "defaults", "frames": frames,
-                "frames_per_second_end_to_end": round(frames / s, 1), "ms_per_frame": round(1e3 * s / frames, 4),
+    n = int(n[0]) if n else frames
+    out.append({"method": method, "setting": setting or "defaults", "frames": n,
+                "frames_per_second_end_to_end": round(n / s, 1), "ms_per_frame": round(1e3 * s / n, 4),
                 "target_frames_per_second": 3200, "footage": "moderate scene, 1024x1024 mraw8, page cache",
                 "accuracy": a})
 print(json.dumps(out, indent=1))
@@ -101,3 +122,9 @@ print(json.dumps(out, indent=1))
 PY
 cat bench/calibrate.json
 fi
+if want boundaries; then
+echo "== failure boundaries (bench/boundaries.json; about 12 minutes)"
+cargo run --release -q --example failure_boundaries 2>&1 | grep -v '^ '
+fi
+# the speed-against-accuracy charts beside the numbers: bench/bench_extract.png, bench/bench_solver.png
+target/release/beamscope bench-charts --bench bench

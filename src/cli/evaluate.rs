@@ -32,15 +32,21 @@ pub fn run(a: EvaluateArgs) -> anyhow::Result<ExitCode> {
     let shapes = read_shapes_csv(&a.extracted.join(format!("{stem}.shapes.csv")))
         .context("reading shapes")?;
     let motion = build_motion(&scene)?;
-    let mut acc = evaluate(&scene, &motion, &frames, &shapes, false);
-    let over = acc
+    let acc = evaluate(&scene, &motion, &frames, &shapes, false);
+    // frames reported ok although more than a pixel off: each is a failure of the flags
+    let over: Vec<serde_json::Value> = acc
         .frame_max_px
         .iter()
         .zip(&acc.status)
-        .filter(|(m, s)| **m > 1.0 && **s == crate::records::FrameStatus::Ok)
-        .count();
-    acc.frame_max_px.clear();
-    let v = serde_json::json!({ "accuracy": acc, "ok_frames_over_1px": over });
+        .zip(&frames)
+        .filter(|((m, s), _)| **m > 1.0 && **s == crate::records::FrameStatus::Ok)
+        .map(|((m, _), f)| serde_json::json!({"frame": f.frame, "worst_px": m, "quality": f.quality}))
+        .collect();
+    let v = serde_json::json!({
+        "accuracy": acc,
+        "ok_frames_over_1px": over.len(),
+        "ok_frames_over_1px_list": over,
+    });
     println!("{}", serde_json::to_string_pretty(&v)?);
     Ok(ExitCode::SUCCESS)
 }

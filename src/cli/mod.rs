@@ -47,6 +47,8 @@ pub enum Command {
     Demo(demo::DemoArgs),
     /// Redraw the figures, overlay videos and report.html from a results folder.
     Report(report::ReportArgs),
+    /// Draw the benchmark results (bench/extract.json, bench/solver.json) as charts.
+    BenchCharts(report::BenchChartsArgs),
     /// Calibrate the Kelvin–Voigt damping against the model at one level; validate at the others.
     Calibrate(calibrate::CalibrateArgs),
     /// Print a footage file's metadata as JSON.
@@ -67,6 +69,7 @@ pub fn run() -> anyhow::Result<ExitCode> {
         Command::Calibrate(a) => calibrate::run(a),
         Command::Run(a) => run::run(a),
         Command::Report(a) => report::run(a),
+        Command::BenchCharts(a) => report::bench_charts(a),
         Command::Demo(a) => demo::run(a),
         Command::Probe(a) => footage::probe(a),
         Command::Frame(a) => footage::frame(a),

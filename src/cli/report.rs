@@ -63,3 +63,38 @@ pub fn run(a: ReportArgs) -> anyhow::Result<ExitCode> {
     report_manifest(&manifest, &a.out, &[], &opts)?;
     Ok(ExitCode::SUCCESS)
 }
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchChartsArgs {
+    /// The folder holding extract.json and solver.json (written by scripts/bench.sh).
+    #[arg(long, default_value = "bench")]
+    pub bench: PathBuf,
+}
+
+/// Draws the speed-against-accuracy charts of the benchmark results beside them, as PNG,
+/// SVG and the plotted numbers: `bench_extract.*` and `bench_solver.*`.
+pub fn bench_charts(a: BenchChartsArgs) -> anyhow::Result<ExitCode> {
+    use crate::report::{figures, plot::write_figure};
+    let mut failed = false;
+    for (json, draw) in [
+        (
+            "extract.json",
+            figures::bench_extract as fn(&Path) -> anyhow::Result<_>,
+        ),
+        ("solver.json", figures::bench_solver),
+    ] {
+        let path = a.bench.join(json);
+        match draw(&path).and_then(|fig| write_figure(&fig, &a.bench)) {
+            Ok(w) => eprintln!("beamscope bench-charts: {}", w.png.display()),
+            Err(e) => {
+                failed = true;
+                eprintln!("beamscope bench-charts: error: {e:#}");
+            }
+        }
+    }
+    Ok(if failed {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}

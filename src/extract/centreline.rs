@@ -253,7 +253,15 @@ impl Curve {
         let mut m = nalgebra::Matrix3::<f64>::zeros();
         let mut v = nalgebra::Vector3::<f64>::zeros();
         let mut count = 0;
-        for p in &self.points[1..] {
+        // only the part next to the root along the line: a beam curled past horizontal
+        // crosses these heights again far out, and those points say nothing of the root
+        for (p, _) in self
+            .points
+            .iter()
+            .zip(&self.s)
+            .skip(1)
+            .take_while(|(_, &s)| s <= 30.0)
+        {
             let (dx, dy) = (p[0] - r[0], p[1] - r[1]);
             let h = dx * axis[0] + dy * axis[1];
             if !(2.5..=25.0).contains(&h) {

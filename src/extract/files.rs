@@ -172,6 +172,7 @@ pub fn extract_to_dir(
         "footage_warnings": info.warnings,
         "method": opts.method,
         "method_note": ex.method_note,
+        "method_used": ex.method_used,
         "sigma_px_used": ex.sigma_px,
         "reacquired_frames": ex.reacquired_frames,
         "options": opts,

@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use ridge::{detect_all, Polarity};
 use serde::Serialize;
 use std::collections::VecDeque;
+use std::f64::consts::TAU;
 use std::sync::Mutex;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
@@ -137,6 +138,8 @@ pub struct Extraction {
     pub method_note: String,
     /// The detector scale used (auto may widen the one given).
     pub sigma_px: f64,
+    /// The method that measured the frames (`auto` resolved).
+    pub method_used: Method,
     /// Frames searched whole (the first of each decoder's run and every frame the track
     /// was lost on) rather than along the predicted line.
     pub reacquired_frames: usize,
@@ -647,7 +650,7 @@ impl<'a> Tracker<'a> {
                 .or_else(|| ridge::search_normal(img, &self.k, pol, c, nrm, band))
                 .filter(|lp| {
                     if lp.strength
-                        <= (0.12 * self.setup.beam_strength).max(5.0 * self.setup.strength_noise)
+                        <= (0.12 * self.setup.beam_strength).max(3.0 * self.setup.strength_noise)
                     {
                         return false;
                     }
@@ -870,6 +873,26 @@ struct Plan {
     region: Option<Rect>,
 }
 
+/// The tangent's angle at the last station from the rest axis towards +w, radians,
+/// followed continuously from the clamp; stations as in the shapes file ([w, u] / L).
+fn tangent_turn(stations: &[[f64; 2]]) -> f64 {
+    let n = stations.len();
+    let mut angle = 0.0;
+    for k in 1..n {
+        let s = |j: usize| j as f64 / (n - 1) as f64;
+        let (a, b) = (stations[k - 1], stations[k]);
+        // x = s + u along the axis, w across it
+        let dx = (s(k) + b[1]) - (s(k - 1) + a[1]);
+        let dw = b[0] - a[0];
+        if dx == 0.0 && dw == 0.0 {
+            continue;
+        }
+        let seg = dw.atan2(dx);
+        angle = seg + TAU * ((angle - seg) / TAU).round();
+    }
+    angle
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     if v.is_empty() {
@@ -962,6 +985,7 @@ pub fn extract(
         }
     }
     let frames = src.info().frames;
+    let shutter_s = src.info().shutter_s;
     // setup on the first frame with a beam and a clamp; `auto` tries larger scales where
     // the default finds none (a beam imaged as a wide band shows the default two edges)
     let scales: Vec<f64> = if opts.method == Method::Auto {
@@ -999,7 +1023,22 @@ pub fn extract(
     // less exact than the ridge detector and slower (bench/extract.json).
     let mut sigma_px = k.sigma;
     let needed = 1.15 * su.line_width_px / (2.0 * 3f64.sqrt());
+    // Below this line SNR the ridge tracker loses the line (moderate scene, 10 DN of read
+    // noise: 28 px off), while canny's whole-frame edges still measure it to 0.2 px
+    // (bench/boundaries.json); above it ridge is the more exact by several times.
+    const AUTO_CANNY_BELOW_SNR: f64 = 5.0;
+    let line_snr = su.beam_strength / su.strength_noise;
+    let mut method_used = match opts.method {
+        Method::Canny => Method::Canny,
+        _ => Method::Ridge,
+    };
     let method_note = match opts.method {
+        Method::Auto if line_snr < AUTO_CANNY_BELOW_SNR => {
+            method_used = Method::Canny;
+            format!(
+                "auto chose canny: the line's signal-to-noise ratio is {line_snr:.1}, below {AUTO_CANNY_BELOW_SNR}, where the ridge tracker loses the line and canny still measures it to about 0.2 px"
+            )
+        }
         Method::Ridge => "ridge: Steger line detector tracked along predicted normals".to_string(),
         Method::Canny => "canny: OpenCV Canny edges (Gaussian-derivative gradients), the line's two edges paired into midpoints, every frame anew".to_string(),
         Method::Auto if needed > sigma_px => {
@@ -1063,6 +1102,11 @@ pub fn extract(
         Some(s) => 1.15 * opts.length_mm / s,
         None => (w * w + h * h).sqrt(),
     };
+    let used_opts = ExtractOptions {
+        method: method_used,
+        ..opts.clone()
+    };
+    let opts = &used_opts;
     let threads = rayon::current_num_threads().max(1);
     let chunks = if opts.chunks > 0 {
         opts.chunks
@@ -1203,8 +1247,36 @@ pub fn extract(
     let mut shapes = Vec::with_capacity(frames);
     let mut end_minus = Vec::with_capacity(frames);
     let mut root_px = Vec::with_capacity(frames);
-    let mut last_rot: Option<f64> = None;
-    for t in &tracked {
+    // Motion smear at the tip, px: the tip's image speed (central difference over the
+    // neighbouring frames) times the exposure. A tip smeared over many pixels images as a
+    // faint band whose centre the detector finds only roughly, though it is still seen
+    // whole; unknown where the footage does not record its shutter.
+    let tips: Vec<Option<[f64; 2]>> = tracked
+        .iter()
+        .map(|t| t.curve.as_ref().map(|c| c.at(l_px)))
+        .collect();
+    let smear_px = |i: usize| -> Option<f64> {
+        let shutter = shutter_s?;
+        let at = |j: usize| tips.get(j).copied().flatten();
+        let (a, b, span) = match (i.checked_sub(1).and_then(at), at(i), at(i + 1)) {
+            (Some(a), _, Some(b)) => (a, b, 2.0),
+            (Some(a), Some(b), None) | (None, Some(a), Some(b)) => (a, b, 1.0),
+            _ => return None,
+        };
+        let per_frame = (b[0] - a[0]).hypot(b[1] - a[1]) / span;
+        Some(per_frame * fps * shutter)
+    };
+    // A line wider than the detector sees as one (Steger: a bar of width W is one line
+    // for σ ≥ W/(2√3)) is found with a bias that grows with its width: measured, W = 0.75
+    // of the limit keeps 0.024 px, 0.98 of it gives 0.071 px. Every frame says so; `auto`
+    // widens σ instead.
+    let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * k.sigma);
+    let q_width = if opts.method == Method::Canny {
+        1.0
+    } else {
+        (1.0 - (width_ratio - 0.8) / 0.2).clamp(0.0, 1.0)
+    };
+    for (ti, t) in tracked.iter().enumerate() {
         let time = t.frame as f64 / fps;
         let base_mm = t.base_px.map(|b| (b - centre) * s_mm);
         let Some(c) = &t.curve else {
@@ -1247,30 +1319,45 @@ pub fn extract(
         let dir = c.direction_between(0.95 * l_px, l_px);
         let mut rot = (dir[0] * clamp.w_dir[0] + dir[1] * clamp.w_dir[1])
             .atan2(dir[0] * clamp.axis[0] + dir[1] * clamp.axis[1]);
-        if let Some(prev) = last_rot {
-            rot += (2.0 * std::f64::consts::PI)
-                * ((prev - rot) / (2.0 * std::f64::consts::PI)).round();
-        }
+        // The turn is counted along the beam, not in time: the tangent is 0 at the clamp
+        // and turns by far less than half a turn between stations, so following it
+        // station by station gives the tip's rotation past ±180° in every frame, also in
+        // a recording that starts curled.
+        let along = tangent_turn(&st);
+        rot += TAU * ((along - rot) / TAU).round();
         let dev = c.end_s - l_px;
         let snr = t.median_strength / su.strength_noise;
         let q_found = ((t.found_fraction - 0.85) / 0.1).clamp(0.0, 1.0);
         let q_res = (1.0 - (c.residual_px - 0.15) / 0.35).clamp(0.0, 1.0);
         let q_len = (1.0 - (dev.abs() - 1.5) / 2.0).clamp(0.0, 1.0);
-        let q_snr = ((snr - 4.0) / 6.0).clamp(0.0, 1.0);
+        // each method's own accuracy degrades at its own noise level (bench/boundaries.json):
+        // ridge past its 0.05 px below SNR 9, canny past its 0.25 px below SNR 4
+        let q_snr = match opts.method {
+            Method::Canny => ((snr - 2.5) / 2.0).clamp(0.0, 1.0),
+            _ => ((snr - 4.0) / 6.0).clamp(0.0, 1.0),
+        };
         // how far the tip at arc length L lies past the last detected point: normally the
         // end trim (3.5 px) plus a station; long where motion blur hid the tip
         let extrapolated = l_px - c.s.last().copied().unwrap_or(0.0);
         let q_tip = (1.0 - (extrapolated - 6.0) / 8.0).clamp(0.0, 1.0);
-        let quality = q_found.min(q_res).min(q_len).min(q_snr).min(q_tip);
+        // A smear past about 5.4 σ is wider than the detector sees as one line (Steger's
+        // limit for a bar is 2√3 σ ≈ 3.5 σ; the smear's profile is soft-edged): measured,
+        // tips smeared 5.9 px at σ = 1.2 px stay within 0.7 px, 6.9 px ones miss by 1.5 px.
+        let q_smear = smear_px(ti)
+            .map(|m| (1.0 - (m / k.sigma - 4.6) / 1.6).clamp(0.0, 1.0))
+            .unwrap_or(1.0);
+        let quality = q_found
+            .min(q_width)
+            .min(q_res)
+            .min(q_len)
+            .min(q_snr)
+            .min(q_tip)
+            .min(q_smear);
         let status = if quality >= 0.5 {
             FrameStatus::Ok
         } else {
             FrameStatus::LowQuality
         };
-        // unwrap against good frames only, so one bad frame cannot shift all later ones
-        if status == FrameStatus::Ok {
-            last_rot = Some(rot);
-        }
         records.push(FrameRecord {
             frame: t.frame,
             t_s: time,
@@ -1299,7 +1386,48 @@ pub fn extract(
         root_px,
         seconds: started.elapsed().as_secs_f64(),
         method_note,
+        method_used,
         sigma_px,
         reacquired_frames,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Stations ([w, u] / L) of a free-end bend ψ(ς) = Θ(2ς − ς²), by quadrature.
+    fn bend(theta: f64) -> Vec<[f64; 2]> {
+        let n = SHAPE_STATIONS;
+        let mut out = vec![[0.0, 0.0]];
+        let (mut x, mut w) = (0.0, 0.0);
+        let sub = 200;
+        for k in 1..n {
+            for j in 0..sub {
+                let s = ((k - 1) as f64 + (j as f64 + 0.5) / sub as f64) / (n - 1) as f64;
+                let psi = theta * (2.0 * s - s * s);
+                x += psi.cos() / ((n - 1) * sub) as f64;
+                w += psi.sin() / ((n - 1) * sub) as f64;
+            }
+            let s = k as f64 / (n - 1) as f64;
+            out.push([w, x - s]);
+        }
+        out
+    }
+
+    #[test]
+    fn the_tip_rotation_is_followed_along_the_beam_past_half_a_turn() {
+        for deg in [-250.0, -120.0, 0.0, 45.0, 150.0, 179.0, 181.0, 200.0, 300.0] {
+            let theta = f64::to_radians(deg);
+            let got = tangent_turn(&bend(theta)).to_degrees();
+            // the last chord points along the mean tangent of the last station interval,
+            // Θ(1 − h²/3) for ψ = Θ(2ς − ς²); a wrong turn count is off by 360°
+            let h = 1.0 / (SHAPE_STATIONS - 1) as f64;
+            let last_chord = deg * (1.0 - h * h / 3.0);
+            assert!(
+                (got - last_chord).abs() < 0.01,
+                "{deg}: {got} vs {last_chord}"
+            );
+        }
+    }
 }

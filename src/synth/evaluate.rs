@@ -115,3 +115,99 @@ pub fn evaluate(
         status: frames.iter().map(|r| r.status).collect(),
     }
 }
+
+/// One rendered scene extracted with one set of options and scored against its truth:
+/// what the failure-boundary sweep (`examples/failure_boundaries.rs`) and its tests share.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trial {
+    pub accuracy: Accuracy,
+    /// Frames reported `ok`, `low_quality` and `lost`.
+    pub ok: usize,
+    pub low_quality: usize,
+    pub lost: usize,
+    /// Frames reported `ok` although more than 1 px off the truth somewhere: must be none.
+    pub ok_but_over_1px: usize,
+    /// The extractor's own line signal-to-noise ratio (beam strength over noise), None
+    /// where the setup failed.
+    pub line_snr: Option<f64>,
+    /// Why the extraction stopped, where it did.
+    pub error: Option<String>,
+}
+
+/// The accuracy targets of the `ridge` detector (issue 4): centreline RMS 0.05 px, tip w
+/// and u 0.1 px, tip rotation 0.2°, no frame lost.
+pub const RIDGE_TARGETS: Targets = Targets {
+    centreline_px: 0.05,
+    tip_px: 0.1,
+    rotation_deg: 0.2,
+};
+
+/// `canny` misses the ridge targets on clean footage (whole-pixel edges); its own stated
+/// accuracy on the reference scenes (tests/extract.rs) is its target.
+pub const CANNY_TARGETS: Targets = Targets {
+    centreline_px: 0.25,
+    tip_px: 0.8,
+    rotation_deg: 1.2,
+};
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Targets {
+    pub centreline_px: f64,
+    pub tip_px: f64,
+    pub rotation_deg: f64,
+}
+
+impl Trial {
+    /// Whether the extraction meets `t` over every frame, with none lost.
+    pub fn meets(&self, t: &Targets) -> bool {
+        let a = &self.accuracy;
+        self.error.is_none()
+            && self.lost == 0
+            && a.centreline_rms_px <= t.centreline_px
+            && a.tip_w_rms_px <= t.tip_px
+            && a.tip_u_rms_px <= t.tip_px
+            && a.tip_rotation_rms_deg <= t.rotation_deg
+    }
+}
+
+/// Renders `scene` into `dir`, extracts it with `opts` and scores it.
+pub fn trial(
+    scene: &Scene,
+    opts: &crate::extract::ExtractOptions,
+    dir: &std::path::Path,
+) -> anyhow::Result<Trial> {
+    let summary = super::render(scene, dir, |_, _| {})?;
+    let motion = super::build_motion(scene)?;
+    let src = crate::footage::open(&summary.footage)?;
+    let ex = match crate::extract::extract(src, opts, |_, _| {}) {
+        Ok(ex) => ex,
+        Err(e) => {
+            return Ok(Trial {
+                accuracy: evaluate(scene, &motion, &[], &[], false),
+                ok: 0,
+                low_quality: 0,
+                lost: scene.frames,
+                ok_but_over_1px: 0,
+                line_snr: None,
+                error: Some(e.to_string()),
+            })
+        }
+    };
+    let accuracy = evaluate(scene, &motion, &ex.frames, &ex.shapes, false);
+    let count = |s: FrameStatus| ex.frames.iter().filter(|f| f.status == s).count();
+    let ok_but_over_1px = accuracy
+        .frame_max_px
+        .iter()
+        .zip(&accuracy.status)
+        .filter(|(w, s)| **s == FrameStatus::Ok && **w > 1.0)
+        .count();
+    Ok(Trial {
+        ok: count(FrameStatus::Ok),
+        low_quality: count(FrameStatus::LowQuality),
+        lost: count(FrameStatus::Lost),
+        ok_but_over_1px,
+        line_snr: Some(ex.setup.beam_strength / ex.setup.strength_noise),
+        error: None,
+        accuracy,
+    })
+}

@@ -13,6 +13,7 @@ pub mod evaluate;
 pub mod experiment;
 pub mod motion;
 pub mod raster;
+pub mod sweep;
 
 use crate::footage::photron::MrawWriter;
 use crate::footage::sequence::{write_image, ImageFormat};
