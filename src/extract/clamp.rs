@@ -425,7 +425,17 @@ impl ClampGeometry {
     /// The block midline's direction in one frame (block near `predicted_px`), from a line
     /// through its row centroids.
     pub fn midline_direction(&self, img: &Image, predicted_px: f64) -> Option<[f64; 2]> {
+        self.midline_from_rows(&self.row_centroids(img, predicted_px))
+    }
+
+    /// The base displacement and the midline's direction in one frame from one pass over
+    /// the block's rows (the tracker needs both for every frame).
+    pub fn measure(&self, img: &Image, predicted_px: f64) -> (Option<f64>, Option<[f64; 2]>) {
         let rows = self.row_centroids(img, predicted_px);
+        (self.base_from_rows(&rows), self.midline_from_rows(&rows))
+    }
+
+    fn midline_from_rows(&self, rows: &[(i64, f64)]) -> Option<[f64; 2]> {
         if rows.len() < 8 {
             return None;
         }
@@ -473,9 +483,12 @@ impl ClampGeometry {
     /// Base displacement along +w (px) from the setup frame, measured in `img`, with the
     /// block expected near `predicted_px`.
     pub fn base_displacement(&self, img: &Image, predicted_px: f64) -> Option<f64> {
-        let rows = self.row_centroids(img, predicted_px);
+        self.base_from_rows(&self.row_centroids(img, predicted_px))
+    }
+
+    fn base_from_rows(&self, rows: &[(i64, f64)]) -> Option<f64> {
         let mut shifts: Vec<f64> = Vec::with_capacity(rows.len());
-        for (y, x) in rows {
+        for &(y, x) in rows {
             // the midline's x at row y moves by Δ/cos(roll) when the block moves Δ along +w
             let lam = (self.root[1] - y as f64) / self.axis[1];
             let x_ref = self.root[0] - lam * self.axis[0];

@@ -770,10 +770,9 @@ impl<'a> Tracker<'a> {
     fn frame(&mut self, index: usize, img: &Image, plan: &Plan) -> Option<Tracked> {
         let clamp = &self.setup.clamp;
         let pred_base = extrapolate(&self.base).unwrap_or(0.0);
-        let base = clamp.base_displacement(img, pred_base);
+        let (base, midline) = clamp.measure(img, pred_base);
         let delta = base.unwrap_or(pred_base);
         let root = clamp.root_at(delta);
-        let midline = clamp.midline_direction(img, delta);
         let mut acquired = false;
         let (mut raw, mut frac, mut med) = (Vec::new(), 0.0, 0.0);
         if self.opts.method == Method::Canny {
