@@ -454,6 +454,38 @@ impl Mraw {
     }
 }
 
+/// Unpacks `bytes` (whole pixels of `header`'s storage) into `pixels[range]`.
+fn decode(
+    header: &PhotronHeader,
+    bytes: &[u8],
+    pixels: &mut Pixels,
+    range: std::ops::Range<usize>,
+) {
+    match pixels {
+        Pixels::U8(p) => {
+            let n = range.len();
+            p[range].copy_from_slice(&bytes[..n])
+        }
+        Pixels::U16(p) => {
+            let out = &mut p[range];
+            if header.storage_bits == 12 {
+                for (o, c) in out.chunks_exact_mut(2).zip(bytes.chunks_exact(3)) {
+                    o[0] = ((c[0] as u16) << 4) | ((c[1] as u16) >> 4);
+                    o[1] = (((c[1] & 0x0f) as u16) << 8) | c[2] as u16;
+                }
+            } else {
+                let shift = match header.side {
+                    EffectiveSide::Lower => 0,
+                    EffectiveSide::Higher => 16 - header.effective_bits,
+                };
+                for (o, c) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                    *o = u16::from_le_bytes([c[0], c[1]]) >> shift;
+                }
+            }
+        }
+    }
+}
+
 impl FrameSource for Mraw {
     fn info(&self) -> &FootageInfo {
         &self.info
@@ -493,26 +525,7 @@ impl FrameSource for Mraw {
         self.file
             .read_exact_at(bytes, start)
             .map_err(|e| FootageError::io(&self.info.path, e))?;
-        match &mut into.pixels {
-            Pixels::U8(p) => p[y0 * w..y1 * w].copy_from_slice(bytes),
-            Pixels::U16(p) => {
-                let out = &mut p[y0 * w..y1 * w];
-                if bits == 12 {
-                    for (o, c) in out.chunks_exact_mut(2).zip(bytes.chunks_exact(3)) {
-                        o[0] = ((c[0] as u16) << 4) | ((c[1] as u16) >> 4);
-                        o[1] = (((c[1] & 0x0f) as u16) << 8) | c[2] as u16;
-                    }
-                } else {
-                    let shift = match self.header.side {
-                        EffectiveSide::Lower => 0,
-                        EffectiveSide::Higher => 16 - self.header.effective_bits,
-                    };
-                    for (o, c) in out.iter_mut().zip(bytes.chunks_exact(2)) {
-                        *o = u16::from_le_bytes([c[0], c[1]]) >> shift;
-                    }
-                }
-            }
-        }
+        decode(&self.header, bytes, &mut into.pixels, y0 * w..y1 * w);
         into.index = index;
         into.time_s = time_of(index, self.info.recording_rate_hz);
         Ok(())
@@ -524,31 +537,12 @@ impl FrameSource for Mraw {
         self.file
             .read_exact_at(&mut self.buf, (index * self.frame_bytes) as u64)
             .map_err(|e| FootageError::io(&self.info.path, e))?;
-        let bytes = &self.buf[..];
         let n = self.header.width * self.header.height;
-        let pixels = match self.header.storage_bits {
-            8 => Pixels::U8(bytes.to_vec()),
-            12 => {
-                let mut out = Vec::with_capacity(n);
-                for c in bytes.chunks_exact(3) {
-                    out.push(((c[0] as u16) << 4) | ((c[1] as u16) >> 4));
-                    out.push((((c[1] & 0x0f) as u16) << 8) | c[2] as u16);
-                }
-                Pixels::U16(out)
-            }
-            _ => {
-                let shift = match self.header.side {
-                    EffectiveSide::Lower => 0,
-                    EffectiveSide::Higher => 16 - self.header.effective_bits,
-                };
-                Pixels::U16(
-                    bytes
-                        .chunks_exact(2)
-                        .map(|c| u16::from_le_bytes([c[0], c[1]]) >> shift)
-                        .collect(),
-                )
-            }
+        let mut pixels = match self.header.storage_bits {
+            8 => Pixels::U8(vec![0; n]),
+            _ => Pixels::U16(vec![0; n]),
         };
+        decode(&self.header, &self.buf, &mut pixels, 0..n);
         Ok(Frame {
             index,
             time_s: time_of(index, self.info.recording_rate_hz),
