@@ -1018,8 +1018,8 @@ pub fn extract(
     };
     // `auto`: the ridge detector sees a bar of width W as one line only when σ ≥ W/(2√3);
     // a beam imaged wider than the default scale allows gets a larger σ (and the setup is
-    // redone with it). Canny is never chosen: on every scene measured it is several times
-    // less exact than the ridge detector and slower (bench/extract.json).
+    // redone with it). Canny is chosen only for a line too faint for the ridge tracker:
+    // everywhere else it is several times less exact and slower (bench/extract.json).
     let mut sigma_px = k.sigma;
     let needed = 1.15 * su.line_width_px / (2.0 * 3f64.sqrt());
     // Below this line SNR the ridge tracker loses the line (moderate scene, 10 DN of read
