@@ -78,8 +78,9 @@ fn flagged(knob: Knob, value: f64, method: Method) {
 #[test]
 fn ridge_noise_boundary() {
     // The boundary lies between 4 DN (line SNR 9: 0.048 px in a release build, 0.052 px in
-    // the test profile, whose floating-point results differ) and 6 DN (SNR 6: 0.07 px,
-    // every frame flagged); 3 DN is inside in both builds.
+    // the test profile: presumably last-bit differences between the builds move a few
+    // pixels by a grey level, and at this noise the error moves by ±10 % with the image)
+    // and 6 DN (SNR 6: 0.07 px, every frame flagged); 3 DN is inside in both builds.
     holds(Knob::Noise, 3.0, Method::Ridge);
     flagged(Knob::Noise, 6.0, Method::Ridge);
 }
@@ -129,8 +130,10 @@ fn canny_contrast_boundary() {
 
 #[test]
 fn canny_optical_blur_boundary() {
-    // σ 1.6 px: 0.23 px; σ 2 px: 0.26 px, unflagged; σ 2.5 px: the edges merge, frames lost
-    holds(Knob::OpticalBlur, 1.6, Method::Canny);
+    // σ 1.6 px: 0.23 px, too close to 0.25 px for a noise realisation that differs between
+    // builds, so 1.2 px (0.15 px) is tested inside; σ 2 px: 0.26 px, unflagged; σ 2.5 px:
+    // the edges merge, frames lost
+    holds(Knob::OpticalBlur, 1.2, Method::Canny);
     flagged(Knob::OpticalBlur, 2.5, Method::Canny);
 }
 
