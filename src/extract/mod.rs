@@ -1061,13 +1061,13 @@ pub fn extract(
     };
     // The rest axis from the clamp's midline, averaged over up to 64 frames spread over the
     // recording; the block is followed from frame to frame so each frame's window is right.
+    let (width, height) = (src.info().width, src.info().height);
     {
-        let reference = Image::from_frame(&src.read_frame(su.frame)?);
+        let mut frame = src.read_frame(su.frame)?;
+        let reference = Image::from_frame(&frame);
         let step = (frames / 64).max(1);
         let mut dirs = Vec::new();
         let mut delta = 0.0;
-        let (width, height) = (src.info().width, src.info().height);
-        let mut frame = src.read_frame(su.frame)?;
         let mut img = Image::new(0, 0, Vec::new());
         for i in (0..frames).step_by(step).take(64) {
             // only the block is looked at: its window, grown by what the three steps below
@@ -1095,7 +1095,6 @@ pub fn extract(
         }
         su.clamp.set_axis(&dirs, &reference);
     }
-    let (width, height) = (src.info().width, src.info().height);
     let (w, h) = (width as f64, height as f64);
     let reach_px = match opts.mm_per_px {
         Some(s) => 1.15 * opts.length_mm / s,
