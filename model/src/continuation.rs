@@ -11,6 +11,7 @@
 //! hardening curve that lie a fraction of a percent apart in frequency.
 
 use crate::error::ModelError;
+use crate::harmonic::{harmonic_orbit, HarmonicBalance, HarmonicSettings, Linearized};
 use crate::integrate::{Dopri5, Mesh};
 use crate::orbit::{
     floquet_multipliers, flow_with_sensitivities, inf_norm, peaks_of, periodic_orbit,
@@ -33,6 +34,27 @@ pub struct ContinuationSettings {
     pub max_points: usize,
     pub max_corrector_iterations: usize,
     pub shooting: ShootingSettings,
+    /// How each orbit is discretised.
+    #[serde(default)]
+    pub method: OrbitMethod,
+}
+
+/// How a continuation discretises its periodic orbits.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum OrbitMethod {
+    /// Shooting on the time integrator: exact to integration accuracy.
+    #[default]
+    Shooting,
+    /// Harmonic balance: truncated at its number of harmonics, much faster.
+    HarmonicBalance(HarmonicSettings),
+}
+
+impl OrbitMethod {
+    /// Harmonic balance with its default settings (20 harmonics).
+    pub fn harmonic_balance() -> Self {
+        OrbitMethod::HarmonicBalance(HarmonicSettings::default())
+    }
 }
 
 impl ContinuationSettings {
@@ -49,6 +71,7 @@ impl ContinuationSettings {
             max_points: 2000,
             max_corrector_iterations: 8,
             shooting: ShootingSettings::default(),
+            method: OrbitMethod::Shooting,
         }
     }
 }
@@ -300,98 +323,91 @@ fn detect(prev: &BranchPoint, cur: &BranchPoint, index: usize) -> Option<Bifurca
     })
 }
 
-/// Continues the branch of periodic orbits from `settings.start` to `settings.end`.
-/// `base` holds the fixed excitation values; the continued one is overwritten.
-/// `guess` is the initial state x(0) for the first orbit (zero where `None`).
-pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
-    model: &M,
-    base: &Excitation,
-    settings: &ContinuationSettings,
-    guess: Option<&[f64]>,
-    observer: &mut O,
-) -> Result<Branch, Box<ContinuationError>> {
-    let s = settings;
-    let m = 2 * model.n_modes();
-    let mut branch = Branch::default();
-    let fail =
-        |branch: Branch, error: ModelError| Err(Box::new(ContinuationError { branch, error }));
-    for (name, v) in [("start", s.start), ("end", s.end)] {
-        if !v.is_finite() {
-            return fail(
-                branch,
-                ModelError::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "must be finite",
-                },
-            );
-        }
-    }
-    if s.start == s.end {
-        return fail(
-            branch,
-            ModelError::EmptyRange {
-                name: s.parameter.name(),
-                start: s.start,
-                end: s.end,
-            },
-        );
-    }
-    if !(s.min_step > 0.0 && s.initial_step >= s.min_step && s.max_step >= s.initial_step) {
-        return fail(
-            branch,
-            ModelError::InvalidParameter {
-                name: "step",
-                value: s.initial_step,
-                reason: "need 0 < min_step <= initial_step <= max_step",
-            },
-        );
-    }
-    let direction = (s.end - s.start).signum();
-    let mut exc = *base;
-    s.parameter.set(&mut exc, s.start);
-    let zero = vec![0.0; m];
-    let first = match periodic_orbit(model, &exc, guess.unwrap_or(&zero), &s.shooting) {
-        Ok(o) => o,
-        Err(e) => return fail(branch, e),
-    };
-    let mut int = Dopri5::new(1);
-    let mut y: Vec<f64> = first.x0.clone();
-    y.push(s.start);
-    let ev = match evaluate(model, base, s, Mesh::Adaptive, &y, &mut int) {
-        Ok(e) => e,
-        Err(e) => return fail(branch, e),
-    };
-    branch.rhs_evaluations += ev.flow.stats.evaluations;
-    let mut seed = DVector::zeros(m + 1);
-    seed[m] = direction;
-    let mut last_jext = extended_jacobian(&ev.flow);
-    let Some(mut t) = tangent(&last_jext, &seed) else {
-        return fail(branch, ModelError::SingularMassMatrix);
-    };
-    if t[m] * direction < 0.0 {
-        t = -t;
-    }
-    let p0 = make_point(model, base, s, &y, &ev.flow, 0.0, t[m], first.iterations);
-    observer.point(0, &p0, s);
-    branch.points.push(p0);
-    let mut h = s.initial_step;
-    let mut arclength = 0.0;
-    let max_angle = s.max_angle_deg.to_radians();
-    let mut bend: Option<DVector<f64>> = None;
+/// One discretisation of periodic orbits as the driver sees it: y = (unknowns, λ), a
+/// corrector that brings a predicted y onto the branch, and the branch point it makes.
+/// The driver ([`drive`]) owns everything else: predictor, step control, tangents,
+/// bifurcation detection, stopping, observers.
+trait OrbitCorrector {
+    type Solution;
+    /// The first orbit at the start value, as unknowns without λ, and its iterations.
+    fn first(&mut self, exc: &Excitation) -> Result<(Vec<f64>, usize), ModelError>;
+    /// Residual and sensitivities at a converged y.
+    fn evaluate(&mut self, y: &[f64]) -> Result<Self::Solution, ModelError>;
+    /// [∂G/∂u, ∂G/∂λ] of the solution.
+    fn extended_jacobian(&self, sol: &Self::Solution) -> DMatrix<f64>;
+    /// Brings `ypred` onto the branch on the hyperplane t·(y − ypred) = 0; `last_jext` is
+    /// the previous point's extended Jacobian. Returns y, its solution and the iterations,
+    /// or why it failed.
+    fn correct(
+        &mut self,
+        ypred: &[f64],
+        t: &DVector<f64>,
+        h: f64,
+        last_jext: &DMatrix<f64>,
+    ) -> Result<(Vec<f64>, Self::Solution, usize), String>;
+    fn point(
+        &mut self,
+        y: &[f64],
+        sol: &Self::Solution,
+        arclength: f64,
+        tangent_parameter: f64,
+        iterations: usize,
+    ) -> BranchPoint;
+    /// Model evaluations so far.
+    fn evaluations(&self) -> usize;
+}
 
-    while branch.points.len() < s.max_points {
-        // Second-order predictor: the tangent bent by the curvature of the last step.
-        let ypred: Vec<f64> = (0..=m)
-            .map(|i| y[i] + h * t[i] + 0.5 * h * h * bend.as_ref().map_or(0.0, |b| b[i]))
-            .collect();
-        let mut yk = ypred.clone();
-        let mut converged: Option<(Evaluated, usize)> = None;
+/// Shooting: unknowns x(0); the corrector runs chord iterations on plain flows first.
+struct ShootingCorrector<'a, M: BeamModel> {
+    model: &'a M,
+    base: &'a Excitation,
+    s: &'a ContinuationSettings,
+    int: Dopri5,
+    evaluations: usize,
+}
+
+impl<M: BeamModel> OrbitCorrector for ShootingCorrector<'_, M> {
+    type Solution = Evaluated;
+
+    fn first(&mut self, exc: &Excitation) -> Result<(Vec<f64>, usize), ModelError> {
+        let zero = vec![0.0; 2 * self.model.n_modes()];
+        let o = periodic_orbit(self.model, exc, &zero, &self.s.shooting)?;
+        Ok((o.x0, o.iterations))
+    }
+
+    fn evaluate(&mut self, y: &[f64]) -> Result<Evaluated, ModelError> {
+        let ev = evaluate(
+            self.model,
+            self.base,
+            self.s,
+            Mesh::Adaptive,
+            y,
+            &mut self.int,
+        )?;
+        self.evaluations += ev.flow.stats.evaluations;
+        Ok(ev)
+    }
+
+    fn extended_jacobian(&self, sol: &Evaluated) -> DMatrix<f64> {
+        extended_jacobian(&sol.flow)
+    }
+
+    fn correct(
+        &mut self,
+        ypred: &[f64],
+        t: &DVector<f64>,
+        h: f64,
+        last_jext: &DMatrix<f64>,
+    ) -> Result<(Vec<f64>, Evaluated, usize), String> {
+        let (model, base, s) = (self.model, self.base, self.s);
+        let int = &mut self.int;
+        let m = ypred.len() - 1;
+        let mut yk = ypred.to_vec();
         let mut reason = String::new();
         // Chord iterations with plain flows: the previous point's bordered Jacobian,
         // improved by Broyden's rank-one update after every step, which turns the chord's
         // linear convergence superlinear without a single variational integration.
-        let mut secant_jacobian = bordered(&last_jext, &t);
+        let mut secant_jacobian = bordered(last_jext, t);
         let mut last_step: Option<(DVector<f64>, DVector<f64>)> = None;
         let mut chord_ok = false;
         let mut iterations = 0;
@@ -406,7 +422,7 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
                     m,
                     &yk[..yk.len() - 1],
                     &s.shooting.tolerances,
-                    &mut int,
+                    int,
                 )
             });
             let res = match res {
@@ -419,14 +435,9 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
             if mesh.is_none() {
                 mesh = Some(int.steps.clone());
             }
-            branch.rhs_evaluations += int.stats.evaluations;
+            self.evaluations += int.stats.evaluations;
             let r = inf_norm(&res);
-            let arc: f64 = yk
-                .iter()
-                .zip(&ypred)
-                .zip(t.iter())
-                .map(|((a, b), c)| (a - b) * c)
-                .sum();
+            let arc = arc_offset(&yk, ypred, t);
             if r < s.shooting.closure_tol && arc.abs() < 1e-9 * h.max(1e-3) {
                 chord_ok = true;
                 break;
@@ -453,11 +464,11 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
         }
         if !chord_ok {
             // Full Newton from the predictor, fresh Jacobian at every iterate.
-            yk.copy_from_slice(&ypred);
+            yk.copy_from_slice(ypred);
         }
         for it in 0..=s.max_corrector_iterations {
             let replay = mesh.as_deref().map(Mesh::Replay).unwrap_or(Mesh::Adaptive);
-            let ev = match evaluate(model, base, s, replay, &yk, &mut int) {
+            let ev = match evaluate(model, base, s, replay, &yk, int) {
                 Ok(e) => e,
                 Err(e) => {
                     reason = e.to_string();
@@ -467,17 +478,11 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
             if mesh.is_none() {
                 mesh = Some(int.steps.clone());
             }
-            branch.rhs_evaluations += ev.flow.stats.evaluations;
+            self.evaluations += ev.flow.stats.evaluations;
             let r = inf_norm(&ev.residual);
-            let arc: f64 = yk
-                .iter()
-                .zip(&ypred)
-                .zip(t.iter())
-                .map(|((a, b), c)| (a - b) * c)
-                .sum();
+            let arc = arc_offset(&yk, ypred, t);
             if r < s.shooting.closure_tol && arc.abs() < 1e-9 * h.max(1e-3) {
-                converged = Some((ev, iterations + it));
-                break;
+                return Ok((yk, ev, iterations + it));
             }
             if it == s.max_corrector_iterations {
                 reason = format!("corrector did not converge (residual {r:.2e})");
@@ -485,7 +490,7 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
             }
             let mut g = DVector::from_column_slice(&ev.residual).push(arc);
             g.iter_mut().for_each(|v| *v = -*v);
-            let Some(dy) = bordered(&extended_jacobian(&ev.flow), &t).lu().solve(&g) else {
+            let Some(dy) = bordered(&extended_jacobian(&ev.flow), t).lu().solve(&g) else {
                 reason = "singular corrector Jacobian".into();
                 break;
             };
@@ -493,68 +498,421 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
                 yk[i] += dy[i];
             }
         }
-        if converged.is_some() {
-            let dist: f64 = yk
-                .iter()
-                .zip(&ypred)
-                .map(|(a, b)| (a - b).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            if dist > 0.5 * h.max(s.min_step) + 1e-8 {
-                reason = format!(
-                    "corrector left the predictor's neighbourhood ({dist:.2e} for step {h:.2e})"
-                );
-                converged = None;
+        Err(reason)
+    }
+
+    fn point(
+        &mut self,
+        y: &[f64],
+        sol: &Evaluated,
+        arclength: f64,
+        tangent_parameter: f64,
+        iterations: usize,
+    ) -> BranchPoint {
+        make_point(
+            self.model,
+            self.base,
+            self.s,
+            y,
+            &sol.flow,
+            arclength,
+            tangent_parameter,
+            iterations,
+        )
+    }
+
+    fn evaluations(&self) -> usize {
+        self.evaluations
+    }
+}
+
+/// Harmonic balance: unknowns the Fourier coefficients; Newton with the exact Jacobian.
+struct HarmonicCorrector<'a, M: BeamModel> {
+    hb: HarmonicBalance<'a, M>,
+    base: &'a Excitation,
+    s: &'a ContinuationSettings,
+}
+
+impl<M: BeamModel> HarmonicCorrector<'_, M> {
+    fn linearize(&mut self, y: &[f64]) -> Result<Linearized, ModelError> {
+        let exc = excitation_at(self.base, self.s, y)?;
+        let lin = self
+            .hb
+            .linearize(&y[..y.len() - 1], &exc, self.s.parameter)?;
+        if !lin.regular {
+            return Err(ModelError::SingularMassMatrix);
+        }
+        Ok(lin)
+    }
+}
+
+impl<M: BeamModel> OrbitCorrector for HarmonicCorrector<'_, M> {
+    type Solution = Linearized;
+
+    fn first(&mut self, exc: &Excitation) -> Result<(Vec<f64>, usize), ModelError> {
+        let o = harmonic_orbit(&mut self.hb, exc, None)?;
+        Ok((o.coefficients, o.iterations))
+    }
+
+    fn evaluate(&mut self, y: &[f64]) -> Result<Linearized, ModelError> {
+        self.linearize(y)
+    }
+
+    fn extended_jacobian(&self, sol: &Linearized) -> DMatrix<f64> {
+        sol.jext.clone()
+    }
+
+    fn correct(
+        &mut self,
+        ypred: &[f64],
+        t: &DVector<f64>,
+        h: f64,
+        last_jext: &DMatrix<f64>,
+    ) -> Result<(Vec<f64>, Linearized, usize), String> {
+        let m = ypred.len() - 1;
+        let tol = self.hb.settings().residual_tol;
+        let on_plane = |y: &[f64]| arc_offset(y, ypred, t).abs() < 1e-9 * h.max(1e-3);
+        // Broyden iterations first, on value-only residuals, which cost no derivatives:
+        // the previous point's bordered Jacobian is factored once and its inverse updated
+        // by rank-one factors, H_k = (I + u_{k−1} s_{k−1}ᵀ) ⋯ (I + u_0 s_0ᵀ) H_0. The one
+        // linearisation is at the converged point, where tangent and stability need it.
+        let chord = bordered(last_jext, t).lu();
+        let mut updates: Vec<(DVector<f64>, DVector<f64>)> = Vec::new();
+        let apply = |updates: &[(DVector<f64>, DVector<f64>)], x: &DVector<f64>| {
+            let mut v = chord.solve(x)?;
+            for (u, st) in updates {
+                let f = st.dot(&v);
+                v.axpy(f, u, 1.0);
+            }
+            Some(v)
+        };
+        let mut yk = ypred.to_vec();
+        let mut last_r = f64::INFINITY;
+        let mut iterations = 0;
+        let mut previous: Option<(DVector<f64>, DVector<f64>)> = None;
+        for _ in 0..2 * self.s.max_corrector_iterations {
+            let Ok(exc) = excitation_at(self.base, self.s, &yk) else {
+                break;
+            };
+            let Ok(res) = self.hb.residual(&yk[..m], &exc) else {
+                break;
+            };
+            let r = inf_norm(&res);
+            let arc = arc_offset(&yk, ypred, t);
+            if r < tol && on_plane(&yk) {
+                if let Ok(lin) = self.linearize(&yk) {
+                    if inf_norm(&lin.residual) < tol {
+                        return Ok((yk, lin, iterations));
+                    }
+                }
+                break;
+            }
+            if !r.is_finite() || r > 0.7 * last_r {
+                break;
+            }
+            last_r = r;
+            let g = DVector::from_column_slice(&res).push(arc);
+            if let Some((g_before, step)) = previous.take() {
+                let Some(hy) = apply(&updates, &(&g - &g_before)) else {
+                    break;
+                };
+                let denom = step.dot(&hy);
+                if denom.abs() > 1e-300 {
+                    updates.push(((&step - &hy) / denom, step));
+                }
+            }
+            let Some(dy) = apply(&updates, &(-&g)) else {
+                break;
+            };
+            for i in 0..=m {
+                yk[i] += dy[i];
+            }
+            previous = Some((g, dy));
+            iterations += 1;
+        }
+        // Newton from the predictor with the exact Jacobian at every iterate.
+        let mut yk = ypred.to_vec();
+        let mut last_r = f64::INFINITY;
+        for it in 0..=self.s.max_corrector_iterations {
+            let lin = self.linearize(&yk).map_err(|e| e.to_string())?;
+            let r = inf_norm(&lin.residual);
+            let arc = arc_offset(&yk, ypred, t);
+            if r < tol && on_plane(&yk) {
+                return Ok((yk, lin, iterations + it));
+            }
+            if it == self.s.max_corrector_iterations || !r.is_finite() || (it > 2 && r > last_r) {
+                return Err(format!("corrector did not converge (residual {r:.2e})"));
+            }
+            last_r = r;
+            let g = -DVector::from_column_slice(&lin.residual).push(arc);
+            let dy = bordered(&lin.jext, t)
+                .lu()
+                .solve(&g)
+                .ok_or_else(|| "singular corrector Jacobian".to_string())?;
+            for i in 0..=m {
+                yk[i] += dy[i];
             }
         }
-        let accepted = converged.and_then(|(ev, it)| {
-            let jext = extended_jacobian(&ev.flow);
-            let tn = tangent(&jext, &t)?;
+        unreachable!("the loop returns on its last iteration")
+    }
+
+    fn point(
+        &mut self,
+        y: &[f64],
+        sol: &Linearized,
+        arclength: f64,
+        tangent_parameter: f64,
+        iterations: usize,
+    ) -> BranchPoint {
+        let m = y.len() - 1;
+        let mut exc = *self.base;
+        self.s.parameter.set(&mut exc, y[m]);
+        let multipliers = floquet_multipliers(&self.hb.monodromy(sol));
+        let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
+        let samples = self.hb.settings().peak_samples;
+        let (_, tip) = self.hb.tip_samples(&y[..m], exc.omega, samples);
+        BranchPoint {
+            excitation: exc,
+            parameter_value: y[m],
+            x0: self.hb.state_at(&y[..m], exc.omega, 0.0),
+            arclength,
+            tangent_parameter,
+            stable: max_mod < 1.0,
+            max_floquet_modulus: max_mod,
+            multipliers,
+            peaks: peaks_of(&tip),
+            tip,
+            bifurcation: None,
+            corrector_iterations: iterations,
+        }
+    }
+
+    fn evaluations(&self) -> usize {
+        self.hb.evaluations
+    }
+}
+
+/// t·(y − ypred): how far y is off the corrector's hyperplane.
+fn arc_offset(y: &[f64], ypred: &[f64], t: &DVector<f64>) -> f64 {
+    y.iter()
+        .zip(ypred)
+        .zip(t.iter())
+        .map(|((a, b), c)| (a - b) * c)
+        .sum()
+}
+
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Continues the branch of periodic orbits from `settings.start` to `settings.end`.
+/// `base` holds the fixed excitation values; the continued one is overwritten.
+/// `guess` is the initial state x(0) for the first orbit (zero where `None`).
+pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
+    model: &M,
+    base: &Excitation,
+    settings: &ContinuationSettings,
+    guess: Option<&[f64]>,
+    observer: &mut O,
+) -> Result<Branch, Box<ContinuationError>> {
+    if let Err(e) = validate(settings) {
+        return Err(Box::new(ContinuationError {
+            branch: Branch::default(),
+            error: e,
+        }));
+    }
+    match settings.method {
+        OrbitMethod::Shooting => {
+            let mut corrector = ShootingCorrector {
+                model,
+                base,
+                s: settings,
+                int: Dopri5::new(1),
+                evaluations: 0,
+            };
+            let first = guess.map(|g| {
+                let mut exc = *base;
+                settings.parameter.set(&mut exc, settings.start);
+                periodic_orbit(model, &exc, g, &settings.shooting).map(|o| (o.x0, o.iterations))
+            });
+            drive(&mut corrector, base, settings, first, observer)
+        }
+        OrbitMethod::HarmonicBalance(hs) => {
+            let hb = match HarmonicBalance::new(model, hs) {
+                Ok(hb) => hb,
+                Err(error) => {
+                    return Err(Box::new(ContinuationError {
+                        branch: Branch::default(),
+                        error,
+                    }))
+                }
+            };
+            let mut corrector = HarmonicCorrector {
+                hb,
+                base,
+                s: settings,
+            };
+            let first = guess.map(|g| {
+                let mut exc = *base;
+                settings.parameter.set(&mut exc, settings.start);
+                let o = periodic_orbit(model, &exc, g, &settings.shooting)?;
+                let c = corrector.hb.from_states(&o.samples);
+                harmonic_orbit(&mut corrector.hb, &exc, Some(&c))
+                    .map(|o| (o.coefficients, o.iterations))
+            });
+            drive(&mut corrector, base, settings, first, observer)
+        }
+    }
+}
+
+fn validate(s: &ContinuationSettings) -> Result<(), ModelError> {
+    for (name, v) in [("start", s.start), ("end", s.end)] {
+        if !v.is_finite() {
+            return Err(ModelError::InvalidParameter {
+                name,
+                value: v,
+                reason: "must be finite",
+            });
+        }
+    }
+    if s.start == s.end {
+        return Err(ModelError::EmptyRange {
+            name: s.parameter.name(),
+            start: s.start,
+            end: s.end,
+        });
+    }
+    if !(s.min_step > 0.0 && s.initial_step >= s.min_step && s.max_step >= s.initial_step) {
+        return Err(ModelError::InvalidParameter {
+            name: "step",
+            value: s.initial_step,
+            reason: "need 0 < min_step <= initial_step <= max_step",
+        });
+    }
+    Ok(())
+}
+
+/// The continuation loop, independent of how orbits are discretised. `first` is the first
+/// orbit when the caller already has it (from a guess).
+fn drive<C: OrbitCorrector, O: ContinuationObserver>(
+    corrector: &mut C,
+    base: &Excitation,
+    s: &ContinuationSettings,
+    first: Option<Result<(Vec<f64>, usize), ModelError>>,
+    observer: &mut O,
+) -> Result<Branch, Box<ContinuationError>> {
+    let mut branch = Branch::default();
+    let fail = |mut branch: Branch, error: ModelError, c: &C| {
+        branch.rhs_evaluations = c.evaluations();
+        Err(Box::new(ContinuationError { branch, error }))
+    };
+    let direction = (s.end - s.start).signum();
+    let mut exc = *base;
+    s.parameter.set(&mut exc, s.start);
+    let first = first.unwrap_or_else(|| corrector.first(&exc));
+    let (u0, first_iterations) = match first {
+        Ok(o) => o,
+        Err(e) => return fail(branch, e, corrector),
+    };
+    let mut y: Vec<f64> = u0;
+    y.push(s.start);
+    let m = y.len() - 1;
+    let ev = match corrector.evaluate(&y) {
+        Ok(e) => e,
+        Err(e) => return fail(branch, e, corrector),
+    };
+    let mut seed = DVector::zeros(m + 1);
+    seed[m] = direction;
+    let mut last_jext = corrector.extended_jacobian(&ev);
+    let Some(mut t) = tangent(&last_jext, &seed) else {
+        return fail(branch, ModelError::SingularMassMatrix, corrector);
+    };
+    if t[m] * direction < 0.0 {
+        t = -t;
+    }
+    let p0 = corrector.point(&y, &ev, 0.0, t[m], first_iterations);
+    observer.point(0, &p0, s);
+    branch.points.push(p0);
+    let mut h = s.initial_step;
+    let mut arclength = 0.0;
+    let max_angle = s.max_angle_deg.to_radians();
+    let mut bend: Option<DVector<f64>> = None;
+
+    while branch.points.len() < s.max_points {
+        // Second-order predictor: the tangent bent by the curvature of the last step.
+        let ypred: Vec<f64> = (0..=m)
+            .map(|i| y[i] + h * t[i] + 0.5 * h * h * bend.as_ref().map_or(0.0, |b| b[i]))
+            .collect();
+        let mut outcome = corrector.correct(&ypred, &t, h, &last_jext);
+        if let Ok((yk, _, _)) = &outcome {
+            let dist = distance(yk, &ypred);
+            if dist > 0.5 * h.max(s.min_step) + 1e-8 {
+                outcome = Err(format!(
+                    "corrector left the predictor's neighbourhood ({dist:.2e} for step {h:.2e})"
+                ));
+            }
+        }
+        let accepted = outcome.and_then(|(yk, ev, it)| {
+            let jext = corrector.extended_jacobian(&ev);
+            let tn = tangent(&jext, &t).ok_or_else(|| "singular tangent system".to_string())?;
             let tn = if tn.dot(&t) < 0.0 { -tn } else { tn };
             let angle = tn.dot(&t).clamp(-1.0, 1.0).acos();
             if angle > max_angle && h > s.min_step * 2.0 {
-                reason = format!("tangent turned by {:.1} degrees", angle.to_degrees());
-                return None;
+                return Err(format!(
+                    "tangent turned by {:.1} degrees",
+                    angle.to_degrees()
+                ));
             }
-            Some((ev, it, tn, angle, jext))
+            Ok((yk, ev, it, tn, angle, jext))
         });
-        let Some((ev, it, tn, angle, jext)) = accepted else {
-            branch.rejected_steps += 1;
-            observer.rejected(y[m], h, &reason);
-            h *= 0.5;
-            if h < s.min_step {
-                let error = ModelError::ContinuationStalled {
-                    parameter: s.parameter.name(),
-                    value: y[m],
-                    step: h,
-                    points_kept: branch.points.len(),
-                    reason,
-                };
-                return fail(branch, error);
+        let (yk, ev, it, tn, angle, jext) = match accepted {
+            Ok(a) => a,
+            Err(reason) => {
+                branch.rejected_steps += 1;
+                observer.rejected(y[m], h, &reason);
+                h *= 0.5;
+                if h < s.min_step {
+                    let error = ModelError::ContinuationStalled {
+                        parameter: s.parameter.name(),
+                        value: y[m],
+                        step: h,
+                        points_kept: branch.points.len(),
+                        reason,
+                    };
+                    return fail(branch, error, corrector);
+                }
+                continue;
             }
-            continue;
         };
-        arclength += yk
-            .iter()
-            .zip(&y)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let mut point = make_point(model, base, s, &yk, &ev.flow, arclength, tn[m], it);
+        let travelled = distance(&yk, &y);
+        arclength += travelled;
+        let mut point = corrector.point(&yk, &ev, arclength, tn[m], it);
         let index = branch.points.len();
         if let Some(b) = detect(&branch.points[index - 1], &point, index) {
-            point.bifurcation = Some(b.kind);
-            branch.bifurcations.push(b);
+            // A multiplier through +1 one step before or after the branch turns is that
+            // fold, seen through the stability estimate's own small error.
+            let prev = branch.points[index - 1].bifurcation;
+            match (b.kind, prev) {
+                (BifurcationKind::BranchPoint, Some(BifurcationKind::Fold)) => {}
+                (BifurcationKind::Fold, Some(BifurcationKind::BranchPoint)) => {
+                    branch.bifurcations.pop();
+                    branch.points[index - 1].bifurcation = None;
+                    point.bifurcation = Some(b.kind);
+                    branch.bifurcations.push(b);
+                }
+                _ => {
+                    point.bifurcation = Some(b.kind);
+                    branch.bifurcations.push(b);
+                }
+            }
         }
         observer.point(index, &point, s);
         let passed_end = (yk[m] - s.end) * direction >= 0.0;
         branch.points.push(point);
-        let travelled = yk
-            .iter()
-            .zip(&y)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt();
         bend = Some((&tn - &t) / travelled.max(1e-12));
         y = yk;
         t = tn;
@@ -569,6 +927,7 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
         }
         h = (h * factor).clamp(s.min_step, s.max_step);
     }
+    branch.rhs_evaluations = corrector.evaluations();
     Ok(branch)
 }
 

@@ -4,6 +4,7 @@
 //! Data flow: [`params`] (lab units → the paper's dimensionless groups) → [`basis`] and
 //! [`quadrature`] (clamped–free modes, nested integrals) → [`system`] (M(q) q̈ = f for each
 //! model) → [`integrate`] (adaptive Runge–Kutta) → [`orbit`] (shooting, Floquet) →
+//! [`harmonic`] (harmonic balance, the fast alternative to shooting) →
 //! [`continuation`] (branches through folds) → [`frf`] (the tables the rest of beamscope
 //! reads). Pure numerics: no files, no video.
 
@@ -15,6 +16,7 @@ pub mod basis;
 pub mod continuation;
 pub mod error;
 pub mod frf;
+pub mod harmonic;
 pub mod integrate;
 pub mod linear;
 pub mod orbit;

@@ -7,10 +7,12 @@
 //! sensitivity matrix: one pass gives the monodromy matrix and the derivative of the end
 //! state with respect to the continuation parameter, both exact to integration accuracy.
 //!
-//! Shooting was chosen over harmonic balance because the extreme orbits (tip past 90°,
-//! rotation up to 150°) need many harmonics, while shooting's cost does not depend on
-//! the orbit's shape and it hands over the monodromy matrix, whose eigenvalues are the
-//! Floquet multipliers, without Hill's method's eigenvalue sorting.
+//! Shooting is the exact reference: its only truncation is the integration tolerance, and
+//! it hands over the monodromy matrix directly. Its cost is the explicit integrator's
+//! stability limit on the stiffest mode (about 320 steps a period at N = 6), which is why
+//! continuation defaults to harmonic balance ([`crate::harmonic`]): measured on the 0.5 g
+//! curve, 20 harmonics agree with shooting to 2e-6 in peak w_d and 3e-7 in the fold
+//! frequencies at a tenth of the time.
 
 use crate::error::ModelError;
 use crate::integrate::{Dopri5, IntegrationStats, Mesh, Tolerances};

@@ -20,7 +20,8 @@ pub mod choice;
 use crate::experiment::frf::FrfRow;
 use crate::minimise::golden_section_min;
 use beamscope_model::continuation::{
-    continue_branch, orbits_crossing, Branch, ContinuationObserver, ContinuationSettings, Silent,
+    continue_branch, orbits_crossing, Branch, ContinuationObserver, ContinuationSettings,
+    OrbitMethod, Silent,
 };
 use beamscope_model::orbit::{periodic_orbit, Parameter, PeriodicOrbit, ShootingSettings};
 use beamscope_model::quadrature::QuadratureOrder;
@@ -209,7 +210,8 @@ pub fn solve_response(
         eta_d,
         omega: w0,
     };
-    let settings = ContinuationSettings::frequency_sweep(w0, w1);
+    let mut settings = ContinuationSettings::frequency_sweep(w0, w1);
+    settings.method = OrbitMethod::harmonic_balance();
     let branch = with_model!(&m, mm => continue_branch(mm, &exc, &settings, None, observer))
         .map_err(|e| {
             anyhow::anyhow!(
@@ -222,7 +224,10 @@ pub fn solve_response(
         &groups,
         model,
         branch,
-        format!("solved ({}, eta_d = {eta_d:.6})", model.name()),
+        format!(
+            "solved by harmonic balance ({}, eta_d = {eta_d:.6})",
+            model.name()
+        ),
         started.elapsed().as_secs_f64(),
     ))
 }
@@ -285,6 +290,7 @@ fn continue_in_eta(model: &AnyModel, orbit: &PeriodicOrbit, end: f64) -> Vec<[f6
         max_points: 60,
         max_corrector_iterations: 8,
         shooting: ShootingSettings::default(),
+        method: OrbitMethod::harmonic_balance(),
     };
     let result = with_model!(model, m => continue_branch(
         m,

@@ -14,7 +14,7 @@ use crate::experiment::manifest::{Camera, Level, Manifest, Run, SweepDirection};
 use crate::io::write_atomic;
 use anyhow::{bail, Context};
 use beamscope_model::continuation::{
-    continue_branch, orbits_crossing, ContinuationSettings, Silent,
+    continue_branch, orbits_crossing, ContinuationSettings, OrbitMethod, Silent,
 };
 use beamscope_model::orbit::{Parameter, ShootingSettings};
 use beamscope_model::quadrature::QuadratureOrder;
@@ -149,8 +149,10 @@ pub fn render_experiment(
                 eta_d: spec.eta_d,
                 omega: start,
             };
-            let settings =
+            let mut settings =
                 ContinuationSettings::frequency_sweep(start, groups.omega_from_hz(fmax + 0.3));
+            // the branch only guides the shooting Newton at each run's frequency
+            settings.method = OrbitMethod::harmonic_balance();
             let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
                 .map_err(|e| anyhow::anyhow!("level {}: {}", lv.name, e.error))?;
             let shooting = ShootingSettings {

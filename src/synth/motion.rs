@@ -7,7 +7,7 @@
 
 use beamscope_model::basis::modes;
 use beamscope_model::continuation::{
-    continue_branch, orbits_crossing, ContinuationSettings, Silent,
+    continue_branch, orbits_crossing, ContinuationSettings, OrbitMethod, Silent,
 };
 use beamscope_model::integrate::Tolerances;
 use beamscope_model::orbit::{
@@ -136,7 +136,9 @@ impl ModelMotion {
             eta_d,
             omega: start,
         };
-        let settings = ContinuationSettings::frequency_sweep(start, target);
+        let mut settings = ContinuationSettings::frequency_sweep(start, target);
+        // the branch only guides the shooting Newton at the target frequency
+        settings.method = OrbitMethod::harmonic_balance();
         let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
             .map_err(|e| anyhow::anyhow!("{}", e.error))?;
         let shooting = ShootingSettings {
