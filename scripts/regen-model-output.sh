@@ -13,7 +13,7 @@ run() {
   local name="$1"; shift
   if [ -n "$only" ] && [ "$only" != "$name" ]; then return; fi
   echo "== $name"
-  if ! CI=1 "$bin" solve --eta-d 0.0037 --f-min 8 --f-max 11 --out "$out/$name" "$@"; then
+  if ! CI=1 "$bin" solve --orbits shooting --eta-d 0.0037 --f-min 8 --f-max 11 --out "$out/$name" "$@"; then
     echo "   $name stopped early: its frf.csv keeps the points before the error"
     status=1
   fi

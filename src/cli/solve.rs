@@ -6,8 +6,11 @@
 use crate::cli::progress::ContinuationProgress;
 use crate::io::write_atomic;
 use anyhow::{bail, Context};
-use beamscope_model::continuation::{continue_branch, Bifurcation, Branch, ContinuationSettings};
+use beamscope_model::continuation::{
+    continue_branch, Bifurcation, Branch, ContinuationSettings, OrbitMethod,
+};
 use beamscope_model::frf;
+use beamscope_model::harmonic::HarmonicSettings;
 use beamscope_model::orbit::{periodic_orbit, Parameter, PeriodicOrbit};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::{
@@ -33,6 +36,14 @@ impl From<ModelChoice> for ModelKind {
             ModelChoice::ThirdOrder => ModelKind::ThirdOrder,
         }
     }
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum OrbitChoice {
+    /// Fourier series in the forcing phase (fast; truncated at --harmonics).
+    HarmonicBalance,
+    /// Newton on the time integrator's period map (exact to --rtol; about 10× slower).
+    Shooting,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -85,6 +96,13 @@ pub struct SolveArgs {
     /// Relative (and absolute) integration tolerance.
     #[arg(long, default_value_t = 1e-7)]
     pub rtol: f64,
+    /// How each periodic orbit is computed.
+    #[arg(long, value_enum, default_value_t = OrbitChoice::HarmonicBalance)]
+    pub orbits: OrbitChoice,
+    /// Harmonics kept by harmonic balance (20 matches shooting to 2e-6 in peak w_d on
+    /// the reference curves).
+    #[arg(long, default_value_t = 20)]
+    pub harmonics: usize,
     /// Largest turn of the branch tangent per continuation step, degrees.
     #[arg(long, default_value_t = 8.0)]
     pub max_angle_deg: f64,
@@ -268,6 +286,13 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
     settings.max_angle_deg = a.max_angle_deg;
     settings.shooting.tolerances.rtol = a.rtol;
     settings.shooting.tolerances.atol = a.rtol;
+    if let OrbitChoice::HarmonicBalance = a.orbits {
+        if !(1..=200).contains(&a.harmonics) {
+            bail!("--harmonics must be between 1 and 200, got {}", a.harmonics);
+        }
+        settings.method =
+            OrbitMethod::HarmonicBalance(HarmonicSettings::with_harmonics(a.harmonics));
+    }
     let exc = Excitation {
         a_z,
         eta_d: a.eta_d,
@@ -369,4 +394,61 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::FAILURE);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        solve: SolveArgs,
+    }
+
+    fn args(extra: &[&str], out: &Path) -> SolveArgs {
+        let mut v = vec!["beamscope", "--out", out.to_str().unwrap()];
+        v.extend_from_slice(extra);
+        Cli::try_parse_from(v).unwrap().solve
+    }
+
+    #[test]
+    fn the_default_solve_finds_the_bundled_shooting_folds_by_harmonic_balance() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("solve");
+        let code = run(args(&["--az", "0.3027"], &out)).unwrap();
+        assert_eq!(code, ExitCode::SUCCESS);
+        let read = |p: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+        };
+        let ours = read(&out.join("solve.json"));
+        let bundled = read(
+            &Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("model/frf/fig7-exact-n6-az0.3027/solve.json"),
+        );
+        assert_eq!(ours["continuation"]["method"]["kind"], "harmonic_balance");
+        assert_eq!(bundled["continuation"]["method"]["kind"], "shooting");
+        let folds = |v: &serde_json::Value| -> Vec<f64> {
+            v["folds_and_bifurcations"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|b| b["f_hz"].as_f64().unwrap())
+                .collect()
+        };
+        let (a, b) = (folds(&ours), folds(&bundled));
+        assert_eq!(a.len(), 2, "{a:?}");
+        for (x, y) in a.iter().zip(&b) {
+            assert!(((x - y) / y).abs() < 1e-5, "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn a_harmonic_count_of_zero_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("refused");
+        let e = run(args(&["--az", "0.1", "--harmonics", "0"], &out)).unwrap_err();
+        assert!(e.to_string().contains("--harmonics"), "{e}");
+    }
 }
