@@ -4,7 +4,10 @@
 //! over the number of modes, the quadrature order and the integration tolerance.
 //! Writes bench/solver.json at the workspace root.
 
-use beamscope_model::continuation::{continue_branch, ContinuationSettings, Silent};
+use beamscope_model::continuation::{
+    continue_branch, BifurcationKind, Branch, ContinuationSettings, OrbitMethod, Silent,
+};
+use beamscope_model::harmonic::{harmonic_orbit, HarmonicBalance, HarmonicSettings};
 use beamscope_model::integrate::Tolerances;
 use beamscope_model::orbit::{peaks_of, periodic_orbit, simulate, tip_history, ShootingSettings};
 use beamscope_model::quadrature::QuadratureOrder;
@@ -22,22 +25,58 @@ fn main() {
         eta_d: 0.0037,
         omega: w0,
     };
-    let t = Instant::now();
-    let branch = continue_branch(
-        &model,
-        &exc,
-        &ContinuationSettings::frequency_sweep(w0, w1),
-        None,
-        &mut Silent,
-    )
-    .unwrap();
-    let continuation_s = t.elapsed().as_secs_f64();
-    let peak = branch
-        .points
-        .iter()
-        .map(|p| p.peaks.w_d)
-        .fold(0.0, f64::max);
-    println!("continuation, N=6, a_z=0.3027, 8-11 Hz: {continuation_s:.2} s, {} points, peak w_d {peak:.5}", branch.points.len());
+    // the whole curve, both orbit methods: harmonic balance (the default) and shooting
+    let sweep = |method: OrbitMethod| {
+        let mut settings = ContinuationSettings::frequency_sweep(w0, w1);
+        settings.method = method;
+        let t = Instant::now();
+        let branch = continue_branch(&model, &exc, &settings, None, &mut Silent).unwrap();
+        (t.elapsed().as_secs_f64(), branch)
+    };
+    let summary = |b: &Branch| {
+        let peak = b.points.iter().map(|p| p.peaks.w_d).fold(0.0, f64::max);
+        let folds: Vec<f64> = b
+            .bifurcations
+            .iter()
+            .filter(|x| x.kind == BifurcationKind::Fold)
+            .map(|x| g.hz_from_omega(x.parameter_value))
+            .collect();
+        (peak, folds)
+    };
+    let (shooting_s, branch) = sweep(OrbitMethod::Shooting);
+    let (peak, shot_folds) = summary(&branch);
+    println!(
+        "shooting continuation, N=6, a_z=0.3027, 8-11 Hz: {shooting_s:.2} s, {} points, peak w_d {peak:.6}, folds {shot_folds:.5?} Hz",
+        branch.points.len()
+    );
+    let harmonics: &[usize] = if quick {
+        &[12, 20]
+    } else {
+        &[8, 12, 16, 20, 24]
+    };
+    let mut curve_rows = Vec::new();
+    let mut default_run = None;
+    for &h in harmonics {
+        let set = HarmonicSettings::with_harmonics(h);
+        let (secs, b) = sweep(OrbitMethod::HarmonicBalance(set));
+        let (p, folds) = summary(&b);
+        let fold_err = folds
+            .iter()
+            .zip(&shot_folds)
+            .map(|(a, b)| ((a - b) / b).abs())
+            .fold(0.0, f64::max);
+        let rel = ((p - peak) / peak).abs();
+        println!(
+            "harmonic balance H={h}: {secs:.2} s, {} points, peak w_d {p:.6} ({rel:.1e} from shooting), folds {folds:.5?} Hz ({fold_err:.1e})",
+            b.points.len()
+        );
+        curve_rows.push(format!("{{\"method\":\"harmonic_balance\",\"harmonics\":{h},\"time_samples\":{},\"seconds\":{secs:.3},\"points\":{},\"peak_w_d\":{p:.7},\"peak_w_d_rel_to_shooting\":{rel:.3e},\"fold_hz_rel_to_shooting\":{fold_err:.3e},\"folds\":{}}}", set.time_samples, b.points.len(), folds.len()));
+        if set == HarmonicSettings::default() {
+            default_run = Some((secs, b.points.len(), p, h));
+        }
+    }
+    let (continuation_s, default_points, default_peak, default_h) =
+        default_run.expect("the default harmonics are in the sweep");
 
     // brute force: up and down sweeps, each frequency integrated until the peaks settle
     let n_freq = if quick { 8 } else { 31 };
@@ -129,14 +168,32 @@ fn main() {
         let (s, p) = orbit_for(6, QuadratureOrder::for_modes(6), rtol);
         rows.push(format!("{{\"setting\":\"rtol\",\"value\":{rtol:e},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
     }
+    // harmonic balance per orbit, N = 6, started from the shot orbit's own samples
+    let shot = periodic_orbit(
+        &model,
+        &Excitation { omega, ..exc },
+        &near.x0,
+        &ShootingSettings::default(),
+    )
+    .unwrap();
+    for &h in harmonics {
+        let mut hb = HarmonicBalance::new(&model, HarmonicSettings::with_harmonics(h)).unwrap();
+        let guess = hb.from_states(&shot.samples);
+        let t = Instant::now();
+        let o = harmonic_orbit(&mut hb, &Excitation { omega, ..exc }, Some(&guess)).unwrap();
+        let s = t.elapsed().as_secs_f64();
+        let p = o.peaks;
+        rows.push(format!("{{\"setting\":\"harmonics (balance, N=6)\",\"value\":{h},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+    }
     let brute_json: Vec<String> = brute
         .iter()
         .map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]"))
         .collect();
     let json = format!(
-        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"seconds\": {continuation_s:.3}, \"points\": {}, \"peak_w_d\": {peak:.6}, \"target_seconds\": 2.0}},\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
+        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"method\": \"harmonic_balance\", \"harmonics\": {default_h}, \"seconds\": {continuation_s:.3}, \"points\": {default_points}, \"peak_w_d\": {default_peak:.6}, \"target_seconds\": 2.0}},\n\"continuation_shooting\": {{\"seconds\": {shooting_s:.3}, \"points\": {}, \"peak_w_d\": {peak:.7}, \"folds_hz\": {shot_folds:?}}},\n\"curve_methods\": [\n{}\n],\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         branch.points.len(),
+        curve_rows.join(",\n"),
         brute_json.join(","),
         rows.join(",\n")
     );

@@ -579,20 +579,62 @@ pub fn bench_solver(path: &Path) -> anyhow::Result<Figure> {
             Series::new(format!("varying {s}"), Mark::Circle, palette(i)).with_points(pts)
         })
         .collect();
-    Ok(Figure {
-        name: "bench_solver".into(),
-        caption: "Solver: time per periodic orbit against accuracy".into(),
-        columns: 1,
-        size: (900, 600),
-        panels: vec![Panel {
-            title: format!("reference: {}", v["reference"].as_str().unwrap_or("?")),
-            x_label: "seconds per orbit".into(),
-            y_label: "relative error of peak w_d".into(),
+    let mut panels = vec![Panel {
+        title: format!(
+            "one orbit; reference: {}",
+            v["reference"].as_str().unwrap_or("?")
+        ),
+        x_label: "seconds per orbit".into(),
+        y_label: "relative error of peak w_d".into(),
+        x_log: true,
+        y_log: true,
+        series,
+        ..Default::default()
+    }];
+    // the whole curve by harmonic balance, against the same curve by shooting
+    if let Some(curves) = v["curve_methods"].as_array() {
+        let pick = |key: &str| -> Vec<(f64, f64)> {
+            curves
+                .iter()
+                .filter_map(|c| Some((c["seconds"].as_f64()?, c[key].as_f64()?.max(1e-12))))
+                .collect()
+        };
+        let h: Vec<String> = curves
+            .iter()
+            .filter_map(|c| c["harmonics"].as_u64().map(|h| h.to_string()))
+            .collect();
+        panels.push(Panel {
+            title: format!(
+                "whole 8-11 Hz curve, a_z = 0.3027, N = 6: shooting {:.1} s, brute force {:.0} s, target {:.0} s",
+                v["continuation_shooting"]["seconds"].as_f64().unwrap_or(f64::NAN),
+                v["brute_force_sweeps"]["seconds"].as_f64().unwrap_or(f64::NAN),
+                v["continuation_n6_az0.3027_8_11hz"]["target_seconds"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN),
+            ),
+            x_label: "seconds for the curve (harmonic balance)".into(),
+            y_label: "relative difference from the shot curve".into(),
             x_log: true,
             y_log: true,
-            series,
+            series: vec![
+                Series::new(
+                    format!("peak w_d, H = {}", h.join(", ")),
+                    Mark::Circle,
+                    palette(0),
+                )
+                .with_points(pick("peak_w_d_rel_to_shooting")),
+                Series::new("fold frequencies".to_string(), Mark::Circle, palette(1))
+                    .with_points(pick("fold_hz_rel_to_shooting")),
+            ],
             ..Default::default()
-        }],
+        });
+    }
+    Ok(Figure {
+        name: "bench_solver".into(),
+        caption: "Solver: time against accuracy, per orbit and per curve".into(),
+        columns: panels.len(),
+        size: (900 * panels.len() as u32, 600),
+        panels,
     })
 }
 
