@@ -15,7 +15,7 @@ use crate::harmonic::{harmonic_orbit, HarmonicBalance, HarmonicSettings, Lineari
 use crate::integrate::{Dopri5, Mesh};
 use crate::orbit::{
     floquet_multipliers, flow_with_sensitivities, inf_norm, peaks_of, periodic_orbit,
-    shooting_residual, tip_history, Flow, Parameter, Peaks, ShootingSettings,
+    shooting_residual, tip_history, Flow, Parameter, Peaks, PeriodicOrbit, ShootingSettings,
 };
 use crate::params::Excitation;
 use crate::system::{BeamModel, Tip};
@@ -34,9 +34,18 @@ pub struct ContinuationSettings {
     pub max_points: usize,
     pub max_corrector_iterations: usize,
     pub shooting: ShootingSettings,
+    /// The continued parameter enters the unknowns, and so the arclength and the steps,
+    /// as λ / parameter_scale: a damping of 0.0037 continued with scale 0.0037 moves a few
+    /// per cent a step instead of being swamped by the amplitudes.
+    #[serde(default = "unit_scale")]
+    pub parameter_scale: f64,
     /// How each orbit is discretised.
     #[serde(default)]
     pub method: OrbitMethod,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 /// How a continuation discretises its periodic orbits.
@@ -71,6 +80,7 @@ impl ContinuationSettings {
             max_points: 2000,
             max_corrector_iterations: 8,
             shooting: ShootingSettings::default(),
+            parameter_scale: 1.0,
             method: OrbitMethod::Shooting,
         }
     }
@@ -127,10 +137,14 @@ pub struct BranchPoint {
     /// The bifurcation crossed on the way to this point, if any.
     pub bifurcation: Option<BifurcationKind>,
     pub corrector_iterations: usize,
+    /// The Fourier coefficients, on a branch continued by harmonic balance.
+    pub coefficients: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Default)]
 pub struct Branch {
+    /// How its orbits were computed.
+    pub method: OrbitMethod,
     pub points: Vec<BranchPoint>,
     pub bifurcations: Vec<Bifurcation>,
     pub rejected_steps: usize,
@@ -173,7 +187,8 @@ fn excitation_at(
     y: &[f64],
 ) -> Result<Excitation, ModelError> {
     let mut exc = *base;
-    s.parameter.set(&mut exc, y[y.len() - 1]);
+    s.parameter
+        .set(&mut exc, y[y.len() - 1] * s.parameter_scale);
     exc.validate()?;
     Ok(exc)
 }
@@ -210,12 +225,13 @@ fn bordered(jext: &DMatrix<f64>, t: &DVector<f64>) -> DMatrix<f64> {
     jac
 }
 
-fn extended_jacobian(flow: &Flow) -> DMatrix<f64> {
+fn extended_jacobian(flow: &Flow, scale: f64) -> DMatrix<f64> {
     let m = flow.end.len();
     let mut j = DMatrix::zeros(m, m + 1);
     j.view_mut((0, 0), (m, m))
         .copy_from(&(&flow.monodromy - DMatrix::identity(m, m)));
-    j.view_mut((0, m), (m, 1)).copy_from(&flow.d_parameter);
+    j.view_mut((0, m), (m, 1))
+        .copy_from(&(&flow.d_parameter * scale));
     j
 }
 
@@ -257,14 +273,15 @@ fn make_point<M: BeamModel>(
     iterations: usize,
 ) -> BranchPoint {
     let m = y.len() - 1;
+    let lambda = y[m] * s.parameter_scale;
     let mut exc = *base;
-    s.parameter.set(&mut exc, y[m]);
+    s.parameter.set(&mut exc, lambda);
     let multipliers = floquet_multipliers(&flow.monodromy);
     let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
     let tip = tip_history(model, &flow.samples);
     BranchPoint {
         excitation: exc,
-        parameter_value: y[m],
+        parameter_value: lambda,
         x0: y[..m].to_vec(),
         arclength,
         tangent_parameter,
@@ -275,6 +292,7 @@ fn make_point<M: BeamModel>(
         tip,
         bifurcation: None,
         corrector_iterations: iterations,
+        coefficients: None,
     }
 }
 
@@ -389,7 +407,7 @@ impl<M: BeamModel> OrbitCorrector for ShootingCorrector<'_, M> {
     }
 
     fn extended_jacobian(&self, sol: &Evaluated) -> DMatrix<f64> {
-        extended_jacobian(&sol.flow)
+        extended_jacobian(&sol.flow, self.s.parameter_scale)
     }
 
     fn correct(
@@ -490,7 +508,8 @@ impl<M: BeamModel> OrbitCorrector for ShootingCorrector<'_, M> {
             }
             let mut g = DVector::from_column_slice(&ev.residual).push(arc);
             g.iter_mut().for_each(|v| *v = -*v);
-            let Some(dy) = bordered(&extended_jacobian(&ev.flow), t).lu().solve(&g) else {
+            let jext = extended_jacobian(&ev.flow, s.parameter_scale);
+            let Some(dy) = bordered(&jext, t).lu().solve(&g) else {
                 reason = "singular corrector Jacobian".into();
                 break;
             };
@@ -559,7 +578,10 @@ impl<M: BeamModel> OrbitCorrector for HarmonicCorrector<'_, M> {
     }
 
     fn extended_jacobian(&self, sol: &Linearized) -> DMatrix<f64> {
-        sol.jext.clone()
+        let mut j = sol.jext.clone();
+        let last = j.ncols() - 1;
+        j.column_mut(last).scale_mut(self.s.parameter_scale);
+        j
     }
 
     fn correct(
@@ -645,7 +667,7 @@ impl<M: BeamModel> OrbitCorrector for HarmonicCorrector<'_, M> {
             }
             last_r = r;
             let g = -DVector::from_column_slice(&lin.residual).push(arc);
-            let dy = bordered(&lin.jext, t)
+            let dy = bordered(&self.extended_jacobian(&lin), t)
                 .lu()
                 .solve(&g)
                 .ok_or_else(|| "singular corrector Jacobian".to_string())?;
@@ -665,15 +687,16 @@ impl<M: BeamModel> OrbitCorrector for HarmonicCorrector<'_, M> {
         iterations: usize,
     ) -> BranchPoint {
         let m = y.len() - 1;
+        let lambda = y[m] * self.s.parameter_scale;
         let mut exc = *self.base;
-        self.s.parameter.set(&mut exc, y[m]);
+        self.s.parameter.set(&mut exc, lambda);
         let multipliers = floquet_multipliers(&self.hb.monodromy(sol));
         let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
         let samples = self.hb.settings().peak_samples;
         let (_, tip) = self.hb.tip_samples(&y[..m], exc.omega, samples);
         BranchPoint {
             excitation: exc,
-            parameter_value: y[m],
+            parameter_value: lambda,
             x0: self.hb.state_at(&y[..m], exc.omega, 0.0),
             arclength,
             tangent_parameter,
@@ -684,6 +707,7 @@ impl<M: BeamModel> OrbitCorrector for HarmonicCorrector<'_, M> {
             tip,
             bifurcation: None,
             corrector_iterations: iterations,
+            coefficients: Some(y[..m].to_vec()),
         }
     }
 
@@ -719,12 +743,47 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
     guess: Option<&[f64]>,
     observer: &mut O,
 ) -> Result<Branch, Box<ContinuationError>> {
+    start_branch(model, base, settings, guess.map(Start::State), observer)
+}
+
+/// Continues the branch through a known orbit (at `settings.start`): its own state or,
+/// for harmonic balance, its coefficients where it carries them (no Newton solve to
+/// start), else its sampled states.
+pub fn continue_branch_from<M: BeamModel, O: ContinuationObserver>(
+    model: &M,
+    settings: &ContinuationSettings,
+    orbit: &PeriodicOrbit,
+    observer: &mut O,
+) -> Result<Branch, Box<ContinuationError>> {
+    start_branch(
+        model,
+        &orbit.excitation,
+        settings,
+        Some(Start::Orbit(orbit)),
+        observer,
+    )
+}
+
+enum Start<'a> {
+    State(&'a [f64]),
+    Orbit(&'a PeriodicOrbit),
+}
+
+fn start_branch<M: BeamModel, O: ContinuationObserver>(
+    model: &M,
+    base: &Excitation,
+    settings: &ContinuationSettings,
+    start: Option<Start<'_>>,
+    observer: &mut O,
+) -> Result<Branch, Box<ContinuationError>> {
     if let Err(e) = validate(settings) {
         return Err(Box::new(ContinuationError {
             branch: Branch::default(),
             error: e,
         }));
     }
+    let mut exc = *base;
+    settings.parameter.set(&mut exc, settings.start);
     match settings.method {
         OrbitMethod::Shooting => {
             let mut corrector = ShootingCorrector {
@@ -734,9 +793,11 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
                 int: Dopri5::new(1),
                 evaluations: 0,
             };
-            let first = guess.map(|g| {
-                let mut exc = *base;
-                settings.parameter.set(&mut exc, settings.start);
+            let first = start.map(|st| {
+                let g = match st {
+                    Start::State(g) => g,
+                    Start::Orbit(o) => &o.x0,
+                };
                 periodic_orbit(model, &exc, g, &settings.shooting).map(|o| (o.x0, o.iterations))
             });
             drive(&mut corrector, base, settings, first, observer)
@@ -756,11 +817,18 @@ pub fn continue_branch<M: BeamModel, O: ContinuationObserver>(
                 base,
                 s: settings,
             };
-            let first = guess.map(|g| {
-                let mut exc = *base;
-                settings.parameter.set(&mut exc, settings.start);
-                let o = periodic_orbit(model, &exc, g, &settings.shooting)?;
-                let c = corrector.hb.from_states(&o.samples);
+            let unknowns = corrector.hb.unknowns();
+            let first = start.map(|st| {
+                let c = match st {
+                    Start::Orbit(o) => match &o.coefficients {
+                        Some(c) if c.len() == unknowns => c.clone(),
+                        _ => corrector.hb.from_states(&o.samples),
+                    },
+                    Start::State(g) => {
+                        let o = periodic_orbit(model, &exc, g, &settings.shooting)?;
+                        corrector.hb.from_states(&o.samples)
+                    }
+                };
                 harmonic_orbit(&mut corrector.hb, &exc, Some(&c))
                     .map(|o| (o.coefficients, o.iterations))
             });
@@ -778,6 +846,13 @@ fn validate(s: &ContinuationSettings) -> Result<(), ModelError> {
                 reason: "must be finite",
             });
         }
+    }
+    if !(s.parameter_scale.is_finite() && s.parameter_scale > 0.0) {
+        return Err(ModelError::InvalidParameter {
+            name: "parameter_scale",
+            value: s.parameter_scale,
+            reason: "must be positive and finite",
+        });
     }
     if s.start == s.end {
         return Err(ModelError::EmptyRange {
@@ -805,7 +880,10 @@ fn drive<C: OrbitCorrector, O: ContinuationObserver>(
     first: Option<Result<(Vec<f64>, usize), ModelError>>,
     observer: &mut O,
 ) -> Result<Branch, Box<ContinuationError>> {
-    let mut branch = Branch::default();
+    let mut branch = Branch {
+        method: s.method,
+        ..Branch::default()
+    };
     let fail = |mut branch: Branch, error: ModelError, c: &C| {
         branch.rhs_evaluations = c.evaluations();
         Err(Box::new(ContinuationError { branch, error }))
@@ -819,7 +897,8 @@ fn drive<C: OrbitCorrector, O: ContinuationObserver>(
         Err(e) => return fail(branch, e, corrector),
     };
     let mut y: Vec<f64> = u0;
-    y.push(s.start);
+    let scale = s.parameter_scale;
+    y.push(s.start / scale);
     let m = y.len() - 1;
     let ev = match corrector.evaluate(&y) {
         Ok(e) => e,
@@ -834,7 +913,8 @@ fn drive<C: OrbitCorrector, O: ContinuationObserver>(
     if t[m] * direction < 0.0 {
         t = -t;
     }
-    let p0 = corrector.point(&y, &ev, 0.0, t[m], first_iterations);
+    // dλ/ds for the fold interpolation, in the parameter's own units
+    let p0 = corrector.point(&y, &ev, 0.0, t[m] * scale, first_iterations);
     observer.point(0, &p0, s);
     branch.points.push(p0);
     let mut h = s.initial_step;
@@ -873,12 +953,12 @@ fn drive<C: OrbitCorrector, O: ContinuationObserver>(
             Ok(a) => a,
             Err(reason) => {
                 branch.rejected_steps += 1;
-                observer.rejected(y[m], h, &reason);
+                observer.rejected(y[m] * scale, h, &reason);
                 h *= 0.5;
                 if h < s.min_step {
                     let error = ModelError::ContinuationStalled {
                         parameter: s.parameter.name(),
-                        value: y[m],
+                        value: y[m] * scale,
                         step: h,
                         points_kept: branch.points.len(),
                         reason,
@@ -890,7 +970,7 @@ fn drive<C: OrbitCorrector, O: ContinuationObserver>(
         };
         let travelled = distance(&yk, &y);
         arclength += travelled;
-        let mut point = corrector.point(&yk, &ev, arclength, tn[m], it);
+        let mut point = corrector.point(&yk, &ev, arclength, tn[m] * scale, it);
         let index = branch.points.len();
         if let Some(b) = detect(&branch.points[index - 1], &point, index) {
             // A multiplier through +1 one step before or after the branch turns is that
@@ -911,7 +991,7 @@ fn drive<C: OrbitCorrector, O: ContinuationObserver>(
             }
         }
         observer.point(index, &point, s);
-        let passed_end = (yk[m] - s.end) * direction >= 0.0;
+        let passed_end = (yk[m] * scale - s.end) * direction >= 0.0;
         branch.points.push(point);
         bend = Some((&tn - &t) / travelled.max(1e-12));
         y = yk;
@@ -958,6 +1038,64 @@ pub fn orbit_at<M: BeamModel>(
     periodic_orbit(model, &exc, &nearest.x0, shooting)
 }
 
+/// Like [`orbits_crossing`], but on a branch continued by harmonic balance each orbit is
+/// balanced (from the neighbours' interpolated coefficients) instead of shot: about 20
+/// times cheaper, and as accurate as the branch itself. Other branches are shot.
+pub fn balanced_orbits_crossing<M: BeamModel>(
+    model: &M,
+    branch: &Branch,
+    value: f64,
+    parameter: Parameter,
+) -> Vec<crate::orbit::PeriodicOrbit> {
+    let OrbitMethod::HarmonicBalance(hs) = branch.method else {
+        return orbits_crossing(
+            model,
+            branch,
+            value,
+            parameter,
+            &ShootingSettings::default(),
+        );
+    };
+    let Ok(mut hb) = HarmonicBalance::new(model, hs) else {
+        return Vec::new();
+    };
+    crossings(branch, value)
+        .filter_map(|(a, b, frac)| {
+            let (ca, cb) = (a.coefficients.as_ref()?, b.coefficients.as_ref()?);
+            let guess: Vec<f64> = ca.iter().zip(cb).map(|(x, y)| x + frac * (y - x)).collect();
+            let mut exc = a.excitation;
+            parameter.set(&mut exc, value);
+            harmonic_orbit(&mut hb, &exc, Some(&guess))
+                .ok()
+                .map(|o| o.into_periodic(&hb))
+        })
+        .collect()
+}
+
+/// The segments of the branch that cross `value`, in branch order, with the fraction of
+/// the way from the first point to the second.
+fn crossings(
+    branch: &Branch,
+    value: f64,
+) -> impl Iterator<Item = (&BranchPoint, &BranchPoint, f64)> + '_ {
+    let segments = branch.points.len().saturating_sub(1);
+    branch
+        .points
+        .windows(2)
+        .enumerate()
+        .filter_map(move |(i, w)| {
+            let (a, b) = (w[0].parameter_value, w[1].parameter_value);
+            if (a - value) * (b - value) > 0.0 || a == b {
+                return None;
+            }
+            // A value exactly on a point lies on two segments: the next segment takes it.
+            if b == value && i + 1 < segments {
+                return None;
+            }
+            Some((&w[0], &w[1], (value - a) / (b - a)))
+        })
+}
+
 /// Every orbit of the branch at `value` of `parameter`, one per branch segment that crosses
 /// it, in the order the branch passes them: inside an overhang of a frequency sweep the
 /// first is the branch a sweep up reaches and the last the one a sweep down reaches.
@@ -970,29 +1108,16 @@ pub fn orbits_crossing<M: BeamModel>(
     parameter: Parameter,
     shooting: &ShootingSettings,
 ) -> Vec<crate::orbit::PeriodicOrbit> {
-    let mut out = Vec::new();
-    let segments = branch.points.len().saturating_sub(1);
-    for (i, w) in branch.points.windows(2).enumerate() {
-        let (a, b) = (w[0].parameter_value, w[1].parameter_value);
-        if (a - value) * (b - value) > 0.0 || a == b {
-            continue;
-        }
-        // A value exactly on a point lies on two segments: the next segment takes it.
-        if b == value && i + 1 < segments {
-            continue;
-        }
-        let frac = (value - a) / (b - a);
-        let guess: Vec<f64> = w[0]
-            .x0
-            .iter()
-            .zip(&w[1].x0)
-            .map(|(x, y)| x + frac * (y - x))
-            .collect();
-        let mut exc = w[0].excitation;
-        parameter.set(&mut exc, value);
-        if let Ok(o) = periodic_orbit(model, &exc, &guess, shooting) {
-            out.push(o);
-        }
-    }
-    out
+    crossings(branch, value)
+        .filter_map(|(a, b, frac)| {
+            let guess: Vec<f64> =
+                a.x0.iter()
+                    .zip(&b.x0)
+                    .map(|(x, y)| x + frac * (y - x))
+                    .collect();
+            let mut exc = a.excitation;
+            parameter.set(&mut exc, value);
+            periodic_orbit(model, &exc, &guess, shooting).ok()
+        })
+        .collect()
 }

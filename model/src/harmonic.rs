@@ -29,7 +29,7 @@
 
 use crate::error::ModelError;
 use crate::orbit::{
-    floquet_multipliers, inf_norm, peaks_of, phases, tip_history, Parameter, Peaks,
+    floquet_multipliers, inf_norm, peaks_of, phases, tip_history, Parameter, Peaks, PeriodicOrbit,
 };
 use crate::params::Excitation;
 use crate::scalar::{solve_in_place, Dual, Scalar};
@@ -185,15 +185,15 @@ fn interpolation(s: usize, steps: usize, nodes: &[f64]) -> DMatrix<f64> {
     let h = 2.0 * PI / steps as f64;
     let half = s / 2;
     let per = nodes.len();
+    // 1 + 2 Σ_{q<S/2} cos qd + cos (S/2)d = sin(S d/2) cot(d/2), the cardinal function
     DMatrix::from_fn(per * steps, s, |row, j| {
         let theta = ((row / per) as f64 + nodes[row % per]) * h;
         let d = theta - 2.0 * PI * j as f64 / s as f64;
-        let mut w = 1.0;
-        for q in 1..half {
-            w += 2.0 * (q as f64 * d).cos();
+        let half_d = 0.5 * d;
+        if half_d.sin().abs() < 1e-12 {
+            return 1.0;
         }
-        w += (half as f64 * d).cos();
-        w / s as f64
+        (half as f64 * d).sin() / half_d.tan() / s as f64
     })
 }
 
@@ -611,6 +611,28 @@ pub struct HarmonicOrbit {
 }
 
 impl HarmonicOrbit {
+    /// The orbit in the form shooting delivers it: states and tip values at
+    /// `peak_samples` phases, the residual as its closure.
+    pub fn into_periodic<M: BeamModel>(self, hb: &HarmonicBalance<'_, M>) -> PeriodicOrbit {
+        let (samples, _) = hb.tip_samples(
+            &self.coefficients,
+            self.excitation.omega,
+            hb.settings.peak_samples,
+        );
+        PeriodicOrbit {
+            excitation: self.excitation,
+            x0: self.x0,
+            closure: self.residual,
+            iterations: self.iterations,
+            monodromy: self.monodromy,
+            multipliers: self.multipliers,
+            samples,
+            tip: self.tip,
+            peaks: self.peaks,
+            coefficients: Some(self.coefficients),
+        }
+    }
+
     pub fn max_floquet_modulus(&self) -> f64 {
         self.multipliers.first().map(|m| m.norm()).unwrap_or(0.0)
     }
@@ -756,6 +778,26 @@ mod tests {
                 worst < 1e-6 * scale,
                 "{parameter:?}: Jacobian off finite differences by {worst:.3e} (scale {scale:.3e})"
             );
+        }
+    }
+
+    #[test]
+    fn the_interpolation_weights_reproduce_every_harmonic_the_samples_carry() {
+        let s = 16;
+        let w = interpolation(s, 5, &RADAU_C);
+        for k in 0..s / 2 {
+            let f = |t: f64| (k as f64 * t).cos() + 0.5 * (k as f64 * t).sin();
+            for row in 0..w.nrows() {
+                let theta = ((row / 3) as f64 + RADAU_C[row % 3]) * 2.0 * PI / 5.0;
+                let got: f64 = (0..s)
+                    .map(|j| w[(row, j)] * f(2.0 * PI * j as f64 / s as f64))
+                    .sum();
+                assert!(
+                    (got - f(theta)).abs() < 1e-12,
+                    "harmonic {k}: {got} vs {}",
+                    f(theta)
+                );
+            }
         }
     }
 

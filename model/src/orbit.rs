@@ -463,6 +463,8 @@ pub struct PeriodicOrbit {
     pub samples: Vec<Vec<f64>>,
     pub tip: Vec<Tip>,
     pub peaks: Peaks,
+    /// The Fourier coefficients, when harmonic balance found the orbit.
+    pub coefficients: Option<Vec<f64>>,
 }
 
 impl PeriodicOrbit {
@@ -527,6 +529,7 @@ pub fn periodic_orbit<M: BeamModel>(
                 peaks: peaks_of(&tip),
                 tip,
                 samples: flow.samples,
+                coefficients: None,
             });
         }
         let jac = flow.monodromy - DMatrix::identity(m, m);

@@ -3,9 +3,11 @@
 //! two close folds of the 0.2 g curve against the bundled shooting solution.
 
 use beamscope_model::continuation::{
-    continue_branch, BifurcationKind, ContinuationSettings, OrbitMethod, Silent,
+    balanced_orbits_crossing, continue_branch, continue_branch_from, orbits_crossing,
+    BifurcationKind, ContinuationSettings, OrbitMethod, Silent,
 };
 use beamscope_model::harmonic::HarmonicSettings;
+use beamscope_model::orbit::Parameter;
 use beamscope_model::orbit::{periodic_orbit, ShootingSettings};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::{BeamGroups, ExactModel, Excitation};
@@ -128,4 +130,100 @@ fn harmonic_balance_resolves_the_two_close_folds_of_the_02g_curve() {
         ((peak - shot_peak) / shot_peak).abs() < 1e-4,
         "{peak} vs {shot_peak}"
     );
+}
+
+#[test]
+fn balanced_crossings_and_eta_continuation_match_shooting_inside_the_overhang() {
+    let g = BeamGroups::reference();
+    let model = ExactModel::new(g, 4, QuadratureOrder::for_modes(4));
+    let (w0, w1) = (g.omega_from_hz(9.0), g.omega_from_hz(9.8));
+    let exc = Excitation {
+        a_z: 0.3027,
+        eta_d: 0.0037,
+        omega: w0,
+    };
+    let mut s = ContinuationSettings::frequency_sweep(w0, w1);
+    harmonic_sweep(&mut s);
+    let branch = continue_branch(&model, &exc, &s, None, &mut Silent).expect("continuation");
+    let omega = g.omega_from_hz(9.47);
+    let balanced = balanced_orbits_crossing(&model, &branch, omega, Parameter::Omega);
+    let shot = orbits_crossing(
+        &model,
+        &branch,
+        omega,
+        Parameter::Omega,
+        &ShootingSettings::default(),
+    );
+    assert_eq!(
+        balanced.len(),
+        3,
+        "inside the overhang: upper, middle and lower orbits"
+    );
+    assert_eq!(shot.len(), 3);
+    for (b, o) in balanced.iter().zip(&shot) {
+        assert!(((b.peaks.w_d - o.peaks.w_d) / o.peaks.w_d).abs() < 2e-5);
+        assert!(((b.peaks.u_d - o.peaks.u_d) / o.peaks.u_d).abs() < 2e-5);
+        assert_eq!(b.stable(), o.stable());
+        assert!(b.coefficients.is_some() && o.coefficients.is_none());
+    }
+    assert_eq!(
+        balanced.iter().map(|o| o.stable()).collect::<Vec<_>>(),
+        [true, false, true]
+    );
+    // continuing the upper orbit in η_d from its own coefficients, and the shot one by
+    // shooting, gives the same response to the damping
+    let eta = |method: OrbitMethod, orbit| {
+        let settings = ContinuationSettings {
+            parameter: Parameter::EtaD,
+            start: 0.0037,
+            end: 0.0030,
+            initial_step: 0.03,
+            min_step: 1e-6,
+            max_step: 0.06,
+            max_angle_deg: 10.0,
+            max_points: 60,
+            max_corrector_iterations: 8,
+            shooting: ShootingSettings::default(),
+            parameter_scale: 0.0037,
+            method,
+        };
+        continue_branch_from(&model, &settings, orbit, &mut Silent).expect("η continuation")
+    };
+    let hb = eta(OrbitMethod::harmonic_balance(), &balanced[0]);
+    let sh = eta(OrbitMethod::Shooting, &shot[0]);
+    assert_eq!(
+        hb.points[0].corrector_iterations, 0,
+        "started from its own coefficients"
+    );
+    let last = hb.points.last().unwrap();
+    assert!(
+        last.parameter_value <= 0.0030,
+        "reached η = {}",
+        last.parameter_value
+    );
+    // the shot branch at each balanced point's η, linearly between its points
+    let shot_end = sh.points.last().unwrap().parameter_value;
+    let mut compared = 0;
+    for p in hb.points.iter().filter(|p| p.parameter_value >= shot_end) {
+        let v = p.parameter_value;
+        let i = sh
+            .points
+            .iter()
+            .position(|q| q.parameter_value <= v)
+            .unwrap();
+        let shot_w = if i == 0 {
+            sh.points[0].peaks.w_d
+        } else {
+            let (a, b) = (&sh.points[i - 1], &sh.points[i]);
+            let t = (v - a.parameter_value) / (b.parameter_value - a.parameter_value);
+            a.peaks.w_d + t * (b.peaks.w_d - a.peaks.w_d)
+        };
+        assert!(
+            ((p.peaks.w_d - shot_w) / shot_w).abs() < 1e-3,
+            "at η = {v}: {} vs {shot_w}",
+            p.peaks.w_d
+        );
+        compared += 1;
+    }
+    assert!(compared >= 5, "{compared} points compared");
 }

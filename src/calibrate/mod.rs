@@ -20,12 +20,13 @@ pub mod choice;
 use crate::experiment::frf::FrfRow;
 use crate::minimise::golden_section_min;
 use beamscope_model::continuation::{
-    continue_branch, orbits_crossing, Branch, ContinuationObserver, ContinuationSettings,
-    OrbitMethod, Silent,
+    balanced_orbits_crossing, continue_branch, continue_branch_from, orbits_crossing, Branch,
+    ContinuationObserver, ContinuationSettings, OrbitMethod, Silent,
 };
+use beamscope_model::harmonic::{harmonic_orbit, HarmonicBalance, HarmonicSettings};
 use beamscope_model::orbit::{periodic_orbit, Parameter, PeriodicOrbit, ShootingSettings};
 use beamscope_model::quadrature::QuadratureOrder;
-use beamscope_model::{with_model, AnyModel, BeamGroups, Excitation, ModelKind};
+use beamscope_model::{with_model, AnyModel, BeamGroups, BeamModel, Excitation, ModelKind};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -275,6 +276,15 @@ impl EtaTable {
     }
 }
 
+/// The orbit at `exc` by harmonic balance from the straight beam (single-valued
+/// responses far from resonance), in shooting's form.
+fn balanced_orbit_from_rest<M: BeamModel>(model: &M, exc: &Excitation) -> Option<PeriodicOrbit> {
+    let mut hb = HarmonicBalance::new(model, HarmonicSettings::default()).ok()?;
+    harmonic_orbit(&mut hb, exc, None)
+        .ok()
+        .map(|o| o.into_periodic(&hb))
+}
+
 /// Continues `orbit` in η_d from its value to `end`, keeping the stable points until the
 /// branch turns back (a fold in η) or loses stability.
 fn continue_in_eta(model: &AnyModel, orbit: &PeriodicOrbit, end: f64) -> Vec<[f64; 4]> {
@@ -283,22 +293,19 @@ fn continue_in_eta(model: &AnyModel, orbit: &PeriodicOrbit, end: f64) -> Vec<[f6
         parameter: Parameter::EtaD,
         start,
         end,
-        initial_step: 0.03 * start,
-        min_step: 1e-5 * start,
-        max_step: 0.06 * start,
+        // steps in η relative to its start: near resonance the amplitudes change about
+        // as fast as η, so a step of a few per cent moves both alike
+        initial_step: 0.03,
+        min_step: 1e-5,
+        max_step: 0.06,
         max_angle_deg: 10.0,
         max_points: 60,
         max_corrector_iterations: 8,
         shooting: ShootingSettings::default(),
+        parameter_scale: start,
         method: OrbitMethod::harmonic_balance(),
     };
-    let result = with_model!(model, m => continue_branch(
-        m,
-        &orbit.excitation,
-        &settings,
-        Some(&orbit.x0),
-        &mut Silent
-    ));
+    let result = with_model!(model, m => continue_branch_from(m, &settings, orbit, &mut Silent));
     let branch = match result {
         Ok(b) => b,
         Err(e) => e.branch,
@@ -496,7 +503,6 @@ pub fn calibrate(
         .branch
         .as_ref()
         .expect("solved responses keep their branch");
-    let shooting = ShootingSettings::default();
     progress("assigning runs to branches and continuing each in eta_d");
     let t = std::time::Instant::now();
     let (lo, hi) = (
@@ -540,8 +546,8 @@ pub fn calibrate(
         .map(|&k| {
             let p = &points[k];
             let omega = groups.omega_from_hz(p.f_hz);
-            let orbits: Vec<PeriodicOrbit> = with_model!(&model, m => orbits_crossing(
-                m, branch, omega, Parameter::Omega, &shooting
+            let orbits: Vec<PeriodicOrbit> = with_model!(&model, m => balanced_orbits_crossing(
+                m, branch, omega, Parameter::Omega
             ))
             .into_iter()
             .filter(|o| o.stable())
@@ -554,9 +560,7 @@ pub fn calibrate(
                     eta_d: eta1,
                     omega,
                 };
-                let zero = vec![0.0; 2 * settings.model.n_modes];
-                with_model!(&model, m => periodic_orbit(m, &exc, &zero, &shooting))
-                    .ok()
+                with_model!(&model, m => balanced_orbit_from_rest(m, &exc))
                     .filter(|o| o.stable())
                     .into_iter()
                     .collect()
@@ -690,12 +694,11 @@ fn stable_at_runs(response: &ModelResponse, rows: &[FrfRow]) -> Vec<Vec<Response
         return rows.iter().map(|r| response.stable_at(r.f_hz)).collect();
     };
     let model = spec.build(*groups);
-    let shooting = ShootingSettings::default();
     rows.par_iter()
         .map(|r| {
             let omega = groups.omega_from_hz(r.f_hz);
-            let exact: Vec<ResponsePoint> = with_model!(&model, m => orbits_crossing(
-                m, branch, omega, Parameter::Omega, &shooting
+            let exact: Vec<ResponsePoint> = with_model!(&model, m => balanced_orbits_crossing(
+                m, branch, omega, Parameter::Omega
             ))
             .into_iter()
             .filter(|o| o.stable())
