@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
-# Writes bench/solver.json, bench/extract.json, bench/calibrate.json and
+# Writes bench/solver.json, bench/render.json, bench/extract.json, bench/calibrate.json and
 # bench/boundaries.json, and draws
 # bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|extract|calibrate|boundaries
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +17,30 @@ trap 'rm -rf "$work"' EXIT
 if want solver; then
 echo "== solver"
 cargo bench -q -p beamscope-model --bench solver
+fi
+if want render; then
+echo "== rendering speed (moderate scene, 1024x1024, 8 sub-exposures, 2 cores)"
+frames=${BEAMSCOPE_BENCH_RENDER_FRAMES:-800}
+mkdir -p "$work/render"
+sed "s/^frames = .*/frames = $frames/" fixtures/scenes/moderate.toml > "$work/render/scene.toml"
+start=$(date +%s.%N)
+CI=1 target/release/beamscope synth "$work/render/scene.toml" --out "$work/render" >/dev/null 2>&1
+end=$(date +%s.%N)
+python3 - "$work/render/moderate.scene.json" "$frames" "$(python3 -c "print($end-$start)")" <<'PY' > bench/render.json
+import json, sys
+s = json.load(open(sys.argv[1]))
+o = s["scene"]["optics"]
+print(json.dumps({
+    "scene": "fixtures/scenes/moderate.toml", "frames": int(sys.argv[2]),
+    "width": s["scene"]["camera"]["width"], "height": s["scene"]["camera"]["height"],
+    "motion_samples": o["motion_samples"], "analytic_pixels": o["analytic_pixels"],
+    "render_frames_per_second": s["frames_per_second_rendered"],
+    "command_seconds_including_model_and_truth": float(sys.argv[3]),
+    "target_frames_per_second": 100,
+}, indent=1))
+PY
+cat bench/render.json
+rm -rf "$work/render"
 fi
 if want extract; then
 echo "== extraction speed"

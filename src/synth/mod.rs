@@ -408,6 +408,9 @@ struct Renderer<'a> {
     hot: Vec<usize>,
     /// background illumination (before flicker), per pixel
     illumination: Vec<f32>,
+    /// the clutter's shading: a window-frame post by column, a bar by row
+    clutter_columns: Vec<f32>,
+    clutter_rows: Vec<f32>,
 }
 
 impl<'a> Renderer<'a> {
@@ -433,7 +436,18 @@ impl<'a> Renderer<'a> {
             scene.beam.thickness_mm / scene.camera.mm_per_px,
             o.blur_sigma_px,
         );
+        let ramp = |d: f64| {
+            (0.5 * (1.0 + raster::erf(d / (o.blur_sigma_px.max(0.3) * std::f64::consts::SQRT_2))))
+                as f32
+        };
+        let (clutter_x, clutter_y) = (0.12 * w as f64, 0.10 * h as f64);
+        let clutter_columns = (0..w).map(|x| ramp(clutter_x - x as f64) * 0.6).collect();
+        let clutter_rows = (0..h)
+            .map(|y| ramp(8.0 - (y as f64 - clutter_y).abs()) * 0.4)
+            .collect();
         Renderer {
+            clutter_columns,
+            clutter_rows,
             scene,
             motion,
             pixel_profile: o
@@ -478,39 +492,61 @@ impl<'a> Renderer<'a> {
         ];
         let clamp_axis = [up[0], up[1]];
         let clamp_r = clamp_half_len.max(clamp_half_w) * 1.5 + 2.0;
-        let clutter_x = 0.12 * w as f64;
-        let clutter_y = 0.10 * h as f64;
         let mut rng = Rng::new(o.seed ^ (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let shot_gain = if o.full_well_e > 0.0 {
             255.0 / o.full_well_e
         } else {
             0.0
         };
-        let mut out = vec![0.0f32; w * h];
         let (light, dark) = (o.light_dn as f32, o.dark_dn as f32);
-        let ramp = |d: f64| {
-            (0.5 * (1.0 + raster::erf(d / (o.blur_sigma_px.max(0.3) * std::f64::consts::SQRT_2))))
-                as f32
+        let (bits, scale, max) = match s.format {
+            OutputFormat::Mraw8 | OutputFormat::Png | OutputFormat::Tiff | OutputFormat::Mkv => {
+                (8, 1.0f32, 255.0f32)
+            }
+            OutputFormat::Mraw12 | OutputFormat::Mraw16 => (12, 16.0, 4095.0),
+        };
+        // round half away from zero, then clamp: written out because f32::round is a
+        // library call here (4 % of the render); exact for the clamped range
+        let quant = |v: f32| {
+            let c = (v * scale).clamp(0.0, max);
+            let t = c as u32;
+            if c - t as f32 >= 0.5 {
+                t + 1
+            } else {
+                t
+            }
+        };
+        let read2 = (o.read_noise_dn * o.read_noise_dn) as f32;
+        let flicker = flicker as f32;
+        // One pass per pixel, in the order the noise generator is drawn: illumination,
+        // the beam's coverage, clutter, the clamp, then shot and read noise and the
+        // quantisation, straight into the output pixels.
+        let mut row_out = vec![0.0f32; w];
+        let mut pixels = if bits == 8 {
+            Pixels::U8(vec![0; w * h])
+        } else {
+            Pixels::U16(vec![0; w * h])
         };
         for y in 0..h {
+            let fy = y as f64;
+            let bar = self.clutter_rows.get(y).copied().unwrap_or(0.0);
+            let near_clamp_row = (fy - clamp_centre[1]).abs() < clamp_r;
+            let illumination = &self.illumination[y * w..(y + 1) * w];
+            let coverage = &canvas.coverage[y * w..(y + 1) * w];
             for x in 0..w {
-                let i = y * w + x;
-                let illum = self.illumination[i] * flicker as f32;
-                let cov = canvas.coverage[i].min(1.0);
+                let illum = illumination[x] * flicker;
+                let cov = coverage[x].min(1.0);
                 let mut v = match o.polarity {
                     Polarity::Dark => illum * (light - (light - dark) * cov),
                     Polarity::Bright => illum * (dark + (light - dark) * cov),
                 };
                 if o.clutter {
                     // a dark window-frame post on the left and a bar across the top
-                    let post = ramp(clutter_x - x as f64) * 0.6;
-                    let bar = ramp(8.0 - (y as f64 - clutter_y).abs()) * 0.4;
-                    let shade = 1.0 - post.max(bar);
+                    let shade = 1.0 - self.clutter_columns[x].max(bar);
                     v *= shade;
                 }
-                let (fx, fy) = (x as f64, y as f64);
-                if (fx - clamp_centre[0]).abs() < clamp_r && (fy - clamp_centre[1]).abs() < clamp_r
-                {
+                let fx = x as f64;
+                if near_clamp_row && (fx - clamp_centre[0]).abs() < clamp_r {
                     let c = rectangle_cover(
                         fx,
                         fy,
@@ -522,30 +558,30 @@ impl<'a> Renderer<'a> {
                     ) as f32;
                     v = v * (1.0 - c) + c * s.clamp.level_dn as f32 * illum;
                 }
-                out[i] = v;
+                let sigma = (v.max(0.0) * shot_gain as f32 + read2).sqrt();
+                let (n1, _) = self.normals.sample(&mut rng);
+                row_out[x] = v + sigma * n1;
+            }
+            match &mut pixels {
+                Pixels::U8(p) => {
+                    for (d, &v) in p[y * w..(y + 1) * w].iter_mut().zip(&row_out) {
+                        *d = quant(v) as u8;
+                    }
+                }
+                Pixels::U16(p) => {
+                    for (d, &v) in p[y * w..(y + 1) * w].iter_mut().zip(&row_out) {
+                        *d = quant(v) as u16;
+                    }
+                }
             }
         }
-        let read2 = (o.read_noise_dn * o.read_noise_dn) as f32;
-        for v in out.iter_mut() {
-            let sigma = (v.max(0.0) * shot_gain as f32 + read2).sqrt();
-            let (n1, _) = self.normals.sample(&mut rng);
-            *v += sigma * n1;
-        }
+        let hot = quant(255.0);
         for &p in &self.hot {
-            out[p] = 255.0;
-        }
-        let (bits, scale, max) = match s.format {
-            OutputFormat::Mraw8 | OutputFormat::Png | OutputFormat::Tiff | OutputFormat::Mkv => {
-                (8, 1.0f32, 255.0f32)
+            match &mut pixels {
+                Pixels::U8(px) => px[p] = hot as u8,
+                Pixels::U16(px) => px[p] = hot as u16,
             }
-            OutputFormat::Mraw12 | OutputFormat::Mraw16 => (12, 16.0, 4095.0),
-        };
-        let quant = |v: f32| (v * scale).round().clamp(0.0, max);
-        let pixels = if bits == 8 {
-            Pixels::U8(out.iter().map(|&v| quant(v) as u8).collect())
-        } else {
-            Pixels::U16(out.iter().map(|&v| quant(v) as u16).collect())
-        };
+        }
         Frame {
             index,
             time_s: Some(t - s.start_time_s),
@@ -659,34 +695,58 @@ pub fn render_motion(
             )
         }
     };
-    let batch = 2 * rayon::current_num_threads().max(1);
-    let mut done = 0;
-    while done < scene.frames {
-        let end = (done + batch).min(scene.frames);
-        let frames: Vec<Frame> = (done..end)
-            .into_par_iter()
-            .map_init(
-                || CoverageCanvas::new(w, h),
-                |canvas, i| renderer.frame(i, canvas),
-            )
-            .collect();
-        for f in &frames {
-            match &mut sink {
-                Sink::Mraw(m) => m.write(f)?,
-                Sink::Video(v, _) => v.write_frame(f)?,
-                Sink::Images(dir, fmt) => {
-                    let ext = if *fmt == ImageFormat::Png {
-                        "png"
-                    } else {
-                        "tif"
-                    };
-                    write_image(f, &dir.join(format!("frame_{:06}.{ext}", f.index)), *fmt)?
+    // Rendering and writing overlap: a writer thread takes each finished batch while the
+    // pool renders the next (the page-cache copy of 1 MB a frame otherwise idles a core).
+    // Canvases are pooled across batches, not reallocated (16 MB each).
+    let batch = 4 * rayon::current_num_threads().max(1);
+    let canvases = std::sync::Mutex::new(Vec::<CoverageCanvas>::new());
+    let (to_writer, from_renderer) = std::sync::mpsc::sync_channel::<Vec<Frame>>(1);
+    let sink = std::thread::scope(|scope| -> anyhow::Result<Sink> {
+        let writer = scope.spawn(move || -> anyhow::Result<Sink> {
+            for frames in from_renderer {
+                for f in &frames {
+                    match &mut sink {
+                        Sink::Mraw(m) => m.write(f)?,
+                        Sink::Video(v, _) => v.write_frame(f)?,
+                        Sink::Images(dir, fmt) => {
+                            let ext = if *fmt == ImageFormat::Png {
+                                "png"
+                            } else {
+                                "tif"
+                            };
+                            write_image(f, &dir.join(format!("frame_{:06}.{ext}", f.index)), *fmt)?
+                        }
+                    }
                 }
             }
+            Ok(sink)
+        });
+        let mut done = 0;
+        while done < scene.frames {
+            let end = (done + batch).min(scene.frames);
+            let frames: Vec<Frame> = (done..end)
+                .into_par_iter()
+                .map(|i| {
+                    let pooled = canvases.lock().ok().and_then(|mut p| p.pop());
+                    let mut canvas = pooled.unwrap_or_else(|| CoverageCanvas::new(w, h));
+                    let f = renderer.frame(i, &mut canvas);
+                    if let Ok(mut p) = canvases.lock() {
+                        p.push(canvas);
+                    }
+                    f
+                })
+                .collect();
+            if to_writer.send(frames).is_err() {
+                break; // the writer stopped on an error, which its join reports
+            }
+            done = end;
+            progress(done, scene.frames);
         }
-        done = end;
-        progress(done, scene.frames);
-    }
+        drop(to_writer);
+        writer
+            .join()
+            .map_err(|_| anyhow::anyhow!("the frame writer panicked"))?
+    })?;
     let footage = match sink {
         Sink::Mraw(m) => m.finish()?,
         Sink::Images(dir, _) => dir,
