@@ -26,9 +26,14 @@ sed "s/^frames = .*/frames = $frames/" fixtures/scenes/moderate.toml > "$work/re
 start=$(date +%s.%N)
 CI=1 target/release/beamscope synth "$work/render/scene.toml" --out "$work/render" >/dev/null 2>&1
 end=$(date +%s.%N)
-python3 - "$work/render/moderate.scene.json" "$frames" "$(python3 -c "print($end-$start)")" <<'PY' > bench/render.json
+# and the 8-bit MRAW it wrote, streamed back from the page cache
+cargo build --release -q --example read_speed
+cat "$work/render/moderate.mraw" > /dev/null
+target/release/examples/read_speed "$work/render/moderate.mraw" > "$work/render/read.json"
+python3 - "$work/render/moderate.scene.json" "$frames" "$(python3 -c "print($end-$start)")" "$work/render/read.json" <<'PY' > bench/render.json
 import json, sys
 s = json.load(open(sys.argv[1]))
+read = json.load(open(sys.argv[4]))
 o = s["scene"]["optics"]
 print(json.dumps({
     "scene": "fixtures/scenes/moderate.toml", "frames": int(sys.argv[2]),
@@ -37,6 +42,7 @@ print(json.dumps({
     "render_frames_per_second": s["frames_per_second_rendered"],
     "command_seconds_including_model_and_truth": float(sys.argv[3]),
     "target_frames_per_second": 100,
+    "mraw8_streaming": {k: read[k] for k in ["frames", "read_frame_per_second", "read_rows_into_per_second", "target_frames_per_second"]},
 }, indent=1))
 PY
 cat bench/render.json

@@ -520,12 +520,19 @@ impl FrameSource for Mraw {
         }
         let row_bytes = w * bits as usize / 8;
         let start = (index * self.frame_bytes + y0 * row_bytes) as u64;
-        let bytes = &mut self.buf[..(y1 - y0) * row_bytes];
         use std::os::unix::fs::FileExt;
-        self.file
-            .read_exact_at(bytes, start)
-            .map_err(|e| FootageError::io(&self.info.path, e))?;
-        decode(&self.header, bytes, &mut into.pixels, y0 * w..y1 * w);
+        if let Pixels::U8(p) = &mut into.pixels {
+            // 8-bit storage is the pixels themselves: read straight into them
+            self.file
+                .read_exact_at(&mut p[y0 * w..y1 * w], start)
+                .map_err(|e| FootageError::io(&self.info.path, e))?;
+        } else {
+            let bytes = &mut self.buf[..(y1 - y0) * row_bytes];
+            self.file
+                .read_exact_at(bytes, start)
+                .map_err(|e| FootageError::io(&self.info.path, e))?;
+            decode(&self.header, bytes, &mut into.pixels, y0 * w..y1 * w);
+        }
         into.index = index;
         into.time_s = time_of(index, self.info.recording_rate_hz);
         Ok(())
@@ -534,15 +541,22 @@ impl FrameSource for Mraw {
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
         check_index(&self.info, index)?;
         use std::os::unix::fs::FileExt;
-        self.file
-            .read_exact_at(&mut self.buf, (index * self.frame_bytes) as u64)
-            .map_err(|e| FootageError::io(&self.info.path, e))?;
         let n = self.header.width * self.header.height;
-        let mut pixels = match self.header.storage_bits {
-            8 => Pixels::U8(vec![0; n]),
-            _ => Pixels::U16(vec![0; n]),
+        let at = (index * self.frame_bytes) as u64;
+        let pixels = if self.header.storage_bits == 8 {
+            let mut p = vec![0; n];
+            self.file
+                .read_exact_at(&mut p, at)
+                .map_err(|e| FootageError::io(&self.info.path, e))?;
+            Pixels::U8(p)
+        } else {
+            self.file
+                .read_exact_at(&mut self.buf, at)
+                .map_err(|e| FootageError::io(&self.info.path, e))?;
+            let mut pixels = Pixels::U16(vec![0; n]);
+            decode(&self.header, &self.buf, &mut pixels, 0..n);
+            pixels
         };
-        decode(&self.header, &self.buf, &mut pixels, 0..n);
         Ok(Frame {
             index,
             time_s: time_of(index, self.info.recording_rate_hz),
