@@ -276,23 +276,49 @@ fn make_point<M: BeamModel>(
     let lambda = y[m] * s.parameter_scale;
     let mut exc = *base;
     s.parameter.set(&mut exc, lambda);
-    let multipliers = floquet_multipliers(&flow.monodromy);
-    let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
     let tip = tip_history(model, &flow.samples);
-    BranchPoint {
-        excitation: exc,
-        parameter_value: lambda,
-        x0: y[..m].to_vec(),
+    let multipliers = floquet_multipliers(&flow.monodromy);
+    BranchPoint::new(exc, lambda, y[..m].to_vec(), multipliers, tip).along(
         arclength,
         tangent_parameter,
-        stable: max_mod < 1.0,
-        max_floquet_modulus: max_mod,
-        multipliers,
-        peaks: peaks_of(&tip),
-        tip,
-        bifurcation: None,
-        corrector_iterations: iterations,
-        coefficients: None,
+        iterations,
+    )
+}
+
+impl BranchPoint {
+    /// A point of excitation `exc` (`lambda` its continued parameter), stable when every
+    /// multiplier is inside the unit circle.
+    fn new(
+        exc: Excitation,
+        lambda: f64,
+        x0: Vec<f64>,
+        multipliers: Vec<Complex<f64>>,
+        tip: Vec<Tip>,
+    ) -> Self {
+        let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
+        BranchPoint {
+            excitation: exc,
+            parameter_value: lambda,
+            x0,
+            arclength: 0.0,
+            tangent_parameter: 0.0,
+            stable: max_mod < 1.0,
+            max_floquet_modulus: max_mod,
+            multipliers,
+            peaks: peaks_of(&tip),
+            tip,
+            bifurcation: None,
+            corrector_iterations: 0,
+            coefficients: None,
+        }
+    }
+
+    /// Where it lies on the branch, and what the corrector spent on it.
+    fn along(mut self, arclength: f64, tangent_parameter: f64, iterations: usize) -> Self {
+        self.arclength = arclength;
+        self.tangent_parameter = tangent_parameter;
+        self.corrector_iterations = iterations;
+        self
     }
 }
 
@@ -691,23 +717,16 @@ impl<M: BeamModel> OrbitCorrector for HarmonicCorrector<'_, M> {
         let mut exc = *self.base;
         self.s.parameter.set(&mut exc, lambda);
         let multipliers = floquet_multipliers(&self.hb.monodromy(sol));
-        let max_mod = multipliers.first().map(|c| c.norm()).unwrap_or(0.0);
         let samples = self.hb.settings().peak_samples;
         let (_, tip) = self.hb.tip_samples(&y[..m], exc.omega, samples);
+        let x0 = self.hb.state_at(&y[..m], exc.omega, 0.0);
         BranchPoint {
-            excitation: exc,
-            parameter_value: lambda,
-            x0: self.hb.state_at(&y[..m], exc.omega, 0.0),
-            arclength,
-            tangent_parameter,
-            stable: max_mod < 1.0,
-            max_floquet_modulus: max_mod,
-            multipliers,
-            peaks: peaks_of(&tip),
-            tip,
-            bifurcation: None,
-            corrector_iterations: iterations,
             coefficients: Some(y[..m].to_vec()),
+            ..BranchPoint::new(exc, lambda, x0, multipliers, tip).along(
+                arclength,
+                tangent_parameter,
+                iterations,
+            )
         }
     }
 

@@ -278,34 +278,6 @@ fn variational<const D: usize, M: BeamModel>(
     })
 }
 
-macro_rules! dispatch_width {
-    ($n:expr, $call:ident, $($arg:expr),*) => {
-        match $n {
-            1 => $call::<3, _>($($arg),*),
-            2 => $call::<5, _>($($arg),*),
-            3 => $call::<7, _>($($arg),*),
-            4 => $call::<9, _>($($arg),*),
-            5 => $call::<11, _>($($arg),*),
-            6 => $call::<13, _>($($arg),*),
-            7 => $call::<15, _>($($arg),*),
-            8 => $call::<17, _>($($arg),*),
-            9 => $call::<19, _>($($arg),*),
-            10 => $call::<21, _>($($arg),*),
-            11 => $call::<23, _>($($arg),*),
-            12 => $call::<25, _>($($arg),*),
-            13 => $call::<27, _>($($arg),*),
-            14 => $call::<29, _>($($arg),*),
-            15 => $call::<31, _>($($arg),*),
-            16 => $call::<33, _>($($arg),*),
-            n => Err(ModelError::InvalidParameter {
-                name: "modes",
-                value: n as f64,
-                reason: "must be between 1 and 16",
-            }),
-        }
-    };
-}
-
 /// Largest number of modes the solvers support.
 pub const MAX_MODES: usize = 16;
 

@@ -4,7 +4,7 @@
 
 use beamscope_model::continuation::{
     balanced_orbits_crossing, continue_branch, continue_branch_from, orbits_crossing,
-    BifurcationKind, ContinuationSettings, OrbitMethod, Silent,
+    BifurcationKind, Branch, ContinuationSettings, OrbitMethod, Silent,
 };
 use beamscope_model::harmonic::HarmonicSettings;
 use beamscope_model::orbit::Parameter;
@@ -17,11 +17,11 @@ fn harmonic_sweep(settings: &mut ContinuationSettings) {
     settings.method = OrbitMethod::HarmonicBalance(HarmonicSettings::default());
 }
 
-#[test]
-fn harmonic_balance_orbits_agree_with_shooting_along_the_05g_curve() {
+/// The 0.5 g branch by harmonic balance over [f0, f1] Hz with N modes.
+fn balanced_05g(n: usize, f0: f64, f1: f64) -> (ExactModel, Branch) {
     let g = BeamGroups::reference();
-    let model = ExactModel::new(g, 6, QuadratureOrder::for_modes(6));
-    let (w0, w1) = (g.omega_from_hz(8.0), g.omega_from_hz(11.0));
+    let model = ExactModel::new(g, n, QuadratureOrder::for_modes(n));
+    let (w0, w1) = (g.omega_from_hz(f0), g.omega_from_hz(f1));
     let exc = Excitation {
         a_z: 0.3027,
         eta_d: 0.0037,
@@ -30,6 +30,12 @@ fn harmonic_balance_orbits_agree_with_shooting_along_the_05g_curve() {
     let mut s = ContinuationSettings::frequency_sweep(w0, w1);
     harmonic_sweep(&mut s);
     let branch = continue_branch(&model, &exc, &s, None, &mut Silent).expect("continuation");
+    (model, branch)
+}
+
+#[test]
+fn harmonic_balance_orbits_agree_with_shooting_along_the_05g_curve() {
+    let (model, branch) = balanced_05g(6, 8.0, 11.0);
     let folds = branch
         .bifurcations
         .iter()
@@ -135,16 +141,7 @@ fn harmonic_balance_resolves_the_two_close_folds_of_the_02g_curve() {
 #[test]
 fn balanced_crossings_and_eta_continuation_match_shooting_inside_the_overhang() {
     let g = BeamGroups::reference();
-    let model = ExactModel::new(g, 4, QuadratureOrder::for_modes(4));
-    let (w0, w1) = (g.omega_from_hz(9.0), g.omega_from_hz(9.8));
-    let exc = Excitation {
-        a_z: 0.3027,
-        eta_d: 0.0037,
-        omega: w0,
-    };
-    let mut s = ContinuationSettings::frequency_sweep(w0, w1);
-    harmonic_sweep(&mut s);
-    let branch = continue_branch(&model, &exc, &s, None, &mut Silent).expect("continuation");
+    let (model, branch) = balanced_05g(4, 9.0, 9.8);
     let omega = g.omega_from_hz(9.47);
     let balanced = balanced_orbits_crossing(&model, &branch, omega, Parameter::Omega);
     let shot = orbits_crossing(
