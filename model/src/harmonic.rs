@@ -29,7 +29,8 @@
 
 use crate::error::ModelError;
 use crate::orbit::{
-    floquet_multipliers, inf_norm, peaks_of, phases, tip_history, Parameter, Peaks, PeriodicOrbit,
+    floquet_multipliers, inf_norm, peaks_of, phases, tip_history, DualBuffers, Parameter, Peaks,
+    PeriodicOrbit,
 };
 use crate::params::Excitation;
 use crate::scalar::{solve_in_place, Dual, Scalar};
@@ -445,19 +446,15 @@ fn linearize_dual<const D: usize, M: BeamModel>(
     let m = 2 * n;
     debug_assert_eq!(D, m + 1);
     let om = exc.omega;
-    let mut ws = hb.model.workspace::<Dual<D>>();
-    let zero = Dual::<D>::constant(0.0);
-    let mut q = vec![zero; n];
-    let mut qd = vec![zero; n];
-    let mut mass = vec![zero; n * n];
-    let mut force = vec![zero; n];
-    let mut a_z = Dual::<D>::constant(exc.a_z);
-    let mut eta = Dual::<D>::constant(exc.eta_d);
-    match parameter {
-        Parameter::AZ => a_z.d[m] = 1.0,
-        Parameter::EtaD => eta.d[m] = 1.0,
-        Parameter::Omega => {}
-    }
+    let DualBuffers {
+        mut ws,
+        mut q,
+        mut qd,
+        mut mass,
+        mut force,
+        a_z,
+        eta,
+    } = DualBuffers::<D, M>::new(hb.model, exc, parameter);
     let mut first_order = Vec::with_capacity(s);
     let mut regular = true;
     // per sample j: ∂r_k/∂q_l, ∂r_k/∂q̇_l, M_kl, r_k and ∂r_k/∂λ

@@ -177,6 +177,41 @@ pub struct Simulation {
     pub end: Vec<f64>,
 }
 
+/// Work arrays of one model evaluation in dual numbers of width D = 2n + 1, with the
+/// excitation's a_z or η_d seeded in the last direction when it is the parameter.
+pub(crate) struct DualBuffers<const D: usize, M: BeamModel> {
+    pub ws: M::Workspace<Dual<D>>,
+    pub q: Vec<Dual<D>>,
+    pub qd: Vec<Dual<D>>,
+    pub mass: Vec<Dual<D>>,
+    pub force: Vec<Dual<D>>,
+    pub a_z: Dual<D>,
+    pub eta: Dual<D>,
+}
+
+impl<const D: usize, M: BeamModel> DualBuffers<D, M> {
+    pub fn new(model: &M, exc: &Excitation, parameter: Parameter) -> Self {
+        let n = model.n_modes();
+        let zero = Dual::<D>::constant(0.0);
+        let mut a_z = Dual::<D>::constant(exc.a_z);
+        let mut eta = Dual::<D>::constant(exc.eta_d);
+        match parameter {
+            Parameter::AZ => a_z.d[D - 1] = 1.0,
+            Parameter::EtaD => eta.d[D - 1] = 1.0,
+            Parameter::Omega => {}
+        }
+        DualBuffers {
+            ws: model.workspace::<Dual<D>>(),
+            q: vec![zero; n],
+            qd: vec![zero; n],
+            mass: vec![zero; n * n],
+            force: vec![zero; n],
+            a_z,
+            eta,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn variational<const D: usize, M: BeamModel>(
     model: &M,
@@ -197,19 +232,15 @@ fn variational<const D: usize, M: BeamModel>(
     for r in 0..m {
         y[m + r * D + r] = 1.0;
     }
-    let mut ws = model.workspace::<Dual<D>>();
-    let zero = Dual::<D>::constant(0.0);
-    let mut q = vec![zero; n];
-    let mut qd = vec![zero; n];
-    let mut mass = vec![zero; n * n];
-    let mut force = vec![zero; n];
-    let mut a_z = Dual::<D>::constant(exc.a_z);
-    let mut eta = Dual::<D>::constant(exc.eta_d);
-    match parameter {
-        Parameter::AZ => a_z.d[m] = 1.0,
-        Parameter::EtaD => eta.d[m] = 1.0,
-        Parameter::Omega => {}
-    }
+    let DualBuffers {
+        mut ws,
+        mut q,
+        mut qd,
+        mut mass,
+        mut force,
+        a_z,
+        eta,
+    } = DualBuffers::<D, M>::new(model, exc, parameter);
     let inv = 1.0 / exc.omega;
     let mut singular = false;
     let mut rhs = |theta: f64, y: &[f64], dy: &mut [f64]| {
