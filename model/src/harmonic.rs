@@ -29,13 +29,13 @@
 
 use crate::error::ModelError;
 use crate::orbit::{
-    floquet_multipliers, inf_norm, peaks_of, phases, tip_history, DualBuffers, Parameter, Peaks,
-    PeriodicOrbit,
+    damped_newton_step, floquet_multipliers, inf_norm, peaks_of, phases, tip_history, DualBuffers,
+    Parameter, Peaks, PeriodicOrbit,
 };
 use crate::params::Excitation;
 use crate::scalar::{solve_in_place, Dual, Scalar};
 use crate::system::{BeamModel, Tip};
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::{Complex, DMatrix};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -635,14 +635,10 @@ pub fn harmonic_orbit<M: BeamModel>(
         if it == max_it {
             break;
         }
-        let jac = lin.jext.columns(0, np).into_owned();
-        let Some(dc) = jac.lu().solve(&DVector::from_column_slice(&lin.residual)) else {
-            break;
-        };
         // damp huge steps: near resonance the first linear step can overshoot wildly
-        let scale = (0.5 / inf_norm(dc.as_slice())).min(1.0);
-        for i in 0..np {
-            c[i] -= scale * dc[i];
+        let jac = lin.jext.columns(0, np).into_owned();
+        if !damped_newton_step(jac, &lin.residual, &mut c, 0.5) {
+            break;
         }
     }
     Err(ModelError::NewtonDiverged {

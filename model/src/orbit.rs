@@ -483,6 +483,24 @@ pub(crate) fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |a, &b| a.max(b.abs()))
 }
 
+/// x ← x − J⁻¹r, the step shortened to at most `max_step` in its largest component;
+/// false for a singular J.
+pub(crate) fn damped_newton_step(
+    jac: DMatrix<f64>,
+    residual: &[f64],
+    x: &mut [f64],
+    max_step: f64,
+) -> bool {
+    let Some(dx) = jac.lu().solve(&DVector::from_column_slice(residual)) else {
+        return false;
+    };
+    let scale = (max_step / inf_norm(dx.as_slice())).min(1.0);
+    for (xi, d) in x.iter_mut().zip(dx.iter()) {
+        *xi -= scale * d;
+    }
+    true
+}
+
 /// Newton shooting at fixed excitation from an initial guess.
 pub fn periodic_orbit<M: BeamModel>(
     model: &M,
@@ -535,14 +553,14 @@ pub fn periodic_orbit<M: BeamModel>(
                 coefficients: None,
             });
         }
-        let jac = flow.monodromy - DMatrix::identity(m, m);
-        let Some(dx) = jac.lu().solve(&DVector::from_column_slice(&residual)) else {
-            break;
-        };
         // damp huge steps: the shooting map is strongly nonlinear near resonance
-        let scale = (1.0 / inf_norm(dx.as_slice())).min(1.0);
-        for i in 0..m {
-            x[i] -= scale * dx[i];
+        if !damped_newton_step(
+            flow.monodromy - DMatrix::identity(m, m),
+            &residual,
+            &mut x,
+            1.0,
+        ) {
+            break;
         }
     }
     Err(ModelError::NewtonDiverged {
