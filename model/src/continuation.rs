@@ -1,9 +1,13 @@
 //! Pseudo-arclength continuation of periodic orbits in Ω, a_z or η_d.
 //!
-//! The unknowns are y = (x(0), λ). One step is a tangent predictor followed by a Newton
-//! corrector on [x(2π; x0, λ) − x0 = 0, t·(y − y_pred) = 0]; the driver ([`continue_branch`])
-//! owns step control, bifurcation detection and stopping, and reports each accepted point
-//! to a [`ContinuationObserver`] (progress bars and logs live there, not in the numerics).
+//! The unknowns are y = (u, λ / parameter_scale), u the orbit's discretisation: x(0) for
+//! shooting, the Fourier coefficients for harmonic balance ([`OrbitMethod`]). One step is a
+//! tangent predictor followed by a corrector on [G(u, λ) = 0, t·(y − y_pred) = 0], G the
+//! closure x(2π) − x(0) or the balance's residual. The corrector is the method's own (a
+//! private trait: chord and Broyden iterations on cheap residuals, Newton as the fallback);
+//! the driver owns step control, tangents, bifurcation detection and stopping, and reports
+//! each accepted point to a [`ContinuationObserver`] (progress bars and logs live there, not
+//! in the numerics).
 //!
 //! Step control halves the step when the corrector fails, moves further from the predictor
 //! than the step itself (the sign of a jump to another branch) or turns the tangent by more
