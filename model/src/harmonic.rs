@@ -33,7 +33,7 @@ use crate::orbit::{
     Parameter, Peaks, PeriodicOrbit,
 };
 use crate::params::Excitation;
-use crate::scalar::{solve_in_place, Dual, Scalar};
+use crate::scalar::{Dual, Scalar};
 use crate::system::{BeamModel, Tip};
 use nalgebra::{Complex, DMatrix};
 use serde::{Deserialize, Serialize};
@@ -507,24 +507,26 @@ fn linearize_dual<const D: usize, M: BeamModel>(
         for r in 0..n {
             a1[r * m + n + r] = 1.0 / om;
         }
-        for col in 0..m {
-            let mut rhs: Vec<f64> = (0..n)
-                .map(|k| {
-                    -if col < n {
-                        a_q[at + k * n + col]
-                    } else {
-                        a_qd[at + k * n + col - n]
+        // one factorisation of M for all 2n right-hand sides
+        let rhs = DMatrix::from_fn(n, m, |k, col| {
+            -if col < n {
+                a_q[at + k * n + col]
+            } else {
+                a_qd[at + k * n + col - n]
+            }
+        });
+        match DMatrix::from_row_slice(n, n, &m_val[at..at + n * n])
+            .lu()
+            .solve(&rhs)
+        {
+            Some(x) => {
+                for r in 0..n {
+                    for col in 0..m {
+                        a1[(n + r) * m + col] = x[(r, col)] / om;
                     }
-                })
-                .collect();
-            let mut mm = m_val[at..at + n * n].to_vec();
-            if !solve_in_place(&mut mm, &mut rhs, n) {
-                regular = false;
-                break;
+                }
             }
-            for r in 0..n {
-                a1[(n + r) * m + col] = rhs[r] / om;
-            }
+            None => regular = false,
         }
         first_order.push(a1);
     }
