@@ -44,7 +44,8 @@ fn gradients(img: &Image, k: &Kernels) -> opencv::Result<(Mat, Mat)> {
     // The kernels are applied as g1[n-1-i]·v(x+i-r): a correlation with g1 reversed.
     let g1r: Vec<f32> = g1.iter().rev().map(|&v| v as f32).collect();
     let g: Vec<f32> = g.iter().map(|&v| v as f32).collect();
-    let src = Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &img.data)?;
+    let data = img.to_f32();
+    let src = Mat::new_rows_cols_with_data(img.height as i32, img.width as i32, &data)?;
     let (kg, kd) = (Mat::from_slice(&g)?, Mat::from_slice(&g1r)?);
     let (mut gx, mut gy) = (Mat::default(), Mat::default());
     let anchor = opencv::core::Point::new(-1, -1);
@@ -205,7 +206,7 @@ mod tests {
     use super::*;
 
     /// A dark straight line of Gaussian profile at a known sub-pixel position.
-    fn line_image(x0: f64, slope: f64) -> Image {
+    fn line_image(x0: f64, slope: f64) -> Image<'static> {
         let (w, h) = (80, 60);
         let mut data = vec![0.8f32; w * h];
         for y in 0..h {
@@ -241,8 +242,9 @@ mod tests {
             assert!(worst <= 0.75, "line at {x0}, slope {slope}: {worst} px off");
         }
         // a bright line is not found as a dark one
-        let mut img = line_image(30.3, 0.0);
-        img.data.iter_mut().for_each(|v| *v = 1.0 - *v);
+        let dark_line = line_image(30.3, 0.0);
+        let inverted = dark_line.to_f32().iter().map(|v| 1.0 - v).collect();
+        let img = Image::new(dark_line.width, dark_line.height, inverted);
         let dark = detect(
             &img,
             &k,

@@ -46,65 +46,174 @@ impl Rect {
     }
 }
 
-/// A frame's pixels, of which only `valid` need have been decoded: reads outside it are
-/// clamped to its edge as reads outside the frame are clamped to the frame's edge, and
-/// the tracker checks that nothing it measured came near an edge that is not the frame's.
+/// The pixels behind an [`Image`]: converted f32, or a frame's own 8- or 16-bit pixels
+/// read in place with a scale to [0, 1].
 #[derive(Debug, Clone)]
-pub struct Image {
+enum Samples<'a> {
+    F32(Vec<f32>),
+    U8(&'a [u8], f32),
+    U16(&'a [u16], f32),
+}
+
+/// A frame's pixels as values in [0, 1], of which only `valid` need have been decoded:
+/// reads outside it are clamped to its edge as reads outside the frame are clamped to the
+/// frame's edge, and the tracker checks that nothing it measured came near an edge that is
+/// not the frame's.
+///
+/// An image usually views a frame's own pixels (or a memory-mapped file's) without
+/// converting them: tracking touches a few thousand pixels of a frame, and converting the
+/// whole region it might touch cost as much as the tracking itself.
+#[derive(Debug, Clone)]
+pub struct Image<'a> {
     pub width: usize,
     pub height: usize,
-    pub data: Vec<f32>,
+    samples: Samples<'a>,
     pub valid: Rect,
 }
 
-impl Image {
+/// Dispatches once on the pixel type and runs `$body` with `$d` bound to the pixel slice,
+/// `$s` to the scale that takes its values to [0, 1].
+macro_rules! with_samples {
+    ($img:expr, $d:ident, $s:ident, $body:expr) => {
+        match &$img.samples {
+            Samples::F32(v) => {
+                let ($d, $s) = (&v[..], 1.0f32);
+                $body
+            }
+            Samples::U8(v, sc) => {
+                let ($d, $s) = (*v, *sc);
+                $body
+            }
+            Samples::U16(v, sc) => {
+                let ($d, $s) = (*v, *sc);
+                $body
+            }
+        }
+    };
+}
+
+/// A pixel value that converts to f32 and f64 without loss.
+pub trait Sample: Copy {
+    fn f32(self) -> f32;
+    fn f64(self) -> f64;
+}
+impl Sample for f32 {
+    #[inline]
+    fn f32(self) -> f32 {
+        self
+    }
+    #[inline]
+    fn f64(self) -> f64 {
+        self as f64
+    }
+}
+impl Sample for u8 {
+    #[inline]
+    fn f32(self) -> f32 {
+        self as f32
+    }
+    #[inline]
+    fn f64(self) -> f64 {
+        self as f64
+    }
+}
+impl Sample for u16 {
+    #[inline]
+    fn f32(self) -> f32 {
+        self as f32
+    }
+    #[inline]
+    fn f64(self) -> f64 {
+        self as f64
+    }
+}
+
+fn unit_scale(bit_depth: u32) -> f32 {
+    1.0 / ((1u64 << bit_depth.clamp(1, 32)) - 1) as f32
+}
+
+impl Image<'static> {
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Self {
+        assert_eq!(data.len(), width * height, "image data size");
         Image {
             width,
             height,
-            data,
+            samples: Samples::F32(data),
+            valid: Rect::full(width, height),
+        }
+    }
+}
+
+impl<'a> Image<'a> {
+    /// The whole of a frame, read in place.
+    pub fn from_frame(f: &'a Frame) -> Self {
+        Image::view(f, Rect::full(f.width, f.height))
+    }
+
+    /// A frame of which only the pixels in `valid` are meant to be read (the rows a
+    /// partial read filled), read in place.
+    pub fn view(f: &'a Frame, valid: Rect) -> Self {
+        let (w, h) = (f.width, f.height);
+        let scale = unit_scale(f.bit_depth);
+        let samples = match &f.pixels {
+            Pixels::U8(p) => Samples::U8(&p[..], scale),
+            Pixels::U16(p) => Samples::U16(&p[..], scale),
+        };
+        Image {
+            width: w,
+            height: h,
+            samples,
+            valid: Rect {
+                x0: valid.x0.min(w),
+                y0: valid.y0.min(h),
+                x1: valid.x1.min(w),
+                y1: valid.y1.min(h),
+            },
+        }
+    }
+
+    /// 8-bit pixels of a `width` × `height` frame in place, e.g. straight from a
+    /// memory-mapped file.
+    pub fn from_u8(width: usize, height: usize, bit_depth: u32, pixels: &'a [u8]) -> Self {
+        assert_eq!(pixels.len(), width * height, "image data size");
+        Image {
+            width,
+            height,
+            samples: Samples::U8(pixels, unit_scale(bit_depth)),
             valid: Rect::full(width, height),
         }
     }
 
-    pub fn from_frame(f: &Frame) -> Self {
-        let mut img = Image::new(0, 0, Vec::new());
-        img.fill_from(f, Rect::full(f.width, f.height));
-        img
+    /// The pixels in [0, 1] as one f32 slice, row-major: borrowed where the image holds
+    /// f32 already, converted otherwise. For whole-frame filtering.
+    pub fn to_f32(&self) -> std::borrow::Cow<'_, [f32]> {
+        match &self.samples {
+            Samples::F32(v) => std::borrow::Cow::Borrowed(&v[..]),
+            _ => with_samples!(self, d, s, {
+                std::borrow::Cow::Owned(d.iter().map(|&v| v.f32() * s).collect())
+            }),
+        }
     }
 
-    /// Converts the pixels of `rect` of `f` into this image, reusing its buffer: the
-    /// tracker decodes only the region its prediction needs, not the whole frame.
-    pub fn fill_from(&mut self, f: &Frame, rect: Rect) {
-        let (w, h) = (f.width, f.height);
-        if self.width != w || self.height != h || self.data.len() != w * h {
-            self.width = w;
-            self.height = h;
-            self.data = vec![0.0; w * h];
-        }
-        let rect = Rect {
-            x0: rect.x0.min(w),
-            y0: rect.y0.min(h),
-            x1: rect.x1.min(w),
-            y1: rect.y1.min(h),
-        };
-        let scale = 1.0 / ((1u64 << f.bit_depth) - 1) as f32;
-        for y in rect.y0..rect.y1 {
-            let out = &mut self.data[y * w + rect.x0..y * w + rect.x1];
-            match &f.pixels {
-                Pixels::U8(p) => {
-                    for (o, &v) in out.iter_mut().zip(&p[y * w + rect.x0..y * w + rect.x1]) {
-                        *o = v as f32 * scale;
-                    }
-                }
-                Pixels::U16(p) => {
-                    for (o, &v) in out.iter_mut().zip(&p[y * w + rect.x0..y * w + rect.x1]) {
-                        *o = v as f32 * scale;
-                    }
-                }
+    /// Row `y` in [0, 1] into `out` (the image's width long).
+    pub fn row_f32(&self, y: usize, out: &mut [f32]) {
+        let w = self.width;
+        with_samples!(self, d, s, {
+            for (o, &v) in out.iter_mut().zip(&d[y * w..(y + 1) * w]) {
+                *o = v.f32() * s;
             }
-        }
-        self.valid = rect;
+        })
+    }
+
+    /// The pixels of `x0..x1` × `y0..y1` as a new f32 image.
+    pub fn crop(&self, x0: usize, y0: usize, x1: usize, y1: usize) -> Image<'static> {
+        let w = self.width;
+        let data: Vec<f32> = with_samples!(self, d, s, {
+            (y0..y1)
+                .flat_map(|y| d[y * w + x0..y * w + x1].iter().map(move |&v| v.f32() * s))
+                .collect()
+        });
+        Image::new(x1 - x0, y1 - y0, data)
     }
 
     pub fn is_whole(&self) -> bool {
@@ -126,7 +235,8 @@ impl Image {
         let v = self.valid;
         let x = x.clamp(v.x0 as i64, v.x1 as i64 - 1) as usize;
         let y = y.clamp(v.y0 as i64, v.y1 as i64 - 1) as usize;
-        self.data[y * self.width + x]
+        let i = y * self.width + x;
+        with_samples!(self, d, s, d[i].f32() * s)
     }
 
     #[inline]
@@ -153,11 +263,21 @@ impl Image {
 
     /// Median of a strided sample of the pixels: the typical background.
     pub fn median_level(&self) -> f32 {
-        let mut v: Vec<f32> = self.data.iter().step_by(97).copied().collect();
+        let mut v: Vec<f32> = with_samples!(
+            self,
+            d,
+            s,
+            d.iter().step_by(97).map(|&v| v.f32() * s).collect()
+        );
         v.sort_by(|a, b| a.total_cmp(b));
         v[v.len() / 2]
     }
 }
+
+/// Largest kernel radius, px: σ up to [`MAX_SIGMA_PX`] at three σ.
+const MAX_RADIUS: usize = 15;
+/// Largest detector scale, px (a beam imaged wider than about 17 px).
+pub const MAX_SIGMA_PX: f64 = 5.0;
 
 /// Sampled Gaussian kernels g, g', g'' of scale σ, normalised so that they reproduce the
 /// derivatives of constant, linear and quadratic signals exactly.
@@ -171,8 +291,14 @@ pub struct Kernels {
 }
 
 impl Kernels {
+    /// Kernels of scale `sigma` px, which must lie in (0, [`MAX_SIGMA_PX`]] (callers check
+    /// what users give).
     pub fn new(sigma: f64) -> Self {
-        let radius = (3.0 * sigma).ceil() as i64;
+        assert!(
+            sigma > 0.0 && sigma <= MAX_SIGMA_PX,
+            "detector scale {sigma} px outside (0, {MAX_SIGMA_PX}]"
+        );
+        let radius = ((3.0 * sigma).ceil() as i64).min(MAX_RADIUS as i64);
         let xs: Vec<f64> = (-radius..=radius).map(|i| i as f64).collect();
         let e: Vec<f64> = xs
             .iter()
@@ -227,48 +353,78 @@ impl Jet {
     /// Correlation of the image with the kernels at (x, y): kernel index i ↔ offset i − r,
     /// derivative sign convention: rx ≈ ∂I/∂x.
     pub fn at(img: &Image, k: &Kernels, x: i64, y: i64) -> Jet {
-        let r = k.radius;
-        let n = (2 * r + 1) as usize;
-        let mut rows = [[0.0f64; 3]; 32];
         let v = img.valid;
+        let r = k.radius;
         let interior = x - r >= v.x0 as i64
             && y - r >= v.y0 as i64
             && x + r < v.x1 as i64
             && y + r < v.y1 as i64;
-        for j in 0..n {
-            let yy = y + j as i64 - r;
-            let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
-            if interior {
-                let base = yy as usize * img.width + (x - r) as usize;
-                let row = &img.data[base..base + n];
-                for i in 0..n {
-                    let v = row[i] as f64;
-                    a += k.g[i] * v;
-                    // flip: correlation with the mirrored derivative kernel = convolution
-                    b += k.g1[n - 1 - i] * v;
-                    c += k.g2[i] * v;
-                }
-            } else {
-                for i in 0..n {
-                    let v = img.at(x + i as i64 - r, yy) as f64;
-                    a += k.g[i] * v;
-                    b += k.g1[n - 1 - i] * v;
-                    c += k.g2[i] * v;
-                }
+        if interior {
+            let (x0, y0, w) = ((x - r) as usize, (y - r) as usize, img.width);
+            // the jet is linear in the pixels: the scale to [0, 1] is applied once, after
+            with_samples!(img, d, s, {
+                Jet::folded(k, s as f64, |j, i| d[(y0 + j) * w + x0 + i].f64())
+            })
+        } else {
+            Jet::folded(k, 1.0, |j, i| {
+                img.at(x + i as i64 - r, y + j as i64 - r) as f64
+            })
+        }
+    }
+
+    /// The separable correlation of the (2r+1)² window `px(row, column)` with the
+    /// kernels. g and g'' are even and g' odd, so each pass adds or subtracts the pixel
+    /// pairs either side of the centre first and multiplies once per pair.
+    #[inline(always)]
+    fn folded(k: &Kernels, scale: f64, px: impl Fn(usize, usize) -> f64) -> Jet {
+        let r = k.radius as usize;
+        let (g, g1, g2) = (&k.g[r..], &k.g1[r..], &k.g2[r..]);
+        let (mut a, mut b, mut c) = (
+            [0.0f64; 2 * MAX_RADIUS + 1],
+            [0.0; 2 * MAX_RADIUS + 1],
+            [0.0; 2 * MAX_RADIUS + 1],
+        );
+        for j in 0..2 * r + 1 {
+            let mid = px(j, r);
+            let (mut sa, mut sb, mut sc) = (g[0] * mid, 0.0, g2[0] * mid);
+            for i in 1..=r {
+                let (hi, lo) = (px(j, r + i), px(j, r - i));
+                let (even, odd) = (hi + lo, hi - lo);
+                sa += g[i] * even;
+                sc += g2[i] * even;
+                // correlation with the mirrored derivative kernel: g'(−o) = −g'(o)
+                sb -= g1[i] * odd;
             }
-            rows[j] = [a, b, c];
+            // rows above and below the centre, folded in the column pass below
+            (a[j], b[j], c[j]) = (sa, sb, sc);
         }
-        let mut jet = Jet::default();
-        for j in 0..n {
-            let [a, b, c] = rows[j];
-            jet.v += k.g[j] * a;
-            jet.rx += k.g[j] * b;
-            jet.rxx += k.g[j] * c;
-            jet.ry += k.g1[n - 1 - j] * a;
-            jet.rxy += k.g1[n - 1 - j] * b;
-            jet.ryy += k.g2[j] * a;
+        let mut jet = Jet {
+            v: g[0] * a[r],
+            rx: g[0] * b[r],
+            rxx: g[0] * c[r],
+            ry: 0.0,
+            rxy: 0.0,
+            ryy: g2[0] * a[r],
+        };
+        for i in 1..=r {
+            let (ae, ao) = (a[r + i] + a[r - i], a[r + i] - a[r - i]);
+            let (be, bo) = (b[r + i] + b[r - i], b[r + i] - b[r - i]);
+            let ce = c[r + i] + c[r - i];
+            jet.v += g[i] * ae;
+            jet.rx += g[i] * be;
+            jet.rxx += g[i] * ce;
+            jet.ry -= g1[i] * ao;
+            jet.rxy -= g1[i] * bo;
+            jet.ryy += g2[i] * ae;
         }
-        jet
+        Jet {
+            v: jet.v * scale,
+            rx: jet.rx * scale,
+            ry: jet.ry * scale,
+            rxx: jet.rxx * scale,
+            rxy: jet.rxy * scale,
+            ryy: jet.ryy * scale,
+        }
     }
 
     /// Eigen-decomposition of the Hessian: (λ of largest |λ|, unit normal for it).
@@ -306,7 +462,7 @@ impl Jet {
 mod tests {
     use super::*;
 
-    fn quadratic(w: usize, h: usize) -> Image {
+    fn quadratic(w: usize, h: usize) -> Image<'static> {
         let data = (0..w * h)
             .map(|i| {
                 let (x, y) = ((i % w) as f32, (i / w) as f32);
@@ -335,5 +491,94 @@ mod tests {
         assert!((j.rxx - 0.002).abs() < 1e-5, "rxx {}", j.rxx);
         assert!((j.rxy - 0.002).abs() < 1e-5, "rxy {}", j.rxy);
         assert!((j.ryy + 0.001).abs() < 1e-5, "ryy {}", j.ryy);
+    }
+
+    /// The jet by the plain double sum over the window, reads clamped to `valid`.
+    fn direct_jet(px: &dyn Fn(i64, i64) -> f64, k: &Kernels, x: i64, y: i64) -> [f64; 6] {
+        let r = k.radius;
+        let n = (2 * r + 1) as usize;
+        let mut out = [0.0; 6];
+        for j in 0..n {
+            for i in 0..n {
+                let v = px(x + i as i64 - r, y + j as i64 - r);
+                let (gx, gy) = (k.g[i], k.g[j]);
+                let (dx, dy) = (k.g1[n - 1 - i], k.g1[n - 1 - j]);
+                out[0] += gx * gy * v;
+                out[1] += dx * gy * v;
+                out[2] += gx * dy * v;
+                out[3] += k.g2[i] * gy * v;
+                out[4] += dx * dy * v;
+                out[5] += gx * k.g2[j] * v;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn jets_of_a_frame_read_in_place_match_the_direct_sum() {
+        let (w, h) = (37, 29);
+        // a deterministic pseudo-random texture
+        let mut state = 12345u64;
+        let mut next = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        let raw: Vec<u32> = (0..w * h).map(|_| next()).collect();
+        let frames = [
+            Frame {
+                index: 0,
+                time_s: None,
+                width: w,
+                height: h,
+                bit_depth: 8,
+                pixels: Pixels::U8(raw.iter().map(|v| (v % 256) as u8).collect()),
+            },
+            Frame {
+                index: 0,
+                time_s: None,
+                width: w,
+                height: h,
+                bit_depth: 12,
+                pixels: Pixels::U16(raw.iter().map(|v| (v % 4096) as u16).collect()),
+            },
+        ];
+        let valids = [
+            Rect::full(w, h),
+            Rect {
+                x0: 3,
+                y0: 5,
+                x1: 30,
+                y1: 21,
+            },
+        ];
+        for sigma in [0.8, 1.2, 2.0] {
+            let k = Kernels::new(sigma);
+            for f in &frames {
+                let unit = 1.0 / ((1u64 << f.bit_depth) - 1) as f64;
+                for valid in valids {
+                    let img = Image::view(f, valid);
+                    let px = |x: i64, y: i64| {
+                        let x = x.clamp(valid.x0 as i64, valid.x1 as i64 - 1) as usize;
+                        let y = y.clamp(valid.y0 as i64, valid.y1 as i64 - 1) as usize;
+                        f.get(y, x) as f64 * unit
+                    };
+                    // interior points and points whose window crosses an edge
+                    for (x, y) in [(18, 14), (10, 12), (0, 0), (2, 27), (36, 6), (4, 6)] {
+                        let j = Jet::at(&img, &k, x, y);
+                        let want = direct_jet(&px, &k, x, y);
+                        let got = [j.v, j.rx, j.ry, j.rxx, j.rxy, j.ryy];
+                        for (g, e) in got.iter().zip(&want) {
+                            assert!(
+                                (g - e).abs() < 1e-5,
+                                "σ {sigma}, {} bits, {valid:?}, ({x}, {y}): {got:?} vs {want:?}",
+                                f.bit_depth
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }

@@ -173,6 +173,10 @@ fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
     groups.into_values().collect()
 }
 
+/// Frames mapped at a time by each decoder thread where the format allows it: enough to
+/// make the mapping's cost vanish per frame, few enough that the resident set stays small.
+const MAPPED_WINDOW_FRAMES: usize = 32;
+
 /// Largest gap bridged between detected points of one line, px.
 const LINK_PX: f64 = 3.5;
 
@@ -526,17 +530,7 @@ impl<'a> Tracker<'a> {
             ((root[0] + r).ceil() as usize).min(img.width - 1),
             ((root[1] + r).ceil() as usize).min(img.height - 1),
         );
-        let crop = Image::new(
-            x1 - x0 + 1,
-            y1 - y0 + 1,
-            (y0..=y1)
-                .flat_map(|y| {
-                    img.data[y * img.width + x0..=y * img.width + x1]
-                        .iter()
-                        .copied()
-                })
-                .collect(),
-        );
+        let crop = img.crop(x0, y0, x1 + 1, y1 + 1);
         let croot = [root[0] - x0 as f64, root[1] - y0 as f64];
         // the clamp is removed: only what lies beyond the root's face is searched
         let keep = |x: usize, y: usize| {
@@ -975,6 +969,24 @@ pub fn extract(
             format!("beam length {} mm must be positive", opts.length_mm),
         ));
     }
+    let bounded = |name: &str, v: f64, lo: f64, hi: f64| {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(ExtractError::Invalid(
+                path.clone(),
+                format!("{name} {v} px must lie in [{lo}, {hi}] px"),
+            ))
+        }
+    };
+    bounded(
+        "detector scale --sigma-px",
+        opts.sigma_px,
+        0.3,
+        image::MAX_SIGMA_PX,
+    )?;
+    bounded("search band --band-px", opts.band_px, 0.5, 50.0)?;
+    bounded("station spacing --station-px", opts.station_px, 0.25, 20.0)?;
     if let Some(s) = opts.mm_per_px {
         if !(s > 0.0 && s.is_finite()) {
             return Err(ExtractError::Invalid(
@@ -988,7 +1000,10 @@ pub fn extract(
     // setup on the first frame with a beam and a clamp; `auto` tries larger scales where
     // the default finds none (a beam imaged as a wide band shows the default two edges)
     let scales: Vec<f64> = if opts.method == Method::Auto {
-        vec![opts.sigma_px, 2.5 * opts.sigma_px, 4.0 * opts.sigma_px]
+        [opts.sigma_px, 2.5 * opts.sigma_px, 4.0 * opts.sigma_px]
+            .into_iter()
+            .map(|s| s.min(image::MAX_SIGMA_PX))
+            .collect()
     } else {
         vec![opts.sigma_px]
     };
@@ -998,7 +1013,8 @@ pub fn extract(
     'scales: for &sigma in &scales {
         k = Kernels::new(sigma);
         for i in 0..frames.min(5) {
-            let img = Image::from_frame(&src.read_frame(i)?);
+            let frame = src.read_frame(i)?;
+            let img = Image::from_frame(&frame);
             match setup(&img, &k, i, &path) {
                 Ok(s) => {
                     setup_result = Some(s);
@@ -1041,10 +1057,10 @@ pub fn extract(
         Method::Ridge => "ridge: Steger line detector tracked along predicted normals".to_string(),
         Method::Canny => "canny: OpenCV Canny edges (Gaussian-derivative gradients), the line's two edges paired into midpoints, every frame anew".to_string(),
         Method::Auto if needed > sigma_px => {
-            sigma_px = needed;
+            sigma_px = needed.min(image::MAX_SIGMA_PX);
             k = Kernels::new(sigma_px);
-            let img = Image::from_frame(&src.read_frame(su.frame)?);
-            su = setup(&img, &k, su.frame, &path)?;
+            let frame = src.read_frame(su.frame)?;
+            su = setup(&Image::from_frame(&frame), &k, su.frame, &path)?;
             format!(
                 "auto chose ridge at sigma = {sigma_px:.2} px: the beam images as a band {:.1} px wide (full width at half depth), too wide for the default sigma = {:.2} px to see as one line",
                 su.line_width_px, opts.sigma_px
@@ -1063,12 +1079,12 @@ pub fn extract(
     // recording; the block is followed from frame to frame so each frame's window is right.
     let (width, height) = (src.info().width, src.info().height);
     {
-        let mut frame = src.read_frame(su.frame)?;
-        let reference = Image::from_frame(&frame);
+        let reference_frame = src.read_frame(su.frame)?;
+        let reference = Image::from_frame(&reference_frame);
+        let mut frame = reference_frame.clone();
         let step = (frames / 64).max(1);
         let mut dirs = Vec::new();
         let mut delta = 0.0;
-        let mut img = Image::new(0, 0, Vec::new());
         for i in (0..frames).step_by(step).take(64) {
             // only the block is looked at: its window, grown by what the three steps below
             // can follow it (each reaches at most the window's own half width further)
@@ -1082,7 +1098,7 @@ pub fn extract(
                 Rect::full(width, height)
             };
             src.read_rows_into(i, r.y0..r.y1, &mut frame)?;
-            img.fill_from(&frame, r);
+            let img = Image::view(&frame, r);
             // follow the block in small steps: frames may be far apart in time
             for _ in 0..3 {
                 if let Some(d) = su.clamp.base_displacement(&img, delta) {
@@ -1112,6 +1128,7 @@ pub fn extract(
         threads.min((frames / 150).max(1))
     };
     let per = frames.div_ceil(chunks);
+    let bit_depth = src.info().effective_bits;
     let shared = Mutex::new(src);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let progress = Mutex::new(&mut progress);
@@ -1131,6 +1148,12 @@ pub fn extract(
             let mut out = Vec::new();
             // one frame and one image buffer per decoder thread, reused: only the region
             // the prediction needs is read and converted
+            let report_done = || {
+                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if d.is_multiple_of(64) || d == frames {
+                    (progress.lock().unwrap())(d, frames);
+                }
+            };
             let mut frame = Frame {
                 index: 0,
                 time_s: None,
@@ -1139,17 +1162,34 @@ pub fn extract(
                 bit_depth: 8,
                 pixels: crate::footage::Pixels::U8(Vec::new()),
             };
-            let mut img = Image::new(0, 0, Vec::new());
-            for i in c * per..((c + 1) * per).min(frames) {
+            let own = c * per..((c + 1) * per).min(frames);
+            // formats whose frames are 8-bit pixels on disk are read in place from a
+            // mapped window of frames, with nothing copied
+            let mut window: Option<crate::footage::MappedFrames> = None;
+            for i in own.clone() {
                 let plan = tr.plan(width, height);
+                if !window.as_ref().is_some_and(|w| w.frames().contains(&i)) {
+                    // the old window goes before the next is mapped
+                    drop(window.take());
+                    let next = i..(i + MAPPED_WINDOW_FRAMES).min(own.end);
+                    window = shared.lock().unwrap().map_frames(next).transpose()?;
+                }
+                if let Some(px) = window.as_ref().and_then(|w| w.pixels(i)) {
+                    let img = Image::from_u8(width, height, bit_depth, px);
+                    let tracked = tr
+                        .frame(i, &img, &plan)
+                        .expect("a whole frame is always tracked");
+                    out.push(tracked);
+                    report_done();
+                    continue;
+                }
                 let mut tracked = None;
                 if let Some(r) = plan.region {
                     shared
                         .lock()
                         .unwrap()
                         .read_rows_into(i, r.y0..r.y1, &mut frame)?;
-                    img.fill_from(&frame, r);
-                    tracked = tr.frame(i, &img, &plan);
+                    tracked = tr.frame(i, &Image::view(&frame, r), &plan);
                 }
                 let tracked = match tracked {
                     Some(t) => t,
@@ -1158,16 +1198,12 @@ pub fn extract(
                             .lock()
                             .unwrap()
                             .read_rows_into(i, 0..height, &mut frame)?;
-                        img.fill_from(&frame, Rect::full(width, height));
-                        tr.frame(i, &img, &plan)
+                        tr.frame(i, &Image::from_frame(&frame), &plan)
                             .expect("a whole frame is always tracked")
                     }
                 };
                 out.push(tracked);
-                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if d.is_multiple_of(64) || d == frames {
-                    (progress.lock().unwrap())(d, frames);
-                }
+                report_done();
             }
             Ok(out)
         })

@@ -175,23 +175,20 @@ pub fn detect_all_mad(
         f32s(&g2),
     );
     // Separable passes tap by tap over whole rows, borders replicated: the inner loops
-    // are plain multiply-adds over contiguous memory, which the compiler vectorises.
-    let mut hs = vec![0.0f32; w * h];
-    let mut hd = vec![0.0f32; w * h];
-    let mut hdd = vec![0.0f32; w * h];
+    // are plain multiply-adds over contiguous memory, which the compiler vectorises. The
+    // frame streams through: the horizontal pass keeps the last 2r + 1 rows in a ring, so
+    // memory stays at a few rows whatever the frame's size.
+    let ring_of = || vec![vec![0.0f32; w]; n];
+    let (mut hs, mut hd, mut hdd) = (ring_of(), ring_of(), ring_of());
     let mut padded = vec![0.0f32; w + 2 * r];
-    for y in 0..h {
-        let row = &img.data[y * w..(y + 1) * w];
-        padded[r..r + w].copy_from_slice(row);
-        for i in 0..r {
-            padded[i] = row[0];
-            padded[r + w + i] = row[w - 1];
-        }
-        let (a, b, c) = (
-            &mut hs[y * w..(y + 1) * w],
-            &mut hd[y * w..(y + 1) * w],
-            &mut hdd[y * w..(y + 1) * w],
-        );
+    let mut horizontal = |yy: usize, a: &mut [f32], b: &mut [f32], c: &mut [f32]| {
+        img.row_f32(yy, &mut padded[r..r + w]);
+        let (first, last) = (padded[r], padded[r + w - 1]);
+        padded[..r].fill(first);
+        padded[r + w..].fill(last);
+        a.fill(0.0);
+        b.fill(0.0);
+        c.fill(0.0);
         for i in 0..n {
             let src = &padded[i..i + w];
             let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
@@ -201,52 +198,61 @@ pub fn detect_all_mad(
                 c[x] += kc * src[x];
             }
         }
-    }
-    let mut jets = vec![[0.0f32; 5]; w * h];
-    let mut acc = vec![[0.0f32; 5]; w];
-    for y in 0..h {
-        acc.iter_mut().for_each(|a| *a = [0.0; 5]);
-        for i in 0..n {
-            let yy = (y as i64 + i as i64 - r as i64).clamp(0, h as i64 - 1) as usize;
-            let (s_row, d_row, dd_row) = (
-                &hs[yy * w..(yy + 1) * w],
-                &hd[yy * w..(yy + 1) * w],
-                &hdd[yy * w..(yy + 1) * w],
-            );
-            let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
-            for x in 0..w {
-                let a = &mut acc[x];
-                a[0] += ka * d_row[x]; // rx
-                a[1] += kb * s_row[x]; // ry
-                a[2] += ka * dd_row[x]; // rxx
-                a[3] += kb * d_row[x]; // rxy
-                a[4] += kc * s_row[x]; // ryy
-            }
-        }
-        jets[y * w..(y + 1) * w].copy_from_slice(&acc);
-    }
-    let mut strength = vec![0.0f32; w * h];
+    };
+    let clamp_row = |yy: i64| yy.clamp(0, h as i64 - 1) as usize;
+    // ring slot of source row yy (rows past the frame's edges repeat the edge rows)
+    let slot_of = |yy: usize| yy % n;
+    let mut filled_to = 0usize; // source rows < filled_to are in the ring
+    let mut acc = [
+        vec![0.0f32; w],
+        vec![0.0f32; w],
+        vec![0.0f32; w],
+        vec![0.0f32; w],
+        vec![0.0f32; w],
+    ];
+    // every 7th pixel's positive strength, for the noise threshold
+    let mut sampled: Vec<f32> = Vec::new();
     let mut cand = Vec::new();
     for y in r..h.saturating_sub(r) {
+        while filled_to <= (y + r).min(h - 1) {
+            let slot = slot_of(filled_to);
+            horizontal(filled_to, &mut hs[slot], &mut hd[slot], &mut hdd[slot]);
+            filled_to += 1;
+        }
+        acc.iter_mut().for_each(|a| a.fill(0.0));
+        let [arx, ary, arxx, arxy, aryy] = &mut acc;
+        for i in 0..n {
+            let s = slot_of(clamp_row(y as i64 + i as i64 - r as i64));
+            let (s_row, d_row, dd_row) = (&hs[s], &hd[s], &hdd[s]);
+            let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
+            for x in 0..w {
+                arx[x] += ka * d_row[x];
+                ary[x] += kb * s_row[x];
+                arxx[x] += ka * dd_row[x];
+                arxy[x] += kb * d_row[x];
+                aryy[x] += kc * s_row[x];
+            }
+        }
         for x in r..w.saturating_sub(r) {
             if !keep(x, y) {
                 continue;
             }
-            let j = jets[y * w + x];
             let jet = Jet {
                 v: 0.0,
-                rx: j[0] as f64,
-                ry: j[1] as f64,
-                rxx: j[2] as f64,
-                rxy: j[3] as f64,
-                ryy: j[4] as f64,
+                rx: arx[x] as f64,
+                ry: ary[x] as f64,
+                rxx: arxx[x] as f64,
+                rxy: arxy[x] as f64,
+                ryy: aryy[x] as f64,
             };
             let (l, nn) = jet.principal();
             if l * pol.sign() <= 0.0 {
                 continue;
             }
             let s = (l.abs() * k.sigma * k.sigma) as f32;
-            strength[y * w + x] = s;
+            if (y * w + x).is_multiple_of(7) && s > 0.0 {
+                sampled.push(s);
+            }
             if let Some(t) = jet.line_offset(nn) {
                 let (dx, dy) = (t * nn[0], t * nn[1]);
                 if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
@@ -256,12 +262,7 @@ pub fn detect_all_mad(
         }
     }
     let thr = threshold.unwrap_or_else(|| {
-        let mut v: Vec<f32> = strength
-            .iter()
-            .step_by(7)
-            .copied()
-            .filter(|s| *s > 0.0)
-            .collect();
+        let mut v = sampled;
         if v.is_empty() {
             return f64::INFINITY;
         }

@@ -147,6 +147,68 @@ pub trait FrameSource: Send {
     }
     /// Overrides (or supplies) the recording rate; returns a note when it contradicts the header.
     fn set_recording_rate(&mut self, fps: f64) -> Option<String>;
+    /// Frames `frames` mapped from the file, for formats whose stored frames are 8-bit
+    /// grey pixels, top row first, as they lie on disk (None for every other format).
+    fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
+        let _ = frames;
+        None
+    }
+}
+
+/// A window of consecutive 8-bit frames mapped from their file and read in place: nothing
+/// is copied or converted. Dropping the window unmaps it, so a reader that maps a few
+/// dozen frames at a time keeps its resident set at that window, whatever the file's size.
+pub struct MappedFrames {
+    map: memmap2::Mmap,
+    frames: std::ops::Range<usize>,
+    frame_bytes: usize,
+    pub width: usize,
+    pub height: usize,
+    pub bit_depth: u32,
+}
+
+impl MappedFrames {
+    /// Maps `frames` of a file whose frame k starts at byte `first_byte + k·w·h`.
+    pub(crate) fn map(
+        file: &std::fs::File,
+        path: &Path,
+        first_byte: u64,
+        frames: std::ops::Range<usize>,
+        (width, height, bit_depth): (usize, usize, u32),
+    ) -> Result<Self> {
+        let frame_bytes = width * height;
+        let len = frame_bytes * frames.len();
+        // SAFETY: the map is read-only; as with any mapped file, another process
+        // truncating it while we read would fault, which footage files are not subject to.
+        let map = unsafe {
+            memmap2::MmapOptions::new()
+                .offset(first_byte + (frames.start * frame_bytes) as u64)
+                .len(len)
+                .map(file)
+        }
+        .map_err(|e| FootageError::io(path, e))?;
+        Ok(MappedFrames {
+            map,
+            frames,
+            frame_bytes,
+            width,
+            height,
+            bit_depth,
+        })
+    }
+
+    pub fn frames(&self) -> std::ops::Range<usize> {
+        self.frames.clone()
+    }
+
+    /// Frame `index`'s pixels, row-major, top row first (None outside the window).
+    pub fn pixels(&self, index: usize) -> Option<&[u8]> {
+        if !self.frames.contains(&index) {
+            return None;
+        }
+        let at = (index - self.frames.start) * self.frame_bytes;
+        self.map.get(at..at + self.frame_bytes)
+    }
 }
 
 pub(crate) fn time_of(index: usize, rate: Option<f64>) -> Option<f64> {

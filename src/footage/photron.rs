@@ -7,7 +7,8 @@
 //! unpacked on request.
 
 use super::{
-    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, Pixels, Result,
+    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, MappedFrames,
+    Pixels, Result,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -356,7 +357,8 @@ pub fn read_header(header_path: &Path) -> Result<PhotronHeader> {
 }
 
 /// Frames are read with positional reads into one reused buffer: memory stays at one
-/// frame whatever the file's size (a memory map would grow the resident set with it).
+/// frame whatever the file's size. 8-bit frames can also be mapped a window at a time
+/// ([`FrameSource::map_frames`]), which copies nothing.
 pub struct Mraw {
     info: FootageInfo,
     header: PhotronHeader,
@@ -536,6 +538,30 @@ impl FrameSource for Mraw {
         into.index = index;
         into.time_s = time_of(index, self.info.recording_rate_hz);
         Ok(())
+    }
+
+    fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
+        if self.header.storage_bits != 8 {
+            return None;
+        }
+        if frames.start >= frames.end || frames.end > self.info.frames {
+            return Some(Err(FootageError::OutOfRange {
+                path: self.info.path.clone(),
+                index: frames.end.saturating_sub(1).max(frames.start),
+                frames: self.info.frames,
+            }));
+        }
+        Some(MappedFrames::map(
+            &self.file,
+            &self.info.path,
+            0,
+            frames,
+            (
+                self.header.width,
+                self.header.height,
+                self.header.effective_bits,
+            ),
+        ))
     }
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
