@@ -553,3 +553,59 @@ fn unreadable_videos_and_unknown_files_get_clear_errors() {
         .to_string();
     assert!(e.contains("nothing-here.xyz"), "{e}");
 }
+
+#[test]
+fn without_its_helper_a_video_is_a_named_error_and_the_helper_refuses_nonsense() {
+    use beamscope::footage::video::{Codec, VideoWriter};
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("run.mkv");
+    let mut writer = VideoWriter::create(&video, Codec::Ffv1, 25.0, 8, 6, false).unwrap();
+    writer.write(&[7u8; 48]).unwrap();
+    writer.finish().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["probe".as_ref(), video.as_os_str()])
+        .env("BEAMSCOPE_VIDEO_HELPER", dir.path().join("no-such-helper"))
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(e.contains("run.mkv") && e.contains("no-such-helper"), "{e}");
+    // with it, the same command reads the video
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["probe".as_ref(), video.as_os_str()])
+        .env(
+            "BEAMSCOPE_VIDEO_HELPER",
+            env!("CARGO_BIN_EXE_beamscope-video"),
+        )
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("\"width\": 8"));
+    // the helper itself: a usage error, and an unknown request answered with an error
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope-video"))
+        .arg("dance")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    use std::io::Write;
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope-video"))
+        .args(["read".as_ref(), video.as_os_str()])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(b"jump 3\n").unwrap();
+    let out = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = said.lines().collect();
+    assert!(lines[0].starts_with("ok {"), "{said}");
+    assert!(
+        lines[1].starts_with("err ") && lines[1].contains("jump 3"),
+        "{said}"
+    );
+    assert!(out.status.success());
+}

@@ -8,7 +8,7 @@
 //!
 //! Files are memory-mapped or read one frame at a time: footage is never loaded whole.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -110,7 +110,7 @@ impl Frame {
 }
 
 /// Where a metadata value came from.
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FootageInfo {
     pub format: String,
     pub path: PathBuf,

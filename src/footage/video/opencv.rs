@@ -1,17 +1,16 @@
-//! Ordinary video files (AVI, MKV, MP4, MOV, …) read and written through OpenCV's FFmpeg
-//! backend.
+//! The OpenCV side of video footage, run only inside the `beamscope-video` helper:
+//! [`OpenCvReader`] decodes a file through OpenCV's FFmpeg backend and [`OpenCvWriter`]
+//! encodes one, and [`serve`] answers the requests of [`super::VideoFile`] and
+//! [`super::VideoWriter`] over the helper's standard input and output.
 //!
-//! A container's frame rate is the rate it plays at, not the rate the camera recorded at:
-//! high-speed cameras export at 30 fps, and AVI/MKV muxers round rates above 1000 fps. So a
-//! [`VideoFile`] never takes its recording rate from the container; it reports the
-//! container's rate as `container_rate_hz` and waits for `--fps` or the manifest, noting
-//! the mismatch when both exist. Frames are decoded one at a time (sequential reads are
-//! cheap; out-of-order reads seek). The [`VideoWriter`] writes lossless FFV1 in MKV by
-//! default, grey or colour, to a temporary name renamed on [`VideoWriter::finish`].
+//! Linking OpenCV's video I/O pulls in some 240 shared libraries (FFmpeg, GStreamer, GDAL,
+//! …) whose symbol resolution took 0.12 s at every start of every command, more than
+//! extracting a thousand frames. Only this helper pays it, and only when footage or output
+//! is a video file.
 
-use super::{
-    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, Pixels, Result,
-};
+use super::wire::{self, Request};
+use super::Codec;
+use crate::footage::{time_of, FootageError, FootageInfo, Frame, Pixels, Result};
 use opencv::core::{Mat, Size, Vec3b, CV_16U, CV_8U};
 use opencv::prelude::*;
 use opencv::{imgproc, videoio};
@@ -26,7 +25,7 @@ fn cv_error(path: &Path, what: &str, e: opencv::Error) -> FootageError {
 }
 
 /// A video file decoded by OpenCV.
-pub struct VideoFile {
+pub struct OpenCvReader {
     info: FootageInfo,
     capture: videoio::VideoCapture,
     /// The index the decoder will return next without seeking.
@@ -35,11 +34,7 @@ pub struct VideoFile {
     scratch: Mat,
 }
 
-// SAFETY: the capture is owned by this value alone and only used through `&mut self`;
-// OpenCV's VideoCapture has no thread affinity.
-unsafe impl Send for VideoFile {}
-
-impl VideoFile {
+impl OpenCvReader {
     pub fn open(path: &Path) -> Result<Self> {
         if !path.is_file() {
             return Err(FootageError::io(
@@ -95,7 +90,7 @@ impl VideoFile {
         } else {
             0
         };
-        let mut file = VideoFile {
+        let mut file = OpenCvReader {
             info: FootageInfo {
                 format: "video".into(),
                 path: path.to_path_buf(),
@@ -244,42 +239,19 @@ impl VideoFile {
     }
 }
 
-impl FrameSource for VideoFile {
-    fn info(&self) -> &FootageInfo {
+impl OpenCvReader {
+    pub fn info(&self) -> &FootageInfo {
         &self.info
     }
 
-    fn read_frame(&mut self, index: usize) -> Result<Frame> {
-        check_index(&self.info, index)?;
+    pub fn read_frame(&mut self, index: usize) -> Result<Frame> {
+        crate::footage::check_index(&self.info, index)?;
         self.decode(index)
     }
-
-    fn set_recording_rate(&mut self, fps: f64) -> Option<String> {
-        let note = apply_rate(&mut self.info, fps);
-        if let Some(c) = self.container_rate_hz {
-            if ((c - fps) / fps).abs() > 1e-6 {
-                let n = format!(
-                    "the container plays at {c} fps; the recording rate {fps} fps (given) is used"
-                );
-                self.info.warnings.push(n.clone());
-                return Some(note.map_or(n.clone(), |m| format!("{m}; {n}")));
-            }
-        }
-        note
-    }
-}
-
-/// Which codec a [`VideoWriter`] uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Codec {
-    /// Lossless FFV1 (MKV): for footage that will be measured again.
-    Ffv1,
-    /// MPEG-4 part 2 (`mp4v`): small files for viewing overlays.
-    Mp4v,
 }
 
 /// Streams frames into a video file at a chosen playback rate.
-pub struct VideoWriter {
+pub struct OpenCvWriter {
     writer: videoio::VideoWriter,
     final_path: PathBuf,
     partial_path: PathBuf,
@@ -289,7 +261,7 @@ pub struct VideoWriter {
     frames: usize,
 }
 
-impl VideoWriter {
+impl OpenCvWriter {
     /// `colour` frames are BGR-interleaved bytes; grey frames are one byte per pixel.
     pub fn create(
         path: &Path,
@@ -329,7 +301,7 @@ impl VideoWriter {
                 reason: "OpenCV's FFmpeg backend cannot write this container/codec".into(),
             });
         }
-        Ok(VideoWriter {
+        Ok(OpenCvWriter {
             writer,
             final_path: path.to_path_buf(),
             partial_path,
@@ -370,17 +342,6 @@ impl VideoWriter {
         Ok(())
     }
 
-    /// Writes a grey 8-bit frame (16-bit frames are scaled to 8 bits).
-    pub fn write_frame(&mut self, frame: &Frame) -> Result<()> {
-        if self.colour {
-            let grey = to_u8(frame);
-            let bgr: Vec<u8> = grey.iter().flat_map(|&g| [g, g, g]).collect();
-            self.write(&bgr)
-        } else {
-            self.write(&to_u8(frame))
-        }
-    }
-
     /// Closes the container and moves it to its final name.
     pub fn finish(mut self) -> Result<usize> {
         self.writer
@@ -392,7 +353,7 @@ impl VideoWriter {
     }
 }
 
-impl Drop for VideoWriter {
+impl Drop for OpenCvWriter {
     fn drop(&mut self) {
         // An unfinished writer leaves nothing under the final name.
         if self.partial_path.exists() {
@@ -402,13 +363,100 @@ impl Drop for VideoWriter {
     }
 }
 
-/// A frame's pixels as 8-bit grey.
-pub fn to_u8(frame: &Frame) -> Vec<u8> {
-    match &frame.pixels {
-        Pixels::U8(p) => p.clone(),
-        Pixels::U16(p) => {
-            let shift = frame.bit_depth.saturating_sub(8);
-            p.iter().map(|&v| (v >> shift).min(255) as u8).collect()
+/// Answers a reader's requests: the video's metadata, then frames by index.
+pub(super) fn serve_read(
+    path: &Path,
+    input: &mut impl std::io::BufRead,
+    out: &mut impl std::io::Write,
+) -> std::io::Result<()> {
+    let mut reader = match OpenCvReader::open(path) {
+        Ok(r) => r,
+        Err(e) => {
+            wire::send_err(out, &e)?;
+            return out.flush();
         }
+    };
+    let opened = wire::Opened {
+        info: reader.info().clone(),
+        container_rate_hz: reader.container_rate_hz(),
+    };
+    wire::send_ok(
+        out,
+        &serde_json::to_string(&opened).map_err(std::io::Error::other)?,
+    )?;
+    out.flush()?;
+    while let Some(line) = super::next_request(input)? {
+        match wire::parse_request(&line) {
+            Some(Request::Frame(index)) => match reader.read_frame(index) {
+                Ok(f) => {
+                    let bytes_per_px = match &f.pixels {
+                        Pixels::U8(_) => 1,
+                        Pixels::U16(_) => 2,
+                    };
+                    let fields = format!("{} {} {} {bytes_per_px}", f.width, f.height, f.bit_depth);
+                    wire::send_ok(out, &fields)?;
+                    match &f.pixels {
+                        Pixels::U8(p) => out.write_all(p)?,
+                        Pixels::U16(p) => {
+                            let b: Vec<u8> = p.iter().flat_map(|v| v.to_le_bytes()).collect();
+                            out.write_all(&b)?
+                        }
+                    }
+                }
+                Err(e) => wire::send_err(out, &e)?,
+            },
+            _ => wire::send_err(out, &protocol_error(path, &line))?,
+        }
+        out.flush()?;
     }
+    Ok(())
+}
+
+fn protocol_error(path: &Path, line: &str) -> FootageError {
+    FootageError::Unsupported {
+        path: path.to_path_buf(),
+        reason: format!("the video helper got a request it does not know: {line:?}"),
+    }
+}
+
+/// Answers a writer's requests: frames to encode, then `finish`. Input ending before
+/// `finish` abandons the video, leaving nothing under its name.
+pub(super) fn serve_write(
+    path: &Path,
+    (codec, fps, width, height, colour): (Codec, f64, usize, usize, bool),
+    input: &mut impl std::io::BufRead,
+    out: &mut impl std::io::Write,
+) -> std::io::Result<()> {
+    let mut writer = match OpenCvWriter::create(path, codec, fps, width, height, colour) {
+        Ok(w) => w,
+        Err(e) => {
+            wire::send_err(out, &e)?;
+            return out.flush();
+        }
+    };
+    wire::send_ok(out, "")?;
+    out.flush()?;
+    let mut bytes = Vec::new();
+    while let Some(line) = super::next_request(input)? {
+        match wire::parse_request(&line) {
+            Some(Request::Frame(len)) => {
+                bytes.resize(len, 0);
+                input.read_exact(&mut bytes)?;
+                match writer.write(&bytes) {
+                    Ok(()) => wire::send_ok(out, "")?,
+                    Err(e) => wire::send_err(out, &e)?,
+                }
+            }
+            Some(Request::Finish) => {
+                match writer.finish() {
+                    Ok(n) => wire::send_ok(out, &n.to_string())?,
+                    Err(e) => wire::send_err(out, &e)?,
+                }
+                return out.flush();
+            }
+            None => wire::send_err(out, &protocol_error(path, &line))?,
+        }
+        out.flush()?;
+    }
+    Ok(())
 }

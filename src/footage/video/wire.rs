@@ -1,0 +1,214 @@
+//! The video helper's protocol, over its standard input and output.
+//!
+//! Every message is one text line: a keyword, then fields separated by spaces, JSON where a
+//! value is structured. A frame's pixels follow their line as raw little-endian bytes.
+//!
+//! - reading (`beamscope-video read PATH`): the helper answers `ok {info JSON}` or
+//!   `err {error JSON}`; then to each `frame INDEX` it answers
+//!   `ok WIDTH HEIGHT BIT_DEPTH BYTES_PER_PIXEL` and the pixels, or `err {…}`.
+//! - writing (`beamscope-video write PATH CODEC FPS WIDTH HEIGHT COLOUR`): `ok` or
+//!   `err {…}`; then `frame BYTES` and the bytes, answered `ok` or `err {…}`; then `finish`,
+//!   answered `ok FRAMES` once the file is closed and under its final name. End of input
+//!   without `finish` abandons the file (nothing is left under its name).
+
+use crate::footage::{FootageError, FootageInfo};
+use serde::{Deserialize, Serialize};
+use std::io::{BufRead, Write};
+use std::path::PathBuf;
+
+/// A [`FootageError`] as it crosses the pipe.
+#[derive(Debug, Serialize, Deserialize)]
+pub enum WireError {
+    Io {
+        path: PathBuf,
+        message: String,
+    },
+    Header {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
+    Unsupported {
+        path: PathBuf,
+        reason: String,
+    },
+    OutOfRange {
+        path: PathBuf,
+        index: usize,
+        frames: usize,
+    },
+    BadFrame {
+        path: PathBuf,
+        index: usize,
+        reason: String,
+    },
+}
+
+impl From<&FootageError> for WireError {
+    fn from(e: &FootageError) -> Self {
+        match e {
+            FootageError::Io { path, source } => WireError::Io {
+                path: path.clone(),
+                message: source.to_string(),
+            },
+            FootageError::Header {
+                path,
+                field,
+                reason,
+            } => WireError::Header {
+                path: path.clone(),
+                field: field.clone(),
+                reason: reason.clone(),
+            },
+            FootageError::Unsupported { path, reason } => WireError::Unsupported {
+                path: path.clone(),
+                reason: reason.clone(),
+            },
+            FootageError::MissingPartner { path, .. } => WireError::Unsupported {
+                path: path.clone(),
+                reason: e.to_string(),
+            },
+            FootageError::OutOfRange {
+                path,
+                index,
+                frames,
+            } => WireError::OutOfRange {
+                path: path.clone(),
+                index: *index,
+                frames: *frames,
+            },
+            FootageError::BadFrame {
+                path,
+                index,
+                reason,
+            } => WireError::BadFrame {
+                path: path.clone(),
+                index: *index,
+                reason: reason.clone(),
+            },
+        }
+    }
+}
+
+impl From<WireError> for FootageError {
+    fn from(e: WireError) -> Self {
+        match e {
+            WireError::Io { path, message } => FootageError::Io {
+                path,
+                source: std::io::Error::other(message),
+            },
+            WireError::Header {
+                path,
+                field,
+                reason,
+            } => FootageError::Header {
+                path,
+                field,
+                reason,
+            },
+            WireError::Unsupported { path, reason } => FootageError::Unsupported { path, reason },
+            WireError::OutOfRange {
+                path,
+                index,
+                frames,
+            } => FootageError::OutOfRange {
+                path,
+                index,
+                frames,
+            },
+            WireError::BadFrame {
+                path,
+                index,
+                reason,
+            } => FootageError::BadFrame {
+                path,
+                index,
+                reason,
+            },
+        }
+    }
+}
+
+/// What the helper says when it has opened a video.
+#[derive(Debug, Serialize, Deserialize)]
+pub struct Opened {
+    pub info: FootageInfo,
+    pub container_rate_hz: Option<f64>,
+}
+
+/// A request from the client, as the helper reads it.
+#[derive(Debug, PartialEq)]
+pub enum Request {
+    Frame(usize),
+    Finish,
+}
+
+pub fn parse_request(line: &str) -> Option<Request> {
+    let mut f = line.split_whitespace();
+    let r = match (f.next()?, f.next()) {
+        ("frame", Some(n)) => Request::Frame(n.parse().ok()?),
+        ("finish", None) => Request::Finish,
+        _ => return None,
+    };
+    f.next().is_none().then_some(r)
+}
+
+pub fn send_ok(out: &mut impl Write, fields: &str) -> std::io::Result<()> {
+    if fields.is_empty() {
+        writeln!(out, "ok")
+    } else {
+        writeln!(out, "ok {fields}")
+    }
+}
+
+pub fn send_err(out: &mut impl Write, e: &FootageError) -> std::io::Result<()> {
+    let json = serde_json::to_string(&WireError::from(e)).map_err(std::io::Error::other)?;
+    writeln!(out, "err {json}")
+}
+
+/// One reply line: `Ok(fields after "ok")`, or the error it carries. `None` at end of input.
+pub fn read_reply(input: &mut impl BufRead) -> std::io::Result<Option<Result<String, String>>> {
+    let mut line = String::new();
+    if input.read_line(&mut line)? == 0 {
+        return Ok(None);
+    }
+    let line = line.trim_end_matches('\n');
+    Ok(Some(match line.split_once(' ') {
+        Some(("ok", rest)) => Ok(rest.to_string()),
+        None if line == "ok" => Ok(String::new()),
+        Some(("err", json)) => Err(json.to_string()),
+        _ => Err(format!("unreadable reply {line:?}")),
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_cross_the_pipe_with_their_file_and_field() {
+        let errors = [
+            FootageError::header(std::path::Path::new("a.mkv"), "frame size", "none"),
+            FootageError::BadFrame {
+                path: "b.mkv".into(),
+                index: 7,
+                reason: "no image".into(),
+            },
+            FootageError::io(
+                std::path::Path::new("c.avi"),
+                std::io::Error::from(std::io::ErrorKind::NotFound),
+            ),
+        ];
+        for e in errors {
+            let mut buf = Vec::new();
+            send_err(&mut buf, &e).unwrap();
+            let reply = read_reply(&mut &buf[..]).unwrap().unwrap().unwrap_err();
+            let back: FootageError = serde_json::from_str::<WireError>(&reply).unwrap().into();
+            assert_eq!(back.to_string(), e.to_string());
+        }
+        assert_eq!(parse_request("frame 12\n"), Some(Request::Frame(12)));
+        assert_eq!(parse_request("finish"), Some(Request::Finish));
+        assert_eq!(parse_request("frame -1"), None);
+        assert_eq!(parse_request("frame 1 2"), None);
+    }
+}
