@@ -401,8 +401,11 @@ impl ClampGeometry {
             // background from the outer 6 px of each margin, as a straight line across
             // medians: a hot pixel in a margin must not tilt the row's background
             let med6 = |f: &dyn Fn(i64) -> f32| -> f64 {
-                let mut v: Vec<f32> = (0..6).map(f).collect();
-                v.sort_by(|a, b| a.total_cmp(b));
+                let mut v = [0.0f32; 6];
+                for (i, o) in v.iter_mut().enumerate() {
+                    *o = f(i as i64);
+                }
+                v.sort_unstable_by(|a, b| a.total_cmp(b));
                 0.5 * (v[2] + v[3]) as f64
             };
             let bl = med6(&|i| img.at(x0 + i, y));

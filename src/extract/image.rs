@@ -361,12 +361,21 @@ impl Jet {
             && y + r < v.y1 as i64;
         if interior {
             let (x0, y0, w) = ((x - r) as usize, (y - r) as usize, img.width);
-            // the jet is linear in the pixels: the scale to [0, 1] is applied once, after
+            // the jet is linear in the pixels: the scale to [0, 1] is applied once, after;
+            // the usual radii get loops of constant length, which the compiler unrolls
             with_samples!(img, d, s, {
-                Jet::folded(k, s as f64, |j, i| d[(y0 + j) * w + x0 + i].f64())
+                let px = |j: usize, i: usize| d[(y0 + j) * w + x0 + i].f64();
+                let s = s as f64;
+                match r {
+                    3 => Jet::folded::<3>(k, s, px),
+                    4 => Jet::folded::<4>(k, s, px),
+                    5 => Jet::folded::<5>(k, s, px),
+                    6 => Jet::folded::<6>(k, s, px),
+                    _ => Jet::folded::<0>(k, s, px),
+                }
             })
         } else {
-            Jet::folded(k, 1.0, |j, i| {
+            Jet::folded::<0>(k, 1.0, |j, i| {
                 img.at(x + i as i64 - r, y + j as i64 - r) as f64
             })
         }
@@ -375,9 +384,10 @@ impl Jet {
     /// The separable correlation of the (2r+1)² window `px(row, column)` with the
     /// kernels. g and g'' are even and g' odd, so each pass adds or subtracts the pixel
     /// pairs either side of the centre first and multiplies once per pair.
+    /// `R` is the kernel radius where it is known at compile time, 0 where it is not.
     #[inline(always)]
-    fn folded(k: &Kernels, scale: f64, px: impl Fn(usize, usize) -> f64) -> Jet {
-        let r = k.radius as usize;
+    fn folded<const R: usize>(k: &Kernels, scale: f64, px: impl Fn(usize, usize) -> f64) -> Jet {
+        let r = if R > 0 { R } else { k.radius as usize };
         let (g, g1, g2) = (&k.g[r..], &k.g1[r..], &k.g2[r..]);
         let (mut a, mut b, mut c) = (
             [0.0f64; 2 * MAX_RADIUS + 1],

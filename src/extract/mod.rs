@@ -438,38 +438,48 @@ impl<'a> Tracker<'a> {
         if n == 0 {
             return None;
         }
-        let angles = |c: &Vec<[f64; 2]>| -> Vec<f64> {
-            let mut out: Vec<f64> = Vec::with_capacity(c.len());
-            for w in c.windows(2) {
-                let mut a = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
-                if let Some(&prev) = out.last() {
-                    a += std::f64::consts::TAU * ((prev - a) / std::f64::consts::TAU).round();
-                }
-                out.push(a);
+        // Tangents as unit complex numbers: the quadratic extrapolation of the angles,
+        // 3a − 3b + c, is the product t_a³ · conj(t_b)³ · t_c, which needs no angle, no
+        // unwrapping and no trigonometry.
+        let tangent = |c: &Vec<[f64; 2]>, i: usize| -> [f64; 2] {
+            let d = [c[i + 1][0] - c[i][0], c[i + 1][1] - c[i][1]];
+            let l = d[0].hypot(d[1]);
+            if l > 0.0 {
+                [d[0] / l, d[1] / l]
+            } else {
+                [1.0, 0.0]
             }
-            out
         };
-        let hist: Vec<Vec<f64>> = self.history.iter().map(angles).collect();
-        let cur = &hist[n - 1];
-        let m = hist.iter().map(|h| h.len()).min().unwrap();
+        let mul = |a: [f64; 2], b: [f64; 2]| [a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]];
+        let conj = |a: [f64; 2]| [a[0], -a[1]];
+        let cur = &self.history[n - 1];
+        let segments = cur.len().saturating_sub(1);
+        let m = self
+            .history
+            .iter()
+            .map(|h| h.len().saturating_sub(1))
+            .min()
+            .unwrap();
         let step = self.opts.station_px;
         let mut pred = vec![[0.0, 0.0]];
         let mut motion = vec![0.0];
         let mut acceleration = vec![0.0];
         let mut p = [0.0, 0.0];
-        for i in 0..cur.len() {
-            let a = cur[i];
-            let align =
-                |b: f64| b + std::f64::consts::TAU * ((a - b) / std::f64::consts::TAU).round();
-            let th = if i < m && n >= 3 {
-                let (b, c) = (align(hist[n - 2][i]), align(hist[n - 3][i]));
-                3.0 * a - 3.0 * b + c
+        for i in 0..segments {
+            let a = tangent(cur, i);
+            let dir = if i < m && n >= 3 {
+                let (b, c) = (
+                    conj(tangent(&self.history[n - 2], i)),
+                    tangent(&self.history[n - 3], i),
+                );
+                let (a2, b2) = (mul(a, a), mul(b, b));
+                mul(mul(mul(a2, a), mul(b2, b)), c)
             } else if i < m && n == 2 {
-                2.0 * a - align(hist[0][i])
+                mul(mul(a, a), conj(tangent(&self.history[0], i)))
             } else {
                 a
             };
-            p = [p[0] + step * th.cos(), p[1] + step * th.sin()];
+            p = [p[0] + step * dir[0], p[1] + step * dir[1]];
             pred.push(p);
             let prev = if n >= 2 && i + 1 < self.history[n - 2].len() {
                 self.history[n - 2][i + 1]
@@ -905,38 +915,69 @@ fn base_centre(t: &[f64], b: &[f64]) -> f64 {
         return mean;
     }
     let span = t[n - 1] - t[0];
-    let mut best = (f64::INFINITY, mean);
-    // scan frequencies from half a cycle over the record to 40 Hz
+    // Frequencies from half a cycle over the record to 40 Hz, 0.3 % apart, scanned on at
+    // most ~800 of the samples (enough to tell the dominant one); the best few are then
+    // fitted on all of them.
+    let ratio = 1.003f64;
     let f_lo = 0.5 / span.max(1e-9);
-    let mut f = f_lo;
-    while f < 40.0 {
-        let w = 2.0 * std::f64::consts::PI * f;
-        let mut m = nalgebra::Matrix3::zeros();
-        let mut r = nalgebra::Vector3::zeros();
-        for (ti, bi) in t.iter().zip(b) {
-            let v = nalgebra::Vector3::new((w * ti).sin(), (w * ti).cos(), 1.0);
-            m += v * v.transpose();
-            r += v * *bi;
-        }
-        if let Some(inv) = m.try_inverse() {
-            let c = inv * r;
-            let res: f64 = t
-                .iter()
-                .zip(b)
-                .map(|(ti, bi)| (bi - c[0] * (w * ti).sin() - c[1] * (w * ti).cos() - c[2]).powi(2))
-                .sum();
-            if res < best.0 {
-                best = (res, c[2]);
+    let steps = ((40.0 / f_lo).ln() / ratio.ln()).ceil().max(0.0) as i64;
+    let stride = n.div_ceil(800).max(1);
+    let (ts, bs): (Vec<f64>, Vec<f64>) = t
+        .iter()
+        .zip(b)
+        .step_by(stride)
+        .map(|(a, b)| (*a, *b))
+        .unzip();
+    let scan = |k: i64, t: &[f64], b: &[f64]| sinusoid_fit(f_lo * ratio.powi(k as i32), t, b);
+    let coarse = (0..steps)
+        .filter_map(|k| scan(k, &ts, &bs).map(|fit| (fit.0, k)))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    let Some((_, k_best)) = coarse else {
+        return mean;
+    };
+    let best = (k_best - 3..=k_best + 3)
+        .filter(|k| (0..steps).contains(k))
+        .filter_map(|k| scan(k, t, b))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    let var: f64 = b.iter().map(|v| (v - mean).powi(2)).sum();
+    match best {
+        Some((res, offset)) if res < 0.05 * var => offset,
+        _ => mean,
+    }
+}
+
+/// Least-squares b ≈ p sin ωt + q cos ωt + offset at frequency `f_hz`: (residual sum of
+/// squares, offset). The sines come from a rotation where samples are evenly spaced.
+fn sinusoid_fit(f_hz: f64, t: &[f64], b: &[f64]) -> Option<(f64, f64)> {
+    let w = 2.0 * std::f64::consts::PI * f_hz;
+    let mut m = nalgebra::Matrix3::zeros();
+    let mut r = nalgebra::Vector3::zeros();
+    let mut sc: Vec<(f64, f64)> = Vec::with_capacity(t.len());
+    let (mut s, mut c) = (w * t[0]).sin_cos();
+    let mut rot = (0.0, 1.0, f64::NAN); // (sin, cos) of the step, and the step
+    for (i, (ti, bi)) in t.iter().zip(b).enumerate() {
+        if i > 0 {
+            let dt = ti - t[i - 1];
+            if dt == rot.2 {
+                (s, c) = (s * rot.1 + c * rot.0, c * rot.1 - s * rot.0);
+            } else {
+                (s, c) = (w * ti).sin_cos();
+                let (rs, rc) = (w * dt).sin_cos();
+                rot = (rs, rc, dt);
             }
         }
-        f *= 1.003;
+        sc.push((s, c));
+        let v = nalgebra::Vector3::new(s, c, 1.0);
+        m += v * v.transpose();
+        r += v * *bi;
     }
-    let var: f64 = b.iter().map(|v| (v - mean).powi(2)).sum();
-    if best.0 < 0.05 * var {
-        best.1
-    } else {
-        mean
-    }
+    let coef = m.try_inverse()? * r;
+    let res = sc
+        .iter()
+        .zip(b)
+        .map(|((s, c), bi)| (bi - coef[0] * s - coef[1] * c - coef[2]).powi(2))
+        .sum();
+    Some((res, coef[2]))
 }
 
 /// Runs the whole extraction on one source.
@@ -1447,6 +1488,44 @@ mod tests {
             out.push([w, x - s]);
         }
         out
+    }
+
+    #[test]
+    fn the_base_centre_is_the_offset_of_the_dominant_sinusoid_despite_gaps() {
+        // 9.3 Hz base motion of 2.5 px about 17.25 px, 1600 fps, with lost frames
+        let fps = 1600.0;
+        let frames: Vec<usize> = (0..260)
+            .filter(|i| i % 37 != 5 && !(100..110).contains(i))
+            .collect();
+        let t: Vec<f64> = frames.iter().map(|&i| i as f64 / fps).collect();
+        let b: Vec<f64> = t
+            .iter()
+            .map(|t| 17.25 + 2.5 * (2.0 * std::f64::consts::PI * 9.3 * t + 0.4).sin())
+            .collect();
+        let centre = base_centre(&t, &b);
+        // the scan's frequencies lie 0.3 % apart: the nearest is off by up to 0.15 %,
+        // which moves the fitted offset by about 1e-5 of the amplitude per cycle missed
+        assert!((centre - 17.25).abs() < 1e-3, "centre {centre}");
+        // 1.5 cycles recorded: the mean is off by a good fraction of the amplitude
+        let mean = b.iter().sum::<f64>() / b.len() as f64;
+        assert!((mean - 17.25).abs() > 0.05, "mean {mean}");
+        // the rotation-generated sines agree with sines taken directly
+        let (res, offset) = sinusoid_fit(9.3, &t, &b).unwrap();
+        let w = 2.0 * std::f64::consts::PI * 9.3;
+        let direct: f64 = {
+            let mut m = nalgebra::Matrix3::zeros();
+            let mut r = nalgebra::Vector3::zeros();
+            for (ti, bi) in t.iter().zip(&b) {
+                let v = nalgebra::Vector3::new((w * ti).sin(), (w * ti).cos(), 1.0);
+                m += v * v.transpose();
+                r += v * *bi;
+            }
+            (m.try_inverse().unwrap() * r)[2]
+        };
+        assert!(
+            (offset - direct).abs() < 1e-9 && res < 1e-12,
+            "{offset} vs {direct}, {res}"
+        );
     }
 
     #[test]

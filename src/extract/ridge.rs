@@ -213,6 +213,7 @@ pub fn detect_all_mad(
     // every 7th pixel's positive strength, for the noise threshold
     let mut sampled: Vec<f32> = Vec::new();
     let mut cand = Vec::new();
+    let sigma2 = k.sigma * k.sigma;
     for y in r..h.saturating_sub(r) {
         while filled_to <= (y + r).min(h - 1) {
             let slot = slot_of(filled_to);
@@ -237,13 +238,21 @@ pub fn detect_all_mad(
             if !keep(x, y) {
                 continue;
             }
+            let (rxx, rxy, ryy) = (arxx[x] as f64, arxy[x] as f64, aryy[x] as f64);
+            // With a threshold given, most pixels are dismissed before the eigenvalues:
+            // |λ| ≤ max(|rxx|, |ryy|) + |rxy| (Gershgorin), with a margin for rounding.
+            if let Some(t) = threshold {
+                if (rxx.abs().max(ryy.abs()) + rxy.abs()) * sigma2 * (1.0 + 1e-6) < t {
+                    continue;
+                }
+            }
             let jet = Jet {
                 v: 0.0,
                 rx: arx[x] as f64,
                 ry: ary[x] as f64,
-                rxx: arxx[x] as f64,
-                rxy: arxy[x] as f64,
-                ryy: aryy[x] as f64,
+                rxx,
+                rxy,
+                ryy,
             };
             let (l, nn) = jet.principal();
             if l * pol.sign() <= 0.0 {
