@@ -79,19 +79,29 @@ pub fn frames_csv(rows: &[FrameRecord]) -> String {
 }
 
 pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
+    use rayon::prelude::*;
+    // formatting 150 numbers a frame is most of writing the file: frames in parallel
+    let parts: Vec<String> = rows
+        .par_chunks(256)
+        .map(|chunk| {
+            let mut s = String::with_capacity(chunk.len() * 51 * 36);
+            for r in chunk {
+                let n = r.stations.len().max(2) - 1;
+                for (k, [w, u]) in r.stations.iter().enumerate() {
+                    let _ = writeln!(
+                        s,
+                        "{},{k},{:.4},{w:.9},{u:.9}",
+                        r.frame,
+                        k as f64 / n as f64
+                    );
+                }
+            }
+            s
+        })
+        .collect();
     let mut s = String::from(SHAPES_HEADER);
     s.push('\n');
-    for r in rows {
-        let n = r.stations.len().max(2) - 1;
-        for (k, [w, u]) in r.stations.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                "{},{k},{:.4},{w:.9},{u:.9}",
-                r.frame,
-                k as f64 / n as f64
-            );
-        }
-    }
+    s.extend(parts);
     s
 }
 

@@ -195,6 +195,20 @@ impl<'a> Image<'a> {
         }
     }
 
+    /// Reads a pixel of every row within `reach` of each point, so that the memory the
+    /// measurements along them will read is in the cache before they start: the loads are
+    /// independent and overlap, where the measurements' own would wait one by one.
+    pub fn prefetch_along(&self, points: impl Iterator<Item = [f64; 2]>, reach: i64) {
+        let mut sum = 0.0f32;
+        for p in points {
+            let (x, y) = (p[0].round() as i64, p[1].round() as i64);
+            for dy in -reach..=reach {
+                sum += self.at(x, y + dy);
+            }
+        }
+        std::hint::black_box(sum);
+    }
+
     /// Row `y` in [0, 1] into `out` (the image's width long).
     pub fn row_f32(&self, y: usize, out: &mut [f32]) {
         let w = self.width;
@@ -364,29 +378,40 @@ impl Jet {
             // the jet is linear in the pixels: the scale to [0, 1] is applied once, after;
             // the usual radii get loops of constant length, which the compiler unrolls
             with_samples!(img, d, s, {
-                let px = |j: usize, i: usize| d[(y0 + j) * w + x0 + i].f64();
+                let n = 2 * r as usize + 1;
+                let row = |j: usize| &d[(y0 + j) * w + x0..][..n];
                 let s = s as f64;
                 match r {
-                    3 => Jet::folded::<3>(k, s, px),
-                    4 => Jet::folded::<4>(k, s, px),
-                    5 => Jet::folded::<5>(k, s, px),
-                    6 => Jet::folded::<6>(k, s, px),
-                    _ => Jet::folded::<0>(k, s, px),
+                    3 => Jet::folded::<3, _>(k, s, row),
+                    4 => Jet::folded::<4, _>(k, s, row),
+                    5 => Jet::folded::<5, _>(k, s, row),
+                    6 => Jet::folded::<6, _>(k, s, row),
+                    _ => Jet::folded::<0, _>(k, s, row),
                 }
             })
         } else {
-            Jet::folded::<0>(k, 1.0, |j, i| {
-                img.at(x + i as i64 - r, y + j as i64 - r) as f64
-            })
+            // the window with its reads clamped, gathered first
+            let n = (2 * r + 1) as usize;
+            let mut window = [[0.0f32; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
+            for (j, row) in window.iter_mut().enumerate().take(n) {
+                for (i, v) in row.iter_mut().enumerate().take(n) {
+                    *v = img.at(x + i as i64 - r, y + j as i64 - r);
+                }
+            }
+            Jet::folded::<0, f32>(k, 1.0, |j| &window[j][..n])
         }
     }
 
-    /// The separable correlation of the (2r+1)² window `px(row, column)` with the
-    /// kernels. g and g'' are even and g' odd, so each pass adds or subtracts the pixel
+    /// The separable correlation of the (2r+1)² window, row j of which is `row(j)`, with
+    /// the kernels. g and g'' are even and g' odd, so each pass adds or subtracts the pixel
     /// pairs either side of the centre first and multiplies once per pair.
     /// `R` is the kernel radius where it is known at compile time, 0 where it is not.
     #[inline(always)]
-    fn folded<const R: usize>(k: &Kernels, scale: f64, px: impl Fn(usize, usize) -> f64) -> Jet {
+    fn folded<'a, const R: usize, T: Sample + 'a>(
+        k: &Kernels,
+        scale: f64,
+        row: impl Fn(usize) -> &'a [T],
+    ) -> Jet {
         let r = if R > 0 { R } else { k.radius as usize };
         let (g, g1, g2) = (&k.g[r..], &k.g1[r..], &k.g2[r..]);
         let (mut a, mut b, mut c) = (
@@ -395,10 +420,11 @@ impl Jet {
             [0.0; 2 * MAX_RADIUS + 1],
         );
         for j in 0..2 * r + 1 {
-            let mid = px(j, r);
+            let p = &row(j)[..2 * r + 1];
+            let mid = p[r].f64();
             let (mut sa, mut sb, mut sc) = (g[0] * mid, 0.0, g2[0] * mid);
             for i in 1..=r {
-                let (hi, lo) = (px(j, r + i), px(j, r - i));
+                let (hi, lo) = (p[r + i].f64(), p[r - i].f64());
                 let (even, odd) = (hi + lo, hi - lo);
                 sa += g[i] * even;
                 sc += g2[i] * even;

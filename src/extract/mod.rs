@@ -593,6 +593,10 @@ impl<'a> Tracker<'a> {
         prediction: &Prediction,
     ) -> (Vec<[f64; 2]>, f64, f64) {
         let (pred_rel, motion) = (&prediction.points[..], &prediction.motion[..]);
+        img.prefetch_along(
+            pred_rel.iter().map(|p| [p[0] + root[0], p[1] + root[1]]),
+            self.k.radius + 2,
+        );
         let step = self.opts.station_px;
         let pol = self.setup.polarity;
         let mut pts = Vec::new();

@@ -12,6 +12,7 @@
 //! root outwards when there is no prediction.
 
 use super::image::{Image, Jet, Kernels};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -141,7 +142,7 @@ pub fn detect_all(
     k: &Kernels,
     pol: Polarity,
     threshold: Option<f64>,
-    keep: impl Fn(usize, usize) -> bool,
+    keep: impl Fn(usize, usize) -> bool + Sync,
 ) -> PointMap {
     detect_all_mad(img, k, pol, threshold, 10.0, keep)
 }
@@ -153,7 +154,7 @@ pub fn detect_all_mad(
     pol: Polarity,
     threshold: Option<f64>,
     k_mad: f64,
-    keep: impl Fn(usize, usize) -> bool,
+    keep: impl Fn(usize, usize) -> bool + Sync,
 ) -> PointMap {
     let (w, h) = (img.width, img.height);
     if w == 0 || h == 0 {
@@ -178,97 +179,123 @@ pub fn detect_all_mad(
     // are plain multiply-adds over contiguous memory, which the compiler vectorises. The
     // frame streams through: the horizontal pass keeps the last 2r + 1 rows in a ring, so
     // memory stays at a few rows whatever the frame's size.
-    let ring_of = || vec![vec![0.0f32; w]; n];
-    let (mut hs, mut hd, mut hdd) = (ring_of(), ring_of(), ring_of());
-    let mut padded = vec![0.0f32; w + 2 * r];
-    let mut horizontal = |yy: usize, a: &mut [f32], b: &mut [f32], c: &mut [f32]| {
-        img.row_f32(yy, &mut padded[r..r + w]);
-        let (first, last) = (padded[r], padded[r + w - 1]);
-        padded[..r].fill(first);
-        padded[r + w..].fill(last);
-        a.fill(0.0);
-        b.fill(0.0);
-        c.fill(0.0);
-        for i in 0..n {
-            let src = &padded[i..i + w];
-            let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
-            for x in 0..w {
-                a[x] += ka * src[x];
-                b[x] += kb * src[x];
-                c[x] += kc * src[x];
+    // Bands of rows in parallel, each streaming through its own ring; their points are
+    // joined in row order, as one pass would have found them.
+    let band = |rows: std::ops::Range<usize>| {
+        let ring_of = || vec![vec![0.0f32; w]; n];
+        let (mut hs, mut hd, mut hdd) = (ring_of(), ring_of(), ring_of());
+        let mut padded = vec![0.0f32; w + 2 * r];
+        let mut horizontal = |yy: usize, a: &mut [f32], b: &mut [f32], c: &mut [f32]| {
+            img.row_f32(yy, &mut padded[r..r + w]);
+            let (first, last) = (padded[r], padded[r + w - 1]);
+            padded[..r].fill(first);
+            padded[r + w..].fill(last);
+            a.fill(0.0);
+            b.fill(0.0);
+            c.fill(0.0);
+            // slices of exactly w let the compiler drop the bounds checks and vectorise
+            let (a, b, c) = (&mut a[..w], &mut b[..w], &mut c[..w]);
+            for i in 0..n {
+                let src = &padded[i..i + w];
+                let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
+                for x in 0..w {
+                    a[x] += ka * src[x];
+                    b[x] += kb * src[x];
+                    c[x] += kc * src[x];
+                }
             }
-        }
-    };
-    let clamp_row = |yy: i64| yy.clamp(0, h as i64 - 1) as usize;
-    // ring slot of source row yy (rows past the frame's edges repeat the edge rows)
-    let slot_of = |yy: usize| yy % n;
-    let mut filled_to = 0usize; // source rows < filled_to are in the ring
-    let mut acc = [
-        vec![0.0f32; w],
-        vec![0.0f32; w],
-        vec![0.0f32; w],
-        vec![0.0f32; w],
-        vec![0.0f32; w],
-    ];
-    // every 7th pixel's positive strength, for the noise threshold
-    let mut sampled: Vec<f32> = Vec::new();
-    let mut cand = Vec::new();
-    let sigma2 = k.sigma * k.sigma;
-    for y in r..h.saturating_sub(r) {
-        while filled_to <= (y + r).min(h - 1) {
-            let slot = slot_of(filled_to);
-            horizontal(filled_to, &mut hs[slot], &mut hd[slot], &mut hdd[slot]);
-            filled_to += 1;
-        }
-        acc.iter_mut().for_each(|a| a.fill(0.0));
-        let [arx, ary, arxx, arxy, aryy] = &mut acc;
-        for i in 0..n {
-            let s = slot_of(clamp_row(y as i64 + i as i64 - r as i64));
-            let (s_row, d_row, dd_row) = (&hs[s], &hd[s], &hdd[s]);
-            let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
-            for x in 0..w {
-                arx[x] += ka * d_row[x];
-                ary[x] += kb * s_row[x];
-                arxx[x] += ka * dd_row[x];
-                arxy[x] += kb * d_row[x];
-                aryy[x] += kc * s_row[x];
+        };
+        let clamp_row = |yy: i64| yy.clamp(0, h as i64 - 1) as usize;
+        // ring slot of source row yy (rows past the frame's edges repeat the edge rows)
+        let slot_of = |yy: usize| yy % n;
+        let mut filled_to = rows.start.saturating_sub(r); // rows before it are in the ring
+        let mut acc = [
+            vec![0.0f32; w],
+            vec![0.0f32; w],
+            vec![0.0f32; w],
+            vec![0.0f32; w],
+            vec![0.0f32; w],
+        ];
+        // every 7th pixel's positive strength, for the noise threshold
+        let mut sampled: Vec<f32> = Vec::new();
+        let mut cand = Vec::new();
+        let sigma2 = k.sigma * k.sigma;
+        for y in rows {
+            while filled_to <= (y + r).min(h - 1) {
+                let slot = slot_of(filled_to);
+                horizontal(filled_to, &mut hs[slot], &mut hd[slot], &mut hdd[slot]);
+                filled_to += 1;
             }
-        }
-        for x in r..w.saturating_sub(r) {
-            if !keep(x, y) {
-                continue;
+            acc.iter_mut().for_each(|a| a.fill(0.0));
+            let [arx, ary, arxx, arxy, aryy] = &mut acc;
+            let (arx, ary, arxx, arxy, aryy) = (
+                &mut arx[..w],
+                &mut ary[..w],
+                &mut arxx[..w],
+                &mut arxy[..w],
+                &mut aryy[..w],
+            );
+            for i in 0..n {
+                let s = slot_of(clamp_row(y as i64 + i as i64 - r as i64));
+                let (s_row, d_row, dd_row) = (&hs[s][..w], &hd[s][..w], &hdd[s][..w]);
+                let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
+                for x in 0..w {
+                    arx[x] += ka * d_row[x];
+                    ary[x] += kb * s_row[x];
+                    arxx[x] += ka * dd_row[x];
+                    arxy[x] += kb * d_row[x];
+                    aryy[x] += kc * s_row[x];
+                }
             }
-            let (rxx, rxy, ryy) = (arxx[x] as f64, arxy[x] as f64, aryy[x] as f64);
-            // With a threshold given, most pixels are dismissed before the eigenvalues:
-            // |λ| ≤ max(|rxx|, |ryy|) + |rxy| (Gershgorin), with a margin for rounding.
-            if let Some(t) = threshold {
-                if (rxx.abs().max(ryy.abs()) + rxy.abs()) * sigma2 * (1.0 + 1e-6) < t {
+            for x in r..w.saturating_sub(r) {
+                if !keep(x, y) {
                     continue;
                 }
-            }
-            let jet = Jet {
-                v: 0.0,
-                rx: arx[x] as f64,
-                ry: ary[x] as f64,
-                rxx,
-                rxy,
-                ryy,
-            };
-            let (l, nn) = jet.principal();
-            if l * pol.sign() <= 0.0 {
-                continue;
-            }
-            let s = (l.abs() * k.sigma * k.sigma) as f32;
-            if (y * w + x).is_multiple_of(7) && s > 0.0 {
-                sampled.push(s);
-            }
-            if let Some(t) = jet.line_offset(nn) {
-                let (dx, dy) = (t * nn[0], t * nn[1]);
-                if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
-                    cand.push((x, y, [x as f64 + dx, y as f64 + dy], nn, s as f64));
+                let (rxx, rxy, ryy) = (arxx[x] as f64, arxy[x] as f64, aryy[x] as f64);
+                // With a threshold given, most pixels are dismissed before the eigenvalues:
+                // |λ| ≤ max(|rxx|, |ryy|) + |rxy| (Gershgorin), with a margin for rounding.
+                if let Some(t) = threshold {
+                    if (rxx.abs().max(ryy.abs()) + rxy.abs()) * sigma2 * (1.0 + 1e-6) < t {
+                        continue;
+                    }
+                }
+                let jet = Jet {
+                    v: 0.0,
+                    rx: arx[x] as f64,
+                    ry: ary[x] as f64,
+                    rxx,
+                    rxy,
+                    ryy,
+                };
+                let (l, nn) = jet.principal();
+                if l * pol.sign() <= 0.0 {
+                    continue;
+                }
+                let s = (l.abs() * k.sigma * k.sigma) as f32;
+                if (y * w + x).is_multiple_of(7) && s > 0.0 {
+                    sampled.push(s);
+                }
+                if let Some(t) = jet.line_offset(nn) {
+                    let (dx, dy) = (t * nn[0], t * nn[1]);
+                    if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
+                        cand.push((x, y, [x as f64 + dx, y as f64 + dy], nn, s as f64));
+                    }
                 }
             }
         }
+        (sampled, cand)
+    };
+    let rows = r..h.saturating_sub(r);
+    let bands = rayon::current_num_threads().min(rows.len() / 64).max(1);
+    let per = rows.len().div_ceil(bands);
+    let parts: Vec<_> = (0..bands)
+        .into_par_iter()
+        .map(|b| band(rows.start + b * per..(rows.start + (b + 1) * per).min(rows.end)))
+        .collect();
+    let (mut sampled, mut cand) = (Vec::new(), Vec::new());
+    for (s, c) in parts {
+        sampled.extend(s);
+        cand.extend(c);
     }
     let thr = threshold.unwrap_or_else(|| {
         let mut v = sampled;
