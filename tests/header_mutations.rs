@@ -1,7 +1,8 @@
 //! The header parsers never panic on corrupt input: thousands of deterministic mutations
 //! (byte flips, splices, truncations) of the real camera headers in fixtures/external must
-//! each give a header or a named error. (cargo-fuzz needs a nightly toolchain, which this
-//! project's machines do not have; this is the stable-toolchain stand-in.)
+//! each give a header or a named error. This runs in every test run; the coverage-guided
+//! search is `scripts/fuzz.sh` (cargo-fuzz targets in `fuzz/`), and whatever it finds is
+//! added here as a regression case.
 
 use beamscope::footage::cine;
 use beamscope::footage::photron::{parse_cih_text, parse_cihx};
@@ -89,5 +90,28 @@ fn every_truncation_of_the_wrapped_cihx_and_the_cine_header_is_an_error_not_a_pa
     let c = fixture("chart1.cine");
     for n in 0..300 {
         assert!(cine::parse_header(p, &c[..n]).is_err());
+    }
+}
+
+/// Found by `scripts/fuzz.sh` (target cine_file): an image offset near 2^64 made the
+/// reader's bounds arithmetic overflow (a panic in debug builds, a wrapped comparison in
+/// release ones) instead of reporting the image outside the file.
+#[test]
+fn an_image_offset_at_the_end_of_the_address_space_is_a_named_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut c = fixture("chart1.cine");
+    let table = u32::from_le_bytes(c[32..36].try_into().unwrap()) as usize;
+    for offset in [u64::MAX - 15, u64::MAX, (1 << 63) + 3] {
+        c[table..table + 8].copy_from_slice(&offset.to_le_bytes());
+        let path = dir.path().join("far.cine");
+        std::fs::write(&path, &c).unwrap();
+        let e = cine::Cine::open(&path)
+            .err()
+            .expect("no readable image")
+            .to_string();
+        assert!(
+            e.contains("far.cine") && e.contains("image offset table") && e.contains("outside"),
+            "{e}"
+        );
     }
 }

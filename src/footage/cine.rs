@@ -48,18 +48,21 @@ pub struct CineHeader {
     pub image_offsets: Vec<u64>,
 }
 
+// Offsets come from the file: one near the end of the address space must read as absent,
+// not overflow (cargo fuzz found an image offset of 2^64 − 16).
 fn read_u16(b: &[u8], o: usize) -> Option<u16> {
-    b.get(o..o + 2).map(|s| u16::from_le_bytes([s[0], s[1]]))
+    b.get(o..o.checked_add(2)?)
+        .map(|s| u16::from_le_bytes([s[0], s[1]]))
 }
 fn read_u32(b: &[u8], o: usize) -> Option<u32> {
-    b.get(o..o + 4)
+    b.get(o..o.checked_add(4)?)
         .map(|s| u32::from_le_bytes(s.try_into().unwrap()))
 }
 fn read_i32(b: &[u8], o: usize) -> Option<i32> {
     read_u32(b, o).map(|v| v as i32)
 }
 fn read_u64(b: &[u8], o: usize) -> Option<u64> {
-    b.get(o..o + 8)
+    b.get(o..o.checked_add(8)?)
         .map(|s| u64::from_le_bytes(s.try_into().unwrap()))
 }
 
@@ -191,7 +194,12 @@ impl Cine {
         for (i, &off) in header.image_offsets.iter().enumerate() {
             let ann = read_u32(&map, off as usize).map(|a| a as u64);
             let ok = ann
-                .map(|a| off + a + frame_len as u64 <= len && a >= 8)
+                .map(|a| {
+                    let end = off
+                        .checked_add(a)
+                        .and_then(|e| e.checked_add(frame_len as u64));
+                    end.is_some_and(|e| e <= len) && a >= 8
+                })
                 .unwrap_or(false);
             if !ok {
                 warnings.push(format!(
