@@ -609,3 +609,95 @@ fn without_its_helper_a_video_is_a_named_error_and_the_helper_refuses_nonsense()
     );
     assert!(out.status.success());
 }
+
+/// A 2×2 unpacked 8-bit CINE of `stamps.len()` images at 1600 fps with a tagged time block
+/// (type 1002, TIME64 {fraction in 2⁻³² s, seconds}) holding `stamps`, laid out as the
+/// Phantom files are: setup, tagged blocks, offset table, images.
+fn cine_with_time_block(stamps: &[(u32, u32)]) -> Vec<u8> {
+    let n = stamps.len();
+    let mut b = vec![0u8; 44 + 40];
+    b[0..2].copy_from_slice(b"CI");
+    b[20..24].copy_from_slice(&(n as u32).to_le_bytes());
+    b[24..28].copy_from_slice(&44u32.to_le_bytes());
+    let (setup_off, setup_len) = (84usize, 900usize);
+    let block_len = 8 + 8 * n;
+    let offsets_off = setup_off + setup_len + block_len;
+    b[28..32].copy_from_slice(&(setup_off as u32).to_le_bytes());
+    b[32..36].copy_from_slice(&(offsets_off as u32).to_le_bytes());
+    b[48..52].copy_from_slice(&2i32.to_le_bytes());
+    b[52..56].copy_from_slice(&2i32.to_le_bytes());
+    b[58..60].copy_from_slice(&8u16.to_le_bytes());
+    let mut setup = vec![0u8; setup_len];
+    setup[142..144].copy_from_slice(&(setup_len as u16).to_le_bytes());
+    setup[768..772].copy_from_slice(&1600u32.to_le_bytes());
+    b.extend_from_slice(&setup);
+    b.extend_from_slice(&(block_len as u32).to_le_bytes());
+    b.extend_from_slice(&1002u16.to_le_bytes());
+    b.extend_from_slice(&1u16.to_le_bytes());
+    for (seconds, fraction) in stamps {
+        b.extend_from_slice(&fraction.to_le_bytes());
+        b.extend_from_slice(&seconds.to_le_bytes());
+    }
+    let first_image = offsets_off + 8 * n;
+    for i in 0..n {
+        b.extend_from_slice(&((first_image + i * 16) as u64).to_le_bytes());
+    }
+    for i in 0..n {
+        b.extend_from_slice(&8u32.to_le_bytes());
+        b.extend_from_slice(&4u32.to_le_bytes());
+        b.extend_from_slice(&[i as u8; 4]);
+        b.extend_from_slice(&[0u8; 4]);
+    }
+    b
+}
+
+#[test]
+fn cine_tagged_time_stamps_give_frame_times_and_show_dropped_frames() {
+    // the real sample: one time stamp and one exposure; the exposure block (2⁻³² s units)
+    // must agree with the setup's ShutterNs, an independent field of the same file
+    let path = fixture("chart1.cine");
+    let h = cine::parse_header(&path, &std::fs::read(&path).unwrap()).unwrap();
+    assert_eq!(h.image_times_s, Some(vec![0.0]));
+    let exposure = h.image_exposures_s.as_ref().unwrap()[0];
+    let shutter = h.shutter_s.unwrap();
+    assert!(
+        (exposure / shutter - 1.0).abs() < 1e-4,
+        "{exposure} vs {shutter}"
+    );
+    assert!(h.tagged_notes.is_empty(), "{:?}", h.tagged_notes);
+    // stamps 1/1600 s apart with image 3 dropped: frame times follow the camera's clock
+    let dir = tempfile::tempdir().unwrap();
+    let tick = (4294967296.0f64 / 1600.0) as u64; // one interval in 2⁻³² s
+    let at = |k: u64| {
+        let t = 1_000_000u64 * 4294967296 + 4294967000 + k * tick; // crosses a second
+        ((t >> 32) as u32, t as u32)
+    };
+    let stamps: Vec<(u32, u32)> = [0, 1, 2, 4, 5, 6].iter().map(|&k| at(k)).collect();
+    let p = dir.path().join("stamped.cine");
+    std::fs::write(&p, cine_with_time_block(&stamps)).unwrap();
+    let mut src = footage::open(&p).unwrap();
+    assert!(
+        src.info().sources["time_s"].contains("1 gaps"),
+        "{:?}",
+        src.info().sources
+    );
+    for (i, k) in [0u64, 1, 2, 4, 5, 6].into_iter().enumerate() {
+        let t = src.read_frame(i).unwrap().time_s.unwrap();
+        assert!(
+            (t - (k * tick) as f64 / 4294967296.0).abs() < 1e-9,
+            "frame {i}: {t}"
+        );
+        assert_eq!(src.read_frame(i).unwrap().get(0, 0), i as u32);
+    }
+    // a rate given replaces the camera's clock
+    src.set_recording_rate(1000.0);
+    assert_eq!(src.read_frame(3).unwrap().time_s, Some(0.003));
+    // stamps twice as far apart as the frame rate says: reported, not used
+    let slow: Vec<(u32, u32)> = (0..5).map(|k| at(2 * k)).collect();
+    let p = dir.path().join("slow.cine");
+    std::fs::write(&p, cine_with_time_block(&slow)).unwrap();
+    let src = footage::open(&p).unwrap();
+    assert!(!src.info().sources.contains_key("time_s"));
+    let w = src.info().warnings.join(" ");
+    assert!(w.contains("slow.cine") && w.contains("disagree"), "{w}");
+}

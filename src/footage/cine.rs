@@ -46,6 +46,71 @@ pub struct CineHeader {
     pub black_level: Option<u32>,
     pub white_level: Option<u32>,
     pub image_offsets: Vec<u64>,
+    /// Each image's time stamp from the tagged time block (type 1002), seconds after the
+    /// first image's.
+    pub image_times_s: Option<Vec<f64>>,
+    /// Each image's exposure from the tagged exposure block (type 1003), seconds.
+    pub image_exposures_s: Option<Vec<f64>>,
+    /// What the tagged blocks held that was not used, and why.
+    pub tagged_notes: Vec<String>,
+}
+
+/// The tagged information blocks between the setup and the offset table: each is
+/// {u32 size including this 8-byte head, u16 type, u16 reserved, data}. Type 1002 holds a
+/// TIME64 per image ({u32 fraction of a second in units of 2⁻³², u32 seconds}), type 1003
+/// an exposure per image (u32, units of 2⁻³² s). Blocks of other types are skipped.
+fn tagged_blocks(
+    b: &[u8],
+    start: usize,
+    end: usize,
+    count: usize,
+) -> (Option<Vec<f64>>, Option<Vec<f64>>, Vec<String>) {
+    let (mut times, mut exposures, mut notes) = (None, None, Vec::new());
+    let mut p = start;
+    while p.checked_add(8).is_some_and(|e| e <= end) {
+        let (Some(size), Some(kind)) = (read_u32(b, p), read_u16(b, p + 4)) else {
+            break;
+        };
+        let size = size as usize;
+        if size < 8 || p.checked_add(size).is_none_or(|e| e > end) {
+            notes.push(format!(
+                "tagged block at byte {p} claims {size} bytes, past the offset table at {end}; later blocks ignored"
+            ));
+            break;
+        }
+        let data = &b[p + 8..p + size];
+        match kind {
+            1002 if data.len() == 8 * count => {
+                let stamp = |i: usize| {
+                    let fraction = read_u32(data, 8 * i).unwrap_or(0) as f64 / 4294967296.0;
+                    (read_u32(data, 8 * i + 4).unwrap_or(0), fraction)
+                };
+                let (s0, f0) = stamp(0);
+                times = Some(
+                    (0..count)
+                        .map(|i| {
+                            let (s, f) = stamp(i);
+                            (s as f64 - s0 as f64) + (f - f0)
+                        })
+                        .collect(),
+                );
+            }
+            1003 if data.len() == 4 * count => {
+                exposures = Some(
+                    (0..count)
+                        .map(|i| read_u32(data, 4 * i).unwrap_or(0) as f64 / 4294967296.0)
+                        .collect(),
+                );
+            }
+            1002 | 1003 => notes.push(format!(
+                "tagged block type {kind} holds {} bytes, not one entry for each of the {count} images; ignored",
+                data.len()
+            )),
+            _ => {}
+        }
+        p += size;
+    }
+    (times, exposures, notes)
 }
 
 // Offsets come from the file: one near the end of the address space must read as absent,
@@ -140,6 +205,11 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
     let image_offsets: Vec<u64> = (0..count)
         .map(|i| read_u64(b, off_offsets + 8 * i).unwrap())
         .collect();
+    let (image_times_s, image_exposures_s, tagged_notes) = if setup_len > 0 {
+        tagged_blocks(b, off_setup + setup_len, off_offsets, count)
+    } else {
+        (None, None, Vec::new())
+    };
     Ok(CineHeader {
         width: width as usize,
         height: height.unsigned_abs() as usize,
@@ -151,6 +221,9 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
         black_level,
         white_level,
         image_offsets,
+        image_times_s,
+        image_exposures_s,
+        tagged_notes,
     })
 }
 
@@ -159,6 +232,9 @@ pub struct Cine {
     header: CineHeader,
     map: memmap2::Mmap,
     lut: Vec<u16>,
+    /// The camera's per-image time stamps where they are used (see [`Cine::open`]); None
+    /// once a recording rate is given, which then sets the times.
+    image_times_s: Option<Vec<f64>>,
 }
 
 impl Cine {
@@ -211,6 +287,58 @@ impl Cine {
                 break;
             }
         }
+        warnings.extend(
+            header
+                .tagged_notes
+                .iter()
+                .map(|n| format!("{}: {n}", path.display())),
+        );
+        // The camera's own time stamps are used where they agree with its frame rate: the
+        // median interval within 1 % of 1/FrameRate and never running backwards. Gaps
+        // (dropped frames) then show in the times; a block that disagrees is reported and
+        // the times stay index / rate.
+        let mut image_times_s = None;
+        if let Some(t) = &header.image_times_s {
+            let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+            steps.sort_by(|a, b| a.total_cmp(b));
+            let backwards = steps.first().is_some_and(|&d| d < 0.0);
+            let median = steps.get(steps.len() / 2).copied();
+            let agrees = match (median, header.frame_rate_hz) {
+                (Some(m), Some(r)) => (m * r - 1.0).abs() < 0.01,
+                (None, _) => true,
+                (Some(_), None) => true,
+            };
+            if backwards || !agrees {
+                warnings.push(format!(
+                    "{}: the tagged time stamps (median interval {:.6} s) {} the frame rate; times are frame index / rate",
+                    path.display(),
+                    median.unwrap_or(0.0),
+                    if backwards { "run backwards, against" } else { "disagree with" }
+                ));
+            } else {
+                let gaps = median
+                    .map(|m| steps.iter().filter(|&&d| d > 1.5 * m).count())
+                    .unwrap_or(0);
+                sources.insert(
+                    "time_s".into(),
+                    format!("cine: tagged time block (1002), one stamp per image, relative to the first; {gaps} gaps longer than 1.5 intervals"),
+                );
+                image_times_s = Some(t.clone());
+            }
+        }
+        if let (Some(e), Some(shutter)) = (&header.image_exposures_s, header.shutter_s) {
+            let worst = e
+                .iter()
+                .map(|v| (v / shutter - 1.0).abs())
+                .fold(0.0, f64::max);
+            if worst > 0.01 {
+                warnings.push(format!(
+                    "{}: tagged exposures differ from the setup's ShutterNs by up to {:.1} %",
+                    path.display(),
+                    100.0 * worst
+                ));
+            }
+        }
         if frames == 0 && !header.image_offsets.is_empty() {
             return Err(FootageError::header(
                 path,
@@ -242,6 +370,7 @@ impl Cine {
             header,
             map,
             lut: p10_lut(),
+            image_times_s,
         })
     }
 
@@ -315,9 +444,13 @@ impl FrameSource for Cine {
                 Pixels::U16(p) => flip_rows(p, w, rows),
             }
         }
+        let time_s = match &self.image_times_s {
+            Some(t) => t.get(index).copied(),
+            None => time_of(index, self.info.recording_rate_hz),
+        };
         Ok(Frame {
             index,
-            time_s: time_of(index, self.info.recording_rate_hz),
+            time_s,
             width: w,
             height: rows,
             bit_depth: self.info.effective_bits,
@@ -326,6 +459,10 @@ impl FrameSource for Cine {
     }
 
     fn set_recording_rate(&mut self, fps: f64) -> Option<String> {
+        // a rate given overrides the camera's, and its stamps with it
+        if self.image_times_s.take().is_some() {
+            self.info.sources.remove("time_s");
+        }
         apply_rate(&mut self.info, fps)
     }
 }
