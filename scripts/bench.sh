@@ -42,7 +42,7 @@ print(json.dumps({
     "render_frames_per_second": s["frames_per_second_rendered"],
     "command_seconds_including_model_and_truth": float(sys.argv[3]),
     "target_frames_per_second": 100,
-    "mraw8_streaming": {k: read[k] for k in ["frames", "read_frame_per_second", "read_rows_into_per_second", "target_frames_per_second"]},
+    "mraw8_streaming": {k: read[k] for k in ["frames", "read_frame_per_second", "read_rows_into_per_second", "mapped_read_in_place_per_second", "target_frames_per_second"]},
 }, indent=1))
 PY
 cat bench/render.json
@@ -61,13 +61,22 @@ for variant in "ridge" "ridge --sigma-px 0.8" "ridge --sigma-px 1.6" "ridge --ba
                "canny" "canny --sigma-px 0.8" "canny --sigma-px 1.6"; do
   set -- $variant
   method=$1; shift
-  start=$(date +%s.%N)
-  CI=1 target/release/beamscope extract "$work/moderate.mraw" --method "$method" "$@" --mm-per-px 0.14 --out "$work/ex" 2> "$work/log"
-  end=$(date +%s.%N)
+  # the headline (ridge, defaults) is run several times: this machine's timings vary by
+  # 20-40 % from run to run, so the median is reported with every run beside it
+  repeats=1
+  [ "$variant" = ridge ] && repeats=${BEAMSCOPE_BENCH_REPEATS:-5}
+  runs=""
+  for _ in $(seq "$repeats"); do
+    start=$(date +%s.%N)
+    CI=1 target/release/beamscope extract "$work/moderate.mraw" --method "$method" "$@" --mm-per-px 0.14 --out "$work/ex" 2> "$work/log"
+    end=$(date +%s.%N)
+    runs="$runs${runs:+,}$(python3 -c "print(round($end-$start, 4))")"
+  done
+  median=$(python3 -c "import statistics; print(statistics.median([$runs]))")
   acc=$(CI=1 target/release/beamscope evaluate "$work/scene.toml" --extracted "$work/ex" \
         | python3 -c "import json, sys; print(json.dumps(json.load(sys.stdin)))")
-  echo "$method|$*|$(python3 -c "print($end-$start)")|$acc" >> "$work/extract-runs"
-  echo "  $variant: $(python3 -c "print(round($frames/($end-$start)))") frames/s"
+  echo "$method|$*|$median|$acc|$frames|$runs" >> "$work/extract-runs"
+  echo "  $variant: $(python3 -c "print(round($frames/$median))") frames/s (median of $repeats: $runs s)"
 done
 # a longer clip (5 s of recording by default): the fixed costs (process start, setup,
 # writing) spread over more frames, as in a real run
@@ -83,7 +92,7 @@ if [ "$long" -gt 0 ]; then
   end=$(date +%s.%N)
   acc=$(CI=1 target/release/beamscope evaluate "$work/long/scene.toml" --extracted "$work/long/ex" \
         | python3 -c "import json, sys; print(json.dumps(json.load(sys.stdin)))")
-  echo "ridge|defaults, $long-frame clip, peak RSS $(cat "$work/long/rss") KB|$(python3 -c "print($end-$start)")|$acc|$long" >> "$work/extract-runs"
+  echo "ridge|defaults, $long-frame clip, peak RSS $(cat "$work/long/rss") KB|$(python3 -c "print($end-$start)")|$acc|$long|$(python3 -c "print(round($end-$start, 4))")" >> "$work/extract-runs"
   echo "  ridge on $long frames: $(python3 -c "print(round($long/($end-$start)))") frames/s, peak RSS $(cat "$work/long/rss") KB"
   rm -rf "$work/long"
 fi
@@ -93,13 +102,14 @@ import json, sys
 frames = int(sys.argv[1])
 out = []
 for line in open(sys.argv[2]):
-    method, setting, seconds, acc, *n = line.rstrip("\n").split("|")
+    method, setting, seconds, acc, n, runs = line.rstrip("\n").split("|")
     a = json.loads(acc)["accuracy"]
     a.pop("status", None); a.pop("frame_max_px", None)
     s = float(seconds)
-    n = int(n[0]) if n else frames
+    n = int(n)
     out.append({"method": method, "setting": setting or "defaults", "frames": n,
                 "frames_per_second_end_to_end": round(n / s, 1), "ms_per_frame": round(1e3 * s / n, 4),
+                "seconds_per_run": [float(r) for r in runs.split(",")],
                 "target_frames_per_second": 3200, "footage": "moderate scene, 1024x1024 mraw8, page cache",
                 "accuracy": a})
 print(json.dumps(out, indent=1))
