@@ -9,10 +9,13 @@
 //! - [`exact_vs_third_order`] and [`convergence_in_modes`] from the bundled model output
 //!   (Figs. 11 and 12); [`bench_extract`] and [`bench_solver`] from `bench/*.json`.
 
-use super::plot::{palette, Figure, Mark, Panel, Picture, Series, BLUE, GREY, ORANGE, RED};
+use super::plot::{
+    palette, Figure, Mark, Panel, Picture, Series, BLUE, GREEN, GREY, ORANGE, PURPLE, RED,
+};
 use super::tables::{ResponseCurve, ShapePeriod, TipPeriod};
 use crate::experiment::frf::FrfRow;
 use anyhow::{bail, Context};
+use plotters::style::RGBColor;
 use std::path::Path;
 
 /// Phases drawn in the shapes figure.
@@ -474,6 +477,19 @@ pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
         Some(a) => a.iter().collect(),
         None => vec![&v],
     };
+    // a colour per setting, blues and greens for ridge, oranges and reds for canny, the
+    // same in both panels
+    const RIDGE: [RGBColor; 8] = [
+        BLUE,
+        RGBColor(23, 190, 207),
+        GREEN,
+        PURPLE,
+        RGBColor(140, 86, 75),
+        RGBColor(0, 60, 130),
+        RGBColor(120, 160, 40),
+        GREY,
+    ];
+    const CANNY: [RGBColor; 3] = [ORANGE, RED, RGBColor(190, 150, 0)];
     let mut panels = Vec::new();
     for (key, title, y_label) in [
         (
@@ -499,7 +515,15 @@ pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
                 continue;
             };
             let method = e["method"].as_str().unwrap_or("?");
-            let colour = if method == "canny" { ORANGE } else { BLUE };
+            let same_method = series
+                .iter()
+                .filter(|s: &&Series| s.name.starts_with(method))
+                .count();
+            let colour = if method == "canny" {
+                CANNY[same_method % CANNY.len()]
+            } else {
+                RIDGE[same_method % RIDGE.len()]
+            };
             let name = format!("{method} {}", e["setting"].as_str().unwrap_or("defaults"));
             let mut s =
                 Series::new(name, Mark::Circle, colour).with_points(vec![(ms, err.max(1e-6))]);
@@ -527,6 +551,7 @@ pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
             x_log: true,
             y_log: true,
             series,
+            legend_lower_right: true,
             ..Default::default()
         });
     }

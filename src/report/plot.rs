@@ -106,6 +106,8 @@ pub struct Panel {
     pub x_range: Option<(f64, f64)>,
     pub y_range: Option<(f64, f64)>,
     pub picture: Option<Picture>,
+    /// The legend in the lower right corner instead of the upper right.
+    pub legend_lower_right: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -397,19 +399,48 @@ fn draw_panel<DB: DrawingBackend>(
                     .label_font(font(13.0))
                     .background_style(WHITE.mix(0.85))
                     .border_style(RGBColor(180, 180, 180))
-                    .position(SeriesLabelPosition::UpperRight)
+                    .position(if panel.legend_lower_right {
+                        SeriesLabelPosition::LowerRight
+                    } else {
+                        SeriesLabelPosition::UpperRight
+                    })
                     .draw()
                     .map_err(err)?;
             }
         }};
     }
+    // log axes labelled at 1, 2 and 5 of every decade (plotters' own choice can leave a
+    // decade with no label at all)
+    let lx = || (x0..x1).log_scale().with_key_points(log_ticks(x0, x1));
+    let ly = || (y0..y1).log_scale().with_key_points(log_ticks(y0, y1));
     match (panel.x_log, panel.y_log) {
         (false, false) => draw_with!(x0..x1, y0..y1),
-        (true, false) => draw_with!((x0..x1).log_scale(), y0..y1),
-        (false, true) => draw_with!(x0..x1, (y0..y1).log_scale()),
-        (true, true) => draw_with!((x0..x1).log_scale(), (y0..y1).log_scale()),
+        (true, false) => draw_with!(lx(), y0..y1),
+        (false, true) => draw_with!(x0..x1, ly()),
+        (true, true) => draw_with!(lx(), ly()),
     }
     Ok(())
+}
+
+/// 1, 2 and 5 times the powers of ten within [lo, hi]; every integer multiple where that
+/// leaves fewer than three.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo) {
+        return Vec::new();
+    }
+    let within = |mults: &[f64]| -> Vec<f64> {
+        let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        (d0..=d1)
+            .flat_map(|d| mults.iter().map(move |m| m * 10f64.powi(d)))
+            .filter(|v| *v >= lo * (1.0 - 1e-9) && *v <= hi * (1.0 + 1e-9))
+            .collect()
+    };
+    let ticks = within(&[1.0, 2.0, 5.0]);
+    if ticks.len() >= 3 {
+        ticks
+    } else {
+        within(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+    }
 }
 
 fn tick_label(v: f64) -> String {
