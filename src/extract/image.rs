@@ -97,36 +97,21 @@ pub trait Sample: Copy {
     fn f32(self) -> f32;
     fn f64(self) -> f64;
 }
-impl Sample for f32 {
-    #[inline]
-    fn f32(self) -> f32 {
-        self
-    }
-    #[inline]
-    fn f64(self) -> f64 {
-        self as f64
-    }
+macro_rules! sample {
+    ($($t:ty),*) => {$(
+        impl Sample for $t {
+            #[inline]
+            fn f32(self) -> f32 {
+                self as f32
+            }
+            #[inline]
+            fn f64(self) -> f64 {
+                self as f64
+            }
+        }
+    )*};
 }
-impl Sample for u8 {
-    #[inline]
-    fn f32(self) -> f32 {
-        self as f32
-    }
-    #[inline]
-    fn f64(self) -> f64 {
-        self as f64
-    }
-}
-impl Sample for u16 {
-    #[inline]
-    fn f32(self) -> f32 {
-        self as f32
-    }
-    #[inline]
-    fn f64(self) -> f64 {
-        self as f64
-    }
-}
+sample!(f32, u8, u16);
 
 fn unit_scale(bit_depth: u32) -> f32 {
     1.0 / ((1u64 << bit_depth.clamp(1, 32)) - 1) as f32

@@ -951,7 +951,8 @@ fn base_centre(t: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Least-squares b ≈ p sin ωt + q cos ωt + offset at frequency `f_hz`: (residual sum of
-/// squares, offset). The sines come from a rotation where samples are evenly spaced.
+/// squares, offset). The sines come from a rotation where samples are evenly spaced (to
+/// within rounding of the times), taken afresh every 256 samples and after every gap.
 fn sinusoid_fit(f_hz: f64, t: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     let w = 2.0 * std::f64::consts::PI * f_hz;
     let mut m = nalgebra::Matrix3::zeros();
@@ -962,7 +963,7 @@ fn sinusoid_fit(f_hz: f64, t: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     for (i, (ti, bi)) in t.iter().zip(b).enumerate() {
         if i > 0 {
             let dt = ti - t[i - 1];
-            if dt == rot.2 {
+            if i % 256 != 0 && (dt - rot.2).abs() <= 1e-9 * dt.abs() {
                 (s, c) = (s * rot.1 + c * rot.0, c * rot.1 - s * rot.0);
             } else {
                 (s, c) = (w * ti).sin_cos();
@@ -1173,7 +1174,6 @@ pub fn extract(
         threads.min((frames / 150).max(1))
     };
     let per = frames.div_ceil(chunks);
-    let bit_depth = src.info().effective_bits;
     let shared = Mutex::new(src);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let progress = Mutex::new(&mut progress);
@@ -1219,8 +1219,8 @@ pub fn extract(
                     let next = i..(i + MAPPED_WINDOW_FRAMES).min(own.end);
                     window = shared.lock().unwrap().map_frames(next).transpose()?;
                 }
-                if let Some(px) = window.as_ref().and_then(|w| w.pixels(i)) {
-                    let img = Image::from_u8(width, height, bit_depth, px);
+                if let Some((w, px)) = window.as_ref().and_then(|w| Some((w, w.pixels(i)?))) {
+                    let img = Image::from_u8(w.width, w.height, w.bit_depth, px);
                     let tracked = tr
                         .frame(i, &img, &plan)
                         .expect("a whole frame is always tracked");
@@ -1507,8 +1507,8 @@ mod tests {
             .map(|t| 17.25 + 2.5 * (2.0 * std::f64::consts::PI * 9.3 * t + 0.4).sin())
             .collect();
         let centre = base_centre(&t, &b);
-        // the scan's frequencies lie 0.3 % apart: the nearest is off by up to 0.15 %,
-        // which moves the fitted offset by about 1e-5 of the amplitude per cycle missed
+        // the scan's frequencies lie 0.3 % apart, so the fit is at up to 0.15 % off the
+        // true frequency, which moves its offset a little (5e-5 px here)
         assert!((centre - 17.25).abs() < 1e-3, "centre {centre}");
         // 1.5 cycles recorded: the mean is off by a good fraction of the amplitude
         let mean = b.iter().sum::<f64>() / b.len() as f64;

@@ -35,13 +35,8 @@ pub struct OpenCvReader {
 }
 
 impl OpenCvReader {
+    /// Opens `path` (the client has checked that it is a file).
     pub fn open(path: &Path) -> Result<Self> {
-        if !path.is_file() {
-            return Err(FootageError::io(
-                path,
-                std::io::Error::from(std::io::ErrorKind::NotFound),
-            ));
-        }
         let capture = videoio::VideoCapture::from_file(path.as_os_str(), videoio::CAP_FFMPEG)
             .map_err(|e| cv_error(path, "OpenCV could not open the video", e))?;
         let opened = capture
