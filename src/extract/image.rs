@@ -2,7 +2,7 @@
 //! samples, Gaussian-derivative jets (value, gradient, Hessian) at a pixel by separable
 //! sampled kernels, and Steger's sub-pixel line offset from a jet.
 
-use crate::footage::{Frame, Pixels};
+use crate::footage::{unit_scale, Frame, Pixels};
 
 /// A pixel rectangle, ends exclusive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -112,10 +112,6 @@ macro_rules! sample {
     )*};
 }
 sample!(f32, u8, u16);
-
-fn unit_scale(bit_depth: u32) -> f32 {
-    1.0 / ((1u64 << bit_depth.clamp(1, 32)) - 1) as f32
-}
 
 impl Image<'static> {
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Self {

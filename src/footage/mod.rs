@@ -101,12 +101,17 @@ impl Frame {
 
     /// Pixels scaled to [0, 1] by the bit depth.
     pub fn to_unit_f32(&self) -> Vec<f32> {
-        let scale = 1.0 / ((1u32 << self.bit_depth) - 1) as f32;
+        let scale = unit_scale(self.bit_depth);
         match &self.pixels {
             Pixels::U8(p) => p.iter().map(|&v| v as f32 * scale).collect(),
             Pixels::U16(p) => p.iter().map(|&v| v as f32 * scale).collect(),
         }
     }
+}
+
+/// The factor taking `bit_depth`-bit pixel values to [0, 1].
+pub fn unit_scale(bit_depth: u32) -> f32 {
+    1.0 / ((1u64 << bit_depth.clamp(1, 32)) - 1) as f32
 }
 
 /// Where a metadata value came from.
