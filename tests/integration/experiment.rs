@@ -16,7 +16,7 @@ use beamscope::synth::experiment::{render_experiment, ExperimentSpec};
 use beamscope_model::ModelKind;
 use std::path::Path;
 
-mod report_checks;
+use crate::report_checks;
 
 const TRUE_ETA: f64 = 0.0037;
 

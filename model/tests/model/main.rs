@@ -1,0 +1,6 @@
+//! The model crate's integration tests in one binary (one link instead of four).
+
+mod bundled;
+mod harmonic;
+mod oracles;
+mod orbits;

@@ -1,0 +1,11 @@
+//! Every integration test of the `beamscope` crate, in one binary: each test binary links
+//! the whole crate, and linking is most of what a test build costs. One module a stage,
+//! plus the end-to-end experiment.
+
+mod boundaries;
+mod experiment;
+mod extract;
+mod footage;
+mod header_mutations;
+mod report_checks;
+mod synth;
