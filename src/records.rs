@@ -1,7 +1,8 @@
 //! The per-frame and per-shape records of DESIGN.md's file formats, shared by the extract
 //! stage (measurements) and the renderer (truth), so both write exactly the same columns.
 //!
-//! `<stem>.frames.csv`: `frame,t_s,base_mm,tip_w_mm,tip_u_mm,tip_rot_deg,length_mm,quality,status`
+//! `<stem>.frames.csv`:
+//! `frame,t_s,base_mm,tip_w_mm,tip_u_mm,tip_rot_deg,length_mm,quality,status,flag`
 //! `<stem>.shapes.csv`: `frame,k,s_d,w_d,u_d` at 51 equally spaced arc-length stations.
 
 use serde::{Deserialize, Serialize};
@@ -28,6 +29,59 @@ impl FrameStatus {
     }
 }
 
+/// What limited a frame's quality: the factor of `extract::quality` with the lowest value,
+/// named in the `flag` column of a frame that is not `ok`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QualityFactor {
+    /// No line was found from the clamp on (the frame is `lost`).
+    NoLine,
+    /// Too few search stations along the prediction found the line.
+    StationsFound,
+    /// The line images wider than the detector's scale sees as one line.
+    LineWidth,
+    /// The smoothed centreline departs from its points by more than noise allows.
+    SmoothingResidual,
+    /// The detected free length differs from the beam's.
+    Length,
+    /// The line's signal-to-noise ratio is below what the method measures at.
+    LineSnr,
+    /// The tip at arc length L lies far past the last detected point.
+    TipExtrapolated,
+    /// The tip moved over more pixels during the exposure than the detector resolves.
+    TipSmear,
+}
+
+impl QualityFactor {
+    pub const ALL: [QualityFactor; 8] = [
+        QualityFactor::NoLine,
+        QualityFactor::StationsFound,
+        QualityFactor::LineWidth,
+        QualityFactor::SmoothingResidual,
+        QualityFactor::Length,
+        QualityFactor::LineSnr,
+        QualityFactor::TipExtrapolated,
+        QualityFactor::TipSmear,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            QualityFactor::NoLine => "no_line",
+            QualityFactor::StationsFound => "stations_found",
+            QualityFactor::LineWidth => "line_width",
+            QualityFactor::SmoothingResidual => "smoothing_residual",
+            QualityFactor::Length => "length",
+            QualityFactor::LineSnr => "line_snr",
+            QualityFactor::TipExtrapolated => "tip_extrapolated",
+            QualityFactor::TipSmear => "tip_smear",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<QualityFactor> {
+        QualityFactor::ALL.into_iter().find(|f| f.name() == name)
+    }
+}
+
 /// One row of `<stem>.frames.csv`. Measured values are `None` on a lost frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FrameRecord {
@@ -40,6 +94,8 @@ pub struct FrameRecord {
     pub length_mm: Option<f64>,
     pub quality: f64,
     pub status: FrameStatus,
+    /// Why a frame is not `ok` (None for `ok` frames and for truth files).
+    pub flag: Option<QualityFactor>,
 }
 
 /// One shape: (w_d, u_d) at the 51 stations s_d = k/50.
@@ -50,7 +106,7 @@ pub struct ShapeRecord {
 }
 
 pub const FRAMES_HEADER: &str =
-    "frame,t_s,base_mm,tip_w_mm,tip_u_mm,tip_rot_deg,length_mm,quality,status";
+    "frame,t_s,base_mm,tip_w_mm,tip_u_mm,tip_rot_deg,length_mm,quality,status,flag";
 pub const SHAPES_HEADER: &str = "frame,k,s_d,w_d,u_d";
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -63,7 +119,7 @@ pub fn frames_csv(rows: &[FrameRecord]) -> String {
     for r in rows {
         let _ = writeln!(
             s,
-            "{},{:.9},{},{},{},{},{},{:.4},{}",
+            "{},{:.9},{},{},{},{},{},{:.4},{},{}",
             r.frame,
             r.t_s,
             opt(r.base_mm, 6),
@@ -72,7 +128,8 @@ pub fn frames_csv(rows: &[FrameRecord]) -> String {
             opt(r.tip_rot_deg, 5),
             opt(r.length_mm, 5),
             r.quality,
-            r.status.name()
+            r.status.name(),
+            r.flag.map(QualityFactor::name).unwrap_or_default()
         );
     }
     s
@@ -162,7 +219,7 @@ pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
         need("tip_u_mm")?,
         need("tip_rot_deg")?,
     );
-    let (cl, cq, cs) = (col("length_mm"), col("quality"), col("status"));
+    let (cl, cq, cs, cg) = (col("length_mm"), col("quality"), col("status"), col("flag"));
     let mut out = Vec::new();
     for (i, l) in lines.enumerate() {
         if l.trim().is_empty() {
@@ -184,6 +241,16 @@ pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
                 })
             }
         };
+        let flag = match cg.map(get).unwrap_or("").trim() {
+            "" => None,
+            name => Some(
+                QualityFactor::from_name(name).ok_or_else(|| RecordError::Parse {
+                    path: path.display().to_string(),
+                    line,
+                    reason: format!("unknown flag {name:?}"),
+                })?,
+            ),
+        };
         out.push(FrameRecord {
             frame: frame as usize,
             t_s: parse_field(path, line, "t_s", get(ct))?.unwrap_or(f64::NAN),
@@ -200,6 +267,7 @@ pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
                 None => 1.0,
             },
             status,
+            flag,
         });
     }
     Ok(out)

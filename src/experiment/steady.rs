@@ -471,6 +471,7 @@ mod tests {
             length_mm: Some(81.5),
             quality: 1.0,
             status: FrameStatus::Ok,
+            flag: None,
         }
     }
 

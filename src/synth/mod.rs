@@ -610,6 +610,7 @@ fn truth(scene: &Scene, motion: &Motion) -> (Vec<FrameRecord>, Vec<ShapeRecord>)
             length_mm: Some(l),
             quality: 1.0,
             status: FrameStatus::Ok,
+            flag: None,
         });
         shapes.push(ShapeRecord {
             frame: i,

@@ -1,0 +1,158 @@
+//! From a tracked centreline in image pixels to the lab-frame quantities of DESIGN.md: the
+//! shape at 51 stations relative to the moving clamp, the tip's transverse and
+//! longitudinal displacement at arc length L, and the tip rotation.
+//!
+//! The root is each frame's first centreline point, moved across the axis by the offset
+//! the clamp condition implies (the median over frames of `Curve::root_offset`). The tip
+//! rotation is the direction of a straight line fitted to the last 5 % of the length
+//! (`Curve::direction_between`), as in the reference paper, measured from the rest axis
+//! towards +w and unwrapped along the beam ([`tangent_turn`]).
+
+use super::centreline::Curve;
+use super::clamp::ClampGeometry;
+use crate::records::SHAPE_STATIONS;
+use std::f64::consts::TAU;
+
+/// One frame's shape and tip, in the clamp's frame.
+#[derive(Debug, Clone)]
+pub struct TipMeasurement {
+    /// The root in image pixels (after the clamp-condition offset).
+    pub root_px: [f64; 2],
+    /// (w, u) / L at the 51 stations, root first.
+    pub stations: Vec<[f64; 2]>,
+    /// Tip rotation from the rest axis towards +w, radians, unwrapped along the beam.
+    pub tip_rotation_rad: f64,
+}
+
+/// The frame a shape is measured in: the rest axis and +w directions in the image, the
+/// beam's length in pixels and the root's transverse correction.
+#[derive(Debug, Clone, Copy)]
+pub struct LabFrame {
+    pub axis: [f64; 2],
+    pub w_dir: [f64; 2],
+    pub length_px: f64,
+    /// Transverse offset of the root that the clamp condition implies, px along `w_dir`.
+    pub root_offset_px: f64,
+}
+
+impl LabFrame {
+    pub fn new(clamp: &ClampGeometry, length_px: f64, root_offset_px: f64) -> LabFrame {
+        LabFrame {
+            axis: clamp.axis,
+            w_dir: clamp.w_dir,
+            length_px,
+            root_offset_px,
+        }
+    }
+
+    /// The shape and tip of one frame's centreline.
+    pub fn measure(&self, curve: &Curve) -> TipMeasurement {
+        let l_px = self.length_px;
+        let root = [
+            curve.points[0][0] + self.root_offset_px * self.w_dir[0],
+            curve.points[0][1] + self.root_offset_px * self.w_dir[1],
+        ];
+        let mut c = curve.clone();
+        c.points[0] = root;
+        let lab = |p: [f64; 2]| {
+            let d = [p[0] - root[0], p[1] - root[1]];
+            (
+                d[0] * self.axis[0] + d[1] * self.axis[1],
+                d[0] * self.w_dir[0] + d[1] * self.w_dir[1],
+            )
+        };
+        let stations: Vec<[f64; 2]> = (0..SHAPE_STATIONS)
+            .map(|k| {
+                let s = k as f64 / (SHAPE_STATIONS - 1) as f64 * l_px;
+                let (x, w) = lab(c.at(s));
+                [w / l_px, (x - s) / l_px]
+            })
+            .collect();
+        let dir = c.direction_between(0.95 * l_px, l_px);
+        let fitted = (dir[0] * self.w_dir[0] + dir[1] * self.w_dir[1])
+            .atan2(dir[0] * self.axis[0] + dir[1] * self.axis[1]);
+        // The turn is counted along the beam, not in time: the tangent is 0 at the clamp
+        // and turns by far less than half a turn between stations, so following it
+        // station by station gives the tip's rotation past ±180° in every frame, also in
+        // a recording that starts curled.
+        let along = tangent_turn(&stations);
+        TipMeasurement {
+            root_px: root,
+            tip_rotation_rad: fitted + TAU * ((along - fitted) / TAU).round(),
+            stations,
+        }
+    }
+}
+
+/// The root's transverse correction: the median over frames of the offset each curve's
+/// clamp condition implies (0 where fewer than three frames give one).
+pub fn root_offset_px<'a>(curves: impl Iterator<Item = &'a Curve>, clamp: &ClampGeometry) -> f64 {
+    let mut offsets: Vec<f64> = curves
+        .filter_map(|c| c.root_offset(clamp.axis, clamp.w_dir))
+        .collect();
+    if offsets.len() >= 3 {
+        super::median(&mut offsets)
+    } else {
+        0.0
+    }
+}
+
+/// The tangent's angle at the last station from the rest axis towards +w, radians,
+/// followed continuously from the clamp; stations as in the shapes file ([w, u] / L).
+pub fn tangent_turn(stations: &[[f64; 2]]) -> f64 {
+    let n = stations.len();
+    let mut angle = 0.0;
+    for k in 1..n {
+        let s = |j: usize| j as f64 / (n - 1) as f64;
+        let (a, b) = (stations[k - 1], stations[k]);
+        // x = s + u along the axis, w across it
+        let dx = (s(k) + b[1]) - (s(k - 1) + a[1]);
+        let dw = b[0] - a[0];
+        if dx == 0.0 && dw == 0.0 {
+            continue;
+        }
+        let seg = dw.atan2(dx);
+        angle = seg + TAU * ((angle - seg) / TAU).round();
+    }
+    angle
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Stations ([w, u] / L) of a free-end bend ψ(ς) = Θ(2ς − ς²), by quadrature.
+    fn bend(theta: f64) -> Vec<[f64; 2]> {
+        let n = SHAPE_STATIONS;
+        let mut out = vec![[0.0, 0.0]];
+        let (mut x, mut w) = (0.0, 0.0);
+        let sub = 200;
+        for k in 1..n {
+            for j in 0..sub {
+                let s = ((k - 1) as f64 + (j as f64 + 0.5) / sub as f64) / (n - 1) as f64;
+                let psi = theta * (2.0 * s - s * s);
+                x += psi.cos() / ((n - 1) * sub) as f64;
+                w += psi.sin() / ((n - 1) * sub) as f64;
+            }
+            let s = k as f64 / (n - 1) as f64;
+            out.push([w, x - s]);
+        }
+        out
+    }
+
+    #[test]
+    fn the_tip_rotation_is_followed_along_the_beam_past_half_a_turn() {
+        for deg in [-250.0, -120.0, 0.0, 45.0, 150.0, 179.0, 181.0, 200.0, 300.0] {
+            let theta = f64::to_radians(deg);
+            let got = tangent_turn(&bend(theta)).to_degrees();
+            // the last chord points along the mean tangent of the last station interval,
+            // Θ(1 − h²/3) for ψ = Θ(2ς − ς²); a wrong turn count is off by 360°
+            let h = 1.0 / (SHAPE_STATIONS - 1) as f64;
+            let last_chord = deg * (1.0 - h * h / 3.0);
+            assert!(
+                (got - last_chord).abs() < 0.01,
+                "{deg}: {got} vs {last_chord}"
+            );
+        }
+    }
+}

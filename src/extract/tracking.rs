@@ -1,0 +1,631 @@
+//! Tracking: every frame's centreline, followed from the previous frames.
+//!
+//! The recording is cut into a few contiguous chunks tracked in parallel, sharing one
+//! decoder behind a lock. Each chunk acquires the beam once by full-frame detection
+//! ([`super::ridge::detect_all`], or Canny's edges) and then searches only along the
+//! normals of the centreline predicted from its previous three frames: the tangent angles
+//! are extrapolated in time and integrated from the root, so the prediction keeps the
+//! beam's length and cannot fold. Only the rows the prediction can touch are decoded;
+//! 8-bit footage on disk is read in place from mapped windows of frames. A frame whose
+//! line is not found along the prediction is searched afresh, whole.
+//!
+//! Out: one [`Tracked`] per frame, in frame order, before the scale is known.
+
+use super::canny;
+use super::centreline;
+use super::image::{Image, Kernels, Rect};
+use super::ridge::{self, detect_all};
+use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
+use crate::footage::{Frame, FrameSource, MappedFrames, Pixels};
+use rayon::prelude::*;
+use std::collections::VecDeque;
+use std::ops::Range;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Frames mapped at a time by each decoder thread where the format allows it: enough to
+/// make the mapping's cost vanish per frame, few enough that the resident set stays small.
+const MAPPED_WINDOW_FRAMES: usize = 32;
+
+struct Tracker<'a> {
+    setup: &'a Setup,
+    opts: &'a ExtractOptions,
+    k: Kernels,
+    reach_px: f64,
+    /// The beam's length in px where the scale is known; otherwise learnt as the longest
+    /// recent detection. Predictions reach it: the beam is inextensible, and a tip that a
+    /// frame's motion blur hid must still be searched for in the next.
+    length_px: Option<f64>,
+    recent_lengths: VecDeque<f64>,
+    history: VecDeque<Vec<[f64; 2]>>,
+    base: VecDeque<f64>,
+}
+
+fn extrapolate(h: &VecDeque<f64>) -> Option<f64> {
+    match h.len() {
+        0 => None,
+        1 => Some(h[0]),
+        2 => Some(2.0 * h[1] - h[0]),
+        _ => {
+            let n = h.len();
+            Some(3.0 * h[n - 1] - 3.0 * h[n - 2] + h[n - 3])
+        }
+    }
+}
+
+impl<'a> Tracker<'a> {
+    fn new(setup: &'a Setup, opts: &'a ExtractOptions, k: Kernels, reach_px: f64) -> Self {
+        Tracker {
+            setup,
+            opts,
+            k,
+            reach_px,
+            length_px: opts.mm_per_px.map(|s| opts.length_mm / s),
+            recent_lengths: VecDeque::new(),
+            history: VecDeque::new(),
+            base: VecDeque::new(),
+        }
+    }
+
+    /// The centreline predicted for the next frame, relative to the root. Each frame's
+    /// tangent angles at the stations are extrapolated in time (quadratically from three
+    /// frames) and integrated from the root: length is kept and the shape cannot fold,
+    /// which point-wise extrapolation of positions does at low frame rates.
+    fn predicted(&self) -> Option<Prediction> {
+        let n = self.history.len();
+        if n == 0 {
+            return None;
+        }
+        // Tangents as unit complex numbers: the quadratic extrapolation of the angles,
+        // 3a − 3b + c, is the product t_a³ · conj(t_b)³ · t_c, which needs no angle, no
+        // unwrapping and no trigonometry.
+        let tangent = |c: &Vec<[f64; 2]>, i: usize| -> [f64; 2] {
+            let d = [c[i + 1][0] - c[i][0], c[i + 1][1] - c[i][1]];
+            let l = d[0].hypot(d[1]);
+            if l > 0.0 {
+                [d[0] / l, d[1] / l]
+            } else {
+                [1.0, 0.0]
+            }
+        };
+        let mul = |a: [f64; 2], b: [f64; 2]| [a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]];
+        let conj = |a: [f64; 2]| [a[0], -a[1]];
+        let cur = &self.history[n - 1];
+        let segments = cur.len().saturating_sub(1);
+        let m = self
+            .history
+            .iter()
+            .map(|h| h.len().saturating_sub(1))
+            .min()
+            .unwrap();
+        let step = self.opts.station_px;
+        let mut pred = vec![[0.0, 0.0]];
+        let mut motion = vec![0.0];
+        let mut acceleration = vec![0.0];
+        let mut p = [0.0, 0.0];
+        for i in 0..segments {
+            let a = tangent(cur, i);
+            let dir = if i < m && n >= 3 {
+                let (b, c) = (
+                    conj(tangent(&self.history[n - 2], i)),
+                    tangent(&self.history[n - 3], i),
+                );
+                let (a2, b2) = (mul(a, a), mul(b, b));
+                mul(mul(mul(a2, a), mul(b2, b)), c)
+            } else if i < m && n == 2 {
+                mul(mul(a, a), conj(tangent(&self.history[0], i)))
+            } else {
+                a
+            };
+            p = [p[0] + step * dir[0], p[1] + step * dir[1]];
+            pred.push(p);
+            let prev = if n >= 2 && i + 1 < self.history[n - 2].len() {
+                self.history[n - 2][i + 1]
+            } else {
+                self.history[n - 1][i + 1]
+            };
+            let now = self.history[n - 1][i + 1];
+            motion.push(if n >= 2 {
+                ((now[0] - prev[0]).powi(2) + (now[1] - prev[1]).powi(2)).sqrt()
+            } else {
+                3.0
+            });
+            // the station's acceleration per frame² : what a straight-line extrapolation
+            // would miss by, and a bound on what the quadratic one misses
+            let before =
+                (n >= 3 && i + 1 < self.history[n - 3].len()).then(|| self.history[n - 3][i + 1]);
+            acceleration.push(match before {
+                Some(b) if i + 1 < self.history[n - 2].len() => ((now[0] - 2.0 * prev[0] + b[0])
+                    .powi(2)
+                    + (now[1] - 2.0 * prev[1] + b[1]).powi(2))
+                .sqrt(),
+                _ => f64::INFINITY,
+            });
+        }
+        // reach the beam's length along the last predicted direction
+        let target = self
+            .length_px
+            .or_else(|| self.recent_lengths.iter().copied().reduce(f64::max))
+            .unwrap_or(0.0);
+        let have = step * (pred.len() - 1) as f64;
+        if pred.len() >= 3 && target > have {
+            let k = pred.len();
+            let (a, b) = (pred[k - 3], pred[k - 1]);
+            let d = [(b[0] - a[0]) / (2.0 * step), (b[1] - a[1]) / (2.0 * step)];
+            let extra = ((target - have) / step).ceil() as usize;
+            let last_motion = *motion.last().unwrap();
+            for j in 1..=extra {
+                pred.push([b[0] + d[0] * step * j as f64, b[1] + d[1] * step * j as f64]);
+                motion.push(last_motion + 0.5 * step * j as f64);
+                acceleration.push(f64::INFINITY);
+            }
+        }
+        Some(Prediction {
+            points: pred,
+            motion,
+            acceleration,
+        })
+    }
+
+    fn acquire(&self, img: &Image, root: [f64; 2]) -> Vec<[f64; 2]> {
+        let axis = self.setup.clamp.axis;
+        let r = self.reach_px;
+        let (x0, y0) = (
+            ((root[0] - r).floor().max(0.0)) as usize,
+            ((root[1] - r).floor().max(0.0)) as usize,
+        );
+        let (x1, y1) = (
+            ((root[0] + r).ceil() as usize).min(img.width - 1),
+            ((root[1] + r).ceil() as usize).min(img.height - 1),
+        );
+        let crop = img.crop(x0, y0, x1 + 1, y1 + 1);
+        let croot = [root[0] - x0 as f64, root[1] - y0 as f64];
+        // the clamp is removed: only what lies beyond the root's face is searched
+        let keep = |x: usize, y: usize| {
+            let (dx, dy) = (x as f64 - croot[0], y as f64 - croot[1]);
+            dx * axis[0] + dy * axis[1] > 1.5 && dx * dx + dy * dy < r * r
+        };
+        let map = if self.opts.method == Method::Canny {
+            let empty = || ridge::PointMap {
+                width: crop.width,
+                height: crop.height,
+                points: Vec::new(),
+                at: vec![0; crop.width * crop.height],
+            };
+            canny::detect(
+                &crop,
+                &self.k,
+                self.setup.polarity,
+                &canny::EdgeSettings::default(),
+                keep,
+            )
+            .unwrap_or_else(|_| empty())
+        } else {
+            detect_all(
+                &crop,
+                &self.k,
+                self.setup.polarity,
+                Some(0.35 * self.setup.beam_strength),
+                keep,
+            )
+        };
+        let start = [croot[0] + 1.0 * axis[0], croot[1] + 1.0 * axis[1]];
+        let chain = map.walk(start, axis, 7.0, 2.0 * r);
+        let chain: Vec<[f64; 2]> = if self.opts.method == Method::Canny {
+            // Edge midpoints sit on a half-pixel grid and zigzag from one to the next; the
+            // zigzag would lengthen the curve. Averaged over arc-length bins of a station.
+            canny::bin_along(&chain[1..], 2.0 * self.opts.station_px.max(1.0))
+        } else {
+            chain[1..].to_vec()
+        };
+        chain
+            .iter()
+            .map(|p| [p[0] + x0 as f64, p[1] + y0 as f64])
+            .collect()
+    }
+
+    fn track(
+        &self,
+        img: &Image,
+        root: [f64; 2],
+        prediction: &Prediction,
+    ) -> (Vec<[f64; 2]>, f64, f64) {
+        let (pred_rel, motion) = (&prediction.points[..], &prediction.motion[..]);
+        img.prefetch_along(
+            pred_rel.iter().map(|p| [p[0] + root[0], p[1] + root[1]]),
+            self.k.radius + 2,
+        );
+        let step = self.opts.station_px;
+        let pol = self.setup.polarity;
+        let mut pts = Vec::new();
+        let mut strengths = Vec::new();
+        let (mut searched, mut found) = (0usize, 0usize);
+        let n = pred_rel.len();
+        if n < 3 {
+            return (pts, 0.0, 0.0);
+        }
+        let abs = |p: [f64; 2]| [p[0] + root[0], p[1] + root[1]];
+        let skip = (4.0 / step).ceil() as usize;
+        let mut misses = 0;
+        let mut i = skip;
+        let mut last_dir = [0.0, 0.0];
+        let mut extra: Vec<[f64; 2]> = Vec::new();
+        loop {
+            let (c, t) = if i < n {
+                let a = pred_rel[i.saturating_sub(1)];
+                let b = pred_rel[(i + 1).min(n - 1)];
+                (abs(pred_rel[i]), [b[0] - a[0], b[1] - a[1]])
+            } else {
+                // beyond the prediction: continue along the last direction from the last point
+                let Some(&lp) = pts.last() else { break };
+                let j = extra.len() + 1;
+                (
+                    [
+                        lp[0] + last_dir[0] * step * j as f64,
+                        lp[1] + last_dir[1] * step * j as f64,
+                    ],
+                    last_dir,
+                )
+            };
+            let tl = (t[0] * t[0] + t[1] * t[1]).sqrt();
+            if tl < 1e-9 {
+                break;
+            }
+            let nrm = [-t[1] / tl, t[0] / tl];
+            let band = (self.opts.band_px + 0.6 * motion.get(i).copied().unwrap_or(3.0)).min(20.0);
+            if i < n {
+                searched += 1;
+            }
+            let band = if i < n { band } else { 2.0 };
+            // a good prediction needs no coarse search: refine from it directly (Steger's
+            // step moves up to two pixels), and search only where that fails
+            let steady = prediction
+                .acceleration
+                .get(i)
+                .copied()
+                .unwrap_or(f64::INFINITY);
+            let direct = if i < n && steady < 1.5 {
+                ridge::refine(img, &self.k, pol, c).filter(|lp| {
+                    let off = (lp.p[0] - c[0]) * nrm[0] + (lp.p[1] - c[1]) * nrm[1];
+                    off.abs() <= 1.5
+                })
+            } else {
+                None
+            };
+            let hit = direct
+                .or_else(|| ridge::search_normal(img, &self.k, pol, c, nrm, band))
+                .filter(|lp| {
+                    if lp.strength
+                        <= (0.12 * self.setup.beam_strength).max(3.0 * self.setup.strength_noise)
+                    {
+                        return false;
+                    }
+                    // every point must advance from the last one along the chain, or the
+                    // search would turn round at the tip and run back along the beam
+                    let Some(&prev) = pts.last() else { return true };
+                    let (dx, dy) = (lp.p[0] - prev[0], lp.p[1] - prev[1]);
+                    if last_dir == [0.0, 0.0] {
+                        return true;
+                    }
+                    let ahead = dx * last_dir[0] + dy * last_dir[1];
+                    let gap = if i >= n { extra.len() + 1 } else { misses + 1 };
+                    ahead > 0.3 * step && (dx * dx + dy * dy).sqrt() < 2.5 * step * gap as f64
+                });
+            match hit {
+                Some(lp) => {
+                    if let Some(&prev) = pts.last() {
+                        let (dx, dy) = (lp.p[0] - prev[0], lp.p[1] - prev[1]);
+                        let d = (dx * dx + dy * dy).sqrt();
+                        if d > 0.3 {
+                            last_dir = [dx / d, dy / d];
+                        }
+                    }
+                    pts.push(lp.p);
+                    strengths.push(lp.strength);
+                    if i < n {
+                        found += 1;
+                    } else {
+                        extra.clear();
+                    }
+                    misses = 0;
+                }
+                _ => {
+                    misses += 1;
+                    if i >= n {
+                        extra.push(c);
+                        if misses >= 3 {
+                            break;
+                        }
+                    }
+                }
+            }
+            i += 1;
+            if i > n + 40 {
+                break;
+            }
+        }
+        // drop points that jump against their neighbours (a station caught on another
+        // part of the beam)
+        let mut clean = Vec::with_capacity(pts.len());
+        for j in 0..pts.len() {
+            let ok = if j > 0 && j + 1 < pts.len() {
+                let (a, b, c) = (pts[j - 1], pts[j], pts[j + 1]);
+                let mx = [0.5 * (a[0] + c[0]), 0.5 * (a[1] + c[1])];
+                ((b[0] - mx[0]).powi(2) + (b[1] - mx[1]).powi(2)).sqrt() < 1.5
+            } else {
+                true
+            };
+            if ok {
+                clean.push(pts[j]);
+            }
+        }
+        strengths.sort_by(|a, b| a.total_cmp(b));
+        let med = strengths.get(strengths.len() / 2).copied().unwrap_or(0.0);
+        (clean, found as f64 / searched.max(1) as f64, med)
+    }
+
+    /// What the next frame needs: the predicted centreline and the region of the frame
+    /// that tracking it can touch (None: the whole frame, to search it afresh).
+    fn plan(&self, width: usize, height: usize) -> Plan {
+        let prediction = match self.opts.method {
+            Method::Canny => None,
+            _ => self.predicted(),
+        };
+        let region = prediction
+            .as_ref()
+            .and_then(|Prediction { points: pred, .. }| {
+                let delta = extrapolate(&self.base).unwrap_or(0.0);
+                let root = self.setup.clamp.root_at(delta);
+                let mut b = [
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ];
+                for p in pred {
+                    let q = [root[0] + p[0], root[1] + p[1]];
+                    b = [
+                        b[0].min(q[0]),
+                        b[1].min(q[1]),
+                        b[2].max(q[0]),
+                        b[3].max(q[1]),
+                    ];
+                }
+                let tip = pred.last().map(|p| [root[0] + p[0], root[1] + p[1]])?;
+                // the widest normal search (20 px), the detector's kernel, Steger's step and the
+                // intensity profile across the line all fit in the margin; past the predicted tip
+                // the search may run on for 40 stations
+                let margin = 20.0 + self.k.radius as f64 + 12.0;
+                let past_tip = 40.0 * self.opts.station_px + margin;
+                let beam = Rect::around(b, margin, width, height).union(Rect::around(
+                    [tip[0], tip[1], tip[0], tip[1]],
+                    past_tip,
+                    width,
+                    height,
+                ));
+                let clamp = Rect::around(self.setup.clamp.window(delta), 16.0, width, height);
+                let r = beam.union(clamp);
+                (r.x1 > r.x0 && r.y1 > r.y0).then_some(r)
+            });
+        Plan { prediction, region }
+    }
+
+    /// Tracks one frame. With a partial image it returns None instead of a result where it
+    /// needs the whole frame: to search the frame afresh, or because the line reached the
+    /// edge of the decoded region.
+    fn frame(&mut self, index: usize, img: &Image, plan: &Plan) -> Option<Tracked> {
+        let clamp = &self.setup.clamp;
+        let pred_base = extrapolate(&self.base).unwrap_or(0.0);
+        let (base, midline) = clamp.measure(img, pred_base);
+        let delta = base.unwrap_or(pred_base);
+        let root = clamp.root_at(delta);
+        let mut acquired = false;
+        let (mut raw, mut frac, mut med) = (Vec::new(), 0.0, 0.0);
+        if self.opts.method == Method::Canny {
+            // Frame by frame, as the paper does: no prediction, no ridge refinement.
+            raw = self.acquire(img, root);
+            acquired = true;
+            frac = if raw.len() > 8 { 1.0 } else { 0.0 };
+            med = self.setup.beam_strength;
+        } else if let Some(prediction) = &plan.prediction {
+            (raw, frac, med) = self.track(img, root, prediction);
+        }
+        if frac < 0.7 && self.opts.method != Method::Canny && !img.is_whole() {
+            return None;
+        }
+        if frac < 0.7 && self.opts.method != Method::Canny {
+            raw = self.acquire(img, root);
+            acquired = true;
+            frac = if raw.len() > 8 { 1.0 } else { 0.0 };
+            med = self.setup.beam_strength;
+            // one tracking pass on the same frame with the acquired curve as prediction,
+            // so acquired frames get the same station-wise refinement as tracked ones
+            if let Some(c) = centreline::build(img, self.setup.polarity, root, &raw) {
+                let rel: Vec<[f64; 2]> = c
+                    .stations(self.opts.station_px)
+                    .iter()
+                    .map(|p| [p[0] - root[0], p[1] - root[1]])
+                    .collect();
+                // the same frame's detection: no motion to allow for
+                let still = Prediction {
+                    motion: vec![0.0; rel.len()],
+                    acceleration: vec![0.0; rel.len()],
+                    points: rel,
+                };
+                let (r2, f2, m2) = self.track(img, root, &still);
+                if f2 >= 0.7 {
+                    (raw, frac, med) = (r2, f2, m2);
+                }
+            }
+        }
+        let curve = centreline::build(img, self.setup.polarity, root, &raw);
+        if !img.is_whole() {
+            let margin = self.k.radius as f64 + 6.0;
+            let cut = |p: &[f64; 2]| !img.clear_of_cut(p[0], p[1], margin);
+            if raw.iter().any(cut) || curve.as_ref().is_some_and(|c| c.points.iter().any(cut)) {
+                return None;
+            }
+        }
+        if let Some(b) = base {
+            self.base.push_back(b);
+            if self.base.len() > 3 {
+                self.base.pop_front();
+            }
+        }
+        if let Some(c) = &curve {
+            self.recent_lengths.push_back(c.end_s);
+            if self.recent_lengths.len() > 30 {
+                self.recent_lengths.pop_front();
+            }
+        }
+        match &curve {
+            Some(c) => {
+                let rel: Vec<[f64; 2]> = c
+                    .stations(self.opts.station_px)
+                    .iter()
+                    .map(|p| [p[0] - root[0], p[1] - root[1]])
+                    .collect();
+                self.history.push_back(rel);
+                if self.history.len() > 3 {
+                    self.history.pop_front();
+                }
+            }
+            None => self.history.clear(),
+        }
+        Some(Tracked {
+            frame: index,
+            base_px: base,
+            midline,
+            curve,
+            found_fraction: frac,
+            median_strength: med,
+            acquired,
+        })
+    }
+}
+
+/// The centreline expected in the next frame, relative to the root, with each station's
+/// motion over the last frame and its acceleration (second difference over the last
+/// three), px.
+struct Prediction {
+    points: Vec<[f64; 2]>,
+    motion: Vec<f64>,
+    acceleration: Vec<f64>,
+}
+
+struct Plan {
+    prediction: Option<Prediction>,
+    region: Option<Rect>,
+}
+
+/// Tracks every frame of `src` with the setup's polarity, clamp and axis. `progress` is
+/// called with (frames done, frames) every 64 frames.
+pub fn track_all(
+    src: Box<dyn FrameSource>,
+    su: &Setup,
+    opts: &ExtractOptions,
+    k: &Kernels,
+    mut progress: impl FnMut(usize, usize) + Send,
+) -> Result<Vec<Tracked>, ExtractError> {
+    let (width, height, frames) = (src.info().width, src.info().height, src.info().frames);
+    let (w, h) = (width as f64, height as f64);
+    let reach_px = match opts.mm_per_px {
+        Some(s) => 1.15 * opts.length_mm / s,
+        None => (w * w + h * h).sqrt(),
+    };
+    let threads = rayon::current_num_threads().max(1);
+    let chunks = if opts.chunks > 0 {
+        opts.chunks
+    } else {
+        threads.min((frames / 150).max(1))
+    };
+    let per = frames.div_ceil(chunks);
+    let shared = Mutex::new(src);
+    let done = AtomicUsize::new(0);
+    let progress = Mutex::new(&mut progress);
+    let report_done = || {
+        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if d.is_multiple_of(64) || d == frames {
+            (progress.lock().unwrap())(d, frames);
+        }
+    };
+    let results: Vec<Result<Vec<Tracked>, ExtractError>> = (0..chunks)
+        .into_par_iter()
+        .map(|c| {
+            let mut tr = Tracker::new(su, opts, k.clone(), reach_px);
+            let own = c * per..((c + 1) * per).min(frames);
+            track_chunk(&mut tr, own, &shared, &report_done)
+        })
+        .collect();
+    let mut tracked = Vec::with_capacity(frames);
+    for r in results {
+        tracked.extend(r?);
+    }
+    Ok(tracked)
+}
+
+/// Tracks the frames `own` in order. One frame buffer per chunk, reused: only the region
+/// the prediction needs is read.
+fn track_chunk(
+    tr: &mut Tracker,
+    own: Range<usize>,
+    shared: &Mutex<Box<dyn FrameSource>>,
+    report_done: &(dyn Fn() + Sync),
+) -> Result<Vec<Tracked>, ExtractError> {
+    let (width, height) = {
+        let src = shared.lock().unwrap();
+        (src.info().width, src.info().height)
+    };
+    let mut out = Vec::with_capacity(own.len());
+    let mut frame = Frame {
+        index: 0,
+        time_s: None,
+        width: 0,
+        height: 0,
+        bit_depth: 8,
+        pixels: Pixels::U8(Vec::new()),
+    };
+    // formats whose frames are 8-bit pixels on disk are read in place from a mapped
+    // window of frames, with nothing copied
+    let mut window: Option<MappedFrames> = None;
+    for i in own.clone() {
+        let plan = tr.plan(width, height);
+        if !window.as_ref().is_some_and(|w| w.frames().contains(&i)) {
+            // the old window goes before the next is mapped
+            drop(window.take());
+            let next = i..(i + MAPPED_WINDOW_FRAMES).min(own.end);
+            window = shared.lock().unwrap().map_frames(next).transpose()?;
+        }
+        if let Some((w, px)) = window.as_ref().and_then(|w| Some((w, w.pixels(i)?))) {
+            let img = Image::from_u8(w.width, w.height, w.bit_depth, px);
+            let tracked = tr
+                .frame(i, &img, &plan)
+                .expect("a whole frame is always tracked");
+            out.push(tracked);
+            report_done();
+            continue;
+        }
+        let mut tracked = None;
+        if let Some(r) = plan.region {
+            shared
+                .lock()
+                .unwrap()
+                .read_rows_into(i, r.y0..r.y1, &mut frame)?;
+            tracked = tr.frame(i, &Image::view(&frame, r), &plan);
+        }
+        let tracked = match tracked {
+            Some(t) => t,
+            None => {
+                shared
+                    .lock()
+                    .unwrap()
+                    .read_rows_into(i, 0..height, &mut frame)?;
+                tr.frame(i, &Image::from_frame(&frame), &plan)
+                    .expect("a whole frame is always tracked")
+            }
+        };
+        out.push(tracked);
+        report_done();
+    }
+    Ok(out)
+}
