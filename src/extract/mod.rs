@@ -42,9 +42,12 @@ use tip::LabFrame;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
+    /// Steger's line detector, tracked along the normals of the predicted centreline.
     Ridge,
     /// The reference paper's approach: Canny edges paired into a line, every frame anew.
     Canny,
+    /// `ridge` at a scale fitted to the beam's imaged width, or `canny` where the line is
+    /// too faint for the ridge tracker (docs/decisions/0004).
     Auto,
 }
 
@@ -69,7 +72,7 @@ pub struct ExtractOptions {
 impl Default for ExtractOptions {
     fn default() -> Self {
         ExtractOptions {
-            method: Method::Ridge,
+            method: Method::Auto,
             fps: None,
             mm_per_px: None,
             length_mm: 81.5,
