@@ -14,7 +14,7 @@ run() {
   if [ -n "$only" ] && [ "$only" != "$name" ]; then return; fi
   echo "== $name"
   if ! CI=1 "$bin" solve --orbits shooting --eta-d 0.0037 --f-min 8 --f-max 11 --out "$out/$name" "$@"; then
-    echo "   $name stopped early: its frf.csv keeps the points before the error"
+    echo "   $name stopped early: its branch.csv keeps the points before the error"
     status=1
   fi
 }

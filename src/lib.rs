@@ -10,6 +10,7 @@
 // iterator chains over zipped slices would hide the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bundled;
 pub mod calibrate;
 pub mod cli;
 pub mod experiment;
@@ -19,4 +20,5 @@ pub mod io;
 pub mod minimise;
 pub mod records;
 pub mod report;
+pub mod results;
 pub mod synth;

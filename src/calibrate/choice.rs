@@ -23,10 +23,10 @@ use crate::experiment::frf::FrfRow;
 use beamscope_model::continuation::Silent;
 use beamscope_model::{BeamGroups, ModelKind};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct ChoiceSettings {
     /// Largest difference between a model and the next richer one, relative to the
     /// measured value at each run.
@@ -55,12 +55,15 @@ pub struct LevelRuns {
 }
 
 /// A candidate compared with its reference at every level.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Comparison {
     pub candidate: String,
     pub reference: String,
-    /// Largest relative difference of w_d and of u_d over every run of every level.
+    /// Largest relative difference of w_d and of u_d over every run of every level
+    /// (infinite where one model has no stable orbit at a run).
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub max_w_d_difference: f64,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub max_u_d_difference: f64,
     /// The run where the larger of the two occurs.
     pub worst_run: String,
@@ -68,7 +71,7 @@ pub struct Comparison {
     pub passes: bool,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModelChoiceReport {
     pub chosen: ModelSpec,
     pub reason: String,

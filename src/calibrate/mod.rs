@@ -16,6 +16,8 @@
 //! the bundled output) the response at the calibrated η for comparison and validation.
 
 pub mod choice;
+pub mod document;
+pub mod experiment;
 
 use crate::experiment::frf::FrfRow;
 use crate::minimise::golden_section_min;
@@ -28,16 +30,16 @@ use beamscope_model::orbit::{periodic_orbit, Parameter, PeriodicOrbit, ShootingS
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::{with_model, AnyModel, BeamGroups, BeamModel, Excitation, ModelKind};
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Objective {
     Peak,
     Curve,
 }
 
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 pub struct ModelSpec {
     pub kind: ModelKind,
     pub n_modes: usize,
@@ -66,7 +68,7 @@ pub struct LevelModel {
     pub model: ModelSpec,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CalibrationSettings {
     pub objective: Objective,
     pub model: ModelSpec,
@@ -234,7 +236,7 @@ pub fn solve_response(
 }
 
 /// The model at one run's frequency on one branch, tabulated against η_d.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EtaTable {
     pub run: String,
     pub f_hz: f64,
@@ -358,24 +360,29 @@ impl MeasuredPoint {
     }
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Assignment {
     pub run: String,
     pub branch: String,
     pub stable_orbits_at_frequency: usize,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ObjectivePoint {
     pub eta_d: f64,
+    /// Infinite where the run's branch has no stable orbit at this η.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub value: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Calibration {
     pub eta_d: f64,
+    /// NaN where the objective's profile never rises by the interval's criterion.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub eta_d_sigma: f64,
     pub objective: Objective,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub objective_value: f64,
     /// χ² per degree of freedom at the optimum (curve objective).
     pub reduced_chi2: Option<f64>,
@@ -764,7 +771,7 @@ pub fn model_at_runs(
 }
 
 /// Peak, peak-frequency and RMS comparison of a level's runs with a model response.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Validation {
     pub level: String,
     pub runs_compared: usize,
@@ -772,13 +779,17 @@ pub struct Validation {
     pub measured_peak_w_d: f64,
     pub model_w_d_at_peak_run: f64,
     /// (model − measured) / measured at the measured peak run.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub peak_amplitude_error: f64,
     pub measured_peak_f_hz: f64,
     pub model_peak_f_hz: f64,
     pub model_peak_w_d: f64,
     /// Model peak frequency − measured peak run frequency, relative.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub peak_frequency_error: f64,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub rms_w_d: f64,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub rms_u_d: f64,
     pub model_source: String,
 }
@@ -867,15 +878,10 @@ pub fn bundled_response(
     model: &ModelSpec,
     tol: BundleTolerance,
 ) -> Option<ModelResponse> {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("model/frf");
     let close_with = |t: f64| move |a: f64, b: f64| ((a - b) / b).abs() <= t;
     let (close, close_forcing) = (close_with(tol.groups), close_with(tol.forcing));
-    for entry in std::fs::read_dir(&root).ok()?.flatten() {
-        let dir = entry.path();
-        let Ok(text) = std::fs::read_to_string(dir.join("solve.json")) else {
-            continue;
-        };
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+    for curve in crate::bundled::curves() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(curve.solve_json) else {
             continue;
         };
         let b = &v["beam"];
@@ -891,7 +897,7 @@ pub fn bundled_response(
         {
             continue;
         }
-        let mut rdr = csv::Reader::from_path(dir.join("frf.csv")).ok()?;
+        let mut rdr = csv::Reader::from_reader(curve.branch_csv.as_bytes());
         let mut points = Vec::new();
         let mut folds = Vec::new();
         for rec in rdr.records().flatten() {
@@ -912,9 +918,7 @@ pub fn bundled_response(
             folds_hz: folds,
             source: format!(
                 "bundled {} (gamma {:.4} vs {:.4}, a_z {:.4} vs {:.4}, eta_d {} vs {:.5})",
-                dir.strip_prefix(std::path::Path::new(env!("CARGO_MANIFEST_DIR")))
-                    .unwrap_or(&dir)
-                    .display(),
+                curve.name,
                 num(&b["gamma"]),
                 groups.gamma,
                 num(&v["a_z"]),
@@ -1013,7 +1017,7 @@ mod tests {
         let r = bundled_response(&groups, a_z, eta, &model, tol).expect("the fig4 output");
         assert!(r.source.contains("fig4"), "{}", r.source);
         assert!(r.points.len() > 50 && r.folds_hz.len() == 2);
-        // Another N, another model, or a time scale 0.07 % off (the beam of DESIGN.md's E,
+        // Another N, another model, or a time scale 0.07 % off (the beam of docs/design.md's E,
         // ρ and h against the paper's γ): solved, not reused.
         let n4 = ModelSpec {
             n_modes: 4,

@@ -74,7 +74,7 @@ pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
     // A failed calibration still leaves frf.csv and every run's results in place.
     let mut notes = Vec::new();
     let calibrated = match calibrate_manifest(&manifest, &a.out, &ca, batch.rows) {
-        Ok(()) => true,
+        Ok(_) => true,
         Err(e) => {
             eprintln!("beamscope run: calibration failed: {e:#}");
             let earlier = if a.out.join("calibration.json").exists() {

@@ -1,5 +1,5 @@
 //! `beamscope solve`: a frequency response of the exact or third-order model by
-//! continuation, written as `frf.csv` plus `solve.json` (every parameter, every solver
+//! continuation, written as `branch.csv` plus `solve.json` (every parameter, every solver
 //! setting, the folds and the command that regenerates it). On request, one period of the
 //! tip histories and of the shape at 51 stations for chosen frequencies.
 
@@ -310,7 +310,7 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         Err(e) => (e.branch, Some(e.error.to_string())),
     };
     let rows = frf::rows(&branch, &groups);
-    let frf_path = a.out.join("frf.csv");
+    let frf_path = a.out.join("branch.csv");
     write_atomic(&frf_path, frf::to_csv(&rows).as_bytes())
         .with_context(|| format!("writing {}", frf_path.display()))?;
 

@@ -14,6 +14,7 @@ use crate::extract::files::{extract_to_dir, Fingerprint, Outputs};
 use crate::extract::ExtractOptions;
 use crate::io::write_atomic;
 use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus, SHAPE_STATIONS};
+use crate::results::ResultsDir;
 use anyhow::Context;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -37,7 +38,7 @@ pub struct BatchResult {
 }
 
 pub fn run_dir(out: &Path, level: &Level) -> PathBuf {
-    out.join("runs").join(&level.name)
+    ResultsDir::new(out).run_dir(&level.name)
 }
 
 /// The extract options a run uses.
@@ -264,7 +265,7 @@ pub fn process(
             result
         })
         .collect();
-    let frf_csv = out.join("frf.csv");
+    let frf_csv = ResultsDir::new(out).frf_csv();
     write_atomic(&frf_csv, write_frf_csv(&rows)?.as_bytes())
         .with_context(|| format!("writing {}", frf_csv.display()))?;
     Ok(BatchResult {

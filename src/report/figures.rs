@@ -7,12 +7,14 @@
 //! - [`frame_with_centreline`]: a recorded frame with the extracted centreline as red
 //!   circles beside the model's shape at the same base phase (Figs. 3 and 9);
 //! - [`exact_vs_third_order`] and [`convergence_in_modes`] from the bundled model output
-//!   (Figs. 11 and 12); [`bench_extract`] and [`bench_solver`] from `bench/*.json`.
+//!   (Figs. 11 and 12), embedded in the binary ([`crate::bundled`]);
+//! - [`bench_extract`] and [`bench_solver`] from `bench/*.json`, for the developers'
+//!   `beamscope bench-charts` (not in a user's report).
 
 use super::plot::{
     palette, Figure, Mark, Panel, Picture, Series, BLUE, GREEN, GREY, ORANGE, PURPLE, RED,
 };
-use super::tables::{ResponseCurve, ShapePeriod, TipPeriod};
+use super::tables::{ResponseCurve, ShapePeriod, Table, TipPeriod};
 use crate::experiment::frf::FrfRow;
 use anyhow::{bail, Context};
 use plotters::style::RGBColor;
@@ -354,37 +356,23 @@ pub fn frame_with_centreline(f: &FrameFigure) -> Figure {
     }
 }
 
-/// The bundled model output's folders for one figure, as (label, response).
-fn bundled(root: &Path, prefix: &str) -> anyhow::Result<Vec<(String, ResponseCurve)>> {
+/// The bundled model output's curves for one figure, as (folder name, response).
+fn bundled(prefix: &str) -> anyhow::Result<Vec<(String, ResponseCurve)>> {
     let mut out = Vec::new();
-    let mut dirs: Vec<_> = std::fs::read_dir(root)
-        .with_context(|| format!("reading {}", root.display()))?
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with(prefix))
-        })
-        .collect();
-    dirs.sort();
-    for d in dirs {
-        let name = d
-            .file_name()
-            .and_then(|n| n.to_str())
-            .unwrap_or("")
-            .to_string();
-        out.push((name, ResponseCurve::read(&d.join("frf.csv"))?));
+    for c in crate::bundled::curves_named(prefix) {
+        let path = Path::new("model/frf").join(c.name).join("branch.csv");
+        let table = Table::parse(c.branch_csv.as_bytes(), &path)?;
+        out.push((c.name.to_string(), ResponseCurve::from_table(&table)?));
     }
     if out.is_empty() {
-        bail!("no bundled output {prefix}* in {}", root.display());
+        bail!("no bundled output {prefix}*");
     }
     Ok(out)
 }
 
 /// Fig. 11: exact and third-order responses at each bundled a_z.
-pub fn exact_vs_third_order(model_frf: &Path) -> anyhow::Result<Figure> {
-    let all = bundled(model_frf, "fig11-")?;
+pub fn exact_vs_third_order() -> anyhow::Result<Figure> {
+    let all = bundled("fig11-")?;
     let mut levels: Vec<String> = all
         .iter()
         .filter_map(|(n, _)| n.rsplit("-az").next().map(str::to_string))
@@ -430,8 +418,8 @@ pub fn exact_vs_third_order(model_frf: &Path) -> anyhow::Result<Figure> {
 }
 
 /// Fig. 12: the exact model's response for N = 1…8 modes at the largest bundled a_z.
-pub fn convergence_in_modes(model_frf: &Path) -> anyhow::Result<Figure> {
-    let all = bundled(model_frf, "fig12-")?;
+pub fn convergence_in_modes() -> anyhow::Result<Figure> {
+    let all = bundled("fig12-")?;
     let mut all: Vec<(usize, ResponseCurve)> = all
         .into_iter()
         .filter_map(|(n, c)| {
@@ -678,5 +666,5 @@ pub fn file_safe(s: &str) -> String {
 
 /// Reads one level's model response (if calibration wrote it).
 pub fn model_curve(out: &Path, level: &str) -> Option<ResponseCurve> {
-    ResponseCurve::read(&out.join("model").join(format!("{level}.frf.csv"))).ok()
+    ResponseCurve::read(&crate::results::ResultsDir::new(out).model_response_csv(level)).ok()
 }

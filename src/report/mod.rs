@@ -14,12 +14,14 @@ pub mod overlay;
 pub mod plot;
 pub mod tables;
 
+use crate::calibrate::document::CalibrationFile;
 use crate::experiment::batch::run_dir;
 use crate::experiment::frf::{read_frf_csv, FrfRow};
 use crate::experiment::manifest::{Level, Manifest, Run};
 use crate::extract::files::{stem_of, Outputs};
 use crate::io::write_atomic;
 use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus};
+use crate::results::ResultsDir;
 use anyhow::Context;
 use figures::{file_safe, FrameFigure, ImageFrame};
 use plot::{write_figure, Figure, WrittenFigure};
@@ -33,17 +35,13 @@ pub struct ReportOptions {
     pub overlays: bool,
     /// Playback rate of the overlay videos, frames per second.
     pub overlay_playback_fps: f64,
-    /// Where the bundled model output and the benchmark results live (the source tree).
-    pub bundled_root: Option<PathBuf>,
 }
 
 impl Default for ReportOptions {
     fn default() -> Self {
-        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
         ReportOptions {
             overlays: true,
             overlay_playback_fps: 30.0,
-            bundled_root: root.exists().then_some(root),
         }
     }
 }
@@ -87,24 +85,9 @@ fn peak_run<'a>(out: &Path, level: &'a Level, rows: &[FrfRow]) -> Option<PeakRun
         outputs: Outputs::in_dir(&dir, &stem),
         stem,
         dir,
-        model_tip: out
-            .join("model")
-            .join(format!("{}.peak.tip.csv", level.name)),
-        model_shapes: out
-            .join("model")
-            .join(format!("{}.peak.shapes.csv", level.name)),
+        model_tip: ResultsDir::new(out).peak_tip_csv(&level.name),
+        model_shapes: ResultsDir::new(out).peak_shapes_csv(&level.name),
     })
-}
-
-/// The model orbit files belong to the run calibration solved them for; they are only used
-/// with that run.
-fn model_orbit_run(calibration: Option<&serde_json::Value>, level: &str) -> Option<String> {
-    calibration?["model_responses"]
-        .as_array()?
-        .iter()
-        .find(|r| r["level"].as_str() == Some(level))?["peak_orbit"]["run"]
-        .as_str()
-        .map(str::to_string)
 }
 
 /// Steady-state phase of a run's frames: θ/2π = f·t + φ/2π, from the summary.
@@ -213,9 +196,9 @@ pub fn build_report(
             Vec::new()
         }
     };
-    let cal_path = out.join("calibration.json");
+    let cal_path = ResultsDir::new(out).calibration_json();
     let calibration = if cal_path.exists() {
-        match read_json(&cal_path) {
+        match CalibrationFile::read(&cal_path) {
             Ok(v) => Some(v),
             Err(e) => {
                 problems.push(format!("{e:#}"));
@@ -259,7 +242,10 @@ pub fn build_report(
             ));
             continue;
         };
-        let with_model = model_orbit_run(calibration.as_ref(), &level.name).as_deref()
+        // the model orbit files belong to the run the calibration solved them for
+        let with_model = calibration
+            .as_ref()
+            .and_then(|c| c.peak_orbit_run(&level.name))
             == Some(p.run.id.as_str());
         let model_tip = with_model
             .then(|| TipPeriod::model(&p.model_tip).ok())
@@ -310,35 +296,9 @@ pub fn build_report(
             }
         }
     }
-    if let Some(root) = &opts.bundled_root {
-        progress("figures from the bundled model output and the benchmarks");
-        let frf = root.join("model").join("frf");
-        draw(
-            figures::exact_vs_third_order(&frf),
-            "Fig. 11",
-            &mut problems,
-        );
-        draw(
-            figures::convergence_in_modes(&frf),
-            "Fig. 12",
-            &mut problems,
-        );
-        draw(
-            figures::bench_extract(&root.join("bench").join("extract.json")),
-            "extraction benchmark",
-            &mut problems,
-        );
-        draw(
-            figures::bench_solver(&root.join("bench").join("solver.json")),
-            "solver benchmark",
-            &mut problems,
-        );
-    } else {
-        problems.push(
-            "the source tree is not here, so Figs. 11, 12 and the benchmark charts are left out"
-                .into(),
-        );
-    }
+    progress("figures from the bundled model output");
+    draw(figures::exact_vs_third_order(), "Fig. 11", &mut problems);
+    draw(figures::convergence_in_modes(), "Fig. 12", &mut problems);
     progress("report.html");
     let html = out.join("report.html");
     let page = html_page(
@@ -380,11 +340,91 @@ fn num(v: Option<f64>, digits: usize) -> String {
     v.map(|x| format!("{x:.digits$}")).unwrap_or_default()
 }
 
+/// The calibration, the model choice's evidence and the validation at every level.
+fn calibration_section(h: &mut String, c: &CalibrationFile) {
+    let _ = writeln!(
+        h,
+        "<p>η<sub>d</sub> = <b>{:.5} ± {:.5}</b> at level <b>{}</b> ({} g RMS), objective \
+<code>{}</code>, value {:.4e}; model <code>{}</code> with N = {}.</p>",
+        c.eta_d,
+        c.eta_d_sigma,
+        esc(&c.level),
+        c.base_rms_g,
+        esc(&format!("{:?}", c.objective).to_lowercase()),
+        c.objective_value,
+        esc(&c.model.kind.to_string()),
+        c.model.n_modes,
+    );
+    match &c.model_choice {
+        Some(choice) => {
+            let _ = writeln!(
+                h,
+                "<p>Model chosen by <code>--model auto</code> ({:.0} s, at η<sub>d</sub> \
+≈ {:.5}, tolerance {:.2} %): {}.</p>\n<table><tr><th class=\"l\">candidate</th>\
+<th class=\"l\">compared with</th><th>largest Δw_d</th><th>largest Δu_d</th>\
+<th class=\"l\">at run</th><th>runs</th><th class=\"l\">verdict</th></tr>",
+                choice.seconds,
+                choice.eta_d_used,
+                100.0 * choice.settings.tolerance,
+                esc(&choice.reason),
+            );
+            for k in &choice.comparisons {
+                let pct = |v: f64| {
+                    if v.is_finite() {
+                        format!("{:.3} %", 100.0 * v)
+                    } else {
+                        "no stable orbit".into()
+                    }
+                };
+                let _ = writeln!(
+                    h,
+                    "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td>\
+<td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
+                    esc(&k.candidate),
+                    esc(&k.reference),
+                    pct(k.max_w_d_difference),
+                    pct(k.max_u_d_difference),
+                    esc(&k.worst_run),
+                    k.runs_compared,
+                    if k.passes { "matches" } else { "differs" },
+                );
+            }
+            h.push_str("</table>\n");
+        }
+        None => h.push_str("<p>Model given on the command line (no automatic choice).</p>\n"),
+    }
+    h.push_str(
+        "<table><tr><th>level</th><th>runs compared</th><th>peak run</th>\
+<th>measured peak w_d</th><th>model w_d there</th><th>peak amplitude error</th>\
+<th>model peak f (Hz)</th><th>peak frequency error</th><th>RMS w_d</th><th>RMS u_d</th>\
+<th class=\"l\">model source</th></tr>\n",
+    );
+    for v in &c.validation {
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td>{:.4}</td><td>{:.4}</td>\
+<td>{:+.2} %</td><td>{:.3}</td><td>{:+.2} %</td><td>{:.4}</td><td>{:.4}</td><td class=\"l\">{}</td></tr>",
+            esc(&v.level),
+            v.runs_compared,
+            esc(&v.peak_run),
+            v.measured_peak_w_d,
+            v.model_w_d_at_peak_run,
+            100.0 * v.peak_amplitude_error,
+            v.model_peak_f_hz,
+            100.0 * v.peak_frequency_error,
+            v.rms_w_d,
+            v.rms_u_d,
+            esc(&v.model_source),
+        );
+    }
+    h.push_str("</table>\n");
+}
+
 fn html_page(
     manifest: &Manifest,
     out: &Path,
     rows: &[FrfRow],
-    calibration: Option<&serde_json::Value>,
+    calibration: Option<&CalibrationFile>,
     figures: &[WrittenFigure],
     overlays: &[PathBuf],
     problems: &[String],
@@ -446,84 +486,7 @@ Camera: {fps}.</p>\n",
     h.push_str("<h2 id=\"calibration\">Calibration</h2>\n");
     match calibration {
         Some(c) => {
-            let _ = writeln!(
-                h,
-                "<p>η<sub>d</sub> = <b>{:.5} ± {:.5}</b> at level <b>{}</b> ({} g RMS), objective \
-<code>{}</code>, value {:.4e}; model <code>{}</code> with N = {}.</p>",
-                c["eta_d"].as_f64().unwrap_or(f64::NAN),
-                c["eta_d_sigma"].as_f64().unwrap_or(f64::NAN),
-                esc(c["level"].as_str().unwrap_or("?")),
-                c["base_rms_g"].as_f64().unwrap_or(f64::NAN),
-                esc(&c["objective"].to_string().replace('"', "")),
-                c["objective_value"].as_f64().unwrap_or(f64::NAN),
-                esc(c["model"]["kind"].as_str().unwrap_or("?")),
-                c["model"]["n_modes"].as_u64().unwrap_or(0),
-            );
-            match c.get("model_choice").filter(|v| v.is_object()) {
-                Some(choice) => {
-                    let _ = writeln!(
-                        h,
-                        "<p>Model chosen by <code>--model auto</code> ({:.0} s, at η<sub>d</sub> \
-≈ {:.5}, tolerance {:.2} %): {}.</p>\n<table><tr><th class=\"l\">candidate</th>\
-<th class=\"l\">compared with</th><th>largest Δw_d</th><th>largest Δu_d</th>\
-<th class=\"l\">at run</th><th>runs</th><th class=\"l\">verdict</th></tr>",
-                        choice["seconds"].as_f64().unwrap_or(f64::NAN),
-                        choice["eta_d_used"].as_f64().unwrap_or(f64::NAN),
-                        100.0 * choice["settings"]["tolerance"].as_f64().unwrap_or(f64::NAN),
-                        esc(choice["reason"].as_str().unwrap_or("")),
-                    );
-                    for k in choice["comparisons"].as_array().into_iter().flatten() {
-                        let pct = |key: &str| {
-                            k[key]
-                                .as_f64()
-                                .map(|v| format!("{:.3} %", 100.0 * v))
-                                .unwrap_or_else(|| "no stable orbit".into())
-                        };
-                        let _ = writeln!(
-                            h,
-                            "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{}</td><td>{}</td>\
-<td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td></tr>",
-                            esc(k["candidate"].as_str().unwrap_or("")),
-                            esc(k["reference"].as_str().unwrap_or("")),
-                            pct("max_w_d_difference"),
-                            pct("max_u_d_difference"),
-                            esc(k["worst_run"].as_str().unwrap_or("")),
-                            k["runs_compared"].as_u64().unwrap_or(0),
-                            if k["passes"] == true { "matches" } else { "differs" },
-                        );
-                    }
-                    h.push_str("</table>\n");
-                }
-                None => {
-                    h.push_str("<p>Model given on the command line (no automatic choice).</p>\n")
-                }
-            }
-            h.push_str(
-                "<table><tr><th>level</th><th>runs compared</th><th>peak run</th>\
-<th>measured peak w_d</th><th>model w_d there</th><th>peak amplitude error</th>\
-<th>model peak f (Hz)</th><th>peak frequency error</th><th>RMS w_d</th><th>RMS u_d</th>\
-<th class=\"l\">model source</th></tr>\n",
-            );
-            for v in c["validation"].as_array().into_iter().flatten() {
-                let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-                let _ = writeln!(
-                    h,
-                    "<tr><td class=\"l\">{}</td><td>{}</td><td class=\"l\">{}</td><td>{:.4}</td><td>{:.4}</td>\
-<td>{:+.2} %</td><td>{:.3}</td><td>{:+.2} %</td><td>{:.4}</td><td>{:.4}</td><td class=\"l\">{}</td></tr>",
-                    esc(v["level"].as_str().unwrap_or("")),
-                    v["runs_compared"].as_u64().unwrap_or(0),
-                    esc(v["peak_run"].as_str().unwrap_or("")),
-                    f("measured_peak_w_d"),
-                    f("model_w_d_at_peak_run"),
-                    100.0 * f("peak_amplitude_error"),
-                    f("model_peak_f_hz"),
-                    100.0 * f("peak_frequency_error"),
-                    f("rms_w_d"),
-                    f("rms_u_d"),
-                    esc(v["model_source"].as_str().unwrap_or("")),
-                );
-            }
-            h.push_str("</table>\n");
+            calibration_section(&mut h, c);
         }
         None => h.push_str("<p>Not calibrated (see the problems above).</p>\n"),
     }

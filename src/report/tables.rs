@@ -14,10 +14,15 @@ pub struct Table {
 
 impl Table {
     pub fn read(path: &Path) -> anyhow::Result<Table> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        Table::parse(&bytes, path)
+    }
+
+    /// A table from CSV text; `path` names it in errors.
+    pub fn parse(csv_text: &[u8], path: &Path) -> anyhow::Result<Table> {
         let mut rdr = csv::ReaderBuilder::new()
             .flexible(true)
-            .from_path(path)
-            .with_context(|| format!("reading {}", path.display()))?;
+            .from_reader(csv_text);
         let header: Vec<String> = rdr
             .headers()
             .with_context(|| format!("{}: no header", path.display()))?
@@ -172,8 +177,8 @@ impl ShapePeriod {
 
 pub type Polyline = Vec<(f64, f64)>;
 
-/// A model frequency response as written to `model/<level>.frf.csv` or bundled
-/// `model/frf/*/frf.csv`: (f_hz, w_d, u_d, stable).
+/// A model frequency response as written to `model/<level>.response.csv` or bundled
+/// `model/frf/*/branch.csv`: (f_hz, w_d, u_d, stable).
 #[derive(Debug, Clone)]
 pub struct ResponseCurve {
     pub f_hz: Vec<f64>,
@@ -184,7 +189,10 @@ pub struct ResponseCurve {
 
 impl ResponseCurve {
     pub fn read(path: &Path) -> anyhow::Result<ResponseCurve> {
-        let t = Table::read(path)?;
+        ResponseCurve::from_table(&Table::read(path)?)
+    }
+
+    pub fn from_table(t: &Table) -> anyhow::Result<ResponseCurve> {
         Ok(ResponseCurve {
             f_hz: t.column("f_hz")?,
             w_d: t.column("w_d_peak")?,

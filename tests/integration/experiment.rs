@@ -324,6 +324,31 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         "{problems}"
     );
     report_checks::check_links(&report.html);
+
+    // calibration.json is one typed document: a field renamed by its writer is a problem
+    // the report names, never a "?" on the page.
+    let cal_path = out.join("calibration.json");
+    let text = std::fs::read_to_string(&cal_path).unwrap();
+    std::fs::write(
+        &cal_path,
+        text.replacen("\"eta_d_sigma\"", "\"eta_sigma\"", 1),
+    )
+    .unwrap();
+    let quiet = ReportOptions {
+        overlays: false,
+        ..Default::default()
+    };
+    let report = build_report(&reloaded, &out, &[], &quiet, |_| {}).unwrap();
+    assert!(
+        report
+            .problems
+            .iter()
+            .any(|p| p.contains("calibration.json") && p.contains("eta_d_sigma")),
+        "{:?}",
+        report.problems
+    );
+    let page = std::fs::read_to_string(&report.html).unwrap();
+    assert!(page.contains("Not calibrated") && !page.contains(">?<"));
 }
 
 /// An unreadable run (its MRAW cut short mid-frame) fails alone with an error naming the

@@ -30,7 +30,7 @@ fn bundled_curve_is_regenerated_to_1e6() {
     let model = ExactModel::new(groups, modes, order);
     let branch = continue_branch(&model, &exc, &settings, None, &mut Silent).expect("continuation");
     let fresh = rows(&branch, &groups);
-    let bundled = from_csv(&std::fs::read_to_string(dir.join("frf.csv")).unwrap()).unwrap();
+    let bundled = from_csv(&std::fs::read_to_string(dir.join("branch.csv")).unwrap()).unwrap();
     assert_eq!(fresh.len(), bundled.len());
     for (a, b) in fresh.iter().zip(&bundled) {
         assert!((a.omega - b.omega).abs() < 1e-6);

@@ -72,7 +72,7 @@ pub fn check_frequency_response(out: &Path, level: &str) {
         .collect();
     assert!(!rows.is_empty());
     let pts = figure_data(out, &format!("frf_{level}"));
-    let model = columns(&out.join("model").join(format!("{level}.frf.csv")));
+    let model = columns(&out.join("model").join(format!("{level}.response.csv")));
     let (mf, mstable) = (num(&model, "f_hz"), &model["stable"]);
     for (panel, pick, model_col) in [
         (
@@ -449,14 +449,14 @@ pub fn check_report(out: &Path, manifest: &Manifest, report: &ReportResult) {
         "frame_0.5g",
         "fig11_exact_vs_third_order",
         "fig12_convergence_in_modes",
-        "bench_extract",
-        "bench_solver",
     ] {
         assert!(
             names.contains(&want),
             "figure {want} missing from {names:?}"
         );
     }
+    // the developers' benchmark charts are not the user's business
+    assert!(!names.iter().any(|n| n.starts_with("bench_")), "{names:?}");
     for f in &report.figures {
         let png = image::open(&f.png).unwrap();
         assert!(png.width() > 400 && png.height() > 300);

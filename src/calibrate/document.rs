@@ -1,0 +1,102 @@
+//! `calibration.json`: one typed document, written by the calibration and read by the
+//! report, so a field renamed on one side fails on the other instead of showing as "?".
+
+use super::choice::ModelChoiceReport;
+use super::{Calibration, CalibrationSettings, ModelSpec, Objective, Validation};
+use crate::io::write_atomic;
+use anyhow::Context;
+use beamscope_model::BeamGroups;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The whole of `calibration.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationFile {
+    /// The level η_d was fitted at.
+    pub level: String,
+    pub base_rms_g: f64,
+    pub eta_d: f64,
+    /// NaN where the objective's profile gave no interval.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
+    pub eta_d_sigma: f64,
+    pub objective: Objective,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
+    pub objective_value: f64,
+    pub reduced_chi2: Option<f64>,
+    pub model: ModelSpec,
+    /// The evidence for the model, where `--model auto` chose it.
+    pub model_choice: Option<ModelChoiceReport>,
+    pub settings: CalibrationSettings,
+    /// Every detail of the fit: assignments to branches, the objective's profile, the
+    /// η tables of every run.
+    pub calibration: Calibration,
+    /// The model at the calibrated η_d against every level, the fitted one included.
+    pub validation: Vec<Validation>,
+    pub model_responses: Vec<LevelResponse>,
+    pub beam_groups: BeamGroups,
+}
+
+/// The model's response at one level, as solved for the calibration.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LevelResponse {
+    pub level: String,
+    pub a_z: f64,
+    /// Solved live, or which bundled curve.
+    pub source: String,
+    pub seconds: f64,
+    pub folds_hz: Vec<f64>,
+    /// `model/<level>.response.csv`.
+    pub file: PathBuf,
+    pub peak_orbit: PeakOrbitEntry,
+}
+
+/// The model's orbit at a level's peak run, or why there is none.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum PeakOrbitEntry {
+    Orbit(PeakOrbit),
+    Failed { error: String },
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PeakOrbit {
+    /// The run the orbit was solved for: the level's largest measured w_d.
+    pub run: String,
+    pub f_hz: f64,
+    pub w_d_peak: f64,
+    pub u_d_peak: f64,
+    pub rot_peak_deg: f64,
+    pub stable: bool,
+    pub tip_file: PathBuf,
+    pub shapes_file: PathBuf,
+}
+
+impl CalibrationFile {
+    pub fn read(path: &Path) -> anyhow::Result<CalibrationFile> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a calibration", path.display()))
+    }
+
+    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
+        write_atomic(path, serde_json::to_string_pretty(self)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// The run whose model orbit was solved at `level`.
+    pub fn peak_orbit_run(&self, level: &str) -> Option<&str> {
+        match &self
+            .model_responses
+            .iter()
+            .find(|r| r.level == level)?
+            .peak_orbit
+        {
+            PeakOrbitEntry::Orbit(o) => Some(&o.run),
+            PeakOrbitEntry::Failed { .. } => None,
+        }
+    }
+}

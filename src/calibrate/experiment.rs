@@ -1,0 +1,308 @@
+//! A whole experiment calibrated: the model chosen (or given), η_d fitted at one level,
+//! and the model at that η_d solved at every level for validation, with its orbit at each
+//! level's peak run. Writes into a results folder ([`ResultsDir`]): `calibration.json`
+//! ([`CalibrationFile`]), `model/<level>.response.csv`, `model/<level>.peak.*.csv`, and
+//! `frf.csv` again with the model columns filled.
+
+use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
+use super::document::{CalibrationFile, LevelResponse, PeakOrbit, PeakOrbitEntry};
+use super::{
+    calibrate, model_at_runs, model_response, orbit_for_run, validate_at, CalibrationSettings,
+    LevelModel, ModelResponse, ModelSpec, Objective, Validation,
+};
+use crate::experiment::frf::{write_frf_csv, FrfRow};
+use crate::experiment::manifest::{Level, Manifest};
+use crate::io::write_atomic;
+use crate::results::ResultsDir;
+use anyhow::{bail, Context};
+use beamscope_model::frf::{orbit_shapes_csv, orbit_tip_csv};
+use beamscope_model::{with_model, BeamGroups, ModelKind};
+use serde::Serialize;
+
+/// Which model the calibration uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelChoice {
+    /// The cheapest model and smallest N that the measured amplitudes allow, with evidence.
+    Auto,
+    /// The geometrically exact model with the given number of modes.
+    Exact,
+    /// The classic third-order model with the given number of modes.
+    ThirdOrder,
+}
+
+/// What to calibrate, and how.
+#[derive(Debug, Clone)]
+pub struct CalibrationRequest {
+    /// The level to fit (None: the lowest base acceleration).
+    pub level: Option<String>,
+    pub objective: Objective,
+    pub model: ModelChoice,
+    /// Modes for `exact` and `third-order` (`auto` chooses its own).
+    pub modes: usize,
+    /// `auto`: largest difference allowed between a model and the next richer one,
+    /// relative to the measured values.
+    pub model_tolerance: f64,
+}
+
+impl Default for CalibrationRequest {
+    fn default() -> Self {
+        CalibrationRequest {
+            level: None,
+            objective: Objective::Peak,
+            model: ModelChoice::Auto,
+            modes: 6,
+            model_tolerance: ChoiceSettings::default().tolerance,
+        }
+    }
+}
+
+fn response_csv(r: &ModelResponse) -> String {
+    let mut s = String::from("f_hz,w_d_peak,u_d_peak,rot_peak_deg,stable\n");
+    for p in &r.points {
+        s.push_str(&format!(
+            "{:.7},{:.7e},{:.7e},{:.5},{}\n",
+            p.f_hz, p.w_d, p.u_d, p.rot_deg, p.stable
+        ));
+    }
+    s
+}
+
+/// The model's tip histories and shapes over one period (64 phases) at the frequency of
+/// the level's largest measured w_d, on the branch that run lies on.
+fn write_peak_orbit(
+    results: &ResultsDir,
+    level: &str,
+    at: &LevelModel,
+    response: &ModelResponse,
+    rows: &[FrfRow],
+    f_lo: f64,
+) -> anyhow::Result<PeakOrbit> {
+    let peak = rows
+        .iter()
+        .filter(|r| r.usable())
+        .max_by(|a, b| {
+            a.w_d_peak
+                .unwrap_or(0.0)
+                .total_cmp(&b.w_d_peak.unwrap_or(0.0))
+        })
+        .context("no usable run")?;
+    let (m, orbit) = orbit_for_run(at, response, peak.f_hz, peak.w_d_peak.unwrap_or(0.0), f_lo)?;
+    let (tip, shapes) = (results.peak_tip_csv(level), results.peak_shapes_csv(level));
+    let (tip_text, shapes_text) =
+        with_model!(&m, mm => (orbit_tip_csv(mm, &orbit), orbit_shapes_csv(mm, &orbit, 64)));
+    write_atomic(&tip, tip_text.as_bytes())?;
+    write_atomic(&shapes, shapes_text.as_bytes())?;
+    Ok(PeakOrbit {
+        run: peak.run.clone(),
+        f_hz: peak.f_hz,
+        w_d_peak: orbit.peaks.w_d,
+        u_d_peak: orbit.peaks.u_d,
+        rot_peak_deg: orbit.peaks.rotation_deg,
+        stable: orbit.stable(),
+        tip_file: tip,
+        shapes_file: shapes,
+    })
+}
+
+/// The level to fit: the one asked for, or the lowest base acceleration.
+fn fit_level<'a>(manifest: &'a Manifest, asked: Option<&str>) -> anyhow::Result<&'a Level> {
+    let level = match asked {
+        Some(n) => manifest
+            .levels
+            .iter()
+            .find(|l| l.name == n)
+            .with_context(|| format!("no level {n:?} in {}", manifest.path.display()))?,
+        None => manifest
+            .levels
+            .iter()
+            .min_by(|x, y| x.base_rms_g.total_cmp(&y.base_rms_g))
+            .context("the manifest has no level")?,
+    };
+    if let Some(p) = manifest.level_problems(level).first() {
+        bail!("cannot calibrate at level {}: {p}", level.name);
+    }
+    Ok(level)
+}
+
+/// The model the request names, or the one `auto` chooses from every usable level.
+fn model_for(
+    manifest: &Manifest,
+    level: &Level,
+    req: &CalibrationRequest,
+    rows: &[FrfRow],
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<(ModelSpec, Option<ModelChoiceReport>)> {
+    let kind = match req.model {
+        ModelChoice::Exact => ModelKind::Exact,
+        ModelChoice::ThirdOrder => ModelKind::ThirdOrder,
+        ModelChoice::Auto => {
+            let groups = manifest.groups();
+            let levels: Vec<LevelRuns> = manifest
+                .levels
+                .iter()
+                .filter(|l| manifest.level_problems(l).is_empty())
+                .map(|l| LevelRuns {
+                    name: l.name.clone(),
+                    a_z: groups.a_z_from_rms_g(l.base_rms_g),
+                    rows: rows.iter().filter(|r| r.level == l.name).cloned().collect(),
+                })
+                .collect();
+            let at = levels
+                .iter()
+                .position(|l| l.name == level.name)
+                .context("the calibration level has problems")?;
+            let settings = ChoiceSettings {
+                tolerance: req.model_tolerance,
+                ..Default::default()
+            };
+            let report = choose_model(groups, &levels, at, &settings, |m| progress(m))
+                .context("choosing the model")?;
+            return Ok((report.chosen, Some(report)));
+        }
+    };
+    Ok((
+        ModelSpec {
+            kind,
+            n_modes: req.modes,
+        },
+        None,
+    ))
+}
+
+/// The model at `eta_d` against one level: its response (written to
+/// `model/<level>.response.csv`), the model columns of the level's rows, the validation,
+/// and the orbit at the level's peak run.
+fn solve_level(
+    results: &ResultsDir,
+    groups: BeamGroups,
+    lv: &Level,
+    level_model: LevelModel,
+    rows: &mut [FrfRow],
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<Option<(LevelResponse, Option<Validation>)>> {
+    let (lo, hi) = lv
+        .runs
+        .iter()
+        .map(|r| r.f_hz)
+        .fold((f64::INFINITY, 0.0f64), |(x, y), f| (x.min(f), y.max(f)));
+    if lv.runs.is_empty() {
+        return Ok(None);
+    }
+    progress(&format!(
+        "model response at {} (eta_d = {:.5})",
+        lv.name, level_model.eta_d
+    ));
+    let resp = model_response(&level_model, lo - 0.15, hi + 0.15)
+        .with_context(|| format!("model response at level {}", lv.name))?;
+    let file = results.model_response_csv(&lv.name);
+    write_atomic(&file, response_csv(&resp).as_bytes())?;
+    let lv_rows: Vec<FrfRow> = rows
+        .iter()
+        .filter(|r| r.level == lv.name)
+        .cloned()
+        .collect();
+    let at = model_at_runs(&resp, &lv_rows);
+    for (i, label, p) in at.iter().cloned() {
+        if let Some(r) = rows.iter_mut().find(|r| r.run == lv_rows[i].run) {
+            r.branch = Some(label);
+            r.w_d_model = Some(p.w_d);
+            r.u_d_model = Some(p.u_d);
+            r.rot_model_deg = Some(p.rot_deg);
+        }
+    }
+    let validation = validate_at(&lv.name, &resp, &lv_rows, &at);
+    progress(&format!("model orbit at the peak run of {}", lv.name));
+    let peak_orbit =
+        match write_peak_orbit(results, &lv.name, &level_model, &resp, &lv_rows, lo - 0.15) {
+            Ok(o) => PeakOrbitEntry::Orbit(o),
+            Err(e) => {
+                eprintln!(
+                    "beamscope calibrate: no model orbit at the peak run of {}: {e:#}",
+                    lv.name
+                );
+                PeakOrbitEntry::Failed {
+                    error: format!("{e:#}"),
+                }
+            }
+        };
+    let response = LevelResponse {
+        level: lv.name.clone(),
+        a_z: groups.a_z_from_rms_g(lv.base_rms_g),
+        source: resp.source.clone(),
+        seconds: resp.seconds,
+        folds_hz: resp.folds_hz.clone(),
+        file,
+        peak_orbit,
+    };
+    Ok(Some((response, validation)))
+}
+
+/// Calibrates at one level and validates at every level; writes every result file and
+/// returns `calibration.json`'s content. `progress` hears what is being solved.
+pub fn calibrate_experiment(
+    manifest: &Manifest,
+    results: &ResultsDir,
+    req: &CalibrationRequest,
+    mut rows: Vec<FrfRow>,
+    mut progress: impl FnMut(&str),
+) -> anyhow::Result<CalibrationFile> {
+    let groups = manifest.groups();
+    let level = fit_level(manifest, req.level.as_deref())?;
+    let (model, choice) = model_for(manifest, level, req, &rows, &mut progress)?;
+    if let Some(c) = &choice {
+        eprintln!(
+            "beamscope calibrate: model {} ({:.0} s): {}",
+            c.chosen.name(),
+            c.seconds,
+            c.reason
+        );
+    }
+    let settings = CalibrationSettings {
+        objective: req.objective,
+        model,
+        ..Default::default()
+    };
+    let level_rows: Vec<FrfRow> = rows
+        .iter()
+        .filter(|r| r.level == level.name)
+        .cloned()
+        .collect();
+    let a_z = groups.a_z_from_rms_g(level.base_rms_g);
+    let (cal, _) = calibrate(groups, a_z, &level_rows, &settings, |m| progress(m))
+        .with_context(|| format!("calibrating at level {}", level.name))?;
+    let (mut validation, mut model_responses) = (Vec::new(), Vec::new());
+    for lv in &manifest.levels {
+        let level_model = LevelModel {
+            groups,
+            a_z: groups.a_z_from_rms_g(lv.base_rms_g),
+            eta_d: cal.eta_d,
+            model,
+        };
+        if let Some((response, v)) =
+            solve_level(results, groups, lv, level_model, &mut rows, &mut progress)?
+        {
+            model_responses.push(response);
+            validation.extend(v);
+        }
+    }
+    write_atomic(&results.frf_csv(), write_frf_csv(&rows)?.as_bytes())?;
+    let file = CalibrationFile {
+        level: level.name.clone(),
+        base_rms_g: level.base_rms_g,
+        eta_d: cal.eta_d,
+        eta_d_sigma: cal.eta_d_sigma,
+        objective: cal.objective,
+        objective_value: cal.objective_value,
+        reduced_chi2: cal.reduced_chi2,
+        model,
+        model_choice: choice,
+        settings,
+        calibration: cal,
+        validation,
+        model_responses,
+        beam_groups: groups,
+    };
+    file.write(&results.calibration_json())?;
+    Ok(file)
+}

@@ -1,0 +1,80 @@
+//! The layout of a results folder, in one place: the experiment stage writes the runs and
+//! `frf.csv`, the calibration writes `calibration.json` and `model/`, and the report reads
+//! them all and adds `figures/`, `overlays/` and `report.html`. Every stage names its files
+//! through [`ResultsDir`], so a file is never looked for where another stage did not put it.
+//!
+//! ```text
+//! <results>/
+//!   frf.csv                       measured response, one row a run (experiment::frf::FrfRow)
+//!   calibration.json              calibrate::document::CalibrationFile
+//!   model/<level>.response.csv    the model's response at the calibrated η_d
+//!   model/<level>.peak.tip.csv    the model's orbit at the level's peak run: tip over a period
+//!   model/<level>.peak.shapes.csv ... and shapes over a period
+//!   runs/<level>/<stem>.*         each run's extraction and cycle average
+//!   figures/  overlays/  report.html
+//! ```
+
+use std::path::{Path, PathBuf};
+
+/// The default results folder shared by `frf`, `calibrate`, `run` and `report`.
+pub const DEFAULT_RESULTS_DIR: &str = "out/run";
+
+/// A results folder.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ResultsDir {
+    pub root: PathBuf,
+}
+
+impl ResultsDir {
+    pub fn new(root: impl Into<PathBuf>) -> ResultsDir {
+        ResultsDir { root: root.into() }
+    }
+
+    pub fn frf_csv(&self) -> PathBuf {
+        self.root.join("frf.csv")
+    }
+
+    pub fn calibration_json(&self) -> PathBuf {
+        self.root.join("calibration.json")
+    }
+
+    pub fn model_dir(&self) -> PathBuf {
+        self.root.join("model")
+    }
+
+    /// The model's frequency response at one level (`f_hz,w_d_peak,u_d_peak,...`).
+    pub fn model_response_csv(&self, level: &str) -> PathBuf {
+        self.model_dir().join(format!("{level}.response.csv"))
+    }
+
+    pub fn peak_tip_csv(&self, level: &str) -> PathBuf {
+        self.model_dir().join(format!("{level}.peak.tip.csv"))
+    }
+
+    pub fn peak_shapes_csv(&self, level: &str) -> PathBuf {
+        self.model_dir().join(format!("{level}.peak.shapes.csv"))
+    }
+
+    /// Where one level's runs keep their files.
+    pub fn run_dir(&self, level: &str) -> PathBuf {
+        self.root.join("runs").join(level)
+    }
+
+    pub fn figures_dir(&self) -> PathBuf {
+        self.root.join("figures")
+    }
+
+    pub fn overlays_dir(&self) -> PathBuf {
+        self.root.join("overlays")
+    }
+
+    pub fn report_html(&self) -> PathBuf {
+        self.root.join("report.html")
+    }
+}
+
+impl AsRef<Path> for ResultsDir {
+    fn as_ref(&self) -> &Path {
+        &self.root
+    }
+}
