@@ -1,4 +1,4 @@
-//! The per-frame and per-shape records of DESIGN.md's file formats, shared by the extract
+//! The per-frame and per-shape records of docs/design.md's file formats, shared by the extract
 //! stage (measurements) and the renderer (truth), so both write exactly the same columns.
 //!
 //! `<stem>.frames.csv`:

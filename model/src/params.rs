@@ -46,7 +46,7 @@ pub struct Beam {
 }
 
 impl Default for Beam {
-    /// The reference spring-steel beam of DESIGN.md.
+    /// The reference spring-steel beam of docs/design.md.
     fn default() -> Self {
         Beam {
             length_m: 0.0815,

@@ -1,5 +1,5 @@
 //! One footage file in, its three files out: `<stem>.frames.csv`, `<stem>.shapes.csv` and
-//! `<stem>.summary.json` of DESIGN.md, written atomically into a folder. Shared by
+//! `<stem>.summary.json` of docs/design.md, written atomically into a folder. Shared by
 //! `beamscope extract` and the experiment stage, which also records in the summary what
 //! the outputs were computed from, so a batch can skip files that are up to date.
 

@@ -1,4 +1,4 @@
-//! From a tracked centreline in image pixels to the lab-frame quantities of DESIGN.md: the
+//! From a tracked centreline in image pixels to the lab-frame quantities of docs/design.md: the
 //! shape at 51 stations relative to the moving clamp, the tip's transverse and
 //! longitudinal displacement at arc length L, and the tip rotation.
 //!
