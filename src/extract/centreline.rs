@@ -285,3 +285,89 @@ impl Curve {
         (0..=n).map(|k| self.at(k as f64 * step)).collect()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An arc of radius `r` px from `root`, starting upwards and bending towards +x:
+    /// the point at arc length `s`, and its unit tangent.
+    fn arc(root: [f64; 2], r: f64, s: f64) -> ([f64; 2], [f64; 2]) {
+        let a = s / r;
+        (
+            [root[0] + r * (1.0 - a.cos()), root[1] - r * a.sin()],
+            [a.sin(), -a.cos()],
+        )
+    }
+
+    /// A dark line of Gaussian profile (σ 0.8 px) along the arc up to arc length `len`,
+    /// ending as a half-disc of the same profile.
+    fn arc_image(root: [f64; 2], r: f64, len: f64) -> Image<'static> {
+        let (w, h) = (200, 220);
+        let centre = [root[0] + r, root[1]];
+        let end = arc(root, r, len).0;
+        let mut data = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let (dx, dy) = (x as f64 - centre[0], y as f64 - centre[1]);
+                // arc length of the nearest point of the circle, from the root
+                let s = r * (-dy).atan2(-dx);
+                let d = if (0.0..=len).contains(&s) {
+                    (dx.hypot(dy) - r).abs()
+                } else if s > len {
+                    (x as f64 - end[0]).hypot(y as f64 - end[1])
+                } else {
+                    f64::INFINITY
+                };
+                data[y * w + x] = (0.8 - 0.5 * (-d * d / (2.0 * 0.64)).exp()) as f32;
+            }
+        }
+        Image::new(w, h, data)
+    }
+
+    #[test]
+    fn an_arc_of_known_curvature_keeps_its_radius_length_and_tip_direction() {
+        let (root, r, len) = ([40.0, 200.0], 150.0, 170.0);
+        let img = arc_image(root, r, len);
+        // what tracking hands over: points every 1.5 px from 2 px above the root to the end
+        let raw: Vec<[f64; 2]> = (0..)
+            .map(|i| 2.0 + 1.5 * i as f64)
+            .take_while(|&s| s <= len)
+            .map(|s| arc(root, r, s).0)
+            .collect();
+        let c = build(&img, Polarity::Dark, root, &raw).expect("a curve");
+        let centre = [root[0] + r, root[1]];
+        // on the circle: local quadratic smoothing keeps a circle to within 1e-3 px
+        for p in &c.points {
+            let off = (p[0] - centre[0]).hypot(p[1] - centre[1]) - r;
+            assert!(off.abs() < 1e-3, "{p:?} is {off} px off the arc");
+        }
+        // arc length by chords: at s = 100 px the curve is where the arc is
+        let (want, _) = arc(root, r, 100.0);
+        let got = c.at(100.0);
+        let miss = (got[0] - want[0]).hypot(got[1] - want[1]);
+        assert!(miss < 0.01, "at s = 100 px: {got:?} vs {want:?}");
+        // The free end is where the line's depth falls to half, which for this profile
+        // (σ 0.8 px, a half-disc end) lies σ√(2 ln 2) = 0.94 px past the centreline's end:
+        // the bias of the half-depth criterion, measured here to 0.07 px.
+        let half_depth_end = len + 0.8 * (2.0 * 2f64.ln()).sqrt();
+        assert!(
+            (c.end_s - half_depth_end).abs() < 0.15,
+            "end at {} px, half depth at {half_depth_end}",
+            c.end_s
+        );
+        // The tip direction from a line fitted to the last 5 %: detected points stop 3.5 px
+        // short of the end (`END_TRIM_PX`) and the curve goes on from there along its last
+        // direction, so on an arc the fitted direction lags the arc's mid-span tangent by
+        // about what the arc turns over 2 px (measured 0.65°, 0.76° over 2 px). A physical
+        // free end is straight, where the lag vanishes.
+        let dir = c.direction_between(0.95 * len, len);
+        let (_, mid) = arc(root, r, 0.975 * len);
+        let lag = (dir[0] * mid[1] - dir[1] * mid[0])
+            .atan2(dir[0] * mid[0] + dir[1] * mid[1])
+            .to_degrees();
+        let turn_over_2px = (2.0 / r).to_degrees();
+        assert!(lag > 0.0 && lag < turn_over_2px, "lag {lag:.3}°");
+        assert!(c.residual_px < 1e-3);
+    }
+}

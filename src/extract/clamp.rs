@@ -541,3 +541,96 @@ impl ClampGeometry {
         ]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn splitmix(i: u64) -> u64 {
+        let mut z = i.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// A camera rolled by `roll_deg`: a dark clamp block 60 px wide and 80 px deep below the
+    /// root at (128, 280) (a 12 mm block at 0.15 mm/px), and a dark beam (Gaussian profile,
+    /// σ 1 px) standing 240 px along the rolled axis, area-sampled 8 × 8 per pixel, with
+    /// ±0.5 % of noise.
+    fn rolled_scene(roll_deg: f64) -> Image<'static> {
+        let (w, h) = (256, 380);
+        let r = roll_deg.to_radians();
+        let axis = [-r.sin(), -r.cos()];
+        let wd = w_of_axis(axis);
+        let root = [128.0, 280.0];
+        let mut data = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut v = 0.0;
+                for sy in 0..8 {
+                    for sx in 0..8 {
+                        let p = [
+                            x as f64 + (sx as f64 + 0.5) / 8.0 - 0.5,
+                            y as f64 + (sy as f64 + 0.5) / 8.0 - 0.5,
+                        ];
+                        let d = [p[0] - root[0], p[1] - root[1]];
+                        let along = d[0] * axis[0] + d[1] * axis[1];
+                        let across = d[0] * wd[0] + d[1] * wd[1];
+                        v += if (-80.0..=0.0).contains(&along) && across.abs() <= 30.0 {
+                            0.15
+                        } else if (0.0..=240.0).contains(&along) {
+                            0.8 - 0.5 * (-across * across / 2.0).exp()
+                        } else {
+                            0.8
+                        };
+                    }
+                }
+                // a little read noise: the detector's thresholds are set from it
+                let noise = (splitmix((y * w + x) as u64) >> 40) as f64 / (1u64 << 24) as f64;
+                let noise = (noise - 0.5) * 0.01;
+                data[y * w + x] = (v / 64.0 + noise) as f32;
+            }
+        }
+        Image::new(w, h, data)
+    }
+
+    /// One frame's block edges give the roll to about 0.01° (measured 0.0103°, 0.0012° and
+    /// 0.0006° at 0°, 1.2° and −2.5°: edges along the pixel grid are the worst); averaging
+    /// frames and the beam's own axis are what take it further.
+    #[test]
+    fn the_roll_of_the_block_is_measured_from_one_frame_to_two_hundredths_of_a_degree() {
+        for roll in [0.0, 1.2, -2.5] {
+            let img = rolled_scene(roll);
+            // what setup hands over: the beam's end nearest the block, the direction into
+            // the block, and the beam's points from that end
+            let r = roll.to_radians();
+            let axis = [-r.sin(), -r.cos()];
+            let root = [128.0, 280.0];
+            let beam: Vec<[f64; 2]> = (1..60)
+                .map(|i| {
+                    let s = 2.0 + 1.5 * i as f64;
+                    [root[0] + s * axis[0], root[1] + s * axis[1]]
+                })
+                .collect();
+            let end = [root[0] + 3.0 * axis[0], root[1] + 3.0 * axis[1]];
+            let g = ClampGeometry::find(&img, end, [-axis[0], -axis[1]], &beam)
+                .unwrap_or_else(|e| panic!("roll {roll}°: {e}"));
+            assert!(
+                (g.roll_deg - roll).abs() < 0.02,
+                "roll {roll}°: measured {}°",
+                g.roll_deg
+            );
+            // +w is the axis turned a quarter turn, towards image +x when upright
+            assert!((g.w_dir[0] * g.axis[0] + g.w_dir[1] * g.axis[1]).abs() < 1e-12);
+            assert!(g.w_dir[0] > 0.99);
+            // the root at the block's face, on the beam
+            let off = [g.root[0] - 128.0, g.root[1] - 280.0];
+            let across = off[0] * r.cos() - off[1] * r.sin();
+            assert!(across.abs() < 0.1, "roll {roll}°: root {:?}", g.root);
+            // the midline measured in the frame agrees with the axis
+            let m = g.midline_direction(&img, 0.0).expect("the block's midline");
+            let diff = (m[0] * g.axis[1] - m[1] * g.axis[0]).asin().to_degrees();
+            assert!(diff.abs() < 0.01, "midline {diff}° off the axis");
+        }
+    }
+}

@@ -63,7 +63,11 @@ pub fn refine(img: &Image, k: &Kernels, pol: Polarity, guess: [f64; 2]) -> Optio
         let t = jet.line_offset(n)?;
         let (dx, dy) = (t * n[0], t * n[1]);
         // 0.55, not 0.5: a line exactly between two pixel centres is ±0.5 from both, and a
-        // strict test would reject it from both sides
+        // strict test would reject it from both sides. The Taylor step overshoots a
+        // Gaussian profile (0.557 px from 0.5 px for a 1 px line at σ = 1.2 px), so such a
+        // line is still rejected and the station is missed; accepting up to 0.6 keeps those
+        // points with their 0.05 px bias, which measured worse on the extreme scene (tip
+        // rotation 0.178° → 0.213° RMS) and is not done.
         if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
             return Some(LinePoint {
                 p: [qx as f64 + dx, qy as f64 + dy],
@@ -411,5 +415,99 @@ impl PointMap {
             chain.push(q);
         }
         chain
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A straight dark line of Gaussian profile (σ_line = 1 px, 40 % deep) on a level
+    /// background, through (x0, 32) at `tilt_deg` from the image's vertical.
+    fn line_image(x0: f64, tilt_deg: f64) -> (Image<'static>, [f64; 2]) {
+        let (w, h) = (64, 64);
+        let t = tilt_deg.to_radians();
+        let n = [t.cos(), t.sin()]; // the line's normal
+        let mut data = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let d = (x as f64 - x0) * n[0] + (y as f64 - 32.0) * n[1];
+                data[y * w + x] = (0.8 - 0.4 * (-d * d / 2.0).exp()) as f32;
+            }
+        }
+        (Image::new(w, h, data), n)
+    }
+
+    /// Steger's offset comes from a Taylor step at the pixel centre, exact for a parabolic
+    /// profile. For a Gaussian one of σ_l seen at σ (s² = σ_l² + σ²) the step from a pixel
+    /// x off the line is x / (1 − x²/s²): the point lands x³/(s² − x²) beyond the line. That
+    /// is the detector's pixel locking: 0 on a pixel centre, 0.057 px half-way between
+    /// (σ_l = 1, σ = 1.2), about 0.02 px RMS over all offsets. The sampled image and
+    /// kernels make it 0.55–0.9 of that (measured 0.051 px at 0.5, 0.0037 px at 0.25).
+    fn taylor_bias(x: f64) -> f64 {
+        let s2 = 1.0 + 1.2 * 1.2;
+        x * x * x / (s2 - x * x)
+    }
+
+    /// `d` is the bias predicted for a pixel `x` off the line: within 1.1 of it (and a
+    /// thousandth of a pixel), and at least half of it where it exceeds 0.005 px.
+    fn has_the_taylor_bias(d: f64, x: f64) -> bool {
+        let p = -taylor_bias(x);
+        d.abs() <= 1.1 * p.abs() + 1e-3 && (p.abs() < 5e-3 || d / p >= 0.5)
+    }
+
+    #[test]
+    fn refinement_finds_a_line_at_a_known_subpixel_offset_with_its_predicted_bias() {
+        let k = Kernels::new(1.2);
+        let mut worst = 0.0f64;
+        for tilt in [0.0, 7.0, 30.0] {
+            for offset in [0.0, 0.25, 0.45, -0.37, 0.81] {
+                let x0 = 30.0 + offset;
+                let (img, n) = line_image(x0, tilt);
+                // Newton's step converges from the pixel nearest a guess within about
+                // 0.9 px of the line (further it overshoots; the normal search is for that)
+                for start in [-0.4, 0.0, 0.4] {
+                    let guess = [x0 + start * n[0], 32.0 + start * n[1]];
+                    let lp = refine(&img, &k, Polarity::Dark, guess)
+                        .unwrap_or_else(|| panic!("no line from {guess:?}"));
+                    let d = (lp.p[0] - x0) * n[0] + (lp.p[1] - 32.0) * n[1];
+                    assert!((lp.n[0] * n[0] + lp.n[1] * n[1]).abs() > 0.9999);
+                    // the pixel it was accepted at is one of those beside the line, and the
+                    // point lies where that pixel's Taylor step puts it
+                    let beside = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+                        .map(|(i, j)| [x0.floor() + i, 31.0 + j]);
+                    let x_of = |q: [f64; 2]| (x0 - q[0]) * n[0] + (32.0 - q[1]) * n[1];
+                    assert!(
+                        beside.iter().any(|&q| has_the_taylor_bias(d, -x_of(q))),
+                        "tilt {tilt}, offset {offset}: {d} px against {:?}",
+                        beside.map(|q| taylor_bias(x_of(q)))
+                    );
+                    worst = worst.max(d.abs());
+                }
+                // the wrong polarity sees no line
+                assert!(refine(&img, &k, Polarity::Bright, [x0, 32.0]).is_none());
+            }
+        }
+        // measured: 0.072 px at 30° of tilt, where the nearest pixel can be 0.6 px off
+        eprintln!("worst pixel-locking error {worst:.3} px");
+        // A line exactly half-way between pixel centres is rejected from both (see the
+        // acceptance test in `refine`): the tracker misses that station.
+        let (img, _) = line_image(30.5, 0.0);
+        assert!(refine(&img, &k, Polarity::Dark, [30.5, 32.0]).is_none());
+        assert!(refine(&img, &k, Polarity::Dark, [30.45, 32.0]).is_none());
+    }
+
+    #[test]
+    fn the_normal_search_finds_the_line_within_its_band_and_not_beyond() {
+        let k = Kernels::new(1.2);
+        let (img, _) = line_image(35.3, 0.0);
+        let found = search_normal(&img, &k, Polarity::Dark, [31.0, 32.0], [1.0, 0.0], 6.0)
+            .expect("4.3 px away in a 6 px band");
+        assert!(
+            has_the_taylor_bias(found.p[0] - 35.3, 35.0 - 35.3),
+            "{:?}",
+            found.p
+        );
+        assert!(search_normal(&img, &k, Polarity::Dark, [25.0, 32.0], [1.0, 0.0], 3.0).is_none());
     }
 }
