@@ -21,7 +21,8 @@ pub const DEFAULT_EXPERIMENT: &str = include_str!("../../fixtures/experiments/ci
 
 #[derive(Args, Debug, Clone)]
 pub struct DemoArgs {
-    #[arg(long, default_value = "out/demo")]
+    /// Results folder for the demo's report and every file behind it.
+    #[arg(short, long, default_value = "out/demo")]
     pub out: PathBuf,
     /// Where the rendered footage is kept between runs (default: the user's cache folder).
     #[arg(long)]

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug)]
 pub struct EvaluateArgs {
+    /// The scene (TOML) the footage was rendered from by `beamscope synth`.
     pub scene: PathBuf,
     /// Folder with `<name>.frames.csv` and `<name>.shapes.csv` from `beamscope extract`.
     #[arg(long)]
@@ -17,6 +18,7 @@ pub struct EvaluateArgs {
     /// Stem of the extracted files (default: the scene's name).
     #[arg(long)]
     pub stem: Option<String>,
+    /// Frames the footage was rendered with, where `synth --frames` overrode the scene's.
     #[arg(long)]
     pub frames: Option<usize>,
 }

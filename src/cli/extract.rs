@@ -10,13 +10,17 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug)]
 pub struct ExtractArgs {
+    /// Footage files: .mraw/.cih/.cihx, .cine, folders or globs of TIFF/PNG images, videos.
     #[arg(required = true)]
     pub footage: Vec<PathBuf>,
-    #[arg(long, value_enum, default_value_t = Method::Auto)]
+    /// Detection method: `ridge` (Steger's line detector), `canny` (the reference paper's
+    /// edges), or `auto`, which chooses between them and fits the detector scale.
+    #[arg(short, long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
     /// Recording rate, frames/s (required where the footage has none).
-    #[arg(long)]
+    #[arg(short, long)]
     pub fps: Option<f64>,
+    /// Image scale, mm/px (default: inferred from the beam's length).
     #[arg(long, conflicts_with = "length_mm")]
     pub mm_per_px: Option<f64>,
     /// Beam length for inferring the scale (default: the reference beam, 81.5 mm).
@@ -31,7 +35,8 @@ pub struct ExtractArgs {
     /// Spacing of the tracker's search stations along the beam, px.
     #[arg(long, default_value_t = 1.5)]
     pub station_px: f64,
-    #[arg(long, default_value = "out/extract")]
+    /// Folder for `<stem>.frames.csv`, `.shapes.csv`, `.root_px.csv` and `.summary.json`.
+    #[arg(short, long, default_value = "out/extract")]
     pub out: PathBuf,
 }
 

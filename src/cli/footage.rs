@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug)]
 pub struct ProbeArgs {
+    /// Footage: .mraw/.cih/.cihx, .cine, a folder or glob of TIFF/PNG images, or a video.
     pub footage: PathBuf,
     /// Recording rate in frames/s, where the file has none (or to override it).
     #[arg(long)]
@@ -16,10 +17,13 @@ pub struct ProbeArgs {
 
 #[derive(Args, Debug)]
 pub struct FrameArgs {
+    /// Footage: .mraw/.cih/.cihx, .cine, a folder or glob of TIFF/PNG images, or a video.
     pub footage: PathBuf,
-    #[arg(long, default_value_t = 0)]
+    /// Index of the frame, from 0.
+    #[arg(short, long, default_value_t = 0)]
     pub index: usize,
-    #[arg(long)]
+    /// The PNG to write.
+    #[arg(short, long)]
     pub out: PathBuf,
 }
 

@@ -12,10 +12,13 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug, Clone)]
 pub struct FrfArgs {
+    /// The experiment's manifest (TOML): beam, camera, levels and their runs.
     pub manifest: PathBuf,
-    #[arg(long, default_value = "out/frf")]
+    /// Results folder: runs/ and frf.csv go here.
+    #[arg(short, long, default_value = crate::results::DEFAULT_RESULTS_DIR)]
     pub out: PathBuf,
-    #[arg(long, value_enum, default_value_t = Method::Auto)]
+    /// Detection method for every run (see `beamscope extract --help`).
+    #[arg(short, long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
     /// Largest cycle-to-cycle change of the peak amplitudes in a steady state (relative).
     #[arg(long, default_value_t = 0.01)]

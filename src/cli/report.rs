@@ -10,9 +10,10 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug, Clone)]
 pub struct ReportArgs {
+    /// The experiment's manifest (TOML): beam, camera, levels and their runs.
     pub manifest: PathBuf,
     /// The results folder (the `--out` of `run`, `frf` or `calibrate`).
-    #[arg(long, default_value = "out/run")]
+    #[arg(short, long, default_value = crate::results::DEFAULT_RESULTS_DIR)]
     pub out: PathBuf,
     /// Leave out the overlay videos (the slowest part).
     #[arg(long)]

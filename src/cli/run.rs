@@ -15,20 +15,25 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
+    /// The experiment's manifest (TOML): beam, camera, levels and their runs.
     pub manifest: PathBuf,
-    #[arg(long, default_value = "out/run")]
+    /// Results folder: runs/, frf.csv, calibration.json, model/, figures/, report.html.
+    #[arg(short, long, default_value = crate::results::DEFAULT_RESULTS_DIR)]
     pub out: PathBuf,
+    /// Detection method for every run (see `beamscope extract --help`).
     #[arg(long, value_enum, default_value_t = Method::Auto)]
     pub method: Method,
     /// The level to calibrate at (default: the lowest base acceleration).
-    #[arg(long)]
+    #[arg(short, long)]
     pub level: Option<String>,
+    /// What the fit matches (see `beamscope calibrate --help`).
     #[arg(long, value_enum, default_value_t = Objective::Peak)]
     pub objective: Objective,
     /// Leave out the overlay videos.
     #[arg(long)]
     pub no_overlays: bool,
-    #[arg(long, value_enum, default_value_t = ModelChoice::Auto)]
+    /// The model: chosen from the data, or the one named.
+    #[arg(short, long, value_enum, default_value_t = ModelChoice::Auto)]
     pub model: ModelChoice,
     /// Modes for `--model exact` or `third-order`.
     #[arg(long, default_value_t = 6)]

@@ -25,7 +25,9 @@ use std::time::Instant;
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum ModelChoice {
+    /// The geometrically exact model (centreline rotation, inextensible).
     Exact,
+    /// The classic third-order model (the reference paper's Eq. 15).
     ThirdOrder,
 }
 
@@ -42,7 +44,7 @@ impl From<ModelChoice> for ModelKind {
 pub enum OrbitChoice {
     /// Fourier series in the forcing phase (fast; truncated at --harmonics).
     HarmonicBalance,
-    /// Newton on the time integrator's period map (exact to --rtol; about 10× slower).
+    /// Newton on the time integrator's period map (exact to --rtol; about 15× slower).
     Shooting,
 }
 
@@ -78,16 +80,22 @@ pub struct SolveArgs {
     /// The clamp is at the top (gravity stiffens the beam).
     #[arg(long)]
     pub hanging: bool,
+    /// Lowest excitation frequency, Hz.
     #[arg(long, default_value_t = 8.0, conflicts_with = "omega_min")]
     pub f_min: f64,
+    /// Highest excitation frequency, Hz.
     #[arg(long, default_value_t = 11.0, conflicts_with = "omega_max")]
     pub f_max: f64,
+    /// Lowest excitation frequency as the dimensionless Ω = ωT.
     #[arg(long)]
     pub omega_min: Option<f64>,
+    /// Highest excitation frequency as the dimensionless Ω = ωT.
     #[arg(long)]
     pub omega_max: Option<f64>,
-    #[arg(long, value_enum, default_value_t = ModelChoice::Exact)]
+    /// The model solved.
+    #[arg(short, long, value_enum, default_value_t = ModelChoice::Exact)]
     pub model: ModelChoice,
+    /// Galerkin modes N.
     #[arg(long, default_value_t = 6)]
     pub modes: usize,
     /// Quadrature panels (8 Gauss points each); default grows with the number of modes.
@@ -113,7 +121,8 @@ pub struct SolveArgs {
     /// Also write the orbit at the peak of the response.
     #[arg(long)]
     pub orbit_at_peak: bool,
-    #[arg(long, default_value = "out/solve")]
+    /// Folder for branch.csv, solve.json and any orbit files.
+    #[arg(short, long, default_value = "out/solve")]
     pub out: PathBuf,
 }
 

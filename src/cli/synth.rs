@@ -8,8 +8,10 @@ use std::process::ExitCode;
 
 #[derive(Args, Debug)]
 pub struct SynthArgs {
+    /// Scene (TOML): what moves, the camera and optics, what to write.
     pub scene: PathBuf,
-    #[arg(long, default_value = "out/synth")]
+    /// Folder for the footage and its truth files.
+    #[arg(short, long, default_value = "out/synth")]
     pub out: PathBuf,
     /// Override the scene's frame count.
     #[arg(long)]
@@ -46,7 +48,8 @@ pub fn run(a: SynthArgs) -> anyhow::Result<ExitCode> {
 pub struct SynthExperimentArgs {
     /// Experiment spec (TOML): η_d, cycles per run, a scene template, levels and runs.
     pub spec: PathBuf,
-    #[arg(long, default_value = "out/experiment")]
+    /// Folder for every run's footage and the experiment's manifest.
+    #[arg(short, long, default_value = "out/experiment")]
     pub out: PathBuf,
 }
 
