@@ -211,6 +211,82 @@ fn std_dev(v: &[f64]) -> f64 {
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
 }
 
+/// The phase-locked average of the ok frames whose base phase θ/2π lies in the steady
+/// cycles [k_first, k_last), in bins of about one frame (16 to 256 a period), with the
+/// shapes where they are given.
+fn period_average(
+    frames: &[FrameRecord],
+    shapes: Option<&[ShapeRecord]>,
+    theta: &dyn Fn(f64) -> f64,
+    (kfirst, klast): (f64, f64),
+    frames_per_cycle: f64,
+) -> PeriodAverage {
+    let bins = (frames_per_cycle.round() as usize).clamp(16, 256);
+    let stations = shapes
+        .and_then(|s| s.first())
+        .map_or(0, |s| s.stations.len());
+    let mut acc = vec![[0.0f64; 4]; bins];
+    let mut count = vec![0usize; bins];
+    let mut shape_acc = vec![vec![[0.0f64; 2]; stations]; bins];
+    let mut shape_count = vec![0usize; bins];
+    let shape_of: std::collections::HashMap<usize, &ShapeRecord> = shapes
+        .map(|s| s.iter().map(|r| (r.frame, r)).collect())
+        .unwrap_or_default();
+    for r in frames {
+        let c = theta(r.t_s) / (2.0 * PI);
+        if c < kfirst || c >= klast || r.status != FrameStatus::Ok {
+            continue;
+        }
+        let (Some(w), Some(u), Some(rot)) = (r.tip_w_mm, r.tip_u_mm, r.tip_rot_deg) else {
+            continue;
+        };
+        let bin = (((c - c.floor()) * bins as f64) as usize).min(bins - 1);
+        let a = &mut acc[bin];
+        a[0] += w;
+        a[1] += u;
+        a[2] += rot;
+        a[3] += r.base_mm.unwrap_or(0.0);
+        count[bin] += 1;
+        if let Some(s) = shape_of.get(&r.frame) {
+            if s.stations.len() == stations {
+                for (k, p) in s.stations.iter().enumerate() {
+                    shape_acc[bin][k][0] += p[0];
+                    shape_acc[bin][k][1] += p[1];
+                }
+                shape_count[bin] += 1;
+            }
+        }
+    }
+    let mut period = PeriodAverage {
+        phase: Vec::new(),
+        tip_w_mm: Vec::new(),
+        tip_u_mm: Vec::new(),
+        tip_rot_deg: Vec::new(),
+        base_mm: Vec::new(),
+        shapes: Vec::new(),
+    };
+    for i in 0..bins {
+        if count[i] == 0 {
+            continue;
+        }
+        let n = count[i] as f64;
+        period.phase.push((i as f64 + 0.5) / bins as f64);
+        period.tip_w_mm.push(acc[i][0] / n);
+        period.tip_u_mm.push(acc[i][1] / n);
+        period.tip_rot_deg.push(acc[i][2] / n);
+        period.base_mm.push(acc[i][3] / n);
+        if shape_count[i] > 0 {
+            let m = shape_count[i] as f64;
+            period
+                .shapes
+                .push(shape_acc[i].iter().map(|p| [p[0] / m, p[1] / m]).collect());
+        } else if stations > 0 {
+            period.shapes.push(Vec::new());
+        }
+    }
+    period
+}
+
 /// Analyses one run. `noise_floor_mm` is the extraction's absolute noise on a tip
 /// amplitude (it keeps small-amplitude runs from failing the relative tolerance on noise).
 pub fn analyse(
@@ -357,70 +433,7 @@ pub fn analyse(
     st.first_steady_cycle = Some(steady[0].cycle);
     let kfirst = steady[0].cycle as f64;
     let klast = steady[steady.len() - 1].cycle as f64 + 1.0;
-    // Phase-locked average of the steady cycles.
-    let bins = (frames_per_cycle.round() as usize).clamp(16, 256);
-    let stations = shapes
-        .and_then(|s| s.first())
-        .map_or(0, |s| s.stations.len());
-    let mut acc = vec![[0.0f64; 4]; bins];
-    let mut count = vec![0usize; bins];
-    let mut shape_acc = vec![vec![[0.0f64; 2]; stations]; bins];
-    let mut shape_count = vec![0usize; bins];
-    let shape_of: std::collections::HashMap<usize, &ShapeRecord> = shapes
-        .map(|s| s.iter().map(|r| (r.frame, r)).collect())
-        .unwrap_or_default();
-    for r in frames {
-        let c = theta(r.t_s) / (2.0 * PI);
-        if c < kfirst || c >= klast || r.status != FrameStatus::Ok {
-            continue;
-        }
-        let (Some(w), Some(u), Some(rot)) = (r.tip_w_mm, r.tip_u_mm, r.tip_rot_deg) else {
-            continue;
-        };
-        let bin = (((c - c.floor()) * bins as f64) as usize).min(bins - 1);
-        let a = &mut acc[bin];
-        a[0] += w;
-        a[1] += u;
-        a[2] += rot;
-        a[3] += r.base_mm.unwrap_or(0.0);
-        count[bin] += 1;
-        if let Some(s) = shape_of.get(&r.frame) {
-            if s.stations.len() == stations {
-                for (k, p) in s.stations.iter().enumerate() {
-                    shape_acc[bin][k][0] += p[0];
-                    shape_acc[bin][k][1] += p[1];
-                }
-                shape_count[bin] += 1;
-            }
-        }
-    }
-    let mut period = PeriodAverage {
-        phase: Vec::new(),
-        tip_w_mm: Vec::new(),
-        tip_u_mm: Vec::new(),
-        tip_rot_deg: Vec::new(),
-        base_mm: Vec::new(),
-        shapes: Vec::new(),
-    };
-    for i in 0..bins {
-        if count[i] == 0 {
-            continue;
-        }
-        let n = count[i] as f64;
-        period.phase.push((i as f64 + 0.5) / bins as f64);
-        period.tip_w_mm.push(acc[i][0] / n);
-        period.tip_u_mm.push(acc[i][1] / n);
-        period.tip_rot_deg.push(acc[i][2] / n);
-        period.base_mm.push(acc[i][3] / n);
-        if shape_count[i] > 0 {
-            let m = shape_count[i] as f64;
-            period
-                .shapes
-                .push(shape_acc[i].iter().map(|p| [p[0] / m, p[1] / m]).collect());
-        } else if stations > 0 {
-            period.shapes.push(Vec::new());
-        }
-    }
+    let period = period_average(frames, shapes, &theta, (kfirst, klast), frames_per_cycle);
     // Peaks from a harmonic series fitted to every steady frame: the maximum of noisy
     // samples is biased upwards by about one noise σ, the fitted curve's is not.
     let harmonics = ((frames_per_cycle / 6.0).floor() as usize).clamp(2, 10);

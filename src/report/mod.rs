@@ -420,16 +420,8 @@ fn calibration_section(h: &mut String, c: &CalibrationFile) {
     h.push_str("</table>\n");
 }
 
-fn html_page(
-    manifest: &Manifest,
-    out: &Path,
-    rows: &[FrfRow],
-    calibration: Option<&CalibrationFile>,
-    figures: &[WrittenFigure],
-    overlays: &[PathBuf],
-    problems: &[String],
-) -> String {
-    let mut h = String::new();
+/// The page's head, style and what was measured with what.
+fn page_header(h: &mut String, manifest: &Manifest) {
     let b = &manifest.beam;
     let _ = write!(
         h,
@@ -457,6 +449,10 @@ Camera: {fps}.</p>\n",
             .map(|f| format!("{f} frames/s recording rate"))
             .unwrap_or_else(|| "recording rate from each file's header".into()),
     );
+}
+
+/// Problems first: failed runs with their reason, then every other problem; a reader must not miss them.
+fn problems_section(h: &mut String, rows: &[FrfRow], problems: &[String]) {
     // problems first: a reader must not miss them
     h.push_str("<h2 id=\"problems\">Problems</h2>\n");
     let bad: Vec<&FrfRow> = rows.iter().filter(|r| !r.usable()).collect();
@@ -483,13 +479,10 @@ Camera: {fps}.</p>\n",
         }
         h.push_str("</ul>\n");
     }
-    h.push_str("<h2 id=\"calibration\">Calibration</h2>\n");
-    match calibration {
-        Some(c) => {
-            calibration_section(&mut h, c);
-        }
-        None => h.push_str("<p>Not calibrated (see the problems above).</p>\n"),
-    }
+}
+
+/// Every figure with links to its SVG and plotted data, then the overlay videos.
+fn figures_section(h: &mut String, out: &Path, figures: &[WrittenFigure], overlays: &[PathBuf]) {
     h.push_str("<h2 id=\"figures\">Figures</h2>\n");
     for f in figures {
         let _ = writeln!(
@@ -515,6 +508,10 @@ Camera: {fps}.</p>\n",
         }
         h.push_str("</ul>\n");
     }
+}
+
+/// The table of runs, with links to each run's files.
+fn runs_section(h: &mut String, manifest: &Manifest, out: &Path, rows: &[FrfRow]) {
     h.push_str("<h2 id=\"runs\">Runs</h2>\n<table><tr><th class=\"l\">run</th><th>f (Hz)</th>\
 <th>f measured (Hz)</th><th>sweep</th><th class=\"l\">status</th><th>frames ok / low / lost</th>\
 <th>mm/px</th><th>w_d peak</th><th>u_d peak</th><th>rotation peak (°)</th><th class=\"l\">branch</th>\
@@ -577,7 +574,12 @@ Camera: {fps}.</p>\n",
             wm = num(r.w_d_model, 4),
         );
     }
-    h.push_str("</table>\n<h2 id=\"files\">Files</h2>\n<ul>\n");
+    h.push_str("</table>\n");
+}
+
+/// Links to every result file, and the version that wrote them.
+fn files_section(h: &mut String, out: &Path) {
+    h.push_str("<h2 id=\"files\">Files</h2>\n<ul>\n");
     let mut files: Vec<PathBuf> = vec![out.join("frf.csv"), out.join("calibration.json")];
     if let Ok(rd) = std::fs::read_dir(out.join("model")) {
         let mut m: Vec<PathBuf> = rd.flatten().map(|e| e.path()).collect();
@@ -595,5 +597,27 @@ Camera: {fps}.</p>\n",
     h.push_str("</ul>\n<p>Written by beamscope ");
     h.push_str(env!("CARGO_PKG_VERSION"));
     h.push_str(".</p>\n</body></html>\n");
+}
+
+fn html_page(
+    manifest: &Manifest,
+    out: &Path,
+    rows: &[FrfRow],
+    calibration: Option<&CalibrationFile>,
+    figures: &[WrittenFigure],
+    overlays: &[PathBuf],
+    problems: &[String],
+) -> String {
+    let mut h = String::new();
+    page_header(&mut h, manifest);
+    problems_section(&mut h, rows, problems);
+    h.push_str("<h2 id=\"calibration\">Calibration</h2>\n");
+    match calibration {
+        Some(c) => calibration_section(&mut h, c),
+        None => h.push_str("<p>Not calibrated (see the problems above).</p>\n"),
+    }
+    figures_section(&mut h, out, figures, overlays);
+    runs_section(&mut h, manifest, out, rows);
+    files_section(&mut h, out);
     h
 }

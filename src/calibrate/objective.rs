@@ -1,0 +1,173 @@
+//! The calibration's objectives over η_d, from each run's η table: `peak` matches the
+//! largest measured w_d at its run's frequency, `curve` is the weighted least squares of
+//! every run's w_d and u_d. [`fit_over_bracket`] minimises one over a bracket and takes
+//! the uncertainty from its profile.
+
+use super::{EtaTable, Objective};
+use crate::experiment::frf::FrfRow;
+use crate::minimise::golden_section_min;
+use serde::{Deserialize, Serialize};
+
+/// A measured run as the calibration sees it.
+#[derive(Debug, Clone, Serialize)]
+pub struct MeasuredPoint {
+    pub run: String,
+    pub f_hz: f64,
+    pub w_d: f64,
+    pub w_sigma: f64,
+    pub u_d: f64,
+    pub u_sigma: f64,
+}
+
+impl MeasuredPoint {
+    pub fn from_row(r: &FrfRow, floor: f64) -> Option<MeasuredPoint> {
+        if !r.usable() {
+            return None;
+        }
+        let (w, u) = (r.w_d_peak?, r.u_d_peak?);
+        // σ: the measured cycle-to-cycle spread, never below the extraction's floor.
+        let sig = |v: f64, spread: Option<f64>| {
+            let f = floor * v.abs() + 2e-4;
+            spread.unwrap_or(0.0).hypot(f)
+        };
+        Some(MeasuredPoint {
+            run: r.run.clone(),
+            f_hz: r.f_hz,
+            w_d: w,
+            w_sigma: sig(w, r.w_d_spread),
+            u_d: u,
+            u_sigma: sig(u, r.u_d_spread),
+        })
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ObjectivePoint {
+    pub eta_d: f64,
+    /// Infinite where the run's branch has no stable orbit at this η.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
+    pub value: f64,
+}
+
+pub fn objective_value(
+    objective: Objective,
+    tables: &[EtaTable],
+    points: &[MeasuredPoint],
+    peak: usize,
+    eta: f64,
+) -> f64 {
+    match objective {
+        Objective::Peak => {
+            let m = &points[peak];
+            let v = tables[peak].at(eta).map_or(f64::INFINITY, |v| v[0]);
+            ((v - m.w_d) / m.w_sigma).powi(2)
+        }
+        Objective::Curve => points
+            .iter()
+            .zip(tables)
+            .map(|(m, t)| match t.at(eta) {
+                Some(v) => {
+                    ((v[0] - m.w_d) / m.w_sigma).powi(2) + ((v[1] - m.u_d) / m.u_sigma).powi(2)
+                }
+                None => 0.0,
+            })
+            .sum(),
+    }
+}
+
+/// The objective's minimum over a bracket of η_d and its uncertainty.
+pub struct BracketFit {
+    pub eta: f64,
+    /// The objective at `eta`.
+    pub best: f64,
+    /// `best` per degree of freedom.
+    pub reduced_chi2: f64,
+    /// NaN where the profile never rises by the criterion on either side.
+    pub sigma: f64,
+    /// The objective at 81 values of η over the bracket.
+    pub profile: Vec<ObjectivePoint>,
+}
+
+/// Minimises the objective over `bracket` (in log η, golden section); σ is where the
+/// objective rises by Δχ² = 1 (inflated by the reduced χ² for `curve` where the fit is
+/// worse than the spread says), either side. A minimum at the bracket's edge is an error.
+pub fn fit_over_bracket(
+    objective: Objective,
+    tables: &[EtaTable],
+    points: &[MeasuredPoint],
+    peak: usize,
+    bracket: (f64, f64),
+) -> anyhow::Result<BracketFit> {
+    let (lo, hi) = bracket;
+    let obj = |eta: f64| objective_value(objective, tables, points, peak, eta);
+    let x = golden_section_min(|x| obj(x.exp()), lo.ln(), hi.ln(), 80);
+    let eta = x.exp();
+    let best = obj(eta);
+    let at_edge = (eta / lo).ln().abs() < 0.01 || (eta / hi).ln().abs() < 0.01;
+    if at_edge {
+        anyhow::bail!(
+            "the best eta_d ({eta:.5}) lies at the edge of the bracket [{lo:.5}, {hi:.5}]: \
+             the model cannot match the measured {} (is the level or the beam right?)",
+            match objective {
+                Objective::Peak => "peak",
+                Objective::Curve => "response",
+            }
+        );
+    }
+    let dof = match objective {
+        Objective::Peak => 1.0,
+        Objective::Curve => (2 * points.len()).saturating_sub(1).max(1) as f64,
+    };
+    let reduced = best / dof;
+    let inflate = if objective == Objective::Curve {
+        reduced.max(1.0)
+    } else {
+        1.0
+    };
+    let profile: Vec<ObjectivePoint> = (0..=80)
+        .map(|i| {
+            let e = (lo.ln() + (hi.ln() - lo.ln()) * i as f64 / 80.0).exp();
+            ObjectivePoint {
+                eta_d: e,
+                value: obj(e),
+            }
+        })
+        .collect();
+    // the first η either side where the objective rises by `inflate`
+    let cross = |dir: f64| {
+        let mut step = 1e-4;
+        let mut e = eta;
+        while step < 1.0 {
+            let next = eta * (dir * step).exp();
+            if obj(next) - best >= inflate {
+                // refine by bisection between e and next
+                let (mut a, mut b) = (e, next);
+                for _ in 0..40 {
+                    let m = 0.5 * (a + b);
+                    if obj(m) - best >= inflate {
+                        b = m;
+                    } else {
+                        a = m;
+                    }
+                }
+                return Some(0.5 * (a + b));
+            }
+            e = next;
+            step *= 1.3;
+        }
+        None
+    };
+    let sigma = match (cross(-1.0), cross(1.0)) {
+        (Some(a), Some(b)) => 0.5 * (b - a),
+        (Some(a), None) => eta - a,
+        (None, Some(b)) => b - eta,
+        (None, None) => f64::NAN,
+    };
+    Ok(BracketFit {
+        eta,
+        best,
+        reduced_chi2: reduced,
+        sigma,
+        profile,
+    })
+}
