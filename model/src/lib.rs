@@ -1,5 +1,7 @@
 //! beamscope-model: the geometrically exact and third-order cantilever models of the
-//! reference paper, and the solvers that turn them into frequency responses.
+//! reference paper (H. Farokhi, Y. Xia, A. Erturk, "Experimentally validated geometrically
+//! exact model for extreme nonlinear motions of cantilevers", Nonlinear Dynamics, 2022),
+//! and the solvers that turn them into frequency responses.
 //!
 //! Data flow: [`params`] (lab units → the paper's dimensionless groups) → [`basis`] and
 //! [`quadrature`] (clamped–free modes, nested integrals) → [`system`] (M(q) q̈ = f for each

@@ -1,5 +1,6 @@
 //! The `canny` detector: the reference paper's way, the baseline every other method is
-//! compared with. OpenCV's Canny finds the beam's edges; the clamp is left out by the
+//! compared with (J. Canny, "A computational approach to edge detection", IEEE Trans. PAMI
+//! 8(6), 679–698, 1986). OpenCV's Canny finds the beam's edges; the clamp is left out by the
 //! caller's mask; the two edges of the thin dark (or bright) line are paired across it and
 //! their midpoints are the centreline's points ("the edge converted into a line").
 //!

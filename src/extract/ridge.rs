@@ -1,4 +1,5 @@
-//! The `ridge` detector: a sub-pixel curvilinear-line detector of Steger's kind.
+//! The `ridge` detector: a sub-pixel curvilinear-line detector of Steger's kind (C. Steger,
+//! "An unbiased detector of curvilinear structures", IEEE Trans. PAMI 20(2), 113–125, 1998).
 //!
 //! At a pixel the Gaussian-derivative Hessian gives the direction across the line (its
 //! eigenvector of largest |λ|, with the sign fixed by the polarity: a dark line is a
