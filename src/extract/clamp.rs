@@ -96,6 +96,48 @@ pub enum ClampError {
     NotFound(String),
 }
 
+/// Where the beam meets the face: near the clamp the beam leaves along the axis, so its
+/// transverse offset is a + c h² (no linear term) in the height h above the face, fitted
+/// over 2.5–16 px; the root is that offset on the face line (`centre_off` where the fit
+/// has too few points).
+fn root_on_face(
+    beam: &[[f64; 2]],
+    face_mid: [f64; 2],
+    (face_c, face_dir): ([f64; 2], [f64; 2]),
+    axis: [f64; 2],
+    centre_off: f64,
+) -> [f64; 2] {
+    let w_dir = w_of_axis(axis);
+    let mut m = nalgebra::Matrix2::<f64>::zeros();
+    let mut v = nalgebra::Vector2::<f64>::zeros();
+    for p in beam {
+        let (dx, dy) = (p[0] - face_mid[0], p[1] - face_mid[1]);
+        let h = dx * axis[0] + dy * axis[1];
+        if (2.5..16.0).contains(&h) {
+            let w = dx * w_dir[0] + dy * w_dir[1];
+            let b = nalgebra::Vector2::new(1.0, h * h);
+            m += b * b.transpose();
+            v += b * w;
+        }
+    }
+    let offset = m
+        .try_inverse()
+        .map(|inv| (inv * v)[0])
+        .unwrap_or(centre_off);
+    // the root on the face line at that transverse offset
+    {
+        let q = [
+            face_mid[0] + offset * w_dir[0],
+            face_mid[1] + offset * w_dir[1],
+        ];
+        // slide along the axis back onto the face line (q − face_c)·n = 0, n ⟂ face
+        let n = [-face_dir[1], face_dir[0]];
+        let dist = (q[0] - face_c[0]) * n[0] + (q[1] - face_c[1]) * n[1];
+        let denom = axis[0] * n[0] + axis[1] * n[1];
+        [q[0] - dist / denom * axis[0], q[1] - dist / denom * axis[1]]
+    }
+}
+
 impl ClampGeometry {
     /// Finds the block beyond `root_end` (the beam's end point nearest the clamp), with
     /// `into_clamp` the beam's direction there pointing into the clamp, and `beam` the
@@ -277,36 +319,7 @@ impl ClampGeometry {
         let axis = normalize([ld[0] + rd[0], ld[1] + rd[1]]);
         let w_dir = w_of_axis(axis);
         let half_width = 0.5 * ((rc[0] - lc[0]) * w_dir[0] + (rc[1] - lc[1]) * w_dir[1]).abs();
-        // root: where the beam meets the face. Near the clamp the beam leaves along the axis,
-        // so its transverse offset is a + c h² (no linear term) in the height h above the face.
-        let mut m = nalgebra::Matrix2::<f64>::zeros();
-        let mut v = nalgebra::Vector2::<f64>::zeros();
-        for p in beam {
-            let (dx, dy) = (p[0] - face_mid[0], p[1] - face_mid[1]);
-            let h = dx * axis[0] + dy * axis[1];
-            if (2.5..16.0).contains(&h) {
-                let w = dx * w_dir[0] + dy * w_dir[1];
-                let b = nalgebra::Vector2::new(1.0, h * h);
-                m += b * b.transpose();
-                v += b * w;
-            }
-        }
-        let offset = m
-            .try_inverse()
-            .map(|inv| (inv * v)[0])
-            .unwrap_or(centre_off);
-        // the root on the face line at that transverse offset
-        let root = {
-            let q = [
-                face_mid[0] + offset * w_dir[0],
-                face_mid[1] + offset * w_dir[1],
-            ];
-            // slide along the axis back onto the face line (q − face_c)·n = 0, n ⟂ face
-            let n = [-face_dir[1], face_dir[0]];
-            let dist = (q[0] - face_c[0]) * n[0] + (q[1] - face_c[1]) * n[1];
-            let denom = axis[0] * n[0] + axis[1] * n[1];
-            [q[0] - dist / denom * axis[0], q[1] - dist / denom * axis[1]]
-        };
+        let root = root_on_face(beam, face_mid, (face_c, face_dir), axis, centre_off);
         let mut g = ClampGeometry {
             axis,
             w_dir,
@@ -318,26 +331,7 @@ impl ClampGeometry {
             roll_deg: (-axis[0]).atan2(-axis[1]).to_degrees(),
             reference_rows: Vec::new(),
         };
-        // Refine the axis from the block's midline: row centroids lie on it exactly for
-        // any block symmetric about its midline, and they use the whole block area rather
-        // than two edges, so sampling and aliasing of the edges do not tilt it.
-        for _ in 0..2 {
-            let rows = g.row_centroids(img, 0.0);
-            if rows.len() < 8 {
-                break;
-            }
-            let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
-            if let Some(dir) = line_direction(&pts) {
-                let dir = if dir[0] * g.axis[0] + dir[1] * g.axis[1] < 0.0 {
-                    [-dir[0], -dir[1]]
-                } else {
-                    dir
-                };
-                g.axis = dir;
-                g.w_dir = w_of_axis(dir);
-                g.roll_deg = (-dir[0]).atan2(-dir[1]).to_degrees();
-            }
-        }
+        g.refine_axis_from_midline(img);
         let rows = g.row_centroids(img, 0.0);
         if rows.len() < 3 {
             return Err(ClampError::NotFound(
@@ -348,8 +342,29 @@ impl ClampGeometry {
         Ok(g)
     }
 
-    /// Per image row through the block, the x of the contrast centroid, with the block
-    /// predicted `delta_px` along +w from the setup frame.
+    /// Refines the axis from the block's midline: row centroids lie on it exactly for any
+    /// block symmetric about its midline, and they use the whole block area rather than
+    /// two edges, so sampling and aliasing of the edges do not tilt it.
+    fn refine_axis_from_midline(&mut self, img: &Image) {
+        for _ in 0..2 {
+            let rows = self.row_centroids(img, 0.0);
+            if rows.len() < 8 {
+                break;
+            }
+            let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
+            if let Some(dir) = line_direction(&pts) {
+                let dir = if dir[0] * self.axis[0] + dir[1] * self.axis[1] < 0.0 {
+                    [-dir[0], -dir[1]]
+                } else {
+                    dir
+                };
+                self.axis = dir;
+                self.w_dir = w_of_axis(dir);
+                self.roll_deg = (-dir[0]).atan2(-dir[1]).to_degrees();
+            }
+        }
+    }
+
     /// Bounding box [xmin, ymin, xmax, ymax] of the pixels [`Self::row_centroids`] reads
     /// with the block displaced by `delta_px`.
     pub fn window(&self, delta_px: f64) -> [f64; 4] {
@@ -363,6 +378,8 @@ impl ClampGeometry {
         [xa.min(xb) - half, ya.min(yb), xa.max(xb) + half, ya.max(yb)]
     }
 
+    /// Per image row through the block, the x of the contrast centroid, with the block
+    /// predicted `delta_px` along +w from the setup frame.
     fn row_centroids(&self, img: &Image, delta_px: f64) -> Vec<(i64, f64)> {
         let a = self.axis;
         let w = self.w_dir;
