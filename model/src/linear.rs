@@ -52,6 +52,19 @@ pub fn natural_modes<M: BeamModel>(model: &M) -> LinearModes {
     }
 }
 
+/// The damping ratio of linear mode `k` (from 0) under Kelvin–Voigt damping η_d. The
+/// material damping acts on the elastic stiffness only, so the linear damping matrix is
+/// η_d K_el and ζ_k = η_d vₖᵀ K_el vₖ / (2 Ω_k) for the mass-normalised mode vₖ; without
+/// gravity that is η_d Ω_k / 2. NaN where the mode is unstable.
+pub fn kelvin_voigt_damping_ratio<M: BeamModel>(model: &M, eta_d: f64, k: usize) -> f64 {
+    let n = model.n_modes();
+    let modes = natural_modes(model);
+    let elastic = mat(n, &model.linear_parts().elastic);
+    let v = modes.vectors.column(k);
+    let stiffness = (v.transpose() * &elastic * v)[(0, 0)];
+    eta_d * stiffness / (2.0 * modes.omega[k])
+}
+
 /// The value of γ at which the upright beam first buckles under its own weight, in this
 /// model's discretisation.
 pub fn self_weight_buckling_gamma<M: BeamModel>(model: &M) -> f64 {

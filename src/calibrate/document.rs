@@ -35,6 +35,18 @@ pub struct CalibrationFile {
     pub validation: Vec<Validation>,
     pub model_responses: Vec<LevelResponse>,
     pub beam_groups: BeamGroups,
+    /// What η_d means for the first linear mode of the model used.
+    pub first_mode: FirstMode,
+}
+
+/// The model's first linear mode (with gravity) and its damping ratio at the calibrated
+/// η_d: ζ₁ = η_d v₁ᵀK_el v₁ / 2Ω₁, the number a reader compares with other damping data.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FirstMode {
+    pub f_hz: f64,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
+    pub damping_ratio: f64,
 }
 
 /// The model's response at one level, as solved for the calibration.

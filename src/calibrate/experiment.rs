@@ -5,7 +5,7 @@
 //! `frf.csv` again with the model columns filled.
 
 use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
-use super::document::{CalibrationFile, LevelResponse, PeakOrbit, PeakOrbitEntry};
+use super::document::{CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry};
 use super::{
     calibrate, model_at_runs, model_response, orbit_for_run, validate_at, CalibrationSettings,
     LevelModel, ModelResponse, ModelSpec, Objective, Validation,
@@ -16,6 +16,7 @@ use crate::io::write_atomic;
 use crate::results::ResultsDir;
 use anyhow::{bail, Context};
 use beamscope_model::frf::{orbit_shapes_csv, orbit_tip_csv};
+use beamscope_model::linear::{kelvin_voigt_damping_ratio, natural_modes};
 use beamscope_model::{with_model, BeamGroups, ModelKind};
 use serde::Serialize;
 
@@ -287,6 +288,15 @@ pub fn calibrate_experiment(
         }
     }
     write_atomic(&results.frf_csv(), write_frf_csv(&rows)?.as_bytes())?;
+    let built = model.build(groups);
+    let (omega_1, damping_ratio) = with_model!(&built, m => (
+        natural_modes(m).omega[0],
+        kelvin_voigt_damping_ratio(m, cal.eta_d, 0)
+    ));
+    let first_mode = FirstMode {
+        f_hz: groups.hz_from_omega(omega_1),
+        damping_ratio,
+    };
     let file = CalibrationFile {
         level: level.name.clone(),
         base_rms_g: level.base_rms_g,
@@ -302,6 +312,7 @@ pub fn calibrate_experiment(
         validation,
         model_responses,
         beam_groups: groups,
+        first_mode,
     };
     file.write(&results.calibration_json())?;
     Ok(file)

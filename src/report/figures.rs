@@ -36,6 +36,7 @@ fn model_series(curve: &ResponseCurve, y: &[f64], name: &str) -> Vec<Series> {
 pub fn frequency_response(
     level: &str,
     base_rms_g: f64,
+    length_mm: f64,
     rows: &[FrfRow],
     model: Option<&ResponseCurve>,
 ) -> Figure {
@@ -47,16 +48,36 @@ pub fn frequency_response(
             .filter_map(|r| Some((r.f_hz, pick(r)?)))
             .collect()
     };
+    // ±1 cycle-to-cycle standard deviation of each run's peak, where it was measured
+    let bars = |spread: fn(&FrfRow) -> Option<f64>, pick: fn(&FrfRow) -> Option<f64>| {
+        let mut s = Series::new("±1 s.d. over the steady cycles", Mark::ErrorBar, GREY);
+        s.polylines = usable
+            .iter()
+            .filter_map(|r| {
+                let (y, sd) = (pick(r)?, spread(r)?);
+                (sd > 0.0).then(|| vec![(r.f_hz, y - sd), (r.f_hz, y + sd)])
+            })
+            .collect();
+        s
+    };
+    type Pick = fn(&FrfRow) -> Option<f64>;
     let mut panels = Vec::new();
-    for (quantity, pick, model_y) in [
+    for (quantity, pick, spread, model_y) in [
         (
             "w_d",
-            (|r: &FrfRow| r.w_d_peak) as fn(&FrfRow) -> Option<f64>,
+            (|r: &FrfRow| r.w_d_peak) as Pick,
+            (|r: &FrfRow| r.w_d_spread) as Pick,
             model.map(|m| m.w_d.clone()),
         ),
-        ("u_d", |r: &FrfRow| r.u_d_peak, model.map(|m| m.u_d.clone())),
+        (
+            "u_d",
+            |r: &FrfRow| r.u_d_peak,
+            |r: &FrfRow| r.u_d_spread,
+            model.map(|m| m.u_d.clone()),
+        ),
     ] {
         let mut series = vec![
+            bars(spread, pick),
             Series::new("measured, sweep up", Mark::Circle, BLUE)
                 .with_points(measured(false, pick)),
             Series::new("measured, sweep down", Mark::Circle, RED)
@@ -69,7 +90,8 @@ pub fn frequency_response(
         panels.push(Panel {
             title: format!("peak tip {quantity}"),
             x_label: "excitation frequency (Hz)".into(),
-            y_label: format!("{quantity} = {}/L", &quantity[..1]),
+            // dimensionless as the paper plots it, with L to read it in mm
+            y_label: format!("{quantity} = {}/L  (L = {length_mm:.1} mm)", &quantity[..1]),
             series,
             ..Default::default()
         });
@@ -116,6 +138,7 @@ fn lab_points(shape: &[[f64; 2]], every: usize) -> Vec<(f64, f64)> {
 pub fn shapes_over_period(
     level: &str,
     run: &str,
+    length_mm: f64,
     measured: &ShapePeriod,
     model: Option<&ShapePeriod>,
 ) -> Figure {
@@ -126,12 +149,12 @@ pub fn shapes_over_period(
     {
         let colour = palette(j);
         let phase = measured.phase[i];
-        let mut m = Series::new(format!("measured t/T = {phase:.3}"), Mark::Circle, colour)
+        // the colour key: one legend entry per instant
+        let m = Series::new(format!("t/T = {phase:.2}"), Mark::Circle, colour)
             .with_points(lab_points(&measured.shapes[i], 2));
-        m.legend = false;
         series.push(m);
         if let Some(shape) = model.and_then(|mp| mp.at(phase)) {
-            let mut s = Series::new(format!("model t/T = {phase:.3}"), Mark::Line, colour)
+            let mut s = Series::new(format!("model, t/T = {phase:.2}"), Mark::Line, colour)
                 .with_points(lab_points(&shape, 1));
             s.legend = false;
             series.push(s);
@@ -153,7 +176,7 @@ pub fn shapes_over_period(
         size: (760, 760),
         panels: vec![Panel {
             title: format!("{SHAPE_PHASES} instants of the period, relative to the clamp"),
-            x_label: "w/L".into(),
+            x_label: format!("w/L  (L = {length_mm:.1} mm)"),
             y_label: "x/L along the undeformed axis".into(),
             series,
             equal_aspect: true,
@@ -166,6 +189,7 @@ pub fn shapes_over_period(
 pub fn tip_histories(
     level: &str,
     run: &str,
+    length_mm: f64,
     measured: &TipPeriod,
     model: Option<&TipPeriod>,
 ) -> Figure {
@@ -173,16 +197,20 @@ pub fn tip_histories(
         a.iter().zip(b).map(|(&x, &y)| (x, y)).collect()
     };
     let mut panels = Vec::new();
+    let (w_label, u_label) = (
+        format!("w/L  (L = {length_mm:.1} mm)"),
+        format!("u/L  (L = {length_mm:.1} mm)"),
+    );
     for (title, y_label, m, md) in [
         (
             "tip transverse displacement",
-            "w/L",
+            w_label.as_str(),
             &measured.w_d,
             model.map(|p| &p.w_d),
         ),
         (
             "tip longitudinal displacement",
-            "u/L",
+            u_label.as_str(),
             &measured.u_d,
             model.map(|p| &p.u_d),
         ),

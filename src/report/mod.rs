@@ -229,6 +229,7 @@ pub fn build_report(
             Ok(figures::frequency_response(
                 &level.name,
                 level.base_rms_g,
+                manifest.beam.length_m * 1e3,
                 &level_rows,
                 curve.as_ref(),
             )),
@@ -262,15 +263,22 @@ pub fn build_report(
         let period = p.dir.join(format!("{}.period.csv", p.stem));
         let length_mm = manifest.beam.length_m * 1e3;
         draw(
-            TipPeriod::measured(&period, length_mm)
-                .map(|m| figures::tip_histories(&level.name, &p.run.id, &m, model_tip.as_ref())),
+            TipPeriod::measured(&period, length_mm).map(|m| {
+                figures::tip_histories(&level.name, &p.run.id, length_mm, &m, model_tip.as_ref())
+            }),
             &format!("tip histories {}", level.name),
             &mut problems,
         );
         let period_shapes = p.dir.join(format!("{}.period_shapes.csv", p.stem));
         draw(
             ShapePeriod::read(&period_shapes).map(|m| {
-                figures::shapes_over_period(&level.name, &p.run.id, &m, model_shapes.as_ref())
+                figures::shapes_over_period(
+                    &level.name,
+                    &p.run.id,
+                    length_mm,
+                    &m,
+                    model_shapes.as_ref(),
+                )
             }),
             &format!("shapes {}", level.name),
             &mut problems,
@@ -344,10 +352,13 @@ fn num(v: Option<f64>, digits: usize) -> String {
 fn calibration_section(h: &mut String, c: &CalibrationFile) {
     let _ = writeln!(
         h,
-        "<p>η<sub>d</sub> = <b>{:.5} ± {:.5}</b> at level <b>{}</b> ({} g RMS), objective \
+        "<p>η<sub>d</sub> = <b>{:.5} ± {:.5}</b> (a damping ratio ζ<sub>1</sub> = {:.5} \
+of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RMS), objective \
 <code>{}</code>, value {:.4e}; model <code>{}</code> with N = {}.</p>",
         c.eta_d,
         c.eta_d_sigma,
+        c.first_mode.damping_ratio,
+        c.first_mode.f_hz,
         esc(&c.level),
         c.base_rms_g,
         esc(&format!("{:?}", c.objective).to_lowercase()),

@@ -20,6 +20,10 @@ use std::sync::Once;
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 /// The family name the bundled font is registered under; plotters looks fonts up by name.
 const FAMILY: &str = "beamscope-sans";
+/// What the SVG names instead: the bundled font's own family first, then look-alikes a
+/// viewer has (the registered name is unknown outside beamscope, and viewers fell back to a
+/// serif font).
+const SVG_FAMILY: &str = "DejaVu Sans, Verdana, Arial, Helvetica, sans-serif";
 
 fn register_font() {
     static ONCE: Once = Once::new();
@@ -34,6 +38,8 @@ pub enum Mark {
     Circle,
     Line,
     Dashed,
+    /// Each polyline is one bar: its two points are the ends.
+    ErrorBar,
 }
 
 impl Mark {
@@ -42,6 +48,7 @@ impl Mark {
             Mark::Circle => "circle",
             Mark::Line => "line",
             Mark::Dashed => "dashed",
+            Mark::ErrorBar => "error_bar",
         }
     }
 }
@@ -351,6 +358,21 @@ fn draw_panel<DB: DrawingBackend>(
                             None => continue,
                         }
                     }
+                    Mark::ErrorBar => {
+                        let thin = ShapeStyle::from(&colour).stroke_width(1);
+                        let mut last = None;
+                        for pl in &s.polylines {
+                            last = Some(
+                                chart
+                                    .draw_series(LineSeries::new(pl.iter().copied(), thin))
+                                    .map_err(err)?,
+                            );
+                        }
+                        match last {
+                            Some(a) => a,
+                            None => continue,
+                        }
+                    }
                     Mark::Dashed => {
                         let mut last = None;
                         for pl in &s.polylines {
@@ -383,8 +405,21 @@ fn draw_panel<DB: DrawingBackend>(
                                     ShapeStyle::from(&colour).stroke_width(1),
                                 )
                                 .into_dyn(),
-                                _ => PathElement::new(
+                                Mark::ErrorBar => PathElement::new(
+                                    vec![(x + 8, y - 5), (x + 8, y + 5)],
+                                    ShapeStyle::from(&colour).stroke_width(1),
+                                )
+                                .into_dyn(),
+                                Mark::Line => PathElement::new(
                                     vec![(x, y), (x + 16, y)],
+                                    ShapeStyle::from(&colour).stroke_width(2),
+                                )
+                                .into_dyn(),
+                                // the key shows the dash, so unstable is told from stable
+                                Mark::Dashed => plotters::element::DashedPathElement::new(
+                                    vec![(x, y), (x + 16, y)],
+                                    5,
+                                    3,
                                     ShapeStyle::from(&colour).stroke_width(2),
                                 )
                                 .into_dyn(),
@@ -566,6 +601,10 @@ pub fn write_figure(fig: &Figure, dir: &Path) -> anyhow::Result<WrittenFigure> {
         }
         svg_text.insert_str(at, &images);
     }
+    let svg_text = svg_text.replace(
+        &format!("font-family=\"{FAMILY}\""),
+        &format!("font-family=\"{SVG_FAMILY}\""),
+    );
     let svg = dir.join(format!("{}.svg", fig.name));
     write_atomic(&svg, svg_text.as_bytes())?;
     let data = dir.join(format!("{}.data.csv", fig.name));

@@ -3,7 +3,9 @@
 //! against forward-mode Jacobians, and quadrature convergence at the largest amplitude.
 
 use beamscope_model::basis::cantilever_root;
-use beamscope_model::linear::{natural_modes, self_weight_buckling_gamma};
+use beamscope_model::linear::{
+    kelvin_voigt_damping_ratio, natural_modes, self_weight_buckling_gamma,
+};
 use beamscope_model::params::{BeamGroups, Orientation, UPRIGHT_BUCKLING_GAMMA};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::scalar::{solve_in_place, Dual, Scalar};
@@ -239,4 +241,33 @@ fn default_quadrature_error_is_below_1e6_at_the_largest_amplitude() {
         let (ta, tb) = (coarse.tip(&q), fine.tip(&q));
         assert!((ta.w_d - tb.w_d).abs() < 1e-6 && (ta.u_d - tb.u_d).abs() < 1e-6);
     }
+}
+
+#[test]
+fn the_kelvin_voigt_damping_ratio_is_eta_omega_over_two_without_gravity_and_rises_with_it() {
+    let order = QuadratureOrder::default();
+    let eta = 0.0037;
+    let free = ExactModel::new(groups(0.0, 0.0), 6, order);
+    let omega = natural_modes(&free).omega;
+    for (k, omega_k) in omega.iter().enumerate().take(3) {
+        let zeta = kelvin_voigt_damping_ratio(&free, eta, k);
+        assert!(
+            (zeta / (0.5 * eta * omega_k) - 1.0).abs() < 1e-9,
+            "mode {k}: {zeta}"
+        );
+    }
+    // Upright, gravity softens the stiffness the damping does not act on: the same η_d
+    // damps the first mode more (ζ₁ = η_d β₁⁴ / 2Ω₁ with Ω₁ < β₁²).
+    let heavy = ExactModel::new(groups(0.428, 0.0), 6, order);
+    let (zeta, omega1) = (
+        kelvin_voigt_damping_ratio(&heavy, eta, 0),
+        natural_modes(&heavy).omega[0],
+    );
+    assert!(omega1 < omega[0]);
+    assert!(zeta > 0.5 * eta * omega[0], "{zeta}");
+    let b4 = cantilever_root(1).powi(4);
+    assert!(
+        (zeta / (eta * b4 / (2.0 * omega1)) - 1.0).abs() < 0.02,
+        "{zeta}"
+    );
 }

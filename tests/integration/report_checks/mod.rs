@@ -101,8 +101,33 @@ pub fn check_frequency_response(out: &Path, level: &str) {
         let my = num(&model, model_col);
         let lines: Vec<&Point> = pts
             .iter()
-            .filter(|p| p.panel == panel && p.mark != "circle")
+            .filter(|p| p.panel == panel && (p.mark == "line" || p.mark == "dashed"))
             .collect();
+        // an error bar of ±1 cycle-to-cycle spread through every run that has one
+        let spread_of: fn(&FrfRow) -> Option<f64> = if panel == 0 {
+            |r| r.w_d_spread
+        } else {
+            |r| r.u_d_spread
+        };
+        let bars: Vec<&Point> = pts
+            .iter()
+            .filter(|p| p.panel == panel && p.mark == "error_bar")
+            .collect();
+        for r in rows
+            .iter()
+            .filter(|r| spread_of(r).is_some_and(|s| s > 0.0))
+        {
+            let (y, sd) = (pick(r), spread_of(r).unwrap());
+            for end in [y - sd, y + sd] {
+                assert!(
+                    bars.iter()
+                        .any(|p| close(p.x, r.f_hz, 1e-9) && close(p.y, end, 1e-8)),
+                    "{level}: run {} has no error bar end at {end}",
+                    r.run
+                );
+            }
+        }
+        assert!(!bars.is_empty(), "{level}: no error bars");
         for i in 0..mf.len() {
             let want = if mstable[i] == "true" {
                 "line"
@@ -243,14 +268,14 @@ pub fn check_shapes(out: &Path, level: &str) -> f64 {
     let names: Vec<String> = {
         let mut v: Vec<String> = pts
             .iter()
-            .filter(|p| p.series.starts_with("measured t/T"))
+            .filter(|p| p.series.starts_with("t/T"))
             .map(|p| p.series.clone())
             .collect();
         v.dedup();
         v
     };
     for name in &names {
-        let model_name = name.replacen("measured", "model", 1);
+        let model_name = format!("model, {name}");
         let line: Vec<(f64, f64)> = pts
             .iter()
             .filter(|p| p.series == model_name)
