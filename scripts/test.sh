@@ -13,6 +13,8 @@ else
   echo "note: pyMRAW could not be installed; the cross-reader check will be skipped"
 fi
 export CARGO_TERM_COLOR=never
+# A clean build gains nothing from incremental state, and writing it costs time.
+if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
