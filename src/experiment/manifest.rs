@@ -172,6 +172,202 @@ fn line_of(text: &str, span: Range<usize>) -> usize {
         + 1
 }
 
+/// What [`Manifest::parse`] gathers while it reads: problems that stop the manifest
+/// (`fatal`) and problems that stop one run or level, each with its line.
+struct Checker<'a> {
+    text: &'a str,
+    base_dir: &'a Path,
+    fatal: Vec<String>,
+    problems: Vec<RunProblem>,
+}
+
+impl Checker<'_> {
+    fn at(&self, s: &Range<usize>) -> usize {
+        line_of(self.text, s.clone())
+    }
+
+    fn positive(&mut self, field: &str, v: &Spanned<f64>) -> f64 {
+        let x = *v.get_ref();
+        if !(x.is_finite() && x > 0.0) {
+            let line = self.at(&v.span());
+            self.fatal.push(format!(
+                "line {line}: {field} = {x}: must be a positive number"
+            ));
+        }
+        x
+    }
+
+    /// The `[beam]` section, or the reference beam where there is none.
+    fn beam(&mut self, raw: Option<&Spanned<RawBeam>>) -> (Beam, bool) {
+        let Some(b) = raw else {
+            return (Beam::default(), true);
+        };
+        let line = self.at(&b.span());
+        let b = b.get_ref();
+        let orientation = match b.orientation.as_ref().map(|o| o.get_ref().as_str()) {
+            None | Some("upright") => Orientation::Upright,
+            Some("hanging") => Orientation::Hanging,
+            Some(other) => {
+                let at = self.at(&b.orientation.as_ref().unwrap().span());
+                self.fatal.push(format!(
+                    "line {at}: beam.orientation = {other:?}: must be \"upright\" or \"hanging\""
+                ));
+                Orientation::Upright
+            }
+        };
+        let beam = Beam {
+            length_m: self.positive("beam.length_mm", &b.length_mm) * 1e-3,
+            thickness_m: self.positive("beam.thickness_mm", &b.thickness_mm) * 1e-3,
+            width_m: self.positive("beam.width_mm", &b.width_mm) * 1e-3,
+            youngs_modulus_pa: self.positive("beam.youngs_modulus_gpa", &b.youngs_modulus_gpa)
+                * 1e9,
+            density_kg_m3: self.positive("beam.density_kg_m3", &b.density_kg_m3),
+            orientation,
+        };
+        if self.fatal.is_empty() {
+            if let Err(e) = beam.dimensionless() {
+                self.fatal.push(format!("line {line}: beam: {e}"));
+            }
+        }
+        (beam, false)
+    }
+
+    /// One `[[levels]]` entry and its runs; `names` holds the levels seen so far.
+    fn level(
+        &mut self,
+        lv: &Spanned<RawLevel>,
+        names: &mut std::collections::HashMap<String, usize>,
+    ) -> Level {
+        let line = self.at(&lv.span());
+        let lv = lv.get_ref();
+        let name = lv.name.get_ref().trim().to_string();
+        if name.is_empty() || name.contains(['/', '\\']) {
+            let at = self.at(&lv.name.span());
+            self.fatal.push(format!(
+                "line {at}: levels.name = {name:?}: must be non-empty and contain no slash"
+            ));
+        }
+        if let Some(prev) = names.insert(name.clone(), line) {
+            self.fatal.push(format!(
+                "line {line}: level {name:?} is listed twice (first at line {prev})"
+            ));
+        }
+        let g = *lv.base_rms_g.get_ref();
+        if !(g.is_finite() && g > 0.0) {
+            let at = self.at(&lv.base_rms_g.span());
+            self.fatal.push(format!(
+                "line {at}: level {name:?}: base_rms_g = {g}: must be a positive number"
+            ));
+        }
+        let mut runs: Vec<Run> = Vec::new();
+        let mut ids = std::collections::HashMap::new();
+        for r in &lv.runs {
+            if let Some(run) = self.run(r, &name, &runs, &mut ids) {
+                runs.push(run);
+            }
+        }
+        if runs.len() < 3 {
+            self.problems.push(RunProblem {
+                subject: name.clone(),
+                line,
+                field: "runs".into(),
+                message: format!(
+                    "level has {} run(s); a frequency response needs at least three",
+                    runs.len()
+                ),
+            });
+        }
+        Level {
+            name,
+            base_rms_g: g,
+            runs,
+            line,
+        }
+    }
+
+    /// One run of level `name`, or None where it cannot be kept; `runs` are the level's
+    /// runs so far and `ids` their ids.
+    fn run(
+        &mut self,
+        r: &Spanned<RawRun>,
+        name: &str,
+        runs: &[Run],
+        ids: &mut std::collections::HashMap<String, usize>,
+    ) -> Option<Run> {
+        let rline = self.at(&r.span());
+        let r = r.get_ref();
+        let rel = PathBuf::from(r.footage.get_ref());
+        let footage = if rel.is_absolute() {
+            rel.clone()
+        } else {
+            self.base_dir.join(&rel)
+        };
+        let stem = crate::extract::files::stem_of(&footage);
+        let id = format!("{name}/{stem}");
+        let f = *r.f_hz.get_ref();
+        if !(f.is_finite() && f > 0.0) {
+            let at = self.at(&r.f_hz.span());
+            self.fatal.push(format!(
+                "line {at}: run {id}: f_hz = {f}: must be a positive number"
+            ));
+            return None;
+        }
+        let sweep = match r.sweep.as_ref().map(|s| s.get_ref().as_str()) {
+            None => None,
+            Some("up") => Some(SweepDirection::Up),
+            Some("down") => Some(SweepDirection::Down),
+            Some(other) => {
+                let at = self.at(&r.sweep.as_ref().unwrap().span());
+                self.fatal.push(format!(
+                    "line {at}: run {id}: sweep = {other:?}: must be \"up\" or \"down\""
+                ));
+                None
+            }
+        };
+        if let Some(prev) = ids.insert(id.clone(), rline) {
+            self.fatal.push(format!(
+                "line {rline}: run {id}: the same footage stem is listed twice in level {name:?} (first at line {prev})"
+            ));
+            return None;
+        }
+        let s = footage.to_string_lossy();
+        if !(s.contains('*') || s.contains('?') || footage.exists()) {
+            self.problems.push(RunProblem {
+                subject: id.clone(),
+                line: self.at(&r.footage.span()),
+                field: "footage".into(),
+                message: format!("{} does not exist", footage.display()),
+            });
+        }
+        // A duplicate frequency (same direction) is two measurements of one point: both
+        // are kept out until the manifest says which one is meant.
+        if let Some(other) = runs
+            .iter()
+            .find(|o| (o.f_hz - f).abs() < 1e-9 && o.sweep == sweep)
+        {
+            for (subject, l) in [(other.id.clone(), other.line), (id.clone(), rline)] {
+                self.problems.push(RunProblem {
+                    subject,
+                    line: l,
+                    field: "f_hz".into(),
+                    message: format!(
+                        "duplicate frequency {f} Hz in level {name:?} (runs {} and {id})",
+                        other.id
+                    ),
+                });
+            }
+        }
+        Some(Run {
+            id,
+            footage,
+            f_hz: f,
+            sweep,
+            order: r.order,
+            line: rline,
+        })
+    }
+}
+
 impl Manifest {
     pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
         let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
@@ -191,190 +387,38 @@ impl Manifest {
             let line = e.span().map(|s| line_of(text, s)).unwrap_or(0);
             invalid(vec![format!("line {line}: {}", e.message())])
         })?;
-        let base_dir = path.parent().unwrap_or(Path::new("."));
-        let mut fatal = Vec::new();
-        let mut problems = Vec::new();
-        let at = |s: &Range<usize>| line_of(text, s.clone());
-        let positive = |fatal: &mut Vec<String>, field: &str, v: &Spanned<f64>| {
-            let x = *v.get_ref();
-            if !(x.is_finite() && x > 0.0) {
-                fatal.push(format!(
-                    "line {}: {field} = {x}: must be a positive number",
-                    at(&v.span())
-                ));
-            }
-            x
+        let mut check = Checker {
+            text,
+            base_dir: path.parent().unwrap_or(Path::new(".")),
+            fatal: Vec::new(),
+            problems: Vec::new(),
         };
-        let (beam, beam_is_default) = match &raw.beam {
-            None => (Beam::default(), true),
-            Some(b) => {
-                let line = at(&b.span());
-                let b = b.get_ref();
-                let orientation = match b.orientation.as_ref().map(|o| o.get_ref().as_str()) {
-                    None | Some("upright") => Orientation::Upright,
-                    Some("hanging") => Orientation::Hanging,
-                    Some(other) => {
-                        fatal.push(format!(
-                            "line {}: beam.orientation = {other:?}: must be \"upright\" or \"hanging\"",
-                            at(&b.orientation.as_ref().unwrap().span())
-                        ));
-                        Orientation::Upright
-                    }
-                };
-                let beam = Beam {
-                    length_m: positive(&mut fatal, "beam.length_mm", &b.length_mm) * 1e-3,
-                    thickness_m: positive(&mut fatal, "beam.thickness_mm", &b.thickness_mm) * 1e-3,
-                    width_m: positive(&mut fatal, "beam.width_mm", &b.width_mm) * 1e-3,
-                    youngs_modulus_pa: positive(
-                        &mut fatal,
-                        "beam.youngs_modulus_gpa",
-                        &b.youngs_modulus_gpa,
-                    ) * 1e9,
-                    density_kg_m3: positive(&mut fatal, "beam.density_kg_m3", &b.density_kg_m3),
-                    orientation,
-                };
-                if fatal.is_empty() {
-                    if let Err(e) = beam.dimensionless() {
-                        fatal.push(format!("line {line}: beam: {e}"));
-                    }
-                }
-                (beam, false)
-            }
-        };
+        let (beam, beam_is_default) = check.beam(raw.beam.as_ref());
         let camera = Camera {
             fps: raw
                 .camera
                 .fps
                 .as_ref()
-                .map(|v| positive(&mut fatal, "camera.fps", v)),
+                .map(|v| check.positive("camera.fps", v)),
             mm_per_px: raw
                 .camera
                 .mm_per_px
                 .as_ref()
-                .map(|v| positive(&mut fatal, "camera.mm_per_px", v)),
+                .map(|v| check.positive("camera.mm_per_px", v)),
         };
         if raw.levels.is_empty() {
-            fatal.push("no [[levels]]: the manifest lists no excitation level".into());
+            check
+                .fatal
+                .push("no [[levels]]: the manifest lists no excitation level".into());
         }
-        let mut levels = Vec::new();
         let mut names = std::collections::HashMap::new();
-        for lv in &raw.levels {
-            let line = at(&lv.span());
-            let lv = lv.get_ref();
-            let name = lv.name.get_ref().trim().to_string();
-            if name.is_empty() || name.contains(['/', '\\']) {
-                fatal.push(format!(
-                    "line {}: levels.name = {name:?}: must be non-empty and contain no slash",
-                    at(&lv.name.span())
-                ));
-            }
-            if let Some(prev) = names.insert(name.clone(), line) {
-                fatal.push(format!(
-                    "line {line}: level {name:?} is listed twice (first at line {prev})"
-                ));
-            }
-            let g = *lv.base_rms_g.get_ref();
-            if !(g.is_finite() && g > 0.0) {
-                fatal.push(format!(
-                    "line {}: level {name:?}: base_rms_g = {g}: must be a positive number",
-                    at(&lv.base_rms_g.span())
-                ));
-            }
-            let mut runs: Vec<Run> = Vec::new();
-            let mut ids = std::collections::HashMap::new();
-            for r in &lv.runs {
-                let rline = at(&r.span());
-                let r = r.get_ref();
-                let rel = PathBuf::from(r.footage.get_ref());
-                let footage = if rel.is_absolute() {
-                    rel.clone()
-                } else {
-                    base_dir.join(&rel)
-                };
-                let stem = crate::extract::files::stem_of(&footage);
-                let id = format!("{name}/{stem}");
-                let f = *r.f_hz.get_ref();
-                if !(f.is_finite() && f > 0.0) {
-                    fatal.push(format!(
-                        "line {}: run {id}: f_hz = {f}: must be a positive number",
-                        at(&r.f_hz.span())
-                    ));
-                    continue;
-                }
-                let sweep = match r.sweep.as_ref().map(|s| s.get_ref().as_str()) {
-                    None => None,
-                    Some("up") => Some(SweepDirection::Up),
-                    Some("down") => Some(SweepDirection::Down),
-                    Some(other) => {
-                        fatal.push(format!(
-                            "line {}: run {id}: sweep = {other:?}: must be \"up\" or \"down\"",
-                            at(&r.sweep.as_ref().unwrap().span())
-                        ));
-                        None
-                    }
-                };
-                if let Some(prev) = ids.insert(id.clone(), rline) {
-                    fatal.push(format!(
-                        "line {rline}: run {id}: the same footage stem is listed twice in level {name:?} (first at line {prev})"
-                    ));
-                    continue;
-                }
-                let s = footage.to_string_lossy();
-                if !(s.contains('*') || s.contains('?') || footage.exists()) {
-                    problems.push(RunProblem {
-                        subject: id.clone(),
-                        line: at(&r.footage.span()),
-                        field: "footage".into(),
-                        message: format!("{} does not exist", footage.display()),
-                    });
-                }
-                // A duplicate frequency (same direction) is two measurements of one point:
-                // both are kept out until the manifest says which one is meant.
-                if let Some(other) = runs
-                    .iter()
-                    .find(|o| (o.f_hz - f).abs() < 1e-9 && o.sweep == sweep)
-                {
-                    for (subject, l) in [(other.id.clone(), other.line), (id.clone(), rline)] {
-                        problems.push(RunProblem {
-                            subject,
-                            line: l,
-                            field: "f_hz".into(),
-                            message: format!(
-                                "duplicate frequency {f} Hz in level {name:?} (runs {} and {id})",
-                                other.id
-                            ),
-                        });
-                    }
-                }
-                runs.push(Run {
-                    id,
-                    footage,
-                    f_hz: f,
-                    sweep,
-                    order: r.order,
-                    line: rline,
-                });
-            }
-            if runs.len() < 3 {
-                problems.push(RunProblem {
-                    subject: name.clone(),
-                    line,
-                    field: "runs".into(),
-                    message: format!(
-                        "level has {} run(s); a frequency response needs at least three",
-                        runs.len()
-                    ),
-                });
-            }
-            levels.push(Level {
-                name,
-                base_rms_g: g,
-                runs,
-                line,
-            });
-        }
-        if !fatal.is_empty() {
-            return Err(invalid(fatal));
+        let levels: Vec<Level> = raw
+            .levels
+            .iter()
+            .map(|lv| check.level(lv, &mut names))
+            .collect();
+        if !check.fatal.is_empty() {
+            return Err(invalid(check.fatal));
         }
         Ok(Manifest {
             path: path.to_path_buf(),
@@ -382,7 +426,7 @@ impl Manifest {
             beam_is_default,
             camera,
             levels,
-            problems,
+            problems: check.problems,
         })
     }
 
