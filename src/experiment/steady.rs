@@ -211,6 +211,43 @@ fn std_dev(v: &[f64]) -> f64 {
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
 }
 
+/// The peak tip amplitudes of each complete base cycle k in `cycles` (θ/2π in [k, k+1)),
+/// from its ok frames, with the fraction of the cycle's frames that were ok.
+fn cycle_peaks(
+    frames: &[FrameRecord],
+    theta: &dyn Fn(f64) -> f64,
+    cycles: std::ops::Range<i64>,
+    frames_per_cycle: f64,
+) -> Vec<CyclePeaks> {
+    let mut peaks = Vec::new();
+    for k in cycles {
+        let in_cycle: Vec<&FrameRecord> = frames
+            .iter()
+            .filter(|r| {
+                let c = theta(r.t_s) / (2.0 * PI);
+                c >= k as f64 && c < (k + 1) as f64
+            })
+            .collect();
+        let ok: Vec<&&FrameRecord> = in_cycle
+            .iter()
+            .filter(|r| r.status == FrameStatus::Ok && r.tip_w_mm.is_some())
+            .collect();
+        let max_abs = |g: &dyn Fn(&FrameRecord) -> Option<f64>| {
+            ok.iter()
+                .filter_map(|r| g(r).map(f64::abs))
+                .fold(0.0, f64::max)
+        };
+        peaks.push(CyclePeaks {
+            cycle: k,
+            w_mm: max_abs(&|r| r.tip_w_mm),
+            u_mm: max_abs(&|r| r.tip_u_mm),
+            rot_deg: max_abs(&|r| r.tip_rot_deg),
+            coverage: ok.len() as f64 / frames_per_cycle,
+        });
+    }
+    peaks
+}
+
 /// The phase-locked average of the ok frames whose base phase θ/2π lies in the steady
 /// cycles [k_first, k_last), in bins of about one frame (16 to 256 a period), with the
 /// shapes where they are given.
@@ -322,32 +359,7 @@ pub fn analyse(
     } else {
         1.0
     };
-    let mut peaks = Vec::new();
-    for k in k0..k1 {
-        let in_cycle: Vec<&FrameRecord> = frames
-            .iter()
-            .filter(|r| {
-                let c = theta(r.t_s) / (2.0 * PI);
-                c >= k as f64 && c < (k + 1) as f64
-            })
-            .collect();
-        let ok: Vec<&&FrameRecord> = in_cycle
-            .iter()
-            .filter(|r| r.status == FrameStatus::Ok && r.tip_w_mm.is_some())
-            .collect();
-        let max_abs = |g: &dyn Fn(&FrameRecord) -> Option<f64>| {
-            ok.iter()
-                .filter_map(|r| g(r).map(f64::abs))
-                .fold(0.0, f64::max)
-        };
-        peaks.push(CyclePeaks {
-            cycle: k,
-            w_mm: max_abs(&|r| r.tip_w_mm),
-            u_mm: max_abs(&|r| r.tip_u_mm),
-            rot_deg: max_abs(&|r| r.tip_rot_deg),
-            coverage: ok.len() as f64 / frames_per_cycle,
-        });
-    }
+    let peaks = cycle_peaks(frames, &theta, k0..k1, frames_per_cycle);
     let mut st = SteadyState {
         f_stated_hz,
         f_measured_hz: f,
