@@ -96,6 +96,64 @@ pub enum ClampError {
     NotFound(String),
 }
 
+/// The background beside the beam's end, off the beam (`d` points into the clamp): its
+/// level (median of a ring of samples) and its noise (robust σ from the quartiles).
+fn background_beside(img: &Image, root_end: [f64; 2], d: [f64; 2]) -> (f32, f32) {
+    let side = [-d[1], d[0]];
+    let mut ring: Vec<f32> = Vec::new();
+    for t in [-12.0, -8.0, -4.0] {
+        for o in [-9.0, -6.0, 6.0, 9.0] {
+            let (x, y) = (
+                root_end[0] + t * d[0] + o * side[0],
+                root_end[1] + t * d[1] + o * side[1],
+            );
+            if img.inside(x, y, 1.0) {
+                ring.push(img.bilinear(x, y));
+            }
+        }
+    }
+    ring.sort_by(|a, b| a.total_cmp(b));
+    if ring.len() >= 4 {
+        (
+            ring[ring.len() / 2],
+            (ring[3 * ring.len() / 4] - ring[ring.len() / 4]) / 1.35,
+        )
+    } else {
+        (img.median_level(), 0.01)
+    }
+}
+
+/// How far past the detected root end the block starts, px: the detected beam may stop
+/// short of the face, so the walk goes on along `d` until the level leaves the background.
+fn gap_to_block(img: &Image, root_end: [f64; 2], d: [f64; 2], bg: f32, contrast_floor: f32) -> f64 {
+    let side = [-d[1], d[0]];
+    let probe = |t: f64| -> f32 {
+        let mut v: Vec<f32> = [-2.0, 0.0, 2.0]
+            .iter()
+            .map(|o| {
+                img.bilinear(
+                    root_end[0] + t * d[0] + o * side[0],
+                    root_end[1] + t * d[1] + o * side[1],
+                )
+            })
+            .collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[1]
+    };
+    let mut t = 2.0;
+    while t < 100.0 {
+        let (x, y) = (root_end[0] + t * d[0], root_end[1] + t * d[1]);
+        if !img.inside(x, y, 3.0) {
+            break;
+        }
+        if (probe(t) - bg).abs() > contrast_floor {
+            return (t - 3.0).max(0.0);
+        }
+        t += 1.0;
+    }
+    0.0
+}
+
 /// Where the beam meets the face: near the clamp the beam leaves along the axis, so its
 /// transverse offset is a + c h² (no linear term) in the height h above the face, fitted
 /// over 2.5–16 px; the root is that offset on the face line (`centre_off` where the fit
@@ -150,58 +208,9 @@ impl ClampGeometry {
     ) -> Result<Self, ClampError> {
         let d = normalize(into_clamp);
         let side = [-d[1], d[0]];
-        // the background beside the beam's end, off the beam, and its noise
-        let mut ring: Vec<f32> = Vec::new();
-        for t in [-12.0, -8.0, -4.0] {
-            for o in [-9.0, -6.0, 6.0, 9.0] {
-                let (x, y) = (
-                    root_end[0] + t * d[0] + o * side[0],
-                    root_end[1] + t * d[1] + o * side[1],
-                );
-                if img.inside(x, y, 1.0) {
-                    ring.push(img.bilinear(x, y));
-                }
-            }
-        }
-        ring.sort_by(|a, b| a.total_cmp(b));
-        let bg = if ring.len() >= 4 {
-            ring[ring.len() / 2]
-        } else {
-            img.median_level()
-        };
-        let spread = if ring.len() >= 4 {
-            (ring[3 * ring.len() / 4] - ring[ring.len() / 4]) / 1.35
-        } else {
-            0.01
-        };
+        let (bg, spread) = background_beside(img, root_end, d);
         let contrast_floor = (8.0 * spread).max(0.04);
-        // the detected beam may stop short of the face: walk on until the block starts
-        let probe0 = |t: f64| -> f32 {
-            let mut v: Vec<f32> = [-2.0, 0.0, 2.0]
-                .iter()
-                .map(|o| {
-                    img.bilinear(
-                        root_end[0] + t * d[0] + o * side[0],
-                        root_end[1] + t * d[1] + o * side[1],
-                    )
-                })
-                .collect();
-            v.sort_by(|a, b| a.total_cmp(b));
-            v[1]
-        };
-        let mut gap = 0.0;
-        let mut t = 2.0;
-        while t < 100.0 {
-            let (x, y) = (root_end[0] + t * d[0], root_end[1] + t * d[1]);
-            if !img.inside(x, y, 3.0) {
-                break;
-            }
-            if (probe0(t) - bg).abs() > contrast_floor {
-                gap = (t - 3.0).max(0.0);
-                break;
-            }
-            t += 1.0;
-        }
+        let gap = gap_to_block(img, root_end, d, bg, contrast_floor);
         let root_end = [root_end[0] + gap * d[0], root_end[1] + gap * d[1]];
         let probe = |t: f64, o: f64| {
             img.bilinear(
