@@ -631,53 +631,32 @@ pub fn render(
     render_motion(scene, &motion, out_dir, progress)
 }
 
-/// Renders a scene whose motion is already solved (the experiment renderer solves one
-/// continuation per level and renders every run from it).
-pub fn render_motion(
-    scene: &Scene,
-    motion: &Motion,
-    out_dir: &Path,
-    mut progress: impl FnMut(usize, usize),
-) -> anyhow::Result<RenderSummary> {
-    scene.validate()?;
-    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let renderer = Renderer::new(scene, motion);
-    let stem = out_dir.join(&scene.name);
-    let started = std::time::Instant::now();
+/// Where rendered frames go: an MRAW writer, a folder of images, or a video writer.
+enum Sink {
+    Mraw(MrawWriter),
+    Images(PathBuf, ImageFormat),
+    Video(VideoWriter, PathBuf),
+}
+
+/// The writer for the scene's output format, created under `out_dir` (`stem` is the MRAW's
+/// path without its extension).
+fn open_sink(scene: &Scene, out_dir: &Path, stem: &Path) -> anyhow::Result<Sink> {
     let (w, h) = (scene.camera.width, scene.camera.height);
-    enum Sink {
-        Mraw(MrawWriter),
-        Images(PathBuf, ImageFormat),
-        Video(VideoWriter, PathBuf),
-    }
-    let mut sink = match scene.format {
-        OutputFormat::Mraw8 => Sink::Mraw(MrawWriter::create(
-            &stem,
+    let mraw = |storage_bits: u32, effective_bits: u32| -> anyhow::Result<Sink> {
+        Ok(Sink::Mraw(MrawWriter::create(
+            stem,
             w,
             h,
-            8,
-            8,
+            storage_bits,
+            effective_bits,
             scene.camera.fps,
             scene.camera.shutter_s,
-        )?),
-        OutputFormat::Mraw12 => Sink::Mraw(MrawWriter::create(
-            &stem,
-            w,
-            h,
-            12,
-            12,
-            scene.camera.fps,
-            scene.camera.shutter_s,
-        )?),
-        OutputFormat::Mraw16 => Sink::Mraw(MrawWriter::create(
-            &stem,
-            w,
-            h,
-            16,
-            12,
-            scene.camera.fps,
-            scene.camera.shutter_s,
-        )?),
+        )?))
+    };
+    Ok(match scene.format {
+        OutputFormat::Mraw8 => mraw(8, 8)?,
+        OutputFormat::Mraw12 => mraw(12, 12)?,
+        OutputFormat::Mraw16 => mraw(16, 12)?,
         OutputFormat::Png => Sink::Images(
             out_dir.join(format!("{}_png", scene.name)),
             ImageFormat::Png,
@@ -695,7 +674,24 @@ pub fn render_motion(
                 path,
             )
         }
-    };
+    })
+}
+
+/// Renders a scene whose motion is already solved (the experiment renderer solves one
+/// continuation per level and renders every run from it).
+pub fn render_motion(
+    scene: &Scene,
+    motion: &Motion,
+    out_dir: &Path,
+    mut progress: impl FnMut(usize, usize),
+) -> anyhow::Result<RenderSummary> {
+    scene.validate()?;
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let renderer = Renderer::new(scene, motion);
+    let stem = out_dir.join(&scene.name);
+    let started = std::time::Instant::now();
+    let (w, h) = (scene.camera.width, scene.camera.height);
+    let mut sink = open_sink(scene, out_dir, &stem)?;
     // Rendering and writing overlap: a writer thread takes each finished batch while the
     // pool renders the next (the page-cache copy of 1 MB a frame otherwise idles a core).
     // Canvases are pooled across batches, not reallocated (16 MB each).
