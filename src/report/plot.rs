@@ -267,6 +267,122 @@ fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
+/// Draws a panel's series (circles, lines, dashed lines, error bars) on `$chart` and its
+/// legend; a macro, like `draw_with!` in [`draw_panel`], because each of the four axis
+/// kinds is its own chart type.
+macro_rules! draw_series_and_legend {
+    ($chart:ident, $panel:ident) => {{
+        let (chart, panel) = (&mut $chart, $panel);
+        let mut legend = false;
+        for s in &panel.series {
+            let colour = s.colour;
+            let style = ShapeStyle::from(&colour).stroke_width(2);
+            let anno = match s.mark {
+                Mark::Circle => {
+                    let pts: Vec<(f64, f64)> = s.points().copied().collect();
+                    let (r, stroke) = (s.size, if s.size > 3 { 2 } else { 1 });
+                    chart
+                        .draw_series(pts.into_iter().map(move |p| {
+                            Circle::new(p, r, ShapeStyle::from(&colour).stroke_width(stroke))
+                        }))
+                        .map_err(err)?
+                }
+                Mark::Line => {
+                    let mut last = None;
+                    for pl in &s.polylines {
+                        last = Some(
+                            chart
+                                .draw_series(LineSeries::new(pl.iter().copied(), style))
+                                .map_err(err)?,
+                        );
+                    }
+                    match last {
+                        Some(a) => a,
+                        None => continue,
+                    }
+                }
+                Mark::ErrorBar => {
+                    let thin = ShapeStyle::from(&colour).stroke_width(1);
+                    let mut last = None;
+                    for pl in &s.polylines {
+                        last = Some(
+                            chart
+                                .draw_series(LineSeries::new(pl.iter().copied(), thin))
+                                .map_err(err)?,
+                        );
+                    }
+                    match last {
+                        Some(a) => a,
+                        None => continue,
+                    }
+                }
+                Mark::Dashed => {
+                    let mut last = None;
+                    for pl in &s.polylines {
+                        last = Some(
+                            chart
+                                .draw_series(DashedLineSeries::new(pl.iter().copied(), 6, 4, style))
+                                .map_err(err)?,
+                        );
+                    }
+                    match last {
+                        Some(a) => a,
+                        None => continue,
+                    }
+                }
+            };
+            if s.legend && !s.name.is_empty() {
+                legend = true;
+                let mark = s.mark;
+                anno.label(s.name.as_str()).legend(
+                    move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+                        match mark {
+                            Mark::Circle => Circle::new(
+                                (x + 8, y),
+                                3,
+                                ShapeStyle::from(&colour).stroke_width(1),
+                            )
+                            .into_dyn(),
+                            Mark::ErrorBar => PathElement::new(
+                                vec![(x + 8, y - 5), (x + 8, y + 5)],
+                                ShapeStyle::from(&colour).stroke_width(1),
+                            )
+                            .into_dyn(),
+                            Mark::Line => PathElement::new(
+                                vec![(x, y), (x + 16, y)],
+                                ShapeStyle::from(&colour).stroke_width(2),
+                            )
+                            .into_dyn(),
+                            // the key shows the dash, so unstable is told from stable
+                            Mark::Dashed => plotters::element::DashedPathElement::new(
+                                vec![(x, y), (x + 16, y)],
+                                5,
+                                3,
+                                ShapeStyle::from(&colour).stroke_width(2),
+                            )
+                            .into_dyn(),
+                        }
+                    },
+                );
+            }
+        }
+        if legend {
+            chart
+                .configure_series_labels()
+                .label_font(font(13.0))
+                .background_style(WHITE.mix(0.85))
+                .border_style(RGBColor(180, 180, 180))
+                .position(if panel.legend_lower_right {
+                    SeriesLabelPosition::LowerRight
+                } else {
+                    SeriesLabelPosition::UpperRight
+                })
+                .draw()
+                .map_err(err)?;
+        }
+    }};
+}
+
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     panel: &Panel,
@@ -330,118 +446,7 @@ fn draw_panel<DB: DrawingBackend>(
                     });
                 }
             }
-            let mut legend = false;
-            for s in &panel.series {
-                let colour = s.colour;
-                let style = ShapeStyle::from(&colour).stroke_width(2);
-                let anno = match s.mark {
-                    Mark::Circle => {
-                        let pts: Vec<(f64, f64)> = s.points().copied().collect();
-                        let (r, stroke) = (s.size, if s.size > 3 { 2 } else { 1 });
-                        chart
-                            .draw_series(pts.into_iter().map(move |p| {
-                                Circle::new(p, r, ShapeStyle::from(&colour).stroke_width(stroke))
-                            }))
-                            .map_err(err)?
-                    }
-                    Mark::Line => {
-                        let mut last = None;
-                        for pl in &s.polylines {
-                            last = Some(
-                                chart
-                                    .draw_series(LineSeries::new(pl.iter().copied(), style))
-                                    .map_err(err)?,
-                            );
-                        }
-                        match last {
-                            Some(a) => a,
-                            None => continue,
-                        }
-                    }
-                    Mark::ErrorBar => {
-                        let thin = ShapeStyle::from(&colour).stroke_width(1);
-                        let mut last = None;
-                        for pl in &s.polylines {
-                            last = Some(
-                                chart
-                                    .draw_series(LineSeries::new(pl.iter().copied(), thin))
-                                    .map_err(err)?,
-                            );
-                        }
-                        match last {
-                            Some(a) => a,
-                            None => continue,
-                        }
-                    }
-                    Mark::Dashed => {
-                        let mut last = None;
-                        for pl in &s.polylines {
-                            last = Some(
-                                chart
-                                    .draw_series(DashedLineSeries::new(
-                                        pl.iter().copied(),
-                                        6,
-                                        4,
-                                        style,
-                                    ))
-                                    .map_err(err)?,
-                            );
-                        }
-                        match last {
-                            Some(a) => a,
-                            None => continue,
-                        }
-                    }
-                };
-                if s.legend && !s.name.is_empty() {
-                    legend = true;
-                    let mark = s.mark;
-                    anno.label(s.name.as_str()).legend(
-                        move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
-                            match mark {
-                                Mark::Circle => Circle::new(
-                                    (x + 8, y),
-                                    3,
-                                    ShapeStyle::from(&colour).stroke_width(1),
-                                )
-                                .into_dyn(),
-                                Mark::ErrorBar => PathElement::new(
-                                    vec![(x + 8, y - 5), (x + 8, y + 5)],
-                                    ShapeStyle::from(&colour).stroke_width(1),
-                                )
-                                .into_dyn(),
-                                Mark::Line => PathElement::new(
-                                    vec![(x, y), (x + 16, y)],
-                                    ShapeStyle::from(&colour).stroke_width(2),
-                                )
-                                .into_dyn(),
-                                // the key shows the dash, so unstable is told from stable
-                                Mark::Dashed => plotters::element::DashedPathElement::new(
-                                    vec![(x, y), (x + 16, y)],
-                                    5,
-                                    3,
-                                    ShapeStyle::from(&colour).stroke_width(2),
-                                )
-                                .into_dyn(),
-                            }
-                        },
-                    );
-                }
-            }
-            if legend {
-                chart
-                    .configure_series_labels()
-                    .label_font(font(13.0))
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(RGBColor(180, 180, 180))
-                    .position(if panel.legend_lower_right {
-                        SeriesLabelPosition::LowerRight
-                    } else {
-                        SeriesLabelPosition::UpperRight
-                    })
-                    .draw()
-                    .map_err(err)?;
-            }
+            draw_series_and_legend!(chart, panel);
         }};
     }
     // log axes labelled at 1, 2 and 5 of every decade (plotters' own choice can leave a
