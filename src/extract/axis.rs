@@ -5,7 +5,7 @@
 //! before tracking, so that every frame is tracked in the right frame; then, once every
 //! frame's midline has been measured during tracking, from all of them.
 
-use super::clamp::{self, ClampGeometry};
+use super::clamp::ClampGeometry;
 use super::image::{Image, Rect};
 use super::{ExtractError, Setup};
 use crate::footage::FrameSource;
@@ -65,8 +65,5 @@ pub fn axis_from_all_midlines(midlines: &[[f64; 2]], clamp: &mut ClampGeometry) 
         .iter()
         .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
     let n = (sx * sx + sy * sy).sqrt();
-    let axis = [sx / n, sy / n];
-    clamp.axis = axis;
-    clamp.w_dir = clamp::w_of_axis(axis);
-    clamp.roll_deg = (-axis[0]).atan2(-axis[1]).to_degrees();
+    clamp.set_direction([sx / n, sy / n]);
 }

@@ -367,11 +367,16 @@ impl ClampGeometry {
                 } else {
                     dir
                 };
-                self.axis = dir;
-                self.w_dir = w_of_axis(dir);
-                self.roll_deg = (-dir[0]).atan2(-dir[1]).to_degrees();
+                self.set_direction(dir);
             }
         }
+    }
+
+    /// Takes `axis` (unit, clamp → tip) as the rest axis: +w and the roll follow from it.
+    pub fn set_direction(&mut self, axis: [f64; 2]) {
+        self.axis = axis;
+        self.w_dir = w_of_axis(axis);
+        self.roll_deg = (-axis[0]).atan2(-axis[1]).to_degrees();
     }
 
     /// Bounding box [xmin, ymin, xmax, ymax] of the pixels [`Self::row_centroids`] reads
@@ -503,9 +508,7 @@ impl ClampGeometry {
             .iter()
             .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
         let axis = normalize([sx, sy]);
-        self.axis = axis;
-        self.w_dir = w_of_axis(axis);
-        self.roll_deg = (-axis[0]).atan2(-axis[1]).to_degrees();
+        self.set_direction(axis);
         self.reference_rows = self.row_centroids(reference, 0.0);
     }
 
