@@ -170,169 +170,228 @@ pub fn detect_all_mad(
             at: Vec::new(),
         };
     }
-    let r = k.radius as usize;
-    let n = 2 * r + 1;
-    let (g, g1, g2) = kernels_of(k);
-    let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
-    // correlation with the mirrored derivative kernel is convolution with it
-    let (g, g1m, g2) = (
-        f32s(&g),
-        f32s(&g1.iter().rev().copied().collect::<Vec<f64>>()),
-        f32s(&g2),
-    );
-    // Separable passes tap by tap over whole rows, borders replicated: the inner loops
-    // are plain multiply-adds over contiguous memory, which the compiler vectorises. The
-    // frame streams through: the horizontal pass keeps the last 2r + 1 rows in a ring, so
-    // memory stays at a few rows whatever the frame's size.
+    let taps = SeparableTaps::new(k);
+    let r = taps.radius;
     // Bands of rows in parallel, each streaming through its own ring; their points are
     // joined in row order, as one pass would have found them.
-    let band = |rows: std::ops::Range<usize>| {
-        let ring_of = || vec![vec![0.0f32; w]; n];
-        let (mut hs, mut hd, mut hdd) = (ring_of(), ring_of(), ring_of());
-        let mut padded = vec![0.0f32; w + 2 * r];
-        let mut horizontal = |yy: usize, a: &mut [f32], b: &mut [f32], c: &mut [f32]| {
-            img.row_f32(yy, &mut padded[r..r + w]);
-            let (first, last) = (padded[r], padded[r + w - 1]);
-            padded[..r].fill(first);
-            padded[r + w..].fill(last);
-            a.fill(0.0);
-            b.fill(0.0);
-            c.fill(0.0);
-            // slices of exactly w let the compiler drop the bounds checks and vectorise
-            let (a, b, c) = (&mut a[..w], &mut b[..w], &mut c[..w]);
-            for i in 0..n {
-                let src = &padded[i..i + w];
-                let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
-                for x in 0..w {
-                    a[x] += ka * src[x];
-                    b[x] += kb * src[x];
-                    c[x] += kc * src[x];
-                }
-            }
-        };
-        let clamp_row = |yy: i64| yy.clamp(0, h as i64 - 1) as usize;
-        // ring slot of source row yy (rows past the frame's edges repeat the edge rows)
-        let slot_of = |yy: usize| yy % n;
-        let mut filled_to = rows.start.saturating_sub(r); // rows before it are in the ring
-        let mut acc = [
-            vec![0.0f32; w],
-            vec![0.0f32; w],
-            vec![0.0f32; w],
-            vec![0.0f32; w],
-            vec![0.0f32; w],
-        ];
-        // every 7th pixel's positive strength, for the noise threshold
-        let mut sampled: Vec<f32> = Vec::new();
-        let mut cand = Vec::new();
-        let sigma2 = k.sigma * k.sigma;
-        for y in rows {
-            while filled_to <= (y + r).min(h - 1) {
-                let slot = slot_of(filled_to);
-                horizontal(filled_to, &mut hs[slot], &mut hd[slot], &mut hdd[slot]);
-                filled_to += 1;
-            }
-            acc.iter_mut().for_each(|a| a.fill(0.0));
-            let [arx, ary, arxx, arxy, aryy] = &mut acc;
-            let (arx, ary, arxx, arxy, aryy) = (
-                &mut arx[..w],
-                &mut ary[..w],
-                &mut arxx[..w],
-                &mut arxy[..w],
-                &mut aryy[..w],
-            );
-            for i in 0..n {
-                let s = slot_of(clamp_row(y as i64 + i as i64 - r as i64));
-                let (s_row, d_row, dd_row) = (&hs[s][..w], &hd[s][..w], &hdd[s][..w]);
-                let (ka, kb, kc) = (g[i], g1m[i], g2[i]);
-                for x in 0..w {
-                    arx[x] += ka * d_row[x];
-                    ary[x] += kb * s_row[x];
-                    arxx[x] += ka * dd_row[x];
-                    arxy[x] += kb * d_row[x];
-                    aryy[x] += kc * s_row[x];
-                }
-            }
-            for x in r..w.saturating_sub(r) {
-                if !keep(x, y) {
-                    continue;
-                }
-                let (rxx, rxy, ryy) = (arxx[x] as f64, arxy[x] as f64, aryy[x] as f64);
-                // With a threshold given, most pixels are dismissed before the eigenvalues:
-                // |λ| ≤ max(|rxx|, |ryy|) + |rxy| (Gershgorin), with a margin for rounding.
-                if let Some(t) = threshold {
-                    if (rxx.abs().max(ryy.abs()) + rxy.abs()) * sigma2 * (1.0 + 1e-6) < t {
-                        continue;
-                    }
-                }
-                let jet = Jet {
-                    v: 0.0,
-                    rx: arx[x] as f64,
-                    ry: ary[x] as f64,
-                    rxx,
-                    rxy,
-                    ryy,
-                };
-                let (l, nn) = jet.principal();
-                if l * pol.sign() <= 0.0 {
-                    continue;
-                }
-                let s = (l.abs() * k.sigma * k.sigma) as f32;
-                if (y * w + x).is_multiple_of(7) && s > 0.0 {
-                    sampled.push(s);
-                }
-                if let Some(t) = jet.line_offset(nn) {
-                    let (dx, dy) = (t * nn[0], t * nn[1]);
-                    if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
-                        cand.push((x, y, [x as f64 + dx, y as f64 + dy], nn, s as f64));
-                    }
-                }
-            }
-        }
-        (sampled, cand)
-    };
     let rows = r..h.saturating_sub(r);
     let bands = rayon::current_num_threads().min(rows.len() / 64).max(1);
     let per = rows.len().div_ceil(bands);
-    let parts: Vec<_> = (0..bands)
+    let parts: Vec<Band> = (0..bands)
         .into_par_iter()
-        .map(|b| band(rows.start + b * per..(rows.start + (b + 1) * per).min(rows.end)))
+        .map(|b| {
+            let own = rows.start + b * per..(rows.start + (b + 1) * per).min(rows.end);
+            detect_band(img, &taps, own, pol, threshold, &keep)
+        })
         .collect();
     let (mut sampled, mut cand) = (Vec::new(), Vec::new());
-    for (s, c) in parts {
-        sampled.extend(s);
-        cand.extend(c);
+    for part in parts {
+        sampled.extend(part.sampled);
+        cand.extend(part.candidates);
     }
-    let thr = threshold.unwrap_or_else(|| {
-        let mut v = sampled;
-        if v.is_empty() {
-            return f64::INFINITY;
-        }
-        v.sort_by(|a, b| a.total_cmp(b));
-        let med = v[v.len() / 2] as f64;
-        let mad = {
-            let mut d: Vec<f64> = v.iter().map(|s| (*s as f64 - med).abs()).collect();
-            d.sort_by(|a, b| a.total_cmp(b));
-            d[d.len() / 2]
-        };
-        med + k_mad * 1.4826 * mad.max(1e-6)
-    });
+    let thr = threshold.unwrap_or_else(|| mad_threshold(sampled, k_mad));
     let mut map = PointMap {
         width: w,
         height: h,
         points: Vec::new(),
         at: vec![0; w * h],
     };
-    for (x, y, p, nn, s) in cand {
-        if s >= thr {
+    for c in cand {
+        if c.strength >= thr {
             map.points.push(LinePoint {
-                p,
-                n: nn,
-                strength: s,
+                p: c.p,
+                n: c.n,
+                strength: c.strength,
             });
-            map.at[y * w + x] = map.points.len() as u32;
+            map.at[c.y * w + c.x] = map.points.len() as u32;
         }
     }
     map
+}
+
+/// The Gaussian and its derivatives as f32 taps, the first derivative mirrored:
+/// correlation with the mirrored kernel is convolution with it.
+struct SeparableTaps {
+    radius: usize,
+    sigma: f64,
+    g: Vec<f32>,
+    g1_mirrored: Vec<f32>,
+    g2: Vec<f32>,
+}
+
+impl SeparableTaps {
+    fn new(k: &Kernels) -> Self {
+        let (g, g1, g2) = kernels_of(k);
+        let f32s = |v: &[f64]| v.iter().map(|&x| x as f32).collect::<Vec<f32>>();
+        SeparableTaps {
+            radius: k.radius as usize,
+            sigma: k.sigma,
+            g: f32s(&g),
+            g1_mirrored: f32s(&g1.iter().rev().copied().collect::<Vec<f64>>()),
+            g2: f32s(&g2),
+        }
+    }
+
+    fn len(&self) -> usize {
+        2 * self.radius + 1
+    }
+
+    /// Row `yy` smoothed, differentiated once and twice along x (borders replicated),
+    /// into `a`, `b` and `c`; `padded` is scratch of the row's width plus 2r.
+    fn horizontal(
+        &self,
+        img: &Image,
+        yy: usize,
+        padded: &mut [f32],
+        (a, b, c): (&mut [f32], &mut [f32], &mut [f32]),
+    ) {
+        let (w, r) = (img.width, self.radius);
+        img.row_f32(yy, &mut padded[r..r + w]);
+        let (first, last) = (padded[r], padded[r + w - 1]);
+        padded[..r].fill(first);
+        padded[r + w..].fill(last);
+        // slices of exactly w let the compiler drop the bounds checks and vectorise
+        let (a, b, c) = (&mut a[..w], &mut b[..w], &mut c[..w]);
+        a.fill(0.0);
+        b.fill(0.0);
+        c.fill(0.0);
+        for i in 0..self.len() {
+            let src = &padded[i..i + w];
+            let (ka, kb, kc) = (self.g[i], self.g1_mirrored[i], self.g2[i]);
+            for x in 0..w {
+                a[x] += ka * src[x];
+                b[x] += kb * src[x];
+                c[x] += kc * src[x];
+            }
+        }
+    }
+}
+
+/// A pixel whose sub-pixel line point lies within it, before the strength threshold.
+struct Candidate {
+    x: usize,
+    y: usize,
+    p: [f64; 2],
+    n: [f64; 2],
+    strength: f64,
+}
+
+/// One band's candidates and its sample of strengths for the noise threshold.
+struct Band {
+    sampled: Vec<f32>,
+    candidates: Vec<Candidate>,
+}
+
+/// The line candidates of rows `rows`. Separable passes tap by tap over whole rows: the
+/// inner loops are plain multiply-adds over contiguous memory, which the compiler
+/// vectorises. The frame streams through: the horizontal pass keeps the last 2r + 1 rows
+/// in a ring, so memory stays at a few rows whatever the frame's size.
+fn detect_band(
+    img: &Image,
+    taps: &SeparableTaps,
+    rows: std::ops::Range<usize>,
+    pol: Polarity,
+    threshold: Option<f64>,
+    keep: &(impl Fn(usize, usize) -> bool + Sync),
+) -> Band {
+    let (w, h, r, n) = (img.width, img.height, taps.radius, taps.len());
+    let ring_of = || vec![vec![0.0f32; w]; n];
+    let (mut hs, mut hd, mut hdd) = (ring_of(), ring_of(), ring_of());
+    let mut padded = vec![0.0f32; w + 2 * r];
+    let clamp_row = |yy: i64| yy.clamp(0, h as i64 - 1) as usize;
+    // ring slot of source row yy (rows past the frame's edges repeat the edge rows)
+    let slot_of = |yy: usize| yy % n;
+    let mut filled_to = rows.start.saturating_sub(r); // rows before it are in the ring
+    let mut acc = [(); 5].map(|_| vec![0.0f32; w]);
+    let mut band = Band {
+        sampled: Vec::new(),
+        candidates: Vec::new(),
+    };
+    let sigma2 = taps.sigma * taps.sigma;
+    for y in rows {
+        while filled_to <= (y + r).min(h - 1) {
+            let slot = slot_of(filled_to);
+            let rings = (&mut hs[slot][..], &mut hd[slot][..], &mut hdd[slot][..]);
+            taps.horizontal(img, filled_to, &mut padded, rings);
+            filled_to += 1;
+        }
+        acc.iter_mut().for_each(|a| a.fill(0.0));
+        let [arx, ary, arxx, arxy, aryy] = &mut acc;
+        let (arx, ary, arxx, arxy, aryy) = (
+            &mut arx[..w],
+            &mut ary[..w],
+            &mut arxx[..w],
+            &mut arxy[..w],
+            &mut aryy[..w],
+        );
+        for i in 0..n {
+            let s = slot_of(clamp_row(y as i64 + i as i64 - r as i64));
+            let (s_row, d_row, dd_row) = (&hs[s][..w], &hd[s][..w], &hdd[s][..w]);
+            let (ka, kb, kc) = (taps.g[i], taps.g1_mirrored[i], taps.g2[i]);
+            for x in 0..w {
+                arx[x] += ka * d_row[x];
+                ary[x] += kb * s_row[x];
+                arxx[x] += ka * dd_row[x];
+                arxy[x] += kb * d_row[x];
+                aryy[x] += kc * s_row[x];
+            }
+        }
+        for x in r..w.saturating_sub(r) {
+            if !keep(x, y) {
+                continue;
+            }
+            let (rxx, rxy, ryy) = (arxx[x] as f64, arxy[x] as f64, aryy[x] as f64);
+            // With a threshold given, most pixels are dismissed before the eigenvalues:
+            // |λ| ≤ max(|rxx|, |ryy|) + |rxy| (Gershgorin), with a margin for rounding.
+            if let Some(t) = threshold {
+                if (rxx.abs().max(ryy.abs()) + rxy.abs()) * sigma2 * (1.0 + 1e-6) < t {
+                    continue;
+                }
+            }
+            let jet = Jet {
+                v: 0.0,
+                rx: arx[x] as f64,
+                ry: ary[x] as f64,
+                rxx,
+                rxy,
+                ryy,
+            };
+            let (l, nn) = jet.principal();
+            if l * pol.sign() <= 0.0 {
+                continue;
+            }
+            let s = (l.abs() * sigma2) as f32;
+            if (y * w + x).is_multiple_of(7) && s > 0.0 {
+                band.sampled.push(s);
+            }
+            if let Some(t) = jet.line_offset(nn) {
+                let (dx, dy) = (t * nn[0], t * nn[1]);
+                if dx.abs() <= 0.55 && dy.abs() <= 0.55 {
+                    band.candidates.push(Candidate {
+                        x,
+                        y,
+                        p: [x as f64 + dx, y as f64 + dy],
+                        n: nn,
+                        strength: s as f64,
+                    });
+                }
+            }
+        }
+    }
+    band
+}
+
+/// The strength threshold `k_mad` robust standard deviations above the sampled median.
+fn mad_threshold(mut sampled: Vec<f32>, k_mad: f64) -> f64 {
+    if sampled.is_empty() {
+        return f64::INFINITY;
+    }
+    sampled.sort_by(|a, b| a.total_cmp(b));
+    let med = sampled[sampled.len() / 2] as f64;
+    let mut d: Vec<f64> = sampled.iter().map(|s| (*s as f64 - med).abs()).collect();
+    d.sort_by(|a, b| a.total_cmp(b));
+    let mad = d[d.len() / 2];
+    med + k_mad * 1.4826 * mad.max(1e-6)
 }
 
 fn kernels_of(k: &Kernels) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
