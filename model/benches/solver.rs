@@ -14,23 +14,77 @@ use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::{BeamGroups, ExactModel, Excitation};
 use std::time::Instant;
 
+/// The benchmarked case: the reference beam, N = 6, a_z = 0.3027, 8–11 Hz.
+struct Case {
+    g: BeamGroups,
+    model: ExactModel,
+    exc: Excitation,
+    w0: f64,
+    w1: f64,
+    quick: bool,
+}
+
+/// The curve by shooting (the reference) and by harmonic balance at several H.
+struct Curves {
+    shooting_s: f64,
+    branch: Branch,
+    peak: f64,
+    shot_folds: Vec<f64>,
+    rows: Vec<String>,
+    /// (seconds, points, peak w_d, H) of the default harmonic balance.
+    default_run: (f64, usize, f64, usize),
+    harmonics: Vec<usize>,
+}
+
 fn main() {
     let quick = std::env::var_os("BEAMSCOPE_BENCH_QUICK").is_some();
     let g = BeamGroups::reference();
-    let a_z = 0.3027;
     let (w0, w1) = (g.omega_from_hz(8.0), g.omega_from_hz(11.0));
-    let model = ExactModel::new(g, 6, QuadratureOrder::for_modes(6));
-    let exc = Excitation {
-        a_z,
-        eta_d: 0.0037,
-        omega: w0,
+    let case = Case {
+        g,
+        model: ExactModel::new(g, 6, QuadratureOrder::for_modes(6)),
+        exc: Excitation {
+            a_z: 0.3027,
+            eta_d: 0.0037,
+            omega: w0,
+        },
+        w0,
+        w1,
+        quick,
     };
-    // the whole curve, both orbit methods: harmonic balance (the default) and shooting
+    let curves = curve_methods(&case);
+    let (brute_s, n_freq, brute) = brute_force(&case);
+    let (n_ref, rows) = time_vs_accuracy(&case, &curves);
+    let (continuation_s, default_points, default_peak, default_h) = curves.default_run;
+    let brute_json: Vec<String> = brute
+        .iter()
+        .map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]"))
+        .collect();
+    let json = format!(
+        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"method\": \"harmonic_balance\", \"harmonics\": {default_h}, \"seconds\": {continuation_s:.3}, \"points\": {default_points}, \"peak_w_d\": {default_peak:.6}, \"target_seconds\": 2.0}},\n\"continuation_shooting\": {{\"seconds\": {:.3}, \"points\": {}, \"peak_w_d\": {:.7}, \"folds_hz\": {:?}}},\n\"curve_methods\": [\n{}\n],\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        curves.shooting_s,
+        curves.branch.points.len(),
+        curves.peak,
+        curves.shot_folds,
+        curves.rows.join(",\n"),
+        brute_json.join(","),
+        rows.join(",\n")
+    );
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench");
+    std::fs::create_dir_all(&root).unwrap();
+    std::fs::write(root.join("solver.json"), json).unwrap();
+    println!("wrote bench/solver.json");
+}
+
+/// The whole curve, both orbit methods: shooting, then harmonic balance (the default) at
+/// several harmonic counts, each compared with shooting's peak and folds.
+fn curve_methods(c: &Case) -> Curves {
     let sweep = |method: OrbitMethod| {
-        let mut settings = ContinuationSettings::frequency_sweep(w0, w1);
+        let mut settings = ContinuationSettings::frequency_sweep(c.w0, c.w1);
         settings.method = method;
         let t = Instant::now();
-        let branch = continue_branch(&model, &exc, &settings, None, &mut Silent).unwrap();
+        let branch = continue_branch(&c.model, &c.exc, &settings, None, &mut Silent).unwrap();
         (t.elapsed().as_secs_f64(), branch)
     };
     let summary = |b: &Branch| {
@@ -39,7 +93,7 @@ fn main() {
             .bifurcations
             .iter()
             .filter(|x| x.kind == BifurcationKind::Fold)
-            .map(|x| g.hz_from_omega(x.parameter_value))
+            .map(|x| c.g.hz_from_omega(x.parameter_value))
             .collect();
         (peak, folds)
     };
@@ -49,14 +103,14 @@ fn main() {
         "shooting continuation, N=6, a_z=0.3027, 8-11 Hz: {shooting_s:.2} s, {} points, peak w_d {peak:.6}, folds {shot_folds:.5?} Hz",
         branch.points.len()
     );
-    let harmonics: &[usize] = if quick {
-        &[12, 20]
+    let harmonics: Vec<usize> = if c.quick {
+        vec![12, 20]
     } else {
-        &[8, 12, 16, 20, 24]
+        vec![8, 12, 16, 20, 24]
     };
-    let mut curve_rows = Vec::new();
+    let mut rows = Vec::new();
     let mut default_run = None;
-    for &h in harmonics {
+    for &h in &harmonics {
         let set = HarmonicSettings::with_harmonics(h);
         let (secs, b) = sweep(OrbitMethod::HarmonicBalance(set));
         let (p, folds) = summary(&b);
@@ -70,16 +124,26 @@ fn main() {
             "harmonic balance H={h}: {secs:.2} s, {} points, peak w_d {p:.6} ({rel:.1e} from shooting), folds {folds:.5?} Hz ({fold_err:.1e})",
             b.points.len()
         );
-        curve_rows.push(format!("{{\"method\":\"harmonic_balance\",\"harmonics\":{h},\"time_samples\":{},\"seconds\":{secs:.3},\"points\":{},\"peak_w_d\":{p:.7},\"peak_w_d_rel_to_shooting\":{rel:.3e},\"fold_hz_rel_to_shooting\":{fold_err:.3e},\"folds\":{}}}", set.time_samples, b.points.len(), folds.len()));
+        rows.push(format!("{{\"method\":\"harmonic_balance\",\"harmonics\":{h},\"time_samples\":{},\"seconds\":{secs:.3},\"points\":{},\"peak_w_d\":{p:.7},\"peak_w_d_rel_to_shooting\":{rel:.3e},\"fold_hz_rel_to_shooting\":{fold_err:.3e},\"folds\":{}}}", set.time_samples, b.points.len(), folds.len()));
         if set == HarmonicSettings::default() {
             default_run = Some((secs, b.points.len(), p, h));
         }
     }
-    let (continuation_s, default_points, default_peak, default_h) =
-        default_run.expect("the default harmonics are in the sweep");
+    Curves {
+        shooting_s,
+        branch,
+        peak,
+        shot_folds,
+        rows,
+        default_run: default_run.expect("the default harmonics are in the sweep"),
+        harmonics,
+    }
+}
 
-    // brute force: up and down sweeps, each frequency integrated until the peaks settle
-    let n_freq = if quick { 8 } else { 31 };
+/// Up and down sweeps, each frequency integrated until the peaks settle: (seconds,
+/// frequencies each way, (ω, direction, w_d) per point).
+fn brute_force(c: &Case) -> (f64, usize, Vec<(f64, f64, f64)>) {
+    let n_freq = if c.quick { 8 } else { 31 };
     let tol = Tolerances::default();
     let t = Instant::now();
     let mut brute = Vec::new();
@@ -87,12 +151,12 @@ fn main() {
         let mut x = vec![0.0; 12];
         for i in 0..n_freq {
             let f = if dir > 0.0 { i } else { n_freq - 1 - i } as f64;
-            let omega = w0 + (w1 - w0) * f / (n_freq - 1) as f64;
-            let e = Excitation { omega, ..exc };
+            let omega = c.w0 + (c.w1 - c.w0) * f / (n_freq - 1) as f64;
+            let e = Excitation { omega, ..c.exc };
             let mut last = f64::NAN;
             for _ in 0..60 {
-                let sim = simulate(&model, &e, &x, 10, 256, &tol).unwrap();
-                let p = peaks_of(&tip_history(&model, sim.periods.last().unwrap()));
+                let sim = simulate(&c.model, &e, &x, 10, 256, &tol).unwrap();
+                let p = peaks_of(&tip_history(&c.model, sim.periods.last().unwrap()));
                 x = sim.end;
                 if ((p.w_d - last) / p.w_d).abs() < 1e-6 {
                     break;
@@ -104,10 +168,16 @@ fn main() {
     }
     let brute_s = t.elapsed().as_secs_f64();
     println!("brute force, {n_freq} frequencies up and down: {brute_s:.2} s");
+    (brute_s, n_freq, brute)
+}
 
-    // time against accuracy at 9.45 Hz on the upper branch (reference: N = 12, fine rule)
-    let omega = g.omega_from_hz(9.45);
-    let near = branch
+/// Time against accuracy of one orbit at 9.45 Hz on the upper branch over the modes, the
+/// quadrature, the tolerance and the harmonics (reference: N = 12, fine rule, rtol 1e-10).
+fn time_vs_accuracy(c: &Case, curves: &Curves) -> (usize, Vec<String>) {
+    let omega = c.g.omega_from_hz(9.45);
+    let exc = Excitation { omega, ..c.exc };
+    let near = curves
+        .branch
         .points
         .iter()
         .min_by(|a, b| {
@@ -117,7 +187,7 @@ fn main() {
         })
         .unwrap();
     let orbit_for = |n: usize, order: QuadratureOrder, rtol: f64| {
-        let m = ExactModel::new(g, n, order);
+        let m = ExactModel::new(c.g, n, order);
         let mut guess = vec![0.0; 2 * n];
         let k = n.min(6);
         guess[..k].copy_from_slice(&near.x0[..k]);
@@ -131,74 +201,53 @@ fn main() {
             ..Default::default()
         };
         let t = Instant::now();
-        let o = periodic_orbit(&m, &Excitation { omega, ..exc }, &guess, &s).unwrap();
+        let o = periodic_orbit(&m, &exc, &guess, &s).unwrap();
         (t.elapsed().as_secs_f64(), o.peaks)
     };
-    let n_ref = if quick { 8 } else { 12 };
-    let (_, reference) = orbit_for(
-        n_ref,
-        QuadratureOrder {
-            panels: 12,
-            points_per_panel: 8,
-        },
-        1e-10,
-    );
+    let n_ref = if c.quick { 8 } else { 12 };
+    let fine = QuadratureOrder {
+        panels: 12,
+        points_per_panel: 8,
+    };
+    let (_, reference) = orbit_for(n_ref, fine, 1e-10);
+    let row = |setting: &str, value: String, s: f64, p: &beamscope_model::orbit::Peaks| {
+        format!("{{\"setting\":\"{setting}\",\"value\":{value},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs())
+    };
     let mut rows = Vec::new();
-    let modes: &[usize] = if quick { &[2, 4, 6] } else { &[2, 4, 6, 8, 10] };
+    let modes: &[usize] = if c.quick {
+        &[2, 4, 6]
+    } else {
+        &[2, 4, 6, 8, 10]
+    };
     for &n in modes {
         let (s, p) = orbit_for(n, QuadratureOrder::for_modes(n), 1e-8);
-        rows.push(format!("{{\"setting\":\"modes\",\"value\":{n},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+        rows.push(row("modes", n.to_string(), s, &p));
         println!(
             "N={n}: {s:.3} s per orbit, w_d error {:.2e}",
             (p.w_d / reference.w_d - 1.0).abs()
         );
     }
     for panels in [2, 3, 4, 6] {
-        let (s, p) = orbit_for(
-            6,
-            QuadratureOrder {
-                panels,
-                points_per_panel: 8,
-            },
-            1e-8,
-        );
-        rows.push(format!("{{\"setting\":\"quadrature_panels_x8\",\"value\":{panels},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+        let order = QuadratureOrder {
+            panels,
+            points_per_panel: 8,
+        };
+        let (s, p) = orbit_for(6, order, 1e-8);
+        rows.push(row("quadrature_panels_x8", panels.to_string(), s, &p));
     }
     for rtol in [1e-6, 1e-7, 1e-8, 1e-9] {
         let (s, p) = orbit_for(6, QuadratureOrder::for_modes(6), rtol);
-        rows.push(format!("{{\"setting\":\"rtol\",\"value\":{rtol:e},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+        rows.push(row("rtol", format!("{rtol:e}"), s, &p));
     }
     // harmonic balance per orbit, N = 6, started from the shot orbit's own samples
-    let shot = periodic_orbit(
-        &model,
-        &Excitation { omega, ..exc },
-        &near.x0,
-        &ShootingSettings::default(),
-    )
-    .unwrap();
-    for &h in harmonics {
-        let mut hb = HarmonicBalance::new(&model, HarmonicSettings::with_harmonics(h)).unwrap();
+    let shot = periodic_orbit(&c.model, &exc, &near.x0, &ShootingSettings::default()).unwrap();
+    for &h in &curves.harmonics {
+        let mut hb = HarmonicBalance::new(&c.model, HarmonicSettings::with_harmonics(h)).unwrap();
         let guess = hb.from_states(&shot.samples);
         let t = Instant::now();
-        let o = harmonic_orbit(&mut hb, &Excitation { omega, ..exc }, Some(&guess)).unwrap();
+        let o = harmonic_orbit(&mut hb, &exc, Some(&guess)).unwrap();
         let s = t.elapsed().as_secs_f64();
-        let p = o.peaks;
-        rows.push(format!("{{\"setting\":\"harmonics (balance, N=6)\",\"value\":{h},\"seconds\":{s:.4},\"w_d_rel_error\":{:.3e},\"rot_rel_error\":{:.3e}}}", (p.w_d / reference.w_d - 1.0).abs(), (p.rotation_deg / reference.rotation_deg - 1.0).abs()));
+        rows.push(row("harmonics (balance, N=6)", h.to_string(), s, &o.peaks));
     }
-    let brute_json: Vec<String> = brute
-        .iter()
-        .map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]"))
-        .collect();
-    let json = format!(
-        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"method\": \"harmonic_balance\", \"harmonics\": {default_h}, \"seconds\": {continuation_s:.3}, \"points\": {default_points}, \"peak_w_d\": {default_peak:.6}, \"target_seconds\": 2.0}},\n\"continuation_shooting\": {{\"seconds\": {shooting_s:.3}, \"points\": {}, \"peak_w_d\": {peak:.7}, \"folds_hz\": {shot_folds:?}}},\n\"curve_methods\": [\n{}\n],\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        branch.points.len(),
-        curve_rows.join(",\n"),
-        brute_json.join(","),
-        rows.join(",\n")
-    );
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../bench");
-    std::fs::create_dir_all(&root).unwrap();
-    std::fs::write(root.join("solver.json"), json).unwrap();
-    println!("wrote bench/solver.json");
+    (n_ref, rows)
 }
