@@ -6,7 +6,7 @@ use beamscope::calibrate::{
     calibrate, model_response, validate, CalibrationSettings, LevelModel, ModelSpec, Objective,
 };
 use beamscope::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice};
-use beamscope::experiment::batch::{process, BatchSettings};
+use beamscope::experiment::batch::{process, BatchResult, BatchSettings};
 use beamscope::experiment::frf::RunStatus;
 use beamscope::experiment::manifest::{Manifest, ManifestError};
 use beamscope::experiment::steady::SteadySettings;
@@ -84,6 +84,17 @@ runs = [ { footage = "a.mraw", f_hz = 9.0 } ]
     assert!(m.problems.iter().all(|p| p.line > 0), "{all}");
 }
 
+/// The experiment rendered, processed and calibrated once; each check below takes what it
+/// needs of it.
+struct Processed {
+    _dir: tempfile::TempDir,
+    manifest_path: std::path::PathBuf,
+    manifest: Manifest,
+    out: std::path::PathBuf,
+    settings: BatchSettings,
+    batch: BatchResult,
+}
+
 #[test]
 fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -101,9 +112,26 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     };
     let batch = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
     assert_eq!(batch.extracted, batch.rows.len());
+    let p = Processed {
+        _dir: dir,
+        manifest_path,
+        manifest,
+        out,
+        settings,
+        batch,
+    };
+    runs_are_checked_and_steady_runs_match_the_rendered_orbits(&p);
+    a_second_pass_redoes_nothing(&p);
+    the_curve_fit_recovers_eta_and_predicts_the_other_level(&p);
+    the_calibrate_stage_chooses_its_model_and_the_report_shows_it(&p);
+    let reloaded = a_run_whose_footage_disappears_fails_alone(&p);
+    a_renamed_calibration_field_is_a_named_problem(&p, &reloaded);
+}
 
-    // The checks: the run from rest is flagged, not averaged; the mislabelled run is
-    // reported with both frequencies.
+/// The run from rest is flagged, not averaged; the mislabelled run is reported with both
+/// frequencies; every other run is steady and its peaks agree with the rendered orbit's.
+fn runs_are_checked_and_steady_runs_match_the_rendered_orbits(p: &Processed) {
+    let batch = &p.batch;
     let row = |id: &str| batch.rows.iter().find(|r| r.run == id).unwrap();
     let transient = row("0.2g/f09150mHz_up_from_rest");
     assert_eq!(transient.status, RunStatus::Transient, "{}", transient.note);
@@ -151,12 +179,17 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
             .count(),
         26
     );
+}
 
-    // A second pass redoes nothing.
-    let again = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
+fn a_second_pass_redoes_nothing(p: &Processed) {
+    let (manifest, out, settings, batch) = (&p.manifest, &p.out, &p.settings, &p.batch);
+    let again = process(manifest, out, settings, |_, _, _| {}).unwrap();
     assert_eq!((again.extracted, again.reused), (0, batch.rows.len()));
+}
 
-    // Calibration at 0.2 g with the `curve` objective, validated at 0.5 g.
+/// Calibration at 0.2 g with the `curve` objective, validated at 0.5 g.
+fn the_curve_fit_recovers_eta_and_predicts_the_other_level(p: &Processed) {
+    let (manifest, batch) = (&p.manifest, &p.batch);
     let groups = manifest.groups();
     let level_rows = |name: &str| -> Vec<_> {
         batch
@@ -207,9 +240,12 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         v.measured_peak_w_d,
         v.model_w_d_at_peak_run
     );
+}
 
-    // The calibrate stage as `beamscope run` does it (the model chosen, the `peak` objective,
-    // validation at every level, the model orbits at the peak runs), then the report.
+/// The calibrate stage as `beamscope run` does it (the model chosen, the `peak` objective,
+/// validation at every level, the model orbits at the peak runs), then the report.
+fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) {
+    let (manifest, manifest_path, out, batch) = (&p.manifest, &p.manifest_path, &p.out, &p.batch);
     let ca = CalibrateArgs {
         manifest: manifest_path.clone(),
         out: out.clone(),
@@ -219,7 +255,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         modes: 6,
         model_tolerance: 0.005,
     };
-    calibrate_manifest(&manifest, &out, &ca, batch.rows.clone()).unwrap();
+    calibrate_manifest(manifest, out, &ca, batch.rows.clone()).unwrap();
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap())
             .unwrap();
@@ -252,8 +288,8 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         v05["peak_amplitude_error"].as_f64().unwrap().abs() < 0.02,
         "{v05}"
     );
-    let report = build_report(&manifest, &out, &[], &ReportOptions::default(), |_| {}).unwrap();
-    report_checks::check_report(&out, &manifest, &report);
+    let report = build_report(manifest, out, &[], &ReportOptions::default(), |_| {}).unwrap();
+    report_checks::check_report(out, manifest, &report);
     assert_eq!(report.overlays.len(), 4);
     for v in &report.overlays {
         // <level>_<stem>.overlay.mp4: every recorded frame, in order
@@ -283,12 +319,17 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
             "{bad} not listed among the problems"
         );
     }
+}
 
-    // A run whose footage disappears fails alone; the others keep their results.
+/// A run whose footage disappears fails alone; the others keep their results, and the
+/// report is still written with the failure on the page.
+fn a_run_whose_footage_disappears_fails_alone(p: &Processed) -> Manifest {
+    let (manifest, manifest_path, out, settings) =
+        (&p.manifest, &p.manifest_path, &p.out, &p.settings);
     let victim = manifest.levels[1].runs[0].footage.clone();
     std::fs::remove_file(&victim).unwrap();
-    let reloaded = Manifest::load(&manifest_path).unwrap();
-    let third = process(&reloaded, &out, &settings, |_, _, _| {}).unwrap();
+    let reloaded = Manifest::load(manifest_path).unwrap();
+    let third = process(&reloaded, out, settings, |_, _, _| {}).unwrap();
     let missing = third
         .rows
         .iter()
@@ -307,7 +348,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     // ... and the report is still written, with the failure on the page.
     let report = build_report(
         &reloaded,
-        &out,
+        out,
         &[],
         &ReportOptions {
             overlays: false,
@@ -325,8 +366,13 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     );
     report_checks::check_links(&report.html);
 
-    // calibration.json is one typed document: a field renamed by its writer is a problem
-    // the report names, never a "?" on the page.
+    reloaded
+}
+
+/// calibration.json is one typed document: a field renamed by its writer is a problem the
+/// report names, never a "?" on the page.
+fn a_renamed_calibration_field_is_a_named_problem(p: &Processed, reloaded: &Manifest) {
+    let out = &p.out;
     let cal_path = out.join("calibration.json");
     let text = std::fs::read_to_string(&cal_path).unwrap();
     std::fs::write(
@@ -338,7 +384,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
         overlays: false,
         ..Default::default()
     };
-    let report = build_report(&reloaded, &out, &[], &quiet, |_| {}).unwrap();
+    let report = build_report(reloaded, out, &[], &quiet, |_| {}).unwrap();
     assert!(
         report
             .problems
