@@ -112,5 +112,8 @@ fn extract_one(
         r.scale_source,
         r.outputs.frames_csv.display()
     );
+    for n in &r.footage_notes {
+        eprintln!("beamscope extract: note: {}: {n}", path.display());
+    }
     Ok(())
 }

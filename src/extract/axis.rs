@@ -1,8 +1,8 @@
 //! The rest axis: the direction of the undeformed beam in the image, and +w across it.
 //!
 //! It comes from the clamp block's midline (the camera may be rolled, so the image's
-//! vertical is never assumed): first from a sample of frames spread over the recording,
-//! before tracking, so that every frame is tracked in the right frame; then, once every
+//! vertical is never assumed): first from a sample of frames spread over the recording
+//! (a video's first frames), before tracking, so that every frame is tracked in the right frame; then, once every
 //! frame's midline has been measured during tracking, from all of them.
 
 use super::clamp::ClampGeometry;
@@ -13,8 +13,13 @@ use crate::footage::FrameSource;
 /// Frames of the recording the first estimate of the axis is taken from.
 const BLOCK_SAMPLE_FRAMES: usize = 64;
 
+/// Frames of a video's first estimate: its first frames, read in order (a spread sample
+/// would cost a seek a frame).
+const BLOCK_PREFIX_FRAMES: usize = 16;
+
 /// Sets the setup's axis from the clamp's midline in up to 64 frames spread over the
-/// recording. The block is followed from frame to frame, so each frame's window is right.
+/// recording, or a video's first 16. The block is followed from frame to frame, so each
+/// frame's window is right.
 pub fn axis_from_block_sample(
     src: &mut dyn FrameSource,
     su: &mut Setup,
@@ -23,10 +28,18 @@ pub fn axis_from_block_sample(
     let reference_frame = src.read_frame(su.frame)?;
     let reference = Image::from_frame(&reference_frame);
     let mut frame = reference_frame.clone();
-    let step = (frames / BLOCK_SAMPLE_FRAMES).max(1);
+    let sample: Vec<usize> = if src.sequential() {
+        (0..frames.min(BLOCK_PREFIX_FRAMES)).collect()
+    } else {
+        let step = (frames / BLOCK_SAMPLE_FRAMES).max(1);
+        (0..frames)
+            .step_by(step)
+            .take(BLOCK_SAMPLE_FRAMES)
+            .collect()
+    };
     let mut dirs = Vec::new();
     let mut delta = 0.0;
-    for i in (0..frames).step_by(step).take(BLOCK_SAMPLE_FRAMES) {
+    for i in sample {
         // only the block is looked at: its window, grown by what the three steps below
         // can follow it (each reaches at most the window's own half width further)
         let travel = 3.0 * (su.clamp.block_half_width_px + 12.0);
@@ -38,7 +51,11 @@ pub fn axis_from_block_sample(
         } else {
             Rect::full(width, height)
         };
-        src.read_rows_into(i, r.y0..r.y1, &mut frame)?;
+        match src.read_rows_into(i, r.y0..r.y1, &mut frame) {
+            // a stream shorter than its estimate: the sample is what there is
+            Err(crate::footage::FootageError::EndOfStream { .. }) => break,
+            read => read?,
+        }
         let img = Image::view(&frame, r);
         // follow the block in small steps: frames may be far apart in time
         for _ in 0..3 {

@@ -122,6 +122,8 @@ pub struct Report {
     pub mm_per_px: f64,
     pub scale_source: String,
     pub outputs: Outputs,
+    /// What reading the footage found that its header did not say.
+    pub footage_notes: Vec<String>,
 }
 
 /// Extracts `path` into `out`; `length_note` says where the beam length came from.
@@ -162,14 +164,16 @@ pub fn extract_to_dir(
         v.sort_by(|a, b| a.total_cmp(b));
         Some(v[v.len() / 2])
     };
-    let fps = info.frames as f64 / ex.seconds.max(1e-9);
+    let frames = ex.frames.len();
+    let fps = frames as f64 / ex.seconds.max(1e-9);
+    let footage_warnings: Vec<&String> = info.warnings.iter().chain(&ex.footage_notes).collect();
     let summary = json!({
         "footage": path,
         "format": info.format,
-        "frames": info.frames,
+        "frames": frames,
         "width": info.width,
         "height": info.height,
-        "footage_warnings": info.warnings,
+        "footage_warnings": footage_warnings,
         "method": opts.method,
         "method_note": ex.method_note,
         "method_used": ex.method_used,
@@ -195,7 +199,7 @@ pub fn extract_to_dir(
     )
     .with_context(|| format!("writing {}", outputs.summary_json.display()))?;
     Ok(Report {
-        frames: info.frames,
+        frames,
         ok: count(FrameStatus::Ok),
         low_quality: count(FrameStatus::LowQuality),
         lost: count(FrameStatus::Lost),
@@ -203,5 +207,6 @@ pub fn extract_to_dir(
         mm_per_px: ex.scale.mm_per_px,
         scale_source: ex.scale.source.clone(),
         outputs,
+        footage_notes: ex.footage_notes.clone(),
     })
 }

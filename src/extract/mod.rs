@@ -148,6 +148,9 @@ pub struct Extraction {
     /// Frames searched whole (the first of each decoder's run and every frame the track
     /// was lost on) rather than along the predicted line.
     pub reacquired_frames: usize,
+    /// What reading the footage found that its header did not say (a stream that ended
+    /// before its announced length).
+    pub footage_notes: Vec<String>,
 }
 
 pub(crate) fn median(v: &mut [f64]) -> f64 {
@@ -236,7 +239,10 @@ pub fn extract(
         method: method_used,
         ..opts.clone()
     };
-    let tracked = tracking::track_all(src, &su, opts, &kernels, progress)?;
+    let tracking::Tracking {
+        tracked,
+        stream_end_note,
+    } = tracking::track_all(src, &su, opts, &kernels, progress)?;
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
         None => {
@@ -264,6 +270,7 @@ pub fn extract(
         method_used,
         sigma_px: kernels.sigma,
         reacquired_frames: tracked.iter().filter(|t| t.acquired).count(),
+        footage_notes: stream_end_note.into_iter().collect(),
     })
 }
 

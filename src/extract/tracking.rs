@@ -1,7 +1,10 @@
 //! Tracking: every frame's centreline, followed from the previous frames.
 //!
 //! The recording is cut into a few contiguous chunks tracked in parallel, sharing one
-//! decoder behind a lock. Each chunk acquires the beam once by full-frame detection
+//! decoder behind a lock; a video, whose reads out of order cost seeks, is tracked as one
+//! chunk, read once in order while its helper decodes ahead. Where the frame count is the
+//! container's estimate, the recording ends where decoding stops, and every frame before
+//! that is kept. Each chunk acquires the beam once by full-frame detection
 //! ([`super::ridge::detect_all`], or Canny's edges) and then searches only along the
 //! normals of the centreline predicted from its previous three frames: the tangent angles
 //! are extrapolated in time and integrated from the root, so the prediction keeps the
@@ -16,7 +19,7 @@ use super::centreline;
 use super::image::{Image, Kernels, Rect};
 use super::ridge::{self, detect_all};
 use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
-use crate::footage::{Frame, FrameSource, MappedFrames, Pixels};
+use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, Pixels};
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::ops::Range;
@@ -518,6 +521,13 @@ struct Plan {
     region: Option<Rect>,
 }
 
+/// Every frame's track, and where the stream ended if not where its header said.
+pub struct Tracking {
+    pub tracked: Vec<Tracked>,
+    /// Decoding stopped before (or after) the container's estimate: a note saying where.
+    pub stream_end_note: Option<String>,
+}
+
 /// Tracks every frame of `src` with the setup's polarity, clamp and axis. `progress` is
 /// called with (frames done, frames) every 64 frames.
 pub fn track_all(
@@ -526,15 +536,18 @@ pub fn track_all(
     opts: &ExtractOptions,
     k: &Kernels,
     mut progress: impl FnMut(usize, usize) + Send,
-) -> Result<Vec<Tracked>, ExtractError> {
+) -> Result<Tracking, ExtractError> {
     let (width, height, frames) = (src.info().width, src.info().height, src.info().frames);
+    let (sequential, open_ended) = (src.sequential(), src.frame_count_is_estimate());
     let (w, h) = (width as f64, height as f64);
     let reach_px = match opts.mm_per_px {
         Some(s) => 1.15 * opts.length_mm / s,
         None => (w * w + h * h).sqrt(),
     };
     let threads = rayon::current_num_threads().max(1);
-    let chunks = if opts.chunks > 0 {
+    let chunks = if sequential {
+        1
+    } else if opts.chunks > 0 {
         opts.chunks
     } else {
         threads.min((frames / 150).max(1))
@@ -549,19 +562,55 @@ pub fn track_all(
             (progress.lock().unwrap())(d, frames);
         }
     };
-    let results: Vec<Result<Vec<Tracked>, ExtractError>> = (0..chunks)
+    let results: Vec<Result<Chunk, ExtractError>> = (0..chunks)
         .into_par_iter()
         .map(|c| {
             let mut tr = Tracker::new(su, opts, k.clone(), reach_px);
-            let own = c * per..((c + 1) * per).min(frames);
-            track_chunk(&mut tr, own, &shared, &report_done)
+            // an estimated count does not bound the last chunk: decoding does
+            let end = if open_ended && c == chunks - 1 {
+                usize::MAX
+            } else {
+                ((c + 1) * per).min(frames)
+            };
+            track_chunk(&mut tr, c * per..end, &shared, &report_done)
         })
         .collect();
     let mut tracked = Vec::with_capacity(frames);
+    let mut stream_end = None;
     for r in results {
-        tracked.extend(r?);
+        let chunk = r?;
+        tracked.extend(chunk.tracked);
+        if let Some(end) = chunk.stream_end {
+            stream_end = Some(end);
+            break;
+        }
     }
-    Ok(tracked)
+    if tracked.is_empty() {
+        return Err(ExtractError::Invalid(
+            shared.lock().unwrap().info().path.display().to_string(),
+            "not one frame could be read".into(),
+        ));
+    }
+    let decoded = tracked.len();
+    let stream_end_note = match stream_end {
+        Some(_) if decoded != frames => Some(format!(
+            "the container announced {frames} frames; decoding ended after {decoded}, and all {decoded} are kept"
+        )),
+        _ if open_ended && decoded != frames => Some(format!(
+            "the container announced {frames} frames; {decoded} decoded"
+        )),
+        _ => None,
+    };
+    Ok(Tracking {
+        tracked,
+        stream_end_note,
+    })
+}
+
+/// One chunk's frames, and the index where the stream ended inside it.
+struct Chunk {
+    tracked: Vec<Tracked>,
+    stream_end: Option<usize>,
 }
 
 /// Tracks the frames `own` in order. One frame buffer per chunk, reused: only the region
@@ -571,12 +620,18 @@ fn track_chunk(
     own: Range<usize>,
     shared: &Mutex<Box<dyn FrameSource>>,
     report_done: &(dyn Fn() + Sync),
-) -> Result<Vec<Tracked>, ExtractError> {
+) -> Result<Chunk, ExtractError> {
     let (width, height) = {
         let src = shared.lock().unwrap();
         (src.info().width, src.info().height)
     };
-    let mut out = Vec::with_capacity(own.len());
+    let mut out = Vec::with_capacity(own.len().min(1 << 16));
+    // the end of a stream whose length was an estimate stops the chunk; any other error
+    // is the recording's
+    let ended = |e: FootageError| match e {
+        FootageError::EndOfStream { index, .. } => Ok(index),
+        e => Err(ExtractError::from(e)),
+    };
     let mut frame = Frame {
         index: 0,
         time_s: None,
@@ -594,6 +649,7 @@ fn track_chunk(
             // the old window goes before the next is mapped
             drop(window.take());
             let next = i..(i + MAPPED_WINDOW_FRAMES).min(own.end);
+            // (formats that map have exact counts: own.end is finite for them)
             window = shared.lock().unwrap().map_frames(next).transpose()?;
         }
         if let Some((w, px)) = window.as_ref().and_then(|w| Some((w, w.pixels(i)?))) {
@@ -607,19 +663,31 @@ fn track_chunk(
         }
         let mut tracked = None;
         if let Some(r) = plan.region {
-            shared
+            let read = shared
                 .lock()
                 .unwrap()
-                .read_rows_into(i, r.y0..r.y1, &mut frame)?;
+                .read_rows_into(i, r.y0..r.y1, &mut frame);
+            if let Err(e) = read {
+                return ended(e).map(|end| Chunk {
+                    tracked: out,
+                    stream_end: Some(end),
+                });
+            }
             tracked = tr.frame(i, &Image::view(&frame, r), &plan);
         }
         let tracked = match tracked {
             Some(t) => t,
             None => {
-                shared
+                let read = shared
                     .lock()
                     .unwrap()
-                    .read_rows_into(i, 0..height, &mut frame)?;
+                    .read_rows_into(i, 0..height, &mut frame);
+                if let Err(e) = read {
+                    return ended(e).map(|end| Chunk {
+                        tracked: out,
+                        stream_end: Some(end),
+                    });
+                }
                 tr.frame(i, &Image::from_frame(&frame), &plan)
                     .expect("a whole frame is always tracked")
             }
@@ -627,5 +695,8 @@ fn track_chunk(
         out.push(tracked);
         report_done();
     }
-    Ok(out)
+    Ok(Chunk {
+        tracked: out,
+        stream_end: None,
+    })
 }

@@ -45,6 +45,14 @@ pub enum FootageError {
         index: usize,
         frames: usize,
     },
+    /// Decoding stopped at frame `index` of a stream whose length was an estimate: frames
+    /// before it are whole, and the stream ends there.
+    #[error("{path}: the stream ends after {index} frames (the container announced {announced})")]
+    EndOfStream {
+        path: PathBuf,
+        index: usize,
+        announced: usize,
+    },
     #[error("{path}: frame {index}: {reason}")]
     BadFrame {
         path: PathBuf,
@@ -76,6 +84,15 @@ pub type Result<T> = std::result::Result<T, FootageError>;
 pub enum Pixels {
     U8(Vec<u8>),
     U16(Vec<u16>),
+}
+
+impl Pixels {
+    pub fn bytes_per_px(&self) -> usize {
+        match self {
+            Pixels::U8(_) => 1,
+            Pixels::U16(_) => 2,
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -149,6 +166,16 @@ pub trait FrameSource: Send {
         let _ = rows;
         *into = self.read_frame(index)?;
         Ok(())
+    }
+    /// Whether reads out of order cost a seek (video files): such footage is read once, in
+    /// order, by one reader, and random access is kept for the rare single frame.
+    fn sequential(&self) -> bool {
+        false
+    }
+    /// Whether `info().frames` is only the container's estimate: the stream then ends where
+    /// decoding stops ([`FootageError::EndOfStream`]), before or after it.
+    fn frame_count_is_estimate(&self) -> bool {
+        false
     }
     /// Overrides (or supplies) the recording rate; returns a note when it contradicts the header.
     fn set_recording_rate(&mut self, fps: f64) -> Option<String>;

@@ -221,8 +221,10 @@ pub fn render_experiment(
                 let footage = match spec.scene.format {
                     super::OutputFormat::Png => dir.join(format!("{stem}_png")),
                     super::OutputFormat::Tiff => dir.join(format!("{stem}_tif")),
-                    super::OutputFormat::Mkv => dir.join(format!("{stem}.mkv")),
-                    _ => dir.join(format!("{stem}.mraw")),
+                    f => match f.video_codec() {
+                        Some(c) => dir.join(format!("{stem}.{}", c.extension())),
+                        None => dir.join(format!("{stem}.mraw")),
+                    },
                 };
                 Run {
                     id: format!("{}/{stem}", lv.name),

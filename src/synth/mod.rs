@@ -225,6 +225,23 @@ pub enum OutputFormat {
     /// Lossless FFV1 in Matroska, through OpenCV (8-bit grey). The container's rate is the
     /// recording rate rounded by the muxer; readers must take the rate from elsewhere.
     Mkv,
+    /// H.264 in MP4 (libx264's defaults: lossy, a key frame every 250 frames), as phones
+    /// and camera software export.
+    Mp4,
+    /// Motion JPEG in AVI: every frame its own JPEG.
+    Avi,
+}
+
+impl OutputFormat {
+    /// The video codec of the video formats (None for MRAW and image sequences).
+    pub fn video_codec(self) -> Option<Codec> {
+        match self {
+            OutputFormat::Mkv => Some(Codec::Ffv1),
+            OutputFormat::Mp4 => Some(Codec::H264),
+            OutputFormat::Avi => Some(Codec::Mjpeg),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -500,9 +517,12 @@ impl<'a> Renderer<'a> {
         };
         let (light, dark) = (o.light_dn as f32, o.dark_dn as f32);
         let (bits, scale, max) = match s.format {
-            OutputFormat::Mraw8 | OutputFormat::Png | OutputFormat::Tiff | OutputFormat::Mkv => {
-                (8, 1.0f32, 255.0f32)
-            }
+            OutputFormat::Mraw8
+            | OutputFormat::Png
+            | OutputFormat::Tiff
+            | OutputFormat::Mkv
+            | OutputFormat::Mp4
+            | OutputFormat::Avi => (8, 1.0f32, 255.0f32),
             OutputFormat::Mraw12 | OutputFormat::Mraw16 => (12, 16.0, 4095.0),
         };
         // round half away from zero, then clamp: written out because f32::round is a
@@ -665,12 +685,13 @@ fn open_sink(scene: &Scene, out_dir: &Path, stem: &Path) -> anyhow::Result<Sink>
             out_dir.join(format!("{}_tif", scene.name)),
             ImageFormat::Tiff,
         ),
-        OutputFormat::Mkv => {
-            let path = out_dir.join(format!("{}.mkv", scene.name));
+        OutputFormat::Mkv | OutputFormat::Mp4 | OutputFormat::Avi => {
+            let codec = scene.format.video_codec().expect("a video format");
+            let path = out_dir.join(format!("{}.{}", scene.name, codec.extension()));
             // Muxers mangle rates above 1000 fps; the playback rate is only for viewing.
             let playback = scene.camera.fps.min(1000.0);
             Sink::Video(
-                VideoWriter::create(&path, Codec::Ffv1, playback, w, h, false)?,
+                VideoWriter::create(&path, codec, playback, w, h, false)?,
                 path,
             )
         }

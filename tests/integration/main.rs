@@ -9,3 +9,4 @@ mod footage;
 mod header_mutations;
 mod report_checks;
 mod synth;
+mod video;

@@ -18,20 +18,29 @@
 pub mod opencv;
 pub mod wire;
 
-use super::{apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource};
+use super::{apply_rate, time_of, FootageError, FootageInfo, Frame, FrameSource};
 use super::{Pixels, Result};
+use std::collections::VecDeque;
 use std::ffi::OsString;
 use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
+use std::time::Duration;
 
 /// Which codec a [`VideoWriter`] uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Codec {
     /// Lossless FFV1 (MKV): for footage that will be measured again.
     Ffv1,
-    /// MPEG-4 part 2 (`mp4v`): small files for viewing overlays.
+    /// MPEG-4 part 2 (`mp4v`): small files most players take, but no browser.
     Mp4v,
+    /// H.264 (`avc1`, through libx264) in MP4: what browsers play.
+    H264,
+    /// VP9 in WebM: what browsers play where no H.264 encoder is installed.
+    Vp9,
+    /// Motion JPEG in AVI: every frame a key frame, as some cameras export.
+    Mjpeg,
 }
 
 impl Codec {
@@ -39,16 +48,58 @@ impl Codec {
         match self {
             Codec::Ffv1 => "ffv1",
             Codec::Mp4v => "mp4v",
+            Codec::H264 => "h264",
+            Codec::Vp9 => "vp9",
+            Codec::Mjpeg => "mjpeg",
         }
     }
 
     fn from_name(s: &str) -> Option<Codec> {
-        match s {
-            "ffv1" => Some(Codec::Ffv1),
-            "mp4v" => Some(Codec::Mp4v),
-            _ => None,
+        [
+            Codec::Ffv1,
+            Codec::Mp4v,
+            Codec::H264,
+            Codec::Vp9,
+            Codec::Mjpeg,
+        ]
+        .into_iter()
+        .find(|c| c.name() == s)
+    }
+
+    /// The file extension of the container this codec is written in.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Codec::Ffv1 => "mkv",
+            Codec::Mp4v | Codec::H264 => "mp4",
+            Codec::Vp9 => "webm",
+            Codec::Mjpeg => "avi",
         }
     }
+
+    /// The MIME type a web page declares for it.
+    pub fn mime(self) -> &'static str {
+        match self {
+            Codec::Ffv1 => "video/x-matroska",
+            Codec::Mp4v => "video/mp4",
+            Codec::H264 => "video/mp4; codecs=\"avc1.42E01E\"",
+            Codec::Vp9 => "video/webm; codecs=\"vp9\"",
+            Codec::Mjpeg => "video/x-msvideo",
+        }
+    }
+}
+
+/// Where a video is written until it is whole: a hidden name beside the final one, keeping
+/// its extension (OpenCV picks the container from it).
+pub fn partial_path(path: &Path) -> PathBuf {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "mkv".into());
+    let stem = path
+        .file_stem()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{stem}.partial.{ext}"))
 }
 
 /// The helper's file name.
@@ -75,18 +126,58 @@ fn helper_program() -> Option<PathBuf> {
     beside.chain(on_path).find(|p| p.is_file())
 }
 
-/// A running helper and its pipes.
+/// How long the client waits for any one answer of the helper before it gives the video up
+/// as hung: long enough for a seek in a long file without a seek index, short enough that
+/// a decoder stuck on a crafted file ends in an error. `BEAMSCOPE_VIDEO_TIMEOUT_S` overrides.
+const DEFAULT_TIMEOUT_S: f64 = 120.0;
+
+/// What a [`VideoFile`] keeps of the frames it read last: enough for extraction's first
+/// frames (setup reads 5, the axis 16) at 1024² in 8 bits, and one frame of any size.
+const RECENT_FRAMES_BYTES: usize = 24 << 20;
+const RECENT_FRAMES_MAX: usize = 20;
+
+/// Frames a sequential reader asks for ahead of the one it is reading, so that the helper
+/// decodes the next frames while the caller works on this one.
+const READ_AHEAD_FRAMES: usize = 8;
+
+fn helper_timeout() -> Duration {
+    let s = std::env::var("BEAMSCOPE_VIDEO_TIMEOUT_S")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .unwrap_or(DEFAULT_TIMEOUT_S);
+    Duration::from_secs_f64(s)
+}
+
+/// One answer of the helper, as its reading thread delivers it.
+enum Reply {
+    Ok(String),
+    Frame(wire::FrameHeader, Vec<u8>),
+    Err(FootageError),
+    /// The pipe broke or the helper exited.
+    Gone(std::io::Error),
+}
+
+/// A running helper and its pipes. A thread reads its answers as they come, so that the
+/// helper never waits on a full pipe while the client works, and so that a helper that
+/// stops answering is noticed after the timeout rather than waited on for ever.
 struct Helper {
     child: Child,
     to: Option<BufWriter<ChildStdin>>,
-    from: BufReader<ChildStdout>,
+    replies: Option<Receiver<Reply>>,
     /// The video it works on, for errors.
     path: PathBuf,
+    timeout: Duration,
 }
 
 impl Helper {
     fn start(path: &Path, args: Vec<OsString>) -> Result<Helper> {
-        let program = helper_program().ok_or_else(|| FootageError::Unsupported {
+        Self::start_program(None, path, args)
+    }
+
+    fn start_program(program: Option<&Path>, path: &Path, args: Vec<OsString>) -> Result<Helper> {
+        let program = program.map(Path::to_path_buf).or_else(helper_program);
+        let program = program.ok_or_else(|| FootageError::Unsupported {
             path: path.to_path_buf(),
             reason: format!(
                 "video files are decoded and encoded by the helper program {HELPER}, which is not beside {} nor on PATH (it is built with beamscope: cargo build --release)",
@@ -110,15 +201,25 @@ impl Helper {
             })?;
         let to = child.stdin.take().map(BufWriter::new);
         let from = BufReader::new(child.stdout.take().expect("piped stdout"));
+        let (send, replies) = sync_channel(READ_AHEAD_FRAMES + 1);
+        let video = path.to_path_buf();
+        std::thread::Builder::new()
+            .name(format!("{HELPER} reader"))
+            .spawn(move || read_replies(from, &video, send))
+            .map_err(|e| FootageError::Unsupported {
+                path: path.to_path_buf(),
+                reason: format!("could not start the thread reading the video helper: {e}"),
+            })?;
         Ok(Helper {
             child,
             to,
-            from,
+            replies: Some(replies),
             path: path.to_path_buf(),
+            timeout: helper_timeout(),
         })
     }
 
-    fn broken(&self, what: std::io::Error) -> FootageError {
+    fn broken(&self, what: impl std::fmt::Display) -> FootageError {
         FootageError::Unsupported {
             path: self.path.clone(),
             reason: format!("the video helper {HELPER} stopped answering: {what}"),
@@ -127,7 +228,7 @@ impl Helper {
 
     fn send(&mut self, line: &str, payload: &[u8]) -> Result<()> {
         let Some(to) = self.to.as_mut() else {
-            return Err(self.broken(std::io::Error::other("its input is closed")));
+            return Err(self.broken("its input is closed"));
         };
         let sent = writeln!(to, "{line}")
             .and_then(|_| to.write_all(payload))
@@ -135,34 +236,120 @@ impl Helper {
         sent.map_err(|e| self.broken(e))
     }
 
-    /// The fields of an `ok` reply, or the helper's error as it would have been raised here.
-    fn reply(&mut self) -> Result<String> {
-        match wire::read_reply(&mut self.from) {
-            Ok(Some(Ok(fields))) => Ok(fields),
-            Ok(Some(Err(json))) => Err(match serde_json::from_str::<wire::WireError>(&json) {
-                Ok(e) => e.into(),
-                Err(_) => self.broken(std::io::Error::other(json)),
-            }),
-            Ok(None) => Err(self.broken(std::io::Error::other("it exited"))),
-            Err(e) => Err(self.broken(e)),
+    /// The next answer; a helper silent for the timeout is killed, and the error says so.
+    fn next(&mut self, waiting_for: &str) -> Result<Reply> {
+        let Some(replies) = self.replies.as_ref() else {
+            return Err(self.broken("it was stopped after an earlier failure"));
+        };
+        match replies.recv_timeout(self.timeout) {
+            Ok(Reply::Gone(e)) => Err(self.broken(e)),
+            Ok(r) => Ok(r),
+            Err(RecvTimeoutError::Disconnected) => Err(self.broken("it exited")),
+            Err(RecvTimeoutError::Timeout) => {
+                self.stop();
+                Err(FootageError::Unsupported {
+                    path: self.path.clone(),
+                    reason: format!(
+                        "the video helper gave no answer for {:.0} s while {waiting_for}: the decoder hangs on this file (stopped; BEAMSCOPE_VIDEO_TIMEOUT_S sets the wait)",
+                        self.timeout.as_secs_f64()
+                    ),
+                })
+            }
+        }
+    }
+
+    /// The fields of an `ok` answer, or the helper's error as it would have been raised here.
+    fn reply(&mut self, waiting_for: &str) -> Result<String> {
+        match self.next(waiting_for)? {
+            Reply::Ok(fields) => Ok(fields),
+            Reply::Err(e) => Err(e),
+            Reply::Frame(..) => Err(self.broken("a frame came where none was asked for")),
+            Reply::Gone(e) => Err(self.broken(e)),
+        }
+    }
+
+    /// Kills the helper: nothing it was doing is wanted.
+    fn stop(&mut self) {
+        drop(self.to.take());
+        drop(self.replies.take());
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The helper's answers, read as they come: the reading thread of [`Helper`]. It ends when
+/// the helper's output closes or the client has gone.
+fn read_replies(mut from: BufReader<ChildStdout>, path: &Path, send: SyncSender<Reply>) {
+    loop {
+        let reply = match wire::read_reply(&mut from) {
+            Ok(Some(wire::ReplyLine::Ok(fields))) => Reply::Ok(fields),
+            Ok(Some(wire::ReplyLine::Frame(h))) => {
+                let mut bytes = vec![0u8; h.payload_len()];
+                match from.read_exact(&mut bytes) {
+                    Ok(()) => Reply::Frame(h, bytes),
+                    Err(e) => Reply::Gone(e),
+                }
+            }
+            Ok(Some(wire::ReplyLine::Err(json))) => {
+                match serde_json::from_str::<wire::WireError>(&json) {
+                    Ok(e) => Reply::Err(e.into()),
+                    Err(_) => Reply::Err(FootageError::Unsupported {
+                        path: path.to_path_buf(),
+                        reason: format!("the video helper said {json:?}"),
+                    }),
+                }
+            }
+            Ok(None) => Reply::Gone(std::io::Error::other("it exited")),
+            Err(e) => Reply::Gone(e),
+        };
+        let last = matches!(reply, Reply::Gone(_));
+        if send.send(reply).is_err() || last {
+            return;
         }
     }
 }
 
 impl Drop for Helper {
     fn drop(&mut self) {
-        // End of input tells the helper to stop (abandoning an unfinished video); waiting
-        // means its files are settled when this returns.
+        self.close_and_wait();
+    }
+}
+
+impl Helper {
+    /// End of input tells the helper to stop (abandoning an unfinished video); waiting
+    /// means its files are settled when this returns. A helper that does not end within a
+    /// few seconds is stuck, and killed.
+    fn close_and_wait(&mut self) {
         drop(self.to.take());
+        drop(self.replies.take());
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        while std::time::Instant::now() < deadline {
+            match self.child.try_wait() {
+                Ok(Some(_)) | Err(_) => return,
+                Ok(None) => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
+        let _ = self.child.kill();
         let _ = self.child.wait();
     }
 }
 
-/// A video file, decoded by the helper.
+/// A video file, decoded by the helper. Read in order, the helper decodes a few frames
+/// ahead of the caller; out of order, the frames asked for ahead are drained and the helper
+/// seeks (or steps forward) to the new one.
 pub struct VideoFile {
     info: FootageInfo,
     container_rate_hz: Option<f64>,
     helper: Helper,
+    /// Frames asked for and not yet read, in the order asked.
+    requested: VecDeque<usize>,
+    /// The frames read last, newest at the back, up to [`RECENT_FRAMES_BYTES`]: a caller that
+    /// reads a frame again (the tracker, when the part it read was not enough; extraction,
+    /// whose setup and axis read the first frames before tracking reads them all) gets it
+    /// without a second decode.
+    recent: VecDeque<Frame>,
+    /// The first index past the stream's end, once decoding has stopped.
+    end: Option<usize>,
 }
 
 impl VideoFile {
@@ -174,13 +361,15 @@ impl VideoFile {
             ));
         }
         let mut helper = Helper::start(path, vec!["read".into(), path.as_os_str().into()])?;
-        let fields = helper.reply()?;
-        let opened: wire::Opened =
-            serde_json::from_str(&fields).map_err(|e| helper.broken(std::io::Error::other(e)))?;
+        let fields = helper.reply("opening the video")?;
+        let opened: wire::Opened = serde_json::from_str(&fields).map_err(|e| helper.broken(e))?;
         Ok(VideoFile {
             info: opened.info,
             container_rate_hz: opened.container_rate_hz,
             helper,
+            requested: VecDeque::new(),
+            recent: VecDeque::new(),
+            end: None,
         })
     }
 
@@ -188,38 +377,61 @@ impl VideoFile {
     pub fn container_rate_hz(&self) -> Option<f64> {
         self.container_rate_hz
     }
-}
 
-impl FrameSource for VideoFile {
-    fn info(&self) -> &FootageInfo {
-        &self.info
+    /// What the helper's decoder has done so far: (seeks, frames decoded, reopens).
+    pub fn decoder_stats(&mut self) -> Result<(usize, usize, usize)> {
+        self.drain()?;
+        self.helper.send("stats", &[])?;
+        let fields = self.helper.reply("asking for the decoder's counts")?;
+        let v: Vec<usize> = fields
+            .split_whitespace()
+            .filter_map(|v| v.parse().ok())
+            .collect();
+        match v[..] {
+            [seeks, decoded, reopens] => Ok((seeks, decoded, reopens)),
+            _ => Err(self.helper.broken(format!("stats {fields:?}"))),
+        }
     }
 
-    fn read_frame(&mut self, index: usize) -> Result<Frame> {
-        check_index(&self.info, index)?;
-        self.helper.send(&format!("frame {index}"), &[])?;
-        let fields = self.helper.reply()?;
-        let bad = |h: &Helper| h.broken(std::io::Error::other(format!("frame header {fields:?}")));
-        let f: Vec<usize> = fields
-            .split_whitespace()
-            .map(|v| v.parse::<usize>())
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|_| bad(&self.helper))?;
-        let [width, height, bit_depth, bytes_per_px] = f[..] else {
-            return Err(bad(&self.helper));
-        };
-        if width != self.info.width
-            || height != self.info.height
-            || !(1..=2).contains(&bytes_per_px)
-        {
-            return Err(bad(&self.helper));
+    /// Reads and drops the answers to frames asked for ahead.
+    fn drain(&mut self) -> Result<()> {
+        while let Some(index) = self.requested.pop_front() {
+            self.receive(index)?;
         }
-        let mut bytes = vec![0u8; width * height * bytes_per_px];
-        self.helper
-            .from
-            .read_exact(&mut bytes)
-            .map_err(|e| self.helper.broken(e))?;
-        let pixels = if bytes_per_px == 1 {
+        Ok(())
+    }
+
+    fn ask(&mut self, index: usize) -> Result<()> {
+        self.helper.send(&format!("frame {index}"), &[])?;
+        self.requested.push_back(index);
+        Ok(())
+    }
+
+    /// The answer to the request for frame `index` (the oldest one outstanding).
+    fn receive(&mut self, index: usize) -> Result<Frame> {
+        let reply = self.helper.next(&format!("decoding frame {index}"))?;
+        let (h, bytes) = match reply {
+            Reply::Frame(h, bytes) => (h, bytes),
+            Reply::Err(e) => {
+                if let FootageError::EndOfStream { index: end, .. } = e {
+                    self.end = Some(end);
+                }
+                return Err(e);
+            }
+            Reply::Ok(f) => return Err(self.helper.broken(format!("frame header {f:?}"))),
+            Reply::Gone(e) => return Err(self.helper.broken(e)),
+        };
+        if h.width != self.info.width || h.height != self.info.height {
+            return Err(FootageError::BadFrame {
+                path: self.info.path.clone(),
+                index,
+                reason: format!(
+                    "frame is {}×{}, the container says {}×{}",
+                    h.width, h.height, self.info.width, self.info.height
+                ),
+            });
+        }
+        let pixels = if h.bytes_per_px == 1 {
             Pixels::U8(bytes)
         } else {
             Pixels::U16(
@@ -232,11 +444,67 @@ impl FrameSource for VideoFile {
         Ok(Frame {
             index,
             time_s: time_of(index, self.info.recording_rate_hz),
-            width,
-            height,
-            bit_depth: bit_depth as u32,
+            width: h.width,
+            height: h.height,
+            bit_depth: h.bit_depth,
             pixels,
         })
+    }
+}
+
+impl FrameSource for VideoFile {
+    fn info(&self) -> &FootageInfo {
+        &self.info
+    }
+
+    fn sequential(&self) -> bool {
+        true
+    }
+
+    fn frame_count_is_estimate(&self) -> bool {
+        true
+    }
+
+    fn read_frame(&mut self, index: usize) -> Result<Frame> {
+        if let Some(end) = self.end.filter(|&e| index >= e) {
+            return Err(FootageError::EndOfStream {
+                path: self.info.path.clone(),
+                index: end,
+                announced: self.info.frames,
+            });
+        }
+        if let Some(f) = self.recent.iter().find(|f| f.index == index) {
+            return Ok(f.clone());
+        }
+        let in_order = self.recent.back().is_some_and(|f| f.index + 1 == index);
+        if self.requested.front() != Some(&index) {
+            // out of order: what was asked for ahead is not wanted (its errors neither)
+            while let Some(i) = self.requested.pop_front() {
+                match self.receive(i) {
+                    Ok(_) | Err(FootageError::EndOfStream { .. }) => {}
+                    Err(e) => return Err(e),
+                }
+            }
+            self.ask(index)?;
+        }
+        if in_order || index == 0 {
+            while self.requested.len() <= READ_AHEAD_FRAMES {
+                let next = self.requested.back().map_or(index, |&i| i + 1);
+                if self.end.is_some_and(|e| next >= e) {
+                    break;
+                }
+                self.ask(next)?;
+            }
+        }
+        self.requested.pop_front();
+        let frame = self.receive(index)?;
+        let bytes = self.info.width * self.info.height * frame.pixels.bytes_per_px();
+        let keep = (RECENT_FRAMES_BYTES / bytes.max(1)).clamp(1, RECENT_FRAMES_MAX);
+        while self.recent.len() >= keep {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(frame.clone());
+        Ok(frame)
     }
 
     fn set_recording_rate(&mut self, fps: f64) -> Option<String> {
@@ -254,7 +522,9 @@ impl FrameSource for VideoFile {
     }
 }
 
-/// Streams frames into a video file at a chosen playback rate, encoded by the helper.
+/// Streams frames into a video file at a chosen playback rate, encoded by the helper. A
+/// writer that fails or is dropped unfinished leaves nothing under the final name, and
+/// removes the partial file even where the helper died before it could.
 pub struct VideoWriter {
     helper: Helper,
     final_path: PathBuf,
@@ -262,6 +532,17 @@ pub struct VideoWriter {
     height: usize,
     colour: bool,
     frames: usize,
+    finished: bool,
+}
+
+impl Drop for VideoWriter {
+    fn drop(&mut self) {
+        if !self.finished {
+            // the helper first (it removes its own partial file), then what it left
+            self.helper.close_and_wait();
+            let _ = std::fs::remove_file(partial_path(&self.final_path));
+        }
+    }
 }
 
 impl VideoWriter {
@@ -274,6 +555,18 @@ impl VideoWriter {
         height: usize,
         colour: bool,
     ) -> Result<Self> {
+        Self::create_using(None, path, codec, playback_fps, (width, height), colour)
+    }
+
+    /// As [`VideoWriter::create`], with the helper program given (None: found as usual).
+    pub fn create_using(
+        helper: Option<&Path>,
+        path: &Path,
+        codec: Codec,
+        playback_fps: f64,
+        (width, height): (usize, usize),
+        colour: bool,
+    ) -> Result<Self> {
         let args: Vec<OsString> = vec![
             "write".into(),
             path.as_os_str().into(),
@@ -283,8 +576,8 @@ impl VideoWriter {
             height.to_string().into(),
             (colour as u8).to_string().into(),
         ];
-        let mut helper = Helper::start(path, args)?;
-        helper.reply()?;
+        let mut helper = Helper::start_program(helper, path, args)?;
+        helper.reply("creating the video")?;
         Ok(VideoWriter {
             helper,
             final_path: path.to_path_buf(),
@@ -292,6 +585,7 @@ impl VideoWriter {
             height,
             colour,
             frames: 0,
+            finished: false,
         })
     }
 
@@ -306,7 +600,8 @@ impl VideoWriter {
             });
         }
         self.helper.send(&format!("frame {}", bytes.len()), bytes)?;
-        self.helper.reply()?;
+        self.helper
+            .reply(&format!("encoding frame {}", self.frames))?;
         self.frames += 1;
         Ok(())
     }
@@ -322,14 +617,17 @@ impl VideoWriter {
         }
     }
 
-    /// Closes the container and moves it to its final name.
+    /// Closes the container, checks that every frame written reads back, and moves it to its
+    /// final name.
     pub fn finish(mut self) -> Result<usize> {
         self.helper.send("finish", &[])?;
-        let fields = self.helper.reply()?;
-        fields.trim().parse().map_err(|_| {
-            self.helper
-                .broken(std::io::Error::other(format!("finish {fields:?}")))
-        })
+        let fields = self.helper.reply("closing the video")?;
+        let frames = fields
+            .trim()
+            .parse()
+            .map_err(|_| self.helper.broken(format!("finish {fields:?}")))?;
+        self.finished = true;
+        Ok(frames)
     }
 }
 
@@ -347,6 +645,7 @@ pub fn to_u8(frame: &Frame) -> Vec<u8> {
 /// The helper's side: `beamscope-video read PATH` or `beamscope-video write …` (see
 /// [`wire`]), serving one client over standard input and output until its input ends.
 pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
+    watch_parent();
     let stdin = std::io::stdin().lock();
     let stdout = std::io::stdout().lock();
     let (mut input, mut output) = (BufReader::new(stdin), BufWriter::new(stdout));
@@ -356,6 +655,19 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
         .collect();
     let served = match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
         ["read", path] => opencv::serve_read(Path::new(path), &mut input, &mut output),
+        ["decode-rate", path] => {
+            // the benchmark's yardstick: OpenCV alone, a read() loop over the whole file
+            return match opencv::decode_rate(Path::new(path)) {
+                Ok((frames, seconds)) => {
+                    println!("{{\"frames\": {frames}, \"seconds\": {seconds:.4}}}");
+                    std::process::ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("{HELPER}: {e}");
+                    std::process::ExitCode::FAILURE
+                }
+            };
+        }
         ["write", path, codec, fps, width, height, colour] => {
             let parsed = (
                 Codec::from_name(codec),
@@ -388,6 +700,25 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         // the client has gone: nothing to tell it
         Err(_) => std::process::ExitCode::FAILURE,
+    }
+}
+
+/// Ends the helper within a tenth of a second of its parent's death, whatever it is doing:
+/// a decoder busy on a long seek would otherwise read its closed input only when done, and
+/// a killed beamscope would leave it running at full CPU. A write abandoned this way leaves
+/// only its partial file, which the next write of that name replaces.
+fn watch_parent() {
+    #[cfg(unix)]
+    {
+        let parent = std::os::unix::process::parent_id();
+        let _ = std::thread::Builder::new()
+            .name("parent watch".into())
+            .spawn(move || loop {
+                std::thread::sleep(Duration::from_millis(100));
+                if std::os::unix::process::parent_id() != parent {
+                    std::process::exit(3);
+                }
+            });
     }
 }
 

@@ -24,21 +24,46 @@ fn cv_error(path: &Path, what: &str, e: opencv::Error) -> FootageError {
     }
 }
 
+/// Frames the decoder steps forward through rather than seek over: decoding a few dozen
+/// frames costs less than a seek, which in a file without a seek index costs about a second.
+const STEP_FORWARD_FRAMES: usize = 96;
+
 /// A video file decoded by OpenCV.
 pub struct OpenCvReader {
     info: FootageInfo,
     capture: videoio::VideoCapture,
     /// The index the decoder will return next without seeking.
     next_index: usize,
+    /// The first index that did not decode, once decoding has stopped.
+    end: Option<usize>,
     container_rate_hz: Option<f64>,
     scratch: Mat,
+    /// Frame 0, decoded at opening, until it is asked for (a second decode would reopen).
+    first: Option<Frame>,
+    /// What the decoder has done: seeks, frames decoded (or stepped over), reopens.
+    pub stats: DecoderStats,
+}
+
+/// Counts of the decoder's work, for checking that a file was read once, in order.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DecoderStats {
+    pub seeks: usize,
+    pub decoded: usize,
+    pub reopens: usize,
+}
+
+fn open_capture(path: &Path) -> opencv::Result<videoio::VideoCapture> {
+    videoio::VideoCapture::from_file(path.as_os_str(), videoio::CAP_FFMPEG)
 }
 
 impl OpenCvReader {
-    /// Opens `path` (the client has checked that it is a file).
+    /// Opens `path` (the client has checked that it is a file). Only the first frame is
+    /// decoded: a container's frame count is an estimate, and confirming it would cost a
+    /// seek to the end (minutes in a long file without a seek index, forever in a file whose
+    /// duration lies); the stream's true end is where decoding stops.
     pub fn open(path: &Path) -> Result<Self> {
-        let capture = videoio::VideoCapture::from_file(path.as_os_str(), videoio::CAP_FFMPEG)
-            .map_err(|e| cv_error(path, "OpenCV could not open the video", e))?;
+        let capture =
+            open_capture(path).map_err(|e| cv_error(path, "OpenCV could not open the video", e))?;
         let opened = capture
             .is_opened()
             .map_err(|e| cv_error(path, "OpenCV could not open the video", e))?;
@@ -65,12 +90,21 @@ impl OpenCvReader {
         let mut sources = BTreeMap::new();
         sources.insert("width".into(), "container (OpenCV)".into());
         sources.insert("height".into(), "container (OpenCV)".into());
-        sources.insert(
-            "frames".into(),
-            "container frame count (OpenCV), confirmed by decoding the last frame".into(),
-        );
+        let frames = if (1.0..1e12).contains(&count) {
+            sources.insert(
+                "frames".into(),
+                "the container's estimate (OpenCV); the stream ends where decoding stops".into(),
+            );
+            count.round() as usize
+        } else {
+            sources.insert(
+                "frames".into(),
+                "unknown: the container gives no count; the stream ends where decoding stops"
+                    .into(),
+            );
+            1
+        };
         let container_rate_hz = (rate.is_finite() && rate > 0.0).then_some(rate);
-        let mut warnings = Vec::new();
         if let Some(r) = container_rate_hz {
             sources.insert(
                 "recording_rate_hz".into(),
@@ -80,11 +114,6 @@ impl OpenCvReader {
                 ),
             );
         }
-        let mut frames = if count.is_finite() && count > 0.0 {
-            count.round() as usize
-        } else {
-            0
-        };
         let mut file = OpenCvReader {
             info: FootageInfo {
                 format: "video".into(),
@@ -101,29 +130,25 @@ impl OpenCvReader {
             },
             capture,
             next_index: 0,
+            end: None,
             container_rate_hz,
             scratch: Mat::default(),
+            first: None,
+            stats: DecoderStats::default(),
         };
         // Depth: 16-bit grey codecs (FFV1 gray16) come through as CV_16U.
-        let first = file.decode(0)?;
+        let first = file.decode(0).map_err(|e| match e {
+            FootageError::EndOfStream { .. } => FootageError::Unsupported {
+                path: path.to_path_buf(),
+                reason: "not one frame of the video decodes".into(),
+            },
+            e => e,
+        })?;
         if let Pixels::U16(_) = first.pixels {
             file.info.storage_bits = 16;
             file.info.effective_bits = 16;
         }
-        // Containers' frame counts are estimates (from duration × rate for some): confirm the
-        // last frame decodes, and walk back when it does not.
-        while frames > 1 && file.decode(frames - 1).is_err() {
-            frames -= 1;
-            if warnings.is_empty() {
-                warnings.push(format!(
-                    "the container announces {} frames; fewer decode",
-                    file.info.frames
-                ));
-            }
-        }
-        frames = frames.max(1);
-        file.info.frames = frames;
-        file.info.warnings = warnings;
+        file.first = Some(first);
         Ok(file)
     }
 
@@ -132,42 +157,88 @@ impl OpenCvReader {
         self.container_rate_hz
     }
 
-    /// Positions the decoder and reads frame `index` into `scratch`.
-    fn read_into_scratch(&mut self, index: usize) -> opencv::Result<bool> {
-        if index != self.next_index {
-            self.capture
-                .set(videoio::CAP_PROP_POS_FRAMES, index as f64)?;
-        }
-        if self.capture.read(&mut self.scratch)? && !self.scratch.empty() {
-            return Ok(true);
-        }
-        // Some demuxers cannot seek back to the start of a short stream: reopen and
-        // decode forward, which is always exact.
-        self.capture =
-            videoio::VideoCapture::from_file(self.info.path.as_os_str(), videoio::CAP_FFMPEG)?;
-        for _ in 0..index {
+    fn reopen(&mut self) -> opencv::Result<()> {
+        self.capture = open_capture(&self.info.path)?;
+        self.next_index = 0;
+        self.stats.reopens += 1;
+        Ok(())
+    }
+
+    /// Steps the decoder forward to `index` without decoding images; false where the
+    /// stream ends first (the end is then known).
+    fn step_to(&mut self, index: usize) -> opencv::Result<bool> {
+        while self.next_index < index {
             if !self.capture.grab()? {
+                self.end = Some(self.next_index);
                 return Ok(false);
             }
+            self.next_index += 1;
+            self.stats.decoded += 1;
         }
-        Ok(self.capture.read(&mut self.scratch)? && !self.scratch.empty())
+        Ok(true)
+    }
+
+    /// Positions the decoder and reads frame `index` into `scratch`: in order where it can,
+    /// stepping forward over a few frames, reopening for an early frame, and seeking only
+    /// for a distant one. False where the stream ends before `index`.
+    fn read_into_scratch(&mut self, index: usize) -> opencv::Result<bool> {
+        let ahead = index.checked_sub(self.next_index);
+        let sought = match ahead {
+            Some(n) if n <= STEP_FORWARD_FRAMES => false,
+            None if index <= STEP_FORWARD_FRAMES => {
+                self.reopen()?;
+                false
+            }
+            _ => {
+                self.stats.seeks += 1;
+                self.capture
+                    .set(videoio::CAP_PROP_POS_FRAMES, index as f64)?;
+                self.next_index = index;
+                true
+            }
+        };
+        if self.step_to(index)? && self.read_next()? {
+            return Ok(true);
+        }
+        if !sought {
+            return Ok(false);
+        }
+        // A seek that lands nowhere (some demuxers cannot seek in a short stream): decode
+        // forward from the start, which is always exact.
+        self.end = None;
+        self.reopen()?;
+        Ok(self.step_to(index)? && self.read_next()?)
+    }
+
+    /// Decodes the frame at `next_index` into `scratch`.
+    fn read_next(&mut self) -> opencv::Result<bool> {
+        let ok = self.capture.read(&mut self.scratch)? && !self.scratch.empty();
+        if ok {
+            self.next_index += 1;
+            self.stats.decoded += 1;
+        } else {
+            self.end = Some(self.next_index);
+        }
+        Ok(ok)
     }
 
     fn decode(&mut self, index: usize) -> Result<Frame> {
         let path = self.info.path.clone();
+        let announced = self.info.frames;
+        let end_at = |end: usize| FootageError::EndOfStream {
+            path: path.clone(),
+            index: end,
+            announced,
+        };
+        if let Some(end) = self.end.filter(|&e| index >= e) {
+            return Err(end_at(end));
+        }
         let ok = self
             .read_into_scratch(index)
             .map_err(|e| cv_error(&path, "decoding failed", e))?;
         if !ok {
-            // The decoder's position is unknown after a failed read.
-            self.next_index = usize::MAX;
-            return Err(FootageError::BadFrame {
-                path,
-                index,
-                reason: "the decoder returned no image".into(),
-            });
+            return Err(end_at(self.end.unwrap_or(index)));
         }
-        self.next_index = index + 1;
         let grey = if self.scratch.channels() == 1 {
             self.scratch.clone()
         } else {
@@ -239,9 +310,13 @@ impl OpenCvReader {
         &self.info
     }
 
+    /// Frame `index`, whatever the container announced: past the stream's end, an
+    /// [`FootageError::EndOfStream`].
     pub fn read_frame(&mut self, index: usize) -> Result<Frame> {
-        crate::footage::check_index(&self.info, index)?;
-        self.decode(index)
+        match self.first.take() {
+            Some(f) if index == 0 => Ok(f),
+            _ => self.decode(index),
+        }
     }
 }
 
@@ -269,18 +344,12 @@ impl OpenCvWriter {
         let fourcc = match codec {
             Codec::Ffv1 => videoio::VideoWriter::fourcc('F', 'F', 'V', '1'),
             Codec::Mp4v => videoio::VideoWriter::fourcc('m', 'p', '4', 'v'),
+            Codec::H264 => videoio::VideoWriter::fourcc('a', 'v', 'c', '1'),
+            Codec::Vp9 => videoio::VideoWriter::fourcc('V', 'P', '9', '0'),
+            Codec::Mjpeg => videoio::VideoWriter::fourcc('M', 'J', 'P', 'G'),
         }
         .map_err(|e| cv_error(path, "codec", e))?;
-        // OpenCV picks the container from the extension, so the temporary name keeps it.
-        let ext = path
-            .extension()
-            .map(|e| e.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "mkv".into());
-        let stem = path
-            .file_stem()
-            .map(|e| e.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let partial_path = path.with_file_name(format!(".{stem}.partial.{ext}"));
+        let partial_path = super::partial_path(path);
         let writer = videoio::VideoWriter::new_with_backend(
             partial_path.as_os_str(),
             videoio::CAP_FFMPEG,
@@ -337,14 +406,55 @@ impl OpenCvWriter {
         Ok(())
     }
 
-    /// Closes the container and moves it to its final name.
+    /// Closes the container, checks what was written, and moves it to its final name.
+    /// OpenCV reports no failed write (a full disk leaves a file without its index that it
+    /// calls written), so the file is opened again: it must announce every frame written
+    /// and its last frame must decode.
     pub fn finish(mut self) -> Result<usize> {
         self.writer
             .release()
             .map_err(|e| cv_error(&self.final_path, "closing the video failed", e))?;
+        self.check_written()?;
         std::fs::rename(&self.partial_path, &self.final_path)
             .map_err(|e| FootageError::io(&self.final_path, e))?;
         Ok(self.frames)
+    }
+
+    fn check_written(&self) -> Result<()> {
+        let incomplete = |why: String| {
+            FootageError::Unsupported {
+            path: self.final_path.clone(),
+            reason: format!(
+                "the video written does not read back ({why}): the disk may be full; nothing was kept under this name"
+            ),
+        }
+        };
+        if self.frames == 0 {
+            return Ok(());
+        }
+        let mut capture = open_capture(&self.partial_path)
+            .ok()
+            .filter(|c| c.is_opened().unwrap_or(false))
+            .ok_or_else(|| incomplete("it does not open".into()))?;
+        let count = capture.get(videoio::CAP_PROP_FRAME_COUNT).unwrap_or(0.0);
+        if count.round() as usize != self.frames {
+            return Err(incomplete(format!(
+                "it announces {count} frames of the {} written",
+                self.frames
+            )));
+        }
+        let mut m = Mat::default();
+        let last = self.frames - 1;
+        let decoded = capture
+            .set(videoio::CAP_PROP_POS_FRAMES, last as f64)
+            .and_then(|_| capture.read(&mut m))
+            .unwrap_or(false);
+        if !decoded || m.empty() {
+            return Err(incomplete(format!(
+                "its last frame, {last}, does not decode"
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -358,10 +468,28 @@ impl Drop for OpenCvWriter {
     }
 }
 
+/// Decodes every frame of `path` with a plain `read()` loop, as a program using OpenCV
+/// alone would: (frames, seconds). The benchmark's measure of what the decoder can do.
+pub fn decode_rate(path: &Path) -> Result<(usize, f64)> {
+    let started = std::time::Instant::now();
+    let mut capture =
+        open_capture(path).map_err(|e| cv_error(path, "OpenCV could not open the video", e))?;
+    let mut m = Mat::default();
+    let mut frames = 0;
+    while capture
+        .read(&mut m)
+        .map_err(|e| cv_error(path, "decoding failed", e))?
+        && !m.empty()
+    {
+        frames += 1;
+    }
+    Ok((frames, started.elapsed().as_secs_f64()))
+}
+
 /// Answers a reader's requests: the video's metadata, then frames by index.
-pub(super) fn serve_read(
+pub(super) fn serve_read<R: std::io::Read>(
     path: &Path,
-    input: &mut impl std::io::BufRead,
+    input: &mut std::io::BufReader<R>,
     out: &mut impl std::io::Write,
 ) -> std::io::Result<()> {
     let mut reader = match OpenCvReader::open(path) {
@@ -380,6 +508,19 @@ pub(super) fn serve_read(
         &serde_json::to_string(&opened).map_err(std::io::Error::other)?,
     )?;
     out.flush()?;
+    // the counts are left however the client went (it may close its end mid-answer)
+    let served = answer_reads(path, &mut reader, input, out);
+    write_stats(path, reader.stats);
+    served
+}
+
+/// Answers frame and stats requests until input ends.
+fn answer_reads<R: std::io::Read>(
+    path: &Path,
+    reader: &mut OpenCvReader,
+    input: &mut std::io::BufReader<R>,
+    out: &mut impl std::io::Write,
+) -> std::io::Result<()> {
     while let Some(line) = super::next_request(input)? {
         match wire::parse_request(&line) {
             Some(Request::Frame(index)) => match reader.read_frame(index) {
@@ -388,8 +529,13 @@ pub(super) fn serve_read(
                         Pixels::U8(_) => 1,
                         Pixels::U16(_) => 2,
                     };
-                    let fields = format!("{} {} {} {bytes_per_px}", f.width, f.height, f.bit_depth);
-                    wire::send_ok(out, &fields)?;
+                    let header = wire::FrameHeader {
+                        width: f.width,
+                        height: f.height,
+                        bit_depth: f.bit_depth,
+                        bytes_per_px,
+                    };
+                    wire::send_frame(out, &header)?;
                     match &f.pixels {
                         Pixels::U8(p) => out.write_all(p)?,
                         Pixels::U16(p) => {
@@ -400,11 +546,38 @@ pub(super) fn serve_read(
                 }
                 Err(e) => wire::send_err(out, &e)?,
             },
+            Some(Request::Stats) => {
+                let s = reader.stats;
+                wire::send_ok(out, &format!("{} {} {}", s.seeks, s.decoded, s.reopens))?
+            }
             _ => wire::send_err(out, &protocol_error(path, &line))?,
         }
-        out.flush()?;
+        // Several requests may be waiting: answer them before flushing, so the pipe
+        // carries frames in as few writes as it can.
+        if input.buffer().is_empty() {
+            out.flush()?;
+        }
     }
-    Ok(())
+    out.flush()
+}
+
+/// With `BEAMSCOPE_VIDEO_STATS` naming a folder, the decoder's counts are left there as
+/// `<pid>.json` when the client is done: how tests see that a whole extraction read its
+/// video once, in order.
+fn write_stats(path: &Path, s: DecoderStats) {
+    let Some(dir) = std::env::var_os("BEAMSCOPE_VIDEO_STATS") else {
+        return;
+    };
+    let json = serde_json::json!({
+        "path": path,
+        "seeks": s.seeks,
+        "decoded": s.decoded,
+        "reopens": s.reopens,
+    });
+    let file = Path::new(&dir).join(format!("{}.json", std::process::id()));
+    if let Err(e) = std::fs::write(&file, json.to_string()) {
+        eprintln!("{}: {e}", file.display());
+    }
 }
 
 fn protocol_error(path: &Path, line: &str) -> FootageError {
@@ -449,7 +622,7 @@ pub(super) fn serve_write(
                 }
                 return out.flush();
             }
-            None => wire::send_err(out, &protocol_error(path, &line))?,
+            _ => wire::send_err(out, &protocol_error(path, &line))?,
         }
         out.flush()?;
     }

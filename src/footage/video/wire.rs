@@ -5,7 +5,10 @@
 //!
 //! - reading (`beamscope-video read PATH`): the helper answers `ok {info JSON}` or
 //!   `err {error JSON}`; then to each `frame INDEX` it answers
-//!   `ok WIDTH HEIGHT BIT_DEPTH BYTES_PER_PIXEL` and the pixels, or `err {…}`.
+//!   `frame WIDTH HEIGHT BIT_DEPTH BYTES_PER_PIXEL` and the pixels, or `err {…}` (an
+//!   `EndOfStream` error where decoding stops); to `stats`, `ok SEEKS DECODED REOPENS`:
+//!   what the decoder has done so far, for tests that check a file was read in order.
+//!   Requests are answered in order, so a client may send several before reading.
 //! - writing (`beamscope-video write PATH CODEC FPS WIDTH HEIGHT COLOUR`): `ok` or
 //!   `err {…}`; then `frame BYTES` and the bytes, answered `ok` or `err {…}`; then `finish`,
 //!   answered `ok FRAMES` once the file is closed and under its final name. End of input
@@ -41,6 +44,11 @@ pub enum WireError {
         path: PathBuf,
         index: usize,
         reason: String,
+    },
+    EndOfStream {
+        path: PathBuf,
+        index: usize,
+        announced: usize,
     },
 }
 
@@ -86,6 +94,15 @@ impl From<&FootageError> for WireError {
                 index: *index,
                 reason: reason.clone(),
             },
+            FootageError::EndOfStream {
+                path,
+                index,
+                announced,
+            } => WireError::EndOfStream {
+                path: path.clone(),
+                index: *index,
+                announced: *announced,
+            },
         }
     }
 }
@@ -125,6 +142,15 @@ impl From<WireError> for FootageError {
                 index,
                 reason,
             },
+            WireError::EndOfStream {
+                path,
+                index,
+                announced,
+            } => FootageError::EndOfStream {
+                path,
+                index,
+                announced,
+            },
         }
     }
 }
@@ -141,6 +167,7 @@ pub struct Opened {
 pub enum Request {
     Frame(usize),
     Finish,
+    Stats,
 }
 
 pub fn parse_request(line: &str) -> Option<Request> {
@@ -148,6 +175,7 @@ pub fn parse_request(line: &str) -> Option<Request> {
     let r = match (f.next()?, f.next()) {
         ("frame", Some(n)) => Request::Frame(n.parse().ok()?),
         ("finish", None) => Request::Finish,
+        ("stats", None) => Request::Stats,
         _ => return None,
     };
     f.next().is_none().then_some(r)
@@ -166,18 +194,71 @@ pub fn send_err(out: &mut impl Write, e: &FootageError) -> std::io::Result<()> {
     writeln!(out, "err {json}")
 }
 
-/// One reply line: `Ok(fields after "ok")`, or the error it carries. `None` at end of input.
-pub fn read_reply(input: &mut impl BufRead) -> std::io::Result<Option<Result<String, String>>> {
+/// The header of a decoded frame; its pixels follow it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameHeader {
+    pub width: usize,
+    pub height: usize,
+    pub bit_depth: u32,
+    pub bytes_per_px: usize,
+}
+
+impl FrameHeader {
+    pub fn payload_len(&self) -> usize {
+        self.width * self.height * self.bytes_per_px
+    }
+}
+
+pub fn send_frame(out: &mut impl Write, h: &FrameHeader) -> std::io::Result<()> {
+    writeln!(
+        out,
+        "frame {} {} {} {}",
+        h.width, h.height, h.bit_depth, h.bytes_per_px
+    )
+}
+
+/// One reply line as it arrives.
+#[derive(Debug, PartialEq)]
+pub enum ReplyLine {
+    /// `ok` and its fields.
+    Ok(String),
+    /// A frame header: its pixels follow.
+    Frame(FrameHeader),
+    /// An error, as JSON (or the unreadable line).
+    Err(String),
+}
+
+/// One reply line. `None` at end of input.
+pub fn read_reply(input: &mut impl BufRead) -> std::io::Result<Option<ReplyLine>> {
     let mut line = String::new();
     if input.read_line(&mut line)? == 0 {
         return Ok(None);
     }
     let line = line.trim_end_matches('\n');
+    let frame = |rest: &str| -> Option<FrameHeader> {
+        let f: Vec<usize> = rest
+            .split_whitespace()
+            .map(|v| v.parse().ok())
+            .collect::<Option<_>>()?;
+        let [width, height, bit_depth, bytes_per_px] = f[..] else {
+            return None;
+        };
+        ((1..=2).contains(&bytes_per_px) && bit_depth <= 16).then_some(FrameHeader {
+            width,
+            height,
+            bit_depth: bit_depth as u32,
+            bytes_per_px,
+        })
+    };
     Ok(Some(match line.split_once(' ') {
-        Some(("ok", rest)) => Ok(rest.to_string()),
-        None if line == "ok" => Ok(String::new()),
-        Some(("err", json)) => Err(json.to_string()),
-        _ => Err(format!("unreadable reply {line:?}")),
+        Some(("ok", rest)) => ReplyLine::Ok(rest.to_string()),
+        None if line == "ok" => ReplyLine::Ok(String::new()),
+        Some(("frame", rest)) => match frame(rest) {
+            Some(h) => ReplyLine::Frame(h),
+            None => ReplyLine::Err(format!("unreadable frame header {line:?}")),
+        },
+        Some(("err", json)) => ReplyLine::Err(json.to_string()),
+        _ => ReplyLine::Err(format!("unreadable reply {line:?}")),
     }))
 }
 
@@ -202,12 +283,31 @@ mod tests {
         for e in errors {
             let mut buf = Vec::new();
             send_err(&mut buf, &e).unwrap();
-            let reply = read_reply(&mut &buf[..]).unwrap().unwrap().unwrap_err();
+            let Some(ReplyLine::Err(reply)) = read_reply(&mut &buf[..]).unwrap() else {
+                panic!("not an error reply");
+            };
             let back: FootageError = serde_json::from_str::<WireError>(&reply).unwrap().into();
             assert_eq!(back.to_string(), e.to_string());
         }
         assert_eq!(parse_request("frame 12\n"), Some(Request::Frame(12)));
         assert_eq!(parse_request("finish"), Some(Request::Finish));
+        assert_eq!(parse_request("stats"), Some(Request::Stats));
+        let mut buf = Vec::new();
+        let h = FrameHeader {
+            width: 3,
+            height: 2,
+            bit_depth: 16,
+            bytes_per_px: 2,
+        };
+        send_frame(&mut buf, &h).unwrap();
+        assert_eq!(
+            read_reply(&mut &buf[..]).unwrap(),
+            Some(ReplyLine::Frame(h))
+        );
+        assert!(matches!(
+            read_reply(&mut &b"frame 3 2 16 9\n"[..]).unwrap(),
+            Some(ReplyLine::Err(_))
+        ));
         assert_eq!(parse_request("frame -1"), None);
         assert_eq!(parse_request("frame 1 2"), None);
     }

@@ -1,0 +1,322 @@
+//! Video files as they come: containers whose frame counts are estimates, files without a
+//! seek index, clips cut short, a decoder that hangs, a parent that is killed. The clips
+//! are written by beamscope's own FFV1 writer and then damaged the way real files are.
+
+use beamscope::extract::{extract, ExtractOptions};
+use beamscope::footage::{self, FootageError, FrameSource, Pixels};
+use beamscope::synth::{render, OutputFormat, Scene};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures")
+}
+
+/// The moderate scene at 640×420, `frames` frames of lossless FFV1 in MKV.
+fn rendered_mkv(dir: &Path, frames: usize) -> PathBuf {
+    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
+    scene.frames = frames;
+    scene.format = OutputFormat::Mkv;
+    scene.camera.width = 640;
+    scene.camera.height = 420;
+    scene.camera.mm_per_px = 0.32;
+    render(&scene, dir, |_, _| {}).unwrap().footage
+}
+
+/// Where the Matroska segment's Duration (ID 0x4489, an 8-byte float in timescale units)
+/// lies in `bytes`: OpenCV estimates the frame count from it.
+fn duration_at(bytes: &[u8]) -> usize {
+    let at = bytes
+        .windows(3)
+        .position(|w| w == [0x44, 0x89, 0x88])
+        .expect("an 8-byte Duration element");
+    at + 3
+}
+
+fn set_duration(path: &Path, ticks: f64) {
+    let mut bytes = std::fs::read(path).unwrap();
+    let at = duration_at(&bytes);
+    bytes[at..at + 8].copy_from_slice(&ticks.to_be_bytes());
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Cuts the file before its Cues (ID 0x1C53BB6B, the muxer's seek index, written last),
+/// as a recorder stopped before it closed the file would leave it.
+fn strip_seek_index(path: &Path) {
+    let bytes = std::fs::read(path).unwrap();
+    let id = [0x1C, 0x53, 0xBB, 0x6B];
+    let cues = bytes
+        .windows(4)
+        .rposition(|w| w == id)
+        .expect("the muxer writes Cues");
+    // the first occurrence is the SeekHead's reference to it; the last is the element
+    assert!(cues > bytes.len() / 2, "Cues at {cues} of {}", bytes.len());
+    std::fs::write(path, &bytes[..cues]).unwrap();
+}
+
+fn frames_in_order(src: &mut dyn FrameSource) -> (Vec<Pixels>, Option<FootageError>) {
+    let mut out = Vec::new();
+    loop {
+        match src.read_frame(out.len()) {
+            Ok(f) => out.push(f.pixels),
+            Err(e) => return (out, Some(e)),
+        }
+        if out.len() > 10_000 {
+            return (out, None);
+        }
+    }
+}
+
+#[test]
+fn a_container_that_over_counts_by_one_keeps_every_frame_and_notes_the_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = rendered_mkv(dir.path(), 40);
+    let original = {
+        let mut src = footage::open(&clip).unwrap();
+        assert_eq!(src.info().frames, 40, "{:?}", src.info().sources);
+        frames_in_order(&mut *src).0
+    };
+    assert_eq!(original.len(), 40);
+    let opts = ExtractOptions {
+        fps: Some(1600.0),
+        ..Default::default()
+    };
+    let whole = extract(footage::open(&clip).unwrap(), &opts, |_, _| {}).unwrap();
+    assert!(whole.footage_notes.is_empty(), "{:?}", whole.footage_notes);
+
+    // the muxer's playback rate is 1000 fps, a tick 1 ms: one tick more is one frame more
+    set_duration(&clip, 41.0);
+    let mut src = footage::open(&clip).unwrap();
+    assert_eq!(src.info().frames, 41);
+    let (read, end) = frames_in_order(&mut *src);
+    assert_eq!(read, original, "every frame, bit for bit");
+    match end {
+        Some(FootageError::EndOfStream {
+            index: 40,
+            announced: 41,
+            ..
+        }) => {}
+        e => panic!("{e:?}"),
+    }
+    let ex = extract(footage::open(&clip).unwrap(), &opts, |_, _| {}).unwrap();
+    assert_eq!(ex.frames.len(), 40);
+    let note = ex.footage_notes.join("; ");
+    assert!(note.contains("41") && note.contains("40"), "{note}");
+    // the same measurement as from the honest file
+    for (a, b) in ex.frames.iter().zip(&whole.frames) {
+        assert_eq!(
+            (a.frame, a.tip_w_mm, a.tip_rot_deg),
+            (b.frame, b.tip_w_mm, b.tip_rot_deg)
+        );
+    }
+}
+
+#[test]
+fn a_clip_cut_short_keeps_its_whole_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = rendered_mkv(dir.path(), 40);
+    let original = frames_in_order(&mut *footage::open(&clip).unwrap()).0;
+    let bytes = std::fs::read(&clip).unwrap();
+    let cut = dir.path().join("cut.mkv");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let mut src = footage::open(&cut).unwrap();
+    let (read, end) = frames_in_order(&mut *src);
+    // FFV1 frames are the same size: about 60 % of them are whole
+    assert!((20..=24).contains(&read.len()), "{} frames", read.len());
+    assert_eq!(
+        read[..],
+        original[..read.len()],
+        "the frames kept are whole"
+    );
+    assert!(
+        matches!(end, Some(FootageError::EndOfStream { index, .. }) if index == read.len()),
+        "{end:?}"
+    );
+    let opts = ExtractOptions {
+        fps: Some(1600.0),
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&cut).unwrap(), &opts, |_, _| {}).unwrap();
+    assert_eq!(ex.frames.len(), read.len());
+    assert!(ex.footage_notes[0].contains("decoding ended after"));
+}
+
+/// Runs `beamscope ARGS` with the helper's decoder counts left in `stats`.
+fn beamscope_with_stats(args: &[&std::ffi::OsStr], stats: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(args)
+        .env(
+            "BEAMSCOPE_VIDEO_HELPER",
+            env!("CARGO_BIN_EXE_beamscope-video"),
+        )
+        .env("BEAMSCOPE_VIDEO_STATS", stats)
+        .env("CI", "1")
+        .output()
+        .unwrap()
+}
+
+fn decoder_stats(stats: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_dir(stats)
+        .unwrap()
+        .map(|e| {
+            serde_json::from_str(&std::fs::read_to_string(e.unwrap().path()).unwrap()).unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn a_clip_without_a_seek_index_is_extracted_decoding_each_frame_once_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = rendered_mkv(dir.path(), 48);
+    strip_seek_index(&clip);
+    let stats = dir.path().join("stats");
+    std::fs::create_dir(&stats).unwrap();
+    let out_dir = dir.path().join("out");
+    let out = beamscope_with_stats(
+        &[
+            "extract".as_ref(),
+            clip.as_os_str(),
+            "--fps".as_ref(),
+            "1600".as_ref(),
+            "-o".as_ref(),
+            out_dir.as_os_str(),
+        ],
+        &stats,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = decoder_stats(&stats);
+    assert_eq!(s.len(), 1, "one helper: {s:?}");
+    assert_eq!(s[0]["seeks"], 0, "{s:?}");
+    assert_eq!(s[0]["reopens"], 0, "{s:?}");
+    assert_eq!(s[0]["decoded"], 48, "each frame once: {s:?}");
+    let csv = std::fs::read_to_string(out_dir.join(format!(
+        "{}.frames.csv",
+        clip.file_stem().unwrap().to_string_lossy()
+    )))
+    .unwrap();
+    assert_eq!(csv.lines().count(), 49);
+}
+
+#[test]
+fn probe_of_a_file_whose_duration_lies_returns_at_once_with_the_estimate() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = rendered_mkv(dir.path(), 12);
+    // a billion frames announced
+    set_duration(&clip, 1e9);
+    let out = Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["probe".as_ref(), clip.as_os_str()])
+        .env(
+            "BEAMSCOPE_VIDEO_HELPER",
+            env!("CARGO_BIN_EXE_beamscope-video"),
+        )
+        // a probe that walked the stream would hang past this and fail
+        .env("BEAMSCOPE_VIDEO_TIMEOUT_S", "20")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["frames"], 1_000_000_000u64, "{info}");
+    assert!(info["sources"]["frames"]
+        .as_str()
+        .unwrap()
+        .contains("estimate"));
+    // and reading it ends where its frames do
+    let mut src = footage::open(&clip).unwrap();
+    let (read, end) = frames_in_order(&mut *src);
+    assert_eq!(read.len(), 12);
+    assert!(
+        matches!(end, Some(FootageError::EndOfStream { index: 12, .. })),
+        "{end:?}"
+    );
+}
+
+/// A fake helper that never answers: the client gives up after its timeout and says why.
+#[test]
+fn a_helper_that_hangs_times_out_with_a_clear_error() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let fake = dir.path().join("hung-helper");
+    std::fs::write(&fake, "#!/bin/sh\nexec sleep 60\n").unwrap();
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let clip = dir.path().join("run.mkv");
+    std::fs::write(&clip, b"whatever").unwrap();
+    let started = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["probe".as_ref(), clip.as_os_str()])
+        .env("BEAMSCOPE_VIDEO_HELPER", &fake)
+        .env("BEAMSCOPE_VIDEO_TIMEOUT_S", "1")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        started.elapsed() < Duration::from_secs(30),
+        "the hung helper was waited on"
+    );
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("run.mkv") && e.contains("no answer for 1 s"),
+        "{e}"
+    );
+}
+
+fn alive(pid: u32) -> bool {
+    // a zombie has ended; only its parent's wait is missing
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => !stat
+            .rsplit_once(") ")
+            .is_some_and(|(_, rest)| rest.starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+        .unwrap_or_default()
+        .split_whitespace()
+        .filter_map(|p| p.parse().ok())
+        .collect()
+}
+
+/// The helper's input stays open (a `sleep` writes to it), so only its watch on its parent
+/// can end it when the parent is killed.
+#[test]
+fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = rendered_mkv(dir.path(), 4);
+    let script = format!(
+        "sleep 10 | {:?} read {:?} > /dev/null",
+        env!("CARGO_BIN_EXE_beamscope-video"),
+        clip
+    );
+    let mut parent = Command::new("sh").args(["-c", &script]).spawn().unwrap();
+    let helper = (0..200)
+        .find_map(|_| {
+            std::thread::sleep(Duration::from_millis(20));
+            children_of(parent.id()).into_iter().find(|&c| {
+                std::fs::read_to_string(format!("/proc/{c}/comm"))
+                    .is_ok_and(|n| n.starts_with("beamscope-vid"))
+            })
+        })
+        .expect("the helper started");
+    // it has opened the clip and waits for requests
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(alive(helper));
+    parent.kill().unwrap();
+    parent.wait().unwrap();
+    let killed = Instant::now();
+    while alive(helper) && killed.elapsed() < Duration::from_secs(3) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let gone_after = killed.elapsed();
+    assert!(!alive(helper), "the helper outlived its parent by 3 s");
+    assert!(gone_after < Duration::from_secs(1), "{gone_after:?}");
+}
