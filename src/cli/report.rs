@@ -53,6 +53,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<ExitCode> {
     let opts = ReportOptions {
         overlays: !a.no_overlays,
         overlay_playback_fps: a.overlay_fps,
+        ..Default::default()
     };
     if !(a.overlay_fps.is_finite() && a.overlay_fps > 0.0) {
         anyhow::bail!(

@@ -19,6 +19,7 @@ use crate::experiment::batch::run_dir;
 use crate::experiment::frf::{read_frf_csv, FrfRow};
 use crate::experiment::manifest::{Level, Manifest, Run};
 use crate::extract::files::{stem_of, Outputs};
+use crate::footage::video::Codec;
 use crate::io::write_atomic;
 use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus};
 use crate::results::ResultsDir;
@@ -35,6 +36,8 @@ pub struct ReportOptions {
     pub overlays: bool,
     /// Playback rate of the overlay videos, frames per second.
     pub overlay_playback_fps: f64,
+    /// The video helper that writes the overlays (None: found as usual).
+    pub video_helper: Option<PathBuf>,
 }
 
 impl Default for ReportOptions {
@@ -42,6 +45,7 @@ impl Default for ReportOptions {
         ReportOptions {
             overlays: true,
             overlay_playback_fps: 30.0,
+            video_helper: None,
         }
     }
 }
@@ -291,13 +295,17 @@ pub fn build_report(
         if opts.overlays {
             progress(&format!("overlay videos for {}", p.run.id));
             let dir = out.join("overlays");
+            let settings = overlay::OverlaySettings {
+                playback_fps: opts.overlay_playback_fps,
+                helper: opts.video_helper.as_deref(),
+            };
             match overlay::write_overlays(
                 &p.run.footage,
                 &p.outputs,
                 model_shapes.as_ref(),
                 &dir,
                 &format!("{}_{}", file_safe(&level.name), p.stem),
-                opts.overlay_playback_fps,
+                &settings,
             ) {
                 Ok(v) => overlays.extend(v),
                 Err(e) => problems.push(format!("overlay video for {}: {e:#}", p.run.id)),
@@ -508,16 +516,22 @@ fn figures_section(h: &mut String, out: &Path, figures: &[WrittenFigure], overla
         );
     }
     if !overlays.is_empty() {
-        h.push_str("<h2 id=\"overlays\">Overlay videos</h2>\n<ul>\n");
+        h.push_str("<h2 id=\"overlays\">Overlay videos</h2>\n");
         for o in overlays {
+            let name = o.file_name().unwrap_or_default().to_string_lossy();
+            let mime = match o.extension().and_then(|e| e.to_str()) {
+                Some("webm") => Codec::Vp9.mime(),
+                _ => Codec::H264.mime(),
+            };
             let _ = writeln!(
                 h,
-                "<li><a href=\"{}\">{}</a></li>",
-                rel(out, o),
-                esc(&o.file_name().unwrap_or_default().to_string_lossy())
+                "<figure class=\"video\"><video controls loop muted playsinline preload=\"metadata\">\
+<source src=\"{src}\" type='{mime}'></video><figcaption>{name}: measured centreline (red) and \
+model (green) — <a href=\"{src}\">file</a></figcaption></figure>",
+                src = rel(out, o),
+                name = esc(&name),
             );
         }
-        h.push_str("</ul>\n");
     }
 }
 

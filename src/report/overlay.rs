@@ -1,8 +1,9 @@
 //! Overlay videos of one run: every frame of the footage with the extracted centreline
 //! (red) and the model's shape at the frame's base phase (green) drawn on it, anchored at
 //! the frame's measured root; and a side-by-side variant with the two shapes drawn in the
-//! clamp's frame beside the footage. Frames are streamed from the footage one at a time and
-//! written through OpenCV's video writer (MPEG-4 part 2 in MP4, for viewing) at a chosen
+//! clamp's frame beside the footage. Frames are streamed from the footage one at a time,
+//! captioned with their number, time and the legend, and written through OpenCV's video
+//! writer in what a browser's `<video>` plays (H.264 in MP4, else VP9 in WebM) at a chosen
 //! playback rate; the recording rate is not the playback rate.
 
 use super::figures::ImageFrame;
@@ -89,8 +90,8 @@ fn shape_panel(size: usize, measured: Option<&[[f64; 2]]>, model: Option<&[[f64;
     let at = |w: f64, x: f64| [origin[0] + w * scale, origin[1] - x * scale];
     for i in -4..=4 {
         let v = i as f64 * 0.25;
-        c.polyline(&[at(v, -0.3), at(v, 1.1)], 0.3, GRID);
-        c.polyline(&[at(-1.1, v), at(1.1, v)], 0.3, GRID);
+        c.polyline(&[at(v, -0.3), at(v, 1.1)], 0.55, GRID);
+        c.polyline(&[at(-1.1, v), at(1.1, v)], 0.55, GRID);
     }
     c.polyline(&[at(0.0, -0.3), at(0.0, 1.1)], 0.5, AXIS);
     c.polyline(&[at(-1.1, 0.0), at(1.1, 0.0)], 0.5, AXIS);
@@ -112,14 +113,146 @@ fn shape_panel(size: usize, measured: Option<&[[f64; 2]]>, model: Option<&[[f64;
     c
 }
 
-/// Writes `<dir>/<name>.overlay.mp4` and `<dir>/<name>.side_by_side.mp4`.
+/// The largest side of an overlay's footage panel, px: a size a web page shows whole and
+/// a browser decodes at once. Larger footage is scaled down.
+const OVERLAY_MAX_SIDE_PX: usize = 640;
+
+/// Height of the caption strip drawn on each frame, px.
+const CAPTION_PX: usize = 22;
+
+/// What an overlay writer needs beside the frames.
+pub struct OverlaySettings<'a> {
+    /// Playback rate, frames per second (not the recording rate).
+    pub playback_fps: f64,
+    /// The video helper program (None: found as usual).
+    pub helper: Option<&'a Path>,
+}
+
+/// Opens a writer for `<dir>/<name>.<suffix>.<ext>` in the first codec a browser plays
+/// that this system can encode: H.264 in MP4, else VP9 in WebM.
+fn browser_video(
+    dir: &Path,
+    name: &str,
+    suffix: &str,
+    size: (usize, usize),
+    settings: &OverlaySettings,
+) -> anyhow::Result<(VideoWriter, PathBuf)> {
+    let mut refusals = Vec::new();
+    for codec in [Codec::H264, Codec::Vp9] {
+        let path = dir.join(format!("{name}.{suffix}.{}", codec.extension()));
+        match VideoWriter::create_using(
+            settings.helper,
+            &path,
+            codec,
+            settings.playback_fps,
+            size,
+            true,
+        ) {
+            Ok(w) => return Ok((w, path)),
+            Err(e) => refusals.push(e.to_string()),
+        }
+    }
+    anyhow::bail!(
+        "no encoder a browser plays (H.264, VP9) could be opened: {}",
+        refusals.join("; ")
+    )
+}
+
+/// The grey frame smoothed (a [1 2 1]/4 kernel each way: the camera's pixel noise, which
+/// costs an encoder most of its bits, is not what an overlay shows), resampled bilinearly to
+/// `ow`×`oh` and contrast-stretched to [lo, hi].
+fn panel_pixels(
+    grey: &[f32],
+    (w, h): (usize, usize),
+    (ow, oh): (usize, usize),
+    (lo, hi): (f32, f32),
+) -> Canvas {
+    let mut c = Canvas::new(ow, oh, 0);
+    let grey = &smoothed(grey, w, h);
+    let (sx, sy) = (w as f64 / ow as f64, h as f64 / oh as f64);
+    for y in 0..oh {
+        let fy = ((y as f64 + 0.5) * sy - 0.5).clamp(0.0, (h - 1) as f64);
+        let (y0, ty) = (fy.floor() as usize, (fy - fy.floor()) as f32);
+        let y1 = (y0 + 1).min(h - 1);
+        for x in 0..ow {
+            let fx = ((x as f64 + 0.5) * sx - 0.5).clamp(0.0, (w - 1) as f64);
+            let (x0, tx) = (fx.floor() as usize, (fx - fx.floor()) as f32);
+            let x1 = (x0 + 1).min(w - 1);
+            let top = grey[y0 * w + x0] * (1.0 - tx) + grey[y0 * w + x1] * tx;
+            let bottom = grey[y1 * w + x0] * (1.0 - tx) + grey[y1 * w + x1] * tx;
+            let v = ((top * (1.0 - ty) + bottom * ty - lo) / (hi - lo)).clamp(0.0, 1.0);
+            let b = (v * 255.0) as u8;
+            let i = (y * ow + x) * 3;
+            c.bgr[i..i + 3].copy_from_slice(&[b, b, b]);
+        }
+    }
+    c
+}
+
+fn smoothed(grey: &[f32], w: usize, h: usize) -> Vec<f32> {
+    let pass = |src: &[f32], step: usize, len: usize| -> Vec<f32> {
+        let mut out = src.to_vec();
+        for (i, o) in out.iter_mut().enumerate() {
+            let k = (i / step) % len;
+            let a = if k > 0 { src[i - step] } else { src[i] };
+            let b = if k + 1 < len { src[i + step] } else { src[i] };
+            *o = 0.25 * a + 0.5 * src[i] + 0.25 * b;
+        }
+        out
+    };
+    // along rows (neighbours a column apart), then along columns
+    let rows = {
+        let mut out = grey.to_vec();
+        for y in 0..h {
+            let r = &grey[y * w..(y + 1) * w];
+            out[y * w..(y + 1) * w].copy_from_slice(&pass(r, 1, w));
+        }
+        out
+    };
+    pass(&rows, w, h)
+}
+
+/// Draws `text` in white on a dark strip across the top of `c`, with the legend's marks:
+/// a red dot for the measured centreline, a green line for the model.
+fn caption(c: &mut Canvas, text: &str, legend: bool) {
+    use plotters::prelude::{BitMapBackend, Circle, IntoDrawingArea, IntoFont, PathElement};
+    use plotters::prelude::{Color, RGBColor, Text, WHITE};
+    super::plot::register_font();
+    let (w, h) = (c.w, CAPTION_PX.min(c.h));
+    let mut rgb = vec![24u8; w * h * 3];
+    {
+        let area = BitMapBackend::with_buffer(&mut rgb, (w as u32, h as u32)).into_drawing_area();
+        let font = (super::plot::FAMILY, 14).into_font().color(&WHITE);
+        let _ = area.draw(&Text::new(text.to_string(), (6, 4), font.clone()));
+        if legend && w > 330 {
+            let x = w as i32 - 200;
+            let red = RGBColor(RED[2], RED[1], RED[0]);
+            let green = RGBColor(GREEN[2], GREEN[1], GREEN[0]);
+            let _ = area.draw(&Circle::new((x, 11), 4, red.filled()));
+            let _ = area.draw(&Text::new("measured", (x + 8, 4), font.clone()));
+            let _ = area.draw(&PathElement::new(
+                vec![(x + 84, 11), (x + 104, 11)],
+                green.stroke_width(3),
+            ));
+            let _ = area.draw(&Text::new("model", (x + 110, 4), font));
+        }
+        let _ = area.present();
+    }
+    for (i, px) in rgb.chunks_exact(3).enumerate() {
+        c.bgr[i * 3..i * 3 + 3].copy_from_slice(&[px[2], px[1], px[0]]);
+    }
+}
+
+/// Writes `<dir>/<name>.overlay.<ext>` and `<dir>/<name>.side_by_side.<ext>` (H.264 in MP4,
+/// or VP9 in WebM where no H.264 encoder is installed), every frame captioned with its
+/// number, its time and the legend, the footage scaled to at most 640 px a side.
 pub fn write_overlays(
     footage: &Path,
     outputs: &Outputs,
     model: Option<&ShapePeriod>,
     dir: &Path,
     name: &str,
-    playback_fps: f64,
+    settings: &OverlaySettings,
 ) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let summary = super::read_json(&outputs.summary_json)?;
@@ -138,34 +271,41 @@ pub fn write_overlays(
         .as_f64()
         .or(info.recording_rate_hz)
         .context("no recording rate for the overlay's phases")?;
-    // even sizes: MPEG-4 encoders refuse odd ones
-    let (w, h) = (info.width & !1, info.height & !1);
+    let frames = summary["frames"]
+        .as_u64()
+        .map_or(info.frames, |n| n as usize);
+    let scale = (OVERLAY_MAX_SIDE_PX as f64 / info.width.max(info.height) as f64).min(1.0);
+    // even sizes: H.264 and VP9 in 4:2:0 refuse odd ones
+    let even = |v: usize| ((v as f64 * scale).round() as usize).max(2) & !1;
+    let (w, h) = (even(info.width), even(info.height));
     let panel = h;
-    let overlay_path = dir.join(format!("{name}.overlay.mp4"));
-    let side_path = dir.join(format!("{name}.side_by_side.mp4"));
-    let mut overlay = VideoWriter::create(&overlay_path, Codec::Mp4v, playback_fps, w, h, true)?;
-    let mut side = VideoWriter::create(&side_path, Codec::Mp4v, playback_fps, w + panel, h, true)?;
+    let (mut overlay, overlay_path) = browser_video(dir, name, "overlay", (w, h), settings)?;
+    let (mut side, side_path) = browser_video(dir, name, "side_by_side", (w + panel, h), settings)?;
     // one contrast stretch for the whole video, from the first frame
     let first = src.read_frame(0)?.to_unit_f32();
     let mut sorted = first.clone();
     sorted.sort_by(|a, b| a.total_cmp(b));
     let lo = sorted[sorted.len() / 100];
     let hi = sorted[sorted.len() * 99 / 100].max(lo + 1e-6);
-    for index in 0..info.frames {
+    // image pixels to overlay pixels
+    let (kx, ky) = (w as f64 / info.width as f64, h as f64 / info.height as f64);
+    let to_panel = |pts: Vec<[f64; 2]>| -> Vec<[f64; 2]> {
+        pts.into_iter()
+            .map(|p| [(p[0] + 0.5) * kx - 0.5, (p[1] + 0.5) * ky - 0.5])
+            .collect()
+    };
+    for index in 0..frames {
         let grey = if index == 0 {
             first.clone()
         } else {
-            src.read_frame(index)?.to_unit_f32()
-        };
-        let mut c = Canvas::new(w, h, 0);
-        for y in 0..h {
-            for x in 0..w {
-                let v = ((grey[y * info.width + x] - lo) / (hi - lo)).clamp(0.0, 1.0);
-                let b = (v * 255.0) as u8;
-                let i = (y * w + x) * 3;
-                c.bgr[i..i + 3].copy_from_slice(&[b, b, b]);
+            match src.read_frame(index) {
+                Ok(f) => f.to_unit_f32(),
+                // the stream ended before its estimate: the video ends there too
+                Err(crate::footage::FootageError::EndOfStream { .. }) => break,
+                Err(e) => return Err(e.into()),
             }
-        }
+        };
+        let mut c = panel_pixels(&grey, (info.width, info.height), (w, h), (lo, hi));
         let measured = shapes.get(&index);
         let model_shape = match (model, phase_of) {
             (Some(m), Some((f, phi))) => {
@@ -179,22 +319,25 @@ pub fn write_overlays(
             .and_then(|&r| super::image_frame(&summary, r))
         {
             if let Some(m) = &model_shape {
-                c.polyline(&shape_in_image(&ifr, m), 1.0, GREEN);
+                c.polyline(&to_panel(shape_in_image(&ifr, m)), 1.0, GREEN);
             }
             if let Some(s) = measured {
-                for p in shape_in_image(&ifr, s) {
+                for p in to_panel(shape_in_image(&ifr, s)) {
                     c.disk(p, 1.6, RED);
                 }
             }
         }
+        let label = format!("frame {index}   t = {:.4} s", index as f64 / fps);
+        caption(&mut c, &label, w > 330);
         overlay.write(&c.bgr)?;
         let mut both = Canvas::new(w + panel, h, 255);
         both.paste(&c, 0);
-        let right = shape_panel(
+        let mut right = shape_panel(
             panel,
             measured.map(|v| v.as_slice()),
             model_shape.as_deref(),
         );
+        caption(&mut right, "clamp frame: x/L up, w/L right", true);
         both.paste(&right, w);
         side.write(&both.bgr)?;
     }
@@ -216,5 +359,39 @@ mod tests {
         assert_eq!(at(10, 5), &[1, 2, 3]);
         assert_eq!(at(10, 0), &[0, 0, 0]);
         assert!(!c.bgr.contains(&9));
+    }
+
+    #[test]
+    fn captions_carry_text_and_the_legend_and_panels_keep_where_things_are() {
+        let mut c = Canvas::new(400, 40, 128);
+        caption(&mut c, "frame 12   t = 0.0075 s", true);
+        let px = |x: usize, y: usize| &c.bgr[(y * 400 + x) * 3..(y * 400 + x) * 3 + 3];
+        let strip: Vec<&[u8]> = (0..CAPTION_PX)
+            .flat_map(|y| (0..400).map(move |x| (x, y)))
+            .map(|(x, y)| px(x, y))
+            .collect();
+        assert!(
+            strip.iter().any(|p| p.iter().all(|&v| v > 200)),
+            "white text"
+        );
+        assert!(
+            strip.iter().any(|p| p[2] > 150 && p[1] < 100),
+            "the red legend dot"
+        );
+        assert!(
+            strip.iter().any(|p| p[1] > 120 && p[2] < 100),
+            "the green key"
+        );
+        assert_eq!(px(10, 30), &[128, 128, 128], "below the strip untouched");
+        // a bright square at (30..40, 10..20) of 100×50, halved: at (15..20, 5..10)
+        let mut grey = vec![0.0f32; 100 * 50];
+        for y in 10..20 {
+            for x in 30..40 {
+                grey[y * 100 + x] = 1.0;
+            }
+        }
+        let p = panel_pixels(&grey, (100, 50), (50, 25), (0.0, 1.0));
+        let at = |x: usize, y: usize| p.bgr[(y * 50 + x) * 3];
+        assert!(at(17, 7) > 200 && at(5, 7) == 0 && at(17, 20) == 0);
     }
 }

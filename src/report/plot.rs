@@ -19,13 +19,13 @@ use std::sync::Once;
 
 const FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 /// The family name the bundled font is registered under; plotters looks fonts up by name.
-const FAMILY: &str = "beamscope-sans";
+pub(super) const FAMILY: &str = "beamscope-sans";
 /// What the SVG names instead: the bundled font's own family first, then look-alikes a
 /// viewer has (the registered name is unknown outside beamscope, and viewers fell back to a
 /// serif font).
 const SVG_FAMILY: &str = "DejaVu Sans, Verdana, Arial, Helvetica, sans-serif";
 
-fn register_font() {
+pub(super) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // The font is compiled in; failing to parse it is a build defect, caught by tests.

@@ -124,6 +124,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     a_second_pass_redoes_nothing(&p);
     the_curve_fit_recovers_eta_and_predicts_the_other_level(&p);
     the_calibrate_stage_chooses_its_model_and_the_report_shows_it(&p);
+    a_full_disk_during_the_overlays_leaves_no_broken_video(&p);
     let reloaded = a_run_whose_footage_disappears_fails_alone(&p);
     a_renamed_calibration_field_is_a_named_problem(&p, &reloaded);
 }
@@ -318,6 +319,55 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
             problems.contains(bad),
             "{bad} not listed among the problems"
         );
+    }
+}
+
+/// The overlays written by a helper whose files cannot grow past 96 KiB (a full disk, as
+/// the helper sees it: every write past it fails): the report is still written, each
+/// overlay that did not fit is a named problem, and nothing is left under an overlay's name
+/// that does not play to its last frame.
+fn a_full_disk_during_the_overlays_leaves_no_broken_video(p: &Processed) {
+    use std::os::unix::fs::PermissionsExt;
+    let overlays = p.out.join("overlays");
+    let _ = std::fs::remove_dir_all(&overlays);
+    let wrapper = p.out.join("full-disk-helper");
+    std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\ntrap '' XFSZ\nulimit -f 192\nexec {:?} \"$@\"\n",
+            env!("CARGO_BIN_EXE_beamscope-video")
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&wrapper, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let opts = ReportOptions {
+        video_helper: Some(wrapper),
+        ..Default::default()
+    };
+    let report = build_report(&p.manifest, &p.out, &[], &opts, |_| {}).unwrap();
+    assert!(report.html.exists());
+    let failed = report
+        .problems
+        .iter()
+        .filter(|m| m.contains("overlay video") && m.contains("does not read back"))
+        .count();
+    assert!(
+        failed > 0,
+        "no overlay hit the limit: {:?}",
+        report.problems
+    );
+    for entry in std::fs::read_dir(&overlays).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        assert!(!name.starts_with('.'), "a partial file is left: {name}");
+        let mut video = beamscope::footage::open(&path).unwrap();
+        let announced = video.info().frames;
+        let last = video.read_frame(announced - 1);
+        assert!(
+            last.is_ok(),
+            "{name}: its last frame does not decode: {last:?}"
+        );
+        assert!(std::fs::metadata(&path).unwrap().len() <= 192 * 512);
     }
 }
 

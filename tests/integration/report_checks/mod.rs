@@ -372,7 +372,7 @@ pub fn check_links(html: &Path) -> Vec<PathBuf> {
 /// Opens the page in headless chromium with a script that loads every image and fetches
 /// every link; `None` when chromium is not installed (test.sh installs it and sets
 /// BEAMSCOPE_REQUIRE_CHROMIUM, which makes its absence a failure).
-pub fn check_in_chromium(html: &Path) -> Option<(usize, usize)> {
+pub fn check_in_chromium(html: &Path) -> Option<(usize, usize, usize)> {
     let browser = ["chromium", "chromium-browser", "google-chrome"]
         .into_iter()
         .find(|b| {
@@ -404,10 +404,39 @@ window.addEventListener('load', () => {
       if (!(x.status === 0 || x.status === 200)) badLinks.push(l);
     } catch (e) { badLinks.push(l); }
   }
-  const r = document.createElement('pre');
-  r.id = 'beamscope-check';
-  r.textContent = 'images=' + imgs.length + ' links=' + links.length + ' bad_images=' + JSON.stringify(badImgs) + ' bad_links=' + JSON.stringify(badLinks);
-  document.body.appendChild(r);
+  // every video must decode a frame (readyState >= 2) that, drawn to a canvas, shows the
+  // footage (a spread of grey levels, not a blank)
+  const videos = [...document.querySelectorAll('video')];
+  const played = videos.map(v => new Promise(done => {
+    const src = v.currentSrc || (v.querySelector('source') || {}).src;
+    const fail = why => done(src + ': ' + why);
+    setTimeout(() => fail('no frame within 10 s (readyState ' + v.readyState + ')'), 10000);
+    v.addEventListener('error', () => fail('error ' + (v.error && v.error.message)));
+    const check = () => {
+      try {
+        const c = document.createElement('canvas');
+        c.width = v.videoWidth; c.height = v.videoHeight;
+        const g = c.getContext('2d');
+        g.drawImage(v, 0, 0);
+        const d = g.getImageData(0, 0, c.width, c.height).data;
+        let lo = 255, hi = 0;
+        for (let i = 0; i < d.length; i += 4) { lo = Math.min(lo, d[i + 1]); hi = Math.max(hi, d[i + 1]); }
+        hi - lo > 60 ? done(null) : fail('a blank frame (grey ' + lo + ' to ' + hi + ')');
+      } catch (e) { fail('canvas: ' + e); }
+    };
+    // loaded afresh, whole: headless chromium paints no frame of a video preloaded for its
+    // metadata only
+    v.addEventListener('loadeddata', check, { once: true });
+    v.preload = 'auto';
+    v.load();
+  }));
+  Promise.all(played).then(results => {
+    const badVideos = results.filter(r => r !== null);
+    const r = document.createElement('pre');
+    r.id = 'beamscope-check';
+    r.textContent = 'images=' + imgs.length + ' links=' + links.length + ' videos=' + videos.length + ' bad_images=' + JSON.stringify(badImgs) + ' bad_links=' + JSON.stringify(badLinks) + ' bad_videos=' + JSON.stringify(badVideos);
+    document.body.appendChild(r);
+  });
 });
 </script></body>"#;
     let check = html.with_file_name("report.check.html");
@@ -419,7 +448,8 @@ window.addEventListener('load', () => {
             "--no-sandbox",
             "--disable-gpu",
             "--allow-file-access-from-files",
-            "--virtual-time-budget=20000",
+            "--autoplay-policy=no-user-gesture-required",
+            "--virtual-time-budget=30000",
         ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
         .arg("--dump-dom")
@@ -449,6 +479,10 @@ window.addEventListener('load', () => {
         line.contains("bad_links=[]"),
         "links that did not resolve: {line}"
     );
+    assert!(
+        line.contains("bad_videos=[]"),
+        "videos the browser did not play: {line}"
+    );
     let count = |key: &str| -> usize {
         line.split(key)
             .nth(1)
@@ -456,7 +490,7 @@ window.addEventListener('load', () => {
             .and_then(|s| s.parse().ok())
             .unwrap()
     };
-    Some((count("images="), count("links=")))
+    Some((count("images="), count("links="), count("videos=")))
 }
 
 /// All of the above for a report of the rendered CI experiment.
@@ -532,7 +566,8 @@ pub fn check_report(out: &Path, manifest: &Manifest, report: &ReportResult) {
     for v in &report.overlays {
         assert!(links.contains(v), "overlay {v:?} not linked");
     }
-    if let Some((images, links_seen)) = check_in_chromium(&report.html) {
+    if let Some((images, links_seen, videos)) = check_in_chromium(&report.html) {
+        assert_eq!(videos, report.overlays.len(), "every overlay is embedded");
         assert_eq!(images, report.figures.len());
         assert_eq!(links_seen, page.matches("<a href=").count());
         eprintln!("chromium: {images} images loaded, {links_seen} links resolved");
