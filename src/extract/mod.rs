@@ -94,6 +94,10 @@ pub enum ExtractError {
         "{0}: no beam found in the first frames (no line longer than 40 px of either polarity)"
     )]
     NoBeam(String),
+    #[error(
+        "{0}: the beam was found in the setup frame, but no frame's centreline could be followed from the root ({1} frames tracked, every one lost)"
+    )]
+    NoCentreline(String, usize),
     #[error("{0}: the footage has no recording rate; give it with --fps (or in the manifest)")]
     NoRate(String),
     #[error("{0}: {1}")]
@@ -250,7 +254,10 @@ pub fn extract(
                 .iter()
                 .filter_map(|t| t.curve.as_ref().map(|c| c.end_s))
                 .collect();
-            ScaleReport::from_length(opts.length_mm, &mut lens, &path)?
+            ScaleReport::from_length(opts.length_mm, &mut lens, &path).map_err(|e| match e {
+                ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, tracked.len()),
+                e => e,
+            })?
         }
     };
     let midlines: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();

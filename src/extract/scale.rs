@@ -33,7 +33,7 @@ impl ScaleReport {
         path: &str,
     ) -> Result<ScaleReport, ExtractError> {
         if detected_px.is_empty() {
-            return Err(ExtractError::NoBeam(path.into()));
+            return Err(ExtractError::NoCentreline(path.into(), 0));
         }
         detected_px.sort_by(|a, b| a.total_cmp(b));
         let upper = detected_px[(3 * detected_px.len()) / 4];
@@ -72,7 +72,7 @@ mod tests {
         assert_eq!(s.frames_used, 100);
         assert!(matches!(
             ScaleReport::from_length(81.5, &mut [], "clip.mraw"),
-            Err(ExtractError::NoBeam(p)) if p == "clip.mraw"
+            Err(ExtractError::NoCentreline(p, _)) if p == "clip.mraw"
         ));
     }
 }

@@ -172,6 +172,14 @@ fn component_ends(map: &ridge::PointMap, comp: &[usize]) -> ([f64; 2], [f64; 2])
     (map.points[a].p, map.points[b].p)
 }
 
+/// More line points than one pixel in this many means the noise threshold let the image's
+/// texture through: a beam, even bent across the frame, is a few thousand points.
+const NOISE_FREE_POINTS_PER_PIXEL: usize = 50;
+
+/// The threshold of noise-free footage, as a fraction of its strongest line responses (the
+/// 99.9th percentile of the points found, where the beam and the clamp's edges lie).
+const FLOOR_OF_STRONGEST: f64 = 0.15;
+
 /// Finds the beam, its polarity and the clamp in one frame.
 pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup, ExtractError> {
     // a strict noise threshold first; dim, noisy footage needs a lower one
@@ -227,7 +235,18 @@ fn setup_polarity(
     k_mad: f64,
     pol: Polarity,
 ) -> Result<(usize, Setup), ExtractError> {
-    let map = ridge::detect_all_mad(img, k, pol, None, k_mad, |_, _| true);
+    let mut map = ridge::detect_all_mad(img, k, pol, None, k_mad, |_, _| true);
+    if map.points.len() * NOISE_FREE_POINTS_PER_PIXEL > img.width * img.height {
+        // Footage without pixel noise (video whose quantiser smoothed it away) has a noise
+        // threshold near zero, and its block edges all pass as lines, merging with the beam
+        // into one blob: a fraction of the strongest responses sets the threshold instead.
+        let mut s: Vec<f64> = map.points.iter().map(|p| p.strength).collect();
+        s.sort_by(|a, b| a.total_cmp(b));
+        let strongest = s[(s.len() * 999 / 1000).min(s.len() - 1)];
+        map = ridge::detect_all(img, k, pol, Some(FLOOR_OF_STRONGEST * strongest), |_, _| {
+            true
+        });
+    }
     let Some(comp) = union_find_components(&map)
         .into_iter()
         .max_by_key(|c| c.len())

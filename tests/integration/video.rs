@@ -320,3 +320,37 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
     assert!(!alive(helper), "the helper outlived its parent by 3 s");
     assert!(gone_after < Duration::from_secs(1), "{gone_after:?}");
 }
+
+/// H.264 at libx264's defaults smooths the camera's pixel noise away: the noise threshold
+/// then falls to nothing and the block edges pass as lines. The beam must still be found
+/// and measured. (At 1024² the frames reported `ok` were measured within 1.2 px of the
+/// truth, the codec's own loss; at 640×420 the tracker runs past the tip into the block
+/// edges: KNOWN_LIMITS.md.)
+#[test]
+fn h264_footage_without_pixel_noise_is_measured() {
+    use beamscope::records::FrameStatus;
+    use beamscope::synth::build_motion;
+    use beamscope::synth::evaluate::evaluate;
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
+    scene.frames = 40;
+    scene.format = OutputFormat::Mp4;
+    let clip = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
+    let opts = ExtractOptions {
+        fps: Some(scene.camera.fps),
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&clip).unwrap(), &opts, |_, _| {}).unwrap();
+    let motion = build_motion(&scene).unwrap();
+    let acc = evaluate(&scene, &motion, &ex.frames, &ex.shapes, false);
+    let ok: Vec<f64> = ex
+        .frames
+        .iter()
+        .zip(&acc.frame_max_px)
+        .filter(|(f, _)| f.status == FrameStatus::Ok)
+        .map(|(_, &e)| e)
+        .collect();
+    assert!(ok.len() >= 36, "{} of 40 frames ok", ok.len());
+    let worst = ok.iter().copied().fold(0.0, f64::max);
+    assert!(worst < 1.5, "an ok frame {worst} px off the truth");
+}
