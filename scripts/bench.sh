@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
-# Writes bench/solver.json, bench/render.json, bench/extract.json, bench/calibrate.json and
-# bench/boundaries.json, and draws
+# Writes bench/solver.json, bench/render.json, bench/extract.json, bench/video.json,
+# bench/calibrate.json and bench/boundaries.json, and draws
 # bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|calibrate|boundaries
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|video|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -115,6 +115,10 @@ for line in open(sys.argv[2]):
 print(json.dumps(out, indent=1))
 PY
 cat bench/extract.json
+fi
+if want video; then
+echo "== video formats: decoding alone beside extracting (bench/video.json)"
+scripts/bench/video.sh "$work"
 fi
 if want calibrate; then
 echo "== calibration from precomputed per-run results (fixtures/experiments/ci.toml)"
