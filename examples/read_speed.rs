@@ -37,7 +37,7 @@ fn main() -> anyhow::Result<()> {
         };
         let window = window?;
         for i in window.frames() {
-            let px = window.pixels(i).expect("frame in its window");
+            let px = window.bytes(i).expect("frame in its window");
             // every byte read, eight at a time (the frame size is a multiple of 8 here)
             let sum = px
                 .chunks_exact(8)

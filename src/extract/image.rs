@@ -165,6 +165,18 @@ impl<'a> Image<'a> {
         }
     }
 
+    /// 16-bit pixels of a `width` × `height` frame in place, e.g. straight from a
+    /// memory-mapped file.
+    pub fn from_u16(width: usize, height: usize, bit_depth: u32, pixels: &'a [u16]) -> Self {
+        assert_eq!(pixels.len(), width * height, "image data size");
+        Image {
+            width,
+            height,
+            samples: Samples::U16(pixels, unit_scale(bit_depth)),
+            valid: Rect::full(width, height),
+        }
+    }
+
     /// The pixels in [0, 1] as one f32 slice, row-major: borrowed where the image holds
     /// f32 already, converted otherwise. For whole-frame filtering.
     pub fn to_f32(&self) -> std::borrow::Cow<'_, [f32]> {

@@ -19,7 +19,7 @@ use super::centreline;
 use super::image::{Image, Kernels, Rect};
 use super::ridge::{self, detect_all};
 use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
-use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, Pixels};
+use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, MappedPixels, Pixels};
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::ops::Range;
@@ -653,7 +653,10 @@ fn track_chunk(
             window = shared.lock().unwrap().map_frames(next).transpose()?;
         }
         if let Some((w, px)) = window.as_ref().and_then(|w| Some((w, w.pixels(i)?))) {
-            let img = Image::from_u8(w.width, w.height, w.bit_depth, px);
+            let img = match px {
+                MappedPixels::U8(p) => Image::from_u8(w.width, w.height, w.bit_depth, p),
+                MappedPixels::U16(p) => Image::from_u16(w.width, w.height, w.bit_depth, p),
+            };
             let tracked = tr
                 .frame(i, &img, &plan)
                 .expect("a whole frame is always tracked");

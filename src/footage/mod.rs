@@ -179,17 +179,20 @@ pub trait FrameSource: Send {
     }
     /// Overrides (or supplies) the recording rate; returns a note when it contradicts the header.
     fn set_recording_rate(&mut self, fps: f64) -> Option<String>;
-    /// Frames `frames` mapped from the file, for formats whose stored frames are 8-bit
-    /// grey pixels, top row first, as they lie on disk (None for every other format).
+    /// Frames `frames` mapped from the file, for formats whose stored frames are grey pixels
+    /// of 8 bits, or 16 little-endian bits with the significant ones at the bottom, top row
+    /// first, as they lie on disk (None for every other format).
     fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
         let _ = frames;
         None
     }
 }
 
-/// A window of consecutive 8-bit frames mapped from their file and read in place: nothing
-/// is copied or converted. Dropping the window unmaps it, so a reader that maps a few
-/// dozen frames at a time keeps its resident set at that window, whatever the file's size.
+/// A window of consecutive frames mapped from their file and read in place: nothing is
+/// copied or converted. Frames are 8-bit pixels, or 16-bit little-endian pixels with their
+/// significant bits at the bottom, top row first, as they lie on disk. Dropping the window
+/// unmaps it, so a reader that maps a few dozen frames at a time keeps its resident set at
+/// that window, whatever the file's size.
 pub struct MappedFrames {
     map: memmap2::Mmap,
     frames: std::ops::Range<usize>,
@@ -197,18 +200,27 @@ pub struct MappedFrames {
     pub width: usize,
     pub height: usize,
     pub bit_depth: u32,
+    /// 1 (8-bit pixels) or 2 (16-bit).
+    pub bytes_per_px: usize,
+}
+
+/// Mapped frames' pixels, as their type.
+pub enum MappedPixels<'a> {
+    U8(&'a [u8]),
+    U16(&'a [u16]),
 }
 
 impl MappedFrames {
-    /// Maps `frames` of a file whose frame k starts at byte `first_byte + k·w·h`.
+    /// Maps `frames` of a file whose frame k starts at byte `first_byte + k·w·h·bytes`.
     pub(crate) fn map(
         file: &std::fs::File,
         path: &Path,
         first_byte: u64,
         frames: std::ops::Range<usize>,
         (width, height, bit_depth): (usize, usize, u32),
+        bytes_per_px: usize,
     ) -> Result<Self> {
-        let frame_bytes = width * height;
+        let frame_bytes = width * height * bytes_per_px;
         let len = frame_bytes * frames.len();
         // SAFETY: the map is read-only; as with any mapped file, another process
         // truncating it while we read would fault, which footage files are not subject to.
@@ -226,6 +238,7 @@ impl MappedFrames {
             width,
             height,
             bit_depth,
+            bytes_per_px,
         })
     }
 
@@ -233,13 +246,29 @@ impl MappedFrames {
         self.frames.clone()
     }
 
-    /// Frame `index`'s pixels, row-major, top row first (None outside the window).
-    pub fn pixels(&self, index: usize) -> Option<&[u8]> {
+    /// Frame `index`'s bytes as they lie on disk (None outside the window).
+    pub fn bytes(&self, index: usize) -> Option<&[u8]> {
         if !self.frames.contains(&index) {
             return None;
         }
         let at = (index - self.frames.start) * self.frame_bytes;
         self.map.get(at..at + self.frame_bytes)
+    }
+
+    /// Frame `index`'s pixels, row-major, top row first (None outside the window, or for
+    /// 16-bit pixels on a big-endian machine or at an odd address, which maps never give).
+    pub fn pixels(&self, index: usize) -> Option<MappedPixels<'_>> {
+        let bytes = self.bytes(index)?;
+        match self.bytes_per_px {
+            1 => Some(MappedPixels::U8(bytes)),
+            2 if cfg!(target_endian = "little") => {
+                // SAFETY: every bit pattern is a valid u16; align_to puts any unaligned
+                // head in `head`, which is then refused
+                let (head, px, tail) = unsafe { bytes.align_to::<u16>() };
+                (head.is_empty() && tail.is_empty()).then_some(MappedPixels::U16(px))
+            }
+            _ => None,
+        }
     }
 }
 

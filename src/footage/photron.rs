@@ -541,9 +541,13 @@ impl FrameSource for Mraw {
     }
 
     fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
-        if self.header.storage_bits != 8 {
-            return None;
-        }
+        // 8-bit pixels, and 16-bit ones whose significant bits need no shift, are read as
+        // they lie; 12-bit packed pixels (and 16-bit with their bits at the top) are not
+        let bytes_per_px = match (self.header.storage_bits, self.header.side) {
+            (8, _) => 1,
+            (16, EffectiveSide::Lower) if cfg!(target_endian = "little") => 2,
+            _ => return None,
+        };
         if frames.start >= frames.end || frames.end > self.info.frames {
             return Some(Err(FootageError::OutOfRange {
                 path: self.info.path.clone(),
@@ -561,6 +565,7 @@ impl FrameSource for Mraw {
                 self.header.height,
                 self.header.effective_bits,
             ),
+            bytes_per_px,
         ))
     }
 

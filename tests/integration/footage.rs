@@ -175,24 +175,29 @@ fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
             }
             frames_kept_after_partial_reads(&mut *src, f);
         }
-        // 8-bit frames map in place, window by window, with the pixels read_frame gives;
-        // every other storage declines, and a window past the end is an error
+        // 8- and 16-bit frames map in place, window by window, with the pixels read_frame
+        // gives; 12-bit packed storage declines, and a window past the end is an error
         match src.map_frames(1..3) {
             Some(window) => {
-                assert_eq!(storage, 8, "only 8-bit storage maps");
+                assert_ne!(storage, 12, "packed 12-bit storage does not map");
                 let window = window.unwrap();
-                assert_eq!((window.width, window.height, window.bit_depth), (34, 20, 8));
+                assert_eq!(
+                    (window.width, window.height, window.bit_depth),
+                    (34, 20, effective)
+                );
                 assert!(window.pixels(0).is_none() && window.pixels(3).is_none());
                 for f in &frames[1..] {
-                    let mapped = window.pixels(f.index).unwrap();
+                    let b: Vec<u32> = match window.pixels(f.index).unwrap() {
+                        footage::MappedPixels::U8(p) => p.iter().map(|&v| v as u32).collect(),
+                        footage::MappedPixels::U16(p) => p.iter().map(|&v| v as u32).collect(),
+                    };
                     let a: Vec<u32> = (0..20 * 34).map(|i| f.get(i / 34, i % 34)).collect();
-                    let b: Vec<u32> = mapped.iter().map(|&v| v as u32).collect();
                     assert_eq!(a, b, "mapped frame {}", f.index);
                 }
                 let e = src.map_frames(2..4).unwrap().err().unwrap().to_string();
                 assert!(e.contains("has 3 frames"), "{e}");
             }
-            None => assert_ne!(storage, 8, "8-bit storage maps"),
+            None => assert_eq!(storage, 12, "8- and 16-bit storage map"),
         }
         let header = std::fs::read(stem.with_extension("cihx")).unwrap();
         assert_eq!(parse_cihx(&stem, &header).unwrap().storage_bits, storage);
