@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
-# Writes bench/solver.json, bench/render.json, bench/extract.json, bench/video.json,
+# Writes bench/solver.json, bench/render.json, bench/extract.json, bench/storage.json,
+# bench/video.json,
 # bench/calibrate.json and bench/boundaries.json, and draws
 # bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|video|calibrate|boundaries
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -115,6 +116,10 @@ for line in open(sys.argv[2]):
 print(json.dumps(out, indent=1))
 PY
 cat bench/extract.json
+fi
+if want storage; then
+echo "== MRAW storage: 8-bit, 12-bit packed, 16-bit (bench/storage.json)"
+scripts/bench/storage.sh "$work"
 fi
 if want video; then
 echo "== video formats: decoding alone beside extracting (bench/video.json)"
