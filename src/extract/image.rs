@@ -53,6 +53,19 @@ enum Samples<'a> {
     F32(Vec<f32>),
     U8(&'a [u8], f32),
     U16(&'a [u16], f32),
+    /// 12-bit pixels packed two to three bytes (Photron's layout), unpacked as read.
+    Packed12(&'a [u8], f32),
+}
+
+/// Pixel `i` of 12-bit pixels packed two to three bytes, the first pixel's high bits first.
+#[inline(always)]
+fn packed12(b: &[u8], i: usize) -> u16 {
+    let at = 3 * (i / 2);
+    if i.is_multiple_of(2) {
+        ((b[at] as u16) << 4) | ((b[at + 1] as u16) >> 4)
+    } else {
+        (((b[at + 1] & 0x0f) as u16) << 8) | b[at + 2] as u16
+    }
 }
 
 /// A frame's pixels as values in [0, 1], of which only `valid` need have been decoded:
@@ -72,9 +85,10 @@ pub struct Image<'a> {
 }
 
 /// Dispatches once on the pixel type and runs `$body` with `$d` bound to the pixel slice,
-/// `$s` to the scale that takes its values to [0, 1].
+/// `$s` to the scale that takes its values to [0, 1]; packed pixels, which have no slice,
+/// run `$packed` with `$d` bound to the bytes and `$s` to the scale.
 macro_rules! with_samples {
-    ($img:expr, $d:ident, $s:ident, $body:expr) => {
+    ($img:expr, $d:ident, $s:ident, $body:expr, packed => $packed:expr) => {
         match &$img.samples {
             Samples::F32(v) => {
                 let ($d, $s) = (&v[..], 1.0f32);
@@ -87,6 +101,10 @@ macro_rules! with_samples {
             Samples::U16(v, sc) => {
                 let ($d, $s) = (*v, *sc);
                 $body
+            }
+            Samples::Packed12(v, sc) => {
+                let ($d, $s) = (*v, *sc);
+                $packed
             }
         }
     };
@@ -177,14 +195,35 @@ impl<'a> Image<'a> {
         }
     }
 
+    /// 12-bit pixels packed two to three bytes (Photron's layout) of a `width` × `height`
+    /// frame in place, e.g. straight from a memory-mapped file: only the pixels read are
+    /// unpacked.
+    pub fn from_packed12(width: usize, height: usize, bit_depth: u32, bytes: &'a [u8]) -> Self {
+        assert_eq!(bytes.len() * 2, width * height * 3, "image data size");
+        Image {
+            width,
+            height,
+            samples: Samples::Packed12(bytes, unit_scale(bit_depth)),
+            valid: Rect::full(width, height),
+        }
+    }
+
     /// The pixels in [0, 1] as one f32 slice, row-major: borrowed where the image holds
     /// f32 already, converted otherwise. For whole-frame filtering.
     pub fn to_f32(&self) -> std::borrow::Cow<'_, [f32]> {
         match &self.samples {
             Samples::F32(v) => std::borrow::Cow::Borrowed(&v[..]),
-            _ => with_samples!(self, d, s, {
-                std::borrow::Cow::Owned(d.iter().map(|&v| v.f32() * s).collect())
-            }),
+            _ => with_samples!(
+                self,
+                d,
+                s,
+                std::borrow::Cow::Owned(d.iter().map(|&v| v.f32() * s).collect()),
+                packed => std::borrow::Cow::Owned(
+                    (0..self.width * self.height)
+                        .map(|i| packed12(d, i) as f32 * s)
+                        .collect()
+                )
+            ),
         }
     }
 
@@ -205,21 +244,41 @@ impl<'a> Image<'a> {
     /// Row `y` in [0, 1] into `out` (the image's width long).
     pub fn row_f32(&self, y: usize, out: &mut [f32]) {
         let w = self.width;
-        with_samples!(self, d, s, {
-            for (o, &v) in out.iter_mut().zip(&d[y * w..(y + 1) * w]) {
-                *o = v.f32() * s;
+        with_samples!(
+            self,
+            d,
+            s,
+            {
+                for (o, &v) in out.iter_mut().zip(&d[y * w..(y + 1) * w]) {
+                    *o = v.f32() * s;
+                }
+            },
+            packed => {
+                for (x, o) in out.iter_mut().enumerate().take(w) {
+                    *o = packed12(d, y * w + x) as f32 * s;
+                }
             }
-        })
+        )
     }
 
     /// The pixels of `x0..x1` × `y0..y1` as a new f32 image.
     pub fn crop(&self, x0: usize, y0: usize, x1: usize, y1: usize) -> Image<'static> {
         let w = self.width;
-        let data: Vec<f32> = with_samples!(self, d, s, {
-            (y0..y1)
-                .flat_map(|y| d[y * w + x0..y * w + x1].iter().map(move |&v| v.f32() * s))
-                .collect()
-        });
+        let data: Vec<f32> = with_samples!(
+            self,
+            d,
+            s,
+            {
+                (y0..y1)
+                    .flat_map(|y| d[y * w + x0..y * w + x1].iter().map(move |&v| v.f32() * s))
+                    .collect()
+            },
+            packed => {
+                (y0..y1)
+                    .flat_map(|y| (x0..x1).map(move |x| packed12(d, y * w + x) as f32 * s))
+                    .collect()
+            }
+        );
         Image::new(x1 - x0, y1 - y0, data)
     }
 
@@ -243,7 +302,7 @@ impl<'a> Image<'a> {
         let x = x.clamp(v.x0 as i64, v.x1 as i64 - 1) as usize;
         let y = y.clamp(v.y0 as i64, v.y1 as i64 - 1) as usize;
         let i = y * self.width + x;
-        with_samples!(self, d, s, d[i].f32() * s)
+        with_samples!(self, d, s, d[i].f32() * s, packed => packed12(d, i) as f32 * s)
     }
 
     #[inline]
@@ -274,7 +333,11 @@ impl<'a> Image<'a> {
             self,
             d,
             s,
-            d.iter().step_by(97).map(|&v| v.f32() * s).collect()
+            d.iter().step_by(97).map(|&v| v.f32() * s).collect(),
+            packed => (0..self.width * self.height)
+                .step_by(97)
+                .map(|i| packed12(d, i) as f32 * s)
+                .collect()
         );
         v.sort_by(|a, b| a.total_cmp(b));
         v[v.len() / 2]
@@ -370,18 +433,40 @@ impl Jet {
             let (x0, y0, w) = ((x - r) as usize, (y - r) as usize, img.width);
             // the jet is linear in the pixels: the scale to [0, 1] is applied once, after;
             // the usual radii get loops of constant length, which the compiler unrolls
-            with_samples!(img, d, s, {
-                let n = 2 * r as usize + 1;
-                let row = |j: usize| &d[(y0 + j) * w + x0..][..n];
-                let s = s as f64;
-                match r {
-                    3 => Jet::folded::<3, _>(k, s, row),
-                    4 => Jet::folded::<4, _>(k, s, row),
-                    5 => Jet::folded::<5, _>(k, s, row),
-                    6 => Jet::folded::<6, _>(k, s, row),
-                    _ => Jet::folded::<0, _>(k, s, row),
+            with_samples!(
+                img,
+                d,
+                s,
+                {
+                    let n = 2 * r as usize + 1;
+                    let row = |j: usize| &d[(y0 + j) * w + x0..][..n];
+                    let s = s as f64;
+                    match r {
+                        3 => Jet::folded::<3, _>(k, s, row),
+                        4 => Jet::folded::<4, _>(k, s, row),
+                        5 => Jet::folded::<5, _>(k, s, row),
+                        6 => Jet::folded::<6, _>(k, s, row),
+                        _ => Jet::folded::<0, _>(k, s, row),
+                    }
+                },
+                packed => {
+                    // the window unpacked first: (2r + 1)² pixels, a few hundred at most
+                    let n = 2 * r as usize + 1;
+                    let mut window = [[0u16; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
+                    for (j, row) in window.iter_mut().enumerate().take(n) {
+                        for (i, v) in row.iter_mut().enumerate().take(n) {
+                            *v = packed12(d, (y0 + j) * w + x0 + i);
+                        }
+                    }
+                    let row = |j: usize| &window[j][..n];
+                    let s = s as f64;
+                    match r {
+                        3 => Jet::folded::<3, _>(k, s, row),
+                        4 => Jet::folded::<4, _>(k, s, row),
+                        _ => Jet::folded::<0, _>(k, s, row),
+                    }
                 }
-            })
+            )
         } else {
             // the window with its reads clamped, gathered first
             let n = (2 * r + 1) as usize;
@@ -607,6 +692,49 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// Packed 12-bit pixels read in place give what the same pixels unpacked give, through
+    /// every accessor (a width that is odd puts pairs across rows).
+    #[test]
+    fn packed_12_bit_pixels_read_as_their_unpacked_values() {
+        let (w, h) = (37, 30);
+        let values: Vec<u16> = (0..w * h)
+            .map(|i| ((i * 2654435761) % 4096) as u16)
+            .collect();
+        let packed: Vec<u8> = values
+            .chunks_exact(2)
+            .flat_map(|p| {
+                let (a, b) = (p[0], p[1]);
+                [(a >> 4) as u8, (((a & 15) << 4) | (b >> 8)) as u8, b as u8]
+            })
+            .collect();
+        let img = Image::from_packed12(w, h, 12, &packed);
+        let want = Image::from_u16(w, h, 12, &values);
+        for (x, y) in [(0, 0), (1, 0), (36, 0), (0, 1), (17, 13), (36, 29)] {
+            assert_eq!(img.at(x, y), want.at(x, y), "({x}, {y})");
+        }
+        let (mut a, mut b) = (vec![0.0; w], vec![0.0; w]);
+        img.row_f32(7, &mut a);
+        want.row_f32(7, &mut b);
+        assert_eq!(a, b);
+        assert_eq!(img.to_f32(), want.to_f32());
+        assert_eq!(img.median_level(), want.median_level());
+        assert_eq!(
+            img.crop(3, 4, 20, 9).to_f32(),
+            want.crop(3, 4, 20, 9).to_f32()
+        );
+        for sigma in [0.8, 1.2, 2.0] {
+            let k = Kernels::new(sigma);
+            for (x, y) in [(18, 14), (2, 2), (30, 25)] {
+                let (p, q) = (Jet::at(&img, &k, x, y), Jet::at(&want, &k, x, y));
+                assert_eq!(
+                    [p.rx, p.ryy, p.rxy],
+                    [q.rx, q.ryy, q.rxy],
+                    "σ {sigma} ({x}, {y})"
+                );
             }
         }
     }

@@ -656,6 +656,9 @@ fn track_chunk(
             let img = match px {
                 MappedPixels::U8(p) => Image::from_u8(w.width, w.height, w.bit_depth, p),
                 MappedPixels::U16(p) => Image::from_u16(w.width, w.height, w.bit_depth, p),
+                MappedPixels::Packed12(p) => {
+                    Image::from_packed12(w.width, w.height, w.bit_depth, p)
+                }
             };
             let tracked = tr
                 .frame(i, &img, &plan)

@@ -189,8 +189,9 @@ pub trait FrameSource: Send {
 }
 
 /// A window of consecutive frames mapped from their file and read in place: nothing is
-/// copied or converted. Frames are 8-bit pixels, or 16-bit little-endian pixels with their
-/// significant bits at the bottom, top row first, as they lie on disk. Dropping the window
+/// copied or converted. Frames are 8-bit pixels, 16-bit little-endian pixels with their
+/// significant bits at the bottom, or 12-bit pixels packed two to three bytes, top row
+/// first, as they lie on disk. Dropping the window
 /// unmaps it, so a reader that maps a few dozen frames at a time keeps its resident set at
 /// that window, whatever the file's size.
 pub struct MappedFrames {
@@ -200,14 +201,35 @@ pub struct MappedFrames {
     pub width: usize,
     pub height: usize,
     pub bit_depth: u32,
-    /// 1 (8-bit pixels) or 2 (16-bit).
-    pub bytes_per_px: usize,
+    pub layout: MappedLayout,
+}
+
+/// How mapped frames store their pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MappedLayout {
+    U8,
+    /// Little-endian, the significant bits at the bottom.
+    U16,
+    /// 12-bit pixels two to three bytes, the first pixel's high bits first (Photron).
+    Packed12,
+}
+
+impl MappedLayout {
+    fn frame_bytes(self, pixels: usize) -> usize {
+        match self {
+            MappedLayout::U8 => pixels,
+            MappedLayout::U16 => 2 * pixels,
+            MappedLayout::Packed12 => pixels * 3 / 2,
+        }
+    }
 }
 
 /// Mapped frames' pixels, as their type.
 pub enum MappedPixels<'a> {
     U8(&'a [u8]),
     U16(&'a [u16]),
+    /// The packed bytes (see [`MappedLayout::Packed12`]).
+    Packed12(&'a [u8]),
 }
 
 impl MappedFrames {
@@ -218,9 +240,9 @@ impl MappedFrames {
         first_byte: u64,
         frames: std::ops::Range<usize>,
         (width, height, bit_depth): (usize, usize, u32),
-        bytes_per_px: usize,
+        layout: MappedLayout,
     ) -> Result<Self> {
-        let frame_bytes = width * height * bytes_per_px;
+        let frame_bytes = layout.frame_bytes(width * height);
         let len = frame_bytes * frames.len();
         // SAFETY: the map is read-only; as with any mapped file, another process
         // truncating it while we read would fault, which footage files are not subject to.
@@ -238,7 +260,7 @@ impl MappedFrames {
             width,
             height,
             bit_depth,
-            bytes_per_px,
+            layout,
         })
     }
 
@@ -259,9 +281,10 @@ impl MappedFrames {
     /// 16-bit pixels on a big-endian machine or at an odd address, which maps never give).
     pub fn pixels(&self, index: usize) -> Option<MappedPixels<'_>> {
         let bytes = self.bytes(index)?;
-        match self.bytes_per_px {
-            1 => Some(MappedPixels::U8(bytes)),
-            2 if cfg!(target_endian = "little") => {
+        match self.layout {
+            MappedLayout::U8 => Some(MappedPixels::U8(bytes)),
+            MappedLayout::Packed12 => Some(MappedPixels::Packed12(bytes)),
+            MappedLayout::U16 if cfg!(target_endian = "little") => {
                 // SAFETY: every bit pattern is a valid u16; align_to puts any unaligned
                 // head in `head`, which is then refused
                 let (head, px, tail) = unsafe { bytes.align_to::<u16>() };

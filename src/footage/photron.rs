@@ -8,7 +8,7 @@
 
 use super::{
     apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, MappedFrames,
-    Pixels, Result,
+    MappedLayout, Pixels, Result,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -541,11 +541,14 @@ impl FrameSource for Mraw {
     }
 
     fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
-        // 8-bit pixels, and 16-bit ones whose significant bits need no shift, are read as
-        // they lie; 12-bit packed pixels (and 16-bit with their bits at the top) are not
-        let bytes_per_px = match (self.header.storage_bits, self.header.side) {
-            (8, _) => 1,
-            (16, EffectiveSide::Lower) if cfg!(target_endian = "little") => 2,
+        // 8-bit pixels, 16-bit ones whose significant bits need no shift, and packed 12-bit
+        // ones are read as they lie (16-bit with their bits at the top are not)
+        let (w, h) = (self.header.width, self.header.height);
+        let layout = match (self.header.storage_bits, self.header.side) {
+            (8, _) => MappedLayout::U8,
+            (16, EffectiveSide::Lower) if cfg!(target_endian = "little") => MappedLayout::U16,
+            // frames start on a byte only where a frame holds an even number of pixels
+            (12, _) if (w * h).is_multiple_of(2) => MappedLayout::Packed12,
             _ => return None,
         };
         if frames.start >= frames.end || frames.end > self.info.frames {
@@ -565,7 +568,7 @@ impl FrameSource for Mraw {
                 self.header.height,
                 self.header.effective_bits,
             ),
-            bytes_per_px,
+            layout,
         ))
     }
 

@@ -175,11 +175,11 @@ fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
             }
             frames_kept_after_partial_reads(&mut *src, f);
         }
-        // 8- and 16-bit frames map in place, window by window, with the pixels read_frame
-        // gives; 12-bit packed storage declines, and a window past the end is an error
+        // every storage maps in place, window by window, with the pixels read_frame gives
+        // (packed 12-bit pixels unpacked here by the layout: pairs in three bytes, the first
+        // pixel's high byte first), and a window past the end is an error
         match src.map_frames(1..3) {
             Some(window) => {
-                assert_ne!(storage, 12, "packed 12-bit storage does not map");
                 let window = window.unwrap();
                 assert_eq!(
                     (window.width, window.height, window.bit_depth),
@@ -190,6 +190,13 @@ fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
                     let b: Vec<u32> = match window.pixels(f.index).unwrap() {
                         footage::MappedPixels::U8(p) => p.iter().map(|&v| v as u32).collect(),
                         footage::MappedPixels::U16(p) => p.iter().map(|&v| v as u32).collect(),
+                        footage::MappedPixels::Packed12(p) => p
+                            .chunks_exact(3)
+                            .flat_map(|c| {
+                                let (a, b, c) = (c[0] as u32, c[1] as u32, c[2] as u32);
+                                [(a << 4) | (b >> 4), ((b & 15) << 8) | c]
+                            })
+                            .collect(),
                     };
                     let a: Vec<u32> = (0..20 * 34).map(|i| f.get(i / 34, i % 34)).collect();
                     assert_eq!(a, b, "mapped frame {}", f.index);
@@ -197,7 +204,7 @@ fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
                 let e = src.map_frames(2..4).unwrap().err().unwrap().to_string();
                 assert!(e.contains("has 3 frames"), "{e}");
             }
-            None => assert_eq!(storage, 12, "8- and 16-bit storage map"),
+            None => panic!("{storage}-bit storage with {effective} bits does not map"),
         }
         let header = std::fs::read(stem.with_extension("cihx")).unwrap();
         assert_eq!(parse_cihx(&stem, &header).unwrap().storage_bits, storage);
