@@ -179,21 +179,10 @@ fn frame_figure(p: &PeakRun, model_shapes: Option<&ShapePeriod>) -> anyhow::Resu
     }))
 }
 
-/// Draws every figure the results folder has data for and writes `report.html`.
-/// `notes` are problems met before the report (a failed calibration, say), shown on the
-/// page.
-pub fn build_report(
-    manifest: &Manifest,
-    out: &Path,
-    notes: &[String],
-    opts: &ReportOptions,
-    mut progress: impl FnMut(&str),
-) -> anyhow::Result<ReportResult> {
-    let fig_dir = out.join("figures");
-    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
-    let mut problems: Vec<String> = notes.to_vec();
-    let frf_path = out.join("frf.csv");
-    let rows = match read_frf_csv(&frf_path) {
+/// The measured responses and the calibration a report draws, each missing or unreadable
+/// one a problem on the page rather than an error.
+fn read_results(out: &Path, problems: &mut Vec<String>) -> (Vec<FrfRow>, Option<CalibrationFile>) {
+    let rows = match read_frf_csv(&out.join("frf.csv")) {
         Ok(r) => r,
         Err(e) => {
             problems.push(format!("{e:#}"));
@@ -213,6 +202,23 @@ pub fn build_report(
         problems.push("no calibration.json: the damping was not calibrated".into());
         None
     };
+    (rows, calibration)
+}
+
+/// Draws every figure the results folder has data for and writes `report.html`.
+/// `notes` are problems met before the report (a failed calibration, say), shown on the
+/// page.
+pub fn build_report(
+    manifest: &Manifest,
+    out: &Path,
+    notes: &[String],
+    opts: &ReportOptions,
+    mut progress: impl FnMut(&str),
+) -> anyhow::Result<ReportResult> {
+    let fig_dir = out.join("figures");
+    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
+    let mut problems: Vec<String> = notes.to_vec();
+    let (rows, calibration) = read_results(out, &mut problems);
     let mut written = Vec::new();
     let mut draw = |fig: anyhow::Result<Figure>, what: &str, problems: &mut Vec<String>| match fig
         .and_then(|f| write_figure(&f, &fig_dir))

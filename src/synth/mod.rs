@@ -1,7 +1,7 @@
 //! `beamscope synth`: footage of the shaker experiment with known truth, the yardstick of
 //! every accuracy claim in beamscope.
 //!
-//! A [`Scene`] (TOML) says what moves ([`motion`]: the model's periodic orbit at a level and
+//! A [`Scene`] (TOML, [`scene`]) says what moves ([`motion`]: the model's periodic orbit at a level and
 //! frequency, or prescribed shapes), how the camera sees it ([`Camera`], [`Optics`]) and
 //! what to write. [`render`] draws each frame ([`raster`]), streams it to the chosen writer,
 //! and writes the truth in the extract stage's own formats (`<stem>.truth.frames.csv`,
@@ -13,326 +13,26 @@ pub mod evaluate;
 pub mod experiment;
 pub mod motion;
 pub mod raster;
+pub mod scene;
 pub mod sweep;
+
+pub use scene::*;
 
 use crate::footage::photron::MrawWriter;
 use crate::footage::sequence::{write_image, ImageFormat};
-use crate::footage::video::{Codec, VideoWriter};
+use crate::footage::video::VideoWriter;
 use crate::footage::{Frame, Pixels};
 use crate::io::write_atomic;
 use crate::records::{
     frames_csv, shapes_csv, FrameRecord, FrameStatus, ShapeRecord, SHAPE_STATIONS,
 };
-use anyhow::{bail, Context};
+use anyhow::Context;
 use beamscope_model::BeamGroups;
-use motion::{ModelMotion, Motion, Prescribed, Sweep};
+use motion::{ModelMotion, Motion, Prescribed};
 use raster::{rectangle_cover, CoverageCanvas, NormalTable, Profile, Rng};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Camera {
-    pub width: usize,
-    pub height: usize,
-    /// Recording rate, frames/s.
-    pub fps: f64,
-    pub mm_per_px: f64,
-    /// Camera roll: the beam's rest axis is turned by this angle from the image vertical.
-    pub roll_deg: f64,
-    /// Exposure time (shutter), s.
-    pub shutter_s: f64,
-    /// Clamp root (beam axis at the clamp face) at rest, pixels (x = column, y = row).
-    /// Default: centred, 8 % above the bottom edge.
-    pub root_px: Option<[f64; 2]>,
-}
-
-impl Default for Camera {
-    fn default() -> Self {
-        Camera {
-            width: 1024,
-            height: 1024,
-            fps: 1600.0,
-            mm_per_px: 0.14,
-            roll_deg: 0.0,
-            shutter_s: 1.0 / 8000.0,
-            root_px: None,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Polarity {
-    /// Backlit: a dark beam on a bright background.
-    #[default]
-    Dark,
-    /// Front-lit: a bright beam on a dark background.
-    Bright,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Optics {
-    /// Sub-pixel samples per axis for pixel integration near the free end, and everywhere
-    /// when `analytic_pixels` is off.
-    pub supersample: usize,
-    /// Integrate the beam over each pixel exactly by a tabulated profile (away from the
-    /// free end), instead of by supersampling.
-    pub analytic_pixels: bool,
-    /// Gaussian optical blur, px.
-    pub blur_sigma_px: f64,
-    /// Sub-exposures averaged over the shutter time.
-    pub motion_samples: usize,
-    pub polarity: Polarity,
-    /// Background level (dark beam) or beam level (bright beam), 8-bit DN.
-    pub light_dn: f64,
-    /// Level of the unlit side (beam if dark, background if bright), 8-bit DN.
-    pub dark_dn: f64,
-    /// Fall-off of illumination towards the corners (fraction at the corner).
-    pub vignette: f64,
-    /// Left-to-right illumination gradient (fraction across the frame).
-    pub gradient: f64,
-    /// Lighting flicker amplitude (fraction) and frequency.
-    pub flicker: f64,
-    pub flicker_hz: f64,
-    /// Electrons at 255 DN; shot noise σ = √(signal·255/full_well) DN. 0 disables it.
-    pub full_well_e: f64,
-    pub read_noise_dn: f64,
-    pub hot_pixels: usize,
-    pub seed: u64,
-    /// A window-frame edge and bar in the background.
-    pub clutter: bool,
-}
-
-impl Default for Optics {
-    fn default() -> Self {
-        Optics {
-            supersample: 4,
-            analytic_pixels: true,
-            blur_sigma_px: 0.8,
-            motion_samples: 8,
-            polarity: Polarity::Dark,
-            light_dn: 200.0,
-            dark_dn: 20.0,
-            vignette: 0.15,
-            gradient: 0.08,
-            flicker: 0.01,
-            flicker_hz: 100.0,
-            full_well_e: 60_000.0,
-            read_noise_dn: 0.6,
-            hot_pixels: 4,
-            seed: 1,
-            clutter: false,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BeamGeometry {
-    pub length_mm: f64,
-    pub thickness_mm: f64,
-}
-
-impl Default for BeamGeometry {
-    fn default() -> Self {
-        BeamGeometry {
-            length_mm: 81.5,
-            thickness_mm: 0.0762,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ClampBlock {
-    /// Transverse width and height of the clamp block, mm.
-    pub width_mm: f64,
-    pub height_mm: f64,
-    /// Its grey level, 8-bit DN.
-    pub level_dn: f64,
-}
-
-impl Default for ClampBlock {
-    fn default() -> Self {
-        ClampBlock {
-            width_mm: 14.0,
-            height_mm: 12.0,
-            level_dn: 45.0,
-        }
-    }
-}
-
-// No deny_unknown_fields here: serde does not support it together with `flatten`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum MotionSpec {
-    /// The exact model's periodic orbit.
-    Model {
-        base_rms_g: f64,
-        f_hz: f64,
-        #[serde(default = "default_eta")]
-        eta_d: f64,
-        #[serde(default)]
-        sweep: Sweep,
-        #[serde(default = "default_modes")]
-        modes: usize,
-    },
-    /// Prescribed shapes.
-    Prescribed {
-        #[serde(flatten)]
-        shape: Prescribed,
-        #[serde(default)]
-        base_amplitude_mm: f64,
-        #[serde(default = "default_base_hz")]
-        base_frequency_hz: f64,
-    },
-}
-
-fn default_eta() -> f64 {
-    0.0037
-}
-fn default_modes() -> usize {
-    6
-}
-fn default_base_hz() -> f64 {
-    9.0
-}
-
-impl Default for MotionSpec {
-    fn default() -> Self {
-        MotionSpec::Model {
-            base_rms_g: 0.2,
-            f_hz: 9.2,
-            eta_d: 0.0037,
-            sweep: Sweep::Up,
-            modes: 6,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum OutputFormat {
-    #[default]
-    Mraw8,
-    Mraw12,
-    Mraw16,
-    Png,
-    Tiff,
-    /// Lossless FFV1 in Matroska, through OpenCV (8-bit grey). The container's rate is the
-    /// recording rate rounded by the muxer; readers must take the rate from elsewhere.
-    Mkv,
-    /// H.264 in MP4 (libx264's defaults: lossy, a key frame every 250 frames), as phones
-    /// and camera software export.
-    Mp4,
-    /// Motion JPEG in AVI: every frame its own JPEG.
-    Avi,
-}
-
-impl OutputFormat {
-    /// The video codec of the video formats (None for MRAW and image sequences).
-    pub fn video_codec(self) -> Option<Codec> {
-        match self {
-            OutputFormat::Mkv => Some(Codec::Ffv1),
-            OutputFormat::Mp4 => Some(Codec::H264),
-            OutputFormat::Avi => Some(Codec::Mjpeg),
-            _ => None,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Scene {
-    pub name: String,
-    pub frames: usize,
-    /// Time of frame 0's exposure centre, s.
-    pub start_time_s: f64,
-    pub format: OutputFormat,
-    pub camera: Camera,
-    pub optics: Optics,
-    pub beam: BeamGeometry,
-    pub clamp: ClampBlock,
-    pub motion: MotionSpec,
-}
-
-impl Default for Scene {
-    fn default() -> Self {
-        Scene {
-            name: "scene".into(),
-            frames: 32,
-            start_time_s: 0.0,
-            format: OutputFormat::Mraw8,
-            camera: Camera::default(),
-            optics: Optics::default(),
-            beam: BeamGeometry::default(),
-            clamp: ClampBlock::default(),
-            motion: MotionSpec::default(),
-        }
-    }
-}
-
-impl Scene {
-    pub fn from_toml_file(path: &Path) -> anyhow::Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let scene: Scene =
-            toml::from_str(&text).with_context(|| format!("{}: invalid scene", path.display()))?;
-        scene
-            .validate()
-            .with_context(|| format!("{}: invalid scene", path.display()))?;
-        Ok(scene)
-    }
-
-    pub fn validate(&self) -> anyhow::Result<()> {
-        let c = &self.camera;
-        if c.width < 16 || c.height < 16 || c.width > 8192 || c.height > 8192 {
-            bail!("camera size {}x{} outside 16..8192", c.width, c.height);
-        }
-        for (name, v) in [
-            ("camera.fps", c.fps),
-            ("camera.mm_per_px", c.mm_per_px),
-            ("camera.shutter_s", c.shutter_s),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                bail!("{name} must be positive, got {v}");
-            }
-        }
-        if c.shutter_s > 1.0 / c.fps {
-            bail!(
-                "camera.shutter_s {} is longer than the frame interval 1/{}",
-                c.shutter_s,
-                c.fps
-            );
-        }
-        if self.frames == 0 {
-            bail!("frames must be at least 1");
-        }
-        if self.optics.supersample == 0 || self.optics.motion_samples == 0 {
-            bail!("optics.supersample and optics.motion_samples must be at least 1");
-        }
-        if matches!(self.format, OutputFormat::Mraw12) && c.width % 2 == 1 {
-            bail!("12-bit MRAW needs an even width");
-        }
-        Ok(())
-    }
-
-    fn root_px(&self) -> [f64; 2] {
-        self.camera.root_px.unwrap_or([
-            0.5 * (self.camera.width as f64 - 1.0),
-            0.92 * self.camera.height as f64,
-        ])
-    }
-
-    /// Image directions of the beam's rest axis (clamp → tip) and of +w.
-    pub fn directions(&self) -> ([f64; 2], [f64; 2]) {
-        let r = self.camera.roll_deg.to_radians();
-        ([-r.sin(), -r.cos()], [r.cos(), -r.sin()])
-    }
-}
 
 /// What the render wrote and the derived numbers a reader of the scene needs.
 #[derive(Debug, Clone, Serialize)]
