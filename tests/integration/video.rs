@@ -323,7 +323,7 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
 
 /// H.264 at libx264's defaults smooths the camera's pixel noise away: the noise threshold
 /// then falls to nothing and the block edges pass as lines. The beam must still be found
-/// and measured. (At 1024² the frames reported `ok` were measured within 1.2 px of the
+/// and measured. (At 1024² the frames reported `ok` were measured within 0.97 px of the
 /// truth, the codec's own loss; at 640×420 the tracker runs past the tip into the block
 /// edges: KNOWN_LIMITS.md.)
 #[test]
