@@ -134,12 +134,7 @@ sample!(f32, u8, u16);
 impl Image<'static> {
     pub fn new(width: usize, height: usize, data: Vec<f32>) -> Self {
         assert_eq!(data.len(), width * height, "image data size");
-        Image {
-            width,
-            height,
-            samples: Samples::F32(data),
-            valid: Rect::full(width, height),
-        }
+        Image::whole(width, height, Samples::F32(data))
     }
 }
 
@@ -171,28 +166,27 @@ impl<'a> Image<'a> {
         }
     }
 
+    fn whole(width: usize, height: usize, samples: Samples<'a>) -> Self {
+        Image {
+            width,
+            height,
+            samples,
+            valid: Rect::full(width, height),
+        }
+    }
+
     /// 8-bit pixels of a `width` × `height` frame in place, e.g. straight from a
     /// memory-mapped file.
     pub fn from_u8(width: usize, height: usize, bit_depth: u32, pixels: &'a [u8]) -> Self {
         assert_eq!(pixels.len(), width * height, "image data size");
-        Image {
-            width,
-            height,
-            samples: Samples::U8(pixels, unit_scale(bit_depth)),
-            valid: Rect::full(width, height),
-        }
+        Image::whole(width, height, Samples::U8(pixels, unit_scale(bit_depth)))
     }
 
     /// 16-bit pixels of a `width` × `height` frame in place, e.g. straight from a
     /// memory-mapped file.
     pub fn from_u16(width: usize, height: usize, bit_depth: u32, pixels: &'a [u16]) -> Self {
         assert_eq!(pixels.len(), width * height, "image data size");
-        Image {
-            width,
-            height,
-            samples: Samples::U16(pixels, unit_scale(bit_depth)),
-            valid: Rect::full(width, height),
-        }
+        Image::whole(width, height, Samples::U16(pixels, unit_scale(bit_depth)))
     }
 
     /// 12-bit pixels packed two to three bytes (Photron's layout) of a `width` × `height`
@@ -200,12 +194,11 @@ impl<'a> Image<'a> {
     /// unpacked.
     pub fn from_packed12(width: usize, height: usize, bit_depth: u32, bytes: &'a [u8]) -> Self {
         assert_eq!(bytes.len() * 2, width * height * 3, "image data size");
-        Image {
+        Image::whole(
             width,
             height,
-            samples: Samples::Packed12(bytes, unit_scale(bit_depth)),
-            valid: Rect::full(width, height),
-        }
+            Samples::Packed12(bytes, unit_scale(bit_depth)),
+        )
     }
 
     /// The pixels in [0, 1] as one f32 slice, row-major: borrowed where the image holds
