@@ -576,12 +576,12 @@ pub fn track_all(
         })
         .collect();
     let mut tracked = Vec::with_capacity(frames);
-    let mut stream_end = None;
+    let mut stream_ended = false;
     for r in results {
         let chunk = r?;
         tracked.extend(chunk.tracked);
-        if let Some(end) = chunk.stream_end {
-            stream_end = Some(end);
+        if chunk.stream_ended {
+            stream_ended = true;
             break;
         }
     }
@@ -591,26 +591,38 @@ pub fn track_all(
             "not one frame could be read".into(),
         ));
     }
+    // an open-ended chunk stops only where the stream ends
     let decoded = tracked.len();
-    let stream_end_note = match stream_end {
-        Some(_) if decoded != frames => Some(format!(
+    let stream_end_note = (stream_ended && decoded != frames).then(|| {
+        format!(
             "the container announced {frames} frames; decoding ended after {decoded}, and all {decoded} are kept"
-        )),
-        _ if open_ended && decoded != frames => Some(format!(
-            "the container announced {frames} frames; {decoded} decoded"
-        )),
-        _ => None,
-    };
+        )
+    });
     Ok(Tracking {
         tracked,
         stream_end_note,
     })
 }
 
-/// One chunk's frames, and the index where the stream ended inside it.
+/// One chunk's frames, and whether the stream ended inside it.
 struct Chunk {
     tracked: Vec<Tracked>,
-    stream_end: Option<usize>,
+    stream_ended: bool,
+}
+
+/// Reads rows `rows` of frame `i` into `frame`: false where the stream (whose length was
+/// an estimate) ended before it; any other error is the recording's.
+fn read_rows(
+    shared: &Mutex<Box<dyn FrameSource>>,
+    i: usize,
+    rows: Range<usize>,
+    frame: &mut Frame,
+) -> Result<bool, ExtractError> {
+    match shared.lock().unwrap().read_rows_into(i, rows, frame) {
+        Ok(()) => Ok(true),
+        Err(FootageError::EndOfStream { .. }) => Ok(false),
+        Err(e) => Err(e.into()),
+    }
 }
 
 /// Tracks the frames `own` in order. One frame buffer per chunk, reused: only the region
@@ -626,12 +638,6 @@ fn track_chunk(
         (src.info().width, src.info().height)
     };
     let mut out = Vec::with_capacity(own.len().min(1 << 16));
-    // the end of a stream whose length was an estimate stops the chunk; any other error
-    // is the recording's
-    let ended = |e: FootageError| match e {
-        FootageError::EndOfStream { index, .. } => Ok(index),
-        e => Err(ExtractError::from(e)),
-    };
     let mut frame = Frame {
         index: 0,
         time_s: None,
@@ -669,14 +675,10 @@ fn track_chunk(
         }
         let mut tracked = None;
         if let Some(r) = plan.region {
-            let read = shared
-                .lock()
-                .unwrap()
-                .read_rows_into(i, r.y0..r.y1, &mut frame);
-            if let Err(e) = read {
-                return ended(e).map(|end| Chunk {
+            if !read_rows(shared, i, r.y0..r.y1, &mut frame)? {
+                return Ok(Chunk {
                     tracked: out,
-                    stream_end: Some(end),
+                    stream_ended: true,
                 });
             }
             tracked = tr.frame(i, &Image::view(&frame, r), &plan);
@@ -684,14 +686,10 @@ fn track_chunk(
         let tracked = match tracked {
             Some(t) => t,
             None => {
-                let read = shared
-                    .lock()
-                    .unwrap()
-                    .read_rows_into(i, 0..height, &mut frame);
-                if let Err(e) = read {
-                    return ended(e).map(|end| Chunk {
+                if !read_rows(shared, i, 0..height, &mut frame)? {
+                    return Ok(Chunk {
                         tracked: out,
-                        stream_end: Some(end),
+                        stream_ended: true,
                     });
                 }
                 tr.frame(i, &Image::from_frame(&frame), &plan)
@@ -703,6 +701,6 @@ fn track_chunk(
     }
     Ok(Chunk {
         tracked: out,
-        stream_end: None,
+        stream_ended: false,
     })
 }

@@ -200,16 +200,8 @@ fn smoothed(grey: &[f32], w: usize, h: usize) -> Vec<f32> {
         }
         out
     };
-    // along rows (neighbours a column apart), then along columns
-    let rows = {
-        let mut out = grey.to_vec();
-        for y in 0..h {
-            let r = &grey[y * w..(y + 1) * w];
-            out[y * w..(y + 1) * w].copy_from_slice(&pass(r, 1, w));
-        }
-        out
-    };
-    pass(&rows, w, h)
+    // along rows (neighbours a column apart; the row restarts every w), then along columns
+    pass(&pass(grey, 1, w), w, h)
 }
 
 /// Draws `text` in white on a dark strip across the top of `c`, with the legend's marks:

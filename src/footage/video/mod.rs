@@ -378,25 +378,14 @@ impl VideoFile {
         self.container_rate_hz
     }
 
-    /// What the helper's decoder has done so far: (seeks, frames decoded, reopens).
-    pub fn decoder_stats(&mut self) -> Result<(usize, usize, usize)> {
-        self.drain()?;
-        self.helper.send("stats", &[])?;
-        let fields = self.helper.reply("asking for the decoder's counts")?;
-        let v: Vec<usize> = fields
-            .split_whitespace()
-            .filter_map(|v| v.parse().ok())
-            .collect();
-        match v[..] {
-            [seeks, decoded, reopens] => Ok((seeks, decoded, reopens)),
-            _ => Err(self.helper.broken(format!("stats {fields:?}"))),
-        }
-    }
-
-    /// Reads and drops the answers to frames asked for ahead.
+    /// Reads and drops the answers to frames asked for ahead: after a jump they are not
+    /// wanted, and neither is the end of the stream one of them met.
     fn drain(&mut self) -> Result<()> {
-        while let Some(index) = self.requested.pop_front() {
-            self.receive(index)?;
+        while let Some(i) = self.requested.pop_front() {
+            match self.receive(i) {
+                Ok(_) | Err(FootageError::EndOfStream { .. }) => {}
+                Err(e) => return Err(e),
+            }
         }
         Ok(())
     }
@@ -478,13 +467,7 @@ impl FrameSource for VideoFile {
         }
         let in_order = self.recent.back().is_some_and(|f| f.index + 1 == index);
         if self.requested.front() != Some(&index) {
-            // out of order: what was asked for ahead is not wanted (its errors neither)
-            while let Some(i) = self.requested.pop_front() {
-                match self.receive(i) {
-                    Ok(_) | Err(FootageError::EndOfStream { .. }) => {}
-                    Err(e) => return Err(e),
-                }
-            }
+            self.drain()?;
             self.ask(index)?;
         }
         if in_order || index == 0 {

@@ -514,7 +514,7 @@ pub(super) fn serve_read<R: std::io::Read>(
     served
 }
 
-/// Answers frame and stats requests until input ends.
+/// Answers frame requests until input ends.
 fn answer_reads<R: std::io::Read>(
     path: &Path,
     reader: &mut OpenCvReader,
@@ -525,15 +525,11 @@ fn answer_reads<R: std::io::Read>(
         match wire::parse_request(&line) {
             Some(Request::Frame(index)) => match reader.read_frame(index) {
                 Ok(f) => {
-                    let bytes_per_px = match &f.pixels {
-                        Pixels::U8(_) => 1,
-                        Pixels::U16(_) => 2,
-                    };
                     let header = wire::FrameHeader {
                         width: f.width,
                         height: f.height,
                         bit_depth: f.bit_depth,
-                        bytes_per_px,
+                        bytes_per_px: f.pixels.bytes_per_px(),
                     };
                     wire::send_frame(out, &header)?;
                     match &f.pixels {
@@ -546,10 +542,6 @@ fn answer_reads<R: std::io::Read>(
                 }
                 Err(e) => wire::send_err(out, &e)?,
             },
-            Some(Request::Stats) => {
-                let s = reader.stats;
-                wire::send_ok(out, &format!("{} {} {}", s.seeks, s.decoded, s.reopens))?
-            }
             _ => wire::send_err(out, &protocol_error(path, &line))?,
         }
         // Several requests may be waiting: answer them before flushing, so the pipe

@@ -6,9 +6,9 @@
 //! - reading (`beamscope-video read PATH`): the helper answers `ok {info JSON}` or
 //!   `err {error JSON}`; then to each `frame INDEX` it answers
 //!   `frame WIDTH HEIGHT BIT_DEPTH BYTES_PER_PIXEL` and the pixels, or `err {…}` (an
-//!   `EndOfStream` error where decoding stops); to `stats`, `ok SEEKS DECODED REOPENS`:
-//!   what the decoder has done so far, for tests that check a file was read in order.
-//!   Requests are answered in order, so a client may send several before reading.
+//!   `EndOfStream` error where decoding stops). Requests are answered in order, so a
+//!   client may send several before reading. With `BEAMSCOPE_VIDEO_STATS` naming a folder,
+//!   the helper leaves its decoder's counts there when its input ends.
 //! - writing (`beamscope-video write PATH CODEC FPS WIDTH HEIGHT COLOUR`): `ok` or
 //!   `err {…}`; then `frame BYTES` and the bytes, answered `ok` or `err {…}`; then `finish`,
 //!   answered `ok FRAMES` once the file is closed and under its final name. End of input
@@ -167,7 +167,6 @@ pub struct Opened {
 pub enum Request {
     Frame(usize),
     Finish,
-    Stats,
 }
 
 pub fn parse_request(line: &str) -> Option<Request> {
@@ -175,7 +174,6 @@ pub fn parse_request(line: &str) -> Option<Request> {
     let r = match (f.next()?, f.next()) {
         ("frame", Some(n)) => Request::Frame(n.parse().ok()?),
         ("finish", None) => Request::Finish,
-        ("stats", None) => Request::Stats,
         _ => return None,
     };
     f.next().is_none().then_some(r)
@@ -291,7 +289,7 @@ mod tests {
         }
         assert_eq!(parse_request("frame 12\n"), Some(Request::Frame(12)));
         assert_eq!(parse_request("finish"), Some(Request::Finish));
-        assert_eq!(parse_request("stats"), Some(Request::Stats));
+        assert_eq!(parse_request("stats"), None);
         let mut buf = Vec::new();
         let h = FrameHeader {
             width: 3,
