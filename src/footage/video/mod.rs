@@ -76,12 +76,13 @@ impl Codec {
         }
     }
 
-    /// The MIME type a web page declares for it.
+    /// The MIME type a web page declares for it. H.264's profile is libx264's choice (High
+    /// at its defaults), so no `codecs` parameter claims one.
     pub fn mime(self) -> &'static str {
         match self {
             Codec::Ffv1 => "video/x-matroska",
             Codec::Mp4v => "video/mp4",
-            Codec::H264 => "video/mp4; codecs=\"avc1.42E01E\"",
+            Codec::H264 => "video/mp4",
             Codec::Vp9 => "video/webm; codecs=\"vp9\"",
             Codec::Mjpeg => "video/x-msvideo",
         }
