@@ -26,9 +26,10 @@ use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-/// Frames mapped at a time by each decoder thread where the format allows it: enough to
-/// make the mapping's cost vanish per frame, few enough that the resident set stays small.
-const MAPPED_WINDOW_FRAMES: usize = 32;
+/// Bytes mapped at a time by each decoder thread where the format allows it (32 frames of
+/// 8-bit 1024², 21 of 12-bit, 16 of 16-bit): enough to make the mapping's cost vanish per
+/// frame, few enough that the resident set stays small, whatever the pixels' size.
+const MAPPED_WINDOW_BYTES: usize = 32 << 20;
 
 struct Tracker<'a> {
     setup: &'a Setup,
@@ -633,10 +634,12 @@ fn track_chunk(
     shared: &Mutex<Box<dyn FrameSource>>,
     report_done: &(dyn Fn() + Sync),
 ) -> Result<Chunk, ExtractError> {
-    let (width, height) = {
+    let (width, height, storage_bits) = {
         let src = shared.lock().unwrap();
-        (src.info().width, src.info().height)
+        let info = src.info();
+        (info.width, info.height, info.storage_bits as usize)
     };
+    let window_frames = (MAPPED_WINDOW_BYTES / (width * height * storage_bits / 8).max(1)).max(1);
     let mut out = Vec::with_capacity(own.len().min(1 << 16));
     let mut frame = Frame {
         index: 0,
@@ -654,7 +657,7 @@ fn track_chunk(
         if !window.as_ref().is_some_and(|w| w.frames().contains(&i)) {
             // the old window goes before the next is mapped
             drop(window.take());
-            let next = i..(i + MAPPED_WINDOW_FRAMES).min(own.end);
+            let next = i..(i + window_frames).min(own.end);
             // (formats that map have exact counts: own.end is finite for them)
             window = shared.lock().unwrap().map_frames(next).transpose()?;
         }
