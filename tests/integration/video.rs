@@ -287,13 +287,14 @@ fn children_of(pid: u32) -> Vec<u32> {
 }
 
 /// The helper's input stays open (a `sleep` writes to it), so only its watch on its parent
-/// can end it when the parent is killed.
+/// can end it when the parent is killed. The parent names itself as beamscope does: on a
+/// busy machine the helper may still be loading when its parent dies.
 #[test]
 fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
     let dir = tempfile::tempdir().unwrap();
     let clip = rendered_mkv(dir.path(), 4);
     let script = format!(
-        "sleep 10 | {:?} read {:?} > /dev/null",
+        "sleep 10 | BEAMSCOPE_VIDEO_PARENT=$$ {:?} read {:?} > /dev/null",
         env!("CARGO_BIN_EXE_beamscope-video"),
         clip
     );

@@ -189,6 +189,7 @@ impl Helper {
         })?;
         let mut child = Command::new(&program)
             .args(args)
+            .env(PARENT_ENV, std::process::id().to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -687,6 +688,9 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
     }
 }
 
+/// The client's process id, given to the helper it starts.
+const PARENT_ENV: &str = "BEAMSCOPE_VIDEO_PARENT";
+
 /// Ends the helper within a tenth of a second of its parent's death, whatever it is doing:
 /// a decoder busy on a long seek would otherwise read its closed input only when done, and
 /// a killed beamscope would leave it running at full CPU. A write abandoned this way leaves
@@ -694,13 +698,23 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
 fn watch_parent() {
     #[cfg(unix)]
     {
-        let parent = std::os::unix::process::parent_id();
+        // The parent as the client named it: a parent killed while the helper was still
+        // loading (OpenCV's libraries take a while on a busy machine) has already handed
+        // it to another, and that one must not be taken for the parent.
+        let parent = std::env::var(PARENT_ENV)
+            .ok()
+            .and_then(|p| p.parse::<u32>().ok())
+            .unwrap_or_else(std::os::unix::process::parent_id);
         let _ = std::thread::Builder::new()
             .name("parent watch".into())
             .spawn(move || loop {
                 std::thread::sleep(Duration::from_millis(100));
                 if std::os::unix::process::parent_id() != parent {
-                    std::process::exit(3);
+                    // _exit, not exit: exit runs the C library's and OpenCV's teardown
+                    // while the decoder's threads still use what it tears down, which can
+                    // hang the process it was meant to end
+                    // SAFETY: _exit ends the process at once; nothing after it runs.
+                    unsafe { libc::_exit(3) }
                 }
             });
     }
