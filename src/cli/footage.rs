@@ -41,7 +41,22 @@ pub fn probe(a: ProbeArgs) -> anyhow::Result<ExitCode> {
 
 pub fn frame(a: FrameArgs) -> anyhow::Result<ExitCode> {
     let mut src = footage::open(&a.footage)?;
-    let f = src.read_frame(a.index)?;
+    let mut f = src.read_frame(a.index)?;
+    // 10-, 12- and 14-bit samples fill only the bottom of a 16-bit PNG's range, which a
+    // viewer shows black: shifted up to its top bits (the picture, not the raw values)
+    let scaled_from = match &mut f.pixels {
+        footage::Pixels::U16(px) if f.bit_depth > 8 && f.bit_depth < 16 => {
+            let shift = 16 - f.bit_depth;
+            for v in px.iter_mut() {
+                *v = v
+                    .checked_shl(shift)
+                    .filter(|s| *s >> shift == *v)
+                    .unwrap_or(u16::MAX);
+            }
+            Some(f.bit_depth)
+        }
+        _ => None,
+    };
     let ext = a
         .out
         .extension()
@@ -55,11 +70,16 @@ pub fn frame(a: FrameArgs) -> anyhow::Result<ExitCode> {
     sequence::write_image(&f, &a.out, fmt)
         .with_context(|| format!("writing {}", a.out.display()))?;
     eprintln!(
-        "frame {} ({}x{}, {}-bit) -> {}",
+        "frame {} ({}x{}, {}-bit{}) -> {}",
         f.index,
         f.width,
         f.height,
         f.bit_depth,
+        if scaled_from.is_some() {
+            ", scaled to the PNG's 16 bits for viewing"
+        } else {
+            ""
+        },
         a.out.display()
     );
     Ok(ExitCode::SUCCESS)
