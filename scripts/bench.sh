@@ -2,10 +2,10 @@
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
 # Writes bench/solver.json, bench/render.json, bench/extract.json, bench/storage.json,
-# bench/video.json,
+# bench/video.json, bench/setup.json,
 # bench/calibrate.json and bench/boundaries.json, and draws
 # bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|calibrate|boundaries
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -120,6 +120,10 @@ fi
 if want storage; then
 echo "== MRAW storage: 8-bit, 12-bit packed, 16-bit (bench/storage.json)"
 scripts/bench/storage.sh "$work"
+fi
+if want setup; then
+echo "== setup at 1 Mpx, a failure at 1 Mpx, the real fork clips (bench/setup.json)"
+scripts/bench/setup.sh "$work"
 fi
 if want video; then
 echo "== video formats: decoding alone beside extracting (bench/video.json)"

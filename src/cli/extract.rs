@@ -2,7 +2,7 @@
 //! and `<stem>.summary.json`. A file that fails is reported and the others still run.
 
 use crate::extract::files::extract_to_dir;
-use crate::extract::{ExtractOptions, Method};
+use crate::extract::{hints, ExtractOptions, Method};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -21,9 +21,10 @@ pub struct ExtractArgs {
     #[arg(short, long)]
     pub fps: Option<f64>,
     /// Image scale, mm/px (default: inferred from the beam's length).
-    #[arg(long, conflicts_with = "length_mm")]
+    #[arg(long)]
     pub mm_per_px: Option<f64>,
-    /// Beam length for inferring the scale (default: the reference beam, 81.5 mm).
+    /// The beam's free length, mm: where the tip is taken, and with no --mm-per-px what
+    /// the scale is inferred from (default: the reference beam, 81.5 mm).
     #[arg(long)]
     pub length_mm: Option<f64>,
     /// Detector smoothing scale, px.
@@ -38,6 +39,48 @@ pub struct ExtractArgs {
     /// Folder for `<stem>.frames.csv`, `.shapes.csv`, `.root_px.csv` and `.summary.json`.
     #[arg(short, long, default_value = "out/extract")]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub hints: HintArgs,
+}
+
+/// What the user knows about the scene, for where detection is unsure. Pixels: x right,
+/// y down, from the top-left pixel.
+#[derive(Args, Debug, Clone, Default)]
+#[command(next_help_heading = "Hints (each used and reported where given)")]
+pub struct HintArgs {
+    /// Region of interest X0,Y0,X1,Y1, px: the beam is looked for only inside it.
+    #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = hints::parse_rect)]
+    pub roi: Option<[f64; 4]>,
+    /// The beam's root X,Y, px (where it leaves the clamp). With no clamp block there, the
+    /// root is taken as fixed: no base motion is measured.
+    #[arg(long, value_name = "X,Y", value_parser = hints::parse_point)]
+    pub root: Option<[f64; 2]>,
+    /// The rest axis from root to tip: up, down, left, right, degrees counter-clockwise
+    /// from image right (up = 90), or a second point X,Y on it (with --root).
+    #[arg(long, value_name = "DIRECTION|X,Y")]
+    pub axis: Option<hints::AxisHint>,
+    /// The beam's polarity: dark (backlit) or bright (front-lit).
+    #[arg(long, value_enum)]
+    pub polarity: Option<crate::extract::ridge::Polarity>,
+    /// Frames to measure, FIRST..END (END excluded; either may be left out).
+    #[arg(long, value_name = "FIRST..END", value_parser = hints::parse_frames)]
+    pub frames: Option<[usize; 2]>,
+    /// The direction gravity points in the image (default down).
+    #[arg(long, value_name = "DIRECTION")]
+    pub gravity: Option<hints::Direction>,
+}
+
+impl HintArgs {
+    pub fn hints(&self) -> hints::Hints {
+        hints::Hints {
+            roi_px: self.roi,
+            root_px: self.root,
+            axis: self.axis,
+            polarity: self.polarity,
+            frames: self.frames,
+            gravity: self.gravity,
+        }
+    }
 }
 
 pub use crate::extract::files::stem_of;
@@ -51,16 +94,12 @@ pub fn run(a: ExtractArgs) -> anyhow::Result<ExitCode> {
         sigma_px: a.sigma_px,
         band_px: a.band_px,
         station_px: a.station_px,
+        hints: a.hints.hints(),
         ..Default::default()
     };
     let mut failures = 0;
     for path in &a.footage {
-        match extract_one(
-            path,
-            &opts,
-            &a.out,
-            a.length_mm.is_none() && a.mm_per_px.is_none(),
-        ) {
+        match extract_one(path, &opts, &a.out, a.length_mm.is_none()) {
             Ok(()) => {}
             Err(e) => {
                 failures += 1;
@@ -91,9 +130,9 @@ fn extract_one(
     );
     bar.set_prefix(stem_of(path));
     let note = if default_length {
-        "reference beam (no --length-mm or --mm-per-px given)"
+        "reference beam (no --length-mm given)"
     } else {
-        "given"
+        "given (--length-mm)"
     };
     let r = extract_to_dir(path, opts, out, note, |d, n| {
         bar.set_length(n as u64);

@@ -13,6 +13,7 @@ pub mod frf;
 pub mod progress;
 pub mod report;
 pub mod run;
+pub mod setup;
 pub mod solve;
 pub mod synth;
 
@@ -42,6 +43,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// The whole pipeline on the bundled default experiment, rendered on first use.
     Demo(demo::DemoArgs),
+    /// What setup finds in the first frames, with confidences, drawn on the frame as a PNG.
+    Setup(setup::SetupArgs),
     /// Extract centrelines and tip motion from footage.
     Extract(extract::ExtractArgs),
     /// Measured frequency responses from a manifest's runs (extract, steady state, peaks).
@@ -123,6 +126,7 @@ pub fn run(version: &'static str) -> anyhow::Result<ExitCode> {
         Command::Solve(a) => solve::run(*a),
         Command::Synth(a) => synth::run(a),
         Command::Extract(a) => extract::run(a),
+        Command::Setup(a) => setup::run(a),
         Command::Evaluate(a) => evaluate::run(a),
         Command::SynthExperiment(a) => synth::run_experiment(a),
         Command::Frf(a) => frf::run(a),

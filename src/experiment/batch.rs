@@ -231,6 +231,10 @@ pub fn process(
                 let dir = run_dir(out, level);
                 let stem = crate::extract::files::stem_of(&run.footage);
                 let outputs = Outputs::in_dir(&dir, &stem);
+                let opts = ExtractOptions {
+                    hints: run.hints.clone(),
+                    ..opts.clone()
+                };
                 let fresh =
                     Fingerprint::of(&run.footage, &opts).is_some_and(|fp| outputs.up_to_date(&fp));
                 let extraction = if fresh && !settings.force {

@@ -20,6 +20,10 @@
 //! runs = [
 //!   { footage = "runs/0.2g_9.20Hz.mraw", f_hz = 9.20, sweep = "up", order = 7 },
 //! ]
+//!
+//! [camera.hints]         # optional, for where detection is unsure (also per level, and
+//! root_px = [512, 940]   # per run as `hints = { ... }`); see `beamscope extract --help`
+//! axis = "up"
 //! ```
 //!
 //! Paths are relative to the manifest. [`Manifest::load`] reports every problem at once,
@@ -27,6 +31,7 @@
 //! duplicate frequency) or one level (fewer than three runs) are kept with the manifest as
 //! [`RunProblem`]s, so the other runs can still be processed.
 
+use crate::extract::hints::Hints;
 use beamscope_model::{Beam, BeamGroups, Orientation};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -61,6 +66,8 @@ struct RawBeam {
 struct RawCamera {
     fps: Option<Spanned<f64>>,
     mm_per_px: Option<Spanned<f64>>,
+    #[serde(default)]
+    hints: Hints,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -68,6 +75,8 @@ struct RawCamera {
 struct RawLevel {
     name: Spanned<String>,
     base_rms_g: Spanned<f64>,
+    #[serde(default)]
+    hints: Hints,
     #[serde(default)]
     runs: Vec<Spanned<RawRun>>,
 }
@@ -81,6 +90,8 @@ struct RawRun {
     sweep: Option<Spanned<String>>,
     #[serde(default)]
     order: Option<usize>,
+    #[serde(default)]
+    hints: Hints,
 }
 
 /// Sweep direction of a run: which branch it reaches inside an overhang.
@@ -99,6 +110,8 @@ pub struct Run {
     pub f_hz: f64,
     pub sweep: Option<SweepDirection>,
     pub order: Option<usize>,
+    /// Detection hints for this run: its own over its level's over the camera's.
+    pub hints: Hints,
     /// Line of the run in the manifest.
     pub line: usize,
 }
@@ -115,6 +128,8 @@ pub struct Level {
 pub struct Camera {
     pub fps: Option<f64>,
     pub mm_per_px: Option<f64>,
+    /// Detection hints for every run (a level's or a run's own win, field by field).
+    pub hints: Hints,
 }
 
 /// A problem that stops one run or one level, not the whole manifest.
@@ -237,6 +252,7 @@ impl Checker<'_> {
         &mut self,
         lv: &Spanned<RawLevel>,
         names: &mut std::collections::HashMap<String, usize>,
+        camera_hints: &Hints,
     ) -> Level {
         let line = self.at(&lv.span());
         let lv = lv.get_ref();
@@ -261,8 +277,9 @@ impl Checker<'_> {
         }
         let mut runs: Vec<Run> = Vec::new();
         let mut ids = std::collections::HashMap::new();
+        let level_hints = lv.hints.over(camera_hints);
         for r in &lv.runs {
-            if let Some(run) = self.run(r, &name, &runs, &mut ids) {
+            if let Some(run) = self.run(r, &name, &runs, &mut ids, &level_hints) {
                 runs.push(run);
             }
         }
@@ -293,6 +310,7 @@ impl Checker<'_> {
         name: &str,
         runs: &[Run],
         ids: &mut std::collections::HashMap<String, usize>,
+        level_hints: &Hints,
     ) -> Option<Run> {
         let rline = self.at(&r.span());
         let r = r.get_ref();
@@ -363,6 +381,7 @@ impl Checker<'_> {
             f_hz: f,
             sweep,
             order: r.order,
+            hints: r.hints.over(level_hints),
             line: rline,
         })
     }
@@ -405,6 +424,7 @@ impl Manifest {
                 .mm_per_px
                 .as_ref()
                 .map(|v| check.positive("camera.mm_per_px", v)),
+            hints: raw.camera.hints.clone(),
         };
         if raw.levels.is_empty() {
             check
@@ -415,7 +435,7 @@ impl Manifest {
         let levels: Vec<Level> = raw
             .levels
             .iter()
-            .map(|lv| check.level(lv, &mut names))
+            .map(|lv| check.level(lv, &mut names, &camera.hints))
             .collect();
         if !check.fatal.is_empty() {
             return Err(invalid(check.fatal));
@@ -507,5 +527,46 @@ impl Manifest {
             s.push_str("]\n");
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RUNS: &str = r#"
+runs = [
+  { footage = "a.mraw", f_hz = 9.0, hints = { roi_px = [0, 0, 400, 300] } },
+  { footage = "b.mraw", f_hz = 9.5 },
+  { footage = "c.mraw", f_hz = 10.0, hints = { root_px = [7, 8] } },
+]"#;
+
+    #[test]
+    fn hints_given_for_the_camera_a_level_or_a_run_reach_each_run_field_by_field() {
+        let text = format!(
+            "[camera.hints]\nroot_px = [100, 200]\naxis = \"up\"\n\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\nhints = {{ polarity = \"bright\" }}\n{RUNS}\n"
+        );
+        let m = Manifest::parse(&text, Path::new("/tmp/m.toml")).unwrap();
+        let runs = &m.levels[0].runs;
+        let a = &runs[0].hints;
+        assert_eq!(a.roi_px, Some([0.0, 0.0, 400.0, 300.0]));
+        assert_eq!(a.root_px, Some([100.0, 200.0]), "the camera's root");
+        assert_eq!(a.polarity, Some(crate::extract::ridge::Polarity::Bright));
+        assert_eq!(runs[1].hints.roi_px, None);
+        assert_eq!(
+            runs[2].hints.root_px,
+            Some([7.0, 8.0]),
+            "the run's own wins"
+        );
+        assert!(runs[2].hints.axis_unit().is_some());
+    }
+
+    #[test]
+    fn a_misspelt_hint_is_refused_with_its_line() {
+        let text = "[camera.hints]\nroot = [1, 2]\n\n[[levels]]\nname = \"x\"\nbase_rms_g = 0.2\n";
+        let e = Manifest::parse(text, Path::new("/tmp/m.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("root"), "{e}");
     }
 }

@@ -17,13 +17,24 @@ const BLOCK_SAMPLE_FRAMES: usize = 64;
 /// would cost a seek a frame).
 const BLOCK_PREFIX_FRAMES: usize = 16;
 
+/// How the first estimate of the axis was made: the frames whose block midline was
+/// measured, and the spread of their directions (degrees, robust σ).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BlockSample {
+    pub frames: usize,
+    pub spread_deg: f64,
+}
+
 /// Sets the setup's axis from the clamp's midline in up to 64 frames spread over the
 /// recording, or a video's first 16. The block is followed from frame to frame, so each
-/// frame's window is right.
+/// frame's window is right. Without a block (a root given as a hint) nothing is sampled.
 pub fn axis_from_block_sample(
     src: &mut dyn FrameSource,
     su: &mut Setup,
-) -> Result<(), ExtractError> {
+) -> Result<BlockSample, ExtractError> {
+    let Some(block_half_width_px) = su.clamp.block.as_ref().map(|b| b.half_width_px) else {
+        return Ok(BlockSample::default());
+    };
     let (width, height, frames) = (src.info().width, src.info().height, src.info().frames);
     let reference_frame = src.read_frame(su.frame)?;
     let reference = Image::from_frame(&reference_frame);
@@ -42,7 +53,7 @@ pub fn axis_from_block_sample(
     for i in sample {
         // only the block is looked at: its window, grown by what the three steps below
         // can follow it (each reaches at most the window's own half width further)
-        let travel = 3.0 * (su.clamp.block_half_width_px + 12.0);
+        let travel = 3.0 * (block_half_width_px + 12.0);
         let mut b = su.clamp.window(delta);
         b = [b[0] - travel, b[1] - travel, b[2] + travel, b[3] + travel];
         let r = Rect::around(b, 4.0, width, height);
@@ -68,7 +79,19 @@ pub fn axis_from_block_sample(
         }
     }
     su.clamp.set_axis(&dirs, &reference);
-    Ok(())
+    let axis = su.clamp.axis;
+    let mut off: Vec<f64> = dirs
+        .iter()
+        .map(|d| (d[0] * axis[1] - d[1] * axis[0]).asin().to_degrees().abs())
+        .collect();
+    Ok(BlockSample {
+        frames: dirs.len(),
+        spread_deg: if off.is_empty() {
+            f64::NAN
+        } else {
+            1.4826 * super::median(&mut off)
+        },
+    })
 }
 
 /// The rest axis from every tracked frame's clamp midline: the axis does not move, and a

@@ -22,16 +22,72 @@ pub struct ClampGeometry {
     pub w_dir: [f64; 2],
     /// The root (beam at the clamp face) in the setup frame.
     pub root: [f64; 2],
-    pub block_half_width_px: f64,
-    /// Depth of block below the face used for tracking, px.
-    pub block_depth_px: f64,
-    pub block_level: f32,
-    pub background_level: f32,
     /// Camera roll measured from the axis, degrees (0 when the beam stands upright).
     pub roll_deg: f64,
-    /// Reference midline x at each tracked row (setup frame), keyed by row.
+    /// The block the beam leaves, where one is in view: it gives the base motion and a
+    /// measure of the axis. None for a root given as a hint with no block there (a clamp
+    /// out of view, or a fixture such as a fork's base): the root is then fixed.
+    pub block: Option<Block>,
+}
+
+/// A clamp block seen in the setup frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct Block {
+    pub half_width_px: f64,
+    /// Depth of block below the face used for tracking, px.
+    pub depth_px: f64,
+    pub level: f32,
+    pub background_level: f32,
+    /// The image lines its centroids are taken along.
+    pub scan: Scan,
+    /// Reference midline position on each scan line (setup frame), keyed by line.
     #[serde(skip)]
     reference_rows: Vec<(i64, f64)>,
+}
+
+/// The image lines the block's centroids are taken along: rows where the rest axis is
+/// nearer the image's vertical, columns where it is nearer its horizontal (a beam clamped
+/// at the side of the frame). In scan coordinates (u along a scan line, v the line's
+/// index) one body of code serves both: for columns, x and y swap, and a swap is its own
+/// inverse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scan {
+    Rows,
+    Columns,
+}
+
+impl Scan {
+    fn of_axis(axis: [f64; 2]) -> Scan {
+        if axis[0].abs() > axis[1].abs() {
+            Scan::Columns
+        } else {
+            Scan::Rows
+        }
+    }
+
+    /// Image coordinates to scan coordinates, and back.
+    fn to(self, p: [f64; 2]) -> [f64; 2] {
+        match self {
+            Scan::Rows => p,
+            Scan::Columns => [p[1], p[0]],
+        }
+    }
+
+    fn at(self, img: &Image, u: i64, v: i64) -> f32 {
+        match self {
+            Scan::Rows => img.at(u, v),
+            Scan::Columns => img.at(v, u),
+        }
+    }
+
+    /// (extent along a scan line, number of scan lines)
+    fn extent(self, img: &Image) -> (i64, i64) {
+        match self {
+            Scan::Rows => (img.width as i64, img.height as i64),
+            Scan::Columns => (img.height as i64, img.width as i64),
+        }
+    }
 }
 
 /// The image's +w for a given axis: the axis turned a quarter turn so that an upright
@@ -89,6 +145,10 @@ fn fit_line(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
 pub fn line_direction(pts: &[[f64; 2]]) -> Option<[f64; 2]> {
     fit_line(pts).map(|(_, d)| d)
 }
+
+/// Blocks shallower than this (px) are bars: their face gives the axis (the midline needs
+/// 8 rows between 3 px below the face and 3 px above the far side).
+const THIN_BAR_DEPTH_PX: f64 = 14.0;
 
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum ClampError {
@@ -235,7 +295,19 @@ impl ClampGeometry {
         let mid = 0.5 * (block + bg);
         // coarse side edges well inside the block, so a tilted scan cannot leave it through
         // its face before reaching a side
-        let depth0 = 15.0;
+        // (a thin bar or plate is shallower than that: then halfway through it, clear of
+        // its far edge, which the camera's roll tilts across the scan)
+        let in_block = |t: f64| (probe(t, 0.0) - block).abs() < (probe(t, 0.0) - bg).abs();
+        let enter = (0..120).map(|i| i as f64 * 0.5).find(|&t| in_block(t));
+        let leave = enter.and_then(|t0| {
+            (0..120)
+                .map(|i| t0 + i as f64 * 0.5)
+                .find(|&t| !in_block(t))
+        });
+        let depth0 = match (enter, leave) {
+            (Some(a), Some(b)) if b - a < 30.0 => 0.5 * (a + b),
+            _ => 15.0,
+        };
         let c0 = [root_end[0] + depth0 * d[0], root_end[1] + depth0 * d[1]];
         let left = crossing(img, c0, [-side[0], -side[1]], 250.0, mid);
         let right = crossing(img, c0, side, 250.0, mid);
@@ -325,7 +397,13 @@ impl ClampGeometry {
             }
         };
         let (ld, rd) = (orient(ld), orient(rd));
-        let axis = normalize([ld[0] + rd[0], ld[1] + rd[1]]);
+        // A thin bar or plate has side edges only a few pixels long and too few rows for
+        // its midline: its face, which spans its whole width, gives the axis instead.
+        let axis = if depth < THIN_BAR_DEPTH_PX {
+            axis0
+        } else {
+            normalize([ld[0] + rd[0], ld[1] + rd[1]])
+        };
         let w_dir = w_of_axis(axis);
         let half_width = 0.5 * ((rc[0] - lc[0]) * w_dir[0] + (rc[1] - lc[1]) * w_dir[1]).abs();
         let root = root_on_face(beam, face_mid, (face_c, face_dir), axis, centre_off);
@@ -333,13 +411,17 @@ impl ClampGeometry {
             axis,
             w_dir,
             root,
-            block_half_width_px: half_width,
-            block_depth_px: depth,
-            block_level: block,
-            background_level: bg,
-            roll_deg: (-axis[0]).atan2(-axis[1]).to_degrees(),
-            reference_rows: Vec::new(),
+            roll_deg: 0.0,
+            block: Some(Block {
+                half_width_px: half_width,
+                depth_px: depth,
+                level: block,
+                background_level: bg,
+                scan: Scan::of_axis(axis),
+                reference_rows: Vec::new(),
+            }),
         };
+        g.set_direction(axis);
         g.refine_axis_from_midline(img);
         let rows = g.row_centroids(img, 0.0);
         if rows.len() < 3 {
@@ -347,8 +429,24 @@ impl ClampGeometry {
                 "fewer than 3 image rows cross the clamp block".into(),
             ));
         }
-        g.reference_rows = rows;
+        if let Some(b) = g.block.as_mut() {
+            b.reference_rows = rows;
+        }
         Ok(g)
+    }
+
+    /// A root with no block: given as a hint where the clamp is out of view or is not a
+    /// block.
+    pub fn fixed(root: [f64; 2], axis: [f64; 2]) -> Self {
+        let mut g = ClampGeometry {
+            axis,
+            w_dir: w_of_axis(axis),
+            root,
+            roll_deg: 0.0,
+            block: None,
+        };
+        g.set_direction(normalize(axis));
+        g
     }
 
     /// Refines the axis from the block's midline: row centroids lie on it exactly for any
@@ -360,7 +458,8 @@ impl ClampGeometry {
             if rows.len() < 8 {
                 break;
             }
-            let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
+            let scan = self.scan();
+            let pts: Vec<[f64; 2]> = rows.iter().map(|&(v, u)| scan.to([u, v as f64])).collect();
             if let Some(dir) = line_direction(&pts) {
                 let dir = if dir[0] * self.axis[0] + dir[1] * self.axis[1] < 0.0 {
                     [-dir[0], -dir[1]]
@@ -381,42 +480,60 @@ impl ClampGeometry {
 
     /// Bounding box [xmin, ymin, xmax, ymax] of the pixels [`Self::row_centroids`] reads
     /// with the block displaced by `delta_px`.
+    /// Without a block, the root alone.
     pub fn window(&self, delta_px: f64) -> [f64; 4] {
         let a = self.axis;
         let root = self.root_at(delta_px);
-        let half = self.block_half_width_px / self.w_dir[0].abs().max(0.2) + 12.0;
-        let (t0, t1) = (3.0, (self.block_depth_px - 3.0).max(4.0));
+        let Some(block) = &self.block else {
+            return [root[0], root[1], root[0], root[1]];
+        };
+        let scan = block.scan;
+        let (a, w, root) = (scan.to(a), scan.to(self.w_dir), scan.to(root));
+        let half = block.half_width_px / w[0].abs().max(0.2) + 12.0;
+        let (t0, t1) = (3.0, (block.depth_px - 3.0).max(4.0));
         let (ya, yb) = (root[1] - t0 * a[1], root[1] - t1 * a[1]);
         let xm = |y: f64| root[0] - (root[1] - y) / a[1] * a[0];
         let (xa, xb) = (xm(ya), xm(yb));
-        [xa.min(xb) - half, ya.min(yb), xa.max(xb) + half, ya.max(yb)]
+        let lo = scan.to([xa.min(xb) - half, ya.min(yb)]);
+        let hi = scan.to([xa.max(xb) + half, ya.max(yb)]);
+        [lo[0], lo[1], hi[0], hi[1]]
     }
 
-    /// Per image row through the block, the x of the contrast centroid, with the block
-    /// predicted `delta_px` along +w from the setup frame.
+    fn scan(&self) -> Scan {
+        self.block.as_ref().map_or(Scan::Rows, |b| b.scan)
+    }
+
+    /// Per scan line (image row, or column for a beam clamped at the side) through the
+    /// block, the position of the contrast centroid along it, with the block predicted
+    /// `delta_px` along +w from the setup frame; in scan coordinates.
     fn row_centroids(&self, img: &Image, delta_px: f64) -> Vec<(i64, f64)> {
-        let a = self.axis;
-        let w = self.w_dir;
-        let root = [
-            self.root[0] + delta_px * w[0],
-            self.root[1] + delta_px * w[1],
-        ];
-        let sign = if self.block_level < self.background_level {
+        let Some(block) = &self.block else {
+            return Vec::new();
+        };
+        let scan = block.scan;
+        let a = scan.to(self.axis);
+        let w = scan.to(self.w_dir);
+        let root = scan.to([
+            self.root[0] + delta_px * self.w_dir[0],
+            self.root[1] + delta_px * self.w_dir[1],
+        ]);
+        let (extent_u, lines) = scan.extent(img);
+        let sign = if block.level < block.background_level {
             1.0f64
         } else {
             -1.0
         };
         let cos = w[0].abs().max(0.2);
-        let half = self.block_half_width_px / cos;
+        let half = block.half_width_px / cos;
         let margin = 12.0;
         let mut out = Vec::new();
         // rows whose midline point lies 3 px below the face to the tracked depth
-        let (t0, t1) = (3.0, (self.block_depth_px - 3.0).max(4.0));
+        let (t0, t1) = (3.0, (block.depth_px - 3.0).max(4.0));
         let ya = root[1] - t0 * a[1];
         let yb = root[1] - t1 * a[1];
         let (ylo, yhi) = (ya.min(yb).ceil() as i64, ya.max(yb).floor() as i64);
         for y in ylo..=yhi {
-            if y < 1 || y >= img.height as i64 - 1 {
+            if y < 1 || y >= lines - 1 {
                 continue;
             }
             // midline x at this row: root − λ a with root_y − λ a_y = y
@@ -426,7 +543,7 @@ impl ClampGeometry {
                 (xm - half - margin).floor() as i64,
                 (xm + half + margin).ceil() as i64,
             );
-            if x0 < 0 || x1 >= img.width as i64 {
+            if x0 < 0 || x1 >= extent_u {
                 continue;
             }
             // background from the outer 6 px of each margin, as a straight line across
@@ -439,13 +556,13 @@ impl ClampGeometry {
                 v.sort_unstable_by(|a, b| a.total_cmp(b));
                 0.5 * (v[2] + v[3]) as f64
             };
-            let bl = med6(&|i| img.at(x0 + i, y));
-            let br = med6(&|i| img.at(x1 - i, y));
+            let bl = med6(&|i| scan.at(img, x0 + i, y));
+            let br = med6(&|i| scan.at(img, x1 - i, y));
             let (xl, xr) = (x0 as f64 + 2.5, x1 as f64 - 2.5);
             let (mut sw, mut swx) = (0.0, 0.0);
             for x in x0..=x1 {
                 let bgx = bl + (br - bl) * (x as f64 - xl) / (xr - xl);
-                let v = sign * (bgx - img.at(x, y) as f64);
+                let v = sign * (bgx - scan.at(img, x, y) as f64);
                 sw += v;
                 swx += v * x as f64;
             }
@@ -473,7 +590,8 @@ impl ClampGeometry {
         if rows.len() < 8 {
             return None;
         }
-        let pts: Vec<[f64; 2]> = rows.iter().map(|&(y, x)| [x, y as f64]).collect();
+        let scan = self.scan();
+        let pts: Vec<[f64; 2]> = rows.iter().map(|&(v, u)| scan.to([u, v as f64])).collect();
         let (c, dir) = fit_line(&pts)?;
         // refit without rows a hot pixel or dirt pulled off the line
         let resid: Vec<f64> = pts
@@ -509,7 +627,10 @@ impl ClampGeometry {
             .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
         let axis = normalize([sx, sy]);
         self.set_direction(axis);
-        self.reference_rows = self.row_centroids(reference, 0.0);
+        let rows = self.row_centroids(reference, 0.0);
+        if let Some(b) = self.block.as_mut() {
+            b.reference_rows = rows;
+        }
     }
 
     /// Base displacement along +w (px) from the setup frame, measured in `img`, with the
@@ -519,11 +640,13 @@ impl ClampGeometry {
     }
 
     fn base_from_rows(&self, rows: &[(i64, f64)]) -> Option<f64> {
+        let scan = self.scan();
+        let (root, axis) = (scan.to(self.root), scan.to(self.axis));
         let mut shifts: Vec<f64> = Vec::with_capacity(rows.len());
         for &(y, x) in rows {
             // the midline's x at row y moves by Δ/cos(roll) when the block moves Δ along +w
-            let lam = (self.root[1] - y as f64) / self.axis[1];
-            let x_ref = self.root[0] - lam * self.axis[0];
+            let lam = (root[1] - y as f64) / axis[1];
+            let x_ref = root[0] - lam * axis[0];
             shifts.push(x - x_ref);
         }
         if shifts.len() < 3 {
@@ -545,12 +668,17 @@ impl ClampGeometry {
     }
 
     fn reference_offset(&self) -> f64 {
-        let n = self.reference_rows.len().max(1) as f64;
-        self.reference_rows
+        let Some(block) = &self.block else {
+            return 0.0;
+        };
+        let (root, axis) = (block.scan.to(self.root), block.scan.to(self.axis));
+        let n = block.reference_rows.len().max(1) as f64;
+        block
+            .reference_rows
             .iter()
             .map(|(y, x)| {
-                let lam = (self.root[1] - *y as f64) / self.axis[1];
-                x - (self.root[0] - lam * self.axis[0])
+                let lam = (root[1] - *y as f64) / axis[1];
+                x - (root[0] - lam * axis[0])
             })
             .sum::<f64>()
             / n
@@ -558,7 +686,8 @@ impl ClampGeometry {
 
     /// A shift Δ along +w moves the midline's x at a fixed row by Δ/(w_x − w_y a_x/a_y).
     fn horizontal_to_w(&self) -> f64 {
-        let (a, w) = (self.axis, self.w_dir);
+        let scan = self.scan();
+        let (a, w) = (scan.to(self.axis), scan.to(self.w_dir));
         w[0] - w[1] * a[0] / a[1]
     }
 

@@ -2,7 +2,9 @@
 //!
 //! Data flow for one file, one module a step:
 //! 1. [`setup`]: a setup frame gives the polarity, the beam, the clamp block ([`clamp`])
-//!    and the root; `auto` settles the method and the detector scale;
+//!    and the root, or takes them from the user's [`hints`] (a root with no block is a
+//!    fixed mount); `auto` settles the method and the detector scale ([`preview`] shows
+//!    what it found, for `beamscope setup`);
 //! 2. [`axis`]: the rest axis from the clamp block's midline over a sample of frames;
 //! 3. [`tracking`]: every frame's line, followed along the normals of the centreline
 //!    predicted from its previous frames ([`ridge`], Steger's detector; or [`canny`], the
@@ -20,7 +22,9 @@ pub mod canny;
 pub mod centreline;
 pub mod clamp;
 pub mod files;
+pub mod hints;
 pub mod image;
+pub mod preview;
 pub mod quality;
 pub mod ridge;
 pub mod scale;
@@ -67,6 +71,8 @@ pub struct ExtractOptions {
     pub station_px: f64,
     /// Chunks tracked in parallel (0: one per thread).
     pub chunks: usize,
+    /// What the user knows about the scene (region, root, axis, polarity, frames).
+    pub hints: hints::Hints,
 }
 
 impl Default for ExtractOptions {
@@ -80,6 +86,7 @@ impl Default for ExtractOptions {
             band_px: 4.0,
             station_px: 1.5,
             chunks: 0,
+            hints: hints::Hints::default(),
         }
     }
 }
@@ -90,10 +97,9 @@ pub enum ExtractError {
     Footage(#[from] crate::footage::FootageError),
     #[error("{path}: {0}", path = .1)]
     Clamp(ClampError, String),
-    #[error(
-        "{0}: no beam found in the first frames (no line longer than 40 px of either polarity)"
-    )]
-    NoBeam(String),
+    /// The footage, and what was looked for and found instead.
+    #[error("{0}: no beam found {1}")]
+    NoBeam(String, String),
     #[error(
         "{0}: the beam was found in the setup frame, but no frame's centreline could be followed from the root ({1} frames tracked, every one lost)"
     )]
@@ -117,6 +123,28 @@ pub struct Setup {
     pub line_width_px: f64,
 }
 
+impl Setup {
+    /// Where the root and the base motion come from, for the summary.
+    pub fn mount_description(&self) -> String {
+        match &self.clamp.block {
+            Some(_) => "clamp block: the root at its face, the base motion from its rows".into(),
+            None => format!(
+                "root given at ({:.1}, {:.1}) px with no clamp block there: the root is fixed and no base motion is measured",
+                self.clamp.root[0], self.clamp.root[1]
+            ),
+        }
+    }
+
+    /// Upright, hanging or horizontal: the rest axis against gravity (image down unless
+    /// given).
+    pub fn orientation(&self, gravity: Option<hints::Direction>) -> &'static str {
+        hints::orientation_of(
+            self.clamp.axis,
+            gravity.unwrap_or(hints::Direction { degrees: 270.0 }),
+        )
+    }
+}
+
 /// One tracked frame before the scale is known.
 #[derive(Debug, Clone)]
 pub struct Tracked {
@@ -128,6 +156,9 @@ pub struct Tracked {
     pub found_fraction: f64,
     pub median_strength: f64,
     pub acquired: bool,
+    /// The line ran to the edge of the region of interest: its end there is not the free
+    /// end, so the detected length says nothing of the scale or the length.
+    pub end_cut: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -231,6 +262,10 @@ pub fn extract(
     let mut src = src;
     let (fps, fps_source) = recording_rate(&mut *src, opts, &path)?;
     check_options(opts, &path)?;
+    let info = src.info();
+    opts.hints
+        .check(info.width, info.height, info.frames)
+        .map_err(|e| ExtractError::Invalid(path.clone(), format!("hint: {e}")))?;
     let shutter_s = src.info().shutter_s;
     let Chosen {
         setup: mut su,
@@ -238,7 +273,11 @@ pub fn extract(
         method_used,
         method_note,
     } = setup::choose_method(&mut *src, opts, &path)?;
+    let hinted_axis = opts.hints.axis_unit();
     axis::axis_from_block_sample(&mut *src, &mut su)?;
+    if let Some(a) = hinted_axis {
+        su.clamp.set_direction(a);
+    }
     let opts = &ExtractOptions {
         method: method_used,
         ..opts.clone()
@@ -252,6 +291,7 @@ pub fn extract(
         None => {
             let mut lens: Vec<f64> = tracked
                 .iter()
+                .filter(|t| !t.end_cut)
                 .filter_map(|t| t.curve.as_ref().map(|c| c.end_s))
                 .collect();
             ScaleReport::from_length(opts.length_mm, &mut lens, &path).map_err(|e| match e {
@@ -261,7 +301,9 @@ pub fn extract(
         }
     };
     let midlines: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();
-    axis::axis_from_all_midlines(&midlines, &mut su.clamp);
+    if hinted_axis.is_none() {
+        axis::axis_from_all_midlines(&midlines, &mut su.clamp);
+    }
     let measured = measure_frames(&tracked, &su, &scale, opts, fps, shutter_s, kernels.sigma);
     Ok(Extraction {
         setup: su,
@@ -348,7 +390,7 @@ fn measure_frames(
             method: opts.method,
             found_fraction: t.found_fraction,
             residual_px: c.residual_px,
-            end_minus_length_px: dev,
+            end_minus_length_px: if t.end_cut { 0.0 } else { dev },
             line_snr: t.median_strength / su.strength_noise,
             tip_extrapolated_px: l_px - c.s.last().copied().unwrap_or(0.0),
             tip_smear_px: quality::tip_smear_px(&tips, ti, fps, shutter_s),

@@ -16,7 +16,7 @@ use super::image::{Image, Jet, Kernels};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Polarity {
     /// Dark beam on a bright background.
@@ -31,6 +31,13 @@ impl Polarity {
         match self {
             Polarity::Dark => 1.0,
             Polarity::Bright => -1.0,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Polarity::Dark => "dark (the beam darker than its background)",
+            Polarity::Bright => "bright (the beam brighter than its background)",
         }
     }
 }

@@ -7,6 +7,7 @@
 //! `auto` stands for, redoing the setup at a wider scale where the beam images as a band.
 
 use super::clamp::{ClampError, ClampGeometry};
+use super::hints::Hints;
 use super::image::{self, Image, Kernels};
 use super::ridge::{self, Polarity};
 use super::{median, ExtractError, ExtractOptions, Method, Setup};
@@ -36,6 +37,8 @@ pub fn choose_method(
     path: &str,
 ) -> Result<Chosen, ExtractError> {
     let frames = src.info().frames;
+    let first = opts.hints.frames.map_or(0, |f| f[0]);
+    let last = opts.hints.frames.map_or(frames, |f| f[1].min(frames));
     let scales: Vec<f64> = if opts.method == Method::Auto {
         [opts.sigma_px, 2.5 * opts.sigma_px, 4.0 * opts.sigma_px]
             .into_iter()
@@ -45,29 +48,40 @@ pub fn choose_method(
         vec![opts.sigma_px]
     };
     let mut setup_result = None;
-    let mut last_err = None;
+    let mut first_failure: Option<SetupFailure> = None;
     let mut k = Kernels::new(opts.sigma_px);
     'scales: for &sigma in &scales {
         k = Kernels::new(sigma);
-        for i in 0..frames.min(5) {
+        for i in first..last.min(first + 5) {
             let frame = src.read_frame(i)?;
             let img = Image::from_frame(&frame);
-            match setup(&img, &k, i, path) {
+            match setup(&img, &k, i, path, &opts.hints) {
                 Ok(s) => {
                     setup_result = Some(s);
                     break 'scales;
                 }
-                // the first scale's error is the one worth reporting
-                Err(e) => {
-                    if last_err.is_none() {
-                        last_err = Some(e)
+                Err(f) => {
+                    // a frame with lines in it says what the next frames would: only a
+                    // blank or broken first frame is worth passing over
+                    let seen_lines = !f.candidates.is_empty();
+                    // the first scale's failure is the one worth reporting
+                    if first_failure.is_none() {
+                        first_failure = Some(f);
+                    }
+                    if seen_lines {
+                        continue 'scales;
                     }
                 }
             }
         }
     }
     let Some(mut su) = setup_result else {
-        return Err(last_err.unwrap_or(ExtractError::NoBeam(path.into())));
+        return Err(explain(
+            first_failure,
+            path,
+            first..last.min(first + 5),
+            &opts.hints,
+        ));
     };
     // `auto`: the ridge detector sees a bar of width W as one line only when σ ≥ W/(2√3);
     // a beam imaged wider than the default scale allows gets a larger σ (and the setup is
@@ -90,10 +104,22 @@ pub fn choose_method(
         Method::Ridge => "ridge: Steger line detector tracked along predicted normals".to_string(),
         Method::Canny => "canny: OpenCV Canny edges (Gaussian-derivative gradients), the line's two edges paired into midpoints, every frame anew".to_string(),
         Method::Auto if needed > sigma_px => {
-            sigma_px = needed.min(image::MAX_SIGMA_PX);
-            k = Kernels::new(sigma_px);
+            // A wide band measured at too small a scale reads narrower than it is (the
+            // points sit at its edges): widen until the scale covers the width it measures.
             let frame = src.read_frame(su.frame)?;
-            su = setup(&Image::from_frame(&frame), &k, su.frame, path)?;
+            let img = Image::from_frame(&frame);
+            let mut needed = needed;
+            for _ in 0..3 {
+                if needed <= 1.02 * sigma_px || sigma_px >= image::MAX_SIGMA_PX {
+                    break;
+                }
+                sigma_px = needed.min(image::MAX_SIGMA_PX);
+                k = Kernels::new(sigma_px);
+                let at = su.frame..su.frame + 1;
+                su = setup(&img, &k, su.frame, path, &opts.hints)
+                    .map_err(|f| explain(Some(f), path, at, &opts.hints))?;
+                needed = 1.15 * su.line_width_px / (2.0 * 3f64.sqrt());
+            }
             format!(
                 "auto chose ridge at sigma = {sigma_px:.2} px: the beam images as a band {:.1} px wide (full width at half depth), too wide for the default sigma = {:.2} px to see as one line",
                 su.line_width_px, opts.sigma_px
@@ -114,6 +140,55 @@ pub fn choose_method(
         method_used,
         method_note,
     })
+}
+
+/// The error for a setup that found no beam: what was looked for, the lines found
+/// instead, and the hint that would settle it.
+fn explain(
+    failure: Option<SetupFailure>,
+    path: &str,
+    frames: std::ops::Range<usize>,
+    hints: &Hints,
+) -> ExtractError {
+    let Some(SetupFailure { error, candidates }) = failure else {
+        return ExtractError::NoBeam(path.into(), "the footage has no frames to set up on".into());
+    };
+    let found = if candidates.is_empty() {
+        "no line of either polarity was found (a blank, saturated or featureless frame?)"
+            .to_string()
+    } else {
+        let list: Vec<String> = candidates.iter().take(4).map(|c| c.to_string()).collect();
+        format!("the longest lines found: {}", list.join("; "))
+    };
+    let advice = if hints.root_px.is_some() {
+        "check the root (--root X,Y) lies on the beam where it leaves the clamp; --polarity and --sigma-px settle a faint or wide line"
+    } else {
+        "give the root (--root X,Y, where the beam leaves the clamp) to take the line there as the beam; --roi X0,Y0,X1,Y1 and --polarity dark|bright narrow the search; `beamscope setup` shows what was found"
+    };
+    let frames = format!("frames {}..{}", frames.start, frames.end);
+    match error {
+        ExtractError::NoBeam(p, why) => {
+            let looked = if why.is_empty() {
+                format!("a line of at least {MIN_BEAM_POINTS} px with a clamp block at one end")
+            } else {
+                why
+            };
+            ExtractError::NoBeam(
+                p,
+                format!("in {frames}: looked for {looked}; {found}. To settle it: {advice}"),
+            )
+        }
+        ExtractError::Clamp(e, p) => ExtractError::Clamp(
+            ClampError::NotFound(format!(
+                "{} (in {frames}; {found}). If the clamp is out of view or is not a block: {advice}",
+                match e {
+                    ClampError::NotFound(m) => m,
+                }
+            )),
+            p,
+        ),
+        e => e,
+    }
 }
 
 fn union_find_components(map: &ridge::PointMap) -> Vec<Vec<usize>> {
@@ -180,21 +255,72 @@ const NOISE_FREE_POINTS_PER_PIXEL: usize = 50;
 /// 99.9th percentile of the points found, where the beam and the clamp's edges lie).
 const FLOOR_OF_STRONGEST: f64 = 0.15;
 
-/// Finds the beam, its polarity and the clamp in one frame.
-pub fn setup(img: &Image, k: &Kernels, frame: usize, path: &str) -> Result<Setup, ExtractError> {
+/// A line setup found that was not taken as the beam, for the error that explains why no
+/// beam was found.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    pub polarity: Polarity,
+    /// Detected points along it (about one a pixel).
+    pub points: usize,
+    pub ends: [[f64; 2]; 2],
+}
+
+impl std::fmt::Display for Candidate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let [a, b] = self.ends;
+        write!(
+            f,
+            "a {} line of {} points from ({:.0}, {:.0}) to ({:.0}, {:.0})",
+            match self.polarity {
+                Polarity::Dark => "dark",
+                Polarity::Bright => "bright",
+            },
+            self.points,
+            a[0],
+            a[1],
+            b[0],
+            b[1]
+        )
+    }
+}
+
+/// Why one frame gave no setup: the error, and the lines seen on the way.
+pub struct SetupFailure {
+    pub error: ExtractError,
+    pub candidates: Vec<Candidate>,
+}
+
+/// Fewest points of a line taken as a beam.
+const MIN_BEAM_POINTS: usize = 40;
+
+/// Finds the beam, its polarity and the clamp in one frame, with the hints given.
+pub fn setup(
+    img: &Image,
+    k: &Kernels,
+    frame: usize,
+    path: &str,
+    hints: &Hints,
+) -> Result<Setup, SetupFailure> {
     // a strict noise threshold first; dim, noisy footage needs a lower one
-    let mut last = ExtractError::NoBeam(path.into());
+    let mut last = ExtractError::NoBeam(path.into(), String::new());
+    let mut candidates = Vec::new();
     for k_mad in [10.0, 7.0, 5.0] {
-        match setup_at(img, k, frame, path, k_mad) {
+        match setup_at(img, k, frame, path, k_mad, hints) {
             Ok(s) => return Ok(s),
-            Err(e) => {
+            Err(f) => {
                 if !matches!(last, ExtractError::Clamp(..)) {
-                    last = e
+                    last = f.error
+                }
+                if candidates.is_empty() {
+                    candidates = f.candidates;
                 }
             }
         }
     }
-    Err(last)
+    Err(SetupFailure {
+        error: last,
+        candidates,
+    })
 }
 
 fn setup_at(
@@ -203,13 +329,29 @@ fn setup_at(
     frame: usize,
     path: &str,
     k_mad: f64,
-) -> Result<Setup, ExtractError> {
+    hints: &Hints,
+) -> Result<Setup, SetupFailure> {
     // backlit (dark) beams are the common case: a long dark line with a clamp at one end
     // settles it without running the detector for the other polarity
     let mut best: Option<(usize, Setup)> = None;
-    let mut last_err = ExtractError::NoBeam(path.into());
-    for pol in [Polarity::Dark, Polarity::Bright] {
-        match setup_polarity(img, k, frame, path, k_mad, pol) {
+    let mut last_err = ExtractError::NoBeam(path.into(), String::new());
+    let mut candidates = Vec::new();
+    let polarities = match hints.polarity {
+        Some(p) => vec![p],
+        None => vec![Polarity::Dark, Polarity::Bright],
+    };
+    for pol in polarities {
+        let (map, comps) = lines(img, k, k_mad, pol, hints);
+        // a line of a few points is noise, not a candidate worth naming
+        candidates.extend(comps.iter().filter(|c| c.len() >= 10).take(3).map(|c| {
+            let (a, b) = component_ends(&map, c);
+            Candidate {
+                polarity: pol,
+                points: c.len(),
+                ends: [a, b],
+            }
+        }));
+        match setup_polarity(img, k, frame, path, pol, hints, &map, &comps) {
             Ok((len, s)) if len >= 150 => return Ok(s),
             Ok((len, s)) => {
                 if best.as_ref().map(|b| len > b.0).unwrap_or(true) {
@@ -224,40 +366,179 @@ fn setup_at(
             }
         }
     }
-    best.map(|b| b.1).ok_or(last_err)
+    candidates.sort_by_key(|c| std::cmp::Reverse(c.points));
+    best.map(|b| b.1).ok_or(SetupFailure {
+        error: last_err,
+        candidates,
+    })
 }
 
-fn setup_polarity(
+/// One polarity's line points in the region of interest, and their connected lines,
+/// longest first.
+fn lines(
     img: &Image,
     k: &Kernels,
-    frame: usize,
-    path: &str,
     k_mad: f64,
     pol: Polarity,
-) -> Result<(usize, Setup), ExtractError> {
-    let mut map = ridge::detect_all_mad(img, k, pol, None, k_mad, |_, _| true);
-    if map.points.len() * NOISE_FREE_POINTS_PER_PIXEL > img.width * img.height {
+    hints: &Hints,
+) -> (ridge::PointMap, Vec<Vec<usize>>) {
+    let keep = |x: usize, y: usize| hints.in_roi(x as f64, y as f64);
+    let mut map = ridge::detect_all_mad(img, k, pol, None, k_mad, keep);
+    let area = match hints.roi_px {
+        Some(r) => ((r[2] - r[0]) * (r[3] - r[1])).max(1.0) as usize,
+        None => img.width * img.height,
+    };
+    if map.points.len() * NOISE_FREE_POINTS_PER_PIXEL > area {
         // Footage without pixel noise (video whose quantiser smoothed it away) has a noise
         // threshold near zero, and its block edges all pass as lines, merging with the beam
         // into one blob: a fraction of the strongest responses sets the threshold instead.
         let mut s: Vec<f64> = map.points.iter().map(|p| p.strength).collect();
         s.sort_by(|a, b| a.total_cmp(b));
         let strongest = s[(s.len() * 999 / 1000).min(s.len() - 1)];
-        map = ridge::detect_all(img, k, pol, Some(FLOOR_OF_STRONGEST * strongest), |_, _| {
-            true
-        });
+        map = ridge::detect_all(img, k, pol, Some(FLOOR_OF_STRONGEST * strongest), keep);
     }
-    let Some(comp) = union_find_components(&map)
-        .into_iter()
-        .max_by_key(|c| c.len())
-    else {
-        return Err(ExtractError::NoBeam(path.into()));
+    let mut comps = union_find_components(&map);
+    comps.sort_by_key(|c| std::cmp::Reverse(c.len()));
+    (map, comps)
+}
+
+/// The line nearest a given root, within this distance, px, is the beam.
+const ROOT_HINT_REACH_PX: f64 = 20.0;
+
+#[allow(clippy::too_many_arguments)]
+fn setup_polarity(
+    img: &Image,
+    k: &Kernels,
+    frame: usize,
+    path: &str,
+    pol: Polarity,
+    hints: &Hints,
+    map: &ridge::PointMap,
+    comps: &[Vec<usize>],
+) -> Result<(usize, Setup), ExtractError> {
+    let no_beam = |why: String| ExtractError::NoBeam(path.into(), why);
+    let (comp, clamp) = match hints.root_px {
+        Some(root) => {
+            let near = comps
+                .iter()
+                .filter(|c| c.len() >= MIN_BEAM_POINTS / 2)
+                .map(|c| {
+                    let d = c
+                        .iter()
+                        .map(|&i| {
+                            let p = map.points[i].p;
+                            (p[0] - root[0]).hypot(p[1] - root[1])
+                        })
+                        .fold(f64::INFINITY, f64::min);
+                    (d, c)
+                })
+                .filter(|(d, _)| *d <= ROOT_HINT_REACH_PX)
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let Some((_, comp)) = near else {
+                return Err(no_beam(format!(
+                    "no line within {ROOT_HINT_REACH_PX} px of the root given at ({:.0}, {:.0})",
+                    root[0], root[1]
+                )));
+            };
+            (comp, mount_at_root(img, map, root, hints))
+        }
+        None => {
+            // the longest line with a block at one end: a longer line without one (a
+            // ruler's edge, a cable, a fork's other tine) is clutter
+            let mut first_err = None;
+            let mut found = None;
+            for comp in comps.iter().take(3).filter(|c| c.len() >= MIN_BEAM_POINTS) {
+                match block_at_either_end(img, map, comp) {
+                    Ok(clamp) => {
+                        found = Some((comp, clamp));
+                        break;
+                    }
+                    Err(e) => {
+                        first_err.get_or_insert(e);
+                    }
+                }
+            }
+            match (found, first_err) {
+                (Some(f), _) => f,
+                (None, Some(e)) => return Err(ExtractError::Clamp(e, path.into())),
+                (None, None) => return Err(no_beam(String::new())),
+            }
+        }
     };
-    let len = comp.len();
-    if len < 40 {
-        return Err(ExtractError::NoBeam(path.into()));
+    let mut clamp = clamp;
+    if let Some(a) = hints.axis_unit() {
+        clamp.set_direction(a);
     }
-    let (e1, e2) = component_ends(&map, &comp);
+    let mut strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
+    let beam_strength = median(&mut strengths).max(1e-6);
+    let line_width_px = line_width(img, pol, map, comp, clamp.root);
+    Ok((
+        comp.len(),
+        Setup {
+            frame,
+            polarity: pol,
+            clamp,
+            strength_noise: strength_noise(img, k, pol),
+            beam_strength,
+            line_width_px,
+        },
+    ))
+}
+
+/// The mount at a root the user gave: the block there if one is found within a few pixels
+/// of it, else the root itself, fixed. The axis is the hint's, else the block's, else the
+/// line's direction over its first 60 px from the root.
+fn mount_at_root(
+    img: &Image,
+    map: &ridge::PointMap,
+    root: [f64; 2],
+    hints: &Hints,
+) -> ClampGeometry {
+    let near = map.near(root, 12.0);
+    let local: Vec<[f64; 2]> = near.iter().map(|&i| map.points[i].p).collect();
+    let guess = hints.axis_unit().unwrap_or_else(|| {
+        // away from the root, towards the line points around it
+        let (cx, cy) = local
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p[0], a.1 + p[1]));
+        let n = local.len().max(1) as f64;
+        let d = [cx / n - root[0], cy / n - root[1]];
+        let l = d[0].hypot(d[1]);
+        if l > 0.5 {
+            [d[0] / l, d[1] / l]
+        } else {
+            [0.0, -1.0]
+        }
+    });
+    let chain = map.walk(root, guess, 4.0, 60.0);
+    let axis = hints.axis_unit().unwrap_or_else(|| {
+        super::clamp::line_direction(&chain)
+            .map(|d| {
+                if d[0] * guess[0] + d[1] * guess[1] < 0.0 {
+                    [-d[0], -d[1]]
+                } else {
+                    d
+                }
+            })
+            .unwrap_or(guess)
+    });
+    if chain.len() >= 8 {
+        if let Ok(g) = ClampGeometry::find(img, root, [-axis[0], -axis[1]], &chain[1..]) {
+            if (g.root[0] - root[0]).hypot(g.root[1] - root[1]) <= 8.0 {
+                return g;
+            }
+        }
+    }
+    ClampGeometry::fixed(root, axis)
+}
+
+/// The clamp block at whichever end of the beam has one (the more contrasted if both).
+fn block_at_either_end(
+    img: &Image,
+    map: &ridge::PointMap,
+    comp: &[usize],
+) -> Result<ClampGeometry, ClampError> {
+    let (e1, e2) = component_ends(map, comp);
     let mut errors = Vec::new();
     let mut found: Option<(f32, ClampGeometry)> = None;
     for (end, other) in [(e1, e2), (e2, e1)] {
@@ -282,7 +563,10 @@ fn setup_polarity(
         let il = (into[0] * into[0] + into[1] * into[1]).sqrt();
         match ClampGeometry::find(img, end, [into[0] / il, into[1] / il], &chain) {
             Ok(g) => {
-                let contrast = (g.block_level - g.background_level).abs();
+                let contrast = g
+                    .block
+                    .as_ref()
+                    .map_or(0.0, |b| (b.level - b.background_level).abs());
                 if found.as_ref().map(|f| contrast > f.0).unwrap_or(true) {
                     found = Some((contrast, g));
                 }
@@ -290,26 +574,11 @@ fn setup_polarity(
             Err(e) => errors.push(e),
         }
     }
-    let Some((_, clamp)) = found else {
-        let e = errors.into_iter().next().unwrap_or(ClampError::NotFound(
+    found.map(|f| f.1).ok_or_else(|| {
+        errors.into_iter().next().unwrap_or(ClampError::NotFound(
             "no clamp at either end of the beam".into(),
-        ));
-        return Err(ExtractError::Clamp(e, path.into()));
-    };
-    let mut strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
-    let beam_strength = median(&mut strengths).max(1e-6);
-    let line_width_px = line_width(img, pol, &map, &comp, clamp.root);
-    Ok((
-        len,
-        Setup {
-            frame,
-            polarity: pol,
-            clamp,
-            strength_noise: strength_noise(img, k, pol),
-            beam_strength,
-            line_width_px,
-        },
-    ))
+        ))
+    })
 }
 
 /// Full width at half depth of the line across it (median over points spread along the

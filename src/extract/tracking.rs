@@ -182,12 +182,19 @@ impl<'a> Tracker<'a> {
             ((root[0] + r).ceil() as usize).min(img.width - 1),
             ((root[1] + r).ceil() as usize).min(img.height - 1),
         );
+        // a root predicted off the image (a block run out of view) has nothing to search
+        if !(root[0].is_finite() && root[1].is_finite()) || x0 >= x1 || y0 >= y1 {
+            return Vec::new();
+        }
         let crop = img.crop(x0, y0, x1 + 1, y1 + 1);
         let croot = [root[0] - x0 as f64, root[1] - y0 as f64];
         // the clamp is removed: only what lies beyond the root's face is searched
+        let hints = &self.opts.hints;
         let keep = |x: usize, y: usize| {
             let (dx, dy) = (x as f64 - croot[0], y as f64 - croot[1]);
-            dx * axis[0] + dy * axis[1] > 1.5 && dx * dx + dy * dy < r * r
+            dx * axis[0] + dy * axis[1] > 1.5
+                && dx * dx + dy * dy < r * r
+                && hints.in_roi((x + x0) as f64, (y + y0) as f64)
         };
         let map = if self.opts.method == Method::Canny {
             let empty = || ridge::PointMap {
@@ -299,6 +306,9 @@ impl<'a> Tracker<'a> {
             let hit = direct
                 .or_else(|| ridge::search_normal(img, &self.k, pol, c, nrm, band))
                 .filter(|lp| {
+                    if !self.opts.hints.in_roi(lp.p[0], lp.p[1]) {
+                        return false;
+                    }
                     if lp.strength
                         <= (0.12 * self.setup.beam_strength).max(3.0 * self.setup.strength_noise)
                     {
@@ -420,6 +430,7 @@ impl<'a> Tracker<'a> {
     fn frame(&mut self, index: usize, img: &Image, plan: &Plan) -> Option<Tracked> {
         let clamp = &self.setup.clamp;
         let pred_base = extrapolate(&self.base).unwrap_or(0.0);
+        // with no block (a root given as a hint) nothing measures the base: both None
         let (base, midline) = clamp.measure(img, pred_base);
         let delta = base.unwrap_or(pred_base);
         let root = clamp.root_at(delta);
@@ -504,8 +515,33 @@ impl<'a> Tracker<'a> {
             found_fraction: frac,
             median_strength: med,
             acquired,
+            end_cut: raw.last().is_some_and(|p| {
+                self.opts
+                    .hints
+                    .near_roi_edge(p[0], p[1], 2.0 * self.opts.station_px + 1.0)
+            }),
         })
     }
+}
+
+/// One frame's centreline found afresh (no previous frames), as setup's preview draws it.
+pub fn centreline_in_frame(
+    img: &Image,
+    su: &Setup,
+    opts: &ExtractOptions,
+    k: &Kernels,
+) -> Option<Tracked> {
+    let (w, h) = (img.width as f64, img.height as f64);
+    let reach_px = match opts.mm_per_px {
+        Some(s) => 1.15 * opts.length_mm / s,
+        None => (w * w + h * h).sqrt(),
+    };
+    let mut tr = Tracker::new(su, opts, k.clone(), reach_px);
+    let plan = Plan {
+        prediction: None,
+        region: None,
+    };
+    tr.frame(su.frame, img, &plan)
 }
 
 /// The centreline expected in the next frame, relative to the root, with each station's
@@ -546,34 +582,47 @@ pub fn track_all(
         None => (w * w + h * h).sqrt(),
     };
     let threads = rayon::current_num_threads().max(1);
+    // the frames hint: the rest are never read
+    let (first, end) = match opts.hints.frames {
+        Some([a, b]) => (a.min(frames), b.min(frames)),
+        None => (0, frames),
+    };
+    // an estimated count does not bound the last chunk (decoding does), unless the
+    // user's range ends before it
+    let open_ended = open_ended && opts.hints.frames.is_none_or(|f| f[1] == usize::MAX);
+    let span = end - first;
     let chunks = if sequential {
         1
     } else if opts.chunks > 0 {
         opts.chunks
     } else {
-        threads.min((frames / 150).max(1))
+        threads.min((span / 150).max(1))
     };
-    let per = frames.div_ceil(chunks);
+    let per = span.div_ceil(chunks).max(1);
     let shared = Mutex::new(src);
     let done = AtomicUsize::new(0);
     let progress = Mutex::new(&mut progress);
     let report_done = || {
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-        if d.is_multiple_of(64) || d == frames {
-            (progress.lock().unwrap())(d, frames);
+        if d.is_multiple_of(64) || d == span {
+            (progress.lock().unwrap())(d, span);
         }
     };
     let results: Vec<Result<Chunk, ExtractError>> = (0..chunks)
         .into_par_iter()
         .map(|c| {
             let mut tr = Tracker::new(su, opts, k.clone(), reach_px);
-            // an estimated count does not bound the last chunk: decoding does
-            let end = if open_ended && c == chunks - 1 {
+            let stop = if open_ended && c == chunks - 1 {
                 usize::MAX
             } else {
-                ((c + 1) * per).min(frames)
+                (first + (c + 1) * per).min(end)
             };
-            track_chunk(&mut tr, c * per..end, &shared, &report_done)
+            track_chunk(
+                &mut tr,
+                (first + c * per).min(end)..stop,
+                &shared,
+                &report_done,
+            )
         })
         .collect();
     let mut tracked = Vec::with_capacity(frames);
@@ -593,10 +642,11 @@ pub fn track_all(
         ));
     }
     // an open-ended chunk stops only where the stream ends
-    let decoded = tracked.len();
+    let decoded = first + tracked.len();
     let stream_end_note = (stream_ended && decoded != frames).then(|| {
         format!(
-            "the container announced {frames} frames; decoding ended after {decoded}, and all {decoded} are kept"
+            "the container announced {frames} frames; decoding ended after {decoded}, and all {} measured are kept",
+            tracked.len()
         )
     });
     Ok(Tracking {

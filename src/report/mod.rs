@@ -12,6 +12,7 @@
 pub mod figures;
 pub mod overlay;
 pub mod plot;
+pub mod setup_image;
 pub mod tables;
 
 use crate::calibrate::document::CalibrationFile;

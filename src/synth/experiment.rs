@@ -235,6 +235,7 @@ pub fn render_experiment(
                         Sweep::Down => SweepDirection::Down,
                     }),
                     order: Some(i + 1),
+                    hints: Default::default(),
                     line: 0,
                 }
             })
@@ -254,6 +255,7 @@ pub fn render_experiment(
         camera: Camera {
             fps: Some(spec.scene.camera.fps),
             mm_per_px: spec.state_scale.then_some(spec.scene.camera.mm_per_px),
+            hints: Default::default(),
         },
         levels,
         problems: Vec::new(),

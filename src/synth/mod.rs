@@ -197,9 +197,32 @@ impl<'a> Renderer<'a> {
                 o.blur_sigma_px,
             );
         }
-        let flicker = 1.0 + o.flicker * (2.0 * std::f64::consts::PI * o.flicker_hz * t).sin();
         let (up, wdir) = s.directions();
         let root = s.root_px();
+        if let Some(off_mm) = o.parallel_line_mm {
+            let (off, l) = (
+                off_mm / s.camera.mm_per_px,
+                s.beam.length_mm / s.camera.mm_per_px,
+            );
+            let line: Vec<[f64; 2]> = (0..=stations)
+                .map(|i| {
+                    let a = l * i as f64 / stations as f64;
+                    [
+                        root[0] + off * wdir[0] + a * up[0],
+                        root[1] + off * wdir[1] + a * up[1],
+                    ]
+                })
+                .collect();
+            canvas.add_curve(
+                &line,
+                &self.profile,
+                self.pixel_profile.as_ref(),
+                o.supersample,
+                1.0,
+                o.blur_sigma_px,
+            );
+        }
+        let flicker = 1.0 + o.flicker * (2.0 * std::f64::consts::PI * o.flicker_hz * t).sin();
         let base_px = self.motion.base_m(t) * 1e3 / s.camera.mm_per_px;
         let clamp_half_len = 0.5 * s.clamp.height_mm / s.camera.mm_per_px;
         let clamp_half_w = 0.5 * s.clamp.width_mm / s.camera.mm_per_px;
@@ -266,7 +289,7 @@ impl<'a> Renderer<'a> {
                     v *= shade;
                 }
                 let fx = x as f64;
-                if near_clamp_row && (fx - clamp_centre[0]).abs() < clamp_r {
+                if s.clamp.visible && near_clamp_row && (fx - clamp_centre[0]).abs() < clamp_r {
                     let c = rectangle_cover(
                         fx,
                         fy,

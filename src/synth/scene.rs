@@ -80,6 +80,9 @@ pub struct Optics {
     pub seed: u64,
     /// A window-frame edge and bar in the background.
     pub clutter: bool,
+    /// A second, still line parallel to the beam's rest axis this far from it along +w,
+    /// mm, as long as the beam (a fork's other tine, a ruler's edge, a cable).
+    pub parallel_line_mm: Option<f64>,
 }
 
 impl Default for Optics {
@@ -101,6 +104,7 @@ impl Default for Optics {
             hot_pixels: 4,
             seed: 1,
             clutter: false,
+            parallel_line_mm: None,
         }
     }
 }
@@ -129,6 +133,8 @@ pub struct ClampBlock {
     pub height_mm: f64,
     /// Its grey level, 8-bit DN.
     pub level_dn: f64,
+    /// Drawn (false: the clamp is out of view, and only the beam from its root is seen).
+    pub visible: bool,
 }
 
 impl Default for ClampBlock {
@@ -137,6 +143,7 @@ impl Default for ClampBlock {
             width_mm: 14.0,
             height_mm: 12.0,
             level_dn: 45.0,
+            visible: true,
         }
     }
 }

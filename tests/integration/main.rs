@@ -7,6 +7,8 @@ mod experiment;
 mod extract;
 mod footage;
 mod header_mutations;
+mod real_footage;
 mod report_checks;
+mod setups;
 mod synth;
 mod video;

@@ -1,0 +1,84 @@
+//! `beamscope setup FOOTAGE [hints]`: what setup finds in the first frames, printed with a
+//! confidence for each part and drawn on the setup frame, before a recording is extracted.
+
+use super::extract::HintArgs;
+use crate::extract::preview::preview;
+use crate::extract::{ExtractOptions, Method};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Args, Debug)]
+pub struct SetupArgs {
+    /// Footage: .mraw/.cih/.cihx, .cine, a folder or glob of TIFF/PNG images, or a video.
+    pub footage: PathBuf,
+    /// Detection method, as for `extract`.
+    #[arg(short, long, value_enum, default_value_t = Method::Auto)]
+    pub method: Method,
+    /// Recording rate, frames/s (where the footage has none).
+    #[arg(short, long)]
+    pub fps: Option<f64>,
+    /// Image scale, mm/px (default: what this frame's length implies).
+    #[arg(long)]
+    pub mm_per_px: Option<f64>,
+    /// The beam's free length, mm (default: the reference beam, 81.5 mm).
+    #[arg(long)]
+    pub length_mm: Option<f64>,
+    /// Detector smoothing scale, px.
+    #[arg(long, default_value_t = 1.2)]
+    pub sigma_px: f64,
+    /// The annotated PNG (default: `<stem>.setup.png` in the current folder).
+    #[arg(short, long)]
+    pub out: Option<PathBuf>,
+    /// Print the findings as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub hints: HintArgs,
+}
+
+pub fn run(a: SetupArgs) -> anyhow::Result<ExitCode> {
+    let opts = ExtractOptions {
+        method: a.method,
+        fps: a.fps,
+        mm_per_px: a.mm_per_px,
+        length_mm: a.length_mm.unwrap_or(81.5),
+        sigma_px: a.sigma_px,
+        hints: a.hints.hints(),
+        ..Default::default()
+    };
+    let mut src = crate::footage::open(&a.footage)?;
+    let p = preview(&mut *src, &opts)?;
+    let frame = src.read_frame(p.setup.frame)?;
+    let out = a.out.unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "{}.setup.png",
+            crate::extract::files::stem_of(&a.footage)
+        ))
+    });
+    crate::report::setup_image::write(&frame, &p, &out)
+        .with_context(|| format!("drawing the setup of {}", a.footage.display()))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&p)?);
+    } else {
+        println!("{}: setup frame {}", a.footage.display(), p.setup.frame);
+        for f in &p.findings {
+            println!(
+                "  {:<10} {:<52} confidence {:.2}  ({})",
+                f.part, f.value, f.confidence, f.why
+            );
+        }
+        println!("  method     {}", p.method_note);
+        if !p.hints_used.is_empty() {
+            println!("  hints      {}", p.hints_used.join("; "));
+        }
+    }
+    eprintln!(
+        "beamscope setup: {} in {:.2} s -> {}",
+        a.footage.display(),
+        p.seconds,
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

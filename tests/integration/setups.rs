@@ -1,0 +1,166 @@
+//! The set-ups labs have, rendered with known truth: front-lit, hanging, horizontal from the
+//! left, a thin clamp bar, a clamp out of view with the root given, a second parallel line
+//! in view. Each is measured as a user would run
+//! it (the scale and the length given, hints only where the scene needs them) and held to
+//! the targets: centreline ≤ 0.1 px RMS, tip rotation ≤ 0.3°
+//! RMS, and no frame more than 1 px off reported `ok`.
+
+use beamscope::extract::hints::{AxisHint, Hints};
+use beamscope::extract::{extract, ExtractOptions};
+use beamscope::footage;
+use beamscope::records::FrameStatus;
+use beamscope::synth::scene::Polarity;
+use beamscope::synth::{build_motion, evaluate::evaluate, render, Scene};
+use std::path::Path;
+
+const MM_PER_PX: f64 = 0.2;
+const SIZE: usize = 640;
+
+/// The moderate scene (the 0.2 g orbit) at 640², 0.2 mm/px, 40 frames.
+fn base_scene() -> Scene {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenes/moderate.toml");
+    let mut s = Scene::from_toml_file(&path).unwrap();
+    s.frames = 40;
+    s.camera.width = SIZE;
+    s.camera.height = SIZE;
+    s.camera.mm_per_px = MM_PER_PX;
+    s
+}
+
+struct Targets {
+    centreline_px: f64,
+    tip_rotation_deg: f64,
+}
+
+const UNCOMPRESSED: Targets = Targets {
+    centreline_px: 0.1,
+    tip_rotation_deg: 0.3,
+};
+
+fn check(name: &str, scene: &Scene, hints: Hints, t: &Targets) {
+    let dir = tempfile::tempdir().unwrap();
+    let summary = render(scene, dir.path(), |_, _| {}).unwrap();
+    let opts = ExtractOptions {
+        // video containers carry no recording rate a user could trust: it is given
+        fps: Some(scene.camera.fps),
+        mm_per_px: Some(scene.camera.mm_per_px),
+        length_mm: scene.beam.length_mm,
+        hints,
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {})
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let motion = build_motion(scene).unwrap();
+    let acc = evaluate(scene, &motion, &ex.frames, &ex.shapes, false);
+    let ok = acc.status.iter().filter(|s| **s == FrameStatus::Ok).count();
+    eprintln!(
+        "{name}: centreline {:.3} px, tip w {:.3} u {:.3} px, rotation {:.3}°, {ok}/{} ok, roll {:.3}°",
+        acc.centreline_rms_px,
+        acc.tip_w_rms_px,
+        acc.tip_u_rms_px,
+        acc.tip_rotation_rms_deg,
+        acc.frames,
+        ex.setup.clamp.roll_deg
+    );
+    assert_eq!(
+        acc.frames_measured, acc.frames,
+        "{name}: every frame measured"
+    );
+    assert!(
+        acc.centreline_rms_px <= t.centreline_px,
+        "{name}: centreline {} px RMS",
+        acc.centreline_rms_px
+    );
+    assert!(
+        acc.tip_rotation_rms_deg <= t.tip_rotation_deg,
+        "{name}: tip rotation {}° RMS",
+        acc.tip_rotation_rms_deg
+    );
+    for (worst, status) in acc.frame_max_px.iter().zip(&acc.status) {
+        assert!(
+            *status != FrameStatus::Ok || *worst <= 1.0,
+            "{name}: a frame {worst:.2} px off is reported ok"
+        );
+    }
+    assert!(ok * 10 >= acc.frames * 9, "{name}: {ok} frames ok");
+}
+
+#[test]
+fn a_front_lit_bright_beam_on_a_dark_background_is_measured_to_a_tenth_of_a_pixel() {
+    let mut s = base_scene();
+    s.optics.polarity = Polarity::Bright;
+    s.optics.light_dn = 210.0;
+    s.optics.dark_dn = 25.0;
+    s.clamp.level_dn = 120.0;
+    check("front-lit", &s, Hints::default(), &UNCOMPRESSED);
+}
+
+#[test]
+fn a_hanging_beam_and_one_clamped_at_the_left_are_found_and_measured_without_hints() {
+    let mut hanging = base_scene();
+    hanging.camera.roll_deg = 180.3;
+    hanging.camera.root_px = Some([319.5, 50.0]);
+    check("hanging", &hanging, Hints::default(), &UNCOMPRESSED);
+    let mut left = base_scene();
+    // the rest axis towards image +x: the block's centroids run along columns
+    left.camera.roll_deg = -90.4;
+    left.camera.root_px = Some([50.0, 319.5]);
+    check(
+        "clamped at the left",
+        &left,
+        Hints::default(),
+        &UNCOMPRESSED,
+    );
+}
+
+#[test]
+fn a_thin_clamp_bar_is_a_clamp() {
+    let mut s = base_scene();
+    s.clamp.width_mm = 30.0;
+    s.clamp.height_mm = 2.4;
+    check("thin bar", &s, Hints::default(), &UNCOMPRESSED);
+}
+
+/// No block in view: the root and the axis given, the base still (a fixed mount), the
+/// free-end bend of `bend150.toml` to 60°.
+#[test]
+fn a_clamp_out_of_view_is_measured_from_the_root_and_axis_given() {
+    use beamscope::synth::motion::Prescribed;
+    use beamscope::synth::scene::MotionSpec;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenes/bend150.toml");
+    let mut s = Scene::from_toml_file(&path).unwrap();
+    s.frames = 40;
+    s.start_time_s = 0.1;
+    s.camera.width = SIZE;
+    s.camera.height = SIZE;
+    s.camera.mm_per_px = 0.25;
+    s.camera.roll_deg = 0.0;
+    s.camera.root_px = Some([319.5, 600.0]);
+    s.clamp.visible = false;
+    s.motion = MotionSpec::Prescribed {
+        shape: Prescribed::Bend {
+            max_tip_rotation_deg: 60.0,
+            frequency_hz: 2.0,
+        },
+        base_amplitude_mm: 0.0,
+        base_frequency_hz: 2.0,
+    };
+    let hints = Hints {
+        root_px: Some([319.5, 600.0]),
+        axis: Some(AxisHint::Direction("up".parse().unwrap())),
+        ..Default::default()
+    };
+    check("clamp out of view", &s, hints, &UNCOMPRESSED);
+}
+
+/// A still line beside the beam, as long as the beam's image and with no block at its end
+/// (a fork's other tine): clutter, not the beam. The 20 frames keep the beam on the other
+/// side of its rest axis; where the beam reaches the line (frame 29 on), the frames are
+/// flagged, not measured (KNOWN_LIMITS.md).
+#[test]
+fn a_second_parallel_line_in_view_is_not_taken_for_the_beam() {
+    let mut s = base_scene();
+    s.frames = 20;
+    s.optics.parallel_line_mm = Some(14.0);
+    check("parallel line", &s, Hints::default(), &UNCOMPRESSED);
+}
