@@ -13,6 +13,25 @@ pub struct ExtractArgs {
     /// Footage files: .mraw/.cih/.cihx, .cine, folders or globs of TIFF/PNG images, videos.
     #[arg(required = true)]
     pub footage: Vec<PathBuf>,
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Search band half-width around the prediction, px.
+    #[arg(long, default_value_t = 4.0)]
+    pub band_px: f64,
+    /// Spacing of the tracker's search stations along the beam, px.
+    #[arg(long, default_value_t = 1.5)]
+    pub station_px: f64,
+    /// Folder for `<stem>.frames.csv`, `.shapes.csv`, `.root_px.csv` and `.summary.json`.
+    #[arg(short, long, default_value = "out/extract")]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub hints: HintArgs,
+}
+
+/// How a footage file is measured: the method, the rate, the scale and the beam's length,
+/// shared by `extract` and `setup`.
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
     /// Detection method: `ridge` (Steger's line detector), `canny` (the reference paper's
     /// edges), or `auto`, which chooses between them and fits the detector scale.
     #[arg(short, long, value_enum, default_value_t = Method::Auto)]
@@ -30,17 +49,21 @@ pub struct ExtractArgs {
     /// Detector smoothing scale, px.
     #[arg(long, default_value_t = 1.2)]
     pub sigma_px: f64,
-    /// Search band half-width around the prediction, px.
-    #[arg(long, default_value_t = 4.0)]
-    pub band_px: f64,
-    /// Spacing of the tracker's search stations along the beam, px.
-    #[arg(long, default_value_t = 1.5)]
-    pub station_px: f64,
-    /// Folder for `<stem>.frames.csv`, `.shapes.csv`, `.root_px.csv` and `.summary.json`.
-    #[arg(short, long, default_value = "out/extract")]
-    pub out: PathBuf,
-    #[command(flatten)]
-    pub hints: HintArgs,
+}
+
+impl SceneArgs {
+    /// The extract options these give, with the hints.
+    pub fn options(&self, hints: &HintArgs) -> ExtractOptions {
+        ExtractOptions {
+            method: self.method,
+            fps: self.fps,
+            mm_per_px: self.mm_per_px,
+            length_mm: self.length_mm.unwrap_or(81.5),
+            sigma_px: self.sigma_px,
+            hints: hints.hints(),
+            ..Default::default()
+        }
+    }
 }
 
 /// What the user knows about the scene, for where detection is unsure. Pixels: x right,
@@ -87,19 +110,13 @@ pub use crate::extract::files::stem_of;
 
 pub fn run(a: ExtractArgs) -> anyhow::Result<ExitCode> {
     let opts = ExtractOptions {
-        method: a.method,
-        fps: a.fps,
-        mm_per_px: a.mm_per_px,
-        length_mm: a.length_mm.unwrap_or(81.5),
-        sigma_px: a.sigma_px,
         band_px: a.band_px,
         station_px: a.station_px,
-        hints: a.hints.hints(),
-        ..Default::default()
+        ..a.scene.options(&a.hints)
     };
     let mut failures = 0;
     for path in &a.footage {
-        match extract_one(path, &opts, &a.out, a.length_mm.is_none()) {
+        match extract_one(path, &opts, &a.out, a.scene.length_mm.is_none()) {
             Ok(()) => {}
             Err(e) => {
                 failures += 1;

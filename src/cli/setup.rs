@@ -1,9 +1,8 @@
 //! `beamscope setup FOOTAGE [hints]`: what setup finds in the first frames, printed with a
 //! confidence for each part and drawn on the setup frame, before a recording is extracted.
 
-use super::extract::HintArgs;
+use super::extract::{HintArgs, SceneArgs};
 use crate::extract::preview::preview;
-use crate::extract::{ExtractOptions, Method};
 use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
@@ -13,21 +12,8 @@ use std::process::ExitCode;
 pub struct SetupArgs {
     /// Footage: .mraw/.cih/.cihx, .cine, a folder or glob of TIFF/PNG images, or a video.
     pub footage: PathBuf,
-    /// Detection method, as for `extract`.
-    #[arg(short, long, value_enum, default_value_t = Method::Auto)]
-    pub method: Method,
-    /// Recording rate, frames/s (where the footage has none).
-    #[arg(short, long)]
-    pub fps: Option<f64>,
-    /// Image scale, mm/px (default: what this frame's length implies).
-    #[arg(long)]
-    pub mm_per_px: Option<f64>,
-    /// The beam's free length, mm (default: the reference beam, 81.5 mm).
-    #[arg(long)]
-    pub length_mm: Option<f64>,
-    /// Detector smoothing scale, px.
-    #[arg(long, default_value_t = 1.2)]
-    pub sigma_px: f64,
+    #[command(flatten)]
+    pub scene: SceneArgs,
     /// The annotated PNG (default: `<stem>.setup.png` in the current folder).
     #[arg(short, long)]
     pub out: Option<PathBuf>,
@@ -39,15 +25,7 @@ pub struct SetupArgs {
 }
 
 pub fn run(a: SetupArgs) -> anyhow::Result<ExitCode> {
-    let opts = ExtractOptions {
-        method: a.method,
-        fps: a.fps,
-        mm_per_px: a.mm_per_px,
-        length_mm: a.length_mm.unwrap_or(81.5),
-        sigma_px: a.sigma_px,
-        hints: a.hints.hints(),
-        ..Default::default()
-    };
+    let opts = a.scene.options(&a.hints);
     let mut src = crate::footage::open(&a.footage)?;
     let p = preview(&mut *src, &opts)?;
     let frame = src.read_frame(p.setup.frame)?;

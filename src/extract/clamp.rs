@@ -256,6 +256,48 @@ fn root_on_face(
     }
 }
 
+/// The block's half width and its centre's offset along `side` from `root_end`, from
+/// mid-level crossings either side of a point inside it: 15 px in, so a tilted scan cannot
+/// leave a deep block through its face before reaching a side; halfway through a thin bar
+/// or plate, clear of its far edge, which the camera's roll tilts across the scan.
+fn coarse_width(
+    img: &Image,
+    root_end: [f64; 2],
+    d: [f64; 2],
+    (block, bg): (f32, f32),
+) -> Result<(f64, f64), ClampError> {
+    let side = [-d[1], d[0]];
+    let level = |t: f64| img.bilinear(root_end[0] + t * d[0], root_end[1] + t * d[1]);
+    let in_block = |t: f64| (level(t) - block).abs() < (level(t) - bg).abs();
+    let enter = (0..120).map(|i| i as f64 * 0.5).find(|&t| in_block(t));
+    let leave = enter.and_then(|t0| {
+        (0..120)
+            .map(|i| t0 + i as f64 * 0.5)
+            .find(|&t| !in_block(t))
+    });
+    let depth0 = match (enter, leave) {
+        (Some(a), Some(b)) if b - a < 30.0 => 0.5 * (a + b),
+        _ => 15.0,
+    };
+    let mid = 0.5 * (block + bg);
+    let c0 = [root_end[0] + depth0 * d[0], root_end[1] + depth0 * d[1]];
+    let left = crossing(img, c0, [-side[0], -side[1]], 250.0, mid);
+    let right = crossing(img, c0, side, 250.0, mid);
+    let (Some(l0), Some(r0)) = (left, right) else {
+        return Err(ClampError::NotFound(
+            "the block beyond the root has no side edges in view".into(),
+        ));
+    };
+    let hw0 = 0.5 * (l0 + r0);
+    if hw0 < 3.0 {
+        return Err(ClampError::NotFound(format!(
+            "the dark region beyond the root is only {:.1} px wide",
+            2.0 * hw0
+        )));
+    }
+    Ok((hw0, 0.5 * (r0 - l0)))
+}
+
 impl ClampGeometry {
     /// Finds the block beyond `root_end` (the beam's end point nearest the clamp), with
     /// `into_clamp` the beam's direction there pointing into the clamp, and `beam` the
@@ -293,37 +335,7 @@ impl ClampGeometry {
             )));
         }
         let mid = 0.5 * (block + bg);
-        // coarse side edges well inside the block, so a tilted scan cannot leave it through
-        // its face before reaching a side
-        // (a thin bar or plate is shallower than that: then halfway through it, clear of
-        // its far edge, which the camera's roll tilts across the scan)
-        let in_block = |t: f64| (probe(t, 0.0) - block).abs() < (probe(t, 0.0) - bg).abs();
-        let enter = (0..120).map(|i| i as f64 * 0.5).find(|&t| in_block(t));
-        let leave = enter.and_then(|t0| {
-            (0..120)
-                .map(|i| t0 + i as f64 * 0.5)
-                .find(|&t| !in_block(t))
-        });
-        let depth0 = match (enter, leave) {
-            (Some(a), Some(b)) if b - a < 30.0 => 0.5 * (a + b),
-            _ => 15.0,
-        };
-        let c0 = [root_end[0] + depth0 * d[0], root_end[1] + depth0 * d[1]];
-        let left = crossing(img, c0, [-side[0], -side[1]], 250.0, mid);
-        let right = crossing(img, c0, side, 250.0, mid);
-        let (Some(l0), Some(r0)) = (left, right) else {
-            return Err(ClampError::NotFound(
-                "the block beyond the root has no side edges in view".into(),
-            ));
-        };
-        let hw0 = 0.5 * (l0 + r0);
-        let centre_off = 0.5 * (r0 - l0);
-        if hw0 < 3.0 {
-            return Err(ClampError::NotFound(format!(
-                "the dark region beyond the root is only {:.1} px wide",
-                2.0 * hw0
-            )));
-        }
+        let (hw0, centre_off) = coarse_width(img, root_end, d, (block, bg))?;
         // the face: crossings walking from the beam's side into the block, off the beam
         let mut face_pts = Vec::new();
         for frac in [-0.75, -0.6, -0.45, -0.3, 0.3, 0.45, 0.6, 0.75] {

@@ -94,6 +94,18 @@ pub fn preview(src: &mut dyn FrameSource, opts: &ExtractOptions) -> Result<Previ
     })
 }
 
+/// What setup saw, from which each part's [`Finding`] is drawn.
+struct Seen<'a> {
+    su: &'a Setup,
+    sample: &'a axis::BlockSample,
+    opts: &'a ExtractOptions,
+    curve: Option<&'a Curve>,
+    length_px: Option<f64>,
+    end_cut: bool,
+    /// The beam's line strength over the noise.
+    snr: f64,
+}
+
 fn findings(
     su: &Setup,
     sample: &axis::BlockSample,
@@ -102,164 +114,226 @@ fn findings(
     length_px: Option<f64>,
     end_cut: bool,
 ) -> Vec<Finding> {
-    let h = &opts.hints;
-    let snr = su.beam_strength / su.strength_noise;
-    let mut out = vec![Finding {
-        part: "polarity",
-        value: match su.polarity {
-            super::ridge::Polarity::Dark => "dark (backlit)".into(),
-            super::ridge::Polarity::Bright => "bright (front-lit)".into(),
-        },
-        confidence: if h.polarity.is_some() {
-            1.0
-        } else {
-            ramp(snr, 3.0, 10.0)
-        },
-        why: if h.polarity.is_some() {
-            "given".into()
-        } else {
-            format!("the beam's line stands {snr:.1} times above the noise in this polarity")
-        },
-    }];
-    out.push(match &su.clamp.block {
-        Some(b) => {
-            let contrast = (b.level - b.background_level).abs() as f64;
-            Finding {
+    let seen = Seen {
+        su,
+        sample,
+        opts,
+        curve,
+        length_px,
+        end_cut,
+        snr: su.beam_strength / su.strength_noise,
+    };
+    vec![
+        seen.polarity(),
+        seen.clamp(),
+        seen.root(),
+        seen.axis(),
+        seen.line(),
+        seen.tip(),
+        seen.scale(),
+    ]
+}
+
+impl Seen<'_> {
+    fn polarity(&self) -> Finding {
+        let Seen { su, snr, opts, .. } = *self;
+        let h = &opts.hints;
+        Finding {
+            part: "polarity",
+            value: match su.polarity {
+                super::ridge::Polarity::Dark => "dark (backlit)".into(),
+                super::ridge::Polarity::Bright => "bright (front-lit)".into(),
+            },
+            confidence: if h.polarity.is_some() {
+                1.0
+            } else {
+                ramp(snr, 3.0, 10.0)
+            },
+            why: if h.polarity.is_some() {
+                "given".into()
+            } else {
+                format!("the beam's line stands {snr:.1} times above the noise in this polarity")
+            },
+        }
+    }
+
+    fn clamp(&self) -> Finding {
+        let Seen { su, .. } = *self;
+        match &su.clamp.block {
+            Some(b) => {
+                let contrast = (b.level - b.background_level).abs() as f64;
+                Finding {
+                    part: "clamp",
+                    value: format!(
+                        "block {:.0} px wide, {:.0} px deep",
+                        2.0 * b.half_width_px,
+                        b.depth_px
+                    ),
+                    confidence: ramp(contrast, 0.04, 0.2),
+                    why: format!(
+                        "the block's level differs from the background by {contrast:.2} of full scale"
+                    ),
+                }
+            }
+            None => Finding {
                 part: "clamp",
-                value: format!(
-                    "block {:.0} px wide, {:.0} px deep",
-                    2.0 * b.half_width_px,
-                    b.depth_px
-                ),
-                confidence: ramp(contrast, 0.04, 0.2),
-                why: format!(
-                    "the block's level differs from the background by {contrast:.2} of full scale"
-                ),
-            }
+                value: "none: the root is fixed".into(),
+                confidence: 1.0,
+                why: "the root was given and no block lies there; no base motion is measured"
+                    .into(),
+            },
         }
-        None => Finding {
-            part: "clamp",
-            value: "none: the root is fixed".into(),
-            confidence: 1.0,
-            why: "the root was given and no block lies there; no base motion is measured".into(),
-        },
-    });
-    let root = su.clamp.root;
-    let first_gap = curve
-        .and_then(|c| c.points.get(1))
-        .map(|p| (p[0] - root[0]).hypot(p[1] - root[1]));
-    out.push(Finding {
-        part: "root",
-        value: format!("({:.1}, {:.1}) px", root[0], root[1]),
-        confidence: if h.root_px.is_some() {
-            1.0
-        } else {
-            first_gap.map_or(0.0, |g| 1.0 - ramp(g, 4.0, 12.0))
-        },
-        why: match (h.root_px, first_gap) {
-            (Some(_), _) => "given".into(),
-            (None, Some(g)) => format!(
-                "where the beam meets the block's face; the first line point is {g:.1} px from it"
+    }
+
+    fn root(&self) -> Finding {
+        let Seen {
+            su, curve, opts, ..
+        } = *self;
+        let h = &opts.hints;
+        let root = su.clamp.root;
+        let first_gap = curve
+            .and_then(|c| c.points.get(1))
+            .map(|p| (p[0] - root[0]).hypot(p[1] - root[1]));
+        Finding {
+            part: "root",
+            value: format!("({:.1}, {:.1}) px", root[0], root[1]),
+            confidence: if h.root_px.is_some() {
+                1.0
+            } else {
+                first_gap.map_or(0.0, |g| 1.0 - ramp(g, 4.0, 12.0))
+            },
+            why: match (h.root_px, first_gap) {
+                (Some(_), _) => "given".into(),
+                (None, Some(g)) => format!(
+                    "where the beam meets the block's face; the first line point is {g:.1} px from it"
+                ),
+                (None, None) => {
+                    "where the beam meets the block's face; no line was followed from it".into()
+                }
+            },
+        }
+    }
+
+    fn axis(&self) -> Finding {
+        let Seen {
+            su, sample, opts, ..
+        } = *self;
+        let h = &opts.hints;
+        let roll = su.clamp.roll_deg;
+        Finding {
+            part: "rest axis",
+            value: format!(
+                "roll {roll:.3}° from image up ({})",
+                su.orientation(h.gravity)
             ),
-            (None, None) => {
-                "where the beam meets the block's face; no line was followed from it".into()
-            }
-        },
-    });
-    let roll = su.clamp.roll_deg;
-    out.push(Finding {
-        part: "rest axis",
-        value: format!("roll {roll:.3}° from image up ({})", su.orientation(h.gravity)),
-        confidence: if h.axis.is_some() {
-            1.0
-        } else if su.clamp.block.is_some() && sample.frames == 0 {
-            0.8
-        } else if su.clamp.block.is_some() {
-            1.0 - ramp(sample.spread_deg, 0.05, 0.5)
-        } else {
-            0.5
-        },
-        why: if h.axis.is_some() {
-            "given".into()
-        } else if su.clamp.block.is_some() && sample.frames == 0 {
-            "normal to the face of a clamp bar too thin for its midline, in the setup frame".into()
-        } else if su.clamp.block.is_some() {
-            format!(
-                "the clamp block's midline in {} frames, spread {:.3}°; refined over every frame during extraction",
-                sample.frames, sample.spread_deg
-            )
-        } else {
-            "the line's direction over 60 px from the given root in one frame: give --axis if the beam was not at rest".into()
-        },
-    });
-    out.push(match curve {
-        Some(c) => {
-            let found = c.end_s;
-            Finding {
-                part: "line",
-                value: format!("{:.0} px long, {:.1} px wide", found, su.line_width_px),
-                confidence: ramp(snr, 4.0, 10.0) * (1.0 - ramp(c.residual_px, 0.15, 0.5)),
-                why: format!(
-                    "followed from the root; signal-to-noise {snr:.1}, smoothing residual {:.3} px",
-                    c.residual_px
-                ),
-            }
+            confidence: if h.axis.is_some() {
+                1.0
+            } else if su.clamp.block.is_some() && sample.frames == 0 {
+                0.8
+            } else if su.clamp.block.is_some() {
+                1.0 - ramp(sample.spread_deg, 0.05, 0.5)
+            } else {
+                0.5
+            },
+            why: if h.axis.is_some() {
+                "given".into()
+            } else if su.clamp.block.is_some() && sample.frames == 0 {
+                "normal to the face of a clamp bar too thin for its midline, in the setup frame"
+                    .into()
+            } else if su.clamp.block.is_some() {
+                format!(
+                    "the clamp block's midline in {} frames, spread {:.3}°; refined over every frame during extraction",
+                    sample.frames, sample.spread_deg
+                )
+            } else {
+                "the line's direction over 60 px from the given root in one frame: give --axis if the beam was not at rest".into()
+            },
         }
-        None => Finding {
-            part: "line",
-            value: "not followed from the root".into(),
-            confidence: 0.0,
-            why: "no line starts at the root in this frame: check the root and the axis".into(),
-        },
-    });
-    out.push(match (length_px, curve) {
-        (Some(l), Some(c)) if end_cut => Finding {
-            part: "tip",
-            value: format!("at {l:.0} px along the line (the given length and scale)"),
-            confidence: 1.0 - ramp(l - c.s.last().copied().unwrap_or(0.0), 2.0, 10.0),
-            why: "the line runs to the edge of the region of interest, which ends it there; the tip lies before that edge".into(),
-        },
-        (Some(l), Some(c)) => Finding {
-            part: "tip",
-            value: format!("at {l:.0} px along the line (the given length and scale)"),
-            confidence: 1.0 - ramp((c.end_s - l).abs(), 2.0, 10.0),
-            why: format!("the detected end lies {:+.1} px from it", c.end_s - l),
-        },
-        (None, Some(c)) => Finding {
-            part: "tip",
-            value: format!("the detected end, {:.0} px along the line", c.end_s),
-            confidence: 0.5,
-            why: "the scale is inferred from the length: the tip is the detected end, over every frame during extraction".into(),
-        },
-        (_, None) => Finding {
-            part: "tip",
-            value: "not found".into(),
-            confidence: 0.0,
-            why: "no line was followed".into(),
-        },
-    });
-    out.push(Finding {
-        part: "scale",
-        value: match (opts.mm_per_px, curve) {
-            (Some(s), _) => format!("{s:.5} mm/px"),
-            (None, Some(c)) => format!("{:.5} mm/px", opts.length_mm / c.end_s),
-            (None, None) => "unknown".into(),
-        },
-        confidence: if opts.mm_per_px.is_some() {
-            1.0
-        } else if curve.is_some() {
-            0.5
-        } else {
-            0.0
-        },
-        why: if opts.mm_per_px.is_some() {
-            "given (--mm-per-px)".into()
-        } else {
-            format!(
-                "this frame's detected length against {} mm; extraction infers it from every frame",
-                opts.length_mm
-            )
-        },
-    });
-    out
+    }
+
+    fn line(&self) -> Finding {
+        let Seen { su, curve, snr, .. } = *self;
+        match curve {
+            Some(c) => {
+                let found = c.end_s;
+                Finding {
+                    part: "line",
+                    value: format!("{:.0} px long, {:.1} px wide", found, su.line_width_px),
+                    confidence: ramp(snr, 4.0, 10.0) * (1.0 - ramp(c.residual_px, 0.15, 0.5)),
+                    why: format!(
+                        "followed from the root; signal-to-noise {snr:.1}, smoothing residual {:.3} px",
+                        c.residual_px
+                    ),
+                }
+            }
+            None => Finding {
+                part: "line",
+                value: "not followed from the root".into(),
+                confidence: 0.0,
+                why: "no line starts at the root in this frame: check the root and the axis".into(),
+            },
+        }
+    }
+
+    fn tip(&self) -> Finding {
+        let Seen {
+            curve,
+            length_px,
+            end_cut,
+            ..
+        } = *self;
+        match (length_px, curve) {
+            (Some(l), Some(c)) if end_cut => Finding {
+                part: "tip",
+                value: format!("at {l:.0} px along the line (the given length and scale)"),
+                confidence: 1.0 - ramp(l - c.s.last().copied().unwrap_or(0.0), 2.0, 10.0),
+                why: "the line runs to the edge of the region of interest, which ends it there; the tip lies before that edge".into(),
+            },
+            (Some(l), Some(c)) => Finding {
+                part: "tip",
+                value: format!("at {l:.0} px along the line (the given length and scale)"),
+                confidence: 1.0 - ramp((c.end_s - l).abs(), 2.0, 10.0),
+                why: format!("the detected end lies {:+.1} px from it", c.end_s - l),
+            },
+            (None, Some(c)) => Finding {
+                part: "tip",
+                value: format!("the detected end, {:.0} px along the line", c.end_s),
+                confidence: 0.5,
+                why: "the scale is inferred from the length: the tip is the detected end, over every frame during extraction".into(),
+            },
+            (_, None) => Finding {
+                part: "tip",
+                value: "not found".into(),
+                confidence: 0.0,
+                why: "no line was followed".into(),
+            },
+        }
+    }
+
+    fn scale(&self) -> Finding {
+        let Seen { opts, curve, .. } = *self;
+        Finding {
+            part: "scale",
+            value: match (opts.mm_per_px, curve) {
+                (Some(s), _) => format!("{s:.5} mm/px"),
+                (None, Some(c)) => format!("{:.5} mm/px", opts.length_mm / c.end_s),
+                (None, None) => "unknown".into(),
+            },
+            confidence: if opts.mm_per_px.is_some() {
+                1.0
+            } else if curve.is_some() {
+                0.5
+            } else {
+                0.0
+            },
+            why: if opts.mm_per_px.is_some() {
+                "given (--mm-per-px)".into()
+            } else {
+                format!(
+                    "this frame's detected length against {} mm; extraction infers it from every frame",
+                    opts.length_mm
+                )
+            },
+        }
+    }
 }

@@ -177,6 +177,41 @@ impl<'a> Renderer<'a> {
         }
     }
 
+    /// The still line beside the beam (`optics.parallel_line_mm`), where the scene has one.
+    fn draw_parallel_line(
+        &self,
+        canvas: &mut CoverageCanvas,
+        root: [f64; 2],
+        (up, wdir): ([f64; 2], [f64; 2]),
+        stations: usize,
+    ) {
+        let (s, o) = (self.scene, &self.scene.optics);
+        let Some(off_mm) = o.parallel_line_mm else {
+            return;
+        };
+        let (off, l) = (
+            off_mm / s.camera.mm_per_px,
+            s.beam.length_mm / s.camera.mm_per_px,
+        );
+        let line: Vec<[f64; 2]> = (0..=stations)
+            .map(|i| {
+                let a = l * i as f64 / stations as f64;
+                [
+                    root[0] + off * wdir[0] + a * up[0],
+                    root[1] + off * wdir[1] + a * up[1],
+                ]
+            })
+            .collect();
+        canvas.add_curve(
+            &line,
+            &self.profile,
+            self.pixel_profile.as_ref(),
+            o.supersample,
+            1.0,
+            o.blur_sigma_px,
+        );
+    }
+
     fn frame(&self, index: usize, canvas: &mut CoverageCanvas) -> Frame {
         let s = self.scene;
         let o = &s.optics;
@@ -199,29 +234,7 @@ impl<'a> Renderer<'a> {
         }
         let (up, wdir) = s.directions();
         let root = s.root_px();
-        if let Some(off_mm) = o.parallel_line_mm {
-            let (off, l) = (
-                off_mm / s.camera.mm_per_px,
-                s.beam.length_mm / s.camera.mm_per_px,
-            );
-            let line: Vec<[f64; 2]> = (0..=stations)
-                .map(|i| {
-                    let a = l * i as f64 / stations as f64;
-                    [
-                        root[0] + off * wdir[0] + a * up[0],
-                        root[1] + off * wdir[1] + a * up[1],
-                    ]
-                })
-                .collect();
-            canvas.add_curve(
-                &line,
-                &self.profile,
-                self.pixel_profile.as_ref(),
-                o.supersample,
-                1.0,
-                o.blur_sigma_px,
-            );
-        }
+        self.draw_parallel_line(canvas, root, (up, wdir), stations);
         let flicker = 1.0 + o.flicker * (2.0 * std::f64::consts::PI * o.flicker_hz * t).sin();
         let base_px = self.motion.base_m(t) * 1e3 / s.camera.mm_per_px;
         let clamp_half_len = 0.5 * s.clamp.height_mm / s.camera.mm_per_px;

@@ -164,3 +164,71 @@ fn a_second_parallel_line_in_view_is_not_taken_for_the_beam() {
     s.optics.parallel_line_mm = Some(14.0);
     check("parallel line", &s, Hints::default(), &UNCOMPRESSED);
 }
+
+/// `beamscope setup` on a rendered scene: the findings name the root and the roll the scene
+/// was drawn with, the image is the frame with its legend beneath, and a hint outside the
+/// image is refused by name with a non-zero exit.
+#[test]
+fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = base_scene();
+    s.frames = 8;
+    let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
+    let png = dir.path().join("setup.png");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["setup", "--json", "--mm-per-px", "0.2", "-o"])
+        .arg(&png)
+        .arg(&footage)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let clamp = &p["setup"]["clamp"];
+    let root = [
+        clamp["root"][0].as_f64().unwrap(),
+        clamp["root"][1].as_f64().unwrap(),
+    ];
+    let truth = [0.5 * (SIZE as f64 - 1.0), 0.92 * SIZE as f64];
+    // the root sits on the face the block is drawn with, blurred: within a pixel
+    assert!(
+        (root[0] - truth[0]).abs() < 1.0 && (root[1] - truth[1]).abs() < 1.0,
+        "root {root:?} against {truth:?}"
+    );
+    let roll = clamp["roll_deg"].as_f64().unwrap();
+    assert!((roll - s.camera.roll_deg).abs() < 0.05, "roll {roll}°");
+    let parts: Vec<&str> = p["findings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["part"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        parts,
+        [
+            "polarity",
+            "clamp",
+            "root",
+            "rest axis",
+            "line",
+            "tip",
+            "scale"
+        ]
+    );
+    let img = image::open(&png).unwrap();
+    assert_eq!(img.width() as usize, SIZE);
+    assert!(img.height() as usize > SIZE, "the legend under the frame");
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["setup", "--root", "900,10", "-o"])
+        .arg(dir.path().join("bad.png"))
+        .arg(&footage)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success());
+    assert!(err.contains("root") && err.contains("outside"), "{err}");
+    assert!(!dir.path().join("bad.png").exists());
+}
