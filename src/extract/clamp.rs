@@ -12,9 +12,9 @@
 //! base displacement.
 
 use super::image::Image;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ClampGeometry {
     /// Unit vector of the rest axis in the image, clamp → tip.
     pub axis: [f64; 2],
@@ -31,7 +31,7 @@ pub struct ClampGeometry {
 }
 
 /// A clamp block seen in the setup frame.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Block {
     pub half_width_px: f64,
     /// Depth of block below the face used for tracking, px.
@@ -50,7 +50,7 @@ pub struct Block {
 /// at the side of the frame). In scan coordinates (u along a scan line, v the line's
 /// index) one body of code serves both: for columns, x and y swap, and a swap is its own
 /// inverse.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Scan {
     Rows,

@@ -189,6 +189,7 @@ pub fn extract_to_dir(
         "mount": ex.setup.mount_description(),
         "orientation": ex.setup.orientation(opts.hints.gravity),
         "hints_used": opts.hints.describe(),
+        "setup_preview": ex.preview,
         "status_counts": { "ok": count(FrameStatus::Ok), "low_quality": count(FrameStatus::LowQuality), "lost": count(FrameStatus::Lost) },
         "detected_end_minus_length_px": { "median": median_end },
         "seconds": ex.seconds,

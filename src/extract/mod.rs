@@ -43,7 +43,7 @@ use serde::Serialize;
 use setup::Chosen;
 use tip::LabFrame;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Steger's line detector, tracked along the normals of the predicted centreline.
@@ -111,7 +111,7 @@ pub enum ExtractError {
 }
 
 /// What setup learned from the first frames.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct Setup {
     pub frame: usize,
     pub polarity: Polarity,
@@ -186,6 +186,8 @@ pub struct Extraction {
     /// What reading the footage found that its header did not say (a stream that ended
     /// before its announced length).
     pub footage_notes: Vec<String>,
+    /// What setup found, with a confidence for each part, and the setup frame's line.
+    pub preview: preview::Preview,
 }
 
 pub(crate) fn median(v: &mut [f64]) -> f64 {
@@ -274,7 +276,7 @@ pub fn extract(
         method_note,
     } = setup::choose_method(&mut *src, opts, &path)?;
     let hinted_axis = opts.hints.axis_unit();
-    axis::axis_from_block_sample(&mut *src, &mut su)?;
+    let block_sample = axis::axis_from_block_sample(&mut *src, &mut su)?;
     if let Some(a) = hinted_axis {
         su.clamp.set_direction(a);
     }
@@ -305,7 +307,15 @@ pub fn extract(
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
     }
     let measured = measure_frames(&tracked, &su, &scale, opts, fps, shutter_s, kernels.sigma);
+    let preview = preview::Preview::assemble(
+        su.clone(),
+        &block_sample,
+        opts,
+        (method_used, method_note.clone(), kernels.sigma),
+        tracked.iter().find(|t| t.frame == su.frame),
+    );
     Ok(Extraction {
+        preview,
         setup: su,
         scale,
         fps,

@@ -10,21 +10,22 @@ use super::axis;
 use super::centreline::Curve;
 use super::image::Image;
 use super::setup::{self, Chosen};
-use super::{ExtractError, ExtractOptions, Method, Setup};
+use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
 use crate::footage::FrameSource;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One part of the scene, how sure setup is of it (0 to 1), and why.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Finding {
-    pub part: &'static str,
+    pub part: String,
     pub value: String,
     pub confidence: f64,
     pub why: String,
 }
 
-/// What setup found, for the preview image and the printed summary.
-#[derive(Debug, Clone, Serialize)]
+/// What setup found, for the preview image and the printed summary; extraction's summary
+/// carries it as `setup_preview`, from which the report draws each run's setup image.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Preview {
     pub setup: Setup,
     pub method_used: Method,
@@ -71,27 +72,49 @@ pub fn preview(src: &mut dyn FrameSource, opts: &ExtractOptions) -> Result<Previ
         ..opts.clone()
     };
     let tracked = super::tracking::centreline_in_frame(&img, &su, &run, &kernels);
-    let curve: Option<&Curve> = tracked.as_ref().and_then(|t| t.curve.as_ref());
-    let length_px = opts.mm_per_px.map(|s| opts.length_mm / s);
-    let tip_px = curve.map(|c| c.at(length_px.unwrap_or(c.end_s).min(c.end_s.max(1.0))));
-    let mm_per_px = opts
-        .mm_per_px
-        .or_else(|| curve.map(|c| opts.length_mm / c.end_s));
-    let end_cut = tracked.as_ref().is_some_and(|t| t.end_cut);
-    let findings = findings(&su, &sample, opts, curve, length_px, end_cut);
-    Ok(Preview {
-        centreline_px: curve.map(|c| c.points.clone()).unwrap_or_default(),
-        tip_px,
-        mm_per_px,
-        findings,
-        hints_used: opts.hints.describe(),
-        roi_px: opts.hints.roi_px,
-        method_used,
-        method_note,
-        sigma_px: kernels.sigma,
-        setup: su,
-        seconds: started.elapsed().as_secs_f64(),
-    })
+    let mut p = Preview::assemble(
+        su,
+        &sample,
+        opts,
+        (method_used, method_note, kernels.sigma),
+        tracked.as_ref(),
+    );
+    p.seconds = started.elapsed().as_secs_f64();
+    Ok(p)
+}
+
+impl Preview {
+    /// The preview of what setup found and the setup frame's track (`tracked`, where it
+    /// was followed); `method` is the method used, why, and the detector scale.
+    pub fn assemble(
+        su: Setup,
+        sample: &axis::BlockSample,
+        opts: &ExtractOptions,
+        (method_used, method_note, sigma_px): (Method, String, f64),
+        tracked: Option<&Tracked>,
+    ) -> Preview {
+        let curve: Option<&Curve> = tracked.and_then(|t| t.curve.as_ref());
+        let length_px = opts.mm_per_px.map(|s| opts.length_mm / s);
+        let tip_px = curve.map(|c| c.at(length_px.unwrap_or(c.end_s).min(c.end_s.max(1.0))));
+        let mm_per_px = opts
+            .mm_per_px
+            .or_else(|| curve.map(|c| opts.length_mm / c.end_s));
+        let end_cut = tracked.is_some_and(|t| t.end_cut);
+        let findings = findings(&su, sample, opts, curve, length_px, end_cut);
+        Preview {
+            centreline_px: curve.map(|c| c.points.clone()).unwrap_or_default(),
+            tip_px,
+            mm_per_px,
+            findings,
+            hints_used: opts.hints.describe(),
+            roi_px: opts.hints.roi_px,
+            method_used,
+            method_note,
+            sigma_px,
+            setup: su,
+            seconds: 0.0,
+        }
+    }
 }
 
 /// What setup saw, from which each part's [`Finding`] is drawn.
@@ -139,7 +162,7 @@ impl Seen<'_> {
         let Seen { su, snr, opts, .. } = *self;
         let h = &opts.hints;
         Finding {
-            part: "polarity",
+            part: "polarity".into(),
             value: match su.polarity {
                 super::ridge::Polarity::Dark => "dark (backlit)".into(),
                 super::ridge::Polarity::Bright => "bright (front-lit)".into(),
@@ -163,7 +186,7 @@ impl Seen<'_> {
             Some(b) => {
                 let contrast = (b.level - b.background_level).abs() as f64;
                 Finding {
-                    part: "clamp",
+                    part: "clamp".into(),
                     value: format!(
                         "block {:.0} px wide, {:.0} px deep",
                         2.0 * b.half_width_px,
@@ -176,7 +199,7 @@ impl Seen<'_> {
                 }
             }
             None => Finding {
-                part: "clamp",
+                part: "clamp".into(),
                 value: "none: the root is fixed".into(),
                 confidence: 1.0,
                 why: "the root was given and no block lies there; no base motion is measured"
@@ -195,7 +218,7 @@ impl Seen<'_> {
             .and_then(|c| c.points.get(1))
             .map(|p| (p[0] - root[0]).hypot(p[1] - root[1]));
         Finding {
-            part: "root",
+            part: "root".into(),
             value: format!("({:.1}, {:.1}) px", root[0], root[1]),
             confidence: if h.root_px.is_some() {
                 1.0
@@ -221,7 +244,7 @@ impl Seen<'_> {
         let h = &opts.hints;
         let roll = su.clamp.roll_deg;
         Finding {
-            part: "rest axis",
+            part: "rest axis".into(),
             value: format!(
                 "roll {roll:.3}° from image up ({})",
                 su.orientation(h.gravity)
@@ -257,7 +280,7 @@ impl Seen<'_> {
             Some(c) => {
                 let found = c.end_s;
                 Finding {
-                    part: "line",
+                    part: "line".into(),
                     value: format!("{:.0} px long, {:.1} px wide", found, su.line_width_px),
                     confidence: ramp(snr, 4.0, 10.0) * (1.0 - ramp(c.residual_px, 0.15, 0.5)),
                     why: format!(
@@ -267,7 +290,7 @@ impl Seen<'_> {
                 }
             }
             None => Finding {
-                part: "line",
+                part: "line".into(),
                 value: "not followed from the root".into(),
                 confidence: 0.0,
                 why: "no line starts at the root in this frame: check the root and the axis".into(),
@@ -284,25 +307,25 @@ impl Seen<'_> {
         } = *self;
         match (length_px, curve) {
             (Some(l), Some(c)) if end_cut => Finding {
-                part: "tip",
+                part: "tip".into(),
                 value: format!("at {l:.0} px along the line (the given length and scale)"),
                 confidence: 1.0 - ramp(l - c.s.last().copied().unwrap_or(0.0), 2.0, 10.0),
                 why: "the line runs to the edge of the region of interest, which ends it there; the tip lies before that edge".into(),
             },
             (Some(l), Some(c)) => Finding {
-                part: "tip",
+                part: "tip".into(),
                 value: format!("at {l:.0} px along the line (the given length and scale)"),
                 confidence: 1.0 - ramp((c.end_s - l).abs(), 2.0, 10.0),
                 why: format!("the detected end lies {:+.1} px from it", c.end_s - l),
             },
             (None, Some(c)) => Finding {
-                part: "tip",
+                part: "tip".into(),
                 value: format!("the detected end, {:.0} px along the line", c.end_s),
                 confidence: 0.5,
                 why: "the scale is inferred from the length: the tip is the detected end, over every frame during extraction".into(),
             },
             (_, None) => Finding {
-                part: "tip",
+                part: "tip".into(),
                 value: "not found".into(),
                 confidence: 0.0,
                 why: "no line was followed".into(),
@@ -313,7 +336,7 @@ impl Seen<'_> {
     fn scale(&self) -> Finding {
         let Seen { opts, curve, .. } = *self;
         Finding {
-            part: "scale",
+            part: "scale".into(),
             value: match (opts.mm_per_px, curve) {
                 (Some(s), _) => format!("{s:.5} mm/px"),
                 (None, Some(c)) => format!("{:.5} mm/px", opts.length_mm / c.end_s),

@@ -209,6 +209,9 @@ fn read_results(out: &Path, problems: &mut Vec<String>) -> (Vec<FrfRow>, Option<
 /// Draws every figure the results folder has data for and writes `report.html`.
 /// `notes` are problems met before the report (a failed calibration, say), shown on the
 /// page.
+///
+/// Each run's setup image (`<run dir>/<stem>.setup.png`) is drawn first, from its summary's
+/// `setup_preview` on the footage's setup frame, and linked from the runs table.
 pub fn build_report(
     manifest: &Manifest,
     out: &Path,
@@ -227,6 +230,8 @@ pub fn build_report(
         Ok(w) => written.push(w),
         Err(e) => problems.push(format!("figure {what} not drawn: {e:#}")),
     };
+    progress("setup images");
+    problems.extend(setup_images(manifest, out));
     let mut overlays = Vec::new();
     for level in &manifest.levels {
         progress(&format!("figures for {}", level.name));
@@ -543,6 +548,48 @@ model (green) — <a href=\"{src}\">file</a></figcaption></figure>",
 }
 
 /// The table of runs, with links to each run's files.
+/// Draws every extracted run's setup image where it is missing or older than the run's
+/// summary; what could not be drawn, one problem a run.
+fn setup_images(manifest: &Manifest, out: &Path) -> Vec<String> {
+    use rayon::prelude::*;
+    let runs: Vec<(&Level, &crate::experiment::manifest::Run)> = manifest
+        .levels
+        .iter()
+        .flat_map(|l| l.runs.iter().map(move |r| (l, r)))
+        .collect();
+    runs.par_iter()
+        .filter_map(|(level, run)| {
+            let dir = run_dir(out, level);
+            let stem = stem_of(&run.footage);
+            let summary = dir.join(format!("{stem}.summary.json"));
+            let png = dir.join(format!("{stem}.setup.png"));
+            let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+            match (modified(&summary), modified(&png)) {
+                (None, _) => return None,
+                (Some(s), Some(i)) if i >= s => return None,
+                _ => {}
+            }
+            draw_setup(&summary, &run.footage, &png)
+                .err()
+                .map(|e| format!("run {}: setup image not drawn: {e:#}", run.id))
+        })
+        .collect()
+}
+
+fn draw_setup(summary: &Path, footage: &Path, png: &Path) -> anyhow::Result<()> {
+    let v = read_json(summary)?;
+    let p: crate::extract::preview::Preview = serde_json::from_value(v["setup_preview"].clone())
+        .with_context(|| {
+            format!(
+                "{}: no setup preview (extracted by an older beamscope?)",
+                summary.display()
+            )
+        })?;
+    let mut src = crate::footage::open(footage)?;
+    let frame = src.read_frame(p.setup.frame)?;
+    setup_image::write(&frame, &p, png)
+}
+
 fn runs_section(h: &mut String, manifest: &Manifest, out: &Path, rows: &[FrfRow]) {
     h.push_str("<h2 id=\"runs\">Runs</h2>\n<table><tr><th class=\"l\">run</th><th>f (Hz)</th>\
 <th>f measured (Hz)</th><th>sweep</th><th class=\"l\">status</th><th>frames ok / low / lost</th>\
@@ -558,6 +605,7 @@ fn runs_section(h: &mut String, manifest: &Manifest, out: &Path, rows: &[FrfRow]
                 let dir = run_dir(out, l);
                 let stem = stem_of(&run.footage);
                 [
+                    "setup.png",
                     "frames.csv",
                     "shapes.csv",
                     "summary.json",

@@ -137,7 +137,7 @@ fn legend(
     for f in &p.findings {
         row(
             format!("{}: {} — confidence {:.2}", f.part, f.value, f.confidence),
-            colour(f.part),
+            colour(&f.part),
         )?;
     }
     row(

@@ -566,6 +566,24 @@ pub fn check_report(out: &Path, manifest: &Manifest, report: &ReportResult) {
     for v in &report.overlays {
         assert!(links.contains(v), "overlay {v:?} not linked");
     }
+    // every run's setup image: the setup frame at its size with the legend beneath, linked
+    for level in &manifest.levels {
+        for run in &level.runs {
+            let stem = run.footage.file_stem().unwrap().to_string_lossy();
+            let png = out
+                .join("runs")
+                .join(&level.name)
+                .join(format!("{stem}.setup.png"));
+            let img = image::open(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+            let width = beamscope::footage::open(&run.footage).unwrap().info().width;
+            assert_eq!(img.width() as usize, width, "{}", png.display());
+            assert!(
+                links.iter().any(|l| l.ends_with(png.file_name().unwrap())),
+                "{} not linked",
+                png.display()
+            );
+        }
+    }
     if let Some((images, links_seen, videos)) = check_in_chromium(&report.html) {
         assert_eq!(videos, report.overlays.len(), "every overlay is embedded");
         assert_eq!(images, report.figures.len());
