@@ -27,8 +27,7 @@ pub struct SetupArgs {
 pub fn run(a: SetupArgs) -> anyhow::Result<ExitCode> {
     let opts = a.scene.options(&a.hints);
     let mut src = crate::footage::open(&a.footage)?;
-    let p = preview(&mut *src, &opts)?;
-    let frame = src.read_frame(p.setup.frame)?;
+    let (p, frame) = preview(&mut *src, &opts)?;
     let out = a.out.unwrap_or_else(|| {
         PathBuf::from(format!(
             "{}.setup.png",

@@ -253,6 +253,27 @@ fn check_options(opts: &ExtractOptions, path: &str) -> Result<(), ExtractError> 
     }
 }
 
+/// The steps extraction and the setup preview share: the options and hints checked, the
+/// setup and the method, and the rest axis from the block's sample (the hint's where one
+/// is given).
+pub(crate) fn set_up(
+    src: &mut dyn FrameSource,
+    opts: &ExtractOptions,
+    path: &str,
+) -> Result<(Chosen, axis::BlockSample), ExtractError> {
+    check_options(opts, path)?;
+    let info = src.info();
+    opts.hints
+        .check(info.width, info.height, info.frames)
+        .map_err(|e| ExtractError::Invalid(path.into(), format!("hint: {e}")))?;
+    let mut chosen = setup::choose_method(src, opts, path)?;
+    let sample = axis::axis_from_block_sample(src, &mut chosen.setup)?;
+    if let Some(a) = opts.hints.axis_unit() {
+        chosen.setup.clamp.set_direction(a);
+    }
+    Ok((chosen, sample))
+}
+
 /// Runs the whole extraction on one source.
 pub fn extract(
     src: Box<dyn FrameSource>,
@@ -263,23 +284,17 @@ pub fn extract(
     let path = src.info().path.display().to_string();
     let mut src = src;
     let (fps, fps_source) = recording_rate(&mut *src, opts, &path)?;
-    check_options(opts, &path)?;
-    let info = src.info();
-    opts.hints
-        .check(info.width, info.height, info.frames)
-        .map_err(|e| ExtractError::Invalid(path.clone(), format!("hint: {e}")))?;
     let shutter_s = src.info().shutter_s;
-    let Chosen {
-        setup: mut su,
-        kernels,
-        method_used,
-        method_note,
-    } = setup::choose_method(&mut *src, opts, &path)?;
+    let (
+        Chosen {
+            setup: mut su,
+            kernels,
+            method_used,
+            method_note,
+        },
+        block_sample,
+    ) = set_up(&mut *src, opts, &path)?;
     let hinted_axis = opts.hints.axis_unit();
-    let block_sample = axis::axis_from_block_sample(&mut *src, &mut su)?;
-    if let Some(a) = hinted_axis {
-        su.clamp.set_direction(a);
-    }
     let opts = &ExtractOptions {
         method: method_used,
         ..opts.clone()

@@ -3,15 +3,16 @@
 //! ([`crate::report::setup_image`]); extraction's summary carries the same parts.
 //!
 //! Data flow: footage → [`super::setup::choose_method`] (polarity, beam, clamp or a given
-//! root, method and scale) → [`super::axis::axis_from_block_sample`] (the rest axis) → one
+//! root, method and scale) → [`super::axis::axis_from_block_sample`] (the rest axis), both
+//! as extraction runs them → one
 //! frame's centreline found afresh ([`super::tracking::centreline_in_frame`]) → [`Preview`].
 
 use super::axis;
 use super::centreline::Curve;
 use super::image::Image;
-use super::setup::{self, Chosen};
+use super::setup::Chosen;
 use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
-use crate::footage::FrameSource;
+use crate::footage::{Frame, FrameSource};
 use serde::{Deserialize, Serialize};
 
 /// One part of the scene, how sure setup is of it (0 to 1), and why.
@@ -47,24 +48,23 @@ fn ramp(v: f64, bad: f64, good: f64) -> f64 {
     ((v - bad) / (good - bad)).clamp(0.0, 1.0)
 }
 
-/// Runs setup on `src` and measures the setup frame's centreline.
-pub fn preview(src: &mut dyn FrameSource, opts: &ExtractOptions) -> Result<Preview, ExtractError> {
+/// Runs setup on `src` and measures the setup frame's centreline; the setup frame comes
+/// back with the preview, for drawing it on.
+pub fn preview(
+    src: &mut dyn FrameSource,
+    opts: &ExtractOptions,
+) -> Result<(Preview, Frame), ExtractError> {
     let started = std::time::Instant::now();
     let path = src.info().path.display().to_string();
-    let info = src.info();
-    opts.hints
-        .check(info.width, info.height, info.frames)
-        .map_err(|e| ExtractError::Invalid(path.clone(), format!("hint: {e}")))?;
-    let Chosen {
-        setup: mut su,
-        kernels,
-        method_used,
-        method_note,
-    } = setup::choose_method(src, opts, &path)?;
-    let sample = axis::axis_from_block_sample(src, &mut su)?;
-    if let Some(a) = opts.hints.axis_unit() {
-        su.clamp.set_direction(a);
-    }
+    let (
+        Chosen {
+            setup: su,
+            kernels,
+            method_used,
+            method_note,
+        },
+        sample,
+    ) = super::set_up(src, opts, &path)?;
     let frame = src.read_frame(su.frame)?;
     let img = Image::from_frame(&frame);
     let run = ExtractOptions {
@@ -80,7 +80,7 @@ pub fn preview(src: &mut dyn FrameSource, opts: &ExtractOptions) -> Result<Previ
         tracked.as_ref(),
     );
     p.seconds = started.elapsed().as_secs_f64();
-    Ok(p)
+    Ok((p, frame))
 }
 
 impl Preview {

@@ -524,6 +524,18 @@ impl<'a> Tracker<'a> {
     }
 }
 
+/// How far from the root a whole-frame search for the beam reaches, px: a little past the
+/// beam's length where the scale is known, else the image's diagonal.
+fn reach_px(opts: &ExtractOptions, width: usize, height: usize) -> f64 {
+    match opts.mm_per_px {
+        Some(s) => 1.15 * opts.length_mm / s,
+        None => {
+            let (w, h) = (width as f64, height as f64);
+            (w * w + h * h).sqrt()
+        }
+    }
+}
+
 /// One frame's centreline found afresh (no previous frames), as setup's preview draws it.
 pub fn centreline_in_frame(
     img: &Image,
@@ -531,12 +543,7 @@ pub fn centreline_in_frame(
     opts: &ExtractOptions,
     k: &Kernels,
 ) -> Option<Tracked> {
-    let (w, h) = (img.width as f64, img.height as f64);
-    let reach_px = match opts.mm_per_px {
-        Some(s) => 1.15 * opts.length_mm / s,
-        None => (w * w + h * h).sqrt(),
-    };
-    let mut tr = Tracker::new(su, opts, k.clone(), reach_px);
+    let mut tr = Tracker::new(su, opts, k.clone(), reach_px(opts, img.width, img.height));
     let plan = Plan {
         prediction: None,
         region: None,
@@ -576,11 +583,7 @@ pub fn track_all(
 ) -> Result<Tracking, ExtractError> {
     let (width, height, frames) = (src.info().width, src.info().height, src.info().frames);
     let (sequential, open_ended) = (src.sequential(), src.frame_count_is_estimate());
-    let (w, h) = (width as f64, height as f64);
-    let reach_px = match opts.mm_per_px {
-        Some(s) => 1.15 * opts.length_mm / s,
-        None => (w * w + h * h).sqrt(),
-    };
+    let reach_px = reach_px(opts, width, height);
     let threads = rayon::current_num_threads().max(1);
     // the frames hint: the rest are never read
     let (first, end) = match opts.hints.frames {
