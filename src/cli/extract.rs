@@ -2,7 +2,8 @@
 //! and `<stem>.summary.json`. A file that fails is reported and the others still run.
 
 use crate::extract::files::extract_to_dir;
-use crate::extract::{hints, ExtractOptions, Method};
+use crate::extract::hints::Hints;
+use crate::extract::{ExtractOptions, Method};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -25,7 +26,7 @@ pub struct ExtractArgs {
     #[arg(short, long, default_value = "out/extract")]
     pub out: PathBuf,
     #[command(flatten)]
-    pub hints: HintArgs,
+    pub hints: Hints,
 }
 
 /// How a footage file is measured: the method, the rate, the scale and the beam's length,
@@ -53,55 +54,15 @@ pub struct SceneArgs {
 
 impl SceneArgs {
     /// The extract options these give, with the hints.
-    pub fn options(&self, hints: &HintArgs) -> ExtractOptions {
+    pub fn options(&self, hints: &Hints) -> ExtractOptions {
         ExtractOptions {
             method: self.method,
             fps: self.fps,
             mm_per_px: self.mm_per_px,
             length_mm: self.length_mm.unwrap_or(81.5),
             sigma_px: self.sigma_px,
-            hints: hints.hints(),
+            hints: hints.clone(),
             ..Default::default()
-        }
-    }
-}
-
-/// What the user knows about the scene, for where detection is unsure. Pixels: x right,
-/// y down, from the top-left pixel.
-#[derive(Args, Debug, Clone, Default)]
-#[command(next_help_heading = "Hints (each used and reported where given)")]
-pub struct HintArgs {
-    /// Region of interest X0,Y0,X1,Y1, px: the beam is looked for only inside it.
-    #[arg(long, value_name = "X0,Y0,X1,Y1", value_parser = hints::parse_rect)]
-    pub roi: Option<[f64; 4]>,
-    /// The beam's root X,Y, px (where it leaves the clamp). With no clamp block there, the
-    /// root is taken as fixed: no base motion is measured.
-    #[arg(long, value_name = "X,Y", value_parser = hints::parse_point)]
-    pub root: Option<[f64; 2]>,
-    /// The rest axis from root to tip: up, down, left, right, degrees counter-clockwise
-    /// from image right (up = 90), or a second point X,Y on it (with --root).
-    #[arg(long, value_name = "DIRECTION|X,Y")]
-    pub axis: Option<hints::AxisHint>,
-    /// The beam's polarity: dark (backlit) or bright (front-lit).
-    #[arg(long, value_enum)]
-    pub polarity: Option<crate::extract::ridge::Polarity>,
-    /// Frames to measure, FIRST..END (END excluded; either may be left out).
-    #[arg(long, value_name = "FIRST..END", value_parser = hints::parse_frames)]
-    pub frames: Option<[usize; 2]>,
-    /// The direction gravity points in the image (default down).
-    #[arg(long, value_name = "DIRECTION")]
-    pub gravity: Option<hints::Direction>,
-}
-
-impl HintArgs {
-    pub fn hints(&self) -> hints::Hints {
-        hints::Hints {
-            roi_px: self.roi,
-            root_px: self.root,
-            axis: self.axis,
-            polarity: self.polarity,
-            frames: self.frames,
-            gravity: self.gravity,
         }
     }
 }

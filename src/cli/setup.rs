@@ -1,7 +1,8 @@
 //! `beamscope setup FOOTAGE [hints]`: what setup finds in the first frames, printed with a
 //! confidence for each part and drawn on the setup frame, before a recording is extracted.
 
-use super::extract::{HintArgs, SceneArgs};
+use super::extract::SceneArgs;
+use crate::extract::hints::Hints;
 use crate::extract::preview::preview;
 use anyhow::Context;
 use clap::Args;
@@ -21,7 +22,7 @@ pub struct SetupArgs {
     #[arg(long)]
     pub json: bool,
     #[command(flatten)]
-    pub hints: HintArgs,
+    pub hints: Hints,
 }
 
 pub fn run(a: SetupArgs) -> anyhow::Result<ExitCode> {

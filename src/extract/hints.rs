@@ -14,29 +14,40 @@ use super::ridge::Polarity;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-/// Hints for one footage file.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+/// Hints for one footage file: on the command line as `--roi` and the rest (the help text
+/// below), in a manifest under the field names.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields)]
+#[command(next_help_heading = "Hints (each used and reported where given)")]
 pub struct Hints {
-    /// Region of interest `[x0, y0, x1, y1]`, px: the beam is looked for only inside it.
+    /// Region of interest X0,Y0,X1,Y1, px: the beam is looked for only inside it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long = "roi", value_name = "X0,Y0,X1,Y1", value_parser = parse_rect)]
     pub roi_px: Option<[f64; 4]>,
-    /// The beam's root (where it leaves the clamp), px. With no clamp block there, the
-    /// root is taken as fixed: nothing measures a base motion.
+    /// The beam's root X,Y, px (where it leaves the clamp). With no clamp block there, the
+    /// root is taken as fixed: no base motion is measured.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long = "root", value_name = "X,Y", value_parser = parse_point)]
     pub root_px: Option<[f64; 2]>,
-    /// The rest axis, root towards tip: its direction, or a second point on it.
+    /// The rest axis from root to tip: up, down, left, right, degrees counter-clockwise
+    /// from image right (up = 90), or a second point X,Y on it (with the root).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long, value_name = "DIRECTION|X,Y")]
     pub axis: Option<AxisHint>,
-    /// `dark` (backlit: the beam darker than what is behind it) or `bright` (front-lit).
+    /// The beam's polarity: dark (backlit: darker than what is behind it) or bright
+    /// (front-lit).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long, value_enum)]
     pub polarity: Option<Polarity>,
-    /// Frames to measure, `[first, end)`: the rest are not read.
+    /// Frames to measure, FIRST..END (END excluded; either may be left out; in a manifest
+    /// `[first, end]`): the rest are not read.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long, value_name = "FIRST..END", value_parser = parse_frames)]
     pub frames: Option<[usize; 2]>,
-    /// The direction gravity points in the image (down unless the camera is turned): with
-    /// the axis it says whether the beam stands upright, hangs or lies horizontal.
+    /// The direction gravity points in the image (default down): with the axis it says
+    /// whether the beam stands upright, hangs or lies horizontal.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long, value_name = "DIRECTION")]
     pub gravity: Option<Direction>,
 }
 
