@@ -218,12 +218,8 @@ impl Hints {
                     "the region of interest {r:?} is narrower than 16 px: too small to hold a beam"
                 ));
             }
-            if !(inside([r[0].max(0.0), r[1].max(0.0)])
-                && r[0] < w
-                && r[1] < h
-                && r[2] > 0.0
-                && r[3] > 0.0)
-            {
+            // it must overlap the image
+            if !(r[0] < w && r[1] < h && r[2] > 0.0 && r[3] > 0.0) {
                 return Err(format!(
                     "the region of interest {r:?} lies outside the {width}×{height} image"
                 ));
