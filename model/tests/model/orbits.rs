@@ -3,7 +3,7 @@
 //! the paper's Section 5 statements about the third-order model.
 
 use beamscope_model::continuation::{
-    continue_branch, BifurcationKind, Branch, ContinuationSettings, Silent,
+    continue_branch, BifurcationKind, Branch, ContinuationSettings, OrbitMethod, Silent,
 };
 use beamscope_model::integrate::Tolerances;
 use beamscope_model::orbit::{
@@ -21,18 +21,34 @@ fn exact(n: usize) -> ExactModel {
     ExactModel::new(BeamGroups::reference(), n, QuadratureOrder::for_modes(n))
 }
 
+/// A frequency sweep from f0 to f1 Hz by shooting, the method these tests check.
 fn sweep<M: BeamModel>(model: &M, a_z: f64, f0: f64, f1: f64) -> Branch {
+    sweep_by(model, a_z, f0, f1, OrbitMethod::Shooting)
+}
+
+/// The same sweep by harmonic balance, where a test needs only a branch's peaks or seeds:
+/// about ten times faster, and checked against shooting in `harmonic.rs`.
+fn balanced_sweep<M: BeamModel>(model: &M, a_z: f64, f0: f64, f1: f64) -> Branch {
+    sweep_by(model, a_z, f0, f1, OrbitMethod::harmonic_balance())
+}
+
+fn sweep_by<M: BeamModel>(model: &M, a_z: f64, f0: f64, f1: f64, method: OrbitMethod) -> Branch {
     let g = model.groups();
     let exc = Excitation {
         a_z,
         eta_d: ETA,
         omega: g.omega_from_hz(f0),
     };
-    let s = ContinuationSettings::frequency_sweep(g.omega_from_hz(f0), g.omega_from_hz(f1));
+    let mut s = ContinuationSettings::frequency_sweep(g.omega_from_hz(f0), g.omega_from_hz(f1));
+    s.method = method;
     continue_branch(model, &exc, &s, None, &mut Silent).expect("continuation")
 }
 
 /// Integrates until the peaks change by less than `tol` (relative) between periods.
+///
+/// At the integrator's tolerance of 1e-8 the steady peaks came within 1e-8 of the shot
+/// orbits' (measured), two orders inside the comparisons' 1e-6; 1e-10 cost 2.5 times the
+/// steps for nothing.
 fn steady_state_peaks<M: BeamModel>(
     model: &M,
     exc: &Excitation,
@@ -40,8 +56,8 @@ fn steady_state_peaks<M: BeamModel>(
     tol: f64,
 ) -> (Peaks, Vec<f64>) {
     let tight = Tolerances {
-        rtol: 1e-10,
-        atol: 1e-10,
+        rtol: 1e-8,
+        atol: 1e-8,
         max_steps: 1_000_000,
     };
     let mut x = x0.to_vec();
@@ -112,14 +128,14 @@ fn orbits_close_and_match_time_integration_on_both_stable_branches_at_half_g() {
         let x: Vec<f64> = p.x0.iter().map(|v| v * 1.01).collect();
         let (ts, _) = steady_state_peaks(&model, &p.excitation, &x, 1e-9);
         assert!(
-            rel(ts.w_d, p.peaks.w_d) < 1e-4,
+            rel(ts.w_d, p.peaks.w_d) < 1e-6,
             "w at {}: {} vs {}",
             p.parameter_value,
             ts.w_d,
             p.peaks.w_d
         );
-        assert!(rel(ts.u_d, p.peaks.u_d) < 1e-4);
-        assert!(rel(ts.rotation_deg, p.peaks.rotation_deg) < 1e-4);
+        assert!(rel(ts.u_d, p.peaks.u_d) < 1e-6);
+        assert!(rel(ts.rotation_deg, p.peaks.rotation_deg) < 1e-6);
         checked += 1;
     }
     // the unstable orbit: a small perturbation leaves it for another orbit
@@ -132,7 +148,19 @@ fn orbits_close_and_match_time_integration_on_both_stable_branches_at_half_g() {
         ts.w_d,
         p.peaks.w_d
     );
-    // away from the overhang, from rest, at three more frequencies
+    assert_eq!(checked, 2);
+}
+
+/// Away from the overhang, at three frequencies, the orbit reached from rest is the one
+/// shot from the branch's seed. The seeds come from a harmonic-balance sweep, so this test
+/// runs beside the one above instead of after it.
+#[test]
+fn away_from_the_overhang_the_orbit_reached_from_rest_is_the_shot_one_at_half_g() {
+    let model = exact(6);
+    let g = *model.groups();
+    let a_z = g.a_z_from_rms_g(0.5);
+    let branch = balanced_sweep(&model, a_z, 8.8, 10.0);
+    let mut checked = 0;
     for f in [8.8, 9.2, 9.9] {
         let omega = g.omega_from_hz(f);
         let exc = Excitation {
@@ -151,15 +179,15 @@ fn orbits_close_and_match_time_integration_on_both_stable_branches_at_half_g() {
         assert!(orbit.stable());
         let (ts, _) = steady_state_peaks(&model, &exc, &[0.0; 12], 1e-9);
         assert!(
-            rel(ts.w_d, orbit.peaks.w_d) < 1e-4,
+            rel(ts.w_d, orbit.peaks.w_d) < 1e-6,
             "w at {f} Hz: {} vs {}",
             ts.w_d,
             orbit.peaks.w_d
         );
-        assert!(rel(ts.rotation_deg, orbit.peaks.rotation_deg) < 1e-4);
+        assert!(rel(ts.rotation_deg, orbit.peaks.rotation_deg) < 1e-6);
         checked += 1;
     }
-    assert_eq!(checked, 5);
+    assert_eq!(checked, 3);
 }
 
 #[test]
@@ -309,8 +337,8 @@ fn third_order_model_agrees_at_small_amplitude_and_overshoots_one_at_a_z_0_2() {
     let ex = exact(6);
     let th = ThirdOrderModel::new(g, 6, QuadratureOrder::for_modes(6));
     let (pe, pt) = (
-        peak_of(&sweep(&ex, 0.025, 8.8, 9.6)),
-        peak_of(&sweep(&th, 0.025, 8.8, 9.6)),
+        peak_of(&balanced_sweep(&ex, 0.025, 8.8, 9.6)),
+        peak_of(&balanced_sweep(&th, 0.025, 8.8, 9.6)),
     );
     assert!(
         rel(pt.w_d, pe.w_d) < 0.02,
@@ -319,8 +347,8 @@ fn third_order_model_agrees_at_small_amplitude_and_overshoots_one_at_a_z_0_2() {
         pt.w_d
     );
     let (pe, pt) = (
-        peak_of(&sweep(&ex, 0.20, 8.8, 10.0)),
-        peak_of(&sweep(&th, 0.20, 8.8, 10.0)),
+        peak_of(&balanced_sweep(&ex, 0.20, 8.8, 10.0)),
+        peak_of(&balanced_sweep(&th, 0.20, 8.8, 10.0)),
     );
     assert!(pe.w_d < 1.0, "exact peak w_d {}", pe.w_d);
     assert!(pt.w_d > 1.0, "third-order peak w_d {}", pt.w_d);
@@ -332,7 +360,8 @@ fn six_modes_are_converged_against_ten_at_half_g() {
     let ten = exact(10);
     let g = *six.groups();
     let a_z = g.a_z_from_rms_g(0.5);
-    let branch = sweep(&six, a_z, 9.0, 9.5);
+    // Seeds only: the orbits compared are shot.
+    let branch = balanced_sweep(&six, a_z, 9.0, 9.5);
     for f in [9.2, 9.45] {
         let omega = g.omega_from_hz(f);
         let p = &branch.points[nearest(&branch, omega, |_| true)];
