@@ -632,8 +632,7 @@ pub fn to_u8(frame: &Frame) -> Vec<u8> {
 pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
     watch_parent();
     let stdin = std::io::stdin().lock();
-    let stdout = std::io::stdout().lock();
-    let (mut input, mut output) = (BufReader::new(stdin), BufWriter::new(stdout));
+    let (mut input, mut output) = (BufReader::new(stdin), BufWriter::new(protocol_output()));
     let args: Vec<String> = args
         .into_iter()
         .map(|a| a.to_string_lossy().into_owned())
@@ -644,8 +643,11 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
             // the benchmark's yardstick: OpenCV alone, a read() loop over the whole file
             return match opencv::decode_rate(Path::new(path)) {
                 Ok((frames, seconds)) => {
-                    println!("{{\"frames\": {frames}, \"seconds\": {seconds:.4}}}");
-                    std::process::ExitCode::SUCCESS
+                    let line = format!("{{\"frames\": {frames}, \"seconds\": {seconds:.4}}}");
+                    match writeln!(output, "{line}").and_then(|_| output.flush()) {
+                        Ok(()) => std::process::ExitCode::SUCCESS,
+                        Err(_) => std::process::ExitCode::FAILURE,
+                    }
                 }
                 Err(e) => {
                     eprintln!("{HELPER}: {e}");
@@ -686,6 +688,24 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
         // the client has gone: nothing to tell it
         Err(_) => std::process::ExitCode::FAILURE,
     }
+}
+
+/// The stream the protocol's replies go to: the original standard output, with descriptor 1
+/// pointed at standard error from then on. OpenCV and FFmpeg print to standard output
+/// (`OPENCV_LOG_LEVEL=DEBUG` does), and a line of theirs among the replies made every
+/// video fail with "unreadable reply".
+fn protocol_output() -> Box<dyn Write> {
+    #[cfg(unix)]
+    {
+        use std::os::fd::FromRawFd;
+        // SAFETY: dup and dup2 on the process's own standard descriptors; the duplicate is
+        // owned by the File alone.
+        let protocol = unsafe { libc::dup(1) };
+        if protocol >= 0 && unsafe { libc::dup2(2, 1) } >= 0 {
+            return Box::new(unsafe { std::fs::File::from_raw_fd(protocol) });
+        }
+    }
+    Box::new(std::io::stdout())
 }
 
 /// The client's process id, given to the helper it starts.
