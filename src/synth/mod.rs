@@ -120,7 +120,7 @@ struct Renderer<'a> {
     scene: &'a Scene,
     motion: &'a Motion,
     profile: Profile,
-    pixel_profile: Option<raster::PixelProfile>,
+    pixel_profile: Option<std::sync::Arc<raster::PixelProfile>>,
     normals: NormalTable,
     hot: Vec<usize>,
     /// background illumination (before flicker), per pixel
@@ -169,7 +169,7 @@ impl<'a> Renderer<'a> {
             motion,
             pixel_profile: o
                 .analytic_pixels
-                .then(|| raster::PixelProfile::new(&profile)),
+                .then(|| raster::PixelProfile::shared(&profile)),
             profile,
             normals: NormalTable::new(o.seed),
             hot,
@@ -205,7 +205,7 @@ impl<'a> Renderer<'a> {
         canvas.add_curve(
             &line,
             &self.profile,
-            self.pixel_profile.as_ref(),
+            self.pixel_profile.as_deref(),
             o.supersample,
             1.0,
             o.blur_sigma_px,
@@ -226,7 +226,7 @@ impl<'a> Renderer<'a> {
             canvas.add_curve(
                 &curve,
                 &self.profile,
-                self.pixel_profile.as_ref(),
+                self.pixel_profile.as_deref(),
                 o.supersample,
                 1.0 / m as f32,
                 o.blur_sigma_px,

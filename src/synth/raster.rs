@@ -76,6 +76,26 @@ pub struct PixelProfile {
 }
 
 impl PixelProfile {
+    /// The table for `profile`, built once per process: it costs about 0.2 s, and every run
+    /// of a rendered experiment (and most scenes a test renders) has the same strip.
+    pub fn shared(profile: &Profile) -> std::sync::Arc<PixelProfile> {
+        use std::sync::{Arc, Mutex};
+        type Built = Vec<((u64, Vec<f32>), Arc<PixelProfile>)>;
+        static BUILT: Mutex<Built> = Mutex::new(Vec::new());
+        // a poisoned lock only means another thread panicked while building: rebuild
+        let mut built = BUILT.lock().unwrap_or_else(|e| e.into_inner());
+        let key = (profile.radius.to_bits(), profile.table.clone());
+        if let Some((_, table)) = built.iter().find(|(k, _)| *k == key) {
+            return Arc::clone(table);
+        }
+        let table = Arc::new(PixelProfile::new(profile));
+        if built.len() >= 8 {
+            built.remove(0);
+        }
+        built.push((key, Arc::clone(&table)));
+        table
+    }
+
     pub fn new(profile: &Profile) -> Self {
         let step = 1.0 / 128.0;
         let nd = ((profile.radius + 1.0) / step) as usize + 2;
