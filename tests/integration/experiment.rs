@@ -98,8 +98,11 @@ struct Processed {
 #[test]
 fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let spec = ExperimentSpec::load(&root.join("fixtures/experiments/ci.toml")).unwrap();
+    let mut spec = ExperimentSpec::load(&root.join("fixtures/experiments/ci.toml")).unwrap();
     assert_eq!(spec.eta_d, TRUE_ETA);
+    // Half the demo's frame rate (44 frames a cycle at 9 Hz): rendering, extraction and the
+    // overlays were two thirds of this test's time, and nothing it checks needs more.
+    spec.scene.camera.fps = 400.0;
     let dir = tempfile::tempdir().unwrap();
     let manifest_path = render_experiment(&spec, dir.path(), |_| {}).unwrap();
     let manifest = Manifest::load(&manifest_path).unwrap();
