@@ -239,11 +239,16 @@ impl<'a> Renderer<'a> {
         let base_px = self.motion.base_m(t) * 1e3 / s.camera.mm_per_px;
         let clamp_half_len = 0.5 * s.clamp.height_mm / s.camera.mm_per_px;
         let clamp_half_w = 0.5 * s.clamp.width_mm / s.camera.mm_per_px;
+        // the block turned by askew_deg towards +w, the beam off its midline by offset_mm;
+        // its face passes through the root
+        let (sn, cs) = s.clamp.askew_deg.to_radians().sin_cos();
+        let clamp_axis = [up[0] * cs + wdir[0] * sn, up[1] * cs + wdir[1] * sn];
+        let clamp_w = [wdir[0] * cs - up[0] * sn, wdir[1] * cs - up[1] * sn];
+        let offset_px = s.clamp.offset_mm / s.camera.mm_per_px;
         let clamp_centre = [
-            root[0] + base_px * wdir[0] - clamp_half_len * up[0],
-            root[1] + base_px * wdir[1] - clamp_half_len * up[1],
+            root[0] + base_px * wdir[0] - clamp_half_len * clamp_axis[0] - offset_px * clamp_w[0],
+            root[1] + base_px * wdir[1] - clamp_half_len * clamp_axis[1] - offset_px * clamp_w[1],
         ];
-        let clamp_axis = [up[0], up[1]];
         let clamp_r = clamp_half_len.max(clamp_half_w) * 1.5 + 2.0;
         let mut rng = Rng::new(o.seed ^ (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let shot_gain = if o.full_well_e > 0.0 {

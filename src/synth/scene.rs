@@ -135,6 +135,12 @@ pub struct ClampBlock {
     pub level_dn: f64,
     /// Drawn (false: the clamp is out of view, and only the beam from its root is seen).
     pub visible: bool,
+    /// The block turned from the beam's axis, degrees, towards +w: a strip clamped askew.
+    /// The beam's own axis stays the truth's rest axis.
+    pub askew_deg: f64,
+    /// The beam's distance from the block's midline, mm, towards +w: a strip clamped
+    /// off-centre.
+    pub offset_mm: f64,
 }
 
 impl Default for ClampBlock {
@@ -144,6 +150,8 @@ impl Default for ClampBlock {
             height_mm: 12.0,
             level_dn: 45.0,
             visible: true,
+            askew_deg: 0.0,
+            offset_mm: 0.0,
         }
     }
 }
