@@ -49,6 +49,11 @@ pub struct Hints {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[arg(long, value_name = "DIRECTION")]
     pub gravity: Option<Direction>,
+    /// Frames FIRST..END in which the beam is at rest (before the shaker starts): the rest
+    /// axis is taken from the beam's shape in them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long, value_name = "FIRST..END", value_parser = parse_frames)]
+    pub rest_frames: Option<[usize; 2]>,
 }
 
 /// A direction in the image.
@@ -196,6 +201,7 @@ impl Hints {
             polarity: self.polarity.or(general.polarity),
             frames: self.frames.or(general.frames),
             gravity: self.gravity.or(general.gravity),
+            rest_frames: self.rest_frames.or(general.rest_frames),
         }
     }
 
@@ -251,13 +257,24 @@ impl Hints {
                 ));
             }
         }
-        if let Some([a, b]) = self.frames {
+        for (what, range) in [
+            ("frame range", self.frames),
+            ("rest-frame range", self.rest_frames),
+        ] {
+            let Some([a, b]) = range else { continue };
             if b <= a {
-                return Err(format!("the frame range {a}..{b} is empty"));
+                return Err(format!("the {what} {a}..{b} is empty"));
             }
             if a >= frames {
                 return Err(format!(
-                    "the frame range starts at frame {a}, past the footage's {frames} frames"
+                    "the {what} starts at frame {a}, past the footage's {frames} frames"
+                ));
+            }
+        }
+        if let (Some([r0, r1]), Some([f0, f1])) = (self.rest_frames, self.frames) {
+            if r1 <= f0 || r0 >= f1 {
+                return Err(format!(
+                    "the rest frames {r0}..{r1} lie outside the frames measured ({f0}..{f1}): the two hints contradict each other"
                 ));
             }
         }
@@ -321,6 +338,9 @@ impl Hints {
         }
         if let Some(g) = self.gravity {
             out.push(format!("gravity towards {g}"));
+        }
+        if let Some([a, b]) = self.rest_frames {
+            out.push(format!("at rest in frames {a}..{b}"));
         }
         out
     }
