@@ -1,14 +1,25 @@
 //! The rest axis: the direction of the undeformed beam in the image, and +w across it.
 //!
-//! It comes from the clamp block's midline (the camera may be rolled, so the image's
-//! vertical is never assumed): first from a sample of frames spread over the recording
-//! (a video's first frames), before tracking, so that every frame is tracked in the right frame; then, once every
-//! frame's midline has been measured during tracking, from all of them.
+//! Three estimates, in the order extraction makes them:
+//! 1. before tracking, the clamp block's midline over a sample of frames spread over the
+//!    recording (a video's first frames), so that every frame is tracked in nearly the
+//!    right frame ([`axis_from_block_sample`]);
+//! 2. after tracking, the block's midline over every frame ([`axis_from_all_midlines`]);
+//! 3. the beam's own axis ([`axis_from_beam`]): from its rest frames where they are named,
+//!    else from whole cycles of its steady motion. A block's side edges gave the roll
+//!    0.006–0.019° off on independently rendered scenes, and a strip clamped askew in its
+//!    block is common; the beam itself gave it to 0.004° (docs/decisions/0010).
+//!
+//! [`choose_axis`] weighs 2 and 3, reports an askew clamp where they disagree, and sets the
+//! axis the shapes are measured in; the camera may be rolled, so the image's vertical is
+//! never assumed.
 
+use super::centreline::Curve;
 use super::clamp::ClampGeometry;
 use super::image::{Image, Rect};
-use super::{ExtractError, Setup};
+use super::{ExtractError, Setup, Tracked};
 use crate::footage::FrameSource;
+use serde::Serialize;
 
 /// Frames of the recording the first estimate of the axis is taken from.
 const BLOCK_SAMPLE_FRAMES: usize = 64;
@@ -106,4 +117,557 @@ pub fn axis_from_all_midlines(midlines: &[[f64; 2]], clamp: &mut ClampGeometry) 
         .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
     let n = (sx * sx + sy * sy).sqrt();
     clamp.set_direction([sx / n, sy / n]);
+}
+
+/// Where the rest axis the shapes are measured in came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AxisSource {
+    /// `--axis`, as given.
+    Hint,
+    /// The beam's mean shape over the rest frames (`--rest-frames`).
+    RestFrames,
+    /// The beam's mean shape over whole cycles of its steady motion.
+    SteadyMotion,
+    /// The clamp block's midline over every tracked frame.
+    Block,
+    /// Neither the beam nor a block measured it: the setup's direction of the line.
+    Line,
+}
+
+/// The rest axis used and the evidence for it, as the summary reports it. Rolls are in
+/// degrees as [`ClampGeometry::roll_deg`] (0 when the beam stands upright in the image).
+#[derive(Debug, Clone, Serialize)]
+pub struct AxisReport {
+    pub source: AxisSource,
+    pub roll_deg: f64,
+    /// 1σ, degrees: None for a hint.
+    pub sigma_deg: Option<f64>,
+    /// Frames the beam's estimate averaged.
+    pub frames_used: usize,
+    /// Whole cycles of the motion the steady estimate spanned.
+    pub cycles: Option<f64>,
+    /// Even-harmonic content of the tip's transverse motion against its fundamental, once
+    /// the axis is corrected: 0 for the symmetric motion the steady estimate assumes.
+    pub asymmetry: Option<f64>,
+    pub block_roll_deg: Option<f64>,
+    pub block_sigma_deg: Option<f64>,
+    /// The beam's axis minus the block's, degrees, where both were measured.
+    pub beam_minus_block_deg: Option<f64>,
+    /// The two differ beyond three times their joint uncertainty: a beam clamped askew or
+    /// off-centre in its block.
+    pub askew: bool,
+    pub note: String,
+}
+
+/// The block's systematic uncertainty, degrees: its side edges gave rolls 0.006–0.019°
+/// off on independently rendered scenes, whatever the number of frames.
+const BLOCK_FLOOR_DEG: f64 = 0.02;
+
+/// Stations along the beam the axis is fitted on: the outer 90 %, where the lever is.
+const AXIS_STATIONS: usize = 18;
+
+/// Harmonics of the drive frequency the steady fit models, at most: a tip curling past
+/// horizontal at 0.5 g puts a tenth of a pixel into the twelfth, and an unmodelled harmonic
+/// leaks into the mean of a record of a fractional number of cycles.
+const AXIS_HARMONICS: usize = 12;
+
+/// The first harmonics, which also get a linearly changing amplitude over the record: that
+/// absorbs a slightly wrong frequency or a slow drift.
+const AXIS_DRIFTING_HARMONICS: usize = 3;
+
+/// Largest even-harmonic content (against the fundamental) at which the motion counts as
+/// symmetric about its axis.
+const MAX_ASYMMETRY: f64 = 0.02;
+
+/// Each curve's stations relative to its first point, (x along `clamp.axis`, w along
+/// `clamp.w_dir`), px, at arc lengths spread over the outer 90 % of `l_px`.
+fn stations_of(curve: &Curve, clamp: &ClampGeometry, l_px: f64) -> Vec<[f64; 2]> {
+    let r = curve.points[0];
+    (0..AXIS_STATIONS)
+        .map(|k| {
+            let s = l_px * (0.1 + 0.9 * (k + 1) as f64 / AXIS_STATIONS as f64);
+            let p = curve.at(s);
+            let d = [p[0] - r[0], p[1] - r[1]];
+            [
+                d[0] * clamp.axis[0] + d[1] * clamp.axis[1],
+                d[0] * clamp.w_dir[0] + d[1] * clamp.w_dir[1],
+            ]
+        })
+        .collect()
+}
+
+/// The roll correction δ (radians, towards +w) that makes the mean shape straight along
+/// the axis: the mean points (x̄, w̄) of a straight rest shape seen δ off satisfy
+/// w̄ = ε − x̄ tan δ (ε a transverse offset of the root, fitted and left). `sigma_w` is each
+/// station's 1σ; the stations' errors are taken as fully correlated, which bounds σ_δ.
+fn roll_from_mean_shape(mean: &[[f64; 2]], sigma_w: &[f64]) -> Option<(f64, f64)> {
+    let n = mean.len() as f64;
+    if mean.len() < 3 {
+        return None;
+    }
+    let xbar = mean.iter().map(|p| p[0]).sum::<f64>() / n;
+    let wbar = mean.iter().map(|p| p[1]).sum::<f64>() / n;
+    let sxx: f64 = mean.iter().map(|p| (p[0] - xbar).powi(2)).sum();
+    let sxw: f64 = mean.iter().map(|p| (p[0] - xbar) * (p[1] - wbar)).sum();
+    if sxx <= 0.0 {
+        return None;
+    }
+    let delta = (-sxw / sxx).atan();
+    let sigma = mean
+        .iter()
+        .zip(sigma_w)
+        .map(|(p, s)| (p[0] - xbar).abs() * s)
+        .sum::<f64>()
+        / sxx;
+    Some((delta, sigma))
+}
+
+/// The mean shape over the rest frames, and each station's standard error.
+fn rest_mean(shapes: &[Vec<[f64; 2]>]) -> (Vec<[f64; 2]>, Vec<f64>) {
+    let n = shapes.len() as f64;
+    let k = shapes[0].len();
+    let mut mean = vec![[0.0; 2]; k];
+    for sh in shapes {
+        for (m, p) in mean.iter_mut().zip(sh) {
+            m[0] += p[0] / n;
+            m[1] += p[1] / n;
+        }
+    }
+    let sigma = (0..k)
+        .map(|j| {
+            let var = shapes
+                .iter()
+                .map(|sh| (sh[j][1] - mean[j][1]).powi(2))
+                .sum::<f64>()
+                / (n - 1.0).max(1.0);
+            (var / n).sqrt()
+        })
+        .collect();
+    (mean, sigma)
+}
+
+/// The fundamental period of a periodic signal (s), from its upward crossings of its
+/// mean with hysteresis (a quarter of the half-range), or None for fewer than two cycles.
+fn fundamental_period(t: &[f64], v: &[f64]) -> Option<f64> {
+    let mut sorted: Vec<f64> = v.to_vec();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let pct = |q: f64| sorted[((sorted.len() - 1) as f64 * q) as usize];
+    let (lo, hi) = (pct(0.02), pct(0.98));
+    let (mid, half) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+    if half <= 0.0 {
+        return None;
+    }
+    let mut armed = false;
+    let mut crossings = Vec::new();
+    for i in 1..v.len() {
+        if v[i - 1] < mid - 0.25 * half {
+            armed = true;
+        }
+        if armed && v[i - 1] < mid && v[i] >= mid {
+            let f = (mid - v[i - 1]) / (v[i] - v[i - 1]);
+            crossings.push(t[i - 1] + f * (t[i] - t[i - 1]));
+            armed = false;
+        }
+    }
+    (crossings.len() >= 3)
+        .then(|| (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64)
+}
+
+/// Least-squares fit of every column of `series` (one row a frame) to a constant plus
+/// up to [`AXIS_HARMONICS`] harmonics of ω, the first [`AXIS_DRIFTING_HARMONICS`] also with
+/// a linearly changing amplitude. Returns per
+/// column its constant, the constant's standard error, and the cos/sin coefficients of the
+/// first and second harmonics.
+struct HarmonicMeans {
+    mean: Vec<f64>,
+    sigma: Vec<f64>,
+    first: Vec<[f64; 2]>,
+    second: Vec<[f64; 2]>,
+}
+
+fn harmonic_means(t: &[f64], series: &[Vec<f64>], omega: f64) -> Option<HarmonicMeans> {
+    use nalgebra::{DMatrix, DVector};
+    let n = t.len();
+    let cols = series.first()?.len();
+    // as many harmonics as the sampling resolves and the frames determine twice over
+    let per_cycle = std::f64::consts::TAU / (omega * (t[n - 1] - t[0]) / (n - 1) as f64);
+    let drifting = AXIS_DRIFTING_HARMONICS;
+    let harmonics = AXIS_HARMONICS
+        .min((0.5 * per_cycle) as usize - 1)
+        .min((n / 2).saturating_sub(1 + 2 * drifting) / 2);
+    if harmonics < 2 {
+        return None;
+    }
+    let drifting = drifting.min(harmonics);
+    let p = 1 + 2 * harmonics + 2 * drifting;
+    let (t0, t1) = (t[0], t[n - 1]);
+    let (tm, th) = (0.5 * (t0 + t1), 0.5 * (t1 - t0).max(1e-12));
+    // columns: 1, (cos, sin) of every harmonic, then τ·(cos, sin) of the drifting ones
+    let row = |ti: f64| -> Vec<f64> {
+        let tau = (ti - tm) / th;
+        let mut r = Vec::with_capacity(p);
+        r.push(1.0);
+        for h in 1..=harmonics {
+            let (sn, cs) = (h as f64 * omega * (ti - tm)).sin_cos();
+            r.extend([cs, sn]);
+        }
+        for h in 1..=drifting {
+            let (sn, cs) = (h as f64 * omega * (ti - tm)).sin_cos();
+            r.extend([tau * cs, tau * sn]);
+        }
+        r
+    };
+    let mut ata = DMatrix::<f64>::zeros(p, p);
+    let mut aty = DMatrix::<f64>::zeros(p, cols);
+    let mut yty = DVector::<f64>::zeros(cols);
+    for (i, &ti) in t.iter().enumerate() {
+        let r = row(ti);
+        for a in 0..p {
+            for b in 0..p {
+                ata[(a, b)] += r[a] * r[b];
+            }
+            for c in 0..cols {
+                aty[(a, c)] += r[a] * series[i][c];
+            }
+        }
+        for c in 0..cols {
+            yty[c] += series[i][c] * series[i][c];
+        }
+    }
+    let chol = ata.clone().cholesky()?;
+    let coef = chol.solve(&aty);
+    let inv00 = chol.inverse()[(0, 0)];
+    let mut out = HarmonicMeans {
+        mean: Vec::with_capacity(cols),
+        sigma: Vec::with_capacity(cols),
+        first: Vec::with_capacity(cols),
+        second: Vec::with_capacity(cols),
+    };
+    for c in 0..cols {
+        let b = coef.column(c);
+        // RSS = yᵀy − bᵀAᵀy for the least-squares b
+        let rss = (yty[c] - b.dot(&aty.column(c))).max(0.0);
+        let var = rss / (n - p) as f64;
+        out.mean.push(b[0]);
+        out.sigma.push((var * inv00).sqrt());
+        out.first.push([b[1], b[2]]);
+        out.second.push([b[3], b[4]]);
+    }
+    Some(out)
+}
+
+/// The rest axis from the beam itself, unless `su`'s orientation is horizontal (gravity
+/// bends such a beam and breaks the symmetry both estimates rest on). From the rest frames
+/// where given; otherwise from the steady motion: a base-excited upright or hanging beam
+/// moves symmetrically about its rest axis (w(s, t + T/2) = −w(s, t)), so over whole cycles
+/// its mean shape is the rest axis, and the block's roll error shows as a mean w
+/// growing along the beam. The whole-cycle mean comes from a harmonic fit, not a window,
+/// so a record of a fractional number of cycles leaks nothing into it.
+pub fn axis_from_beam(
+    tracked: &[Tracked],
+    clamp: &ClampGeometry,
+    l_px: f64,
+    fps: f64,
+    rest_frames: Option<[usize; 2]>,
+) -> Option<BeamAxis> {
+    let frames: Vec<(&Tracked, &Curve)> = tracked
+        .iter()
+        .filter_map(|t| t.curve.as_ref().map(|c| (t, c)))
+        .filter(|(t, c)| !t.end_cut && c.end_s >= 0.9 * l_px)
+        .collect();
+    if let Some([a, b]) = rest_frames {
+        let shapes: Vec<Vec<[f64; 2]>> = frames
+            .iter()
+            .filter(|(t, _)| (a..b).contains(&t.frame))
+            .map(|(_, c)| stations_of(c, clamp, l_px))
+            .collect();
+        if shapes.len() < 2 {
+            return None;
+        }
+        let (mean, sigma) = rest_mean(&shapes);
+        let (delta_rad, sigma_rad) = roll_from_mean_shape(&mean, &sigma)?;
+        return Some(BeamAxis {
+            source: AxisSource::RestFrames,
+            delta_rad,
+            sigma_rad,
+            frames: shapes.len(),
+            cycles: None,
+            asymmetry: None,
+        });
+    }
+    let t: Vec<f64> = frames.iter().map(|(t, _)| t.frame as f64 / fps).collect();
+    let shapes: Vec<Vec<[f64; 2]>> = frames
+        .iter()
+        .map(|(_, c)| stations_of(c, clamp, l_px))
+        .collect();
+    let tip_w: Vec<f64> = shapes.iter().map(|s| s[AXIS_STATIONS - 1][1]).collect();
+    if t.len() < 8 {
+        return None;
+    }
+    let period = fundamental_period(&t, &tip_w)?;
+    let cycles = (t[t.len() - 1] - t[0]) / period;
+    if cycles < 2.0 {
+        return None;
+    }
+    // columns: x then w of every station
+    let series: Vec<Vec<f64>> = shapes
+        .iter()
+        .map(|sh| {
+            sh.iter()
+                .map(|p| p[0])
+                .chain(sh.iter().map(|p| p[1]))
+                .collect()
+        })
+        .collect();
+    let fit = harmonic_means(&t, &series, std::f64::consts::TAU / period)?;
+    let k = AXIS_STATIONS;
+    let mean: Vec<[f64; 2]> = (0..k).map(|j| [fit.mean[j], fit.mean[k + j]]).collect();
+    let (delta_rad, sigma_rad) = roll_from_mean_shape(&mean, &fit.sigma[k..])?;
+    // the tip's second harmonic in w once the roll's share of x's is taken out
+    let tan = delta_rad.tan();
+    let (x2, w2, w1) = (
+        fit.second[k - 1],
+        fit.second[2 * k - 1],
+        fit.first[2 * k - 1],
+    );
+    let residual = [w2[0] + tan * x2[0], w2[1] + tan * x2[1]];
+    Some(BeamAxis {
+        source: AxisSource::SteadyMotion,
+        delta_rad,
+        sigma_rad,
+        frames: frames.len(),
+        cycles: Some(cycles),
+        asymmetry: Some(residual[0].hypot(residual[1]) / w1[0].hypot(w1[1]).max(1e-12)),
+    })
+}
+
+/// The beam's own estimate of the rest axis: the correction to the block's axis it was
+/// measured in (radians, towards +w) and its evidence.
+#[derive(Debug, Clone, Copy)]
+pub struct BeamAxis {
+    pub source: AxisSource,
+    pub delta_rad: f64,
+    pub sigma_rad: f64,
+    pub frames: usize,
+    pub cycles: Option<f64>,
+    pub asymmetry: Option<f64>,
+}
+
+/// The block's roll over every tracked frame's midline and its 1σ (degrees): the spread
+/// of the frames' directions over √n, with [`BLOCK_FLOOR_DEG`] added in quadrature.
+pub fn block_roll(midlines: &[[f64; 2]], clamp: &ClampGeometry) -> Option<(f64, f64)> {
+    if midlines.len() < 8 || clamp.block.is_none() {
+        return None;
+    }
+    let a = clamp.axis;
+    let mut off: Vec<f64> = midlines
+        .iter()
+        .map(|d| (d[0] * a[1] - d[1] * a[0]).asin().to_degrees().abs())
+        .collect();
+    let spread = 1.4826 * super::median(&mut off) / (midlines.len() as f64).sqrt();
+    Some((clamp.roll_deg, spread.hypot(BLOCK_FLOOR_DEG)))
+}
+
+/// Sets `clamp`'s axis from the evidence and says which was used and why. A hinted axis
+/// stands. The beam's estimate (`beam`, measured in the block's axis) is used where it is
+/// sound: a steady estimate only for a motion symmetric to [`MAX_ASYMMETRY`]; with the
+/// block it is averaged by inverse variance where the two agree, and used alone where
+/// they differ by more than 3σ (an askew clamp).
+pub fn choose_axis(
+    clamp: &mut ClampGeometry,
+    hinted: bool,
+    horizontal: bool,
+    block: Option<(f64, f64)>,
+    beam: Option<BeamAxis>,
+) -> AxisReport {
+    let mut report = AxisReport {
+        source: if hinted {
+            AxisSource::Hint
+        } else if block.is_some() {
+            AxisSource::Block
+        } else {
+            AxisSource::Line
+        },
+        roll_deg: clamp.roll_deg,
+        sigma_deg: block.map(|b| b.1),
+        frames_used: 0,
+        cycles: beam.and_then(|b| b.cycles),
+        asymmetry: beam.and_then(|b| b.asymmetry),
+        block_roll_deg: block.map(|b| b.0),
+        block_sigma_deg: block.map(|b| b.1),
+        beam_minus_block_deg: None,
+        askew: false,
+        note: String::new(),
+    };
+    if hinted {
+        report.sigma_deg = None;
+        report.note = "the axis given (--axis)".into();
+        return report;
+    }
+    let Some(beam) = beam else {
+        report.note = if horizontal {
+            "a horizontal beam: gravity bends it, so its own shape does not give the axis".into()
+        } else {
+            "the beam gave no axis (fewer than two whole cycles, or no rest frames tracked)".into()
+        };
+        return report;
+    };
+    if horizontal && beam.source == AxisSource::SteadyMotion {
+        report.note = "a horizontal beam: gravity breaks the symmetry of its motion".into();
+        return report;
+    }
+    // a NaN asymmetry is no evidence of symmetry
+    if let Some(a) = beam.asymmetry.filter(|a| a.is_nan() || *a > MAX_ASYMMETRY) {
+        report.note = format!(
+            "the motion is not symmetric about an axis (even harmonics {:.1} % of the fundamental at the tip): the block's axis is kept",
+            100.0 * a
+        );
+        return report;
+    }
+    // the axis the block gave, turned back by δ: a = a′ cos δ − n′ sin δ
+    let (a, n, (sn, cs)) = (clamp.axis, clamp.w_dir, beam.delta_rad.sin_cos());
+    let corrected = [a[0] * cs - n[0] * sn, a[1] * cs - n[1] * sn];
+    let (beam_roll, beam_sigma) = (
+        clamp.roll_deg + wrap_deg(roll_of(corrected) - clamp.roll_deg),
+        beam.sigma_rad.to_degrees(),
+    );
+    let roll = match block {
+        Some((block_roll, block_sigma)) => {
+            let diff = beam_roll - block_roll;
+            report.beam_minus_block_deg = Some(diff);
+            let joint = beam_sigma.hypot(block_sigma);
+            if diff.abs() > 3.0 * joint {
+                report.askew = true;
+                report.sigma_deg = Some(beam_sigma);
+                report.note = format!(
+                    "the beam's axis differs from the block's by {diff:+.3}° (3σ = {:.3}°): the beam is clamped askew, and its own axis is used",
+                    3.0 * joint
+                );
+                beam_roll
+            } else {
+                let (wb, wk) = (beam_sigma.powi(-2), block_sigma.powi(-2));
+                report.sigma_deg = Some((wb + wk).sqrt().recip());
+                report.note = format!(
+                    "the beam's axis and the block's agree ({diff:+.3}°, 3σ = {:.3}°)",
+                    3.0 * joint
+                );
+                (wb * beam_roll + wk * block_roll) / (wb + wk)
+            }
+        }
+        None => {
+            report.sigma_deg = Some(beam_sigma);
+            report.note = "no block: the beam's own axis".into();
+            beam_roll
+        }
+    };
+    report.source = beam.source;
+    report.frames_used = beam.frames;
+    report.roll_deg = roll;
+    clamp.set_direction(axis_of_roll(roll));
+    report
+}
+
+/// The roll of a unit axis (degrees, as [`ClampGeometry::roll_deg`]) and back.
+fn roll_of(axis: [f64; 2]) -> f64 {
+    (-axis[0]).atan2(-axis[1]).to_degrees()
+}
+
+fn axis_of_roll(roll_deg: f64) -> [f64; 2] {
+    let r = roll_deg.to_radians();
+    [-r.sin(), -r.cos()]
+}
+
+/// An angle difference brought into (−180°, 180°].
+fn wrap_deg(d: f64) -> f64 {
+    d - 360.0 * ((d + 180.0) / 360.0).ceil() + 360.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::TAU;
+
+    /// A beam swinging symmetrically about an axis δ off the one it is measured in: station
+    /// k at x = s_k + u(t), w = A_k sin ωt + its third harmonic, then turned by δ.
+    fn swinging(delta: f64, frames: usize, fps: f64, f: f64) -> (Vec<f64>, Vec<Vec<f64>>) {
+        let k = 6;
+        let (sn, cs) = delta.sin_cos();
+        let t: Vec<f64> = (0..frames).map(|i| i as f64 / fps).collect();
+        let rows = t
+            .iter()
+            .map(|&ti| {
+                let ph = TAU * f * ti;
+                let pts: Vec<[f64; 2]> = (1..=k)
+                    .map(|j| {
+                        let s = 100.0 * j as f64;
+                        let w = 0.4 * s * ph.sin() + 0.02 * s * (3.0 * ph).sin();
+                        let x = s - 0.05 * s * (1.0 - (2.0 * ph).cos());
+                        // measured in a frame turned by δ towards +w
+                        [x * cs + w * sn, w * cs - x * sn]
+                    })
+                    .collect();
+                pts.iter()
+                    .map(|p| p[0])
+                    .chain(pts.iter().map(|p| p[1]))
+                    .collect()
+            })
+            .collect();
+        (t, rows)
+    }
+
+    #[test]
+    fn the_mean_shape_over_a_fractional_number_of_cycles_gives_the_roll() {
+        // 3.37 cycles: a plain mean would leak a large share of the swing into w
+        let delta = 0.3f64.to_radians();
+        let (t, rows) = swinging(delta, 146, 400.0, 9.2);
+        let w_tip: Vec<f64> = rows.iter().map(|r| r[11]).collect();
+        let period = fundamental_period(&t, &w_tip).unwrap();
+        assert!((period * 9.2 - 1.0).abs() < 2e-3, "period {period}");
+        let fit = harmonic_means(&t, &rows, TAU / period).unwrap();
+        let mean: Vec<[f64; 2]> = (0..6).map(|j| [fit.mean[j], fit.mean[6 + j]]).collect();
+        let (d, sigma) = roll_from_mean_shape(&mean, &fit.sigma[6..]).unwrap();
+        assert!(
+            (d - delta).abs() < 1e-4_f64.to_radians(),
+            "δ {}°",
+            d.to_degrees()
+        );
+        assert!(sigma.is_finite());
+        let plain: f64 = rows.iter().map(|r| r[11]).sum::<f64>() / rows.len() as f64;
+        assert!(
+            (plain + 600.0 * delta.sin()).abs() > 5.0,
+            "the plain mean leaks: {plain}"
+        );
+    }
+
+    #[test]
+    fn a_straight_mean_shape_with_a_root_offset_has_no_roll_and_a_turned_one_has() {
+        let straight: Vec<[f64; 2]> = (1..=10).map(|k| [30.0 * k as f64, 0.4]).collect();
+        let (d, _) = roll_from_mean_shape(&straight, &[0.01; 10]).unwrap();
+        assert!(d.abs() < 1e-12, "{d}");
+        let turned: Vec<[f64; 2]> = (1..=10)
+            .map(|k| [30.0 * k as f64, 0.4 - 30.0 * k as f64 * 0.001])
+            .collect();
+        let (d, s) = roll_from_mean_shape(&turned, &[0.01; 10]).unwrap();
+        assert!((d - 0.001f64.atan()).abs() < 1e-12, "{d}");
+        // fully correlated errors: σ_δ = Σ|x − x̄|σ / Σ(x − x̄)²
+        assert!(s > 0.0 && s < 0.01 / 30.0, "{s}");
+    }
+
+    #[test]
+    fn fewer_than_two_cycles_give_no_period_and_a_still_signal_none() {
+        let t: Vec<f64> = (0..60).map(|i| i as f64 / 400.0).collect();
+        let v: Vec<f64> = t.iter().map(|&t| (TAU * 9.2 * t).sin()).collect();
+        assert!(fundamental_period(&t, &v).is_none());
+        assert!(fundamental_period(&t, &vec![1.0; 60]).is_none());
+    }
+
+    #[test]
+    fn the_roll_of_an_axis_round_trips_and_wraps() {
+        for r in [-179.0, -3.0, 0.0, 1.2, 90.0, 180.0] {
+            assert!((wrap_deg(roll_of(axis_of_roll(r)) - r)).abs() < 1e-9, "{r}");
+        }
+        assert_eq!(wrap_deg(181.0), -179.0);
+        assert_eq!(wrap_deg(-181.0), 179.0);
+    }
 }

@@ -280,6 +280,25 @@ impl Curve {
     }
 
     /// Stations every `step` px from the root to the detected end (for prediction).
+    /// The same curve from another root: the first point moved there and every arc length
+    /// shifted by the change in the first segment's length. A root moved along the axis (the
+    /// base motion re-projected on a corrected axis) changes every arc length by as much.
+    pub fn rerooted(&self, root: [f64; 2]) -> Curve {
+        let mut c = self.clone();
+        if c.points.len() < 2 {
+            c.points[0] = root;
+            return c;
+        }
+        let seg = |p: [f64; 2]| (c.points[1][0] - p[0]).hypot(c.points[1][1] - p[1]);
+        let shift = seg(root) - seg(self.points[0]);
+        c.points[0] = root;
+        for s in c.s.iter_mut().skip(1) {
+            *s += shift;
+        }
+        c.end_s += shift;
+        c
+    }
+
     pub fn stations(&self, step: f64) -> Vec<[f64; 2]> {
         let n = (self.end_s / step).floor() as usize;
         (0..=n).map(|k| self.at(k as f64 * step)).collect()

@@ -188,6 +188,7 @@ pub fn extract_to_dir(
         "setup": ex.setup,
         "mount": ex.setup.mount_description(),
         "orientation": ex.setup.orientation(opts.hints.gravity),
+        "rest_axis": ex.axis,
         "hints_used": opts.hints.describe(),
         "setup_preview": ex.preview,
         "status_counts": { "ok": count(FrameStatus::Ok), "low_quality": count(FrameStatus::LowQuality), "lost": count(FrameStatus::Lost) },

@@ -164,6 +164,8 @@ pub struct Tracked {
 #[derive(Debug, Clone)]
 pub struct Extraction {
     pub setup: Setup,
+    /// The rest axis used and where it came from.
+    pub axis: axis::AxisReport,
     pub scale: ScaleReport,
     pub fps: f64,
     pub fps_source: String,
@@ -317,10 +319,19 @@ pub fn extract(
             })?
         }
     };
+    let tracked_in = su.clamp.clone();
     let midlines: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();
-    if hinted_axis.is_none() {
+    let axis = if hinted_axis.is_some() {
+        axis::choose_axis(&mut su.clamp, true, false, None, None)
+    } else {
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
-    }
+        let block = axis::block_roll(&midlines, &su.clamp);
+        let l_px = opts.length_mm / scale.mm_per_px;
+        let beam = axis::axis_from_beam(&tracked, &su.clamp, l_px, fps, opts.hints.rest_frames);
+        let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
+        axis::choose_axis(&mut su.clamp, false, horizontal, block, beam)
+    };
+    let tracked = rerooted(tracked, &tracked_in, &su.clamp);
     let measured = measure_frames(&tracked, &su, &scale, opts, fps, shutter_s, kernels.sigma);
     let preview = preview::Preview::assemble(
         su.clone(),
@@ -331,6 +342,7 @@ pub fn extract(
     );
     Ok(Extraction {
         preview,
+        axis,
         setup: su,
         scale,
         fps,
@@ -346,6 +358,28 @@ pub fn extract(
         reacquired_frames: tracked.iter().filter(|t| t.acquired).count(),
         footage_notes: stream_end_note.into_iter().collect(),
     })
+}
+
+/// The curves re-rooted for the final axis: each was tracked from the setup root moved by
+/// the base along the tracking axis's +w, and the base moves along the final one's. With a
+/// block 0.5° askew this moved the root 0.13 px along the beam at 15 px of base motion.
+fn rerooted(
+    mut tracked: Vec<Tracked>,
+    tracked_in: &ClampGeometry,
+    clamp: &ClampGeometry,
+) -> Vec<Tracked> {
+    if clamp.block.is_none() || tracked_in.w_dir == clamp.w_dir {
+        return tracked;
+    }
+    for t in &mut tracked {
+        if let Some(c) = &t.curve {
+            let p = c.points[0];
+            let d = [p[0] - tracked_in.root[0], p[1] - tracked_in.root[1]];
+            let delta = d[0] * tracked_in.w_dir[0] + d[1] * tracked_in.w_dir[1];
+            t.curve = Some(c.rerooted(clamp.root_at(delta)));
+        }
+    }
+    tracked
 }
 
 /// The per-frame outputs of [`measure_frames`], one entry a tracked frame.

@@ -9,6 +9,7 @@ mod footage;
 mod header_mutations;
 mod real_footage;
 mod report_checks;
+mod rest_axis;
 mod setups;
 mod synth;
 mod video;
