@@ -5,7 +5,7 @@
 # bench/video.json, bench/setup.json,
 # bench/calibrate.json and bench/boundaries.json, and draws
 # bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|calibrate|boundaries
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|axis|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -124,6 +124,10 @@ fi
 if want setup; then
 echo "== setup at 1 Mpx, a failure at 1 Mpx, the real fork clips (bench/setup.json)"
 scripts/bench/setup.sh "$work"
+fi
+if want axis; then
+echo "== the rest axis from the beam: rolled, askew and off-centre clamps (bench/axis.json)"
+scripts/bench/axis.sh "$work"
 fi
 if want video; then
 echo "== video formats: decoding alone beside extracting (bench/video.json)"

@@ -73,7 +73,7 @@ pub struct BenchChartsArgs {
 }
 
 /// Draws the speed-against-accuracy charts of the benchmark results beside them, as PNG,
-/// SVG and the plotted numbers: `bench_extract.*` and `bench_solver.*`.
+/// SVG and the plotted numbers: `bench_extract.*`, `bench_solver.*` and `bench_axis.*`.
 pub fn bench_charts(a: BenchChartsArgs) -> anyhow::Result<ExitCode> {
     use crate::report::{figures, plot::write_figure};
     let mut failed = false;
@@ -83,6 +83,7 @@ pub fn bench_charts(a: BenchChartsArgs) -> anyhow::Result<ExitCode> {
             figures::bench_extract as fn(&Path) -> anyhow::Result<_>,
         ),
         ("solver.json", figures::bench_solver),
+        ("axis.json", figures::bench_axis),
     ] {
         let path = a.bench.join(json);
         match draw(&path).and_then(|fig| write_figure(&fig, &a.bench)) {

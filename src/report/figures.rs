@@ -586,6 +586,104 @@ pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
     })
 }
 
+/// The rest axis's benchmark from `bench/axis.json` (scripts/bench/axis.sh): the tip's
+/// transverse error against the roll error, for the beam's axis and the block's on every
+/// scene; and the roll error against the frames the beam's axis was taken from.
+pub fn bench_axis(path: &Path) -> anyhow::Result<Figure> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))?;
+    let (Some(scenes), Some(cuts)) = (v["scenes"].as_array(), v["frames_for_the_axis"].as_array())
+    else {
+        bail!("{}: no scenes or frames_for_the_axis", path.display());
+    };
+    // log axes: an exact roll is drawn at the floor
+    let floor = 1e-5;
+    let point = |e: &serde_json::Value, x: &str, y: &str| -> Option<(f64, f64)> {
+        Some((e[x].as_f64()?.abs().max(floor), e[y].as_f64()?.max(1e-4)))
+    };
+    let mut errors = Vec::new();
+    for (key, name, colour) in [
+        ("beam_axis", "the beam's axis (steady motion)", BLUE),
+        ("block_axis", "the block's axis", ORANGE),
+        ("true_axis", "the true axis, given (drawn at 1e-5°)", GREY),
+    ] {
+        let pts: Vec<_> = scenes
+            .iter()
+            .filter_map(|s| point(&s[key], "roll_error_deg", "tip_w_rms_px"))
+            .collect();
+        errors.push(Series::new(name, Mark::Circle, colour).with_points(pts));
+    }
+    let tip_target = v["targets"]["tip_w_u_px"].as_f64().unwrap_or(0.05);
+    let roll_target = v["targets"]["roll_error_deg"].as_f64().unwrap_or(0.005);
+    errors.push(
+        Series::new(
+            format!("targets: {roll_target}°, {tip_target} px"),
+            Mark::Dashed,
+            GREY,
+        )
+        .with_points(vec![(roll_target, 1e-2), (roll_target, 10.0)]),
+    );
+    errors.push({
+        let mut s = Series::new("", Mark::Dashed, GREY)
+            .with_points(vec![(floor, tip_target), (1.0, tip_target)]);
+        s.legend = false;
+        s
+    });
+    let mut by_frames = Vec::new();
+    for (source, name, colour) in [
+        ("steady_motion", "the beam's axis", BLUE),
+        ("block", "too few cycles: the block's", ORANGE),
+    ] {
+        let pts: Vec<_> = cuts
+            .iter()
+            .filter(|c| c["source"] == source)
+            .filter_map(|c| {
+                Some((
+                    c["frames"].as_f64()?,
+                    c["roll_error_deg"].as_f64()?.abs().max(floor),
+                ))
+            })
+            .collect();
+        by_frames.push(Series::new(name, Mark::Circle, colour).with_points(pts));
+    }
+    let frames: Vec<f64> = cuts.iter().filter_map(|c| c["frames"].as_f64()).collect();
+    let (f0, f1) = frames
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &f| (a.min(f), b.max(f)));
+    by_frames.push(
+        Series::new(format!("target {roll_target}°"), Mark::Dashed, GREY)
+            .with_points(vec![(f0, roll_target), (f1, roll_target)]),
+    );
+    Ok(Figure {
+        name: "bench_axis".into(),
+        caption: "The rest axis on rendered 1024² scenes, the scale given (bench/axis.json)".into(),
+        columns: 2,
+        size: (1500, 640),
+        panels: vec![
+            Panel {
+                title: "tip error against roll error, every scene".into(),
+                x_label: "|roll error| (deg)".into(),
+                y_label: "tip w RMS error (px)".into(),
+                x_log: true,
+                y_log: true,
+                series: errors,
+                legend_lower_right: true,
+                ..Default::default()
+            },
+            Panel {
+                title: "roll error against frames for the axis (askew scene)".into(),
+                x_label: "frames (400 frames/s, 43.5 a cycle)".into(),
+                y_label: "|roll error| (deg)".into(),
+                y_log: true,
+                series: by_frames,
+                ..Default::default()
+            },
+        ],
+    })
+}
+
 /// Solver time against accuracy from `bench/solver.json` (`time_vs_accuracy`), one series
 /// per setting that was varied.
 pub fn bench_solver(path: &Path) -> anyhow::Result<Figure> {
