@@ -308,12 +308,18 @@ pub fn extract(
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
         None => {
-            let mut lens: Vec<f64> = tracked
+            let tips: Vec<(usize, Option<[f64; 2]>)> = tracked
                 .iter()
-                .filter(|t| !t.end_cut)
-                .filter_map(|t| t.curve.as_ref().map(|c| c.end_s))
+                .map(|t| (t.frame, t.curve.as_ref().map(|c| c.at(c.end_s))))
                 .collect();
-            ScaleReport::from_length(opts.length_mm, &mut lens, &path).map_err(|e| match e {
+            let detected: Vec<(f64, f64)> = tracked
+                .iter()
+                .zip(scale::tip_speeds(&tips))
+                .filter(|(t, _)| !t.end_cut)
+                // a frame with no tracked neighbour has no speed: taken last
+                .filter_map(|(t, v)| Some((t.curve.as_ref()?.end_s, v.unwrap_or(f64::INFINITY))))
+                .collect();
+            ScaleReport::from_length(opts.length_mm, &detected, &path).map_err(|e| match e {
                 ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, tracked.len()),
                 e => e,
             })?

@@ -24,30 +24,51 @@ impl ScaleReport {
     }
 
     /// The scale from the beam length `length_mm` and each frame's detected free-end arc
-    /// length, px. The upper quartile is taken: motion blur hides a moving tip and
-    /// shortens detections, while frames near the turning points, where the tip is nearly
-    /// still, are right.
+    /// length with the tip's speed there (px, px/frame). The lengths of the quarter of the
+    /// frames where the tip moved least are taken, their median: a moving tip is smeared
+    /// along its path, and its detected end lies up to 0.4 px beyond the true one at 0.5 g,
+    /// while near the turning points, where the tip is nearly still and sharp, the end lay
+    /// within 0.04 px of it (scripts/bench/axis.sh).
     pub fn from_length(
         length_mm: f64,
-        detected_px: &mut [f64],
+        detected: &[(f64, f64)],
         path: &str,
     ) -> Result<ScaleReport, ExtractError> {
-        if detected_px.is_empty() {
+        if detected.is_empty() {
             return Err(ExtractError::NoCentreline(path.into(), 0));
         }
-        detected_px.sort_by(|a, b| a.total_cmp(b));
-        let upper = detected_px[(3 * detected_px.len()) / 4];
-        let mut dev: Vec<f64> = detected_px.iter().map(|l| (l - upper).abs()).collect();
+        let mut by_speed: Vec<(f64, f64)> = detected.to_vec();
+        by_speed.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let n = (detected.len() / 4).max(8).min(detected.len());
+        let mut lengths: Vec<f64> = by_speed[..n].iter().map(|d| d.0).collect();
+        let length = median(&mut lengths);
+        let mut dev: Vec<f64> = lengths.iter().map(|l| (l - length).abs()).collect();
         let mad = median(&mut dev);
+        let fastest = by_speed[n - 1].1;
         Ok(ScaleReport {
-            mm_per_px: length_mm / upper,
+            mm_per_px: length_mm / length,
             source: format!(
-                "inferred from the beam length {length_mm} mm and the upper-quartile detected length {upper:.2} px"
+                "inferred from the beam length {length_mm} mm and the median detected length {length:.2} px of the {n} frames where the tip moved least (at most {fastest:.2} px a frame)"
             ),
-            spread: Some(1.4826 * mad / upper),
-            frames_used: detected_px.len(),
+            spread: Some(1.4826 * mad / length),
+            frames_used: n,
         })
     }
+}
+
+/// The tip's speed in each frame, px per frame: the change of its position between the
+/// frames either side (one side at the ends, None where the neighbours are not tracked).
+pub fn tip_speeds(tips: &[(usize, Option<[f64; 2]>)]) -> Vec<Option<f64>> {
+    let at = |i: usize| tips.get(i).and_then(|&(f, p)| p.map(|p| (f as f64, p)));
+    (0..tips.len())
+        .map(|i| {
+            let here = at(i)?;
+            let before = i.checked_sub(1).and_then(at).unwrap_or(here);
+            let after = at(i + 1).unwrap_or(here);
+            let ((f0, a), (f1, b)) = (before, after);
+            (f1 > f0).then(|| (b[0] - a[0]).hypot(b[1] - a[1]) / (f1 - f0))
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -55,24 +76,47 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_scale_follows_the_upper_quartile_of_the_detected_lengths() {
-        // about 600 px in most frames, a quarter shortened by blur: the upper quartile
-        // ignores them (sorted, index 75 is the 51st of the long ones, i = 67)
-        let mut lens: Vec<f64> = (0..100)
+    fn the_scale_comes_from_the_frames_where_the_tip_moved_least() {
+        // 600 px where the tip is slow, 0.4 px longer where it is fast (smeared), and a
+        // few frames shortened by blur in between
+        let detected: Vec<(f64, f64)> = (0..100)
             .map(|i| {
-                if i % 4 == 0 {
-                    560.0
+                let speed = (i as f64 * 0.37).sin().abs() * 60.0;
+                let len = if speed < 25.0 {
+                    600.0 + 0.001 * i as f64
                 } else {
-                    600.0 + 0.01 * i as f64
-                }
+                    600.4 - (i % 7) as f64
+                };
+                (len, speed)
             })
             .collect();
-        let s = ScaleReport::from_length(81.5, &mut lens, "x").unwrap();
-        assert!((s.mm_per_px - 81.5 / 600.67).abs() < 1e-9, "{s:?}");
-        assert_eq!(s.frames_used, 100);
+        let s = ScaleReport::from_length(81.5, &detected, "x").unwrap();
+        assert_eq!(s.frames_used, 25);
+        assert!((s.mm_per_px * 600.05 / 81.5 - 1.0).abs() < 1e-4, "{s:?}");
         assert!(matches!(
-            ScaleReport::from_length(81.5, &mut [], "clip.mraw"),
+            ScaleReport::from_length(81.5, &[], "clip.mraw"),
             Err(ExtractError::NoCentreline(p, _)) if p == "clip.mraw"
         ));
+        // fewer than 32 frames: the slowest 8
+        let s = ScaleReport::from_length(81.5, &detected[..10], "x").unwrap();
+        assert_eq!(s.frames_used, 8);
+    }
+
+    #[test]
+    fn the_tip_speed_is_the_change_between_neighbouring_frames() {
+        let tips = vec![
+            (0, Some([0.0, 0.0])),
+            (1, Some([3.0, 4.0])),
+            (2, Some([6.0, 8.0])),
+            (3, None),
+            (5, Some([6.0, 8.0])),
+        ];
+        let v = tip_speeds(&tips);
+        assert_eq!(v[0], Some(5.0));
+        assert_eq!(v[1], Some(5.0));
+        assert_eq!(v[2], Some(5.0));
+        assert_eq!(v[3], None);
+        // no tracked neighbour: no speed
+        assert_eq!(v[4], None);
     }
 }

@@ -108,6 +108,15 @@ fn an_askew_clamp_is_noticed_and_the_beams_steady_motion_gives_the_axis() {
         acc.tip_rotation_rms_deg < reference.tip_rotation_rms_deg + 0.05,
         "{acc:?}"
     );
+    // the scale inferred from the length, from the frames where the tip moved least
+    let opts = ExtractOptions {
+        length_mm: scene.beam.length_mm,
+        ..Default::default()
+    };
+    let inferred = extract(footage::open(&footage).unwrap(), &opts, |_, _| {}).unwrap();
+    let scale_error = inferred.scale.mm_per_px / MM_PER_PX - 1.0;
+    eprintln!("scale {scale_error:+.2e}: {}", inferred.scale.source);
+    assert!(scale_error.abs() < 3e-4, "scale {scale_error:+e}");
     // the same footage said to lie horizontal (gravity to the image's left): gravity would
     // bend such a beam, so its mean shape is not its axis, and the block's is kept
     let hints = Hints {
