@@ -235,15 +235,13 @@ pub struct Calibration {
 
 /// Stage 1 of a calibration: responses at successive η estimates, from the peak's
 /// near-1/η scaling refined by a secant in log–log, until the model's peak is within
-/// `peak_tolerance` of the measured one.
+/// `peak_tolerance` of the measured one. That η is biased high (no run of a sweep sits on
+/// the model's peak): it is only the first estimate, the branch the runs are assigned to
+/// and the centre of the first bracket.
 struct PeakEstimates {
-    /// (η, the model's peak w_d) of every response solved.
-    history: Vec<(f64, f64)>,
     /// The last response solved (at `eta`).
     response: ModelResponse,
     eta: f64,
-    /// d ln(peak) / d ln η from the last two responses (−1 with one).
-    slope: f64,
 }
 
 fn estimate_from_peak(
@@ -300,54 +298,10 @@ fn estimate_from_peak(
         };
         eta = (eta * ratio.powf(-1.0 / slope)).clamp(settings.eta_min, settings.eta_max);
     }
-    let n = history.len();
-    let slope = if n >= 2 {
-        let (a, b) = (history[n - 2], history[n - 1]);
-        (b.1.ln() - a.1.ln()) / (b.0.ln() - a.0.ln())
-    } else {
-        -1.0
-    };
     Ok(PeakEstimates {
         response: first.expect("at least one response"),
-        history,
         eta,
-        slope,
     })
-}
-
-/// The `peak` objective's result: η where the model's peak equals the measured one (the
-/// last estimate, refined by the secant), σ from the measured spread through the slope.
-fn peak_calibration(
-    est: &PeakEstimates,
-    m: &MeasuredPoint,
-    a_z: f64,
-    settings: &CalibrationSettings,
-) -> Calibration {
-    let (e_last, p_last) = est.history[est.history.len() - 1];
-    let eta = e_last * (p_last / m.w_d).powf(-1.0 / est.slope);
-    Calibration {
-        eta_d: eta,
-        eta_d_sigma: eta * (m.w_sigma / m.w_d) / est.slope.abs(),
-        objective: Objective::Peak,
-        objective_value: ((p_last - m.w_d) / m.w_sigma).powi(2),
-        reduced_chi2: None,
-        model: settings.model,
-        a_z,
-        eta_first_estimate: settings.eta_prior,
-        peak_run: m.run.clone(),
-        assignments: Vec::new(),
-        profile: est
-            .history
-            .iter()
-            .map(|&(e, p)| ObjectivePoint {
-                eta_d: e,
-                value: ((p - m.w_d) / m.w_sigma).powi(2),
-            })
-            .collect(),
-        tables: Vec::new(),
-        seconds: 0.0,
-        stages: Vec::new(),
-    }
 }
 
 /// Stage 2: every run assigned to the branch it lies on (the stable orbit at its frequency
@@ -459,32 +413,59 @@ pub fn calibrate(
         &mut stages,
         &mut progress,
     )?;
-    if settings.objective == Objective::Peak {
-        let mut cal = peak_calibration(&est, &points[peak], a_z, settings);
-        cal.seconds = started.elapsed().as_secs_f64();
-        cal.stages = stages;
-        return Ok((cal, est.response));
-    }
     let branch = est
         .response
         .branch
         .as_ref()
         .expect("solved responses keep their branch");
-    progress("assigning runs to branches and continuing each in eta_d");
-    let t = std::time::Instant::now();
-    let bracket = (
-        (est.eta / settings.bracket_factor).max(settings.eta_min),
-        (est.eta * settings.bracket_factor).min(settings.eta_max),
-    );
+    // `peak` compares the model with the peak run alone, at its own frequency: the model's
+    // own peak lies above every run of a real sweep, and matching it to the largest
+    // measured value put η_d 12 % high on independently rendered sweeps.
+    let (runs, peak_index) = match settings.objective {
+        Objective::Peak => (vec![points[peak].clone()], 0),
+        Objective::Curve => (points.clone(), peak),
+    };
     let model = settings.model.build(groups);
-    let per_run = eta_tables(&model, branch, groups, a_z, est.eta, &points, bracket);
-    stages.push((
-        "eta continuation of every run".to_string(),
-        t.elapsed().as_secs_f64(),
-    ));
-    let (assignments, tables): (Vec<_>, Vec<_>) = per_run.into_iter().unzip();
-    // Stage 3: the objective minimised over the bracket, σ from its profile.
-    let fit = objective::fit_over_bracket(settings.objective, &tables, &points, peak, bracket)?;
+    let mut factor = settings.bracket_factor;
+    let (fit, tables, assignments): (objective::BracketFit, Vec<EtaTable>, Vec<Assignment>) = loop {
+        let bracket = (
+            (est.eta / factor).max(settings.eta_min),
+            (est.eta * factor).min(settings.eta_max),
+        );
+        progress(&format!(
+            "continuing each run's orbit in eta_d over [{:.5}, {:.5}]",
+            bracket.0, bracket.1
+        ));
+        let t = std::time::Instant::now();
+        let per_run = eta_tables(&model, branch, groups, a_z, est.eta, &runs, bracket);
+        stages.push((
+            format!("eta continuation over [{:.5}, {:.5}]", bracket.0, bracket.1),
+            t.elapsed().as_secs_f64(),
+        ));
+        let (assignments, tables): (Vec<_>, Vec<_>) = per_run.into_iter().unzip();
+        // Stage 3: the objective minimised over the bracket, σ from its profile.
+        let fit =
+            objective::fit_over_bracket(settings.objective, &tables, &runs, peak_index, bracket)?;
+        if !fit.at_edge {
+            break (fit, tables, assignments);
+        }
+        let at_bounds = bracket.0 <= settings.eta_min || bracket.1 >= settings.eta_max;
+        if at_bounds {
+            anyhow::bail!(
+                "the best eta_d ({:.5}) lies at the physical bound of [{}, {}]: the model cannot match the measured {}; the runs furthest from it: {} (is the level, the beam or the frequency right?)",
+                fit.eta,
+                settings.eta_min,
+                settings.eta_max,
+                match settings.objective {
+                    Objective::Peak => "peak",
+                    Objective::Curve => "response",
+                },
+                objective::worst_runs(&tables, &runs, fit.eta, 3)
+            );
+        }
+        // widen on a log scale: the bracket's log-width doubles
+        factor *= factor;
+    };
     let cal = Calibration {
         eta_d: fit.eta,
         eta_d_sigma: fit.sigma,

@@ -1,7 +1,7 @@
 //! The calibration's objectives over η_d, from each run's η table: `peak` matches the
-//! largest measured w_d at its run's frequency, `curve` is the weighted least squares of
-//! every run's w_d and u_d. [`fit_over_bracket`] minimises one over a bracket and takes
-//! the uncertainty from its profile.
+//! largest measured w_d with the model at that run's own frequency, on its branch; `curve`
+//! is the weighted least squares of every run's w_d and u_d. [`fit_over_bracket`]
+//! minimises one over a bracket and takes the uncertainty from its profile.
 
 use super::{EtaTable, Objective};
 use crate::experiment::frf::FrfRow;
@@ -86,11 +86,15 @@ pub struct BracketFit {
     pub sigma: f64,
     /// The objective at 81 values of η over the bracket.
     pub profile: Vec<ObjectivePoint>,
+    /// The minimum lies at the bracket's edge: the bracket must grow.
+    pub at_edge: bool,
 }
 
-/// Minimises the objective over `bracket` (in log η, golden section); σ is where the
+/// Minimises the objective over `bracket` (in log η: the lowest of 81 points, refined by
+/// golden section); σ is where the
 /// objective rises by Δχ² = 1 (inflated by the reduced χ² for `curve` where the fit is
-/// worse than the spread says), either side. A minimum at the bracket's edge is an error.
+/// worse than the spread says), either side. A minimum at the bracket's edge is flagged
+/// (`at_edge`): the caller widens the bracket.
 pub fn fit_over_bracket(
     objective: Objective,
     tables: &[EtaTable],
@@ -100,20 +104,25 @@ pub fn fit_over_bracket(
 ) -> anyhow::Result<BracketFit> {
     let (lo, hi) = bracket;
     let obj = |eta: f64| objective_value(objective, tables, points, peak, eta);
-    let x = golden_section_min(|x| obj(x.exp()), lo.ln(), hi.ln(), 80);
+    let grid = |i: usize| (lo.ln() + (hi.ln() - lo.ln()) * i as f64 / 80.0).exp();
+    let profile: Vec<ObjectivePoint> = (0..=80)
+        .map(|i| ObjectivePoint {
+            eta_d: grid(i),
+            value: obj(grid(i)),
+        })
+        .collect();
+    // The profile's lowest point, refined by golden section between its neighbours: the
+    // objective is flat past the η where a run's branch stops reaching its frequency (its
+    // table is clamped there), and a golden section over the whole bracket followed such a
+    // plateau to the bracket's edge.
+    let i = (0..profile.len())
+        .min_by(|&a, &b| profile[a].value.total_cmp(&profile[b].value))
+        .unwrap_or(40);
+    let (a, b) = (grid(i.saturating_sub(1)), grid((i + 1).min(80)));
+    let x = golden_section_min(|x| obj(x.exp()), a.ln(), b.ln(), 60);
     let eta = x.exp();
     let best = obj(eta);
-    let at_edge = (eta / lo).ln().abs() < 0.01 || (eta / hi).ln().abs() < 0.01;
-    if at_edge {
-        anyhow::bail!(
-            "the best eta_d ({eta:.5}) lies at the edge of the bracket [{lo:.5}, {hi:.5}]: \
-             the model cannot match the measured {} (is the level or the beam right?)",
-            match objective {
-                Objective::Peak => "peak",
-                Objective::Curve => "response",
-            }
-        );
-    }
+    let at_edge = i == 0 || i == 80;
     let dof = match objective {
         Objective::Peak => 1.0,
         Objective::Curve => (2 * points.len()).saturating_sub(1).max(1) as f64,
@@ -124,15 +133,6 @@ pub fn fit_over_bracket(
     } else {
         1.0
     };
-    let profile: Vec<ObjectivePoint> = (0..=80)
-        .map(|i| {
-            let e = (lo.ln() + (hi.ln() - lo.ln()) * i as f64 / 80.0).exp();
-            ObjectivePoint {
-                eta_d: e,
-                value: obj(e),
-            }
-        })
-        .collect();
     // the first η either side where the objective rises by `inflate`
     let cross = |dir: f64| {
         let mut step = 1e-4;
@@ -169,5 +169,29 @@ pub fn fit_over_bracket(
         reduced_chi2: reduced,
         sigma,
         profile,
+        at_edge,
     })
+}
+
+/// The runs whose model values are furthest from the measured ones at `eta`, worst first,
+/// as "run (w_d measured vs model)": what an error at the bounds names.
+pub fn worst_runs(tables: &[EtaTable], points: &[MeasuredPoint], eta: f64, n: usize) -> String {
+    let mut misfit: Vec<(f64, String)> = points
+        .iter()
+        .zip(tables)
+        .filter_map(|(m, t)| {
+            let v = t.at(eta)?;
+            Some((
+                ((v[0] - m.w_d) / m.w_sigma).abs(),
+                format!("{} (w_d {:.4} measured, {:.4} model)", m.run, m.w_d, v[0]),
+            ))
+        })
+        .collect();
+    misfit.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let names: Vec<String> = misfit.into_iter().take(n).map(|m| m.1).collect();
+    if names.is_empty() {
+        "no run has a stable model orbit there".into()
+    } else {
+        names.join("; ")
+    }
 }

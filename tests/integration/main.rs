@@ -3,6 +3,7 @@
 //! plus the end-to-end experiment.
 
 mod boundaries;
+mod calibrate;
 mod experiment;
 mod extract;
 mod footage;

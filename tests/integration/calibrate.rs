@@ -1,0 +1,131 @@
+//! Calibration against runs computed from the model itself, so the truth is exact and the
+//! objective alone is tested: a sweep none of whose runs sits on the resonance peak, as in
+//! every real sweep. Matching the model's peak to the largest measured run put η_d 12 %
+//! high on independently rendered sweeps; each run compared at its own frequency does not.
+
+use beamscope::calibrate::{calibrate, CalibrationSettings, ModelSpec, Objective};
+use beamscope::experiment::frf::{FrfRow, RunStatus};
+use beamscope_model::continuation::{
+    balanced_orbits_crossing, continue_branch, ContinuationSettings, OrbitMethod, Silent,
+};
+use beamscope_model::orbit::Parameter;
+use beamscope_model::quadrature::QuadratureOrder;
+use beamscope_model::{BeamGroups, ExactModel, Excitation, ModelKind};
+
+const TRUE_ETA: f64 = 0.0037;
+
+/// The 0.2 g up-sweep at `freqs` (Hz), each run's peaks the model's with 0.1 % spreads.
+fn model_sweep(freqs: &[f64]) -> (BeamGroups, f64, Vec<FrfRow>) {
+    let g = BeamGroups::reference();
+    let model = ExactModel::new(g, 4, QuadratureOrder::for_modes(4));
+    let a_z = g.a_z_from_rms_g(0.2);
+    let (w0, w1) = (g.omega_from_hz(8.4), g.omega_from_hz(10.4));
+    let exc = Excitation {
+        a_z,
+        eta_d: TRUE_ETA,
+        omega: w0,
+    };
+    let mut s = ContinuationSettings::frequency_sweep(w0, w1);
+    s.method = OrbitMethod::harmonic_balance();
+    let branch = continue_branch(&model, &exc, &s, None, &mut Silent).unwrap();
+    let rows = freqs
+        .iter()
+        .map(|&f| {
+            let orbits =
+                balanced_orbits_crossing(&model, &branch, g.omega_from_hz(f), Parameter::Omega);
+            // the up-sweep's branch: the first stable orbit met from below
+            let o = orbits.iter().find(|o| o.stable()).expect("a stable orbit");
+            FrfRow {
+                level: "0.2g".into(),
+                base_rms_g: 0.2,
+                run: format!("0.2g/f{:05.0}mHz_up", f * 1e3),
+                footage: String::new(),
+                f_hz: f,
+                f_measured_hz: Some(f),
+                sweep: Some("up".into()),
+                status: RunStatus::Ok,
+                note: String::new(),
+                cycles_steady: Some(8),
+                frames_ok: None,
+                frames_low_quality: None,
+                frames_lost: None,
+                mm_per_px: None,
+                w_d_peak: Some(o.peaks.w_d),
+                w_d_spread: Some(1e-3 * o.peaks.w_d),
+                u_d_peak: Some(o.peaks.u_d),
+                u_d_spread: Some(1e-3 * o.peaks.u_d.abs()),
+                rot_peak_deg: Some(o.peaks.rotation_deg),
+                rot_spread_deg: None,
+                branch: None,
+                w_d_model: None,
+                u_d_model: None,
+                rot_model_deg: None,
+            }
+        })
+        .collect();
+    (g, a_z, rows)
+}
+
+#[test]
+fn a_sweep_that_misses_the_peak_calibrates_without_bias() {
+    // the resonance peak lies near 9.33 Hz; the nearest run is 9.24 Hz
+    let freqs = [8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0];
+    let (g, a_z, rows) = model_sweep(&freqs);
+    let settings = |objective| CalibrationSettings {
+        objective,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        ..Default::default()
+    };
+    let (peak, _) = calibrate(g, a_z, &rows, &settings(Objective::Peak), |_| {}).unwrap();
+    let (curve, _) = calibrate(g, a_z, &rows, &settings(Objective::Curve), |_| {}).unwrap();
+    eprintln!(
+        "first estimate {:.5}, peak {:.5} ± {:.5}, curve {:.5} ± {:.5}",
+        peak.eta_first_estimate, peak.eta_d, peak.eta_d_sigma, curve.eta_d, curve.eta_d_sigma
+    );
+    // the model's peak matched to the largest run: biased high, the old `peak` result
+    assert!(
+        peak.eta_first_estimate > 1.05 * TRUE_ETA,
+        "the case no longer shows the bias: {}",
+        peak.eta_first_estimate
+    );
+    for (name, c) in [("peak", &peak), ("curve", &curve)] {
+        let err = c.eta_d / TRUE_ETA - 1.0;
+        assert!(err.abs() < 0.005, "{name}: eta_d {} ({err:+.4})", c.eta_d);
+        assert!(
+            c.eta_d_sigma > 0.0 && c.eta_d_sigma < 0.05 * TRUE_ETA,
+            "{name}: σ {}",
+            c.eta_d_sigma
+        );
+    }
+    assert_eq!(peak.peak_run, "0.2g/f09240mHz_up");
+}
+
+#[test]
+fn a_narrow_first_bracket_grows_until_the_minimum_is_inside() {
+    // a first estimate far off (a prior of 0.05 and a bracket of ±2 %): the bracket must
+    // grow on a log scale to reach the truth
+    let (g, a_z, rows) = model_sweep(&[8.9, 9.1, 9.24, 9.6, 10.0]);
+    let settings = CalibrationSettings {
+        objective: Objective::Curve,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        bracket_factor: 1.02,
+        peak_tolerance: 0.5,
+        eta_prior: 0.005,
+        ..Default::default()
+    };
+    let (cal, _) = calibrate(g, a_z, &rows, &settings, |_| {}).unwrap();
+    let err = cal.eta_d / TRUE_ETA - 1.0;
+    assert!(err.abs() < 0.005, "eta_d {} ({err:+.4})", cal.eta_d);
+    let continued = cal
+        .stages
+        .iter()
+        .filter(|(s, _)| s.starts_with("eta continuation"))
+        .count();
+    assert!(continued >= 2, "the bracket never grew: {:?}", cal.stages);
+}
