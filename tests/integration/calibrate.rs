@@ -82,7 +82,7 @@ fn a_sweep_that_misses_the_peak_calibrates_without_bias() {
     let (peak, _) = calibrate(g, a_z, &rows, &settings(Objective::Peak), |_| {}).unwrap();
     let (curve, _) = calibrate(g, a_z, &rows, &settings(Objective::Curve), |_| {}).unwrap();
     eprintln!(
-        "first estimate {:.5}, peak {:.5} ± {:.5}, curve {:.5} ± {:.5}",
+        "first estimate {:.6}, peak {:.6} ± {:.6}, curve {:.6} ± {:.6}",
         peak.eta_first_estimate, peak.eta_d, peak.eta_d_sigma, curve.eta_d, curve.eta_d_sigma
     );
     // the model's peak matched to the largest run: biased high, the old `peak` result
