@@ -231,6 +231,34 @@ pub struct Calibration {
     pub tables: Vec<EtaTable>,
     pub seconds: f64,
     pub stages: Vec<(String, f64)>,
+    /// What makes η_d here less certain than its σ alone says.
+    #[serde(default)]
+    pub warnings: Vec<String>,
+}
+
+/// A σ above this share of η_d is a flat profile: the runs hardly depend on η_d.
+const FLAT_PROFILE: f64 = 0.25;
+
+/// The calibration's warnings: a flat profile, and runs all on one side of the model's
+/// resonance (their amplitudes then trade η_d against the natural frequency).
+fn warnings(eta: f64, sigma: f64, points: &[MeasuredPoint], f_peak_hz: Option<f64>) -> Vec<String> {
+    let mut out = Vec::new();
+    if !(sigma.is_finite() && sigma < FLAT_PROFILE * eta) {
+        out.push(format!(
+            "eta_d is poorly determined: the objective's profile is flat (sigma {sigma:.5}, {:.0} % of eta_d); the measured amplitudes hardly depend on eta_d here (near the peak at high levels the tip bends back): use --objective curve, or fit at a lower level",
+            100.0 * sigma / eta
+        ));
+    }
+    if let Some(fp) = f_peak_hz {
+        let below = points.iter().filter(|p| p.f_hz < fp).count();
+        if below == 0 || below == points.len() {
+            out.push(format!(
+                "every run lies {} the model's resonance peak ({fp:.3} Hz): such a level does not separate damping from a shifted natural frequency",
+                if below == 0 { "above" } else { "below" }
+            ));
+        }
+    }
+    out
 }
 
 /// Stage 1 of a calibration: responses at successive η estimates, from the peak's
@@ -481,6 +509,12 @@ pub fn calibrate(
         tables,
         seconds: started.elapsed().as_secs_f64(),
         stages,
+        warnings: warnings(
+            fit.eta,
+            fit.sigma,
+            &points,
+            est.response.peak().map(|p| p.f_hz),
+        ),
     };
     Ok((cal, est.response))
 }

@@ -78,6 +78,9 @@ pub fn calibrate_manifest(
         file.calibration.seconds,
         results.calibration_json().display()
     );
+    for w in &file.calibration.warnings {
+        eprintln!("beamscope calibrate: warning: level {}: {w}", file.level);
+    }
     for v in &file.validation {
         eprintln!(
             "  {}: peak w_d measured {:.4} at {} Hz, model {:.4} ({:+.2} %); RMS w_d {:.4}; model from {}",

@@ -386,6 +386,9 @@ of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RM
         esc(&c.model.kind.to_string()),
         c.model.n_modes,
     );
+    for w in &c.calibration.warnings {
+        let _ = writeln!(h, "<p class=\"warn\"><b>Warning:</b> {}</p>", esc(w));
+    }
     match &c.model_choice {
         Some(choice) => {
             let _ = writeln!(

@@ -129,3 +129,28 @@ fn a_narrow_first_bracket_grows_until_the_minimum_is_inside() {
         .count();
     assert!(continued >= 2, "the bracket never grew: {:?}", cal.stages);
 }
+
+#[test]
+fn runs_all_below_the_resonance_are_warned_of() {
+    let (g, a_z, rows) = model_sweep(&[8.6, 8.9, 9.05, 9.15]);
+    let settings = CalibrationSettings {
+        objective: Objective::Curve,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        ..Default::default()
+    };
+    let (cal, _) = calibrate(g, a_z, &rows, &settings, |_| {}).unwrap();
+    assert!(
+        cal.warnings
+            .iter()
+            .any(|w| w.contains("below the model's resonance peak")),
+        "{:?}",
+        cal.warnings
+    );
+    // the sweep that straddles the peak has no such warning
+    let (g, a_z, rows) = model_sweep(&[8.9, 9.15, 9.24, 9.6, 10.0]);
+    let (cal, _) = calibrate(g, a_z, &rows, &settings, |_| {}).unwrap();
+    assert!(cal.warnings.is_empty(), "{:?}", cal.warnings);
+}
