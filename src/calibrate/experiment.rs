@@ -50,7 +50,7 @@ impl Default for CalibrationRequest {
     fn default() -> Self {
         CalibrationRequest {
             level: None,
-            objective: Objective::Peak,
+            objective: Objective::Auto,
             model: ModelChoice::Auto,
             modes: 6,
             model_tolerance: ChoiceSettings::default().tolerance,

@@ -45,8 +45,24 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Objective {
+    /// `curve` where the level has five or more usable runs, else `peak`.
+    Auto,
+    /// The largest measured w_d, with the model at that run's own frequency (the paper's
+    /// procedure).
     Peak,
+    /// Every run's w_d and u_d, weighted by their cycle-to-cycle spread.
     Curve,
+}
+
+impl Objective {
+    /// The objective used for a level with `usable_runs` runs.
+    pub fn resolve(self, usable_runs: usize) -> Objective {
+        match self {
+            Objective::Auto if usable_runs >= 5 => Objective::Curve,
+            Objective::Auto => Objective::Peak,
+            o => o,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
@@ -97,7 +113,7 @@ pub struct CalibrationSettings {
 impl Default for CalibrationSettings {
     fn default() -> Self {
         CalibrationSettings {
-            objective: Objective::Peak,
+            objective: Objective::Auto,
             model: ModelSpec {
                 kind: ModelKind::Exact,
                 n_modes: 6,
@@ -419,6 +435,7 @@ pub fn calibrate(
             points.len()
         );
     }
+    let objective = settings.objective.resolve(points.len());
     let peak = (0..points.len())
         .max_by(|&a, &b| points[a].w_d.total_cmp(&points[b].w_d))
         .unwrap();
@@ -449,9 +466,9 @@ pub fn calibrate(
     // `peak` compares the model with the peak run alone, at its own frequency: the model's
     // own peak lies above every run of a real sweep, and matching it to the largest
     // measured value put η_d 12 % high on independently rendered sweeps.
-    let (runs, peak_index) = match settings.objective {
+    let (runs, peak_index) = match objective {
         Objective::Peak => (vec![points[peak].clone()], 0),
-        Objective::Curve => (points.clone(), peak),
+        Objective::Curve | Objective::Auto => (points.clone(), peak),
     };
     let model = settings.model.build(groups);
     let mut factor = settings.bracket_factor;
@@ -472,8 +489,7 @@ pub fn calibrate(
         ));
         let (assignments, tables): (Vec<_>, Vec<_>) = per_run.into_iter().unzip();
         // Stage 3: the objective minimised over the bracket, σ from its profile.
-        let fit =
-            objective::fit_over_bracket(settings.objective, &tables, &runs, peak_index, bracket)?;
+        let fit = objective::fit_over_bracket(objective, &tables, &runs, peak_index, bracket)?;
         if !fit.at_edge {
             break (fit, tables, assignments);
         }
@@ -484,9 +500,9 @@ pub fn calibrate(
                 fit.eta,
                 settings.eta_min,
                 settings.eta_max,
-                match settings.objective {
+                match objective {
                     Objective::Peak => "peak",
-                    Objective::Curve => "response",
+                    Objective::Curve | Objective::Auto => "response",
                 },
                 objective::worst_runs(&tables, &runs, fit.eta, 3)
             );
@@ -497,9 +513,9 @@ pub fn calibrate(
     let cal = Calibration {
         eta_d: fit.eta,
         eta_d_sigma: fit.sigma,
-        objective: settings.objective,
+        objective,
         objective_value: fit.best,
-        reduced_chi2: (settings.objective == Objective::Curve).then_some(fit.reduced_chi2),
+        reduced_chi2: (objective != Objective::Peak).then_some(fit.reduced_chi2),
         model: settings.model,
         a_z,
         eta_first_estimate: est.eta,

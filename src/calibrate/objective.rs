@@ -62,7 +62,8 @@ pub fn objective_value(
             let v = tables[peak].at(eta).map_or(f64::INFINITY, |v| v[0]);
             ((v - m.w_d) / m.w_sigma).powi(2)
         }
-        Objective::Curve => points
+        // `auto` is resolved before; taken as `curve` should it arrive here
+        Objective::Curve | Objective::Auto => points
             .iter()
             .zip(tables)
             .map(|(m, t)| match t.at(eta) {
@@ -125,10 +126,10 @@ pub fn fit_over_bracket(
     let at_edge = i == 0 || i == 80;
     let dof = match objective {
         Objective::Peak => 1.0,
-        Objective::Curve => (2 * points.len()).saturating_sub(1).max(1) as f64,
+        Objective::Curve | Objective::Auto => (2 * points.len()).saturating_sub(1).max(1) as f64,
     };
     let reduced = best / dof;
-    let inflate = if objective == Objective::Curve {
+    let inflate = if objective != Objective::Peak {
         reduced.max(1.0)
     } else {
         1.0

@@ -25,9 +25,10 @@ pub struct CalibrateArgs {
     /// The level to fit (default: the lowest base acceleration).
     #[arg(short, long)]
     pub level: Option<String>,
-    /// What the fit matches: the largest measured w_d at its run's frequency (the paper's
-    /// procedure), or every run's w_d and u_d weighted by their spread.
-    #[arg(long, value_enum, default_value_t = Objective::Peak)]
+    /// What the fit matches: every run's w_d and u_d weighted by their spread (`curve`, the
+    /// default from five usable runs), or the largest measured w_d at its run's frequency
+    /// (`peak`, the paper's procedure).
+    #[arg(long, value_enum, default_value_t = Objective::Auto)]
     pub objective: Objective,
     /// The model: chosen from the data, or the one named.
     #[arg(short, long, value_enum, default_value_t = ModelChoice::Auto)]
@@ -53,6 +54,24 @@ impl CalibrateArgs {
     }
 }
 
+/// A value printed to two significant digits.
+struct Sig2(f64);
+
+impl std::fmt::Display for Sig2 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if !v.is_finite() || v == 0.0 {
+            return write!(f, "{v}");
+        }
+        let digits = (1 - v.abs().log10().floor() as i32).max(0) as usize;
+        if digits > 6 {
+            write!(f, "{v:.1e}")
+        } else {
+            write!(f, "{v:.digits$}")
+        }
+    }
+}
+
 /// Calibrates, with a spinner, and prints the result and its validation.
 pub fn calibrate_manifest(
     manifest: &Manifest,
@@ -69,10 +88,11 @@ pub fn calibrate_manifest(
     bar.finish_and_clear();
     let file = file?;
     eprintln!(
-        "beamscope calibrate: level {}: eta_d = {:.5} ± {:.5} ({:?} objective, {}, {:.1} s) -> {}",
+        "beamscope calibrate: level {}: eta_d = {:.5} ± {} ({:?} objective, {}, {:.1} s) -> {}",
         file.level,
         file.eta_d,
-        file.eta_d_sigma,
+        // two significant digits: on rendered data σ is far below the fifth decimal
+        Sig2(file.eta_d_sigma),
         file.objective,
         file.model.name(),
         file.calibration.seconds,

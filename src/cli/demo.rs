@@ -74,7 +74,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         out: a.out.clone(),
         method: Method::Auto,
         level: None,
-        objective: Objective::Peak,
+        objective: Objective::Auto,
         no_overlays: a.no_overlays,
         model: ModelChoice::Auto,
         modes: 6,

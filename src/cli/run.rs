@@ -27,7 +27,7 @@ pub struct RunArgs {
     #[arg(short, long)]
     pub level: Option<String>,
     /// What the fit matches (see `beamscope calibrate --help`).
-    #[arg(long, value_enum, default_value_t = Objective::Peak)]
+    #[arg(long, value_enum, default_value_t = Objective::Auto)]
     pub objective: Objective,
     /// Leave out the overlay videos.
     #[arg(long)]
