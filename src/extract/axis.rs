@@ -370,11 +370,13 @@ pub fn axis_from_beam(
     l_px: f64,
     fps: f64,
     rest_frames: Option<[usize; 2]>,
-) -> Option<BeamAxis> {
+) -> Result<BeamAxis, String> {
     let frames: Vec<(&Tracked, &Curve)> = tracked
         .iter()
         .filter_map(|t| t.curve.as_ref().map(|c| (t, c)))
-        .filter(|(t, c)| !t.end_cut && c.end_s >= 0.9 * l_px)
+        // a line cut by the region of interest still gives its stations, where it is long
+        // enough; the last 10 % may be extrapolated along its end
+        .filter(|(_, c)| c.end_s >= 0.9 * l_px)
         .collect();
     if let Some([a, b]) = rest_frames {
         let shapes: Vec<Vec<[f64; 2]>> = frames
@@ -383,11 +385,14 @@ pub fn axis_from_beam(
             .map(|(_, c)| stations_of(c, clamp, l_px))
             .collect();
         if shapes.len() < 2 {
-            return None;
+            return Err(format!(
+                "fewer than two of the rest frames {a}..{b} were tracked to 90 % of the length"
+            ));
         }
         let (mean, sigma) = rest_mean(&shapes);
-        let (delta_rad, sigma_rad) = roll_from_mean_shape(&mean, &sigma)?;
-        return Some(BeamAxis {
+        let (delta_rad, sigma_rad) = roll_from_mean_shape(&mean, &sigma)
+            .ok_or("the rest frames' mean shape gave no line")?;
+        return Ok(BeamAxis {
             source: AxisSource::RestFrames,
             delta_rad,
             sigma_rad,
@@ -403,12 +408,33 @@ pub fn axis_from_beam(
         .collect();
     let tip_w: Vec<f64> = shapes.iter().map(|s| s[AXIS_STATIONS - 1][1]).collect();
     if t.len() < 8 {
-        return None;
+        return Err(format!(
+            "{} frames tracked to 90 % of the length: too few for the beam's mean shape",
+            t.len()
+        ));
     }
-    let period = fundamental_period(&t, &tip_w)?;
+    let mut sorted = tip_w.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let range = sorted[sorted.len() * 98 / 100] - sorted[sorted.len() * 2 / 100];
+    if range < 0.4 {
+        return Err(format!(
+            "the tip is still (its 2-98 % range is {range:.2} px): no cycles to average"
+        ));
+    }
+    let period = fundamental_period(&t, &tip_w).ok_or(
+        "the tip crosses its mean upwards fewer than three times (under about 2.5 cycles)",
+    )?;
+    if period * fps < 4.0 {
+        return Err(format!(
+            "no motion resolved: the tip's crossings come every {:.1} frames (noise, or a motion faster than the frame rate)",
+            period * fps
+        ));
+    }
     let cycles = (t[t.len() - 1] - t[0]) / period;
     if cycles < 2.0 {
-        return None;
+        return Err(format!(
+            "the record spans {cycles:.2} cycles, fewer than two"
+        ));
     }
     // columns: x then w of every station
     let series: Vec<Vec<f64>> = shapes
@@ -420,10 +446,12 @@ pub fn axis_from_beam(
                 .collect()
         })
         .collect();
-    let fit = harmonic_means(&t, &series, std::f64::consts::TAU / period)?;
+    let fit = harmonic_means(&t, &series, std::f64::consts::TAU / period)
+        .ok_or("too few frames a cycle for the harmonic fit")?;
     let k = AXIS_STATIONS;
     let mean: Vec<[f64; 2]> = (0..k).map(|j| [fit.mean[j], fit.mean[k + j]]).collect();
-    let (delta_rad, sigma_rad) = roll_from_mean_shape(&mean, &fit.sigma[k..])?;
+    let (delta_rad, sigma_rad) =
+        roll_from_mean_shape(&mean, &fit.sigma[k..]).ok_or("the mean shape gave no line")?;
     // the tip's second harmonic in w once the roll's share of x's is taken out
     let tan = delta_rad.tan();
     let (x2, w2, w1) = (
@@ -432,7 +460,7 @@ pub fn axis_from_beam(
         fit.first[2 * k - 1],
     );
     let residual = [w2[0] + tan * x2[0], w2[1] + tan * x2[1]];
-    Some(BeamAxis {
+    Ok(BeamAxis {
         source: AxisSource::SteadyMotion,
         delta_rad,
         sigma_rad,
@@ -479,7 +507,7 @@ pub fn choose_axis(
     hinted: bool,
     horizontal: bool,
     block: Option<(f64, f64)>,
-    beam: Option<BeamAxis>,
+    beam: Result<BeamAxis, String>,
 ) -> AxisReport {
     let mut report = AxisReport {
         source: if hinted {
@@ -492,8 +520,8 @@ pub fn choose_axis(
         roll_deg: clamp.roll_deg,
         sigma_deg: block.map(|b| b.1),
         frames_used: 0,
-        cycles: beam.and_then(|b| b.cycles),
-        asymmetry: beam.and_then(|b| b.asymmetry),
+        cycles: beam.as_ref().ok().and_then(|b| b.cycles),
+        asymmetry: beam.as_ref().ok().and_then(|b| b.asymmetry),
         block_roll_deg: block.map(|b| b.0),
         block_sigma_deg: block.map(|b| b.1),
         beam_minus_block_deg: None,
@@ -505,13 +533,17 @@ pub fn choose_axis(
         report.note = "the axis given (--axis)".into();
         return report;
     }
-    let Some(beam) = beam else {
-        report.note = if horizontal {
-            "a horizontal beam: gravity bends it, so its own shape does not give the axis".into()
-        } else {
-            "the beam gave no axis (fewer than two whole cycles, or no rest frames tracked)".into()
-        };
-        return report;
+    let beam = match beam {
+        Ok(b) => b,
+        Err(why) => {
+            report.note = if horizontal {
+                "a horizontal beam: gravity bends it, so its own shape does not give the axis"
+                    .into()
+            } else {
+                format!("the beam gave no axis: {why}")
+            };
+            return report;
+        }
     };
     if horizontal && beam.source == AxisSource::SteadyMotion {
         report.note = "a horizontal beam: gravity breaks the symmetry of its motion".into();
@@ -520,8 +552,13 @@ pub fn choose_axis(
     // a NaN asymmetry is no evidence of symmetry
     if let Some(a) = beam.asymmetry.filter(|a| a.is_nan() || *a > MAX_ASYMMETRY) {
         report.note = format!(
-            "the motion is not symmetric about an axis (even harmonics {:.1} % of the fundamental at the tip): the block's axis is kept",
-            100.0 * a
+            "the motion is not symmetric about an axis (even harmonics {:.1} % of the fundamental at the tip): {} is kept",
+            100.0 * a,
+            if block.is_some() {
+                "the block's axis"
+            } else {
+                "the line's direction at setup"
+            }
         );
         return report;
     }

@@ -328,7 +328,7 @@ pub fn extract(
     let tracked_in = su.clamp.clone();
     let midlines: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();
     let axis = if hinted_axis.is_some() {
-        axis::choose_axis(&mut su.clamp, true, false, None, None)
+        axis::choose_axis(&mut su.clamp, true, false, None, Err(String::new()))
     } else {
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
         let block = axis::block_roll(&midlines, &su.clamp);
