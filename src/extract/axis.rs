@@ -15,7 +15,7 @@
 //! never assumed.
 
 use super::centreline::Curve;
-use super::clamp::ClampGeometry;
+use super::clamp::{roll_of_axis, ClampGeometry};
 use super::image::{Image, Rect};
 use super::{ExtractError, Setup, Tracked};
 use crate::footage::FrameSource;
@@ -90,19 +90,24 @@ pub fn axis_from_block_sample(
         }
     }
     su.clamp.set_axis(&dirs, &reference);
-    let axis = su.clamp.axis;
+    Ok(BlockSample {
+        frames: dirs.len(),
+        spread_deg: spread_deg(&dirs, su.clamp.axis),
+    })
+}
+
+/// The robust spread (1.4826 × the median absolute angle, degrees) of directions about
+/// `axis`; NaN for none.
+fn spread_deg(dirs: &[[f64; 2]], axis: [f64; 2]) -> f64 {
     let mut off: Vec<f64> = dirs
         .iter()
         .map(|d| (d[0] * axis[1] - d[1] * axis[0]).asin().to_degrees().abs())
         .collect();
-    Ok(BlockSample {
-        frames: dirs.len(),
-        spread_deg: if off.is_empty() {
-            f64::NAN
-        } else {
-            1.4826 * super::median(&mut off)
-        },
-    })
+    if off.is_empty() {
+        f64::NAN
+    } else {
+        1.4826 * super::median(&mut off)
+    }
 }
 
 /// The rest axis from every tracked frame's clamp midline: the axis does not move, and a
@@ -488,12 +493,7 @@ pub fn block_roll(midlines: &[[f64; 2]], clamp: &ClampGeometry) -> Option<(f64, 
     if midlines.len() < 8 || clamp.block.is_none() {
         return None;
     }
-    let a = clamp.axis;
-    let mut off: Vec<f64> = midlines
-        .iter()
-        .map(|d| (d[0] * a[1] - d[1] * a[0]).asin().to_degrees().abs())
-        .collect();
-    let spread = 1.4826 * super::median(&mut off) / (midlines.len() as f64).sqrt();
+    let spread = spread_deg(midlines, clamp.axis) / (midlines.len() as f64).sqrt();
     Some((clamp.roll_deg, spread.hypot(BLOCK_FLOOR_DEG)))
 }
 
@@ -566,7 +566,7 @@ pub fn choose_axis(
     let (a, n, (sn, cs)) = (clamp.axis, clamp.w_dir, beam.delta_rad.sin_cos());
     let corrected = [a[0] * cs - n[0] * sn, a[1] * cs - n[1] * sn];
     let (beam_roll, beam_sigma) = (
-        clamp.roll_deg + wrap_deg(roll_of(corrected) - clamp.roll_deg),
+        clamp.roll_deg + wrap_deg(roll_of_axis(corrected) - clamp.roll_deg),
         beam.sigma_rad.to_degrees(),
     );
     let roll = match block {
@@ -605,11 +605,7 @@ pub fn choose_axis(
     report
 }
 
-/// The roll of a unit axis (degrees, as [`ClampGeometry::roll_deg`]) and back.
-fn roll_of(axis: [f64; 2]) -> f64 {
-    (-axis[0]).atan2(-axis[1]).to_degrees()
-}
-
+/// The unit axis of a roll (degrees, as [`ClampGeometry::roll_deg`]).
 fn axis_of_roll(roll_deg: f64) -> [f64; 2] {
     let r = roll_deg.to_radians();
     [-r.sin(), -r.cos()]
@@ -702,7 +698,10 @@ mod tests {
     #[test]
     fn the_roll_of_an_axis_round_trips_and_wraps() {
         for r in [-179.0, -3.0, 0.0, 1.2, 90.0, 180.0] {
-            assert!((wrap_deg(roll_of(axis_of_roll(r)) - r)).abs() < 1e-9, "{r}");
+            assert!(
+                (wrap_deg(roll_of_axis(axis_of_roll(r)) - r)).abs() < 1e-9,
+                "{r}"
+            );
         }
         assert_eq!(wrap_deg(181.0), -179.0);
         assert_eq!(wrap_deg(-181.0), 179.0);

@@ -90,6 +90,11 @@ impl Scan {
     }
 }
 
+/// The camera roll of a unit rest axis, degrees (0 when the beam stands upright).
+pub fn roll_of_axis(a: [f64; 2]) -> f64 {
+    (-a[0]).atan2(-a[1]).to_degrees()
+}
+
 /// The image's +w for a given axis: the axis turned a quarter turn so that an upright
 /// beam (axis towards −y) has +w towards +x.
 pub fn w_of_axis(a: [f64; 2]) -> [f64; 2] {
@@ -487,7 +492,7 @@ impl ClampGeometry {
     pub fn set_direction(&mut self, axis: [f64; 2]) {
         self.axis = axis;
         self.w_dir = w_of_axis(axis);
-        self.roll_deg = (-axis[0]).atan2(-axis[1]).to_degrees();
+        self.roll_deg = roll_of_axis(axis);
     }
 
     /// Bounding box [xmin, ymin, xmax, ymax] of the pixels [`Self::row_centroids`] reads
