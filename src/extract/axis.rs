@@ -497,22 +497,38 @@ pub fn block_roll(midlines: &[[f64; 2]], clamp: &ClampGeometry) -> Option<(f64, 
     Some((clamp.roll_deg, spread.hypot(BLOCK_FLOOR_DEG)))
 }
 
-/// Sets `clamp`'s axis from the evidence and says which was used and why. A hinted axis
-/// stands. The beam's estimate (`beam`, measured in the block's axis) is used where it is
+impl AxisReport {
+    /// The report of an axis given as a hint: used as it is, nothing estimated.
+    pub fn hinted(clamp: &ClampGeometry) -> AxisReport {
+        AxisReport {
+            source: AxisSource::Hint,
+            roll_deg: clamp.roll_deg,
+            sigma_deg: None,
+            frames_used: 0,
+            cycles: None,
+            asymmetry: None,
+            block_roll_deg: None,
+            block_sigma_deg: None,
+            beam_minus_block_deg: None,
+            askew: false,
+            note: "the axis given (--axis)".into(),
+        }
+    }
+}
+
+/// Sets `clamp`'s axis from the evidence and says which was used and why (a hinted axis
+/// is not chosen: [`AxisReport::hinted`]). The beam's estimate (`beam`, measured in the block's axis) is used where it is
 /// sound: a steady estimate only for a motion symmetric to [`MAX_ASYMMETRY`]; with the
 /// block it is averaged by inverse variance where the two agree, and used alone where
 /// they differ by more than 3σ (an askew clamp).
 pub fn choose_axis(
     clamp: &mut ClampGeometry,
-    hinted: bool,
     horizontal: bool,
     block: Option<(f64, f64)>,
     beam: Result<BeamAxis, String>,
 ) -> AxisReport {
     let mut report = AxisReport {
-        source: if hinted {
-            AxisSource::Hint
-        } else if block.is_some() {
+        source: if block.is_some() {
             AxisSource::Block
         } else {
             AxisSource::Line
@@ -528,11 +544,6 @@ pub fn choose_axis(
         askew: false,
         note: String::new(),
     };
-    if hinted {
-        report.sigma_deg = None;
-        report.note = "the axis given (--axis)".into();
-        return report;
-    }
     let beam = match beam {
         Ok(b) => b,
         Err(why) => {

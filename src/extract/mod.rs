@@ -328,14 +328,14 @@ pub fn extract(
     let tracked_in = su.clamp.clone();
     let midlines: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();
     let axis = if hinted_axis.is_some() {
-        axis::choose_axis(&mut su.clamp, true, false, None, Err(String::new()))
+        axis::AxisReport::hinted(&su.clamp)
     } else {
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
         let block = axis::block_roll(&midlines, &su.clamp);
         let l_px = opts.length_mm / scale.mm_per_px;
         let beam = axis::axis_from_beam(&tracked, &su.clamp, l_px, fps, opts.hints.rest_frames);
         let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
-        axis::choose_axis(&mut su.clamp, false, horizontal, block, beam)
+        axis::choose_axis(&mut su.clamp, horizontal, block, beam)
     };
     let tracked = rerooted(tracked, &tracked_in, &su.clamp);
     let measured = measure_frames(&tracked, &su, &scale, opts, fps, shutter_s, kernels.sigma);
