@@ -39,6 +39,58 @@ pub fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Erro
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
+/// Paths in JSON, losslessly: a path that is valid UTF-8 is a string; one that is not (a
+/// Unix file name may hold any bytes but `/` and NUL) is `{"unix_bytes": [..]}`, so a
+/// summary never panics on it and never names a different file. Use with
+/// `#[serde(with = "crate::io::lossless_path")]`.
+pub mod lossless_path {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use std::path::{Path, PathBuf};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        Text(String),
+        Bytes { unix_bytes: Vec<u8> },
+    }
+
+    fn repr(p: &Path) -> Repr {
+        match p.to_str() {
+            Some(s) => Repr::Text(s.to_string()),
+            None => Repr::Bytes {
+                unix_bytes: p.as_os_str().as_encoded_bytes().to_vec(),
+            },
+        }
+    }
+
+    /// The JSON value of a path, for documents built with `json!`.
+    pub fn value(p: &Path) -> serde_json::Value {
+        serde_json::to_value(repr(p)).unwrap_or(serde_json::Value::Null)
+    }
+
+    pub fn serialize<S: Serializer>(p: &Path, s: S) -> Result<S::Ok, S::Error> {
+        repr(p).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<PathBuf, D::Error> {
+        Ok(match Repr::deserialize(d)? {
+            Repr::Text(s) => PathBuf::from(s),
+            Repr::Bytes { unix_bytes } => bytes_to_path(unix_bytes),
+        })
+    }
+
+    #[cfg(unix)]
+    fn bytes_to_path(b: Vec<u8>) -> PathBuf {
+        use std::os::unix::ffi::OsStringExt;
+        PathBuf::from(std::ffi::OsString::from_vec(b))
+    }
+
+    #[cfg(not(unix))]
+    fn bytes_to_path(b: Vec<u8>) -> PathBuf {
+        PathBuf::from(String::from_utf8_lossy(&b).into_owned())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -52,5 +104,23 @@ mod tests {
         assert_eq!(std::fs::read(&p).unwrap(), b"two two");
         let names: Vec<_> = std::fs::read_dir(p.parent().unwrap()).unwrap().collect();
         assert_eq!(names.len(), 1);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_path_that_is_not_utf8_round_trips_through_json() {
+        use std::os::unix::ffi::OsStrExt;
+        #[derive(serde::Serialize, serde::Deserialize)]
+        struct Doc {
+            #[serde(with = "lossless_path")]
+            p: PathBuf,
+        }
+        for raw in [&b"plain/a.mraw"[..], b"bad\xff/a\x80.mraw"] {
+            let p = PathBuf::from(std::ffi::OsStr::from_bytes(raw));
+            let text = serde_json::to_string(&Doc { p: p.clone() }).unwrap();
+            let back: Doc = serde_json::from_str(&text).unwrap();
+            assert_eq!(back.p, p, "{text}");
+            assert_eq!(lossless_path::value(&p).is_string(), p.to_str().is_some());
+        }
     }
 }

@@ -60,6 +60,7 @@ pub struct LevelResponse {
     pub seconds: f64,
     pub folds_hz: Vec<f64>,
     /// `model/<level>.response.csv`.
+    #[serde(with = "crate::io::lossless_path")]
     pub file: PathBuf,
     pub peak_orbit: PeakOrbitEntry,
 }
@@ -82,7 +83,9 @@ pub struct PeakOrbit {
     pub u_d_peak: f64,
     pub rot_peak_deg: f64,
     pub stable: bool,
+    #[serde(with = "crate::io::lossless_path")]
     pub tip_file: PathBuf,
+    #[serde(with = "crate::io::lossless_path")]
     pub shapes_file: PathBuf,
 }
 

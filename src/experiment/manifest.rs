@@ -503,14 +503,15 @@ impl Manifest {
         }
         for lv in &self.levels {
             s.push_str(&format!(
-                "\n[[levels]]\nname = \"{}\"\nbase_rms_g = {}\nruns = [\n",
-                lv.name, lv.base_rms_g
+                "\n[[levels]]\nname = {}\nbase_rms_g = {}\nruns = [\n",
+                toml_string(&lv.name),
+                lv.base_rms_g
             ));
             for r in &lv.runs {
                 let p = r.footage.strip_prefix(base).unwrap_or(&r.footage);
                 s.push_str(&format!(
-                    "  {{ footage = \"{}\", f_hz = {}",
-                    p.display(),
+                    "  {{ footage = {}, f_hz = {}",
+                    toml_string(&p.to_string_lossy()),
                     r.f_hz
                 ));
                 if let Some(sw) = r.sweep {
@@ -528,6 +529,12 @@ impl Manifest {
         }
         s
     }
+}
+
+/// A TOML basic string holding `s` exactly: quotes, backslashes and control characters
+/// escaped.
+fn toml_string(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
 }
 
 #[cfg(test)]

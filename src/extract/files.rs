@@ -32,6 +32,7 @@ pub fn stem_of(p: &Path) -> String {
 /// time, and the options. Equal fingerprints mean the outputs are up to date.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fingerprint {
+    #[serde(with = "crate::io::lossless_path")]
     pub footage: PathBuf,
     pub bytes: u64,
     pub modified_ns: u128,
@@ -168,7 +169,7 @@ pub fn extract_to_dir(
     let fps = frames as f64 / ex.seconds.max(1e-9);
     let footage_warnings: Vec<&String> = info.warnings.iter().chain(&ex.footage_notes).collect();
     let summary = json!({
-        "footage": path,
+        "footage": crate::io::lossless_path::value(path),
         "format": info.format,
         "frames": frames,
         "width": info.width,

@@ -135,6 +135,7 @@ pub fn unit_scale(bit_depth: u32) -> f32 {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct FootageInfo {
     pub format: String,
+    #[serde(with = "crate::io::lossless_path")]
     pub path: PathBuf,
     pub width: usize,
     pub height: usize,

@@ -348,20 +348,45 @@ pub fn build_report(
     })
 }
 
+/// Text made safe for HTML content and for attribute values in either kind of quotes.
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
-/// A link relative to the report, with '%' and spaces escaped for a URL.
+/// A link relative to the report: every byte of the path but the unreserved characters of
+/// RFC 3986 and `/` percent-encoded, so the result is one URL path whatever the names hold
+/// (quotes, tabs, `#`, bytes that are not UTF-8) and is safe inside any attribute value.
 fn rel(out: &Path, p: &Path) -> String {
     let r = p.strip_prefix(out).unwrap_or(p);
-    let s = r.to_string_lossy().replace('\\', "/");
-    s.replace('%', "%25")
-        .replace(' ', "%20")
-        .replace('#', "%23")
+    let mut url = String::new();
+    for part in r.components() {
+        if !url.is_empty() && !url.ends_with('/') {
+            url.push('/');
+        }
+        if part == std::path::Component::RootDir {
+            url.push('/');
+            continue;
+        }
+        for &b in part.as_os_str().as_encoded_bytes() {
+            if b.is_ascii_alphanumeric() || b"-._~".contains(&b) {
+                url.push(b as char);
+            } else {
+                url.push_str(&format!("%{b:02X}"));
+            }
+        }
+    }
+    url
 }
 
 fn num(v: Option<f64>, digits: usize) -> String {
@@ -674,7 +699,7 @@ fn files_section(h: &mut String, out: &Path) {
             h,
             "<li><a href=\"{}\">{}</a></li>",
             rel(out, p),
-            esc(&rel(out, p))
+            esc(&p.strip_prefix(out).unwrap_or(p).to_string_lossy())
         );
     }
     h.push_str("</ul>\n<p>Written by beamscope ");

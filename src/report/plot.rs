@@ -132,8 +132,11 @@ pub struct Figure {
 pub struct WrittenFigure {
     pub name: String,
     pub caption: String,
+    #[serde(with = "crate::io::lossless_path")]
     pub png: PathBuf,
+    #[serde(with = "crate::io::lossless_path")]
     pub svg: PathBuf,
+    #[serde(with = "crate::io::lossless_path")]
     pub data: PathBuf,
 }
 

@@ -38,8 +38,11 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Serialize)]
 pub struct RenderSummary {
     pub scene: Scene,
+    #[serde(with = "crate::io::lossless_path")]
     pub footage: PathBuf,
+    #[serde(with = "crate::io::lossless_path")]
     pub truth_frames: PathBuf,
+    #[serde(with = "crate::io::lossless_path")]
     pub truth_shapes: PathBuf,
     pub clamp_root_px: [f64; 2],
     pub beam_up_unit_px: [f64; 2],

@@ -7,6 +7,7 @@ mod calibrate;
 mod experiment;
 mod extract;
 mod footage;
+mod hardening;
 mod header_mutations;
 mod real_footage;
 mod report_checks;

@@ -633,15 +633,30 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
     watch_parent();
     let stdin = std::io::stdin().lock();
     let (mut input, mut output) = (BufReader::new(stdin), BufWriter::new(protocol_output()));
-    let args: Vec<String> = args
-        .into_iter()
-        .map(|a| a.to_string_lossy().into_owned())
-        .collect();
+    // The path stays an OsStr: a lossy conversion would open a different file (the one
+    // named with U+FFFD) when a folder's name is not UTF-8.
+    let (path, args): (Option<OsString>, Vec<String>) = match args.len() {
+        0 | 1 => (
+            None,
+            args.iter()
+                .map(|a| a.to_string_lossy().into_owned())
+                .collect(),
+        ),
+        _ => {
+            let mut words: Vec<String> = args
+                .iter()
+                .map(|a| a.to_string_lossy().into_owned())
+                .collect();
+            words[1] = "PATH".into();
+            (Some(args[1].clone()), words)
+        }
+    };
+    let path = Path::new(path.as_deref().unwrap_or_default());
     let served = match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
-        ["read", path] => opencv::serve_read(Path::new(path), &mut input, &mut output),
-        ["decode-rate", path] => {
+        ["read", "PATH"] => opencv::serve_read(path, &mut input, &mut output),
+        ["decode-rate", "PATH"] => {
             // the benchmark's yardstick: OpenCV alone, a read() loop over the whole file
-            return match opencv::decode_rate(Path::new(path)) {
+            return match opencv::decode_rate(path) {
                 Ok((frames, seconds)) => {
                     let line = format!("{{\"frames\": {frames}, \"seconds\": {seconds:.4}}}");
                     match writeln!(output, "{line}").and_then(|_| output.flush()) {
@@ -655,7 +670,7 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
                 }
             };
         }
-        ["write", path, codec, fps, width, height, colour] => {
+        ["write", "PATH", codec, fps, width, height, colour] => {
             let parsed = (
                 Codec::from_name(codec),
                 fps.parse::<f64>().ok(),
@@ -664,12 +679,9 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
                 colour.parse::<u8>().ok(),
             );
             match parsed {
-                (Some(codec), Some(fps), Some(w), Some(h), Some(c)) => opencv::serve_write(
-                    Path::new(path),
-                    (codec, fps, w, h, c == 1),
-                    &mut input,
-                    &mut output,
-                ),
+                (Some(codec), Some(fps), Some(w), Some(h), Some(c)) => {
+                    opencv::serve_write(path, (codec, fps, w, h, c == 1), &mut input, &mut output)
+                }
                 _ => {
                     eprintln!("{HELPER}: bad write arguments {args:?}");
                     return std::process::ExitCode::from(2);

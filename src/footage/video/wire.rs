@@ -23,29 +23,35 @@ use std::path::PathBuf;
 #[derive(Debug, Serialize, Deserialize)]
 pub enum WireError {
     Io {
+        #[serde(with = "crate::io::lossless_path")]
         path: PathBuf,
         message: String,
     },
     Header {
+        #[serde(with = "crate::io::lossless_path")]
         path: PathBuf,
         field: String,
         reason: String,
     },
     Unsupported {
+        #[serde(with = "crate::io::lossless_path")]
         path: PathBuf,
         reason: String,
     },
     OutOfRange {
+        #[serde(with = "crate::io::lossless_path")]
         path: PathBuf,
         index: usize,
         frames: usize,
     },
     BadFrame {
+        #[serde(with = "crate::io::lossless_path")]
         path: PathBuf,
         index: usize,
         reason: String,
     },
     EndOfStream {
+        #[serde(with = "crate::io::lossless_path")]
         path: PathBuf,
         index: usize,
         announced: usize,

@@ -350,6 +350,36 @@ pub fn check_frame(out: &Path, level: &str, footage: &Path) -> f64 {
 }
 
 /// Every `src` and `href` of the page names an existing file; returns them.
+/// A relative URL's path back to the file name it encodes, byte for byte.
+pub fn percent_decoded(link: &str) -> PathBuf {
+    use std::os::unix::ffi::OsStringExt;
+    let b = link.as_bytes();
+    let (mut out, mut i) = (Vec::new(), 0);
+    while i < b.len() {
+        if b[i] == b'%' && i + 2 < b.len() {
+            out.push(u8::from_str_radix(&link[i + 1..i + 3], 16).expect("a %XX escape"));
+            i += 3;
+        } else {
+            out.push(b[i]);
+            i += 1;
+        }
+    }
+    PathBuf::from(std::ffi::OsString::from_vec(out))
+}
+
+/// A `file://` URL of an absolute path, every byte but the unreserved ones and `/` escaped.
+fn file_url(path: &Path) -> String {
+    let mut url = String::from("file://");
+    for &b in path.as_os_str().as_encoded_bytes() {
+        if b.is_ascii_alphanumeric() || b"-._~/".contains(&b) {
+            url.push(b as char);
+        } else {
+            url.push_str(&format!("%{b:02X}"));
+        }
+    }
+    url
+}
+
 pub fn check_links(html: &Path) -> Vec<PathBuf> {
     let page = std::fs::read_to_string(html).unwrap();
     let dir = html.parent().unwrap();
@@ -357,11 +387,7 @@ pub fn check_links(html: &Path) -> Vec<PathBuf> {
     for attr in ["src=\"", "href=\""] {
         for chunk in page.split(attr).skip(1) {
             let link = &chunk[..chunk.find('"').unwrap()];
-            let path = dir.join(
-                link.replace("%20", " ")
-                    .replace("%23", "#")
-                    .replace("%25", "%"),
-            );
+            let path = dir.join(percent_decoded(link));
             assert!(path.exists(), "report.html links to a missing file {link}");
             targets.push(path);
         }
@@ -372,7 +398,7 @@ pub fn check_links(html: &Path) -> Vec<PathBuf> {
 /// Opens the page in headless chromium with a script that loads every image and fetches
 /// every link; `None` when chromium is not installed (test.sh installs it and sets
 /// BEAMSCOPE_REQUIRE_CHROMIUM, which makes its absence a failure).
-pub fn check_in_chromium(html: &Path) -> Option<(usize, usize, usize)> {
+pub fn check_in_chromium(html: &Path) -> Option<BrowserCheck> {
     let browser = ["chromium", "chromium-browser", "google-chrome"]
         .into_iter()
         .find(|b| {
@@ -434,7 +460,13 @@ window.addEventListener('load', () => {
     const badVideos = results.filter(r => r !== null);
     const r = document.createElement('pre');
     r.id = 'beamscope-check';
-    r.textContent = 'images=' + imgs.length + ' links=' + links.length + ' videos=' + videos.length + ' bad_images=' + JSON.stringify(badImgs) + ' bad_links=' + JSON.stringify(badLinks) + ' bad_videos=' + JSON.stringify(badVideos);
+    const tags = new Set(), attrs = new Set();
+    for (const e of document.querySelectorAll('*')) {
+      if (e.tagName === 'SCRIPT' && e.textContent.includes('beamscope-check')) continue;
+      tags.add(e.tagName.toLowerCase());
+      for (const a of e.attributes) attrs.add(a.name);
+    }
+    r.textContent = 'tags=' + JSON.stringify([...tags].sort()) + ' attributes=' + JSON.stringify([...attrs].sort()) + ' images=' + imgs.length + ' links=' + links.length + ' videos=' + videos.length + ' bad_images=' + JSON.stringify(badImgs) + ' bad_links=' + JSON.stringify(badLinks) + ' bad_videos=' + JSON.stringify(badVideos);
     document.body.appendChild(r);
   });
 });
@@ -453,10 +485,7 @@ window.addEventListener('load', () => {
         ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
         .arg("--dump-dom")
-        .arg(format!(
-            "file://{}",
-            check.canonicalize().unwrap().display()
-        ))
+        .arg(file_url(&check.canonicalize().unwrap()))
         .output()
         .unwrap();
     let _ = std::fs::remove_file(&check);
@@ -490,7 +519,31 @@ window.addEventListener('load', () => {
             .and_then(|s| s.parse().ok())
             .unwrap()
     };
-    Some((count("images="), count("links="), count("videos=")))
+    let names = |key: &str| -> Vec<String> {
+        let list = line
+            .split(key)
+            .nth(1)
+            .and_then(|s| s.split(' ').next())
+            .unwrap();
+        serde_json::from_str(&list.replace("&quot;", "\"")).unwrap()
+    };
+    Some(BrowserCheck {
+        images: count("images="),
+        links: count("links="),
+        videos: count("videos="),
+        tags: names("tags="),
+        attributes: names("attributes="),
+    })
+}
+
+/// What the browser found in a page: how many images, links and videos (each of which
+/// loaded), and every element and attribute name in its document.
+pub struct BrowserCheck {
+    pub images: usize,
+    pub links: usize,
+    pub videos: usize,
+    pub tags: Vec<String>,
+    pub attributes: Vec<String>,
 }
 
 /// All of the above for a report of the rendered CI experiment.
@@ -584,7 +637,13 @@ pub fn check_report(out: &Path, manifest: &Manifest, report: &ReportResult) {
             );
         }
     }
-    if let Some((images, links_seen, videos)) = check_in_chromium(&report.html) {
+    if let Some(BrowserCheck {
+        images,
+        links: links_seen,
+        videos,
+        ..
+    }) = check_in_chromium(&report.html)
+    {
         assert_eq!(videos, report.overlays.len(), "every overlay is embedded");
         assert_eq!(images, report.figures.len());
         assert_eq!(links_seen, page.matches("<a href=").count());
