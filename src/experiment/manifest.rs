@@ -201,6 +201,16 @@ impl Checker<'_> {
         line_of(self.text, s.clone())
     }
 
+    /// A value that must lie in a plausible range (`footage::plausible`).
+    fn within(&mut self, field: &str, unit: &str, v: &Spanned<f64>, range: (f64, f64)) -> f64 {
+        let x = *v.get_ref();
+        if let Err(e) = crate::footage::plausible::check(field, unit, x, range) {
+            let line = self.at(&v.span());
+            self.fatal.push(format!("line {line}: {e}"));
+        }
+        x
+    }
+
     fn positive(&mut self, field: &str, v: &Spanned<f64>) -> f64 {
         let x = *v.get_ref();
         if !(x.is_finite() && x > 0.0) {
@@ -412,18 +422,19 @@ impl Manifest {
             fatal: Vec::new(),
             problems: Vec::new(),
         };
+        use crate::footage::plausible;
         let (beam, beam_is_default) = check.beam(raw.beam.as_ref());
         let camera = Camera {
             fps: raw
                 .camera
                 .fps
                 .as_ref()
-                .map(|v| check.positive("camera.fps", v)),
+                .map(|v| check.within("camera.fps", "frames/s", v, plausible::RATE_HZ)),
             mm_per_px: raw
                 .camera
                 .mm_per_px
                 .as_ref()
-                .map(|v| check.positive("camera.mm_per_px", v)),
+                .map(|v| check.within("camera.mm_per_px", "mm/px", v, plausible::MM_PER_PX)),
             hints: raw.camera.hints.clone(),
         };
         if raw.levels.is_empty() {

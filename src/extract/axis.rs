@@ -373,9 +373,10 @@ pub fn axis_from_beam(
     tracked: &[Tracked],
     clamp: &ClampGeometry,
     l_px: f64,
-    fps: f64,
+    clock: &super::Clock,
     rest_frames: Option<[usize; 2]>,
 ) -> Result<BeamAxis, String> {
+    let fps = clock.fps;
     let frames: Vec<(&Tracked, &Curve)> = tracked
         .iter()
         .filter_map(|t| t.curve.as_ref().map(|c| (t, c)))
@@ -406,7 +407,7 @@ pub fn axis_from_beam(
             asymmetry: None,
         });
     }
-    let t: Vec<f64> = frames.iter().map(|(t, _)| t.frame as f64 / fps).collect();
+    let t: Vec<f64> = frames.iter().map(|(t, _)| clock.t_s(t.frame)).collect();
     let shapes: Vec<Vec<[f64; 2]>> = frames
         .iter()
         .map(|(_, c)| stations_of(c, clamp, l_px))

@@ -35,6 +35,9 @@ pub struct Fingerprint {
     #[serde(with = "crate::io::lossless_path")]
     pub footage: PathBuf,
     pub bytes: u64,
+    /// FNV-1a of a Photron header beside the footage (the .cihx or .cih).
+    #[serde(default)]
+    pub header_digest: Option<String>,
     pub modified_ns: u128,
     pub options: serde_json::Value,
 }
@@ -58,16 +61,33 @@ impl Fingerprint {
         } else {
             (meta.len(), meta.modified().ok()?)
         };
-        // The partner .cihx/.cih of an .mraw can change the result too.
-        let mut bytes = bytes;
-        for ext in ["cihx", "cih"] {
-            if let Ok(m) = std::fs::metadata(path.with_extension(ext)) {
-                bytes = bytes.wrapping_add(m.len());
+        // A Photron recording is two files, and either may be the one named: the raw
+        // frames count by size and time, the header by its content (an edited shutter or
+        // rate need not change its size, and an editor may keep its time).
+        let (mut bytes, mut modified) = (bytes, modified);
+        let mut header_digest = None;
+        let is_photron = |p: &Path| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| ["mraw", "cihx", "cih"].contains(&e.to_ascii_lowercase().as_str()))
+        };
+        if is_photron(path) {
+            for ext in ["mraw", "cihx", "cih"] {
+                let file = path.with_extension(ext);
+                if ext == "mraw" {
+                    if let Some(m) = std::fs::metadata(&file).ok().filter(|_| file != path) {
+                        bytes = bytes.wrapping_add(m.len());
+                        modified = modified.max(m.modified().ok()?);
+                    }
+                } else if let Ok(text) = std::fs::read(&file) {
+                    header_digest.get_or_insert(format!("{:016x}", fnv1a(&text)));
+                }
             }
         }
         Some(Fingerprint {
             footage: path.to_path_buf(),
             bytes,
+            header_digest,
             modified_ns: modified
                 .duration_since(std::time::UNIX_EPOCH)
                 .ok()?
@@ -75,6 +95,14 @@ impl Fingerprint {
             options: serde_json::to_value(opts).ok()?,
         })
     }
+}
+
+/// The 64-bit FNV-1a hash: a fixed function (unlike the standard library's hasher), so a
+/// fingerprint written by one build compares with one written by the next.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 /// Where one file's outputs are.

@@ -145,6 +145,29 @@ impl Setup {
     }
 }
 
+/// Each frame's time: its number in the recording over the recording rate. The number is
+/// the frame's index except where the footage lacks frames ([`FrameSource::recorded_numbers`]).
+#[derive(Debug, Clone)]
+pub struct Clock {
+    pub fps: f64,
+    numbers: Option<Vec<u64>>,
+}
+
+impl Clock {
+    pub fn new(fps: f64, numbers: Option<Vec<u64>>) -> Clock {
+        Clock { fps, numbers }
+    }
+
+    /// Frame `index`'s time, s.
+    pub fn t_s(&self, index: usize) -> f64 {
+        let n = match &self.numbers {
+            Some(n) => n.get(index).map_or(index as f64, |&v| v as f64),
+            None => index as f64,
+        };
+        n / self.fps
+    }
+}
+
 /// One tracked frame before the scale is known.
 #[derive(Debug, Clone)]
 pub struct Tracked {
@@ -226,12 +249,32 @@ fn recording_rate(
 
 /// Options a user can get wrong, each refused with its name and range.
 fn check_options(opts: &ExtractOptions, path: &str) -> Result<(), ExtractError> {
-    let invalid = |why: String| Err(ExtractError::Invalid(path.into(), why));
-    if !(opts.length_mm > 0.0 && opts.length_mm.is_finite()) {
-        return invalid(format!(
-            "beam length {} mm must be positive",
-            opts.length_mm
-        ));
+    use crate::footage::plausible;
+    let invalid = |why: String| ExtractError::Invalid(path.into(), why);
+    let given = [
+        (
+            "beam length",
+            "mm",
+            Some(opts.length_mm),
+            plausible::LENGTH_MM,
+        ),
+        (
+            "recording rate --fps",
+            "frames/s",
+            opts.fps,
+            plausible::RATE_HZ,
+        ),
+        (
+            "scale --mm-per-px",
+            "mm/px",
+            opts.mm_per_px,
+            plausible::MM_PER_PX,
+        ),
+    ];
+    for (name, unit, v, range) in given {
+        if let Some(v) = v {
+            plausible::check(name, unit, v, range).map_err(invalid)?;
+        }
     }
     for (name, v, lo, hi) in [
         (
@@ -244,15 +287,12 @@ fn check_options(opts: &ExtractOptions, path: &str) -> Result<(), ExtractError> 
         ("station spacing --station-px", opts.station_px, 0.25, 20.0),
     ] {
         if !(lo..=hi).contains(&v) {
-            return invalid(format!("{name} {v} px must lie in [{lo}, {hi}] px"));
+            return Err(invalid(format!(
+                "{name} {v} px must lie in [{lo}, {hi}] px"
+            )));
         }
     }
-    match opts.mm_per_px {
-        Some(s) if !(s > 0.0 && s.is_finite()) => {
-            invalid(format!("scale {s} mm/px must be positive"))
-        }
-        _ => Ok(()),
-    }
+    Ok(())
 }
 
 /// The steps extraction and the setup preview share: the options and hints checked, the
@@ -285,7 +325,9 @@ pub fn extract(
     let started = std::time::Instant::now();
     let path = src.info().path.display().to_string();
     let mut src = src;
+    check_options(opts, &path)?;
     let (fps, fps_source) = recording_rate(&mut *src, opts, &path)?;
+    let clock = Clock::new(fps, src.recorded_numbers());
     let shutter_s = src.info().shutter_s;
     let (
         Chosen {
@@ -333,12 +375,20 @@ pub fn extract(
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
         let block = axis::block_roll(&midlines, &su.clamp);
         let l_px = opts.length_mm / scale.mm_per_px;
-        let beam = axis::axis_from_beam(&tracked, &su.clamp, l_px, fps, opts.hints.rest_frames);
+        let beam = axis::axis_from_beam(&tracked, &su.clamp, l_px, &clock, opts.hints.rest_frames);
         let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
         axis::choose_axis(&mut su.clamp, horizontal, block, beam)
     };
     let tracked = rerooted(tracked, &tracked_in, &su.clamp);
-    let measured = measure_frames(&tracked, &su, &scale, opts, fps, shutter_s, kernels.sigma);
+    let measured = measure_frames(
+        &tracked,
+        &su,
+        &scale,
+        opts,
+        &clock,
+        shutter_s,
+        kernels.sigma,
+    );
     let preview = preview::Preview::assemble(
         su.clone(),
         &block_sample,
@@ -403,15 +453,16 @@ fn measure_frames(
     su: &Setup,
     scale: &ScaleReport,
     opts: &ExtractOptions,
-    fps: f64,
+    clock: &Clock,
     shutter_s: Option<f64>,
     sigma_px: f64,
 ) -> Measured {
+    let fps = clock.fps;
     let (l_mm, s_mm) = (opts.length_mm, scale.mm_per_px);
     let l_px = l_mm / s_mm;
     let (tt, bb): (Vec<f64>, Vec<f64>) = tracked
         .iter()
-        .filter_map(|t| t.base_px.map(|b| (t.frame as f64 / fps, b)))
+        .filter_map(|t| t.base_px.map(|b| (clock.t_s(t.frame), b)))
         .unzip();
     let centre = base::base_centre(&tt, &bb);
     let lab = LabFrame::new(
@@ -433,7 +484,7 @@ fn measure_frames(
     for (ti, t) in tracked.iter().enumerate() {
         let mut record = FrameRecord {
             frame: t.frame,
-            t_s: t.frame as f64 / fps,
+            t_s: clock.t_s(t.frame),
             base_mm: t.base_px.map(|b| (b - centre) * s_mm),
             tip_w_mm: None,
             tip_u_mm: None,

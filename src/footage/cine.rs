@@ -147,12 +147,15 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
     let height = read_i32(b, off_bih + 8).ok_or_else(|| trunc("biHeight"))?;
     let bit_count = read_u16(b, off_bih + 14).ok_or_else(|| trunc("biBitCount"))?;
     let compression = read_u32(b, off_bih + 16).ok_or_else(|| trunc("biCompression"))?;
-    if width <= 0 || width > 1 << 16 || height == 0 || height.unsigned_abs() > 1 << 16 {
-        return Err(bad(
-            "biWidth/biHeight",
-            format!("implausible size {width}x{height}"),
-        ));
+    if width <= 0 {
+        return Err(bad("biWidth", format!("implausible width {width}")));
     }
+    super::check_frame_size(
+        path,
+        "biWidth/biHeight",
+        width as usize,
+        height.unsigned_abs() as usize,
+    )?;
     let packing = match (compression, bit_count) {
         (0, 8) => CinePacking::Unpacked8,
         (0, 16) => CinePacking::Unpacked16,
@@ -352,6 +355,8 @@ impl Cine {
             CinePacking::Packed10 => (10, 12),
             CinePacking::Packed12 => (12, 12),
         };
+        let (recording_rate_hz, shutter_s) =
+            super::plausible::header_timing(header.frame_rate_hz, header.shutter_s, &mut warnings);
         let info = FootageInfo {
             format: format!("phantom-cine-{storage_bits}bit"),
             path: path.to_path_buf(),
@@ -360,8 +365,8 @@ impl Cine {
             frames,
             storage_bits,
             effective_bits,
-            recording_rate_hz: header.frame_rate_hz,
-            shutter_s: header.shutter_s,
+            recording_rate_hz,
+            shutter_s,
             sources,
             warnings,
         };

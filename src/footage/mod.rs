@@ -79,6 +79,87 @@ impl FootageError {
 
 pub type Result<T> = std::result::Result<T, FootageError>;
 
+/// The ranges a rate, a time or a scale must lie in wherever it enters (a header, the
+/// command line, a manifest): wide enough for every camera and set-up, narrow enough that
+/// a typo or a corrupt field cannot give NaN, negative or 300-digit times.
+pub mod plausible {
+    /// A frame every 1000 s to 10⁸ frames/s (the fastest cameras reach 10⁷).
+    pub const RATE_HZ: (f64, f64) = (1e-3, 1e8);
+    /// 1 ns to 1000 s.
+    pub const SHUTTER_S: (f64, f64) = (1e-9, 1e3);
+    pub const MM_PER_PX: (f64, f64) = (1e-6, 1e3);
+    pub const LENGTH_MM: (f64, f64) = (1e-3, 1e5);
+
+    /// `value` where it lies in `range`, else what is wrong with it.
+    pub fn check(name: &str, unit: &str, value: f64, (lo, hi): (f64, f64)) -> Result<f64, String> {
+        if value.is_finite() && (lo..=hi).contains(&value) {
+            Ok(value)
+        } else {
+            Err(format!(
+                "{name} {} {unit} must lie between {lo:e} and {hi:e} {unit}",
+                shown(value)
+            ))
+        }
+    }
+
+    /// A number as a reader takes it in: in exponent form where plain digits would run
+    /// long (a corrupt 1e-300 printed whole is 300 digits).
+    pub fn shown(v: f64) -> String {
+        if v == 0.0 || !v.is_finite() || (1e-4..1e7).contains(&v.abs()) {
+            format!("{v}")
+        } else {
+            format!("{v:e}")
+        }
+    }
+
+    /// A header's rate and shutter, each dropped with a warning where it is implausible
+    /// (a rate given by the user then decides).
+    pub fn header_timing(
+        rate_hz: Option<f64>,
+        shutter_s: Option<f64>,
+        warnings: &mut Vec<String>,
+    ) -> (Option<f64>, Option<f64>) {
+        let mut keep = |v: Option<f64>, name: &str, unit: &str, range| {
+            v.and_then(|v| match check(name, unit, v, range) {
+                Ok(v) => Some(v),
+                Err(e) => {
+                    warnings.push(format!("ignored: the header's {e}"));
+                    None
+                }
+            })
+        };
+        (
+            keep(rate_hz, "recording rate", "frames/s", RATE_HZ),
+            keep(shutter_s, "shutter", "s", SHUTTER_S),
+        )
+    }
+}
+
+/// The most pixels a frame may have: 4096 × 4096. High-speed sensors are well below it (the
+/// Phantom Flex4K's 4096 × 2304 is among the largest), and a header that claims more is
+/// refused before anything the size of a frame is allocated or mapped.
+pub const MAX_FRAME_PIXELS: usize = 1 << 24;
+
+/// Refuses a frame size of no pixels, or more than [`MAX_FRAME_PIXELS`].
+pub(crate) fn check_frame_size(
+    path: &Path,
+    field: &str,
+    width: usize,
+    height: usize,
+) -> Result<()> {
+    match width.checked_mul(height) {
+        Some(n) if n > 0 && n <= MAX_FRAME_PIXELS => Ok(()),
+        _ => Err(FootageError::header(
+            path,
+            field,
+            format!(
+                "implausible frame size {width}x{height}: beamscope reads frames of 1 to {} Mpx",
+                MAX_FRAME_PIXELS >> 20
+            ),
+        )),
+    }
+}
+
 /// Pixels of one grey frame, row-major, top row first.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Pixels {
@@ -167,6 +248,13 @@ pub trait FrameSource: Send {
         let _ = rows;
         *into = self.read_frame(index)?;
         Ok(())
+    }
+    /// Each frame's number in the recording, counted from the first, where the footage
+    /// lacks some of the recording's frames (an image sequence whose numbering has gaps);
+    /// `None` where frame `i` is the recording's `i`-th, as in every other format. Times
+    /// follow these numbers, so a missing image does not shift every later time.
+    fn recorded_numbers(&self) -> Option<Vec<u64>> {
+        None
     }
     /// Whether reads out of order cost a seek (video files): such footage is read once, in
     /// order, by one reader, and random access is kept for the rare single frame.
@@ -332,8 +420,7 @@ pub(crate) fn apply_rate(info: &mut FootageInfo, fps: f64) -> Option<String> {
 /// Opens any supported footage: `.mraw`, `.cih`, `.cihx`, `.cine`, a folder or glob of
 /// TIFF/PNG images, or a single image.
 pub fn open(path: &Path) -> Result<Box<dyn FrameSource>> {
-    let s = path.to_string_lossy();
-    if s.contains('*') || s.contains('?') || path.is_dir() {
+    if sequence::is_glob(path) || path.is_dir() {
         return Ok(Box::new(sequence::ImageSequence::open(path)?));
     }
     let ext = path

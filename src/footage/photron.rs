@@ -74,13 +74,7 @@ fn parse_seconds(v: &str) -> Option<f64> {
 }
 
 fn check_geometry(path: &Path, h: &PhotronHeader) -> Result<()> {
-    if h.width == 0 || h.height == 0 || h.width > 1 << 16 || h.height > 1 << 16 {
-        return Err(hdr_err(
-            path,
-            "resolution",
-            format!("implausible size {}x{}", h.width, h.height),
-        ));
-    }
+    super::check_frame_size(path, "resolution", h.width, h.height)?;
     if ![8, 12, 16].contains(&h.storage_bits) {
         return Err(hdr_err(
             path,
@@ -433,6 +427,11 @@ impl Mraw {
         };
 
         let sources = header.sources.clone();
+        let (recording_rate_hz, shutter_s) = super::plausible::header_timing(
+            header.recording_rate_hz,
+            header.shutter_s,
+            &mut warnings,
+        );
         let info = FootageInfo {
             format: format!("photron-mraw-{}bit", header.storage_bits),
             path: raw_path,
@@ -441,8 +440,8 @@ impl Mraw {
             frames,
             storage_bits: header.storage_bits,
             effective_bits: header.effective_bits,
-            recording_rate_hz: header.recording_rate_hz,
-            shutter_s: header.shutter_s,
+            recording_rate_hz,
+            shutter_s,
             sources,
             warnings,
         };

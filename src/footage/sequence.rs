@@ -17,17 +17,34 @@ fn is_image(p: &Path) -> bool {
     )
 }
 
-/// Matches `*` and `?` against a file name.
+/// Matches `*` and `?` against a file name, byte by byte. On a mismatch only the last `*`
+/// is retried one byte further, which is all a pattern without character classes needs:
+/// at most pattern × name steps, where trying every split of every star took seconds for
+/// seven stars against a long name.
 fn glob_match(pattern: &[u8], name: &[u8]) -> bool {
-    match (pattern.first(), name.first()) {
-        (None, None) => true,
-        (Some(b'*'), _) => {
-            glob_match(&pattern[1..], name) || (!name.is_empty() && glob_match(pattern, &name[1..]))
+    let (mut p, mut n) = (0, 0);
+    let mut star: Option<(usize, usize)> = None;
+    while n < name.len() {
+        match pattern.get(p) {
+            Some(b'*') => {
+                star = Some((p, n));
+                p += 1;
+            }
+            Some(&c) if c == b'?' || c == name[n] => {
+                p += 1;
+                n += 1;
+            }
+            _ => match star {
+                Some((sp, sn)) => {
+                    p = sp + 1;
+                    n = sn + 1;
+                    star = Some((sp, sn + 1));
+                }
+                None => return false,
+            },
         }
-        (Some(b'?'), Some(_)) => glob_match(&pattern[1..], &name[1..]),
-        (Some(a), Some(b)) if a == b => glob_match(&pattern[1..], &name[1..]),
-        _ => false,
     }
+    pattern[p..].iter().all(|&c| c == b'*')
 }
 
 /// The last run of digits in the file stem, for numeric ordering.
@@ -45,24 +62,28 @@ fn frame_number(p: &Path) -> Option<u64> {
     digits.parse().ok()
 }
 
+/// Whether the path's file name holds a wildcard.
+pub(crate) fn is_glob(path: &Path) -> bool {
+    path.file_name().is_some_and(|n| {
+        n.as_encoded_bytes()
+            .iter()
+            .any(|b| matches!(b, b'*' | b'?'))
+    })
+}
+
 /// Lists the images of a folder, glob or single file, in frame order.
 pub fn list_images(path: &Path) -> Result<Vec<PathBuf>> {
-    let s = path.to_string_lossy();
-    let mut files: Vec<PathBuf> = if s.contains('*') || s.contains('?') {
+    let mut files: Vec<PathBuf> = if is_glob(path) {
         let dir = path
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        let pat = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let pat = path.file_name().unwrap_or_default().as_encoded_bytes();
         let rd = std::fs::read_dir(dir).map_err(|e| FootageError::io(dir, e))?;
         rd.filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
                 p.file_name()
-                    .map(|n| glob_match(pat.as_bytes(), n.to_string_lossy().as_bytes()))
-                    .unwrap_or(false)
+                    .is_some_and(|n| glob_match(pat, n.as_encoded_bytes()))
             })
             .filter(|p| is_image(p))
             .collect()
@@ -92,19 +113,86 @@ pub fn list_images(path: &Path) -> Result<Vec<PathBuf>> {
 pub struct ImageSequence {
     info: FootageInfo,
     files: Vec<PathBuf>,
+    /// Each file's frame number counted from the first, where the numbering has gaps.
+    numbers: Option<Vec<u64>>,
+}
+
+/// The sequence's numbering: `None` where it runs without a gap (or the names carry no
+/// numbers), else each file's number counted from the first and a warning naming the gaps.
+/// Two files with one number are an error: which comes first is unknowable.
+fn numbering(path: &Path, files: &[PathBuf]) -> Result<(Option<Vec<u64>>, Option<String>)> {
+    let Some(numbers) = files
+        .iter()
+        .map(|f| frame_number(f))
+        .collect::<Option<Vec<u64>>>()
+    else {
+        return Ok((None, None));
+    };
+    let mut gaps: Vec<(u64, u64)> = Vec::new();
+    for (i, pair) in numbers.windows(2).enumerate() {
+        if pair[1] == pair[0] {
+            return Err(FootageError::Unsupported {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "{} and {} carry the same frame number {}",
+                    files[i].display(),
+                    files[i + 1].display(),
+                    pair[0]
+                ),
+            });
+        }
+        if pair[1] > pair[0] + 1 {
+            gaps.push((pair[0] + 1, pair[1]));
+        }
+    }
+    if gaps.is_empty() {
+        return Ok((None, None));
+    }
+    let missing: u64 = gaps.iter().map(|(a, b)| b - a).sum();
+    let listed: Vec<String> = gaps
+        .iter()
+        .take(5)
+        .map(|&(a, b)| {
+            if b == a + 1 {
+                format!("{a}")
+            } else {
+                format!("{a}-{}", b - 1)
+            }
+        })
+        .collect();
+    let note = format!(
+        "{missing} frame(s) missing from the numbering ({}{}): times follow the file numbers",
+        listed.join(", "),
+        if gaps.len() > 5 { ", …" } else { "" }
+    );
+    let first = numbers[0];
+    Ok((
+        Some(numbers.iter().map(|n| n - first).collect()),
+        Some(note),
+    ))
 }
 
 fn decode(path: &Path, index: usize) -> Result<(usize, usize, u32, Pixels)> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| FootageError::io(path, e))?
-        .with_guessed_format()
-        .map_err(|e| FootageError::io(path, e))?
-        .decode()
+    let reader = || -> Result<_> {
+        image::ImageReader::open(path)
+            .map_err(|e| FootageError::io(path, e))?
+            .with_guessed_format()
+            .map_err(|e| FootageError::io(path, e))
+    };
+    // the size the image claims, checked before its pixels are allocated
+    let (w, h) = reader()?
+        .into_dimensions()
         .map_err(|e| FootageError::BadFrame {
             path: path.to_path_buf(),
             index,
             reason: e.to_string(),
         })?;
+    super::check_frame_size(path, "image size", w as usize, h as usize)?;
+    let img = reader()?.decode().map_err(|e| FootageError::BadFrame {
+        path: path.to_path_buf(),
+        index,
+        reason: e.to_string(),
+    })?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     Ok(match img {
         image::DynamicImage::ImageLuma8(b) => (w, h, 8, Pixels::U8(b.into_raw())),
@@ -119,6 +207,7 @@ fn decode(path: &Path, index: usize) -> Result<(usize, usize, u32, Pixels)> {
 impl ImageSequence {
     pub fn open(path: &Path) -> Result<Self> {
         let files = list_images(path)?;
+        let (numbers, gap_note) = numbering(path, &files)?;
         let (width, height, bits, _) = decode(&files[0], 0)?;
         let mut sources = BTreeMap::new();
         sources.insert("frames".into(), "number of image files".into());
@@ -139,9 +228,10 @@ impl ImageSequence {
                 recording_rate_hz: None,
                 shutter_s: None,
                 sources,
-                warnings: Vec::new(),
+                warnings: gap_note.into_iter().collect(),
             },
             files,
+            numbers,
         })
     }
 
@@ -169,9 +259,10 @@ impl FrameSource for ImageSequence {
                 ),
             });
         }
+        let recorded = self.numbers.as_ref().map_or(index, |n| n[index] as usize);
         Ok(Frame {
             index,
-            time_s: time_of(index, self.info.recording_rate_hz),
+            time_s: time_of(recorded, self.info.recording_rate_hz),
             width: w,
             height: h,
             bit_depth: bits,
@@ -181,6 +272,10 @@ impl FrameSource for ImageSequence {
 
     fn set_recording_rate(&mut self, fps: f64) -> Option<String> {
         apply_rate(&mut self.info, fps)
+    }
+
+    fn recorded_numbers(&self) -> Option<Vec<u64>> {
+        self.numbers.clone()
     }
 }
 
@@ -243,6 +338,11 @@ mod tests {
         assert!(glob_match(b"img_*.tif", b"img_0010.tif"));
         assert!(!glob_match(b"img_*.tif", b"img_0010.png"));
         assert!(glob_match(b"f?.png", b"f1.png"));
+        assert!(glob_match(b"*", b""));
+        assert!(glob_match(b"a*b*c", b"aXbYbZc"));
+        assert!(!glob_match(b"a*b*c", b"aXbYbZ"));
+        assert!(!glob_match(b"?", b""));
+        assert!(glob_match(b"**.png", b".png"));
         let mut v = [
             PathBuf::from("frame_10.png"),
             PathBuf::from("frame_2.png"),

@@ -300,8 +300,10 @@ fn png_and_tiff_sequences_round_trip_bit_exactly_in_frame_order() {
         for (k, f) in frames.iter().enumerate() {
             let back = src.read_frame(k).unwrap();
             assert_eq!(back.pixels, f.pixels, "{fmt:?} {bits}-bit frame {k}");
-            assert!((back.time_s.unwrap() - k as f64 / 1600.0).abs() < 1e-15);
+            // times follow the file numbers (0, 2, 10), not the order
+            assert!((back.time_s.unwrap() - f.index as f64 / 1600.0).abs() < 1e-15);
         }
+        assert!(src.info().warnings[0].contains("8 frame(s) missing from the numbering (1, 3-9)"));
         let glob = sub.join(format!(
             "frame_*.{}",
             if fmt == ImageFormat::Png {

@@ -185,3 +185,237 @@ fn a_video_in_a_folder_that_is_not_utf8_is_the_one_read() {
         );
     }
 }
+
+/// A small rendered MRAW (24 frames, 256²) in `dir`; its `.cihx` path.
+fn small_mraw(dir: &Path) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut scene =
+        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
+            .unwrap();
+    (scene.frames, scene.camera.width, scene.camera.height) = (24, 256, 256);
+    scene.camera.mm_per_px = 0.45;
+    let rendered = beamscope::synth::render(&scene, dir, |_, _| {}).unwrap();
+    rendered.footage.with_extension("cihx")
+}
+
+/// Case 4: editing a `.cihx` (shutter 1/8000 s → 1/1111 s, same size, same time) left the
+/// results "up to date": the fingerprint held only the header's size. It holds its content.
+#[test]
+fn an_edited_header_of_the_same_size_and_time_makes_results_stale() {
+    use beamscope::extract::files::Fingerprint;
+    let dir = tempfile::tempdir().unwrap();
+    let cihx = small_mraw(dir.path());
+    let mraw = cihx.with_extension("mraw");
+    let opts = ExtractOptions::default();
+    let before = [Fingerprint::of(&mraw, &opts), Fingerprint::of(&cihx, &opts)];
+    let text = std::fs::read_to_string(&cihx).unwrap();
+    let edited = text
+        .replace(">8000<", ">1111<")
+        .replace(">125000<", ">900090<");
+    assert_eq!(edited.len(), text.len());
+    let time = std::fs::metadata(&cihx).unwrap().modified().unwrap();
+    std::fs::write(&cihx, edited).unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(&cihx)
+        .unwrap()
+        .set_modified(time)
+        .unwrap();
+    let after = [Fingerprint::of(&mraw, &opts), Fingerprint::of(&cihx, &opts)];
+    for (b, a) in before.iter().zip(&after) {
+        let (b, a) = (b.as_ref().unwrap(), a.as_ref().unwrap());
+        assert_eq!((b.bytes, b.modified_ns), (a.bytes, a.modified_ns));
+        assert_ne!(b, a, "an edited header must make the outputs stale");
+    }
+    // the raw frames count when the header is the file named
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(&mraw)
+        .unwrap()
+        .set_len(std::fs::metadata(&mraw).unwrap().len() + 1)
+        .unwrap();
+    assert_ne!(after[1], Fingerprint::of(&cihx, &opts));
+}
+
+/// Case 5: a header claiming 65536×65536 beside a sparse file (no disk used) aborted on an
+/// 8 GiB allocation at 16 bits and took 4 GB at 8. It is refused by name before any frame
+/// is read, for every format that has a header.
+#[test]
+fn a_header_claiming_a_huge_frame_is_refused_before_any_allocation() {
+    let dir = tempfile::tempdir().unwrap();
+    let cihx = small_mraw(dir.path());
+    let text = std::fs::read_to_string(&cihx).unwrap();
+    for bits in [8, 16] {
+        let huge = text
+            .replace("<width>256</width>", "<width>65536</width>")
+            .replace("<height>256</height>", "<height>65536</height>")
+            .replace("<bit>8</bit>", &format!("<bit>{bits}</bit>"))
+            .replace("<depth>8</depth>", &format!("<depth>{bits}</depth>"));
+        std::fs::write(&cihx, huge).unwrap();
+        let mraw = cihx.with_extension("mraw");
+        std::fs::File::options()
+            .write(true)
+            .open(&mraw)
+            .unwrap()
+            .set_len(24 * 65536 * 65536 * bits / 8)
+            .unwrap();
+        let err = beamscope::footage::open(&cihx).err().expect("refused");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("65536x65536") && msg.contains(&cihx.display().to_string()),
+            "{bits} bits: {msg}"
+        );
+    }
+    // a PNG whose header claims as much
+    let png = dir.path().join("frames/f_0001.png");
+    std::fs::create_dir_all(png.parent().unwrap()).unwrap();
+    std::fs::write(&png, png_header_only(65536, 65536)).unwrap();
+    let msg = beamscope::footage::open(png.parent().unwrap())
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        msg.contains("65536x65536") && msg.contains("f_0001.png"),
+        "{msg}"
+    );
+}
+
+/// The signature and IHDR chunk of an 8-bit grey PNG of the given size, no pixel data.
+fn png_header_only(width: u32, height: u32) -> Vec<u8> {
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = 0xffff_ffffu32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 == 1 {
+                    0xedb8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
+    }
+    let mut ihdr = width.to_be_bytes().to_vec();
+    ihdr.extend(height.to_be_bytes());
+    ihdr.extend([8, 0, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    // an empty zlib stream as the only data: the decoder reads the header up to it
+    for (kind, data) in [
+        (&b"IHDR"[..], ihdr),
+        (b"IDAT", vec![0x78, 0x9c, 0x03, 0, 0, 0, 0, 1]),
+        (b"IEND", vec![]),
+    ] {
+        let chunk = [kind, &data].concat();
+        png.extend((data.len() as u32).to_be_bytes());
+        png.extend(&chunk);
+        png.extend(crc32(&chunk).to_be_bytes());
+    }
+    png
+}
+
+/// Case 6: a PNG sequence with one image missing from its numbering was renumbered
+/// silently, so every later time was a frame early. Times follow the numbers, the gap is
+/// reported, and the tip after the gap is where the rendered truth has it at that time.
+#[test]
+fn a_gap_in_a_sequences_numbering_is_reported_and_times_follow_the_numbers() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut scene =
+        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
+            .unwrap();
+    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
+    scene.camera.mm_per_px = 0.45;
+    scene.format = beamscope::synth::scene::OutputFormat::Png;
+    let rendered = beamscope::synth::render(&scene, dir.path(), |_, _| {}).unwrap();
+    let mut images: Vec<PathBuf> = std::fs::read_dir(&rendered.footage)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    images.sort();
+    assert_eq!(images.len(), 40);
+    std::fs::remove_file(&images[17]).unwrap();
+    let src = beamscope::footage::open(&rendered.footage).unwrap();
+    let warnings = src.info().warnings.join("; ");
+    assert!(
+        warnings.contains("1 frame(s) missing") && warnings.contains("(17)"),
+        "{warnings}"
+    );
+    let opts = ExtractOptions {
+        fps: Some(scene.camera.fps),
+        mm_per_px: Some(scene.camera.mm_per_px),
+        ..Default::default()
+    };
+    let ex = beamscope::extract::extract(src, &opts, |_, _| {}).unwrap();
+    let truth = beamscope::records::read_frames_csv(&rendered.truth_frames).unwrap();
+    assert_eq!(ex.frames.len(), 39);
+    for (index, f) in ex.frames.iter().enumerate() {
+        let recorded = if index < 17 { index } else { index + 1 };
+        let t = &truth[recorded];
+        assert!((f.t_s - t.t_s).abs() < 1e-12, "frame {index}: {} s", f.t_s);
+        let (w, w_true) = (f.tip_w_mm.unwrap(), t.tip_w_mm.unwrap());
+        // the image after the gap is the truth at its number (the tip moves up to 1.4 mm a
+        // frame here); its time is checked above
+        assert!(
+            (w - w_true).abs() < 0.3,
+            "frame {index}: tip w {w} mm, truth {w_true} mm"
+        );
+    }
+}
+
+/// Case 7: a glob of seven or eight stars against a long name took seconds to minutes (every
+/// split of every star was tried). A name that almost matches must be rejected at once.
+#[test]
+fn a_glob_of_many_stars_against_a_long_name_is_answered_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let long = format!("{}.png", "a".repeat(200));
+    std::fs::write(dir.path().join(&long), png_header_only(4, 4)).unwrap();
+    let pattern = dir.path().join("*a*a*a*a*a*a*a*b*.png");
+    let err = beamscope::footage::open(&pattern)
+        .err()
+        .expect("no image matches");
+    assert!(err.to_string().contains("no PNG or TIFF images"), "{err}");
+    let matching = dir.path().join("*a*a*a*a*a*a*a*a*.png");
+    assert!(beamscope::footage::sequence::list_images(&matching).is_ok());
+}
+
+/// Case 8: `--fps 0`, `NaN`, `-800` and `inf`, a header rate of 1e-300 and a shutter of
+/// 1e21 s were accepted, and times came out NaN, negative or 300 digits long. A rate given
+/// outside the plausible range is refused by name; a header's is ignored with a warning,
+/// and the footage then needs a rate given.
+#[test]
+fn implausible_rates_and_shutters_are_refused_or_ignored_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let cihx = small_mraw(dir.path());
+    for fps in [0.0, f64::NAN, -800.0, f64::INFINITY, 1e300] {
+        let opts = ExtractOptions {
+            fps: Some(fps),
+            ..Default::default()
+        };
+        let src = beamscope::footage::open(&cihx).unwrap();
+        let msg = beamscope::extract::extract(src, &opts, |_, _| {})
+            .err()
+            .unwrap_or_else(|| panic!("--fps {fps} accepted"))
+            .to_string();
+        assert!(msg.contains("--fps") && msg.contains("moderate"), "{msg}");
+    }
+    let text = std::fs::read_to_string(&cihx).unwrap();
+    std::fs::write(
+        &cihx,
+        text.replace("<recordRate>1600<", "<recordRate>1e-300<")
+            .replace("<shutterSpeedNsec>125000<", "<shutterSpeedNsec>1e30<"),
+    )
+    .unwrap();
+    let src = beamscope::footage::open(&cihx).unwrap();
+    let info = src.info().clone();
+    assert_eq!((info.recording_rate_hz, info.shutter_s), (None, None));
+    let warned = info.warnings.join("; ");
+    assert!(
+        warned.contains("recording rate 1e-300") && warned.contains("shutter"),
+        "{warned}"
+    );
+    let msg = beamscope::extract::extract(src, &ExtractOptions::default(), |_, _| {})
+        .expect_err("no rate")
+        .to_string();
+    assert!(msg.contains("no recording rate"), "{msg}");
+}

@@ -87,6 +87,7 @@ impl OpenCvReader {
                 "the container reports no frame size",
             ));
         }
+        crate::footage::check_frame_size(path, "frame size", width, height)?;
         let mut sources = BTreeMap::new();
         sources.insert("width".into(), "container (OpenCV)".into());
         sources.insert("height".into(), "container (OpenCV)".into());
