@@ -69,7 +69,7 @@ pub struct ExtractOptions {
     pub band_px: f64,
     /// Spacing of the search stations along the beam, px.
     pub station_px: f64,
-    /// Chunks tracked in parallel (0: one per thread).
+    /// Chunks tracked in parallel (0: one per 400 frames, whatever the thread count).
     pub chunks: usize,
     /// What the user knows about the scene (region, root, axis, polarity, frames).
     pub hints: hints::Hints,

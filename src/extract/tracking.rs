@@ -572,6 +572,11 @@ pub struct Tracking {
     pub stream_end_note: Option<String>,
 }
 
+/// Frames a chunk of a recording tracked in parallel holds: long enough that acquiring
+/// each chunk's first frame costs little, short enough that two cores share an
+/// 800-frame recording.
+const CHUNK_FRAMES: usize = 400;
+
 /// Tracks every frame of `src` with the setup's polarity, clamp and axis. `progress` is
 /// called with (frames done, frames) every 64 frames.
 pub fn track_all(
@@ -584,7 +589,6 @@ pub fn track_all(
     let (width, height, frames) = (src.info().width, src.info().height, src.info().frames);
     let (sequential, open_ended) = (src.sequential(), src.frame_count_is_estimate());
     let reach_px = reach_px(opts, width, height);
-    let threads = rayon::current_num_threads().max(1);
     // the frames hint: the rest are never read
     let (first, end) = match opts.hints.frames {
         Some([a, b]) => (a.min(frames), b.min(frames)),
@@ -594,12 +598,15 @@ pub fn track_all(
     // user's range ends before it
     let open_ended = open_ended && opts.hints.frames.is_none_or(|f| f[1] == usize::MAX);
     let span = end - first;
+    // Chunks are fixed by the recording, never by the machine: each chunk's first frame
+    // is acquired afresh and its tracker's history starts there, so a boundary placed by
+    // the thread count made every row depend on it (tip rotation by 0.1° for 30 frames).
     let chunks = if sequential {
         1
     } else if opts.chunks > 0 {
         opts.chunks
     } else {
-        threads.min((span / 150).max(1))
+        span.div_ceil(CHUNK_FRAMES).max(1)
     };
     let per = span.div_ceil(chunks).max(1);
     let shared = Mutex::new(src);

@@ -51,7 +51,8 @@ pub struct CineHeader {
     pub image_times_s: Option<Vec<f64>>,
     /// Each image's exposure from the tagged exposure block (type 1003), seconds.
     pub image_exposures_s: Option<Vec<f64>>,
-    /// What the tagged blocks held that was not used, and why.
+    /// What the setup and the tagged blocks held that was not used, or could not be read,
+    /// and why.
     pub tagged_notes: Vec<String>,
 }
 
@@ -170,7 +171,31 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
             })
         }
     };
-    let setup_len = read_u16(b, off_setup + 142).unwrap_or(0) as usize;
+    // The setup block holds the rate, the shutter and the bit depth: where it cannot be
+    // read, say so rather than lose them silently.
+    let mut setup_notes = Vec::new();
+    let setup_len = match read_u16(b, off_setup.saturating_add(142)) {
+        Some(n) if off_setup.saturating_add(n as usize) <= b.len() => n as usize,
+        Some(n) => {
+            setup_notes.push(format!(
+                "the setup block ({n} bytes at offset {off_setup}) runs past the end of the file ({} bytes): no recording rate, shutter or bit depth read from it",
+                b.len()
+            ));
+            0
+        }
+        None => {
+            setup_notes.push(format!(
+                "the setup block at offset {off_setup} lies past the end of the file ({} bytes): no recording rate, shutter or bit depth read from it",
+                b.len()
+            ));
+            0
+        }
+    };
+    if (144..772).contains(&setup_len) {
+        setup_notes.push(format!(
+            "the setup block ({setup_len} bytes) is too short to hold the frame rate"
+        ));
+    }
     let field = |o: usize| -> Option<u32> {
         if o + 4 <= setup_len {
             read_u32(b, off_setup + o)
@@ -208,11 +233,12 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
     let image_offsets: Vec<u64> = (0..count)
         .map(|i| read_u64(b, off_offsets + 8 * i).unwrap())
         .collect();
-    let (image_times_s, image_exposures_s, tagged_notes) = if setup_len > 0 {
+    let (image_times_s, image_exposures_s, mut tagged_notes) = if setup_len > 0 {
         tagged_blocks(b, off_setup + setup_len, off_offsets, count)
     } else {
         (None, None, Vec::new())
     };
+    tagged_notes.splice(0..0, setup_notes);
     Ok(CineHeader {
         width: width as usize,
         height: height.unsigned_abs() as usize,

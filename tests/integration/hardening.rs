@@ -419,3 +419,59 @@ fn implausible_rates_and_shutters_are_refused_or_ignored_by_name() {
         .to_string();
     assert!(msg.contains("no recording rate"), "{msg}");
 }
+
+/// Case 13: a CINE whose setup offset lies past the end lost its rate and shutter
+/// silently. The footage still opens (its images are intact), and a warning says why it
+/// has no rate.
+#[test]
+fn a_cine_setup_block_past_the_end_is_a_warning_not_silence() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut bytes = std::fs::read(root.join("fixtures/external/chart1.cine")).unwrap();
+    let past = bytes.len() as u32 + 4096;
+    bytes[28..32].copy_from_slice(&past.to_le_bytes());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("cut.cine");
+    std::fs::write(&path, &bytes).unwrap();
+    let src = beamscope::footage::open(&path).unwrap();
+    let info = src.info();
+    assert_eq!(info.recording_rate_hz, None);
+    let warned = info.warnings.join("; ");
+    assert!(
+        warned.contains("setup block") && warned.contains(&past.to_string()),
+        "{warned}"
+    );
+}
+
+/// Case 9: the same extraction with one thread and with two differed in every row, by up
+/// to 0.28° of tip rotation at the chunk boundary (both frames `ok`): chunks were one per
+/// thread. They are fixed by the recording, and every number is the same whatever the
+/// thread count.
+#[test]
+fn results_are_identical_whatever_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut scene =
+        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
+            .unwrap();
+    (scene.frames, scene.camera.width, scene.camera.height) = (900, 192, 192);
+    scene.camera.mm_per_px = 0.6;
+    let rendered = beamscope::synth::render(&scene, dir.path(), |_, _| {}).unwrap();
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let src = beamscope::footage::open(&rendered.footage).unwrap();
+            beamscope::extract::extract(src, &ExtractOptions::default(), |_, _| {}).unwrap()
+        })
+    };
+    let (one, three) = (run(1), run(3));
+    assert_eq!(one.frames.len(), 900);
+    let rows = |e: &beamscope::extract::Extraction| beamscope::records::frames_csv(&e.frames);
+    assert_eq!(rows(&one), rows(&three));
+    assert_eq!(
+        beamscope::records::shapes_csv(&one.shapes),
+        beamscope::records::shapes_csv(&three.shapes)
+    );
+}
