@@ -73,6 +73,44 @@ impl ResultsDir {
     }
 }
 
+/// Why a results folder could not be taken.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    #[error("{0}: another beamscope is writing these results (it holds {1}); wait for it to finish, or give another results folder")]
+    Busy(PathBuf, PathBuf),
+    #[error("{0}: cannot lock the results folder: {1}")]
+    Io(PathBuf, std::io::Error),
+}
+
+/// A results folder held by one process: an advisory lock (`flock`) on
+/// `<root>/.beamscope.lock`, which the system releases when the holder exits, however it
+/// exits, so a killed run never leaves the folder locked.
+#[derive(Debug)]
+pub struct ResultsLock {
+    _file: std::fs::File,
+}
+
+impl ResultsDir {
+    /// Takes the folder for this process's stage, creating it, or refuses at once where
+    /// another process holds it: two runs writing one folder would share its files.
+    pub fn lock(&self) -> Result<ResultsLock, LockError> {
+        let io = |e| LockError::Io(self.root.clone(), e);
+        std::fs::create_dir_all(&self.root).map_err(io)?;
+        let path = self.root.join(".beamscope.lock");
+        let file = std::fs::File::options()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => Ok(ResultsLock { _file: file }),
+            Err(std::fs::TryLockError::WouldBlock) => Err(LockError::Busy(self.root.clone(), path)),
+            Err(std::fs::TryLockError::Error(e)) => Err(io(e)),
+        }
+    }
+}
+
 impl AsRef<Path> for ResultsDir {
     fn as_ref(&self) -> &Path {
         &self.root

@@ -248,6 +248,7 @@ pub fn calibrate_experiment(
     mut rows: Vec<FrfRow>,
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<CalibrationFile> {
+    let _held = results.lock()?;
     let groups = manifest.groups();
     let level = fit_level(manifest, req.level.as_deref())?;
     let (model, choice) = model_for(manifest, level, req, &rows, &mut progress)?;

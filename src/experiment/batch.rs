@@ -10,7 +10,7 @@
 use super::frf::{write_frf_csv, FrfRow, RunStatus};
 use super::manifest::{Level, Manifest, Run, SweepDirection};
 use super::steady::{analyse, PeriodAverage, SteadySettings, SteadyState};
-use crate::extract::files::{extract_to_dir, Fingerprint, Outputs};
+use crate::extract::files::{extract_to, Fingerprint, Outputs};
 use crate::extract::ExtractOptions;
 use crate::io::write_atomic;
 use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus, SHAPE_STATIONS};
@@ -153,16 +153,11 @@ pub fn analyse_run(
         row.rot_peak_deg = Some(st.rot_peak_deg);
         row.rot_spread_deg = Some(st.rot_spread_deg);
     }
-    let dir = outputs.frames_csv.parent().unwrap_or(Path::new("."));
-    let stem = crate::extract::files::stem_of(&run.footage);
     if let Some(p) = &st.period {
-        write_atomic(
-            &dir.join(format!("{stem}.period.csv")),
-            period_csv(p).as_bytes(),
-        )?;
+        write_atomic(&outputs.sibling("period.csv"), period_csv(p).as_bytes())?;
         if p.shapes.iter().all(|s| s.len() == SHAPE_STATIONS) && !p.shapes.is_empty() {
             write_atomic(
-                &dir.join(format!("{stem}.period_shapes.csv")),
+                &outputs.sibling("period_shapes.csv"),
                 period_shapes_csv(p).as_bytes(),
             )?;
         }
@@ -198,6 +193,7 @@ pub fn process(
     settings: &BatchSettings,
     progress: impl Fn(usize, usize, &str) + Sync,
 ) -> anyhow::Result<BatchResult> {
+    let _held = ResultsDir::new(out).lock()?;
     let opts = run_options(manifest, &settings.extract);
     let length_mm = manifest.beam.length_m * 1e3;
     let jobs: Vec<(&Level, &Run)> = manifest
@@ -214,61 +210,60 @@ pub fn process(
     } else {
         "manifest [beam]"
     };
-    let rows: Vec<FrfRow> = jobs
-        .par_iter()
-        .map(|&(level, run)| {
-            let mut row = base_row(level, run);
-            let problems = manifest.run_problems(run);
-            let result = if !problems.is_empty() {
-                row.status = RunStatus::Skipped;
-                row.note = problems
-                    .iter()
-                    .map(|p| p.to_string())
-                    .collect::<Vec<_>>()
-                    .join("; ");
-                row
-            } else {
-                let dir = run_dir(out, level);
-                let stem = crate::extract::files::stem_of(&run.footage);
-                let outputs = Outputs::in_dir(&dir, &stem);
-                let opts = ExtractOptions {
-                    hints: run.hints.clone(),
-                    ..opts.clone()
-                };
-                let fresh =
-                    Fingerprint::of(&run.footage, &opts).is_some_and(|fp| outputs.up_to_date(&fp));
-                let extraction = if fresh && !settings.force {
-                    reused.fetch_add(1, Ordering::Relaxed);
-                    Ok(())
+    let rows: Vec<FrfRow> =
+        jobs.par_iter()
+            .map(|&(level, run)| {
+                let mut row = base_row(level, run);
+                let problems = manifest.run_problems(run);
+                let result = if !problems.is_empty() {
+                    row.status = RunStatus::Skipped;
+                    row.note = problems
+                        .iter()
+                        .map(|p| p.to_string())
+                        .collect::<Vec<_>>()
+                        .join("; ");
+                    row
                 } else {
-                    extract_to_dir(&run.footage, &opts, &dir, length_note, |_, _| {}).map(|_| {
-                        extracted.fetch_add(1, Ordering::Relaxed);
-                    })
-                };
-                let mut r = match extraction
-                    .and_then(|_| analyse_run(level, run, &outputs, length_mm, &settings.steady))
-                {
-                    Ok((r, _)) => r,
-                    Err(e) => {
-                        row.status = RunStatus::Failed;
-                        row.note = format!("{e:#}");
-                        row
+                    let outputs = Outputs::in_dir(&run_dir(out, level), &run.name);
+                    let opts = ExtractOptions {
+                        hints: run.hints.clone(),
+                        ..opts.clone()
+                    };
+                    let fresh = Fingerprint::of(&run.footage, &opts)
+                        .is_some_and(|fp| outputs.up_to_date(&fp));
+                    let extraction = if fresh && !settings.force {
+                        reused.fetch_add(1, Ordering::Relaxed);
+                        Ok(())
+                    } else {
+                        extract_to(&run.footage, &opts, outputs.clone(), length_note, |_, _| {})
+                            .map(|_| {
+                                extracted.fetch_add(1, Ordering::Relaxed);
+                            })
+                    };
+                    let mut r = match extraction.and_then(|_| {
+                        analyse_run(level, run, &outputs, length_mm, &settings.steady)
+                    }) {
+                        Ok((r, _)) => r,
+                        Err(e) => {
+                            row.status = RunStatus::Failed;
+                            row.note = format!("{e:#}");
+                            row
+                        }
+                    };
+                    // What the reader noticed (a recording cut short, say) explains a failure
+                    // and qualifies a success: it goes into the note either way.
+                    let warnings = footage_warnings(&outputs);
+                    if !warnings.is_empty() {
+                        let sep = if r.note.is_empty() { "" } else { "; " };
+                        r.note = format!("{}{sep}footage: {}", r.note, warnings.join("; "));
                     }
+                    r
                 };
-                // What the reader noticed (a recording cut short, say) explains a failure
-                // and qualifies a success: it goes into the note either way.
-                let warnings = footage_warnings(&outputs);
-                if !warnings.is_empty() {
-                    let sep = if r.note.is_empty() { "" } else { "; " };
-                    r.note = format!("{}{sep}footage: {}", r.note, warnings.join("; "));
-                }
-                r
-            };
-            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-            progress(d, total, &run.id);
-            result
-        })
-        .collect();
+                let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                progress(d, total, &run.id);
+                result
+            })
+            .collect();
     let frf_csv = ResultsDir::new(out).frf_csv();
     write_atomic(&frf_csv, write_frf_csv(&rows)?.as_bytes())
         .with_context(|| format!("writing {}", frf_csv.display()))?;

@@ -84,6 +84,8 @@ struct RawLevel {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawRun {
+    #[serde(default)]
+    id: Option<Spanned<String>>,
     footage: Spanned<String>,
     f_hz: Spanned<f64>,
     #[serde(default)]
@@ -104,8 +106,14 @@ pub enum SweepDirection {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Run {
-    /// `<level>/<footage stem>`: unique within the manifest.
+    /// `<level>/<name>`: unique within the manifest.
     pub id: String,
+    /// The run's name within its level, and its files' (`runs/<level>/<name>.*`): the
+    /// manifest's `id` where it gives one, else the footage's stem, or where two runs of a
+    /// level share a stem (camera software names recordings `C001H001S0001` in every
+    /// session's folder) the footage's path from the manifest's folder without its
+    /// extension, `day1/C001H001S0001`.
+    pub name: String,
     pub footage: PathBuf,
     pub f_hz: f64,
     pub sweep: Option<SweepDirection>,
@@ -267,10 +275,10 @@ impl Checker<'_> {
         let line = self.at(&lv.span());
         let lv = lv.get_ref();
         let name = lv.name.get_ref().trim().to_string();
-        if name.is_empty() || name.contains(['/', '\\']) {
+        if let Err(why) = safe_component(&name) {
             let at = self.at(&lv.name.span());
             self.fatal.push(format!(
-                "line {at}: levels.name = {name:?}: must be non-empty and contain no slash"
+                "line {at}: levels.name = {name:?}: {why} (it names the level's folder)"
             ));
         }
         if let Some(prev) = names.insert(name.clone(), line) {
@@ -288,8 +296,19 @@ impl Checker<'_> {
         let mut runs: Vec<Run> = Vec::new();
         let mut ids = std::collections::HashMap::new();
         let level_hints = lv.hints.over(camera_hints);
+        let mut stems = std::collections::HashMap::<String, usize>::new();
         for r in &lv.runs {
-            if let Some(run) = self.run(r, &name, &runs, &mut ids, &level_hints) {
+            let footage = Path::new(r.get_ref().footage.get_ref());
+            *stems
+                .entry(crate::extract::files::stem_of(footage))
+                .or_default() += 1;
+        }
+        let shared: std::collections::HashSet<String> = stems
+            .into_iter()
+            .filter_map(|(stem, n)| (n > 1).then_some(stem))
+            .collect();
+        for r in &lv.runs {
+            if let Some(run) = self.run(r, &name, &runs, (&mut ids, &shared), &level_hints) {
                 runs.push(run);
             }
         }
@@ -313,13 +332,17 @@ impl Checker<'_> {
     }
 
     /// One run of level `name`, or None where it cannot be kept; `runs` are the level's
-    /// runs so far and `ids` their ids.
+    /// runs so far, `ids` their ids and `shared` the footage stems more than one of the
+    /// level's runs has.
     fn run(
         &mut self,
         r: &Spanned<RawRun>,
         name: &str,
         runs: &[Run],
-        ids: &mut std::collections::HashMap<String, usize>,
+        (ids, shared): (
+            &mut std::collections::HashMap<String, usize>,
+            &std::collections::HashSet<String>,
+        ),
         level_hints: &Hints,
     ) -> Option<Run> {
         let rline = self.at(&r.span());
@@ -330,8 +353,20 @@ impl Checker<'_> {
         } else {
             self.base_dir.join(&rel)
         };
-        let stem = crate::extract::files::stem_of(&footage);
-        let id = format!("{name}/{stem}");
+        let run_name = match &r.id {
+            Some(given) => {
+                let given = given.get_ref().trim().to_string();
+                if let Err(why) = safe_relative(&given) {
+                    self.fatal.push(format!(
+                        "line {rline}: run id {given:?}: {why} (it names the run's files)"
+                    ));
+                    return None;
+                }
+                given
+            }
+            None => derived_name(&rel, shared),
+        };
+        let id = format!("{name}/{run_name}");
         let f = *r.f_hz.get_ref();
         if !(f.is_finite() && f > 0.0) {
             let at = self.at(&r.f_hz.span());
@@ -354,7 +389,7 @@ impl Checker<'_> {
         };
         if let Some(prev) = ids.insert(id.clone(), rline) {
             self.fatal.push(format!(
-                "line {rline}: run {id}: the same footage stem is listed twice in level {name:?} (first at line {prev})"
+                "line {rline}: run {id}: listed twice in level {name:?} (first at line {prev}); where two recordings share a name, give each run an id"
             ));
             return None;
         }
@@ -387,6 +422,7 @@ impl Checker<'_> {
         }
         Some(Run {
             id,
+            name: run_name,
             footage,
             f_hz: f,
             sweep,
@@ -520,8 +556,12 @@ impl Manifest {
             ));
             for r in &lv.runs {
                 let p = r.footage.strip_prefix(base).unwrap_or(&r.footage);
+                s.push_str("  { ");
+                if r.name != crate::extract::files::stem_of(&r.footage) {
+                    s.push_str(&format!("id = {}, ", toml_string(&r.name)));
+                }
                 s.push_str(&format!(
-                    "  {{ footage = {}, f_hz = {}",
+                    "footage = {}, f_hz = {}",
                     toml_string(&p.to_string_lossy()),
                     r.f_hz
                 ));
@@ -540,6 +580,60 @@ impl Manifest {
         }
         s
     }
+}
+
+/// Why `name` cannot be one component of a path (a level's folder), if it cannot: empty,
+/// `.` or `..`, or holding a slash or a NUL.
+fn safe_component(name: &str) -> Result<(), &'static str> {
+    match name {
+        "" => Err("must not be empty"),
+        "." | ".." => Err("must not be . or .."),
+        n if n.contains(['/', '\\', '\0']) => Err("must contain no slash or NUL"),
+        _ => Ok(()),
+    }
+}
+
+/// Why `name` cannot be a path below a folder (a run's files), if it cannot: components
+/// separated by `/`, each a [`safe_component`].
+fn safe_relative(name: &str) -> Result<(), &'static str> {
+    name.split('/').try_for_each(safe_component)
+}
+
+/// A run's name from its footage path as the manifest gives it: the stem, unless the
+/// level has another run with that stem; then the path from the manifest's folder without
+/// its extension, or, for footage outside that folder, its folder's name and stem.
+fn derived_name(rel: &Path, shared: &std::collections::HashSet<String>) -> String {
+    let stem = crate::extract::files::stem_of(rel);
+    if !shared.contains(&stem) {
+        return stem;
+    }
+    let parts: Vec<String> = rel
+        .parent()
+        .into_iter()
+        .flat_map(|p| p.components())
+        .filter_map(|c| match c {
+            std::path::Component::Normal(p) => Some(p.to_string_lossy().into_owned()),
+            _ => None,
+        })
+        .collect();
+    let below = rel.is_relative()
+        && rel.components().all(|c| {
+            matches!(
+                c,
+                std::path::Component::Normal(_) | std::path::Component::CurDir
+            )
+        });
+    let folders = if below {
+        &parts[..]
+    } else {
+        &parts[parts.len().saturating_sub(1)..]
+    };
+    folders
+        .iter()
+        .map(String::as_str)
+        .chain([stem.as_str()])
+        .collect::<Vec<_>>()
+        .join("/")
 }
 
 /// A TOML basic string holding `s` exactly: quotes, backslashes and control characters

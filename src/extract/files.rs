@@ -113,6 +113,8 @@ pub struct Outputs {
     pub summary_json: PathBuf,
     /// `frame,root_x_px,root_y_px`: where the shapes are anchored in the image.
     pub root_px_csv: PathBuf,
+    /// The folder joined with the stem, which every file's name extends.
+    base: PathBuf,
 }
 
 impl Outputs {
@@ -122,7 +124,16 @@ impl Outputs {
             shapes_csv: out.join(format!("{stem}.shapes.csv")),
             summary_json: out.join(format!("{stem}.summary.json")),
             root_px_csv: out.join(format!("{stem}.root_px.csv")),
+            base: out.join(stem),
         }
+    }
+
+    /// The run's file with extension `ext` beside these (`<stem>.period.csv`).
+    pub fn sibling(&self, ext: &str) -> PathBuf {
+        let mut p = self.base.clone().into_os_string();
+        p.push(".");
+        p.push(ext);
+        PathBuf::from(p)
     }
 
     /// True when all three exist and the summary's fingerprint equals `fp`.
@@ -155,11 +166,24 @@ pub struct Report {
     pub footage_notes: Vec<String>,
 }
 
-/// Extracts `path` into `out`; `length_note` says where the beam length came from.
+/// Extracts `path` into `out`, its files named by the footage's stem; `length_note` says
+/// where the beam length came from.
 pub fn extract_to_dir(
     path: &Path,
     opts: &ExtractOptions,
     out: &Path,
+    length_note: &str,
+    progress: impl FnMut(usize, usize) + Send,
+) -> anyhow::Result<Report> {
+    let outputs = Outputs::in_dir(out, &stem_of(path));
+    extract_to(path, opts, outputs, length_note, progress)
+}
+
+/// Extracts `path` into the files `outputs` names.
+pub fn extract_to(
+    path: &Path,
+    opts: &ExtractOptions,
+    outputs: Outputs,
     length_note: &str,
     progress: impl FnMut(usize, usize) + Send,
 ) -> anyhow::Result<Report> {
@@ -168,8 +192,7 @@ pub fn extract_to_dir(
     let info = src.info().clone();
     let ex =
         extract(src, opts, progress).with_context(|| format!("extracting {}", path.display()))?;
-    let stem = stem_of(path);
-    let outputs = Outputs::in_dir(out, &stem);
+    let out = outputs.frames_csv.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let count = |s: FrameStatus| ex.frames.iter().filter(|r| r.status == s).count();
     write_atomic(&outputs.frames_csv, frames_csv(&ex.frames).as_bytes())

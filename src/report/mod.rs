@@ -19,7 +19,7 @@ use crate::calibrate::document::CalibrationFile;
 use crate::experiment::batch::run_dir;
 use crate::experiment::frf::{read_frf_csv, FrfRow};
 use crate::experiment::manifest::{Level, Manifest, Run};
-use crate::extract::files::{stem_of, Outputs};
+use crate::extract::files::Outputs;
 use crate::footage::video::Codec;
 use crate::io::write_atomic;
 use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus};
@@ -66,8 +66,6 @@ struct PeakRun<'a> {
     level: &'a Level,
     run: &'a Run,
     outputs: Outputs,
-    stem: String,
-    dir: PathBuf,
     model_tip: PathBuf,
     model_shapes: PathBuf,
 }
@@ -82,14 +80,10 @@ fn peak_run<'a>(out: &Path, level: &'a Level, rows: &[FrfRow]) -> Option<PeakRun
                 .total_cmp(&b.w_d_peak.unwrap_or(0.0))
         })?;
     let run = level.runs.iter().find(|r| r.id == row.run)?;
-    let dir = run_dir(out, level);
-    let stem = stem_of(&run.footage);
     Some(PeakRun {
         level,
         run,
-        outputs: Outputs::in_dir(&dir, &stem),
-        stem,
-        dir,
+        outputs: Outputs::in_dir(&run_dir(out, level), &run.name),
         model_tip: ResultsDir::new(out).peak_tip_csv(&level.name),
         model_shapes: ResultsDir::new(out).peak_shapes_csv(&level.name),
     })
@@ -219,6 +213,7 @@ pub fn build_report(
     opts: &ReportOptions,
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<ReportResult> {
+    let _held = ResultsDir::new(out).lock()?;
     let fig_dir = out.join("figures");
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
     let mut problems: Vec<String> = notes.to_vec();
@@ -276,7 +271,7 @@ pub fn build_report(
                 level.name, p.run.id
             ));
         }
-        let period = p.dir.join(format!("{}.period.csv", p.stem));
+        let period = p.outputs.sibling("period.csv");
         let length_mm = manifest.beam.length_m * 1e3;
         draw(
             TipPeriod::measured(&period, length_mm).map(|m| {
@@ -285,7 +280,7 @@ pub fn build_report(
             &format!("tip histories {}", level.name),
             &mut problems,
         );
-        let period_shapes = p.dir.join(format!("{}.period_shapes.csv", p.stem));
+        let period_shapes = p.outputs.sibling("period_shapes.csv");
         draw(
             ShapePeriod::read(&period_shapes).map(|m| {
                 figures::shapes_over_period(
@@ -316,7 +311,7 @@ pub fn build_report(
                 &p.outputs,
                 model_shapes.as_ref(),
                 &dir,
-                &format!("{}_{}", file_safe(&level.name), p.stem),
+                &format!("{}_{}", file_safe(&level.name), file_safe(&p.run.name)),
                 &settings,
             ) {
                 Ok(v) => overlays.extend(v),
@@ -588,9 +583,8 @@ fn setup_images(manifest: &Manifest, out: &Path) -> Vec<String> {
     runs.par_iter()
         .filter_map(|(level, run)| {
             let dir = run_dir(out, level);
-            let stem = stem_of(&run.footage);
-            let summary = dir.join(format!("{stem}.summary.json"));
-            let png = dir.join(format!("{stem}.setup.png"));
+            let files = Outputs::in_dir(&dir, &run.name);
+            let (summary, png) = (files.summary_json.clone(), files.sibling("setup.png"));
             let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
             match (modified(&summary), modified(&png)) {
                 (None, _) => return None,
@@ -630,8 +624,7 @@ fn runs_section(h: &mut String, manifest: &Manifest, out: &Path, rows: &[FrfRow]
             .find(|l| l.name == r.level)
             .and_then(|l| Some((l, l.runs.iter().find(|x| x.id == r.run)?)))
             .map(|(l, run)| {
-                let dir = run_dir(out, l);
-                let stem = stem_of(&run.footage);
+                let files = Outputs::in_dir(&run_dir(out, l), &run.name);
                 [
                     "setup.png",
                     "frames.csv",
@@ -641,21 +634,9 @@ fn runs_section(h: &mut String, manifest: &Manifest, out: &Path, rows: &[FrfRow]
                     "period_shapes.csv",
                 ]
                 .iter()
-                .map(|ext| dir.join(format!("{stem}.{ext}")))
-                .filter(|p| p.exists())
-                .map(|p| {
-                    format!(
-                        "<a href=\"{}\">{}</a>",
-                        rel(out, &p),
-                        esc(p
-                            .file_name()
-                            .unwrap_or_default()
-                            .to_string_lossy()
-                            .rsplit_once(&stem)
-                            .map(|x| x.1.trim_start_matches('.'))
-                            .unwrap_or(""))
-                    )
-                })
+                .map(|ext| (ext, files.sibling(ext)))
+                .filter(|(_, p)| p.exists())
+                .map(|(ext, p)| format!("<a href=\"{}\">{ext}</a>", rel(out, &p)))
                 .collect::<Vec<_>>()
                 .join(" ")
             })

@@ -226,8 +226,11 @@ pub fn render_experiment(
                         None => dir.join(format!("{stem}.mraw")),
                     },
                 };
+                // named as the manifest, read back, names it
+                let name = crate::extract::files::stem_of(&footage);
                 Run {
-                    id: format!("{}/{stem}", lv.name),
+                    id: format!("{}/{name}", lv.name),
+                    name,
                     footage,
                     f_hz: r.stated_f_hz.unwrap_or(r.f_hz),
                     sweep: Some(match r.sweep {

@@ -475,3 +475,142 @@ fn results_are_identical_whatever_the_thread_count() {
         beamscope::records::shapes_csv(&three.shapes)
     );
 }
+
+/// A manifest of one level holding `runs` (TOML inline tables), written in `dir`.
+fn manifest_with(dir: &Path, level: &str, runs: &[String]) -> PathBuf {
+    let path = dir.join("manifest.toml");
+    let text = format!(
+        "[camera]\nfps = 1600\n\n[[levels]]\nname = {}\nbase_rms_g = 0.2\nruns = [\n{}\n]\n",
+        toml::Value::String(level.into()),
+        runs.join(",\n")
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// Case 14: two runs whose footage has one stem in different folders were refused (camera
+/// software names recordings `C001H001S0001` in every session's folder). Each run is named
+/// by its path from the manifest's folder, its files kept apart; an `id` may name it
+/// instead, and one that would leave the run's folder is refused.
+#[test]
+fn recordings_of_one_name_in_two_folders_are_two_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let rendered = small_mraw(&dir.path().join("render"));
+    for day in ["day1", "day2", "day3"] {
+        std::fs::create_dir_all(dir.path().join(day)).unwrap();
+        for ext in ["mraw", "cihx"] {
+            std::fs::copy(
+                rendered.with_extension(ext),
+                dir.path().join(format!("{day}/C001H001S0001.{ext}")),
+            )
+            .unwrap();
+        }
+    }
+    let runs: Vec<String> = [("day1", 9.0), ("day2", 9.2)]
+        .iter()
+        .map(|(day, f)| format!("{{ footage = \"{day}/C001H001S0001.cihx\", f_hz = {f} }}"))
+        .chain(["{ id = \"third\", footage = \"day3/C001H001S0001.cihx\", f_hz = 9.4 }".into()])
+        .collect();
+    let manifest = Manifest::load(&manifest_with(dir.path(), "0.2g", &runs)).unwrap();
+    let names: Vec<&str> = manifest.levels[0]
+        .runs
+        .iter()
+        .map(|r| r.name.as_str())
+        .collect();
+    assert_eq!(names, ["day1/C001H001S0001", "day2/C001H001S0001", "third"]);
+    let out = dir.path().join("out");
+    let settings = BatchSettings {
+        extract: ExtractOptions::default(),
+        steady: Default::default(),
+        force: false,
+    };
+    let batch = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
+    assert_eq!(batch.rows.len(), 3);
+    for name in names {
+        let summary = out.join(format!("runs/0.2g/{name}.summary.json"));
+        assert!(summary.is_file(), "{summary:?}");
+    }
+    // written back, the names survive
+    let text = manifest.to_toml();
+    let again = Manifest::parse(&text, &dir.path().join("again.toml")).unwrap();
+    assert_eq!(again.levels[0].runs[2].name, "third");
+    for bad in ["../escape", "a//b", "/abs", "."] {
+        let runs = vec![format!(
+            "{{ id = \"{bad}\", footage = \"day1/C001H001S0001.cihx\", f_hz = 9 }}"
+        )];
+        let err = Manifest::load(&manifest_with(dir.path(), "0.2g", &runs))
+            .expect_err(bad)
+            .to_string();
+        assert!(
+            err.contains("run id") && err.contains("line 8"),
+            "{bad}: {err}"
+        );
+    }
+}
+
+/// Case 11: level names `.` and `..` put a level's files in the results folder itself (or
+/// above it) and runs failed at random. A level's name must be one folder's name.
+#[test]
+fn level_names_that_are_not_one_folder_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    for bad in [".", "..", "a/b", "", "x\u{0}y"] {
+        let err = Manifest::load(&manifest_with(
+            dir.path(),
+            bad,
+            &["{ footage = \"a.mraw\", f_hz = 9 }".into()],
+        ))
+        .expect_err(bad)
+        .to_string();
+        assert!(
+            err.contains("levels.name") && err.contains("line 5"),
+            "{bad:?}: {err}"
+        );
+    }
+}
+
+/// Case 10: two `run`s on one results folder shared its partial files, and one report said
+/// its overlays had failed while valid ones were on disk. A folder is held by one process:
+/// a second is refused at once, by name, and goes ahead once the first is done.
+#[test]
+fn a_results_folder_is_held_by_one_run_at_a_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let rendered = small_mraw(dir.path());
+    let runs: Vec<String> = [9.0, 9.2, 9.4]
+        .iter()
+        .map(|f| {
+            format!(
+                "{{ id = \"r{f}\", footage = {:?}, f_hz = {f} }}",
+                rendered.display().to_string()
+            )
+        })
+        .collect();
+    let manifest = Manifest::load(&manifest_with(dir.path(), "0.2g", &runs)).unwrap();
+    let out = dir.path().join("out");
+    let settings = BatchSettings {
+        extract: ExtractOptions::default(),
+        steady: Default::default(),
+        force: false,
+    };
+    let held = beamscope::results::ResultsDir::new(&out).lock().unwrap();
+    let err = process(&manifest, &out, &settings, |_, _, _| {}).expect_err("the folder is held");
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("another beamscope") && msg.contains(&out.display().to_string()),
+        "{msg}"
+    );
+    let report = build_report(&manifest, &out, &[], &ReportOptions::default(), |_| {});
+    assert!(format!("{:#}", report.expect_err("held")).contains("another beamscope"));
+    drop(held);
+    assert_eq!(
+        process(&manifest, &out, &settings, |_, _, _| {})
+            .unwrap()
+            .rows
+            .len(),
+        3
+    );
+    // a partial video is named by the process writing it
+    let a = beamscope::footage::video::partial_path(Path::new("o/x.mp4"), 17);
+    let b = beamscope::footage::video::partial_path(Path::new("o/x.mp4"), 18);
+    assert_ne!(a, b);
+    assert_eq!(a.extension().unwrap(), "mp4");
+}

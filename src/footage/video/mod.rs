@@ -91,7 +91,7 @@ impl Codec {
 
 /// Where a video is written until it is whole: a hidden name beside the final one, keeping
 /// its extension (OpenCV picks the container from it).
-pub fn partial_path(path: &Path) -> PathBuf {
+pub fn partial_path(path: &Path, writer_pid: u32) -> PathBuf {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().into_owned())
@@ -100,7 +100,8 @@ pub fn partial_path(path: &Path) -> PathBuf {
         .file_stem()
         .map(|e| e.to_string_lossy().into_owned())
         .unwrap_or_default();
-    path.with_file_name(format!(".{stem}.partial.{ext}"))
+    // the writing process's id keeps two writers of one name (two runs on one folder) apart
+    path.with_file_name(format!(".{stem}.{writer_pid}.partial.{ext}"))
 }
 
 /// The helper's file name.
@@ -525,7 +526,7 @@ impl Drop for VideoWriter {
         if !self.finished {
             // the helper first (it removes its own partial file), then what it left
             self.helper.close_and_wait();
-            let _ = std::fs::remove_file(partial_path(&self.final_path));
+            let _ = std::fs::remove_file(partial_path(&self.final_path, self.helper.child.id()));
         }
     }
 }

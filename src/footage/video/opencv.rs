@@ -350,7 +350,7 @@ impl OpenCvWriter {
             Codec::Mjpeg => videoio::VideoWriter::fourcc('M', 'J', 'P', 'G'),
         }
         .map_err(|e| cv_error(path, "codec", e))?;
-        let partial_path = super::partial_path(path);
+        let partial_path = super::partial_path(path, std::process::id());
         let writer = videoio::VideoWriter::new_with_backend(
             partial_path.as_os_str(),
             videoio::CAP_FFMPEG,
