@@ -39,6 +39,21 @@ pub fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Erro
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
+/// What an I/O error means to the person who named the file, in words (the system's own
+/// text, "entity not found", says less).
+pub fn plain(e: &std::io::Error) -> String {
+    use std::io::ErrorKind as K;
+    match e.kind() {
+        K::NotFound => "does not exist".into(),
+        K::IsADirectory => "is a folder, where a file was expected".into(),
+        K::NotADirectory => "a part of the path is a file, where a folder was expected".into(),
+        K::PermissionDenied => "permission denied".into(),
+        K::StorageFull => "the disk is full".into(),
+        K::UnexpectedEof => "the file ends early".into(),
+        _ => e.to_string(),
+    }
+}
+
 /// Paths in JSON, losslessly: a path that is valid UTF-8 is a string; one that is not (a
 /// Unix file name may hold any bytes but `/` and NUL) is `{"unix_bytes": [..]}`, so a
 /// summary never panics on it and never names a different file. Use with

@@ -164,11 +164,8 @@ pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
 
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("{path}: {}", crate::io::plain(error))]
+    Io { path: String, error: std::io::Error },
     #[error("{path}: line {line}: {reason}")]
     Parse {
         path: String,
@@ -195,7 +192,7 @@ fn parse_field(path: &Path, line: usize, name: &str, v: &str) -> Result<Option<f
 pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
     let text = std::fs::read_to_string(path).map_err(|e| RecordError::Io {
         path: path.display().to_string(),
-        source: e,
+        error: e,
     })?;
     let mut lines = text.lines();
     let header: Vec<String> = lines
@@ -277,7 +274,7 @@ pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
 pub fn read_shapes_csv(path: &Path) -> Result<Vec<ShapeRecord>, RecordError> {
     let text = std::fs::read_to_string(path).map_err(|e| RecordError::Io {
         path: path.display().to_string(),
-        source: e,
+        error: e,
     })?;
     let mut out: Vec<ShapeRecord> = Vec::new();
     for (i, l) in text.lines().enumerate().skip(1) {

@@ -130,7 +130,7 @@ fn extract_one(
         r.outputs.frames_csv.display()
     );
     for n in &r.footage_notes {
-        eprintln!("beamscope extract: note: {}: {n}", path.display());
+        eprintln!("beamscope extract: warning: {}: {n}", path.display());
     }
     Ok(())
 }

@@ -57,6 +57,9 @@ pub fn run_batch(a: &FrfArgs, manifest: &Manifest) -> anyhow::Result<(BatchResul
         if r.status != RunStatus::Ok {
             all_ok = false;
             eprintln!("beamscope frf: {}: {}: {}", r.run, r.status.name(), r.note);
+        } else if !r.note.is_empty() {
+            // a usable run's warnings (a recording cut short) are said too, not only filed
+            eprintln!("beamscope frf: {}: ok, with a warning: {}", r.run, r.note);
         }
     }
     let ok = result.rows.iter().filter(|r| r.usable()).count();

@@ -174,10 +174,10 @@ pub struct Manifest {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ManifestError {
-    #[error("{path}: {source}")]
+    #[error("{path}: {}", crate::io::plain(error))]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// Every problem found, one per line of the message.
     #[error("{path}: {} problem(s):\n{}", .problems.len(), .problems.join("\n"))]
@@ -187,7 +187,7 @@ pub enum ManifestError {
     },
 }
 
-fn line_of(text: &str, span: Range<usize>) -> usize {
+pub(super) fn line_of(text: &str, span: Range<usize>) -> usize {
     text[..span.start.min(text.len())]
         .bytes()
         .filter(|&b| b == b'\n')
@@ -437,7 +437,7 @@ impl Manifest {
     pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
         let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io {
             path: path.to_path_buf(),
-            source,
+            error: source,
         })?;
         Self::parse(&text, path)
     }
@@ -448,6 +448,10 @@ impl Manifest {
             path: path.to_path_buf(),
             problems,
         };
+        let shape = super::manifest_schema::problems(text);
+        if !shape.is_empty() {
+            return Err(invalid(shape));
+        }
         let raw: RawManifest = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of(text, s)).unwrap_or(0);
             invalid(vec![format!("line {line}: {}", e.message())])

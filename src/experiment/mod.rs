@@ -1,6 +1,7 @@
 //! The experiment stage: many runs in, measured frequency responses out.
 //!
-//! [`manifest`] reads what was recorded (beam, camera, levels and their runs); [`batch`]
+//! [`manifest`] reads what was recorded (beam, camera, levels and their runs), its shape
+//! checked first by `manifest_schema`, which reports every problem at once; [`batch`]
 //! extracts every run that is not up to date; [`steady`] turns one run's per-frame records
 //! into one frequency-response point: the excitation frequency measured from the base
 //! motion, the steady cycles (transients dropped), the cycle average locked to the base
@@ -10,4 +11,5 @@
 pub mod batch;
 pub mod frf;
 pub mod manifest;
+mod manifest_schema;
 pub mod steady;

@@ -162,7 +162,8 @@ pub struct Report {
     pub mm_per_px: f64,
     pub scale_source: String,
     pub outputs: Outputs,
-    /// What reading the footage found that its header did not say.
+    /// The footage's warnings: what its header held that was not used, and what reading
+    /// it found that the header did not say (a recording cut short).
     pub footage_notes: Vec<String>,
 }
 
@@ -264,6 +265,11 @@ pub fn extract_to(
         mm_per_px: ex.scale.mm_per_px,
         scale_source: ex.scale.source.clone(),
         outputs,
-        footage_notes: ex.footage_notes.clone(),
+        footage_notes: info
+            .warnings
+            .iter()
+            .chain(&ex.footage_notes)
+            .cloned()
+            .collect(),
     })
 }

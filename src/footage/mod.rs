@@ -19,11 +19,12 @@ pub mod video;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FootageError {
-    #[error("{path}: {source}")]
+    /// The I/O error is said in the message, not chained as a source, so that it is not
+    /// printed twice.
+    #[error("{path}: {}", crate::io::plain(error))]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: header field {field}: {reason}")]
     Header {
@@ -65,7 +66,7 @@ impl FootageError {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
         FootageError::Io {
             path: path.to_path_buf(),
-            source,
+            error: source,
         }
     }
     pub fn header(path: &Path, field: &str, reason: impl Into<String>) -> Self {
@@ -443,7 +444,9 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>> {
             }
             Err(FootageError::Unsupported {
                 path: path.to_path_buf(),
-                reason: format!("unknown footage type {ext:?}"),
+                reason: format!(
+                    "unknown footage type {ext:?}: beamscope reads Photron .mraw with .cihx or .cih, Phantom .cine, a folder or glob of .png/.tif images, and .avi, .mkv, .mp4, .mov, .m4v and .webm videos"
+                ),
             })
         }
     }

@@ -368,6 +368,8 @@ impl Mraw {
             .extension()
             .map(|e| e.to_string_lossy().to_ascii_lowercase())
             .unwrap_or_default();
+        // the file named first: its partner is only looked for beside a file that exists
+        std::fs::metadata(path).map_err(|e| FootageError::io(path, e))?;
         let (raw_path, header_path) = if ext == "mraw" {
             (
                 path.to_path_buf(),

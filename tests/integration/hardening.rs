@@ -614,3 +614,115 @@ fn a_results_folder_is_held_by_one_run_at_a_time() {
     assert_ne!(a, b);
     assert_eq!(a.extension().unwrap(), "mp4");
 }
+
+/// Runs the `beamscope` binary; its exit status and standard error.
+fn beamscope(args: &[&std::ffi::OsStr]) -> (std::process::ExitStatus, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(args)
+        .env("CI", "true")
+        .output()
+        .unwrap();
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Case 12: an MRAW cut mid-frame was measured with its warning only in summary.json. The
+/// frames before the cut are kept, and the warning is on standard error too.
+#[test]
+fn a_recording_cut_mid_frame_is_warned_of_on_stderr() {
+    let dir = tempfile::tempdir().unwrap();
+    let cihx = small_mraw(dir.path());
+    let mraw = cihx.with_extension("mraw");
+    let len = std::fs::metadata(&mraw).unwrap().len();
+    std::fs::File::options()
+        .write(true)
+        .open(&mraw)
+        .unwrap()
+        .set_len(len - 1000)
+        .unwrap();
+    let out = dir.path().join("out");
+    let (status, stderr) = beamscope(&[
+        "extract".as_ref(),
+        cihx.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(status.success(), "{stderr}");
+    assert!(
+        stderr.contains("warning") && stderr.contains("truncated: 23 whole frames of the 24"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("23 frames ("), "{stderr}");
+}
+
+/// Case 15: messages that said too little or said it twice: "Is a directory (os error 21):
+/// Is a directory (os error 21)", "entity not found: entity not found", a missing `.mraw`
+/// reported as "no Photron header beside it", an unknown footage type without the known
+/// ones, a partial `[beam]` reported one missing field at a time, 300-digit numbers.
+#[test]
+fn messages_say_what_is_wrong_once_in_words() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let said = |args: &[&std::ffi::OsStr]| {
+        let (status, stderr) = beamscope(args);
+        assert!(!status.success(), "{args:?} succeeded: {stderr}");
+        stderr
+    };
+    let folder = said(&["frf".as_ref(), d.as_os_str()]);
+    assert!(
+        folder.contains("is a folder, where a file was expected"),
+        "{folder}"
+    );
+    assert!(!folder.contains("os error"), "{folder}");
+    let gone = said(&["extract".as_ref(), d.join("gone.mraw").as_os_str()]);
+    assert!(gone.contains("gone.mraw: does not exist"), "{gone}");
+    let gone = said(&["extract".as_ref(), d.join("gone.foo").as_os_str()]);
+    assert!(
+        gone.contains("gone.foo: does not exist") && !gone.contains("entity"),
+        "{gone}"
+    );
+    std::fs::write(d.join("clip.xyz"), b"?").unwrap();
+    let unknown = said(&["extract".as_ref(), d.join("clip.xyz").as_os_str()]);
+    assert!(
+        unknown.contains("\"xyz\"") && unknown.contains(".cine") && unknown.contains(".mkv"),
+        "{unknown}"
+    );
+    let manifest = d.join("m.toml");
+    std::fs::write(
+        &manifest,
+        "[beam]\nlength_mm = 60\nthickness_mm = 0.1\n\n[camera]\nfps = 1e-300\nfrobnicate = 3\n\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\nruns = [ { footage = \"a.mraw\", f_hz = 9, colour = \"red\" } ]\n",
+    )
+    .unwrap();
+    let shape = said(&["frf".as_ref(), manifest.as_os_str()]);
+    assert!(shape.contains("3 problem(s)"), "{shape}");
+    assert!(
+        shape.contains("line 1: [beam] lacks width_mm, youngs_modulus_gpa, density_kg_m3"),
+        "{shape}"
+    );
+    assert!(
+        shape.contains("line 7: [camera]: unknown key `frobnicate`"),
+        "{shape}"
+    );
+    assert!(
+        shape.contains("line 12: run: unknown key `colour`"),
+        "{shape}"
+    );
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    std::fs::write(
+        &manifest,
+        text.replace(
+            "thickness_mm = 0.1\n",
+            "thickness_mm = 0.1\nwidth_mm = 10\nyoungs_modulus_gpa = 201\ndensity_kg_m3 = 7850\n",
+        )
+        .replace("frobnicate = 3\n", "")
+        .replace(", colour = \"red\"", ""),
+    )
+    .unwrap();
+    let value = said(&["frf".as_ref(), manifest.as_os_str()]);
+    assert!(
+        value.contains("camera.fps 1e-300 frames/s must lie between"),
+        "{value}"
+    );
+}

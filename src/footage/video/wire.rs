@@ -61,9 +61,10 @@ pub enum WireError {
 impl From<&FootageError> for WireError {
     fn from(e: &FootageError) -> Self {
         match e {
-            FootageError::Io { path, source } => WireError::Io {
+            FootageError::Io { path, error } => WireError::Io {
                 path: path.clone(),
-                message: source.to_string(),
+                // in words: the kind itself does not cross the pipe
+                message: crate::io::plain(error),
             },
             FootageError::Header {
                 path,
@@ -118,7 +119,7 @@ impl From<WireError> for FootageError {
         match e {
             WireError::Io { path, message } => FootageError::Io {
                 path,
-                source: std::io::Error::other(message),
+                error: std::io::Error::other(message),
             },
             WireError::Header {
                 path,

@@ -1,0 +1,263 @@
+//! The manifest's shape, checked before its typed reading: every unknown key, missing
+//! required key and value of the wrong kind, each with its line, all at once. The typed
+//! reading (serde) stops at the first of them, and a user fixing a manifest one error a run
+//! at a time is the slowest way to learn its format.
+//!
+//! The document is read into [`Node`]s that keep each key's and value's place in the text;
+//! [`problems`] walks them against the schema in [`TABLES`].
+
+use serde::de::{Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
+use std::ops::Range;
+use toml::Spanned;
+
+/// A TOML value with the places of its keys and values.
+enum Node {
+    Table(Vec<(Spanned<String>, Spanned<Node>)>),
+    Array(Vec<Spanned<Node>>),
+    Text,
+    Number,
+    Other,
+}
+
+impl<'de> Deserialize<'de> for Node {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(NodeVisitor)
+    }
+}
+
+struct NodeVisitor;
+
+impl<'de> Visitor<'de> for NodeVisitor {
+    type Value = Node;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a TOML value")
+    }
+    fn visit_bool<E>(self, _: bool) -> Result<Node, E> {
+        Ok(Node::Other)
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<Node, E> {
+        Ok(Node::Number)
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<Node, E> {
+        Ok(Node::Number)
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<Node, E> {
+        Ok(Node::Number)
+    }
+    fn visit_str<E>(self, _: &str) -> Result<Node, E> {
+        Ok(Node::Text)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Node, A::Error> {
+        let mut items = Vec::new();
+        while let Some(v) = seq.next_element::<Spanned<Node>>()? {
+            items.push(v);
+        }
+        Ok(Node::Array(items))
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
+        let mut entries = Vec::new();
+        while let Some(k) = map.next_key::<Spanned<String>>()? {
+            entries.push((k, map.next_value::<Spanned<Node>>()?));
+        }
+        Ok(Node::Table(entries))
+    }
+}
+
+/// What a key must hold.
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    Number,
+    Text,
+    /// A table of this schema.
+    Table(&'static Schema),
+    /// An array of tables of this schema.
+    Tables(&'static Schema),
+    /// Anything: checked by the typed reading (hint values, say).
+    Any,
+}
+
+#[derive(PartialEq)]
+struct Schema {
+    name: &'static str,
+    /// (key, kind, required)
+    keys: &'static [(&'static str, Kind, bool)],
+}
+
+const HINTS: Schema = Schema {
+    name: "hints",
+    keys: &[
+        ("roi_px", Kind::Any, false),
+        ("root_px", Kind::Any, false),
+        ("axis", Kind::Any, false),
+        ("polarity", Kind::Any, false),
+        ("frames", Kind::Any, false),
+        ("gravity", Kind::Any, false),
+        ("rest_frames", Kind::Any, false),
+    ],
+};
+
+const RUN: Schema = Schema {
+    name: "run",
+    keys: &[
+        ("id", Kind::Text, false),
+        ("footage", Kind::Text, true),
+        ("f_hz", Kind::Number, true),
+        ("sweep", Kind::Text, false),
+        ("order", Kind::Number, false),
+        ("hints", Kind::Table(&HINTS), false),
+    ],
+};
+
+const LEVEL: Schema = Schema {
+    name: "[[levels]]",
+    keys: &[
+        ("name", Kind::Text, true),
+        ("base_rms_g", Kind::Number, true),
+        ("hints", Kind::Table(&HINTS), false),
+        ("runs", Kind::Tables(&RUN), false),
+    ],
+};
+
+const BEAM: Schema = Schema {
+    name: "[beam]",
+    keys: &[
+        ("length_mm", Kind::Number, true),
+        ("thickness_mm", Kind::Number, true),
+        ("width_mm", Kind::Number, true),
+        ("youngs_modulus_gpa", Kind::Number, true),
+        ("density_kg_m3", Kind::Number, true),
+        ("orientation", Kind::Text, false),
+    ],
+};
+
+const CAMERA: Schema = Schema {
+    name: "[camera]",
+    keys: &[
+        ("fps", Kind::Number, false),
+        ("mm_per_px", Kind::Number, false),
+        ("hints", Kind::Table(&HINTS), false),
+    ],
+};
+
+const TABLES: Schema = Schema {
+    name: "the manifest",
+    keys: &[
+        ("beam", Kind::Table(&BEAM), false),
+        ("camera", Kind::Table(&CAMERA), false),
+        ("levels", Kind::Tables(&LEVEL), false),
+    ],
+};
+
+/// Every problem of the manifest's shape, each as `line N: ...`; empty where the typed
+/// reading can take over (a syntax error is left to it, which names its place).
+pub fn problems(text: &str) -> Vec<String> {
+    let Ok(doc) = toml::from_str::<Spanned<Node>>(text) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    check(text, &doc, &TABLES, &mut out);
+    out
+}
+
+fn line(text: &str, span: Range<usize>) -> usize {
+    super::manifest::line_of(text, span)
+}
+
+fn check(text: &str, node: &Spanned<Node>, schema: &Schema, out: &mut Vec<String>) {
+    let Node::Table(entries) = node.get_ref() else {
+        return;
+    };
+    let at = line(text, node.span());
+    for (key, value) in entries {
+        let k = key.get_ref().as_str();
+        let here = line(text, key.span());
+        let Some(&(_, kind, _)) = schema.keys.iter().find(|(name, _, _)| *name == k) else {
+            let known: Vec<&str> = schema.keys.iter().map(|(n, _, _)| *n).collect();
+            out.push(format!(
+                "line {here}: {}: unknown key `{k}` (known: {})",
+                schema.name,
+                known.join(", ")
+            ));
+            continue;
+        };
+        let wrong = |what: &str, out: &mut Vec<String>| {
+            out.push(format!("line {here}: {}.{k}: must be {what}", schema.name));
+        };
+        match (kind, value.get_ref()) {
+            (Kind::Any, _) | (Kind::Number, Node::Number) | (Kind::Text, Node::Text) => {}
+            (Kind::Number, _) => wrong("a number", out),
+            (Kind::Text, _) => wrong("a string in quotes", out),
+            (Kind::Table(s), Node::Table(_)) => check(text, value, s, out),
+            (Kind::Table(_), _) => wrong("a table", out),
+            (Kind::Tables(s), Node::Array(items)) => {
+                for item in items {
+                    match item.get_ref() {
+                        Node::Table(_) => check(text, item, s, out),
+                        _ => out.push(format!(
+                            "line {}: {}.{k}: each entry must be a table",
+                            line(text, item.span()),
+                            schema.name
+                        )),
+                    }
+                }
+            }
+            (Kind::Tables(_), _) => wrong("an array of tables", out),
+        }
+    }
+    let missing: Vec<&str> = schema
+        .keys
+        .iter()
+        .filter(|(name, _, required)| {
+            *required && !entries.iter().any(|(k, _)| k.get_ref() == name)
+        })
+        .map(|(name, _, _)| *name)
+        .collect();
+    if !missing.is_empty() {
+        out.push(format!(
+            "line {at}: {} lacks {} (a {} gives every one of {})",
+            schema.name,
+            missing.join(", "),
+            schema.name,
+            schema
+                .keys
+                .iter()
+                .filter(|(_, _, r)| *r)
+                .map(|(n, _, _)| *n)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_shape_problem_is_found_at_once_with_its_line() {
+        let text = "[beam]\nlength_mm = 60\nthickness_mm = 0.1\n\n[camera]\nfps = \"fast\"\nfrobnicate = 3\n\n[[levels]]\nname = \"0.2g\"\nruns = [ { footage = \"a.mraw\", f_hz = 9, colour = \"red\" }, 7 ]\n";
+        let p = problems(text);
+        let want = [
+            "line 1: [beam] lacks width_mm, youngs_modulus_gpa, density_kg_m3",
+            "line 6: [camera].fps: must be a number",
+            "line 7: [camera]: unknown key `frobnicate`",
+            "line 11: run: unknown key `colour`",
+            "line 11: [[levels]].runs: each entry must be a table",
+            "[[levels]] lacks base_rms_g",
+        ];
+        for w in want {
+            assert!(
+                p.iter().any(|m| m.starts_with(w) || m.contains(w)),
+                "{w}: {p:#?}"
+            );
+        }
+        assert_eq!(p.len(), want.len(), "{p:#?}");
+    }
+
+    #[test]
+    fn a_well_formed_manifest_has_no_shape_problems() {
+        let text = "[camera]\nfps = 1600\nhints = { axis = \"up\" }\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\nruns = [ { footage = \"a.mraw\", f_hz = 9.0, sweep = \"up\", order = 1, hints = { roi_px = [0, 0, 4, 4] } } ]\n";
+        assert!(problems(text).is_empty(), "{:?}", problems(text));
+    }
+}
