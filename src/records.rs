@@ -114,11 +114,19 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 pub fn frames_csv(rows: &[FrameRecord]) -> String {
-    let mut s = String::from(FRAMES_HEADER);
-    s.push('\n');
+    let mut out = Vec::new();
+    let _ = write_frames_csv(&mut out, rows);
+    String::from_utf8(out).unwrap_or_default()
+}
+
+/// `frames.csv` into `w`, row by row: the text of a long recording is never held whole.
+pub fn write_frames_csv(w: &mut impl std::io::Write, rows: &[FrameRecord]) -> std::io::Result<()> {
+    writeln!(w, "{FRAMES_HEADER}")?;
+    let mut line = String::new();
     for r in rows {
+        line.clear();
         let _ = writeln!(
-            s,
+            line,
             "{},{:.9},{},{},{},{},{},{:.4},{},{}",
             r.frame,
             r.t_s,
@@ -131,35 +139,47 @@ pub fn frames_csv(rows: &[FrameRecord]) -> String {
             r.status.name(),
             r.flag.map(QualityFactor::name).unwrap_or_default()
         );
+        w.write_all(line.as_bytes())?;
     }
-    s
+    Ok(())
 }
 
 pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
+    let mut out = Vec::new();
+    let _ = write_shapes_csv(&mut out, rows);
+    String::from_utf8(out).unwrap_or_default()
+}
+
+/// `shapes.csv` into `w`. Formatting 150 numbers a frame is most of writing the file, so
+/// frames are formatted in parallel, a block of 4096 at a time: the text held at once is
+/// one block's (8 MB), whatever the recording's length.
+pub fn write_shapes_csv(w: &mut impl std::io::Write, rows: &[ShapeRecord]) -> std::io::Result<()> {
     use rayon::prelude::*;
-    // formatting 150 numbers a frame is most of writing the file: frames in parallel
-    let parts: Vec<String> = rows
-        .par_chunks(256)
-        .map(|chunk| {
-            let mut s = String::with_capacity(chunk.len() * 51 * 36);
-            for r in chunk {
-                let n = r.stations.len().max(2) - 1;
-                for (k, [w, u]) in r.stations.iter().enumerate() {
-                    let _ = writeln!(
-                        s,
-                        "{},{k},{:.4},{w:.9},{u:.9}",
-                        r.frame,
-                        k as f64 / n as f64
-                    );
+    writeln!(w, "{SHAPES_HEADER}")?;
+    for block in rows.chunks(4096) {
+        let parts: Vec<String> = block
+            .par_chunks(256)
+            .map(|chunk| {
+                let mut s = String::with_capacity(chunk.len() * 51 * 36);
+                for r in chunk {
+                    let n = r.stations.len().max(2) - 1;
+                    for (k, [wd, ud]) in r.stations.iter().enumerate() {
+                        let _ = writeln!(
+                            s,
+                            "{},{k},{:.4},{wd:.9},{ud:.9}",
+                            r.frame,
+                            k as f64 / n as f64
+                        );
+                    }
                 }
-            }
-            s
-        })
-        .collect();
-    let mut s = String::from(SHAPES_HEADER);
-    s.push('\n');
-    s.extend(parts);
-    s
+                s
+            })
+            .collect();
+        for p in parts {
+            w.write_all(p.as_bytes())?;
+        }
+    }
+    Ok(())
 }
 
 #[derive(Debug, thiserror::Error)]

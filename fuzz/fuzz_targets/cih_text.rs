@@ -1,8 +1,8 @@
-//! Text `.cih` headers: a header or a named error, never a panic.
+//! Text `.cih` headers: a header or a named error, never a panic. The body is in `fuzz/bodies.rs`, which the corpus replay test shares.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let text = String::from_utf8_lossy(data);
-    let _ = beamscope::footage::photron::parse_cih_text(std::path::Path::new("fuzz.cih"), &text);
-});
+#[path = "../bodies.rs"]
+mod bodies;
+
+fuzz_target!(|data: &[u8]| bodies::cih_text(data));

@@ -1,7 +1,8 @@
-//! `.cihx` headers, plain XML or wrapped in the binary form newer software writes.
+//! `.cihx` headers, plain XML or wrapped in the binary form newer software writes. The body is in `fuzz/bodies.rs`, which the corpus replay test shares.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
-    let _ = beamscope::footage::photron::parse_cihx(std::path::Path::new("fuzz.cihx"), data);
-});
+#[path = "../bodies.rs"]
+mod bodies;
+
+fuzz_target!(|data: &[u8]| bodies::cihx(data));

@@ -371,25 +371,24 @@ fn harmonic_means(t: &[f64], series: &[Vec<f64>], omega: f64) -> Option<Harmonic
 /// so a record of a fractional number of cycles leaks nothing into it.
 pub fn axis_from_beam(
     tracked: &[Tracked],
+    curves: &super::spill::Curves,
     clamp: &ClampGeometry,
     l_px: f64,
     clock: &super::Clock,
     rest_frames: Option<[usize; 2]>,
 ) -> Result<BeamAxis, String> {
     let fps = clock.fps;
-    let frames: Vec<(&Tracked, &Curve)> = tracked
+    // each frame's stations, taken as its curve is read (a parked curve is read once)
+    let frames: Vec<(&Tracked, Vec<[f64; 2]>)> = tracked
         .iter()
-        .filter_map(|t| t.curve.as_ref().map(|c| (t, c)))
         // a line cut by the region of interest still gives its stations, where it is long
         // enough; the last 10 % may be extrapolated along its end
-        .filter(|(_, c)| c.end_s >= 0.9 * l_px)
+        .filter(|t| t.end.is_some_and(|(end_s, _)| end_s >= 0.9 * l_px))
+        .filter(|t| rest_frames.is_none_or(|[a, b]| (a..b).contains(&t.frame)))
+        .filter_map(|t| Some((t, stations_of(&*curves.of(t)?, clamp, l_px))))
         .collect();
     if let Some([a, b]) = rest_frames {
-        let shapes: Vec<Vec<[f64; 2]>> = frames
-            .iter()
-            .filter(|(t, _)| (a..b).contains(&t.frame))
-            .map(|(_, c)| stations_of(c, clamp, l_px))
-            .collect();
+        let shapes: Vec<Vec<[f64; 2]>> = frames.into_iter().map(|(_, s)| s).collect();
         if shapes.len() < 2 {
             return Err(format!(
                 "fewer than two of the rest frames {a}..{b} were tracked to 90 % of the length"
@@ -408,10 +407,7 @@ pub fn axis_from_beam(
         });
     }
     let t: Vec<f64> = frames.iter().map(|(t, _)| clock.t_s(t.frame)).collect();
-    let shapes: Vec<Vec<[f64; 2]>> = frames
-        .iter()
-        .map(|(_, c)| stations_of(c, clamp, l_px))
-        .collect();
+    let shapes: Vec<Vec<[f64; 2]>> = frames.into_iter().map(|(_, s)| s).collect();
     let tip_w: Vec<f64> = shapes.iter().map(|s| s[AXIS_STATIONS - 1][1]).collect();
     if t.len() < 8 {
         return Err(format!(
@@ -470,7 +466,7 @@ pub fn axis_from_beam(
         source: AxisSource::SteadyMotion,
         delta_rad,
         sigma_rad,
-        frames: frames.len(),
+        frames: shapes.len(),
         cycles: Some(cycles),
         asymmetry: Some(residual[0].hypot(residual[1]) / w1[0].hypot(w1[1]).max(1e-12)),
     })

@@ -5,8 +5,8 @@
 
 use super::{extract, ExtractOptions};
 use crate::footage;
-use crate::io::write_atomic;
-use crate::records::{frames_csv, shapes_csv, FrameStatus};
+use crate::io::{write_atomic, write_atomic_with};
+use crate::records::{write_frames_csv, write_shapes_csv, FrameStatus};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -196,9 +196,9 @@ pub fn extract_to(
     let out = outputs.frames_csv.parent().unwrap_or(Path::new("."));
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let count = |s: FrameStatus| ex.frames.iter().filter(|r| r.status == s).count();
-    write_atomic(&outputs.frames_csv, frames_csv(&ex.frames).as_bytes())
+    write_atomic_with(&outputs.frames_csv, |w| write_frames_csv(w, &ex.frames))
         .with_context(|| format!("writing {}", outputs.frames_csv.display()))?;
-    write_atomic(&outputs.shapes_csv, shapes_csv(&ex.shapes).as_bytes())
+    write_atomic_with(&outputs.shapes_csv, |w| write_shapes_csv(w, &ex.shapes))
         .with_context(|| format!("writing {}", outputs.shapes_csv.display()))?;
     let mut roots = String::from("frame,root_x_px,root_y_px\n");
     for (frame, r) in &ex.root_px {

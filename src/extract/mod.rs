@@ -29,6 +29,7 @@ pub mod quality;
 pub mod ridge;
 pub mod scale;
 pub mod setup;
+pub mod spill;
 pub mod tip;
 pub mod tracking;
 
@@ -175,7 +176,12 @@ pub struct Tracked {
     pub base_px: Option<f64>,
     /// Direction of the clamp block's midline in this frame.
     pub midline: Option<[f64; 2]>,
+    /// The centreline, while it is held in memory (see [`spill`]).
     pub curve: Option<Curve>,
+    /// Where the centreline was parked instead.
+    pub parked: Option<spill::Parked>,
+    /// The detected free end: its arc length and point, px, kept whichever way the curve is.
+    pub end: Option<(f64, [f64; 2])>,
     pub found_fraction: f64,
     pub median_strength: f64,
     pub acquired: bool,
@@ -346,20 +352,22 @@ pub fn extract(
     let tracking::Tracking {
         tracked,
         stream_end_note,
+        spill,
     } = tracking::track_all(src, &su, opts, &kernels, progress)?;
+    let mut curves = spill::Curves::new(spill.as_ref());
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
         None => {
             let tips: Vec<(usize, Option<[f64; 2]>)> = tracked
                 .iter()
-                .map(|t| (t.frame, t.curve.as_ref().map(|c| c.at(c.end_s))))
+                .map(|t| (t.frame, t.end.map(|e| e.1)))
                 .collect();
             let detected: Vec<(f64, f64)> = tracked
                 .iter()
                 .zip(scale::tip_speeds(&tips))
                 .filter(|(t, _)| !t.end_cut)
                 // a frame with no tracked neighbour has no speed: taken last
-                .filter_map(|(t, v)| Some((t.curve.as_ref()?.end_s, v.unwrap_or(f64::INFINITY))))
+                .filter_map(|(t, v)| Some((t.end?.0, v.unwrap_or(f64::INFINITY))))
                 .collect();
             ScaleReport::from_length(opts.length_mm, &detected, &path).map_err(|e| match e {
                 ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, tracked.len()),
@@ -375,13 +383,20 @@ pub fn extract(
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
         let block = axis::block_roll(&midlines, &su.clamp);
         let l_px = opts.length_mm / scale.mm_per_px;
-        let beam = axis::axis_from_beam(&tracked, &su.clamp, l_px, &clock, opts.hints.rest_frames);
+        let beam = axis::axis_from_beam(
+            &tracked,
+            &curves,
+            &su.clamp,
+            l_px,
+            &clock,
+            opts.hints.rest_frames,
+        );
         let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
         axis::choose_axis(&mut su.clamp, horizontal, block, beam)
     };
-    let tracked = rerooted(tracked, &tracked_in, &su.clamp);
+    curves.reroot = rerooted(tracked_in, su.clamp.clone());
     let measured = measure_frames(
-        &tracked,
+        (&tracked, &curves),
         &su,
         &scale,
         opts,
@@ -394,8 +409,18 @@ pub fn extract(
         &block_sample,
         opts,
         (method_used, method_note.clone(), kernels.sigma),
-        tracked.iter().find(|t| t.frame == su.frame),
+        tracked
+            .iter()
+            .find(|t| t.frame == su.frame)
+            .map(|t| Tracked {
+                curve: curves.of(t).map(std::borrow::Cow::into_owned),
+                ..t.clone()
+            })
+            .as_ref(),
     );
+    if let Some(e) = curves.failure() {
+        return Err(ExtractError::Invalid(path, e));
+    }
     Ok(Extraction {
         preview,
         axis,
@@ -419,23 +444,16 @@ pub fn extract(
 /// The curves re-rooted for the final axis: each was tracked from the setup root moved by
 /// the base along the tracking axis's +w, and the base moves along the final one's. With a
 /// block 0.5° askew this moved the root 0.13 px along the beam at 15 px of base motion.
-fn rerooted(
-    mut tracked: Vec<Tracked>,
-    tracked_in: &ClampGeometry,
-    clamp: &ClampGeometry,
-) -> Vec<Tracked> {
+fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Reroot<'static>> {
     if clamp.block.is_none() || tracked_in.w_dir == clamp.w_dir {
-        return tracked;
+        return None;
     }
-    for t in &mut tracked {
-        if let Some(c) = &t.curve {
-            let p = c.points[0];
-            let d = [p[0] - tracked_in.root[0], p[1] - tracked_in.root[1]];
-            let delta = d[0] * tracked_in.w_dir[0] + d[1] * tracked_in.w_dir[1];
-            t.curve = Some(c.rerooted(clamp.root_at(delta)));
-        }
-    }
-    tracked
+    Some(Box::new(move |c: &Curve| {
+        let p = c.points[0];
+        let d = [p[0] - tracked_in.root[0], p[1] - tracked_in.root[1]];
+        let delta = d[0] * tracked_in.w_dir[0] + d[1] * tracked_in.w_dir[1];
+        c.rerooted(clamp.root_at(delta))
+    }))
 }
 
 /// The per-frame outputs of [`measure_frames`], one entry a tracked frame.
@@ -449,7 +467,7 @@ struct Measured {
 /// Tracked frames to records: the base about its centre, the shape and tip in the
 /// clamp's frame at the known scale, and each frame's quality.
 fn measure_frames(
-    tracked: &[Tracked],
+    (tracked, curves): (&[Tracked], &spill::Curves),
     su: &Setup,
     scale: &ScaleReport,
     opts: &ExtractOptions,
@@ -468,11 +486,11 @@ fn measure_frames(
     let lab = LabFrame::new(
         &su.clamp,
         l_px,
-        tip::root_offset_px(tracked.iter().filter_map(|t| t.curve.as_ref()), &su.clamp),
+        tip::root_offset_px(tracked.iter().filter_map(|t| curves.of(t)), &su.clamp),
     );
     let tips: Vec<Option<[f64; 2]>> = tracked
         .iter()
-        .map(|t| t.curve.as_ref().map(|c| c.at(l_px)))
+        .map(|t| curves.of(t).map(|c| c.at(l_px)))
         .collect();
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
     let mut out = Measured {
@@ -494,13 +512,13 @@ fn measure_frames(
             status: FrameStatus::Lost,
             flag: Some(QualityFactor::NoLine),
         };
-        let Some(c) = &t.curve else {
+        let Some(c) = curves.of(t) else {
             out.records.push(record);
             out.end_minus_length_px.push(None);
             out.root_px.push((t.frame, None));
             continue;
         };
-        let m = lab.measure(c);
+        let m = lab.measure(&c);
         let dev = c.end_s - l_px;
         let q = FrameQuality::assess(&QualityInputs {
             method: opts.method,

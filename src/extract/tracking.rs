@@ -18,6 +18,7 @@ use super::canny;
 use super::centreline;
 use super::image::{Image, Kernels, Rect};
 use super::ridge::{self, detect_all};
+use super::spill::CurveSpill;
 use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
 use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, MappedPixels, Pixels};
 use rayon::prelude::*;
@@ -511,6 +512,8 @@ impl<'a> Tracker<'a> {
             frame: index,
             base_px: base,
             midline,
+            end: curve.as_ref().map(|c| (c.end_s, c.at(c.end_s))),
+            parked: None,
             curve,
             found_fraction: frac,
             median_strength: med,
@@ -570,6 +573,8 @@ pub struct Tracking {
     pub tracked: Vec<Tracked>,
     /// Decoding stopped before (or after) the container's estimate: a note saying where.
     pub stream_end_note: Option<String>,
+    /// Where the curves beyond the in-memory budget were parked.
+    pub spill: Option<CurveSpill>,
 }
 
 /// Frames a chunk of a recording tracked in parallel holds: long enough that acquiring
@@ -610,6 +615,8 @@ pub fn track_all(
     };
     let per = span.div_ceil(chunks).max(1);
     let shared = Mutex::new(src);
+    // without a temporary folder to write to, every curve stays in memory
+    let spill = CurveSpill::new().ok();
     let done = AtomicUsize::new(0);
     let progress = Mutex::new(&mut progress);
     let report_done = || {
@@ -631,6 +638,7 @@ pub fn track_all(
                 &mut tr,
                 (first + c * per).min(end)..stop,
                 &shared,
+                spill.as_ref(),
                 &report_done,
             )
         })
@@ -662,6 +670,7 @@ pub fn track_all(
     Ok(Tracking {
         tracked,
         stream_end_note,
+        spill,
     })
 }
 
@@ -692,8 +701,20 @@ fn track_chunk(
     tr: &mut Tracker,
     own: Range<usize>,
     shared: &Mutex<Box<dyn FrameSource>>,
+    spill: Option<&CurveSpill>,
     report_done: &(dyn Fn() + Sync),
 ) -> Result<Chunk, ExtractError> {
+    let park = |mut t: Tracked| -> Result<Tracked, ExtractError> {
+        if let Some(spill) = spill {
+            spill.keep(&mut t).map_err(|e| {
+                ExtractError::Invalid(
+                    shared.lock().unwrap().info().path.display().to_string(),
+                    format!("parking tracked curves in a temporary file: {e}"),
+                )
+            })?;
+        }
+        Ok(t)
+    };
     let (width, height, storage_bits) = {
         let src = shared.lock().unwrap();
         let info = src.info();
@@ -732,7 +753,7 @@ fn track_chunk(
             let tracked = tr
                 .frame(i, &img, &plan)
                 .expect("a whole frame is always tracked");
-            out.push(tracked);
+            out.push(park(tracked)?);
             report_done();
             continue;
         }
@@ -759,7 +780,7 @@ fn track_chunk(
                     .expect("a whole frame is always tracked")
             }
         };
-        out.push(tracked);
+        out.push(park(tracked)?);
         report_done();
     }
     Ok(Chunk {

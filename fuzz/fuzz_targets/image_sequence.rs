@@ -1,0 +1,8 @@
+//! Image sequences of up to four PNG/TIFF files of any content. The body is in `fuzz/bodies.rs`, which the corpus replay test shares.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+#[path = "../bodies.rs"]
+mod bodies;
+
+fuzz_target!(|data: &[u8]| bodies::image_sequence(data));

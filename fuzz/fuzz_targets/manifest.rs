@@ -1,0 +1,8 @@
+//! The manifest reader on any text, and what it read written back and read again. The body is in `fuzz/bodies.rs`, which the corpus replay test shares.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+#[path = "../bodies.rs"]
+mod bodies;
+
+fuzz_target!(|data: &[u8]| bodies::manifest(data));
