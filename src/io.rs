@@ -37,6 +37,53 @@ pub fn write_atomic_with(
     result
 }
 
+/// A file written atomically a piece at a time: buffered under a temporary name and
+/// renamed by [`AtomicWriter::commit`]; dropped uncommitted, it leaves nothing.
+pub struct AtomicWriter {
+    path: std::path::PathBuf,
+    tmp: std::path::PathBuf,
+    w: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl AtomicWriter {
+    pub fn create(path: &Path) -> std::io::Result<AtomicWriter> {
+        if let Some(dir) = path.parent() {
+            if !dir.as_os_str().is_empty() {
+                std::fs::create_dir_all(dir)?;
+            }
+        }
+        let tmp = temporary_name(path);
+        let file = std::fs::File::create(&tmp)?;
+        Ok(AtomicWriter {
+            path: path.to_path_buf(),
+            tmp,
+            w: Some(std::io::BufWriter::with_capacity(1 << 20, file)),
+        })
+    }
+
+    pub fn writer(&mut self) -> &mut std::io::BufWriter<std::fs::File> {
+        self.w
+            .as_mut()
+            .expect("an AtomicWriter is written until it is committed")
+    }
+
+    /// Flushes, syncs and moves the file to its name.
+    pub fn commit(mut self) -> std::io::Result<()> {
+        let w = self.w.take().expect("committed once");
+        let f = w.into_inner().map_err(|e| e.into_error())?;
+        f.sync_all()?;
+        std::fs::rename(&self.tmp, &self.path)
+    }
+}
+
+impl Drop for AtomicWriter {
+    fn drop(&mut self) {
+        if self.w.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
 /// Writes `bytes` to `path` atomically, creating the parent folder.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if let Some(dir) = path.parent() {

@@ -125,23 +125,28 @@ pub fn write_frames_csv(w: &mut impl std::io::Write, rows: &[FrameRecord]) -> st
     let mut line = String::new();
     for r in rows {
         line.clear();
-        let _ = writeln!(
-            line,
-            "{},{:.9},{},{},{},{},{},{:.4},{},{}",
-            r.frame,
-            r.t_s,
-            opt(r.base_mm, 6),
-            opt(r.tip_w_mm, 6),
-            opt(r.tip_u_mm, 6),
-            opt(r.tip_rot_deg, 5),
-            opt(r.length_mm, 5),
-            r.quality,
-            r.status.name(),
-            r.flag.map(QualityFactor::name).unwrap_or_default()
-        );
+        frame_row(&mut line, r);
         w.write_all(line.as_bytes())?;
     }
     Ok(())
+}
+
+/// One row of `frames.csv`, with its newline, appended to `line`.
+pub fn frame_row(line: &mut String, r: &FrameRecord) {
+    let _ = writeln!(
+        line,
+        "{},{:.9},{},{},{},{},{},{:.4},{},{}",
+        r.frame,
+        r.t_s,
+        opt(r.base_mm, 6),
+        opt(r.tip_w_mm, 6),
+        opt(r.tip_u_mm, 6),
+        opt(r.tip_rot_deg, 5),
+        opt(r.length_mm, 5),
+        r.quality,
+        r.status.name(),
+        r.flag.map(QualityFactor::name).unwrap_or_default()
+    );
 }
 
 pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
@@ -154,30 +159,36 @@ pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
 /// frames are formatted in parallel, a block of 4096 at a time: the text held at once is
 /// one block's (8 MB), whatever the recording's length.
 pub fn write_shapes_csv(w: &mut impl std::io::Write, rows: &[ShapeRecord]) -> std::io::Result<()> {
-    use rayon::prelude::*;
     writeln!(w, "{SHAPES_HEADER}")?;
     for block in rows.chunks(4096) {
-        let parts: Vec<String> = block
-            .par_chunks(256)
-            .map(|chunk| {
-                let mut s = String::with_capacity(chunk.len() * 51 * 36);
-                for r in chunk {
-                    let n = r.stations.len().max(2) - 1;
-                    for (k, [wd, ud]) in r.stations.iter().enumerate() {
-                        let _ = writeln!(
-                            s,
-                            "{},{k},{:.4},{wd:.9},{ud:.9}",
-                            r.frame,
-                            k as f64 / n as f64
-                        );
-                    }
+        write_shape_rows(w, block)?;
+    }
+    Ok(())
+}
+
+/// The rows of `shapes.csv` for `block` (no header), formatted in parallel.
+pub fn write_shape_rows(w: &mut impl std::io::Write, block: &[ShapeRecord]) -> std::io::Result<()> {
+    use rayon::prelude::*;
+    let parts: Vec<String> = block
+        .par_chunks(256)
+        .map(|chunk| {
+            let mut s = String::with_capacity(chunk.len() * 51 * 36);
+            for r in chunk {
+                let n = r.stations.len().max(2) - 1;
+                for (k, [wd, ud]) in r.stations.iter().enumerate() {
+                    let _ = writeln!(
+                        s,
+                        "{},{k},{:.4},{wd:.9},{ud:.9}",
+                        r.frame,
+                        k as f64 / n as f64
+                    );
                 }
-                s
-            })
-            .collect();
-        for p in parts {
-            w.write_all(p.as_bytes())?;
-        }
+            }
+            s
+        })
+        .collect();
+    for p in parts {
+        w.write_all(p.as_bytes())?;
     }
     Ok(())
 }

@@ -362,6 +362,9 @@ fn harmonic_means(t: &[f64], series: &[Vec<f64>], omega: f64) -> Option<Harmonic
     Some(out)
 }
 
+/// The most frames the beam's axis is fitted over.
+pub const AXIS_MAX_FRAMES: usize = 8192;
+
 /// The rest axis from the beam itself, unless `su`'s orientation is horizontal (gravity
 /// bends such a beam and breaks the symmetry both estimates rest on). From the rest frames
 /// where given; otherwise from the steady motion: a base-excited upright or hanging beam
@@ -378,13 +381,22 @@ pub fn axis_from_beam(
     rest_frames: Option<[usize; 2]>,
 ) -> Result<BeamAxis, String> {
     let fps = clock.fps;
-    // each frame's stations, taken as its curve is read (a parked curve is read once)
-    let frames: Vec<(&Tracked, Vec<[f64; 2]>)> = tracked
+    // a line cut by the region of interest still gives its stations, where it is long
+    // enough; the last 10 % may be extrapolated along its end
+    let usable: Vec<&Tracked> = tracked
         .iter()
-        // a line cut by the region of interest still gives its stations, where it is long
-        // enough; the last 10 % may be extrapolated along its end
         .filter(|t| t.end.is_some_and(|(end_s, _)| end_s >= 0.9 * l_px))
         .filter(|t| rest_frames.is_none_or(|[a, b]| (a..b).contains(&t.frame)))
+        .collect();
+    // The fit's memory grows with its frames: a long recording's axis comes from its middle
+    // AXIS_MAX_FRAMES (dozens of cycles at any rate that resolves the motion), contiguous
+    // so that no harmonic aliases as a stride would make it.
+    let skip = usable.len().saturating_sub(AXIS_MAX_FRAMES) / 2;
+    // each frame's stations, taken as its curve is read (a parked curve is read once)
+    let frames: Vec<(&Tracked, Vec<[f64; 2]>)> = usable
+        .into_iter()
+        .skip(skip)
+        .take(AXIS_MAX_FRAMES)
         .filter_map(|t| Some((t, stations_of(&*curves.of(t)?, clamp, l_px))))
         .collect();
     if let Some([a, b]) = rest_frames {

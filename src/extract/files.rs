@@ -3,13 +3,16 @@
 //! `beamscope extract` and the experiment stage, which also records in the summary what
 //! the outputs were computed from, so a batch can skip files that are up to date.
 
-use super::{extract, ExtractOptions};
+use super::{extract_into, ExtractOptions, FrameSink};
 use crate::footage;
-use crate::io::{write_atomic, write_atomic_with};
-use crate::records::{write_frames_csv, write_shapes_csv, FrameStatus};
+use crate::io::{write_atomic, AtomicWriter};
+use crate::records::{
+    frame_row, write_shape_rows, FrameRecord, ShapeRecord, FRAMES_HEADER, SHAPES_HEADER,
+};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The output name of a footage path: its file stem, or the folder/glob with wildcards
@@ -151,6 +154,87 @@ impl Outputs {
     }
 }
 
+/// The run's three per-frame files, written as frames are measured (nothing of a long
+/// recording's text is held), each under a temporary name until all are whole.
+struct CsvSink {
+    frames: AtomicWriter,
+    shapes: AtomicWriter,
+    roots: AtomicWriter,
+    /// Shapes formatted a block at a time, in parallel.
+    pending: Vec<ShapeRecord>,
+    line: String,
+    names: [PathBuf; 3],
+}
+
+impl CsvSink {
+    fn create(o: &Outputs) -> anyhow::Result<CsvSink> {
+        let open = |p: &Path| -> anyhow::Result<AtomicWriter> {
+            AtomicWriter::create(p).with_context(|| format!("writing {}", p.display()))
+        };
+        let mut sink = CsvSink {
+            frames: open(&o.frames_csv)?,
+            shapes: open(&o.shapes_csv)?,
+            roots: open(&o.root_px_csv)?,
+            pending: Vec::new(),
+            line: String::new(),
+            names: [
+                o.frames_csv.clone(),
+                o.shapes_csv.clone(),
+                o.root_px_csv.clone(),
+            ],
+        };
+        let heads = (|| {
+            writeln!(sink.frames.writer(), "{FRAMES_HEADER}")?;
+            writeln!(sink.shapes.writer(), "{SHAPES_HEADER}")?;
+            writeln!(sink.roots.writer(), "frame,root_x_px,root_y_px")
+        })();
+        heads.with_context(|| format!("writing {}", o.frames_csv.display()))?;
+        Ok(sink)
+    }
+
+    fn flush_shapes(&mut self) -> std::io::Result<()> {
+        write_shape_rows(self.shapes.writer(), &self.pending)?;
+        self.pending.clear();
+        Ok(())
+    }
+
+    fn commit(mut self) -> anyhow::Result<()> {
+        self.flush_shapes()
+            .with_context(|| format!("writing {}", self.names[1].display()))?;
+        let names = self.names.clone();
+        for (w, name) in [self.frames, self.shapes, self.roots]
+            .into_iter()
+            .zip(&names)
+        {
+            w.commit()
+                .with_context(|| format!("writing {}", name.display()))?;
+        }
+        Ok(())
+    }
+}
+
+impl FrameSink for CsvSink {
+    fn put(
+        &mut self,
+        record: FrameRecord,
+        shape: Option<ShapeRecord>,
+        root_px: Option<[f64; 2]>,
+    ) -> std::io::Result<()> {
+        self.line.clear();
+        frame_row(&mut self.line, &record);
+        self.frames.writer().write_all(self.line.as_bytes())?;
+        match root_px {
+            Some([x, y]) => writeln!(self.roots.writer(), "{},{x:.4},{y:.4}", record.frame)?,
+            None => writeln!(self.roots.writer(), "{},,", record.frame)?,
+        }
+        self.pending.extend(shape);
+        if self.pending.len() >= 4096 {
+            self.flush_shapes()?;
+        }
+        Ok(())
+    }
+}
+
 /// A one-line account of a finished extraction.
 #[derive(Debug, Clone)]
 pub struct Report {
@@ -191,33 +275,13 @@ pub fn extract_to(
     let fingerprint = Fingerprint::of(path, opts);
     let src = footage::open(path)?;
     let info = src.info().clone();
-    let ex =
-        extract(src, opts, progress).with_context(|| format!("extracting {}", path.display()))?;
-    let out = outputs.frames_csv.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let count = |s: FrameStatus| ex.frames.iter().filter(|r| r.status == s).count();
-    write_atomic_with(&outputs.frames_csv, |w| write_frames_csv(w, &ex.frames))
-        .with_context(|| format!("writing {}", outputs.frames_csv.display()))?;
-    write_atomic_with(&outputs.shapes_csv, |w| write_shapes_csv(w, &ex.shapes))
-        .with_context(|| format!("writing {}", outputs.shapes_csv.display()))?;
-    let mut roots = String::from("frame,root_x_px,root_y_px\n");
-    for (frame, r) in &ex.root_px {
-        match r {
-            Some([x, y]) => roots.push_str(&format!("{frame},{x:.4},{y:.4}\n")),
-            None => roots.push_str(&format!("{frame},,\n")),
-        }
-    }
-    write_atomic(&outputs.root_px_csv, roots.as_bytes())
-        .with_context(|| format!("writing {}", outputs.root_px_csv.display()))?;
-    let ends: Vec<f64> = ex.end_minus_length_px.iter().flatten().copied().collect();
-    let median_end = if ends.is_empty() {
-        None
-    } else {
-        let mut v = ends.clone();
-        v.sort_by(|a, b| a.total_cmp(b));
-        Some(v[v.len() / 2])
-    };
-    let frames = ex.frames.len();
+    let mut sink = CsvSink::create(&outputs)?;
+    let ex = extract_into(src, opts, &mut sink, progress)
+        .with_context(|| format!("extracting {}", path.display()))?;
+    sink.commit()?;
+    let totals = ex.totals;
+    let median_end = totals.median_end_minus_length_px;
+    let frames = totals.frames;
     let fps = frames as f64 / ex.seconds.max(1e-9);
     let footage_warnings: Vec<&String> = info.warnings.iter().chain(&ex.footage_notes).collect();
     let summary = json!({
@@ -244,7 +308,7 @@ pub fn extract_to(
         "rest_axis": ex.axis,
         "hints_used": opts.hints.describe(),
         "setup_preview": ex.preview,
-        "status_counts": { "ok": count(FrameStatus::Ok), "low_quality": count(FrameStatus::LowQuality), "lost": count(FrameStatus::Lost) },
+        "status_counts": { "ok": totals.ok, "low_quality": totals.low_quality, "lost": totals.lost },
         "detected_end_minus_length_px": { "median": median_end },
         "seconds": ex.seconds,
         "frames_per_second": fps,
@@ -258,9 +322,9 @@ pub fn extract_to(
     .with_context(|| format!("writing {}", outputs.summary_json.display()))?;
     Ok(Report {
         frames,
-        ok: count(FrameStatus::Ok),
-        low_quality: count(FrameStatus::LowQuality),
-        lost: count(FrameStatus::Lost),
+        ok: totals.ok,
+        low_quality: totals.low_quality,
+        lost: totals.lost,
         frames_per_second: fps,
         mm_per_px: ex.scale.mm_per_px,
         scale_source: ex.scale.source.clone(),

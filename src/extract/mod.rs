@@ -202,6 +202,8 @@ pub struct Extraction {
     pub shapes: Vec<ShapeRecord>,
     /// Detected free-end arc length minus L, px, per frame (None where lost).
     pub end_minus_length_px: Vec<Option<f64>>,
+    /// Counts and the median end over every frame measured, whichever sink took them.
+    pub totals: Totals,
     /// The beam's root in image pixels per frame (None where lost): with the clamp's axis
     /// and w directions and the scale, it maps a shape back onto the frame.
     pub root_px: Vec<(usize, Option<[f64; 2]>)>,
@@ -219,6 +221,51 @@ pub struct Extraction {
     pub footage_notes: Vec<String>,
     /// What setup found, with a confidence for each part, and the setup frame's line.
     pub preview: preview::Preview,
+}
+
+/// Where each measured frame goes as it is measured: its record, its shape and root where
+/// it was tracked. [`extract`] keeps them all; a sink that writes them out
+/// ([`files::extract_to`]) keeps a long recording's memory flat.
+pub trait FrameSink {
+    fn put(
+        &mut self,
+        record: FrameRecord,
+        shape: Option<ShapeRecord>,
+        root_px: Option<[f64; 2]>,
+    ) -> std::io::Result<()>;
+}
+
+/// Every frame kept in memory.
+#[derive(Default)]
+struct Kept {
+    records: Vec<FrameRecord>,
+    shapes: Vec<ShapeRecord>,
+    root_px: Vec<(usize, Option<[f64; 2]>)>,
+}
+
+impl FrameSink for Kept {
+    fn put(
+        &mut self,
+        record: FrameRecord,
+        shape: Option<ShapeRecord>,
+        root_px: Option<[f64; 2]>,
+    ) -> std::io::Result<()> {
+        self.root_px.push((record.frame, root_px));
+        self.records.push(record);
+        self.shapes.extend(shape);
+        Ok(())
+    }
+}
+
+/// What the summary says of all the frames measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Totals {
+    pub frames: usize,
+    pub ok: usize,
+    pub low_quality: usize,
+    pub lost: usize,
+    /// The median over tracked frames of the detected end's arc length minus L, px.
+    pub median_end_minus_length_px: Option<f64>,
 }
 
 pub(crate) fn median(v: &mut [f64]) -> f64 {
@@ -322,10 +369,25 @@ pub(crate) fn set_up(
     Ok((chosen, sample))
 }
 
-/// Runs the whole extraction on one source.
+/// Runs the whole extraction on one source, every frame's record and shape kept in the
+/// result.
 pub fn extract(
     src: Box<dyn FrameSource>,
     opts: &ExtractOptions,
+    progress: impl FnMut(usize, usize) + Send,
+) -> Result<Extraction, ExtractError> {
+    let mut kept = Kept::default();
+    let mut ex = extract_into(src, opts, &mut kept, progress)?;
+    (ex.frames, ex.shapes, ex.root_px) = (kept.records, kept.shapes, kept.root_px);
+    Ok(ex)
+}
+
+/// Runs the whole extraction on one source, each frame handed to `sink` as it is
+/// measured: the result's `frames`, `shapes` and `root_px` are left empty.
+pub fn extract_into(
+    src: Box<dyn FrameSource>,
+    opts: &ExtractOptions,
+    sink: &mut dyn FrameSink,
     progress: impl FnMut(usize, usize) + Send,
 ) -> Result<Extraction, ExtractError> {
     let started = std::time::Instant::now();
@@ -400,10 +462,13 @@ pub fn extract(
         &su,
         &scale,
         opts,
-        &clock,
-        shutter_s,
+        (&clock, shutter_s),
         kernels.sigma,
-    );
+        sink,
+    )
+    .map_err(|e| {
+        ExtractError::Invalid(path.clone(), format!("writing the measured frames: {e}"))
+    })?;
     let preview = preview::Preview::assemble(
         su.clone(),
         &block_sample,
@@ -428,10 +493,11 @@ pub fn extract(
         scale,
         fps,
         fps_source,
-        frames: measured.records,
-        shapes: measured.shapes,
+        frames: Vec::new(),
+        shapes: Vec::new(),
+        root_px: Vec::new(),
+        totals: measured.totals,
         end_minus_length_px: measured.end_minus_length_px,
-        root_px: measured.root_px,
         seconds: started.elapsed().as_secs_f64(),
         method_note,
         method_used,
@@ -456,12 +522,10 @@ fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Re
     }))
 }
 
-/// The per-frame outputs of [`measure_frames`], one entry a tracked frame.
+/// What [`measure_frames`] keeps once each frame has gone to the sink.
 struct Measured {
-    records: Vec<FrameRecord>,
-    shapes: Vec<ShapeRecord>,
     end_minus_length_px: Vec<Option<f64>>,
-    root_px: Vec<(usize, Option<[f64; 2]>)>,
+    totals: Totals,
 }
 
 /// Tracked frames to records: the base about its centre, the shape and tip in the
@@ -471,10 +535,10 @@ fn measure_frames(
     su: &Setup,
     scale: &ScaleReport,
     opts: &ExtractOptions,
-    clock: &Clock,
-    shutter_s: Option<f64>,
+    (clock, shutter_s): (&Clock, Option<f64>),
     sigma_px: f64,
-) -> Measured {
+    sink: &mut dyn FrameSink,
+) -> std::io::Result<Measured> {
     let fps = clock.fps;
     let (l_mm, s_mm) = (opts.length_mm, scale.mm_per_px);
     let l_px = l_mm / s_mm;
@@ -494,10 +558,11 @@ fn measure_frames(
         .collect();
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
     let mut out = Measured {
-        records: Vec::with_capacity(tracked.len()),
-        shapes: Vec::with_capacity(tracked.len()),
         end_minus_length_px: Vec::with_capacity(tracked.len()),
-        root_px: Vec::with_capacity(tracked.len()),
+        totals: Totals::default(),
+    };
+    let mut count = |status: FrameStatus| {
+        out_count(&mut out.totals, status);
     };
     for (ti, t) in tracked.iter().enumerate() {
         let mut record = FrameRecord {
@@ -513,9 +578,9 @@ fn measure_frames(
             flag: Some(QualityFactor::NoLine),
         };
         let Some(c) = curves.of(t) else {
-            out.records.push(record);
+            count(record.status);
+            sink.put(record, None, None)?;
             out.end_minus_length_px.push(None);
-            out.root_px.push((t.frame, None));
             continue;
         };
         let m = lab.measure(&c);
@@ -539,13 +604,27 @@ fn measure_frames(
         record.quality = q.value();
         record.status = q.status();
         record.flag = q.flag();
-        out.records.push(record);
-        out.root_px.push((t.frame, Some(m.root_px)));
-        out.shapes.push(ShapeRecord {
+        count(record.status);
+        let shape = ShapeRecord {
             frame: t.frame,
             stations: m.stations,
-        });
+        };
+        sink.put(record, Some(shape), Some(m.root_px))?;
         out.end_minus_length_px.push(Some(dev));
     }
-    out
+    let mut ends: Vec<f64> = out.end_minus_length_px.iter().flatten().copied().collect();
+    if !ends.is_empty() {
+        ends.sort_by(|a, b| a.total_cmp(b));
+        out.totals.median_end_minus_length_px = Some(ends[ends.len() / 2]);
+    }
+    Ok(out)
+}
+
+fn out_count(totals: &mut Totals, status: FrameStatus) {
+    totals.frames += 1;
+    match status {
+        FrameStatus::Ok => totals.ok += 1,
+        FrameStatus::LowQuality => totals.low_quality += 1,
+        FrameStatus::Lost => totals.lost += 1,
+    }
 }
