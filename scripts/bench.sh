@@ -2,10 +2,10 @@
 # Benchmarks (timings live here, never in tests): the model solver and the extraction
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
 # Writes bench/solver.json, bench/render.json, bench/extract.json, bench/storage.json,
-# bench/video.json, bench/setup.json,
+# bench/video.json, bench/setup.json, bench/memory.json,
 # bench/calibrate.json and bench/boundaries.json, and draws
 # bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|axis|calibrate|boundaries
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|axis|memory|calibrate|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -124,6 +124,10 @@ fi
 if want setup; then
 echo "== setup at 1 Mpx, a failure at 1 Mpx, the real fork clips (bench/setup.json)"
 scripts/bench/setup.sh "$work"
+fi
+if want memory; then
+echo "== memory against recording length, 256² and 1024² (bench/memory.json)"
+scripts/bench/memory.sh "$work"
 fi
 if want axis; then
 echo "== the rest axis from the beam: rolled, askew and off-centre clamps (bench/axis.json)"
