@@ -54,11 +54,7 @@ fn names_with_quotes_tags_and_tabs_stay_text_in_the_report() {
     let manifest = Manifest::load(&manifest_path).unwrap();
     assert_eq!(manifest.levels[0].name, HOSTILE);
     let out = dir.path().join(format!("out{HOSTILE}"));
-    let settings = BatchSettings {
-        extract: ExtractOptions::default(),
-        steady: Default::default(),
-        force: false,
-    };
+    let settings = default_batch();
     let batch = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
     assert!(batch.rows.iter().any(|r| r.usable()), "{:?}", batch.rows);
     let report = build_report(
@@ -123,12 +119,7 @@ fn raw_path(base: &Path, bytes: &[u8]) -> PathBuf {
 #[test]
 fn footage_in_a_folder_that_is_not_utf8_is_extracted_and_named_losslessly() {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut scene =
-        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
-            .unwrap();
-    (scene.frames, scene.camera.width, scene.camera.height) = (24, 256, 256);
-    scene.camera.mm_per_px = 0.45;
+    let scene = moderate_scene(24, 256, 0.45);
     let rendered = beamscope::synth::render(&scene, &dir.path().join("take"), |_, _| {}).unwrap();
     let folder = raw_path(dir.path(), b"take\xff\x80");
     std::fs::rename(dir.path().join("take"), &folder).unwrap();
@@ -186,14 +177,29 @@ fn a_video_in_a_folder_that_is_not_utf8_is_the_one_read() {
     }
 }
 
-/// A small rendered MRAW (24 frames, 256²) in `dir`; its `.cihx` path.
-fn small_mraw(dir: &Path) -> PathBuf {
+/// The moderate scene (the 0.2 g orbit) with `frames` frames of `size`² at `mm_per_px`.
+fn moderate_scene(frames: usize, size: usize, mm_per_px: f64) -> beamscope::synth::Scene {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut scene =
         beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
             .unwrap();
-    (scene.frames, scene.camera.width, scene.camera.height) = (24, 256, 256);
-    scene.camera.mm_per_px = 0.45;
+    (scene.frames, scene.camera.width, scene.camera.height) = (frames, size, size);
+    scene.camera.mm_per_px = mm_per_px;
+    scene
+}
+
+/// Batch settings as `frf` has them by default.
+fn default_batch() -> BatchSettings {
+    BatchSettings {
+        extract: ExtractOptions::default(),
+        steady: Default::default(),
+        force: false,
+    }
+}
+
+/// A small rendered MRAW (24 frames, 256²) in `dir`; its `.cihx` path.
+fn small_mraw(dir: &Path) -> PathBuf {
+    let scene = moderate_scene(24, 256, 0.45);
     let rendered = beamscope::synth::render(&scene, dir, |_, _| {}).unwrap();
     rendered.footage.with_extension("cihx")
 }
@@ -320,12 +326,7 @@ fn png_header_only(width: u32, height: u32) -> Vec<u8> {
 #[test]
 fn a_gap_in_a_sequences_numbering_is_reported_and_times_follow_the_numbers() {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut scene =
-        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
-            .unwrap();
-    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
-    scene.camera.mm_per_px = 0.45;
+    let mut scene = moderate_scene(40, 256, 0.45);
     scene.format = beamscope::synth::scene::OutputFormat::Png;
     let rendered = beamscope::synth::render(&scene, dir.path(), |_, _| {}).unwrap();
     let mut images: Vec<PathBuf> = std::fs::read_dir(&rendered.footage)
@@ -449,12 +450,7 @@ fn a_cine_setup_block_past_the_end_is_a_warning_not_silence() {
 #[test]
 fn results_are_identical_whatever_the_thread_count() {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut scene =
-        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
-            .unwrap();
-    (scene.frames, scene.camera.width, scene.camera.height) = (900, 192, 192);
-    scene.camera.mm_per_px = 0.6;
+    let scene = moderate_scene(900, 192, 0.6);
     let rendered = beamscope::synth::render(&scene, dir.path(), |_, _| {}).unwrap();
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
@@ -519,11 +515,7 @@ fn recordings_of_one_name_in_two_folders_are_two_runs() {
         .collect();
     assert_eq!(names, ["day1/C001H001S0001", "day2/C001H001S0001", "third"]);
     let out = dir.path().join("out");
-    let settings = BatchSettings {
-        extract: ExtractOptions::default(),
-        steady: Default::default(),
-        force: false,
-    };
+    let settings = default_batch();
     let batch = process(&manifest, &out, &settings, |_, _, _| {}).unwrap();
     assert_eq!(batch.rows.len(), 3);
     for name in names {
@@ -586,11 +578,7 @@ fn a_results_folder_is_held_by_one_run_at_a_time() {
         .collect();
     let manifest = Manifest::load(&manifest_with(dir.path(), "0.2g", &runs)).unwrap();
     let out = dir.path().join("out");
-    let settings = BatchSettings {
-        extract: ExtractOptions::default(),
-        steady: Default::default(),
-        force: false,
-    };
+    let settings = default_batch();
     let held = beamscope::results::ResultsDir::new(&out).lock().unwrap();
     let err = process(&manifest, &out, &settings, |_, _, _| {}).expect_err("the folder is held");
     let msg = format!("{err:#}");
