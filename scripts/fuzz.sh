@@ -104,6 +104,17 @@ run_one() {  # run_one <target>: fuzz, then minimise what was found into the com
   cargo fuzz cmin -O "$t" "$work/$t" -- "$work/$t.min" >> "fuzz/$t.log" 2>&1 || true
   rm -rf "fuzz/corpus/$t" && mkdir -p "fuzz/corpus/$t"
   cp "$work/$t.min"/* "fuzz/corpus/$t/" 2>/dev/null || cp "$work/$t"/* "fuzz/corpus/$t/"
+  # the committed corpus stays small: the smallest inputs up to 1 MB, and every seed
+  python3 - "fuzz/corpus/$t" <<'PY'
+import os, sys
+d = sys.argv[1]
+total = 0
+for size, f in sorted((os.path.getsize(os.path.join(d, f)), f) for f in os.listdir(d)):
+    if f.startswith("seed-") or total + size <= 1_000_000:
+        total += size
+    else:
+        os.remove(os.path.join(d, f))
+PY
   echo "== $t: $(grep -oE 'Done [0-9]+ runs in [0-9]+ second' "fuzz/$t.log" | tail -1), $(ls "fuzz/corpus/$t" | wc -l) inputs kept ($(du -sh "fuzz/corpus/$t" | cut -f1))"
 }
 export -f run_one
