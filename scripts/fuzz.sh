@@ -5,7 +5,7 @@
 # BEAMSCOPE_FUZZ_ONLY="<target> ..." picks some, BEAMSCOPE_FUZZ_JOBS (default 2) how many
 # run at once. Seeds come from the real camera files in fixtures/external and from footage
 # beamscope renders. The corpus each run grows is minimised into fuzz/corpus/<target>/,
-# which is committed: tests/integration/fuzz_corpus.rs replays every input in CI. A crash
+# which is committed (its smallest inputs, up to 1 MB): fuzz_corpus.rs replays each in CI. A crash
 # is saved under fuzz/artifacts/<target>/ and the script exits non-zero; it becomes a
 # named regression test.
 #
