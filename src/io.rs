@@ -5,36 +5,12 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 fn temporary_name(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
-
-/// Writes to `path` atomically what `fill` writes into a buffered file, creating the parent
-/// folder: for files too long to hold as one string.
-pub fn write_atomic_with(
-    path: &Path,
-    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
-) -> std::io::Result<()> {
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)?;
-        }
-    }
-    let tmp = temporary_name(path);
-    let result = (|| {
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp)?);
-        fill(&mut w)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    // built from the name's bytes: two names that differ only where they are not UTF-8
+    // must not share a temporary
+    let mut name = std::ffi::OsString::from(".");
+    name.push(path.file_name().unwrap_or_default());
+    name.push(format!(".{}.tmp", std::process::id()));
+    path.with_file_name(name)
 }
 
 /// A file written atomically a piece at a time: buffered under a temporary name and
@@ -61,18 +37,29 @@ impl AtomicWriter {
         })
     }
 
+    /// The file's final name.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     pub fn writer(&mut self) -> &mut std::io::BufWriter<std::fs::File> {
         self.w
             .as_mut()
             .expect("an AtomicWriter is written until it is committed")
     }
 
-    /// Flushes, syncs and moves the file to its name.
+    /// Flushes, syncs and moves the file to its name; on failure nothing is left.
     pub fn commit(mut self) -> std::io::Result<()> {
         let w = self.w.take().expect("committed once");
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        std::fs::rename(&self.tmp, &self.path)
+        let result = (|| {
+            let f = w.into_inner().map_err(|e| e.into_error())?;
+            f.sync_all()?;
+            std::fs::rename(&self.tmp, &self.path)
+        })();
+        if result.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        result
     }
 }
 
@@ -86,22 +73,9 @@ impl Drop for AtomicWriter {
 
 /// Writes `bytes` to `path` atomically, creating the parent folder.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir)?;
-        }
-    }
-    let tmp = temporary_name(path);
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let mut w = AtomicWriter::create(path)?;
+    w.writer().write_all(bytes)?;
+    w.commit()
 }
 
 /// Deserializes a number that JSON may hold as `null`: serde_json writes NaN and infinities

@@ -114,21 +114,11 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 pub fn frames_csv(rows: &[FrameRecord]) -> String {
-    let mut out = Vec::new();
-    let _ = write_frames_csv(&mut out, rows);
-    String::from_utf8(out).unwrap_or_default()
-}
-
-/// `frames.csv` into `w`, row by row: the text of a long recording is never held whole.
-pub fn write_frames_csv(w: &mut impl std::io::Write, rows: &[FrameRecord]) -> std::io::Result<()> {
-    writeln!(w, "{FRAMES_HEADER}")?;
-    let mut line = String::new();
+    let mut s = format!("{FRAMES_HEADER}\n");
     for r in rows {
-        line.clear();
-        frame_row(&mut line, r);
-        w.write_all(line.as_bytes())?;
+        frame_row(&mut s, r);
     }
-    Ok(())
+    s
 }
 
 /// One row of `frames.csv`, with its newline, appended to `line`.
@@ -150,23 +140,14 @@ pub fn frame_row(line: &mut String, r: &FrameRecord) {
 }
 
 pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
-    let mut out = Vec::new();
-    let _ = write_shapes_csv(&mut out, rows);
+    let mut out = format!("{SHAPES_HEADER}\n").into_bytes();
+    let _ = write_shape_rows(&mut out, rows);
     String::from_utf8(out).unwrap_or_default()
 }
 
-/// `shapes.csv` into `w`. Formatting 150 numbers a frame is most of writing the file, so
-/// frames are formatted in parallel, a block of 4096 at a time: the text held at once is
-/// one block's (8 MB), whatever the recording's length.
-pub fn write_shapes_csv(w: &mut impl std::io::Write, rows: &[ShapeRecord]) -> std::io::Result<()> {
-    writeln!(w, "{SHAPES_HEADER}")?;
-    for block in rows.chunks(4096) {
-        write_shape_rows(w, block)?;
-    }
-    Ok(())
-}
-
-/// The rows of `shapes.csv` for `block` (no header), formatted in parallel.
+/// The rows of `shapes.csv` for `block` (no header). Formatting 150 numbers a frame is most
+/// of writing the file, so frames are formatted in parallel; a writer streaming a long
+/// recording hands over a block at a time.
 pub fn write_shape_rows(w: &mut impl std::io::Write, block: &[ShapeRecord]) -> std::io::Result<()> {
     use rayon::prelude::*;
     let parts: Vec<String> = block

@@ -122,21 +122,19 @@ pub struct Outputs {
 
 impl Outputs {
     pub fn in_dir(out: &Path, stem: &str) -> Outputs {
+        let base = out.join(stem);
         Outputs {
-            frames_csv: out.join(format!("{stem}.frames.csv")),
-            shapes_csv: out.join(format!("{stem}.shapes.csv")),
-            summary_json: out.join(format!("{stem}.summary.json")),
-            root_px_csv: out.join(format!("{stem}.root_px.csv")),
-            base: out.join(stem),
+            frames_csv: with_ext(&base, "frames.csv"),
+            shapes_csv: with_ext(&base, "shapes.csv"),
+            summary_json: with_ext(&base, "summary.json"),
+            root_px_csv: with_ext(&base, "root_px.csv"),
+            base,
         }
     }
 
     /// The run's file with extension `ext` beside these (`<stem>.period.csv`).
     pub fn sibling(&self, ext: &str) -> PathBuf {
-        let mut p = self.base.clone().into_os_string();
-        p.push(".");
-        p.push(ext);
-        PathBuf::from(p)
+        with_ext(&self.base, ext)
     }
 
     /// True when all three exist and the summary's fingerprint equals `fp`.
@@ -154,6 +152,14 @@ impl Outputs {
     }
 }
 
+/// `base` with `.ext` appended (not replacing an extension: stems may hold dots).
+fn with_ext(base: &Path, ext: &str) -> PathBuf {
+    let mut p = base.as_os_str().to_owned();
+    p.push(".");
+    p.push(ext);
+    PathBuf::from(p)
+}
+
 /// The run's three per-frame files, written as frames are measured (nothing of a long
 /// recording's text is held), each under a temporary name until all are whole.
 struct CsvSink {
@@ -163,33 +169,24 @@ struct CsvSink {
     /// Shapes formatted a block at a time, in parallel.
     pending: Vec<ShapeRecord>,
     line: String,
-    names: [PathBuf; 3],
 }
 
 impl CsvSink {
     fn create(o: &Outputs) -> anyhow::Result<CsvSink> {
-        let open = |p: &Path| -> anyhow::Result<AtomicWriter> {
-            AtomicWriter::create(p).with_context(|| format!("writing {}", p.display()))
+        let open = |p: &Path, header: &str| -> anyhow::Result<AtomicWriter> {
+            let mut w = AtomicWriter::create(p)?;
+            writeln!(w.writer(), "{header}")?;
+            Ok(w)
         };
-        let mut sink = CsvSink {
-            frames: open(&o.frames_csv)?,
-            shapes: open(&o.shapes_csv)?,
-            roots: open(&o.root_px_csv)?,
+        let context = |p: &Path| format!("writing {}", p.display());
+        Ok(CsvSink {
+            frames: open(&o.frames_csv, FRAMES_HEADER).with_context(|| context(&o.frames_csv))?,
+            shapes: open(&o.shapes_csv, SHAPES_HEADER).with_context(|| context(&o.shapes_csv))?,
+            roots: open(&o.root_px_csv, "frame,root_x_px,root_y_px")
+                .with_context(|| context(&o.root_px_csv))?,
             pending: Vec::new(),
             line: String::new(),
-            names: [
-                o.frames_csv.clone(),
-                o.shapes_csv.clone(),
-                o.root_px_csv.clone(),
-            ],
-        };
-        let heads = (|| {
-            writeln!(sink.frames.writer(), "{FRAMES_HEADER}")?;
-            writeln!(sink.shapes.writer(), "{SHAPES_HEADER}")?;
-            writeln!(sink.roots.writer(), "frame,root_x_px,root_y_px")
-        })();
-        heads.with_context(|| format!("writing {}", o.frames_csv.display()))?;
-        Ok(sink)
+        })
     }
 
     fn flush_shapes(&mut self) -> std::io::Result<()> {
@@ -200,12 +197,9 @@ impl CsvSink {
 
     fn commit(mut self) -> anyhow::Result<()> {
         self.flush_shapes()
-            .with_context(|| format!("writing {}", self.names[1].display()))?;
-        let names = self.names.clone();
-        for (w, name) in [self.frames, self.shapes, self.roots]
-            .into_iter()
-            .zip(&names)
-        {
+            .with_context(|| format!("writing {}", self.shapes.path().display()))?;
+        for w in [self.frames, self.shapes, self.roots] {
+            let name = w.path().to_path_buf();
             w.commit()
                 .with_context(|| format!("writing {}", name.display()))?;
         }
@@ -283,7 +277,12 @@ pub fn extract_to(
     let median_end = totals.median_end_minus_length_px;
     let frames = totals.frames;
     let fps = frames as f64 / ex.seconds.max(1e-9);
-    let footage_warnings: Vec<&String> = info.warnings.iter().chain(&ex.footage_notes).collect();
+    let footage_warnings: Vec<String> = info
+        .warnings
+        .iter()
+        .chain(&ex.footage_notes)
+        .cloned()
+        .collect();
     let summary = json!({
         "footage": crate::io::lossless_path::value(path),
         "format": info.format,
@@ -329,11 +328,6 @@ pub fn extract_to(
         mm_per_px: ex.scale.mm_per_px,
         scale_source: ex.scale.source.clone(),
         outputs,
-        footage_notes: info
-            .warnings
-            .iter()
-            .chain(&ex.footage_notes)
-            .cloned()
-            .collect(),
+        footage_notes: footage_warnings,
     })
 }
