@@ -200,8 +200,6 @@ pub struct Extraction {
     pub fps_source: String,
     pub frames: Vec<FrameRecord>,
     pub shapes: Vec<ShapeRecord>,
-    /// Detected free-end arc length minus L, px, per frame (None where lost).
-    pub end_minus_length_px: Vec<Option<f64>>,
     /// Counts and the median end over every frame measured, whichever sink took them.
     pub totals: Totals,
     /// The beam's root in image pixels per frame (None where lost): with the clamp's axis
@@ -266,6 +264,17 @@ pub struct Totals {
     pub lost: usize,
     /// The median over tracked frames of the detected end's arc length minus L, px.
     pub median_end_minus_length_px: Option<f64>,
+}
+
+impl Totals {
+    fn add(&mut self, status: FrameStatus) {
+        self.frames += 1;
+        match status {
+            FrameStatus::Ok => self.ok += 1,
+            FrameStatus::LowQuality => self.low_quality += 1,
+            FrameStatus::Lost => self.lost += 1,
+        }
+    }
 }
 
 pub(crate) fn median(v: &mut [f64]) -> f64 {
@@ -412,7 +421,7 @@ pub fn extract_into(
         ..opts.clone()
     };
     let tracking::Tracking {
-        tracked,
+        mut tracked,
         stream_end_note,
         spill,
     } = tracking::track_all(src, &su, opts, &kernels, progress)?;
@@ -456,7 +465,7 @@ pub fn extract_into(
         let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
         axis::choose_axis(&mut su.clamp, horizontal, block, beam)
     };
-    curves.reroot = rerooted(tracked_in, su.clamp.clone());
+    curves.reroot_all(&mut tracked, rerooted(tracked_in, su.clamp.clone()));
     let measured = measure_frames(
         (&tracked, &curves),
         &su,
@@ -496,8 +505,7 @@ pub fn extract_into(
         frames: Vec::new(),
         shapes: Vec::new(),
         root_px: Vec::new(),
-        totals: measured.totals,
-        end_minus_length_px: measured.end_minus_length_px,
+        totals: measured,
         seconds: started.elapsed().as_secs_f64(),
         method_note,
         method_used,
@@ -522,12 +530,6 @@ fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Re
     }))
 }
 
-/// What [`measure_frames`] keeps once each frame has gone to the sink.
-struct Measured {
-    end_minus_length_px: Vec<Option<f64>>,
-    totals: Totals,
-}
-
 /// Tracked frames to records: the base about its centre, the shape and tip in the
 /// clamp's frame at the known scale, and each frame's quality.
 fn measure_frames(
@@ -538,7 +540,7 @@ fn measure_frames(
     (clock, shutter_s): (&Clock, Option<f64>),
     sigma_px: f64,
     sink: &mut dyn FrameSink,
-) -> std::io::Result<Measured> {
+) -> std::io::Result<Totals> {
     let fps = clock.fps;
     let (l_mm, s_mm) = (opts.length_mm, scale.mm_per_px);
     let l_px = l_mm / s_mm;
@@ -547,23 +549,19 @@ fn measure_frames(
         .filter_map(|t| t.base_px.map(|b| (clock.t_s(t.frame), b)))
         .unzip();
     let centre = base::base_centre(&tt, &bb);
-    let lab = LabFrame::new(
-        &su.clamp,
-        l_px,
-        tip::root_offset_px(tracked.iter().filter_map(|t| curves.of(t)), &su.clamp),
-    );
-    let tips: Vec<Option<[f64; 2]>> = tracked
-        .iter()
-        .map(|t| curves.of(t).map(|c| c.at(l_px)))
-        .collect();
+    // one read of each curve for the root offset (which the lab frame needs first) and the
+    // tips (each frame's smear needs its neighbours')
+    let mut tips = Vec::with_capacity(tracked.len());
+    let mut offsets = Vec::new();
+    for t in tracked {
+        let c = curves.of(t);
+        tips.push(c.as_ref().map(|c| c.at(l_px)));
+        offsets.extend(c.and_then(|c| c.root_offset(su.clamp.axis, su.clamp.w_dir)));
+    }
+    let lab = LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets));
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
-    let mut out = Measured {
-        end_minus_length_px: Vec::with_capacity(tracked.len()),
-        totals: Totals::default(),
-    };
-    let mut count = |status: FrameStatus| {
-        out_count(&mut out.totals, status);
-    };
+    let mut totals = Totals::default();
+    let mut ends = Vec::with_capacity(tracked.len());
     for (ti, t) in tracked.iter().enumerate() {
         let mut record = FrameRecord {
             frame: t.frame,
@@ -578,9 +576,8 @@ fn measure_frames(
             flag: Some(QualityFactor::NoLine),
         };
         let Some(c) = curves.of(t) else {
-            count(record.status);
+            totals.add(record.status);
             sink.put(record, None, None)?;
-            out.end_minus_length_px.push(None);
             continue;
         };
         let m = lab.measure(&c);
@@ -604,27 +601,17 @@ fn measure_frames(
         record.quality = q.value();
         record.status = q.status();
         record.flag = q.flag();
-        count(record.status);
+        totals.add(record.status);
         let shape = ShapeRecord {
             frame: t.frame,
             stations: m.stations,
         };
         sink.put(record, Some(shape), Some(m.root_px))?;
-        out.end_minus_length_px.push(Some(dev));
+        ends.push(dev);
     }
-    let mut ends: Vec<f64> = out.end_minus_length_px.iter().flatten().copied().collect();
     if !ends.is_empty() {
         ends.sort_by(|a, b| a.total_cmp(b));
-        out.totals.median_end_minus_length_px = Some(ends[ends.len() / 2]);
+        totals.median_end_minus_length_px = Some(ends[ends.len() / 2]);
     }
-    Ok(out)
-}
-
-fn out_count(totals: &mut Totals, status: FrameStatus) {
-    totals.frames += 1;
-    match status {
-        FrameStatus::Ok => totals.ok += 1,
-        FrameStatus::LowQuality => totals.low_quality += 1,
-        FrameStatus::Lost => totals.lost += 1,
-    }
+    Ok(totals)
 }

@@ -116,12 +116,12 @@ impl CurveSpill {
 /// Moves a curve tracked on the setup's axis onto the final one.
 pub type Reroot<'a> = Box<dyn Fn(&Curve) -> Curve + 'a>;
 
-/// Each tracked frame's curve, from memory or the spill, moved onto the final rest axis
-/// where `reroot` is set. A curve that cannot be read back is taken as lost and remembered:
+/// Each tracked frame's curve, from memory or the spill, on the final rest axis once
+/// [`Curves::reroot_all`] has set it. A curve that cannot be read back is taken as lost and remembered:
 /// [`Curves::failure`] says so, and extraction then stops with the error.
 pub struct Curves<'a> {
     pub spill: Option<&'a CurveSpill>,
-    pub reroot: Option<Reroot<'a>>,
+    reroot: Option<Reroot<'a>>,
     failed: Mutex<Option<String>>,
 }
 
@@ -136,25 +136,36 @@ impl<'a> Curves<'a> {
 
     /// Frame `t`'s curve, or None where none was tracked.
     pub fn of<'t>(&self, t: &'t Tracked) -> Option<Cow<'t, Curve>> {
-        let c: Cow<'t, Curve> = match (&t.curve, t.parked, self.spill) {
-            (Some(c), _, _) => Cow::Borrowed(c),
+        match (&t.curve, t.parked, self.spill) {
+            // a curve held in memory was moved onto the final axis where it lies
+            (Some(c), _, _) => Some(Cow::Borrowed(c)),
             (None, Some(p), Some(spill)) => match spill.fetch(p) {
-                Ok(c) => Cow::Owned(c),
+                Ok(c) => Some(Cow::Owned(match &self.reroot {
+                    Some(f) => f(&c),
+                    None => c,
+                })),
                 Err(e) => {
                     let mut failed = self.failed.lock().unwrap_or_else(|e| e.into_inner());
                     failed.get_or_insert(format!(
                         "frame {}: its curve, parked in a temporary file, could not be read back: {e}",
                         t.frame
                     ));
-                    return None;
+                    None
                 }
             },
-            _ => return None,
-        };
-        Some(match &self.reroot {
-            Some(f) => Cow::Owned(f(&c)),
-            None => c,
-        })
+            _ => None,
+        }
+    }
+
+    /// Moves every curve onto the final axis: those in memory now, once; parked ones as
+    /// they are read back.
+    pub fn reroot_all(&mut self, tracked: &mut [Tracked], reroot: Option<Reroot<'a>>) {
+        if let Some(f) = &reroot {
+            for c in tracked.iter_mut().filter_map(|t| t.curve.as_mut()) {
+                *c = f(c);
+            }
+        }
+        self.reroot = reroot;
     }
 
     /// The first curve that could not be read back, if any.

@@ -85,14 +85,9 @@ impl LabFrame {
 }
 
 /// The root's transverse correction: the median over frames of the offset each curve's
-/// clamp condition implies (0 where fewer than three frames give one).
-pub fn root_offset_px(
-    curves: impl Iterator<Item = impl std::borrow::Borrow<Curve>>,
-    clamp: &ClampGeometry,
-) -> f64 {
-    let mut offsets: Vec<f64> = curves
-        .filter_map(|c| c.borrow().root_offset(clamp.axis, clamp.w_dir))
-        .collect();
+/// clamp condition implies ([`Curve::root_offset`]; 0 where fewer than three frames give
+/// one).
+pub fn root_offset_px(mut offsets: Vec<f64>) -> f64 {
     if offsets.len() >= 3 {
         super::median(&mut offsets)
     } else {
