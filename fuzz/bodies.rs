@@ -37,16 +37,14 @@ pub fn cine_file(data: &[u8]) {
 /// (truncation, contradiction), whole and partial frame reads and mapped windows. Input: a
 /// byte choosing `.cihx` or `.cih`, two bytes of header length, the header, the raw bytes.
 pub fn mraw_files(data: &[u8]) {
-    if data.len() < 3 {
+    let Some((kind, header, raw)) = tagged_chunk(data) else {
         return;
-    }
-    let ext = if data[0].is_multiple_of(2) {
+    };
+    let ext = if kind.is_multiple_of(2) {
         "cihx"
     } else {
         "cih"
     };
-    let len = (u16::from_le_bytes([data[1], data[2]]) as usize).min(data.len() - 3);
-    let (header, raw) = data[3..].split_at(len);
     let dir = tempfile::tempdir().unwrap();
     let stem = dir.path().join("f");
     std::fs::write(stem.with_extension(ext), header).unwrap();
@@ -67,6 +65,16 @@ pub fn mraw_files(data: &[u8]) {
 
 /// What a target does with one input.
 pub type Body = fn(&[u8]);
+
+/// The inputs' common framing: a kind byte, a little-endian u16 length (cut to what is
+/// there), that many bytes; then the rest. None where fewer than three bytes remain.
+fn tagged_chunk(data: &[u8]) -> Option<(u8, &[u8], &[u8])> {
+    let (&kind, rest) = data.split_first()?;
+    let len = u16::from_le_bytes([*rest.first()?, *rest.get(1)?]) as usize;
+    let body = &rest[2..];
+    let (chunk, tail) = body.split_at(len.min(body.len()));
+    Some((kind, chunk, tail))
+}
 
 /// Every target by name, for the corpus replay.
 pub const TARGETS: &[(&str, Body)] = &[
@@ -97,19 +105,13 @@ pub fn image_sequence(data: &[u8]) {
     let dir = tempfile::tempdir().unwrap();
     let mut rest = data;
     for i in 0..4 {
-        if rest.len() < 3 {
+        let Some((kind, file, tail)) = tagged_chunk(rest) else {
             break;
-        }
-        let ext = if rest[0].is_multiple_of(2) {
-            "png"
-        } else {
-            "tif"
         };
-        let len = (u16::from_le_bytes([rest[1], rest[2]]) as usize).min(rest.len() - 3);
-        let (file, tail) = rest[3..].split_at(len);
+        let ext = if kind.is_multiple_of(2) { "png" } else { "tif" };
         std::fs::write(
             dir.path()
-                .join(format!("f_{:04}.{ext}", 2 * i + (rest[0] as usize >> 7))),
+                .join(format!("f_{:04}.{ext}", 2 * i + (kind as usize >> 7))),
             file,
         )
         .unwrap();

@@ -173,26 +173,22 @@ fn numbering(path: &Path, files: &[PathBuf]) -> Result<(Option<Vec<u64>>, Option
 }
 
 fn decode(path: &Path, index: usize) -> Result<(usize, usize, u32, Pixels)> {
-    let reader = || -> Result<_> {
-        image::ImageReader::open(path)
-            .map_err(|e| FootageError::io(path, e))?
-            .with_guessed_format()
-            .map_err(|e| FootageError::io(path, e))
-    };
-    // the size the image claims, checked before its pixels are allocated
-    let (w, h) = reader()?
-        .into_dimensions()
-        .map_err(|e| FootageError::BadFrame {
-            path: path.to_path_buf(),
-            index,
-            reason: e.to_string(),
-        })?;
-    super::check_frame_size(path, "image size", w as usize, h as usize)?;
-    let img = reader()?.decode().map_err(|e| FootageError::BadFrame {
+    use image::ImageDecoder;
+    let bad = |e: image::ImageError| FootageError::BadFrame {
         path: path.to_path_buf(),
         index,
         reason: e.to_string(),
-    })?;
+    };
+    let decoder = image::ImageReader::open(path)
+        .map_err(|e| FootageError::io(path, e))?
+        .with_guessed_format()
+        .map_err(|e| FootageError::io(path, e))?
+        .into_decoder()
+        .map_err(bad)?;
+    // the size the image claims, checked before its pixels are allocated
+    let (w, h) = decoder.dimensions();
+    super::check_frame_size(path, "image size", w as usize, h as usize)?;
+    let img = image::DynamicImage::from_decoder(decoder).map_err(bad)?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     Ok(match img {
         image::DynamicImage::ImageLuma8(b) => (w, h, 8, Pixels::U8(b.into_raw())),

@@ -634,28 +634,17 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
     watch_parent();
     let stdin = std::io::stdin().lock();
     let (mut input, mut output) = (BufReader::new(stdin), BufWriter::new(protocol_output()));
-    // The path stays an OsStr: a lossy conversion would open a different file (the one
-    // named with U+FFFD) when a folder's name is not UTF-8.
-    let (path, args): (Option<OsString>, Vec<String>) = match args.len() {
-        0 | 1 => (
-            None,
-            args.iter()
-                .map(|a| a.to_string_lossy().into_owned())
-                .collect(),
-        ),
-        _ => {
-            let mut words: Vec<String> = args
-                .iter()
-                .map(|a| a.to_string_lossy().into_owned())
-                .collect();
-            words[1] = "PATH".into();
-            (Some(args[1].clone()), words)
-        }
-    };
-    let path = Path::new(path.as_deref().unwrap_or_default());
-    let served = match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
-        ["read", "PATH"] => opencv::serve_read(path, &mut input, &mut output),
-        ["decode-rate", "PATH"] => {
+    // The words are matched as text, but the path (the second argument) is used as the
+    // OsStr it came as: a lossy conversion would open a different file (the one named with
+    // U+FFFD) when a folder's name is not UTF-8.
+    let words: Vec<String> = args
+        .iter()
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect();
+    let path = Path::new(args.get(1).map_or(Default::default(), OsString::as_os_str));
+    let served = match words.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        ["read", _] => opencv::serve_read(path, &mut input, &mut output),
+        ["decode-rate", _] => {
             // the benchmark's yardstick: OpenCV alone, a read() loop over the whole file
             return match opencv::decode_rate(path) {
                 Ok((frames, seconds)) => {
@@ -671,7 +660,7 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
                 }
             };
         }
-        ["write", "PATH", codec, fps, width, height, colour] => {
+        ["write", _, codec, fps, width, height, colour] => {
             let parsed = (
                 Codec::from_name(codec),
                 fps.parse::<f64>().ok(),
