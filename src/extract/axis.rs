@@ -110,16 +110,37 @@ fn spread_deg(dirs: &[[f64; 2]], axis: [f64; 2]) -> f64 {
     }
 }
 
+/// The clamp block's midline over every tracked frame: their sum and count, and an evenly
+/// spaced sample of them for their spread.
+#[derive(Debug, Clone, Default)]
+pub struct Midlines {
+    sum: [f64; 2],
+    sample: super::spill::Decimated<[f64; 2]>,
+}
+
+impl Midlines {
+    pub fn of(log: &super::spill::TrackLog) -> Midlines {
+        let mut m = Midlines::default();
+        for d in log.iter().filter_map(|t| t.midline) {
+            m.sum = [m.sum[0] + d[0], m.sum[1] + d[1]];
+            m.sample.push(d);
+        }
+        m
+    }
+
+    fn count(&self) -> usize {
+        self.sample.seen()
+    }
+}
+
 /// The rest axis from every tracked frame's clamp midline: the axis does not move, and a
 /// sample of 64 frames left it 0.01° off (0.1 px at the tip). Kept as it is where fewer
 /// than eight frames measured the midline.
-pub fn axis_from_all_midlines(midlines: &[[f64; 2]], clamp: &mut ClampGeometry) {
-    if midlines.len() < 8 {
+pub fn axis_from_all_midlines(midlines: &Midlines, clamp: &mut ClampGeometry) {
+    if midlines.count() < 8 {
         return;
     }
-    let (sx, sy) = midlines
-        .iter()
-        .fold((0.0, 0.0), |a, d| (a.0 + d[0], a.1 + d[1]));
+    let [sx, sy] = midlines.sum;
     let n = (sx * sx + sy * sy).sqrt();
     clamp.set_direction([sx / n, sy / n]);
 }
@@ -373,8 +394,7 @@ pub const AXIS_MAX_FRAMES: usize = 8192;
 /// growing along the beam. The whole-cycle mean comes from a harmonic fit, not a window,
 /// so a record of a fractional number of cycles leaks nothing into it.
 pub fn axis_from_beam(
-    tracked: &[Tracked],
-    curves: &super::spill::Curves,
+    log: &super::spill::TrackLog,
     clamp: &ClampGeometry,
     l_px: f64,
     clock: &super::Clock,
@@ -383,21 +403,27 @@ pub fn axis_from_beam(
     let fps = clock.fps;
     // a line cut by the region of interest still gives its stations, where it is long
     // enough; the last 10 % may be extrapolated along its end
-    let usable: Vec<&Tracked> = tracked
-        .iter()
-        .filter(|t| t.end.is_some_and(|(end_s, _)| end_s >= 0.9 * l_px))
-        .filter(|t| rest_frames.is_none_or(|[a, b]| (a..b).contains(&t.frame)))
-        .collect();
+    let usable = |t: &Tracked| {
+        t.end.is_some_and(|(end_s, _)| end_s >= 0.9 * l_px)
+            && rest_frames.is_none_or(|[a, b]| (a..b).contains(&t.frame))
+    };
     // The fit's memory grows with its frames: a long recording's axis comes from its middle
     // AXIS_MAX_FRAMES (dozens of cycles at any rate that resolves the motion), contiguous
     // so that no harmonic aliases as a stride would make it.
-    let skip = usable.len().saturating_sub(AXIS_MAX_FRAMES) / 2;
-    // each frame's stations, taken as its curve is read (a parked curve is read once)
-    let frames: Vec<(&Tracked, Vec<[f64; 2]>)> = usable
-        .into_iter()
+    let skip = log
+        .iter()
+        .filter(|t| usable(t))
+        .count()
+        .saturating_sub(AXIS_MAX_FRAMES)
+        / 2;
+    // each frame's number and stations, taken as its curve is read (a parked curve is
+    // read once)
+    let frames: Vec<(usize, Vec<[f64; 2]>)> = log
+        .iter()
+        .filter(|t| usable(t))
         .skip(skip)
         .take(AXIS_MAX_FRAMES)
-        .filter_map(|t| Some((t, stations_of(&*curves.of(t)?, clamp, l_px))))
+        .filter_map(|t| Some((t.frame, stations_of(&*log.curve(&t)?, clamp, l_px))))
         .collect();
     if let Some([a, b]) = rest_frames {
         let shapes: Vec<Vec<[f64; 2]>> = frames.into_iter().map(|(_, s)| s).collect();
@@ -418,7 +444,7 @@ pub fn axis_from_beam(
             asymmetry: None,
         });
     }
-    let t: Vec<f64> = frames.iter().map(|(t, _)| clock.t_s(t.frame)).collect();
+    let t: Vec<f64> = frames.iter().map(|(f, _)| clock.t_s(*f)).collect();
     let shapes: Vec<Vec<[f64; 2]>> = frames.into_iter().map(|(_, s)| s).collect();
     let tip_w: Vec<f64> = shapes.iter().map(|s| s[AXIS_STATIONS - 1][1]).collect();
     if t.len() < 8 {
@@ -498,11 +524,11 @@ pub struct BeamAxis {
 
 /// The block's roll over every tracked frame's midline and its 1σ (degrees): the spread
 /// of the frames' directions over √n, with [`BLOCK_FLOOR_DEG`] added in quadrature.
-pub fn block_roll(midlines: &[[f64; 2]], clamp: &ClampGeometry) -> Option<(f64, f64)> {
-    if midlines.len() < 8 || clamp.block.is_none() {
+pub fn block_roll(midlines: &Midlines, clamp: &ClampGeometry) -> Option<(f64, f64)> {
+    if midlines.count() < 8 || clamp.block.is_none() {
         return None;
     }
-    let spread = spread_deg(midlines, clamp.axis) / (midlines.len() as f64).sqrt();
+    let spread = spread_deg(midlines.sample.items(), clamp.axis) / (midlines.count() as f64).sqrt();
     Some((clamp.roll_deg, spread.hypot(BLOCK_FLOOR_DEG)))
 }
 

@@ -421,53 +421,33 @@ pub fn extract_into(
         ..opts.clone()
     };
     let tracking::Tracking {
-        mut tracked,
+        mut log,
         stream_end_note,
-        spill,
     } = tracking::track_all(src, &su, opts, &kernels, progress)?;
-    let mut curves = spill::Curves::new(spill.as_ref());
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
-        None => {
-            let tips: Vec<(usize, Option<[f64; 2]>)> = tracked
-                .iter()
-                .map(|t| (t.frame, t.end.map(|e| e.1)))
-                .collect();
-            let detected: Vec<(f64, f64)> = tracked
-                .iter()
-                .zip(scale::tip_speeds(&tips))
-                .filter(|(t, _)| !t.end_cut)
-                // a frame with no tracked neighbour has no speed: taken last
-                .filter_map(|(t, v)| Some((t.end?.0, v.unwrap_or(f64::INFINITY))))
-                .collect();
-            ScaleReport::from_length(opts.length_mm, &detected, &path).map_err(|e| match e {
-                ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, tracked.len()),
+        None => ScaleReport::from_length(opts.length_mm, &scale::slow_ends(&log), &path).map_err(
+            |e| match e {
+                ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, log.len()),
                 e => e,
-            })?
-        }
+            },
+        )?,
     };
     let tracked_in = su.clamp.clone();
-    let midlines: Vec<[f64; 2]> = tracked.iter().filter_map(|t| t.midline).collect();
     let axis = if hinted_axis.is_some() {
         axis::AxisReport::hinted(&su.clamp)
     } else {
+        let midlines = axis::Midlines::of(&log);
         axis::axis_from_all_midlines(&midlines, &mut su.clamp);
         let block = axis::block_roll(&midlines, &su.clamp);
         let l_px = opts.length_mm / scale.mm_per_px;
-        let beam = axis::axis_from_beam(
-            &tracked,
-            &curves,
-            &su.clamp,
-            l_px,
-            &clock,
-            opts.hints.rest_frames,
-        );
+        let beam = axis::axis_from_beam(&log, &su.clamp, l_px, &clock, opts.hints.rest_frames);
         let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
         axis::choose_axis(&mut su.clamp, horizontal, block, beam)
     };
-    curves.reroot_all(&mut tracked, rerooted(tracked_in, su.clamp.clone()));
+    log.reroot_all(rerooted(tracked_in, su.clamp.clone()));
     let measured = measure_frames(
-        (&tracked, &curves),
+        &log,
         &su,
         &scale,
         opts,
@@ -478,21 +458,19 @@ pub fn extract_into(
     .map_err(|e| {
         ExtractError::Invalid(path.clone(), format!("writing the measured frames: {e}"))
     })?;
+    let setup_frame = log.iter().find(|t| t.frame == su.frame).map(|t| Tracked {
+        curve: log.curve(&t).map(std::borrow::Cow::into_owned),
+        ..t.into_owned()
+    });
     let preview = preview::Preview::assemble(
         su.clone(),
         &block_sample,
         opts,
         (method_used, method_note.clone(), kernels.sigma),
-        tracked
-            .iter()
-            .find(|t| t.frame == su.frame)
-            .map(|t| Tracked {
-                curve: curves.of(t).map(std::borrow::Cow::into_owned),
-                ..t.clone()
-            })
-            .as_ref(),
+        setup_frame.as_ref(),
     );
-    if let Some(e) = curves.failure() {
+    let reacquired_frames = log.iter().filter(|t| t.acquired).count();
+    if let Some(e) = log.failure() {
         return Err(ExtractError::Invalid(path, e));
     }
     Ok(Extraction {
@@ -510,7 +488,7 @@ pub fn extract_into(
         method_note,
         method_used,
         sigma_px: kernels.sigma,
-        reacquired_frames: tracked.iter().filter(|t| t.acquired).count(),
+        reacquired_frames,
         footage_notes: stream_end_note.into_iter().collect(),
     })
 }
@@ -518,7 +496,7 @@ pub fn extract_into(
 /// The curves re-rooted for the final axis: each was tracked from the setup root moved by
 /// the base along the tracking axis's +w, and the base moves along the final one's. With a
 /// block 0.5° askew this moved the root 0.13 px along the beam at 15 px of base motion.
-fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Reroot<'static>> {
+fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Reroot> {
     if clamp.block.is_none() || tracked_in.w_dir == clamp.w_dir {
         return None;
     }
@@ -531,9 +509,10 @@ fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Re
 }
 
 /// Tracked frames to records: the base about its centre, the shape and tip in the
-/// clamp's frame at the known scale, and each frame's quality.
+/// clamp's frame at the known scale, and each frame's quality. Two passes over the log:
+/// the base's centre and the root's offset need every frame before the first is measured.
 fn measure_frames(
-    (tracked, curves): (&[Tracked], &spill::Curves),
+    log: &spill::TrackLog,
     su: &Setup,
     scale: &ScaleReport,
     opts: &ExtractOptions,
@@ -544,25 +523,30 @@ fn measure_frames(
     let fps = clock.fps;
     let (l_mm, s_mm) = (opts.length_mm, scale.mm_per_px);
     let l_px = l_mm / s_mm;
-    let (tt, bb): (Vec<f64>, Vec<f64>) = tracked
-        .iter()
-        .filter_map(|t| t.base_px.map(|b| (clock.t_s(t.frame), b)))
-        .unzip();
-    let centre = base::base_centre(&tt, &bb);
-    // one read of each curve for the root offset (which the lab frame needs first) and the
-    // tips (each frame's smear needs its neighbours')
-    let mut tips = Vec::with_capacity(tracked.len());
-    let mut offsets = Vec::new();
-    for t in tracked {
-        let c = curves.of(t);
-        tips.push(c.as_ref().map(|c| c.at(l_px)));
-        offsets.extend(c.and_then(|c| c.root_offset(su.clamp.axis, su.clamp.w_dir)));
+    let mut base = spill::Decimated::default();
+    let mut offsets = spill::Decimated::default();
+    for t in log.iter() {
+        if let Some(b) = t.base_px {
+            base.push((clock.t_s(t.frame), b));
+        }
+        let curve = log.curve(&t);
+        if let Some(o) = curve.and_then(|c| c.root_offset(su.clamp.axis, su.clamp.w_dir)) {
+            offsets.push(o);
+        }
     }
-    let lab = LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets));
+    let (tt, bb): (Vec<f64>, Vec<f64>) = base.into_items().into_iter().unzip();
+    let centre = base::base_centre(&tt, &bb);
+    let lab = LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets.into_items()));
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
     let mut totals = Totals::default();
-    let mut ends = Vec::with_capacity(tracked.len());
-    for (ti, t) in tracked.iter().enumerate() {
+    let mut ends = spill::Decimated::default();
+    let with_curves = log.iter().map(|t| {
+        let c = log.curve(&t);
+        (t, c)
+    });
+    // each frame's smear needs its neighbours' tips
+    let tip_of = |(_, c): &(_, Option<std::borrow::Cow<Curve>>)| c.as_ref().map(|c| c.at(l_px));
+    for (before, (t, c), after) in spill::with_neighbours(with_curves, tip_of) {
         let mut record = FrameRecord {
             frame: t.frame,
             t_s: clock.t_s(t.frame),
@@ -575,13 +559,14 @@ fn measure_frames(
             status: FrameStatus::Lost,
             flag: Some(QualityFactor::NoLine),
         };
-        let Some(c) = curves.of(t) else {
+        let Some(c) = c else {
             totals.add(record.status);
             sink.put(record, None, None)?;
             continue;
         };
         let m = lab.measure(&c);
         let dev = c.end_s - l_px;
+        let tips = [before.flatten(), Some(c.at(l_px)), after.flatten()];
         let q = FrameQuality::assess(&QualityInputs {
             method: opts.method,
             found_fraction: t.found_fraction,
@@ -589,7 +574,7 @@ fn measure_frames(
             end_minus_length_px: if t.end_cut { 0.0 } else { dev },
             line_snr: t.median_strength / su.strength_noise,
             tip_extrapolated_px: l_px - c.s.last().copied().unwrap_or(0.0),
-            tip_smear_px: quality::tip_smear_px(&tips, ti, fps, shutter_s),
+            tip_smear_px: quality::tip_smear_px(&tips, 1, fps, shutter_s),
             width_ratio,
             sigma_px,
         });
@@ -609,6 +594,7 @@ fn measure_frames(
         sink.put(record, Some(shape), Some(m.root_px))?;
         ends.push(dev);
     }
+    let mut ends = ends.into_items();
     if !ends.is_empty() {
         ends.sort_by(|a, b| a.total_cmp(b));
         totals.median_end_minus_length_px = Some(ends[ends.len() / 2]);

@@ -56,6 +56,23 @@ impl ScaleReport {
     }
 }
 
+/// Each frame's detected free-end arc length with the tip's speed there (px, px/frame),
+/// over an evenly spaced sample of the tracked frames whose end is not cut by the region
+/// of interest: what [`ScaleReport::from_length`] takes.
+pub fn slow_ends(log: &super::spill::TrackLog) -> Vec<(f64, f64)> {
+    let mut detected = super::spill::Decimated::default();
+    let tip = |t: &std::borrow::Cow<super::Tracked>| (t.frame, t.end.map(|e| e.1));
+    for (before, t, after) in super::spill::with_neighbours(log.iter(), tip) {
+        let window: Vec<_> = before.into_iter().chain([tip(&t)]).chain(after).collect();
+        let speed = tip_speeds(&window)[usize::from(before.is_some())];
+        if let (Some(end), false) = (t.end, t.end_cut) {
+            // a frame with no tracked neighbour has no speed: taken last
+            detected.push((end.0, speed.unwrap_or(f64::INFINITY)));
+        }
+    }
+    detected.into_items()
+}
+
 /// The tip's speed in each frame, px per frame: the change of its position between the
 /// frames either side (one side at the ends, None where the neighbours are not tracked).
 pub fn tip_speeds(tips: &[(usize, Option<[f64; 2]>)]) -> Vec<Option<f64>> {

@@ -18,7 +18,7 @@ use super::canny;
 use super::centreline;
 use super::image::{Image, Kernels, Rect};
 use super::ridge::{self, detect_all};
-use super::spill::CurveSpill;
+use super::spill::{Segment, Spill, TrackLog, ROW_BLOCK};
 use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
 use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, MappedPixels, Pixels};
 use rayon::prelude::*;
@@ -570,11 +570,10 @@ struct Plan {
 
 /// Every frame's track, and where the stream ended if not where its header said.
 pub struct Tracking {
-    pub tracked: Vec<Tracked>,
+    /// Every frame tracked, in order, held in memory or parked.
+    pub log: TrackLog,
     /// Decoding stopped before (or after) the container's estimate: a note saying where.
     pub stream_end_note: Option<String>,
-    /// Where the curves beyond the in-memory budget were parked.
-    pub spill: Option<CurveSpill>,
 }
 
 /// Frames a chunk of a recording tracked in parallel holds: long enough that acquiring
@@ -615,8 +614,8 @@ pub fn track_all(
     };
     let per = span.div_ceil(chunks).max(1);
     let shared = Mutex::new(src);
-    // without a temporary folder to write to, every curve stays in memory
-    let spill = CurveSpill::new().ok();
+    // without a temporary folder to write to, every row and curve stays in memory
+    let spill = Spill::new().ok();
     let done = AtomicUsize::new(0);
     let progress = Mutex::new(&mut progress);
     let report_done = || {
@@ -643,41 +642,78 @@ pub fn track_all(
             )
         })
         .collect();
-    let mut tracked = Vec::with_capacity(frames);
+    let mut segments = Vec::new();
     let mut stream_ended = false;
     for r in results {
         let chunk = r?;
-        tracked.extend(chunk.tracked);
+        segments.extend(chunk.segments);
         if chunk.stream_ended {
             stream_ended = true;
             break;
         }
     }
-    if tracked.is_empty() {
+    let log = TrackLog::new(segments, spill);
+    if log.is_empty() {
         return Err(ExtractError::Invalid(
             shared.lock().unwrap().info().path.display().to_string(),
             "not one frame could be read".into(),
         ));
     }
     // an open-ended chunk stops only where the stream ends
-    let decoded = first + tracked.len();
+    let decoded = first + log.len();
     let stream_end_note = (stream_ended && decoded != frames).then(|| {
         format!(
             "the container announced {frames} frames; decoding ended after {decoded}, and all {} measured are kept",
-            tracked.len()
+            log.len()
         )
     });
     Ok(Tracking {
-        tracked,
+        log,
         stream_end_note,
-        spill,
     })
 }
 
 /// One chunk's frames, and whether the stream ended inside it.
 struct Chunk {
-    tracked: Vec<Tracked>,
+    segments: Vec<Segment>,
     stream_ended: bool,
+}
+
+/// A chunk's rows as they are tracked, handed to the spill [`ROW_BLOCK`] at a time.
+struct ChunkRows<'s> {
+    spill: Option<&'s Spill>,
+    pending: Vec<Tracked>,
+    segments: Vec<Segment>,
+}
+
+impl ChunkRows<'_> {
+    fn push(&mut self, t: Tracked) -> std::io::Result<()> {
+        self.pending.push(t);
+        if self.pending.len() >= ROW_BLOCK {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let rows = std::mem::take(&mut self.pending);
+        self.segments.push(match self.spill {
+            Some(spill) => spill.put_rows(rows)?,
+            None => Segment::Memory(rows),
+        });
+        Ok(())
+    }
+
+    fn done(mut self, stream_ended: bool) -> std::io::Result<Chunk> {
+        self.flush()?;
+        Ok(Chunk {
+            segments: self.segments,
+            stream_ended,
+        })
+    }
 }
 
 /// Reads rows `rows` of frame `i` into `frame`: false where the stream (whose length was
@@ -701,19 +737,14 @@ fn track_chunk(
     tr: &mut Tracker,
     own: Range<usize>,
     shared: &Mutex<Box<dyn FrameSource>>,
-    spill: Option<&CurveSpill>,
+    spill: Option<&Spill>,
     report_done: &(dyn Fn() + Sync),
 ) -> Result<Chunk, ExtractError> {
-    let park = |mut t: Tracked| -> Result<Tracked, ExtractError> {
-        if let Some(spill) = spill {
-            spill.keep(&mut t).map_err(|e| {
-                ExtractError::Invalid(
-                    shared.lock().unwrap().info().path.display().to_string(),
-                    format!("parking tracked curves in a temporary file: {e}"),
-                )
-            })?;
-        }
-        Ok(t)
+    let parking = |e: std::io::Error| {
+        ExtractError::Invalid(
+            shared.lock().unwrap().info().path.display().to_string(),
+            format!("parking tracked frames in a temporary file: {e}"),
+        )
     };
     let (width, height, storage_bits) = {
         let src = shared.lock().unwrap();
@@ -721,7 +752,11 @@ fn track_chunk(
         (info.width, info.height, info.storage_bits as usize)
     };
     let window_frames = (MAPPED_WINDOW_BYTES / (width * height * storage_bits / 8).max(1)).max(1);
-    let mut out = Vec::with_capacity(own.len().min(1 << 16));
+    let mut out = ChunkRows {
+        spill,
+        pending: Vec::with_capacity(own.len().min(ROW_BLOCK)),
+        segments: Vec::new(),
+    };
     let mut frame = Frame {
         index: 0,
         time_s: None,
@@ -753,17 +788,14 @@ fn track_chunk(
             let tracked = tr
                 .frame(i, &img, &plan)
                 .expect("a whole frame is always tracked");
-            out.push(park(tracked)?);
+            out.push(tracked).map_err(parking)?;
             report_done();
             continue;
         }
         let mut tracked = None;
         if let Some(r) = plan.region {
             if !read_rows(shared, i, r.y0..r.y1, &mut frame)? {
-                return Ok(Chunk {
-                    tracked: out,
-                    stream_ended: true,
-                });
+                return out.done(true).map_err(parking);
             }
             tracked = tr.frame(i, &Image::view(&frame, r), &plan);
         }
@@ -771,20 +803,14 @@ fn track_chunk(
             Some(t) => t,
             None => {
                 if !read_rows(shared, i, 0..height, &mut frame)? {
-                    return Ok(Chunk {
-                        tracked: out,
-                        stream_ended: true,
-                    });
+                    return out.done(true).map_err(parking);
                 }
                 tr.frame(i, &Image::from_frame(&frame), &plan)
                     .expect("a whole frame is always tracked")
             }
         };
-        out.push(park(tracked)?);
+        out.push(tracked).map_err(parking)?;
         report_done();
     }
-    Ok(Chunk {
-        tracked: out,
-        stream_ended: false,
-    })
+    out.done(false).map_err(parking)
 }
