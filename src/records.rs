@@ -202,14 +202,11 @@ fn parse_field(path: &Path, line: usize, name: &str, v: &str) -> Result<Option<f
 
 /// Reads a `frames.csv` (ours, or a truth file with the first six columns only).
 pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
-    let text = std::fs::read_to_string(path).map_err(|e| RecordError::Io {
-        path: path.display().to_string(),
-        error: e,
-    })?;
-    let mut lines = text.lines();
+    let mut lines = csv_lines(path)?;
     let header: Vec<String> = lines
         .next()
-        .unwrap_or("")
+        .transpose()?
+        .unwrap_or_default()
         .split(',')
         .map(|s| s.trim().to_string())
         .collect();
@@ -231,6 +228,7 @@ pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
     let (cl, cq, cs, cg) = (col("length_mm"), col("quality"), col("status"), col("flag"));
     let mut out = Vec::new();
     for (i, l) in lines.enumerate() {
+        let l = l?;
         if l.trim().is_empty() {
             continue;
         }
@@ -282,37 +280,86 @@ pub fn read_frames_csv(path: &Path) -> Result<Vec<FrameRecord>, RecordError> {
     Ok(out)
 }
 
-/// Reads a `shapes.csv` into one record per frame.
-pub fn read_shapes_csv(path: &Path) -> Result<Vec<ShapeRecord>, RecordError> {
-    let text = std::fs::read_to_string(path).map_err(|e| RecordError::Io {
+/// A text file's lines, read as they are needed (a long recording's CSV is never held
+/// whole), each error naming the file.
+fn csv_lines(
+    path: &Path,
+) -> Result<impl Iterator<Item = Result<String, RecordError>> + '_, RecordError> {
+    use std::io::BufRead;
+    let io = move |e: std::io::Error| RecordError::Io {
         path: path.display().to_string(),
         error: e,
-    })?;
-    let mut out: Vec<ShapeRecord> = Vec::new();
-    for (i, l) in text.lines().enumerate().skip(1) {
-        if l.trim().is_empty() {
-            continue;
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    Ok(std::io::BufReader::new(file)
+        .lines()
+        .map(move |l| l.map_err(io)))
+}
+
+/// Reads a `shapes.csv` into one record per frame.
+pub fn read_shapes_csv(path: &Path) -> Result<Vec<ShapeRecord>, RecordError> {
+    shapes_in(path)?.collect()
+}
+
+/// A `shapes.csv`'s records one frame at a time, read as they are taken.
+pub fn shapes_in(
+    path: &Path,
+) -> Result<impl Iterator<Item = Result<ShapeRecord, RecordError>> + '_, RecordError> {
+    let mut lines = csv_lines(path)?.enumerate().skip(1);
+    let mut pending: Option<ShapeRecord> = None;
+    let mut failed = false;
+    Ok(std::iter::from_fn(move || {
+        if failed {
+            return None;
         }
-        let f: Vec<&str> = l.split(',').collect();
-        if f.len() < 5 {
-            return Err(RecordError::Parse {
-                path: path.display().to_string(),
-                line: i + 1,
-                reason: "expected frame,k,s_d,w_d,u_d".into(),
-            });
+        loop {
+            let Some((i, l)) = lines.next() else {
+                return pending.take().map(Ok);
+            };
+            let station = l.and_then(|l| shape_station(path, i + 1, &l));
+            let (frame, wu) = match station {
+                Ok(Some(s)) => s,
+                Ok(None) => continue,
+                Err(e) => {
+                    failed = true;
+                    return Some(Err(e));
+                }
+            };
+            match &mut pending {
+                Some(r) if r.frame == frame => r.stations.push(wu),
+                _ => {
+                    let done = pending.replace(ShapeRecord {
+                        frame,
+                        stations: vec![wu],
+                    });
+                    if done.is_some() {
+                        return done.map(Ok);
+                    }
+                }
+            }
         }
-        let num = |k: usize, name: &str| {
-            parse_field(path, i + 1, name, f[k]).map(|v| v.unwrap_or(f64::NAN))
-        };
-        let frame = num(0, "frame")? as usize;
-        let (w, u) = (num(3, "w_d")?, num(4, "u_d")?);
-        match out.last_mut() {
-            Some(r) if r.frame == frame => r.stations.push([w, u]),
-            _ => out.push(ShapeRecord {
-                frame,
-                stations: vec![[w, u]],
-            }),
-        }
+    }))
+}
+
+/// One line of a `shapes.csv`: its frame and (w_d, u_d); None for a blank line.
+fn shape_station(
+    path: &Path,
+    line: usize,
+    l: &str,
+) -> Result<Option<(usize, [f64; 2])>, RecordError> {
+    if l.trim().is_empty() {
+        return Ok(None);
     }
-    Ok(out)
+    let f: Vec<&str> = l.split(',').collect();
+    if f.len() < 5 {
+        return Err(RecordError::Parse {
+            path: path.display().to_string(),
+            line,
+            reason: "expected frame,k,s_d,w_d,u_d".into(),
+        });
+    }
+    let num =
+        |k: usize, name: &str| parse_field(path, line, name, f[k]).map(|v| v.unwrap_or(f64::NAN));
+    let frame = num(0, "frame")? as usize;
+    Ok(Some((frame, [num(3, "w_d")?, num(4, "u_d")?])))
 }

@@ -13,7 +13,7 @@ use super::steady::{analyse, PeriodAverage, SteadySettings, SteadyState};
 use crate::extract::files::{extract_to, Fingerprint, Outputs};
 use crate::extract::ExtractOptions;
 use crate::io::write_atomic;
-use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus, SHAPE_STATIONS};
+use crate::records::{read_frames_csv, shapes_in, FrameStatus, SHAPE_STATIONS};
 use crate::results::ResultsDir;
 use anyhow::Context;
 use rayon::prelude::*;
@@ -121,7 +121,7 @@ pub fn analyse_run(
 ) -> anyhow::Result<(FrfRow, SteadyState)> {
     let mut row = base_row(level, run);
     let frames = read_frames_csv(&outputs.frames_csv)?;
-    let shapes = read_shapes_csv(&outputs.shapes_csv)?;
+    let mut shapes = shapes_in(&outputs.shapes_csv)?;
     let summary_text = std::fs::read_to_string(&outputs.summary_json)
         .with_context(|| format!("reading {}", outputs.summary_json.display()))?;
     let mut summary: serde_json::Value = serde_json::from_str(&summary_text)
@@ -133,8 +133,14 @@ pub fn analyse_run(
     row.frames_lost = Some(count(FrameStatus::Lost));
     row.mm_per_px = Some(mm_per_px);
     // The extraction's tip noise is about 0.1 px; three times it bounds a peak's jitter.
-    let st = analyse(&frames, Some(&shapes), run.f_hz, 0.3 * mm_per_px, steady)
-        .with_context(|| format!("{}: steady state", run.id))?;
+    let st = analyse(
+        &frames,
+        Some(&mut shapes),
+        run.f_hz,
+        0.3 * mm_per_px,
+        steady,
+    )
+    .with_context(|| format!("{}: steady state", run.id))?;
     row.f_measured_hz = Some(st.f_measured_hz);
     row.cycles_steady = Some(st.cycles_steady);
     row.note = st.reason.clone().unwrap_or_default();

@@ -12,7 +12,7 @@
 //!    over the averaged cycle) come with the cycle-to-cycle spread of the per-cycle peaks.
 
 use crate::minimise::golden_section_min;
-use crate::records::{FrameRecord, FrameStatus, ShapeRecord};
+use crate::records::{FrameRecord, FrameStatus, RecordError, ShapeRecord};
 use serde::Serialize;
 use std::f64::consts::PI;
 
@@ -97,7 +97,12 @@ pub enum SteadyError {
     NoBase { frames: usize },
     #[error("the recording spans {cycles:.2} base cycles; at least {needed} are needed")]
     TooShort { cycles: f64, needed: usize },
+    #[error(transparent)]
+    Shapes(#[from] RecordError),
 }
+
+/// Each frame's shape, in frame order, as a run's `shapes.csv` is read.
+pub type Shapes<'a> = &'a mut dyn Iterator<Item = Result<ShapeRecord, RecordError>>;
 
 /// Least-squares fit b ≈ a·sin ωt + c·cos ωt + d at one ω: (residual, a, c).
 fn sine_fit(t: &[f64], b: &[f64], omega: f64) -> (f64, f64, f64) {
@@ -250,48 +255,54 @@ fn cycle_peaks(
 
 /// The phase-locked average of the ok frames whose base phase θ/2π lies in the steady
 /// cycles [k_first, k_last), in bins of about one frame (16 to 256 a period), with the
-/// shapes where they are given.
+/// shapes where they are given (read as they come, matched to the frames in order).
 fn period_average(
     frames: &[FrameRecord],
-    shapes: Option<&[ShapeRecord]>,
+    shapes: Option<Shapes>,
     theta: &dyn Fn(f64) -> f64,
     (kfirst, klast): (f64, f64),
     frames_per_cycle: f64,
-) -> PeriodAverage {
+) -> Result<PeriodAverage, RecordError> {
     let bins = (frames_per_cycle.round() as usize).clamp(16, 256);
-    let stations = shapes
-        .and_then(|s| s.first())
-        .map_or(0, |s| s.stations.len());
+    let bin_of = |r: &FrameRecord| {
+        let c = theta(r.t_s) / (2.0 * PI);
+        let measured = r.tip_w_mm.is_some() && r.tip_u_mm.is_some() && r.tip_rot_deg.is_some();
+        (c >= kfirst && c < klast && r.status == FrameStatus::Ok && measured)
+            .then(|| (((c - c.floor()) * bins as f64) as usize).min(bins - 1))
+    };
     let mut acc = vec![[0.0f64; 4]; bins];
     let mut count = vec![0usize; bins];
-    let mut shape_acc = vec![vec![[0.0f64; 2]; stations]; bins];
-    let mut shape_count = vec![0usize; bins];
-    let shape_of: std::collections::HashMap<usize, &ShapeRecord> = shapes
-        .map(|s| s.iter().map(|r| (r.frame, r)).collect())
-        .unwrap_or_default();
     for r in frames {
-        let c = theta(r.t_s) / (2.0 * PI);
-        if c < kfirst || c >= klast || r.status != FrameStatus::Ok {
-            continue;
-        }
-        let (Some(w), Some(u), Some(rot)) = (r.tip_w_mm, r.tip_u_mm, r.tip_rot_deg) else {
-            continue;
-        };
-        let bin = (((c - c.floor()) * bins as f64) as usize).min(bins - 1);
+        let Some(bin) = bin_of(r) else { continue };
         let a = &mut acc[bin];
-        a[0] += w;
-        a[1] += u;
-        a[2] += rot;
+        a[0] += r.tip_w_mm.unwrap_or(0.0);
+        a[1] += r.tip_u_mm.unwrap_or(0.0);
+        a[2] += r.tip_rot_deg.unwrap_or(0.0);
         a[3] += r.base_mm.unwrap_or(0.0);
         count[bin] += 1;
-        if let Some(s) = shape_of.get(&r.frame) {
-            if s.stations.len() == stations {
-                for (k, p) in s.stations.iter().enumerate() {
-                    shape_acc[bin][k][0] += p[0];
-                    shape_acc[bin][k][1] += p[1];
-                }
-                shape_count[bin] += 1;
+    }
+    let mut stations = 0;
+    let mut shape_acc: Vec<Vec<[f64; 2]>> = Vec::new();
+    let mut shape_count = vec![0usize; bins];
+    let mut at = 0;
+    for s in shapes.into_iter().flatten() {
+        let s = s?;
+        if shape_acc.is_empty() {
+            stations = s.stations.len();
+            shape_acc = vec![vec![[0.0f64; 2]; stations]; bins];
+        }
+        while at < frames.len() && frames[at].frame < s.frame {
+            at += 1;
+        }
+        let Some(r) = frames.get(at).filter(|r| r.frame == s.frame) else {
+            continue;
+        };
+        if let (Some(bin), true) = (bin_of(r), s.stations.len() == stations) {
+            for (k, p) in s.stations.iter().enumerate() {
+                shape_acc[bin][k][0] += p[0];
+                shape_acc[bin][k][1] += p[1];
             }
+            shape_count[bin] += 1;
         }
     }
     let mut period = PeriodAverage {
@@ -321,14 +332,14 @@ fn period_average(
             period.shapes.push(Vec::new());
         }
     }
-    period
+    Ok(period)
 }
 
 /// Analyses one run. `noise_floor_mm` is the extraction's absolute noise on a tip
 /// amplitude (it keeps small-amplitude runs from failing the relative tolerance on noise).
 pub fn analyse(
     frames: &[FrameRecord],
-    shapes: Option<&[ShapeRecord]>,
+    shapes: Option<Shapes>,
     f_stated_hz: f64,
     noise_floor_mm: f64,
     settings: &SteadySettings,
@@ -445,7 +456,7 @@ pub fn analyse(
     st.first_steady_cycle = Some(steady[0].cycle);
     let kfirst = steady[0].cycle as f64;
     let klast = steady[steady.len() - 1].cycle as f64 + 1.0;
-    let period = period_average(frames, shapes, &theta, (kfirst, klast), frames_per_cycle);
+    let period = period_average(frames, shapes, &theta, (kfirst, klast), frames_per_cycle)?;
     // Peaks from a harmonic series fitted to every steady frame: the maximum of noisy
     // samples is biased upwards by about one noise σ, the fitted curve's is not.
     let harmonics = ((frames_per_cycle / 6.0).floor() as usize).clamp(2, 10);

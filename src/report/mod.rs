@@ -22,7 +22,7 @@ use crate::experiment::manifest::{Level, Manifest, Run};
 use crate::extract::files::Outputs;
 use crate::footage::video::Codec;
 use crate::io::write_atomic;
-use crate::records::{read_frames_csv, read_shapes_csv, FrameStatus};
+use crate::records::{read_frames_csv, shapes_in, FrameStatus};
 use crate::results::ResultsDir;
 use anyhow::Context;
 use figures::{file_safe, FrameFigure, ImageFrame};
@@ -144,10 +144,9 @@ fn frame_figure(p: &PeakRun, model_shapes: Option<&ShapePeriod>) -> anyhow::Resu
                 .total_cmp(&b.tip_w_mm.unwrap_or(0.0).abs())
         })
         .context("no good frame in the last cycle")?;
-    let shapes = read_shapes_csv(&p.outputs.shapes_csv)?;
-    let shape = shapes
-        .iter()
-        .find(|s| s.frame == pick.frame)
+    let shape = shapes_in(&p.outputs.shapes_csv)?
+        .find(|s| s.as_ref().map_or(true, |s| s.frame == pick.frame))
+        .transpose()?
         .context("the chosen frame has no shape")?;
     let roots = read_roots(&p.outputs.root_px_csv)?;
     let root = roots

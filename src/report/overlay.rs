@@ -10,7 +10,7 @@ use super::figures::ImageFrame;
 use super::tables::ShapePeriod;
 use crate::extract::files::Outputs;
 use crate::footage::video::{Codec, VideoWriter};
-use crate::records::read_shapes_csv;
+use crate::records::shapes_in;
 use anyhow::Context;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -248,10 +248,8 @@ pub fn write_overlays(
 ) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let summary = super::read_json(&outputs.summary_json)?;
-    let shapes: HashMap<usize, Vec<[f64; 2]>> = read_shapes_csv(&outputs.shapes_csv)?
-        .into_iter()
-        .map(|s| (s.frame, s.stations))
-        .collect();
+    // the shapes are read as the frames are drawn, both in frame order
+    let mut shapes = shapes_in(&outputs.shapes_csv)?.peekable();
     let roots: HashMap<usize, [f64; 2]> = super::read_roots(&outputs.root_px_csv)?
         .into_iter()
         .filter_map(|(f, r)| Some((f, r?)))
@@ -298,7 +296,14 @@ pub fn write_overlays(
             }
         };
         let mut c = panel_pixels(&grey, (info.width, info.height), (w, h), (lo, hi));
-        let measured = shapes.get(&index);
+        while shapes
+            .next_if(|s| s.as_ref().is_ok_and(|s| s.frame < index))
+            .is_some()
+        {}
+        let measured = match shapes.next_if(|s| s.as_ref().map_or(true, |s| s.frame == index)) {
+            Some(s) => Some(s?.stations),
+            None => None,
+        };
         let model_shape = match (model, phase_of) {
             (Some(m), Some((f, phi))) => {
                 let t = index as f64 / fps;
@@ -313,7 +318,7 @@ pub fn write_overlays(
             if let Some(m) = &model_shape {
                 c.polyline(&to_panel(shape_in_image(&ifr, m)), 1.0, GREEN);
             }
-            if let Some(s) = measured {
+            if let Some(s) = &measured {
                 for p in to_panel(shape_in_image(&ifr, s)) {
                     c.disk(p, 1.6, RED);
                 }
@@ -324,11 +329,7 @@ pub fn write_overlays(
         overlay.write(&c.bgr)?;
         let mut both = Canvas::new(w + panel, h, 255);
         both.paste(&c, 0);
-        let mut right = shape_panel(
-            panel,
-            measured.map(|v| v.as_slice()),
-            model_shape.as_deref(),
-        );
+        let mut right = shape_panel(panel, measured.as_deref(), model_shape.as_deref());
         caption(&mut right, "clamp frame: x/L up, w/L right", true);
         both.paste(&right, w);
         side.write(&both.bgr)?;
