@@ -714,3 +714,87 @@ fn messages_say_what_is_wrong_once_in_words() {
         "{value}"
     );
 }
+
+/// Runs `beamscope extract FOOTAGE -o OUT` and returns its peak resident set, kB (the
+/// kernel's own account of the child, `wait4`), failing on a non-zero exit.
+// wait4 reaps the child itself, so std's wait() is never called
+#[allow(clippy::zombie_processes)]
+fn extract_peak_rss_kb(footage: &Path, out: &Path) -> i64 {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .arg("extract")
+        .arg(footage)
+        .arg("-o")
+        .arg(out)
+        .env("CI", "true")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut status = 0;
+    // SAFETY: rusage is plain data the kernel fills; the pid is our own unreaped child.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    let pid = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut usage) };
+    assert_eq!(pid, child.id() as i32);
+    assert!(
+        libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0,
+        "extract {} failed: {status}",
+        footage.display()
+    );
+    usage.ru_maxrss
+}
+
+/// `copies` periods of `period` (an 8-bit MRAW and its .cihx) end to end in `dir/name`.
+fn repeated_mraw(period: &Path, copies: usize, dir: &Path, name: &str) -> PathBuf {
+    let frames = std::fs::read(period.with_extension("mraw")).unwrap();
+    let cihx = std::fs::read_to_string(period).unwrap();
+    let per = (frames.len() / (192 * 192)).to_string();
+    let total = (copies * frames.len() / (192 * 192)).to_string();
+    let mut out =
+        std::io::BufWriter::new(std::fs::File::create(dir.join(format!("{name}.mraw"))).unwrap());
+    for _ in 0..copies {
+        std::io::Write::write_all(&mut out, &frames).unwrap();
+    }
+    let cihx = cihx
+        .replace(
+            &format!("<totalFrame>{per}<"),
+            &format!("<totalFrame>{total}<"),
+        )
+        .replace(
+            &format!("<recordedFrame>{per}<"),
+            &format!("<recordedFrame>{total}<"),
+        );
+    assert!(cihx.contains(&format!("<totalFrame>{total}<")));
+    let path = dir.join(format!("{name}.cihx"));
+    std::fs::write(&path, cihx).unwrap();
+    path
+}
+
+/// Case 16: extraction's memory grew with the recording, about 6 kB a frame at 256² (and
+/// 0.3 kB once curves were parked): every frame's tracking record stayed in memory until
+/// all were measured. One period of the moderate scene at 192² repeated 4 and 64 times
+/// (696 and 11 136 frames): the longer recording may cost the mapped footage's window
+/// more, not a record a frame: 12 MB more now, 38 MB when the records were held.
+#[test]
+fn memory_does_not_grow_with_the_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = moderate_scene(174, 192, 0.6);
+    let rendered = beamscope::synth::render(&scene, dir.path(), |_, _| {}).unwrap();
+    let period = rendered.footage.with_extension("cihx");
+    let short = repeated_mraw(&period, 4, dir.path(), "short");
+    let short_kb = extract_peak_rss_kb(&short, &dir.path().join("o1"));
+    std::fs::remove_file(short.with_extension("mraw")).unwrap();
+    let long = repeated_mraw(&period, 64, dir.path(), "long");
+    let long_kb = extract_peak_rss_kb(&long, &dir.path().join("o2"));
+    let frames = std::fs::read_to_string(dir.path().join("o2/long.frames.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.ends_with(",ok,"))
+        .count();
+    assert!(frames > 10_000, "only {frames} of 11 136 frames ok");
+    let growth_kb = long_kb - short_kb;
+    assert!(
+        growth_kb < 20 * 1024,
+        "peak RSS {short_kb} kB at 696 frames, {long_kb} kB at 11 136: {:.2} kB a frame more",
+        growth_kb as f64 / 10_440.0
+    );
+}
