@@ -90,6 +90,59 @@ fn depth_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> f64 {
     pol.sign() * bg - ext
 }
 
+/// Where the line's depth falls to half of `reference` along the tangent `t` from its last
+/// point `last`, px along `t` (negative: behind the last point); None where it does not
+/// within the search. Forward from 2 px behind the last point; where the depth there is
+/// already below half (compression blocks carried the detected points past a line that
+/// ends before them), backward from it: the forward rule alone divided by the zero
+/// difference of two background samples there and put a frame's end 4·10⁸ mm away.
+fn free_end_offset(
+    img: &Image,
+    pol: Polarity,
+    last: [f64; 2],
+    t: [f64; 2],
+    reference: f64,
+) -> Option<f64> {
+    if reference <= 0.0 {
+        return None;
+    }
+    let half = 0.5 * reference;
+    let nrm = [-t[1], t[0]];
+    let at = |tau: f64| [last[0] + tau * t[0], last[1] + tau * t[1]];
+    let depth = |tau: f64| depth_at(img, pol, at(tau), nrm);
+    // between a sample at or above half and one below it
+    let cross = |(ta, da): (f64, f64), (tb, db): (f64, f64)| {
+        ta + (tb - ta) * ((da - half) / (da - db)).clamp(0.0, 1.0)
+    };
+    let start = (-2.0, depth(-2.0));
+    if start.1 >= half {
+        let mut prev = start;
+        while prev.0 < 15.0 {
+            let tau = prev.0 + 0.25;
+            let c = at(tau);
+            if !img.inside(c[0], c[1], 5.0) {
+                return None;
+            }
+            let d = depth(tau);
+            if d < half {
+                return Some(cross(prev, (tau, d)));
+            }
+            prev = (tau, d);
+        }
+        return None;
+    }
+    let mut next = start;
+    while next.0 > -10.0 {
+        let tau = next.0 - 0.25;
+        let d = depth(tau);
+        if d >= half {
+            return Some(cross((tau, d), next));
+        }
+        next = (tau, d);
+    }
+    None
+}
+
 /// Builds the curve from root and ordered raw points; finds the free end by the
 /// half-depth criterion along the last tangent.
 pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Option<Curve> {
@@ -129,28 +182,7 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
         .collect();
     inside.sort_by(|a, b| a.total_cmp(b));
     let reference = inside[inside.len() / 2];
-    let mut end_s = s[n - 1];
-    if reference > 0.0 {
-        let mut prev = (
-            -2.0,
-            depth_at(img, pol, [last[0] - 2.0 * t[0], last[1] - 2.0 * t[1]], nrm),
-        );
-        let mut tau = -2.0;
-        while tau < 15.0 {
-            tau += 0.25;
-            let c = [last[0] + tau * t[0], last[1] + tau * t[1]];
-            if !img.inside(c[0], c[1], 5.0) {
-                break;
-            }
-            let d = depth_at(img, pol, c, nrm);
-            if d < 0.5 * reference {
-                let f = (prev.1 - 0.5 * reference) / (prev.1 - d).max(1e-12);
-                end_s = s[n - 1] + prev.0 + f * (tau - prev.0);
-                break;
-            }
-            prev = (tau, d);
-        }
-    }
+    let end_s = s[n - 1] + free_end_offset(img, pol, last, t, reference).unwrap_or(0.0);
     // Points within a few smoothing scales of the free end are pulled by the end itself
     // (the Hessian of a line's end is blob-like); the tip is reached by extrapolation from
     // the points before them, where the free end's vanishing curvature makes it straight.
@@ -388,5 +420,36 @@ mod tests {
         let turn_over_2px = (2.0 / r).to_degrees();
         assert!(lag > 0.0 && lag < turn_over_2px, "lag {lag:.3}°");
         assert!(c.residual_px < 1e-3);
+    }
+
+    /// The case that once failed (an H.264 frame at 1024², `bench/video.json`: a frame's
+    /// length came out −4·10⁸ mm): the detected points run 5 px past a line that ends
+    /// before them, so the depth 2 px behind the last point is already the background's.
+    /// The end is found behind the last point, at the line's own half-depth end.
+    #[test]
+    fn points_that_overrun_the_line_put_the_end_at_the_line_not_at_infinity() {
+        let (w, h, y0, x_end) = (160, 100, 50.0, 115.0);
+        let mut data = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let dx = (x as f64 - x_end).max(0.0);
+                let d = dx.hypot(y as f64 - y0);
+                data[y * w + x] = (0.8 - 0.5 * (-d * d / (2.0 * 0.64)).exp()) as f32;
+            }
+        }
+        let img = Image::new(w, h, data);
+        let root = [20.0, y0];
+        let raw: Vec<[f64; 2]> = (0..)
+            .map(|i| 22.0 + 1.5 * i as f64)
+            .take_while(|&x| x <= x_end + 5.0)
+            .map(|x| [x, y0])
+            .collect();
+        let c = build(&img, Polarity::Dark, root, &raw).expect("a curve");
+        let half_depth_end = x_end - root[0] + 0.8 * (2.0 * 2f64.ln()).sqrt();
+        assert!(
+            (c.end_s - half_depth_end).abs() < 0.15,
+            "end at {} px, the line's half depth at {half_depth_end} px",
+            c.end_s
+        );
     }
 }
