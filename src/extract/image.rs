@@ -185,8 +185,23 @@ impl<'a> Image<'a> {
     /// 16-bit pixels of a `width` × `height` frame in place, e.g. straight from a
     /// memory-mapped file.
     pub fn from_u16(width: usize, height: usize, bit_depth: u32, pixels: &'a [u16]) -> Self {
+        Image::from_u16_shifted(width, height, bit_depth, 0, pixels)
+    }
+
+    /// 16-bit pixels whose `bit_depth` significant bits sit `shift` bits above the bottom
+    /// of each word (Photron's `side = Higher`), in place. The scale takes the power of two
+    /// out exactly, so every value equals the shifted-down pixel's where the bits below
+    /// are zero.
+    pub fn from_u16_shifted(
+        width: usize,
+        height: usize,
+        bit_depth: u32,
+        shift: u32,
+        pixels: &'a [u16],
+    ) -> Self {
         assert_eq!(pixels.len(), width * height, "image data size");
-        Image::whole(width, height, Samples::U16(pixels, unit_scale(bit_depth)))
+        let scale = unit_scale(bit_depth) / (1u32 << shift.min(16)) as f32;
+        Image::whole(width, height, Samples::U16(pixels, scale))
     }
 
     /// 12-bit pixels packed two to three bytes (Photron's layout) of a `width` × `height`

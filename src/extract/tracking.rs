@@ -780,7 +780,9 @@ fn track_chunk(
         if let Some((w, px)) = window.as_ref().and_then(|w| Some((w, w.pixels(i)?))) {
             let img = match px {
                 MappedPixels::U8(p) => Image::from_u8(w.width, w.height, w.bit_depth, p),
-                MappedPixels::U16(p) => Image::from_u16(w.width, w.height, w.bit_depth, p),
+                MappedPixels::U16(p) => {
+                    Image::from_u16_shifted(w.width, w.height, w.bit_depth, w.value_shift, p)
+                }
                 MappedPixels::Packed12(p) => {
                     Image::from_packed12(w.width, w.height, w.bit_depth, p)
                 }

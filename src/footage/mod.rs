@@ -291,6 +291,9 @@ pub struct MappedFrames {
     pub width: usize,
     pub height: usize,
     pub bit_depth: u32,
+    /// Bits the significant ones sit above the bottom of each 16-bit word (Photron's
+    /// `side = Higher`): the values read are 2^shift times the pixels'.
+    pub value_shift: u32,
     pub layout: MappedLayout,
 }
 
@@ -350,8 +353,15 @@ impl MappedFrames {
             width,
             height,
             bit_depth,
+            value_shift: 0,
             layout,
         })
+    }
+
+    /// The same frames, their significant bits `shift` above the bottom of each word.
+    pub(crate) fn with_value_shift(mut self, shift: u32) -> Self {
+        self.value_shift = shift;
+        self
     }
 
     pub fn frames(&self) -> std::ops::Range<usize> {

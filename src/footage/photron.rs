@@ -542,12 +542,12 @@ impl FrameSource for Mraw {
     }
 
     fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
-        // 8-bit pixels, 16-bit ones whose significant bits need no shift, and packed 12-bit
-        // ones are read as they lie (16-bit with their bits at the top are not)
+        // 8-bit, 16-bit and packed 12-bit pixels are read as they lie; 16-bit ones whose
+        // significant bits sit at the top are scaled down as they are read
         let (w, h) = (self.header.width, self.header.height);
         let layout = match (self.header.storage_bits, self.header.side) {
             (8, _) => MappedLayout::U8,
-            (16, EffectiveSide::Lower) if cfg!(target_endian = "little") => MappedLayout::U16,
+            (16, _) if cfg!(target_endian = "little") => MappedLayout::U16,
             // frames start on a byte only where a frame holds an even number of pixels
             (12, _) if (w * h).is_multiple_of(2) => MappedLayout::Packed12,
             _ => return None,
@@ -559,18 +559,25 @@ impl FrameSource for Mraw {
                 frames: self.info.frames,
             }));
         }
-        Some(MappedFrames::map(
-            &self.file,
-            &self.info.path,
-            0,
-            frames,
-            (
-                self.header.width,
-                self.header.height,
-                self.header.effective_bits,
-            ),
-            layout,
-        ))
+        let shift = match self.header.side {
+            EffectiveSide::Higher if layout == MappedLayout::U16 => 16 - self.header.effective_bits,
+            _ => 0,
+        };
+        Some(
+            MappedFrames::map(
+                &self.file,
+                &self.info.path,
+                0,
+                frames,
+                (
+                    self.header.width,
+                    self.header.height,
+                    self.header.effective_bits,
+                ),
+                layout,
+            )
+            .map(|m| m.with_value_shift(shift)),
+        )
     }
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {

@@ -715,3 +715,72 @@ fn cine_tagged_time_stamps_give_frame_times_and_show_dropped_frames() {
     let w = src.info().warnings.join(" ");
     assert!(w.contains("slow.cine") && w.contains("disagree"), "{w}");
 }
+
+/// 16-bit MRAW whose 12 significant bits sit at the top of each word (`side = Higher`)
+/// was read by copying, each pixel shifted down; it now maps in place like the others. The
+/// mapped words are the pixels × 16, and extraction gives the same rows, bit for bit, as
+/// the same footage with its bits at the bottom.
+#[test]
+fn sixteen_bit_mraw_with_its_bits_at_the_top_maps_and_extracts_as_the_bottom_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut scene =
+        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
+            .unwrap();
+    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
+    scene.camera.mm_per_px = 0.45;
+    scene.format = beamscope::synth::OutputFormat::Mraw16;
+    let lower = beamscope::synth::render(&scene, dir.path(), |_, _| {})
+        .unwrap()
+        .footage
+        .with_extension("cihx");
+    let higher = dir.path().join("higher.cihx");
+    let cihx = std::fs::read_to_string(&lower).unwrap();
+    assert!(cihx.contains("<side>Lower</side>"));
+    std::fs::write(
+        &higher,
+        cihx.replace("<side>Lower</side>", "<side>Higher</side>"),
+    )
+    .unwrap();
+    let words: Vec<u8> = std::fs::read(lower.with_extension("mraw"))
+        .unwrap()
+        .chunks_exact(2)
+        .flat_map(|c| {
+            let v = u16::from_le_bytes([c[0], c[1]]);
+            assert!(v < 4096);
+            (v << 4).to_le_bytes()
+        })
+        .collect();
+    std::fs::write(higher.with_extension("mraw"), words).unwrap();
+
+    let (low_src, high_src) = (
+        footage::open(&lower).unwrap(),
+        footage::open(&higher).unwrap(),
+    );
+    let (a, b) = (
+        low_src.map_frames(0..2).unwrap().unwrap(),
+        high_src.map_frames(0..2).unwrap().unwrap(),
+    );
+    assert_eq!((a.value_shift, b.value_shift), (0, 4));
+    match (a.pixels(1).unwrap(), b.pixels(1).unwrap()) {
+        (footage::MappedPixels::U16(p), footage::MappedPixels::U16(q)) => {
+            assert!(p.iter().zip(q).all(|(&p, &q)| p << 4 == q))
+        }
+        _ => panic!("16-bit words expected"),
+    }
+    let opts = beamscope::extract::ExtractOptions::default();
+    let run = |src| beamscope::extract::extract(src, &opts, |_, _| {}).unwrap();
+    let (low, high) = (run(low_src), run(high_src));
+    assert!(low
+        .frames
+        .iter()
+        .all(|r| r.status == beamscope::records::FrameStatus::Ok));
+    assert_eq!(
+        beamscope::records::frames_csv(&low.frames),
+        beamscope::records::frames_csv(&high.frames)
+    );
+    assert_eq!(
+        beamscope::records::shapes_csv(&low.shapes),
+        beamscope::records::shapes_csv(&high.shapes)
+    );
+}
