@@ -211,11 +211,6 @@ impl TrackLog {
         }
     }
 
-    /// Every row held in memory (for tests and short recordings).
-    pub fn in_memory(rows: Vec<Tracked>) -> TrackLog {
-        TrackLog::new(vec![Segment::Memory(rows)], None)
-    }
-
     pub fn len(&self) -> usize {
         self.segments.iter().map(Segment::len).sum()
     }
@@ -461,7 +456,7 @@ mod tests {
     }
 
     #[test]
-    fn rows_past_the_budget_come_back_in_order_with_their_curves() {
+    fn parked_rows_come_back_in_order_with_their_curves() {
         let spill = Spill::new().unwrap();
         let row = |i: usize| Tracked {
             frame: i,
