@@ -76,7 +76,21 @@ pub fn run(a: ExtractArgs) -> anyhow::Result<ExitCode> {
         ..a.scene.options(&a.hints)
     };
     let mut failures = 0;
+    // two footage files of one stem would write the same results: the later is refused
+    let mut writers: std::collections::HashMap<String, &Path> = Default::default();
     for path in &a.footage {
+        let stem = stem_of(path);
+        if let Some(first) = writers.get(&stem) {
+            failures += 1;
+            eprintln!(
+                "beamscope extract: error: {}: its results would be {}, which {} is writing: give it its own folder (-o), or use a manifest, which names runs by their paths",
+                path.display(),
+                a.out.join(format!("{stem}.*")).display(),
+                first.display()
+            );
+            continue;
+        }
+        writers.insert(stem, path);
         match extract_one(path, &opts, &a.out, a.scene.length_mm.is_none()) {
             Ok(()) => {}
             Err(e) => {

@@ -798,3 +798,40 @@ fn memory_does_not_grow_with_the_recording() {
         growth_kb as f64 / 10_440.0
     );
 }
+
+/// Found while hardening: `beamscope extract a/x.cihx b/x.cihx -o out` wrote both into
+/// `out/x.*`, the second silently over the first, and exited 0. The second is refused by
+/// name, and the first's results are its own.
+#[test]
+fn two_footage_files_of_one_stem_never_overwrite_each_others_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let render = |sub: &str, frames: usize| {
+        let d = dir.path().join(sub);
+        std::fs::create_dir_all(&d).unwrap();
+        let scene = moderate_scene(frames, 256, 0.45);
+        let r = beamscope::synth::render(&scene, &d, |_, _| {}).unwrap();
+        r.footage.with_extension("cihx")
+    };
+    let (a, b) = (render("a", 24), render("b", 30));
+    assert_eq!(a.file_name(), b.file_name());
+    let out = dir.path().join("out");
+    let (status, stderr) = beamscope(&[
+        "extract".as_ref(),
+        a.as_os_str(),
+        b.as_os_str(),
+        "-o".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(!status.success(), "{stderr}");
+    let named = |p: &Path| stderr.contains(&p.display().to_string());
+    assert!(
+        named(&b) && named(&a) && stderr.contains("own folder"),
+        "{stderr}"
+    );
+    let stem = a.file_stem().unwrap().to_string_lossy().into_owned();
+    let rows = std::fs::read_to_string(out.join(format!("{stem}.frames.csv")))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 1 + 24, "the results are not the first file's");
+}
