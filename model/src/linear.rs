@@ -2,7 +2,10 @@
 //! the self-weight buckling value of γ. Both come from the models' own linearisations, so
 //! they check the Galerkin matrices as much as they serve the user.
 
-use crate::system::{BeamModel, LinearParts};
+use crate::params::Beam;
+use crate::quadrature::QuadratureOrder;
+use crate::system::{BeamModel, ExactModel, LinearParts};
+use crate::ModelError;
 use nalgebra::{DMatrix, SymmetricEigen};
 
 #[derive(Debug, Clone)]
@@ -50,6 +53,50 @@ pub fn natural_modes<M: BeamModel>(model: &M) -> LinearModes {
             .collect(),
         vectors,
     }
+}
+
+/// The beam's first natural frequency with gravity, Hz, from the exact model's
+/// linearisation with `n_modes` modes.
+pub fn first_frequency_hz(beam: &Beam, n_modes: usize) -> Result<f64, ModelError> {
+    let groups = beam.dimensionless()?;
+    let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
+    Ok(groups.hz_from_omega(natural_modes(&model).omega[0]))
+}
+
+/// The beam with its Young's modulus set so that its first natural frequency (gravity
+/// included, [`first_frequency_hz`]) is `f1_hz`: what a measured f₁ (a vibrometer, a
+/// ring-down) fixes where the beam's dimensions do not, since a thickness 1 % off moves f₁
+/// by 1.5 %. E enters γ = mgL³/EI and T = L²√(m/EI) together, and f₁ = Ω₁(γ)/2πT; the
+/// fixed point E ← E·(f₁/f₁(E))² converges because Ω₁ depends on E only through γ, weakly
+/// (a contraction by d ln Ω₁/d ln γ, about 0.1 for the upright reference beam).
+pub fn beam_with_first_frequency(
+    beam: &Beam,
+    f1_hz: f64,
+    n_modes: usize,
+) -> Result<Beam, ModelError> {
+    if !(f1_hz.is_finite() && f1_hz > 0.0) {
+        return Err(ModelError::InvalidParameter {
+            name: "natural_frequency_hz",
+            value: f1_hz,
+            reason: "must be a positive number",
+        });
+    }
+    let mut b = *beam;
+    for _ in 0..100 {
+        let f = first_frequency_hz(&b, n_modes)?;
+        if !f.is_finite() {
+            break;
+        }
+        if (f / f1_hz - 1.0).abs() < 1e-13 {
+            return Ok(b);
+        }
+        b.youngs_modulus_pa *= (f1_hz / f).powi(2);
+    }
+    Err(ModelError::InvalidParameter {
+        name: "natural_frequency_hz",
+        value: f1_hz,
+        reason: "no Young's modulus gives the beam this first natural frequency (an upright beam this soft buckles under its own weight)",
+    })
 }
 
 /// The damping ratio of linear mode `k` (from 0) under Kelvin–Voigt damping η_d. The

@@ -35,6 +35,10 @@ pub struct CalibrationFile {
     pub validation: Vec<Validation>,
     pub model_responses: Vec<LevelResponse>,
     pub beam_groups: BeamGroups,
+    /// Where the time scale T (and γ) came from: the beam's properties, or its measured
+    /// first natural frequency (`[beam] natural_frequency_hz`).
+    #[serde(default)]
+    pub time_scale_from: String,
     /// What η_d means for the first linear mode of the model used.
     pub first_mode: FirstMode,
 }

@@ -313,6 +313,7 @@ pub fn calibrate_experiment(
         validation,
         model_responses,
         beam_groups: groups,
+        time_scale_from: manifest.time_scale_source(),
         first_mode,
     };
     file.write(&results.calibration_json())?;

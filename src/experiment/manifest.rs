@@ -9,6 +9,7 @@
 //! youngs_modulus_gpa = 201.0
 //! density_kg_m3 = 7850.0
 //! orientation = "upright"
+//! natural_frequency_hz = 9.12  # optional: f₁ as measured; sets the model's E to give it
 //!
 //! [camera]
 //! fps = 1600.0           # recording rate; overrides the footage's header
@@ -59,6 +60,9 @@ struct RawBeam {
     density_kg_m3: Spanned<f64>,
     #[serde(default)]
     orientation: Option<Spanned<String>>,
+    /// The first natural frequency measured on the beam (a vibrometer, a ring-down), Hz.
+    #[serde(default)]
+    natural_frequency_hz: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -166,6 +170,9 @@ pub struct Manifest {
     pub beam: Beam,
     /// True where the manifest gave no beam and the reference beam is assumed.
     pub beam_is_default: bool,
+    /// The beam's first natural frequency as measured, Hz (`[beam] natural_frequency_hz`):
+    /// the model's Young's modulus is set to give it ([`Manifest::model_beam`]).
+    pub natural_frequency_hz: Option<f64>,
     pub camera: Camera,
     pub levels: Vec<Level>,
     /// Runs and levels that cannot be processed, with why.
@@ -185,6 +192,16 @@ pub enum ManifestError {
         path: PathBuf,
         problems: Vec<String>,
     },
+}
+
+/// Modes of the exact model's linearisation the measured f₁ is matched with.
+const F1_MODES: usize = 6;
+
+fn model_beam(beam: &Beam, f1_hz: Option<f64>) -> Result<Beam, beamscope_model::ModelError> {
+    match f1_hz {
+        Some(f) => beamscope_model::linear::beam_with_first_frequency(beam, f, F1_MODES),
+        None => Ok(*beam),
+    }
 }
 
 pub(super) fn line_of(text: &str, span: Range<usize>) -> usize {
@@ -230,10 +247,11 @@ impl Checker<'_> {
         x
     }
 
-    /// The `[beam]` section, or the reference beam where there is none.
-    fn beam(&mut self, raw: Option<&Spanned<RawBeam>>) -> (Beam, bool) {
+    /// The `[beam]` section, or the reference beam where there is none, and its measured
+    /// first natural frequency where given.
+    fn beam(&mut self, raw: Option<&Spanned<RawBeam>>) -> (Beam, bool, Option<f64>) {
         let Some(b) = raw else {
-            return (Beam::default(), true);
+            return (Beam::default(), true, None);
         };
         let line = self.at(&b.span());
         let b = b.get_ref();
@@ -257,12 +275,24 @@ impl Checker<'_> {
             density_kg_m3: self.positive("beam.density_kg_m3", &b.density_kg_m3),
             orientation,
         };
+        let f1 = b.natural_frequency_hz.as_ref().map(|v| {
+            self.within(
+                "beam.natural_frequency_hz",
+                "Hz",
+                v,
+                crate::footage::plausible::RATE_HZ,
+            )
+        });
         if self.fatal.is_empty() {
             if let Err(e) = beam.dimensionless() {
                 self.fatal.push(format!("line {line}: beam: {e}"));
+            } else if let Some(Err(e)) = f1.map(|f| model_beam(&beam, Some(f))) {
+                let at = self.at(&b.natural_frequency_hz.as_ref().unwrap().span());
+                self.fatal
+                    .push(format!("line {at}: beam.natural_frequency_hz: {e}"));
             }
         }
-        (beam, false)
+        (beam, false, f1)
     }
 
     /// One `[[levels]]` entry and its runs; `names` holds the levels seen so far.
@@ -463,7 +493,7 @@ impl Manifest {
             problems: Vec::new(),
         };
         use crate::footage::plausible;
-        let (beam, beam_is_default) = check.beam(raw.beam.as_ref());
+        let (beam, beam_is_default, natural_frequency_hz) = check.beam(raw.beam.as_ref());
         let camera = Camera {
             fps: raw
                 .camera
@@ -495,17 +525,38 @@ impl Manifest {
             path: path.to_path_buf(),
             beam,
             beam_is_default,
+            natural_frequency_hz,
             camera,
             levels,
             problems: check.problems,
         })
     }
 
-    /// The beam in the model's groups (validated at load).
+    /// The beam in the model's groups (validated at load), its time scale from the
+    /// measured first natural frequency where one is given.
     pub fn groups(&self) -> BeamGroups {
-        self.beam
+        self.model_beam()
             .dimensionless()
             .expect("validated when the manifest was loaded")
+    }
+
+    /// The beam the model is solved for: the manifest's, with its Young's modulus set to
+    /// give the measured first natural frequency where one is given.
+    pub fn model_beam(&self) -> Beam {
+        model_beam(&self.beam, self.natural_frequency_hz)
+            .expect("validated when the manifest was loaded")
+    }
+
+    /// Where the model's time scale comes from, in words, for `calibration.json`.
+    pub fn time_scale_source(&self) -> String {
+        match self.natural_frequency_hz {
+            None => "the beam's dimensions and Young's modulus".into(),
+            Some(f) => format!(
+                "the measured first natural frequency {f} Hz: Young's modulus {:.3} GPa (the manifest's {:.3} GPa)",
+                self.model_beam().youngs_modulus_pa * 1e-9,
+                self.beam.youngs_modulus_pa * 1e-9
+            ),
+        }
     }
 
     /// Problems that stop this run.
@@ -539,6 +590,9 @@ impl Manifest {
             b.youngs_modulus_pa * 1e-9
         ));
         s.push_str(&format!("density_kg_m3 = {}\n", b.density_kg_m3));
+        if let Some(f) = self.natural_frequency_hz {
+            s.push_str(&format!("natural_frequency_hz = {f}\n"));
+        }
         s.push_str(&format!(
             "orientation = \"{}\"\n\n[camera]\n",
             match b.orientation {
@@ -684,5 +738,46 @@ runs = [
             .unwrap_err()
             .to_string();
         assert!(e.contains("line 2") && e.contains("root"), "{e}");
+    }
+
+    /// A beam 3 % stiffer in the manifest than the one filmed, with the filmed beam's
+    /// measured f₁: the model's γ and T are the filmed beam's, the manifest's E is kept as
+    /// written (and rewritten), and where the f₁ came from is said.
+    #[test]
+    fn a_measured_natural_frequency_sets_the_models_time_scale() {
+        let truth = Beam::default();
+        let f1 = beamscope_model::linear::first_frequency_hz(&truth, F1_MODES).unwrap();
+        let beam = |extra: &str| {
+            format!(
+                "[beam]\nlength_mm = 81.5\nthickness_mm = 0.0762\nwidth_mm = 10\nyoungs_modulus_gpa = {}\ndensity_kg_m3 = 7850\n{extra}\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\n{RUNS}\n",
+                truth.youngs_modulus_pa * 1.03e-9
+            )
+        };
+        let off = Manifest::parse(&beam(""), Path::new("/tmp/m.toml")).unwrap();
+        let given = Manifest::parse(
+            &beam(&format!("natural_frequency_hz = {f1}")),
+            Path::new("/tmp/m.toml"),
+        )
+        .unwrap();
+        let want = truth.dimensionless().unwrap();
+        let gap = |g: BeamGroups| (g.time_scale_s / want.time_scale_s - 1.0).abs();
+        assert!(gap(off.groups()) > 0.01);
+        assert!(gap(given.groups()) < 1e-9);
+        assert!((given.groups().gamma / want.gamma - 1.0).abs() < 1e-9);
+        assert_eq!(given.beam.youngs_modulus_pa, off.beam.youngs_modulus_pa);
+        assert!(given.time_scale_source().contains("natural frequency"));
+        let again = Manifest::parse(&given.to_toml(), Path::new("/tmp/m.toml")).unwrap();
+        assert_eq!(again.natural_frequency_hz, Some(f1));
+        // an f₁ no upright beam of these dimensions can have, refused with its line
+        let e = Manifest::parse(
+            &beam("natural_frequency_hz = 0.05"),
+            Path::new("/tmp/m.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("line 7") && e.contains("natural_frequency_hz"),
+            "{e}"
+        );
     }
 }

@@ -128,6 +128,7 @@ const BEAM: Schema = Schema {
         ("youngs_modulus_gpa", Kind::Number, true),
         ("density_kg_m3", Kind::Number, true),
         ("orientation", Kind::Text, false),
+        ("natural_frequency_hz", Kind::Number, false),
     ],
 };
 

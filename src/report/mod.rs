@@ -405,6 +405,13 @@ of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RM
         esc(&c.model.kind.to_string()),
         c.model.n_modes,
     );
+    if !c.time_scale_from.is_empty() {
+        let _ = writeln!(
+            h,
+            "<p>The model's time scale comes from {}.</p>",
+            esc(&c.time_scale_from)
+        );
+    }
     for w in &c.calibration.warnings {
         let _ = writeln!(h, "<p class=\"warn\"><b>Warning:</b> {}</p>", esc(w));
     }

@@ -252,6 +252,7 @@ pub fn render_experiment(
     }
     let manifest_path = out.join("manifest.toml");
     let manifest = Manifest {
+        natural_frequency_hz: None,
         path: manifest_path.clone(),
         beam,
         beam_is_default: false,

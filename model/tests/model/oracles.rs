@@ -271,3 +271,42 @@ fn the_kelvin_voigt_damping_ratio_is_eta_omega_over_two_without_gravity_and_rise
         "{zeta}"
     );
 }
+
+/// A measured first natural frequency fixes the Young's modulus: a manifest whose E is 3 %
+/// off (a thickness 1 % off does the same) gets back the true beam's γ and T, upright and
+/// hanging, from the true beam's f₁; and an f₁ no upright beam can have is refused.
+#[test]
+fn a_given_first_frequency_recovers_the_beams_young_modulus() {
+    use beamscope_model::linear::{beam_with_first_frequency, first_frequency_hz};
+    use beamscope_model::params::Beam;
+    for orientation in [Orientation::Upright, Orientation::Hanging] {
+        let truth = Beam {
+            orientation,
+            ..Beam::default()
+        };
+        let f1 = first_frequency_hz(&truth, 6).unwrap();
+        let off = Beam {
+            youngs_modulus_pa: truth.youngs_modulus_pa * 1.03,
+            ..truth
+        };
+        assert!((first_frequency_hz(&off, 6).unwrap() / f1 - 1.0).abs() > 0.01);
+        let fixed = beam_with_first_frequency(&off, f1, 6).unwrap();
+        assert!((fixed.youngs_modulus_pa / truth.youngs_modulus_pa - 1.0).abs() < 1e-10);
+        let (a, b) = (
+            truth.dimensionless().unwrap(),
+            fixed.dimensionless().unwrap(),
+        );
+        assert!((a.gamma / b.gamma - 1.0).abs() < 1e-10);
+        assert!((a.time_scale_s / b.time_scale_s - 1.0).abs() < 1e-10);
+    }
+    // so low that the modulus it needs makes γ pass the buckling value
+    let e = beam_with_first_frequency(&Beam::default(), 0.01, 6).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            beamscope_model::ModelError::BucklesUnderOwnWeight { .. }
+                | beamscope_model::ModelError::InvalidParameter { .. }
+        ),
+        "{e:?}"
+    );
+}
