@@ -47,9 +47,29 @@ pub struct Fingerprint {
 
 impl Fingerprint {
     pub fn of(path: &Path, opts: &ExtractOptions) -> Option<Fingerprint> {
-        let meta = std::fs::metadata(path).ok()?;
-        // A folder of images: its listing's total size and latest change.
-        let (bytes, modified) = if meta.is_dir() {
+        let glob = crate::footage::sequence::is_glob(path);
+        let meta = std::fs::metadata(if glob {
+            // the folder's time changes as images come and go
+            path.parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(Path::new("."))
+        } else {
+            path
+        })
+        .ok()?;
+        // A glob of images (which names no file, and had no fingerprint: it was extracted
+        // anew every time): its images' total size and latest change, and its folder's.
+        let (bytes, modified) = if glob {
+            let mut b = 0;
+            let mut m = meta.modified().ok()?;
+            for f in crate::footage::sequence::list_images(path).ok()? {
+                let md = std::fs::metadata(&f).ok()?;
+                b += md.len();
+                m = m.max(md.modified().ok()?);
+            }
+            (b, m)
+        } else if meta.is_dir() {
+            // A folder of images: its listing's total size and latest change.
             let mut b = 0;
             let mut m = meta.modified().ok()?;
             for e in std::fs::read_dir(path).ok()?.flatten() {

@@ -835,3 +835,37 @@ fn two_footage_files_of_one_stem_never_overwrite_each_others_results() {
         .count();
     assert_eq!(rows, 1 + 24, "the results are not the first file's");
 }
+
+/// Found while hardening: footage named by a glob (`frames/*.png`) had no fingerprint, so
+/// every `frf` extracted it anew. It has one now: the same images are up to date, and one
+/// image rewritten makes them stale.
+#[test]
+fn a_glob_of_images_has_a_fingerprint_that_follows_its_images() {
+    use beamscope::extract::files::Fingerprint;
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = moderate_scene(12, 256, 0.45);
+    scene.format = beamscope::synth::OutputFormat::Png;
+    let rendered = beamscope::synth::render(&scene, dir.path(), |_, _| {}).unwrap();
+    let folder = if rendered.footage.is_dir() {
+        rendered.footage.clone()
+    } else {
+        rendered.footage.parent().unwrap().to_path_buf()
+    };
+    let glob = folder.join("*.png");
+    let opts = ExtractOptions::default();
+    let first = Fingerprint::of(&glob, &opts).expect("a glob's fingerprint");
+    assert_eq!(Fingerprint::of(&glob, &opts), Some(first.clone()));
+    let mut images: Vec<PathBuf> = std::fs::read_dir(&folder)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    images.sort();
+    assert_eq!(images.len(), 12);
+    // the same pixels written again, one byte longer (a trailing byte PNG readers ignore)
+    let mut bytes = std::fs::read(&images[5]).unwrap();
+    bytes.push(0);
+    std::fs::write(&images[5], bytes).unwrap();
+    let after = Fingerprint::of(&glob, &opts).unwrap();
+    assert_ne!(after, first);
+}
