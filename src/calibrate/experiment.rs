@@ -252,14 +252,6 @@ pub fn calibrate_experiment(
     let groups = manifest.groups();
     let level = fit_level(manifest, req.level.as_deref())?;
     let (model, choice) = model_for(manifest, level, req, &rows, &mut progress)?;
-    if let Some(c) = &choice {
-        eprintln!(
-            "beamscope calibrate: model {} ({:.0} s): {}",
-            c.chosen.name(),
-            c.seconds,
-            c.reason
-        );
-    }
     let settings = CalibrationSettings {
         objective: req.objective,
         model,

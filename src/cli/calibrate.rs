@@ -87,6 +87,14 @@ pub fn calibrate_manifest(
     });
     bar.finish_and_clear();
     let file = file?;
+    if let Some(c) = &file.model_choice {
+        eprintln!(
+            "beamscope calibrate: model {} ({:.0} s): {}",
+            c.chosen.name(),
+            c.seconds,
+            c.reason
+        );
+    }
     eprintln!(
         "beamscope calibrate: level {}: eta_d = {:.5} ± {} ({:?} objective, {}, {:.1} s) -> {}",
         file.level,
