@@ -264,6 +264,8 @@ pub struct Totals {
     pub lost: usize,
     /// The median over tracked frames of the detected end's arc length minus L, px.
     pub median_end_minus_length_px: Option<f64>,
+    /// Frames searched whole rather than along the predicted line.
+    pub reacquired: usize,
 }
 
 impl Totals {
@@ -469,7 +471,6 @@ pub fn extract_into(
         (method_used, method_note.clone(), kernels.sigma),
         setup_frame.as_ref(),
     );
-    let reacquired_frames = log.iter().filter(|t| t.acquired).count();
     if let Some(e) = log.failure() {
         return Err(ExtractError::Invalid(path, e));
     }
@@ -488,7 +489,7 @@ pub fn extract_into(
         method_note,
         method_used,
         sigma_px: kernels.sigma,
-        reacquired_frames,
+        reacquired_frames: measured.reacquired,
         footage_notes: stream_end_note.into_iter().collect(),
     })
 }
@@ -525,7 +526,9 @@ fn measure_frames(
     let l_px = l_mm / s_mm;
     let mut base = spill::Decimated::default();
     let mut offsets = spill::Decimated::default();
+    let mut reacquired = 0;
     for t in log.iter() {
+        reacquired += usize::from(t.acquired);
         if let Some(b) = t.base_px {
             base.push((clock.t_s(t.frame), b));
         }
@@ -538,7 +541,10 @@ fn measure_frames(
     let centre = base::base_centre(&tt, &bb);
     let lab = LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets.into_items()));
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
-    let mut totals = Totals::default();
+    let mut totals = Totals {
+        reacquired,
+        ..Totals::default()
+    };
     let mut ends = spill::Decimated::default();
     let with_curves = log.iter().map(|t| {
         let c = log.curve(&t);

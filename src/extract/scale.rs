@@ -63,8 +63,7 @@ pub fn slow_ends(log: &super::spill::TrackLog) -> Vec<(f64, f64)> {
     let mut detected = super::spill::Decimated::default();
     let tip = |t: &std::borrow::Cow<super::Tracked>| (t.frame, t.end.map(|e| e.1));
     for (before, t, after) in super::spill::with_neighbours(log.iter(), tip) {
-        let window: Vec<_> = before.into_iter().chain([tip(&t)]).chain(after).collect();
-        let speed = tip_speeds(&window)[usize::from(before.is_some())];
+        let speed = tip_speed(before, tip(&t), after);
         if let (Some(end), false) = (t.end, t.end_cut) {
             // a frame with no tracked neighbour has no speed: taken last
             detected.push((end.0, speed.unwrap_or(f64::INFINITY)));
@@ -76,16 +75,24 @@ pub fn slow_ends(log: &super::spill::TrackLog) -> Vec<(f64, f64)> {
 /// The tip's speed in each frame, px per frame: the change of its position between the
 /// frames either side (one side at the ends, None where the neighbours are not tracked).
 pub fn tip_speeds(tips: &[(usize, Option<[f64; 2]>)]) -> Vec<Option<f64>> {
-    let at = |i: usize| tips.get(i).and_then(|&(f, p)| p.map(|p| (f as f64, p)));
     (0..tips.len())
         .map(|i| {
-            let here = at(i)?;
-            let before = i.checked_sub(1).and_then(at).unwrap_or(here);
-            let after = at(i + 1).unwrap_or(here);
-            let ((f0, a), (f1, b)) = (before, after);
-            (f1 > f0).then(|| (b[0] - a[0]).hypot(b[1] - a[1]) / (f1 - f0))
+            let before = i.checked_sub(1).map(|j| tips[j]);
+            tip_speed(before, tips[i], tips.get(i + 1).copied())
         })
         .collect()
+}
+
+/// A frame's number and its tip's point (None where not tracked).
+type Tip = (usize, Option<[f64; 2]>);
+
+/// One frame's tip speed ([`tip_speeds`]) from its tip and its neighbours' (None beyond
+/// the ends).
+fn tip_speed(before: Option<Tip>, here: Tip, after: Option<Tip>) -> Option<f64> {
+    let at = |t: Option<Tip>| t.and_then(|(f, p)| p.map(|p| (f as f64, p)));
+    let here = at(Some(here))?;
+    let ((f0, a), (f1, b)) = (at(before).unwrap_or(here), at(after).unwrap_or(here));
+    (f1 > f0).then(|| (b[0] - a[0]).hypot(b[1] - a[1]) / (f1 - f0))
 }
 
 #[cfg(test)]
