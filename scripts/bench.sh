@@ -142,13 +142,20 @@ echo "== calibration from precomputed per-run results (fixtures/experiments/ci.t
 exp=${BEAMSCOPE_BENCH_EXPERIMENT:-out/bench-experiment}
 CI=1 target/release/beamscope synth-experiment fixtures/experiments/ci.toml --out "$exp" 2>/dev/null
 CI=1 target/release/beamscope frf "$exp/manifest.toml" --out "$exp/run" 2>/dev/null || true  # two runs are bad on purpose
-# --model auto (the default) with both objectives, and the exact model with N = 6 always
-for variant in "peak" "curve" "peak --model exact --modes 6"; do
+# The manifest's Young's modulus 3 % low (f₁ 1.5 % low): what the f₁ fit must recover.
+# Footage paths are relative to the manifest, so the copy sits beside it.
+sed 's/^youngs_modulus_gpa = .*/youngs_modulus_gpa = 195.145631/' "$exp/manifest.toml" > "$exp/manifest_e_low.toml"
+grep -q 195.145631 "$exp/manifest_e_low.toml"
+# --model auto (the default) with both objectives (curve fits f₁ with eta_d), and the exact
+# model with N = 6 always
+for variant in "peak" "curve" "peak --model exact --modes 6" "curve_e_low"; do
   set -- $variant
   objective=$1; shift
   key=$(echo "$variant" | tr ' ' '_' | tr -d '-')
+  manifest="$exp/manifest.toml"
+  if [ "$objective" = curve_e_low ]; then objective=curve; manifest="$exp/manifest_e_low.toml"; fi
   start=$(date +%s.%N)
-  CI=1 target/release/beamscope calibrate "$exp/manifest.toml" --out "$exp/run" --objective $objective "$@" 2>/dev/null
+  CI=1 target/release/beamscope calibrate "$manifest" --out "$exp/run" --objective $objective "$@" 2>/dev/null
   end=$(date +%s.%N)
   cp "$exp/run/calibration.json" "$work/calibration-$key.json"
   echo "$key $(python3 -c "print($end-$start)")" >> "$work/cal-times"
@@ -159,9 +166,10 @@ work = sys.argv[1]
 out = {"experiment": "fixtures/experiments/ci.toml (exact model, eta_d = 0.0037, 0.2 g and 0.5 g)",
        "target_seconds": 30, "objectives": {}}
 times = dict(l.split() for l in open(f"{work}/cal-times"))
-for o in ["peak", "curve", "peak_model_exact_modes_6"]:
+for o in ["peak", "curve", "peak_model_exact_modes_6", "curve_e_low"]:
     c = json.load(open(f"{work}/calibration-{o}.json"))
     choice = c.get("model_choice") or {}
+    fit = c.get("time_scale_fit")
     out["objectives"][o] = {
         "model": c["model"],
         "model_choice_seconds": choice.get("seconds"),
@@ -172,6 +180,18 @@ for o in ["peak", "curve", "peak_model_exact_modes_6"]:
         "command_seconds_including_validation": float(times[o]),
         "stages_seconds": c["calibration"]["stages"],
         "validation": [{k: v[k] for k in ["level", "peak_amplitude_error", "peak_frequency_error", "rms_w_d", "model_source"]} for v in c["validation"]],
+        "time_scale_from": c["time_scale_from"],
+    }
+    if fit:
+        # the rendered beam's f₁ is the manifest's own where E is right
+        out["objectives"][o]["f1_fit"] = {k: fit[k] for k in ["level", "f1_hz", "f1_sigma_hz", "f1_manifest_hz", "youngs_modulus_factor", "correlation", "calibrations", "seconds", "warnings"]}
+truth = out["objectives"]["curve"].get("f1_fit")
+low = out["objectives"]["curve_e_low"].get("f1_fit")
+if truth and low:
+    out["e_low_against_e_right"] = {
+        "f1_relative_difference": low["f1_hz"] / truth["f1_hz"] - 1,
+        "eta_d_relative_difference": out["objectives"]["curve_e_low"]["eta_d"] / out["objectives"]["curve"]["eta_d"] - 1,
+        "youngs_modulus_factor_fitted": low["youngs_modulus_factor"], "youngs_modulus_factor_true": 1.03,
     }
 a, e = out["objectives"]["peak"], out["objectives"]["peak_model_exact_modes_6"]
 out["auto_against_exact_n6_peak"] = {

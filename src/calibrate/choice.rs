@@ -19,6 +19,7 @@ use super::{
     calibrate, model_at_runs, solve_response, CalibrationSettings, LevelModel, ModelResponse,
     ModelSpec, Objective,
 };
+use super::{estimate_from_peak, Measured};
 use crate::experiment::frf::FrfRow;
 use beamscope_model::continuation::Silent;
 use beamscope_model::{BeamGroups, ModelKind};
@@ -155,18 +156,38 @@ pub fn choose_model(
         n_modes: n,
     };
     progress("model choice: damping estimate with the exact model, N = 2");
-    let (estimate, _) = calibrate(
-        groups,
-        levels[calibration_level].a_z,
-        &levels[calibration_level].rows,
-        &CalibrationSettings {
-            objective: Objective::Peak,
-            model: exact(2),
-            ..Default::default()
-        },
-        |_| {},
-    )?;
-    let eta = estimate.eta_d;
+    let settings_n2 = CalibrationSettings {
+        objective: Objective::Peak,
+        model: exact(2),
+        ..Default::default()
+    };
+    let at = &levels[calibration_level];
+    let eta = match calibrate(groups, at.a_z, &at.rows, &settings_n2, |_| {}) {
+        Ok((estimate, _)) => estimate.eta_d,
+        // Where the manifest's f₁ is off (its E a few per cent wrong), the model at the
+        // peak run's frequency may never reach the measured amplitude; the η that matches
+        // the model's own peak to it is biased high by 10–30 % but sets the amplitudes
+        // the models are compared at well enough.
+        Err(_) => {
+            let measured = Measured::from_rows(&at.rows, &settings_n2)?;
+            let level = LevelModel {
+                groups,
+                a_z: at.a_z,
+                eta_d: settings_n2.eta_prior,
+                model: settings_n2.model,
+            };
+            estimate_from_peak(
+                level,
+                &measured.points,
+                measured.peak,
+                &settings_n2,
+                measured.f_range,
+                &mut Vec::new(),
+                &mut |_| {},
+            )?
+            .eta
+        }
+    };
     let mut solve_seconds = BTreeMap::new();
     let mut solve_all = |spec: ModelSpec, progress: &mut dyn FnMut(&str)| {
         progress(&format!("model choice: responses of {}", spec.name()));

@@ -2,6 +2,7 @@
 //! report, so a field renamed on one side fails on the other instead of showing as "?".
 
 use super::choice::ModelChoiceReport;
+use super::time_scale::TimeScaleFit;
 use super::{Calibration, CalibrationSettings, ModelSpec, Objective, Validation};
 use crate::io::write_atomic;
 use anyhow::Context;
@@ -39,6 +40,9 @@ pub struct CalibrationFile {
     /// first natural frequency (`[beam] natural_frequency_hz`).
     #[serde(default)]
     pub time_scale_from: String,
+    /// The fit of f₁ with η_d, where the time scale was fitted.
+    #[serde(default)]
+    pub time_scale_fit: Option<TimeScaleFit>,
     /// What η_d means for the first linear mode of the model used.
     pub first_mode: FirstMode,
 }

@@ -6,6 +6,7 @@
 
 use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
 use super::document::{CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry};
+use super::time_scale::calibrate_with_time_scale;
 use super::{
     calibrate, model_at_runs, model_response, orbit_for_run, validate_at, CalibrationSettings,
     LevelModel, ModelResponse, ModelSpec, Objective, Validation,
@@ -32,6 +33,19 @@ pub enum ModelChoice {
     ThirdOrder,
 }
 
+/// Where the model's time scale (f₁, through E) comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum TimeScaleChoice {
+    /// Fitted with η_d unless the manifest gives `[beam] natural_frequency_hz` or the
+    /// level has fewer than five usable runs.
+    Auto,
+    /// Fitted with η_d (from five usable runs), even where the manifest gives f₁.
+    Fit,
+    /// The manifest's: its measured f₁, or else the beam's dimensions and E.
+    Given,
+}
+
 /// What to calibrate, and how.
 #[derive(Debug, Clone)]
 pub struct CalibrationRequest {
@@ -44,6 +58,7 @@ pub struct CalibrationRequest {
     /// `auto`: largest difference allowed between a model and the next richer one,
     /// relative to the measured values.
     pub model_tolerance: f64,
+    pub time_scale: TimeScaleChoice,
 }
 
 impl Default for CalibrationRequest {
@@ -54,6 +69,7 @@ impl Default for CalibrationRequest {
             model: ModelChoice::Auto,
             modes: 6,
             model_tolerance: ChoiceSettings::default().tolerance,
+            time_scale: TimeScaleChoice::Auto,
         }
     }
 }
@@ -129,6 +145,7 @@ fn fit_level<'a>(manifest: &'a Manifest, asked: Option<&str>) -> anyhow::Result<
 /// The model the request names, or the one `auto` chooses from every usable level.
 fn model_for(
     manifest: &Manifest,
+    groups: BeamGroups,
     level: &Level,
     req: &CalibrationRequest,
     rows: &[FrfRow],
@@ -138,7 +155,6 @@ fn model_for(
         ModelChoice::Exact => ModelKind::Exact,
         ModelChoice::ThirdOrder => ModelKind::ThirdOrder,
         ModelChoice::Auto => {
-            let groups = manifest.groups();
             let levels: Vec<LevelRuns> = manifest
                 .levels
                 .iter()
@@ -239,6 +255,42 @@ fn solve_level(
     Ok(Some((response, validation)))
 }
 
+/// The level f₁ is fitted at with η_d, where the request fits it (`auto`: where the
+/// manifest gives no f₁ and a level has the five usable runs the `curve` objective needs):
+/// the lowest such level, whose response is the most nearly linear. At 0.5 g the peak
+/// barely moves with η_d (the tip bends back), and a fit of both there drifted 0.4 % in f₁
+/// and 9 % in η_d on a rendered sweep that 0.2 g fits to 10⁻⁵ and 0.5 %.
+fn time_scale_level<'a>(
+    manifest: &'a Manifest,
+    req: &CalibrationRequest,
+    level: &'a Level,
+    rows: &[FrfRow],
+    settings: &CalibrationSettings,
+) -> Option<&'a Level> {
+    let curve_capable = |l: &Level| {
+        let usable = rows
+            .iter()
+            .filter(|r| r.level == l.name)
+            .filter(|r| super::MeasuredPoint::from_row(r, settings.relative_floor).is_some())
+            .count();
+        manifest.level_problems(l).is_empty() && req.objective.resolve(usable) != Objective::Peak
+    };
+    let wanted = match req.time_scale {
+        TimeScaleChoice::Given => false,
+        TimeScaleChoice::Fit => true,
+        TimeScaleChoice::Auto => manifest.natural_frequency_hz.is_none() && curve_capable(level),
+    };
+    if !wanted {
+        return None;
+    }
+    manifest
+        .levels
+        .iter()
+        .filter(|l| curve_capable(l))
+        .min_by(|a, b| a.base_rms_g.total_cmp(&b.base_rms_g))
+        .or(Some(level))
+}
+
 /// Calibrates at one level and validates at every level; writes every result file and
 /// returns `calibration.json`'s content. `progress` hears what is being solved.
 pub fn calibrate_experiment(
@@ -249,22 +301,86 @@ pub fn calibrate_experiment(
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<CalibrationFile> {
     let _held = results.lock()?;
-    let groups = manifest.groups();
+    let manifest_groups = manifest.groups();
     let level = fit_level(manifest, req.level.as_deref())?;
-    let (model, choice) = model_for(manifest, level, req, &rows, &mut progress)?;
-    let settings = CalibrationSettings {
-        objective: req.objective,
-        model,
-        ..Default::default()
-    };
     let level_rows: Vec<FrfRow> = rows
         .iter()
         .filter(|r| r.level == level.name)
         .cloned()
         .collect();
-    let a_z = groups.a_z_from_rms_g(level.base_rms_g);
-    let (cal, _) = calibrate(groups, a_z, &level_rows, &settings, |m| progress(m))
-        .with_context(|| format!("calibrating at level {}", level.name))?;
+    // f₁ first, where it is fitted: the model choice compares models at the measured
+    // frequencies, and with the manifest's E 3 % off it chose N = 3 where N = 4 was needed.
+    // The fit's model is the one named, or the exact N = 4 where `auto` chooses after.
+    let provisional = CalibrationSettings {
+        objective: req.objective,
+        model: match req.model {
+            ModelChoice::Auto => ModelSpec {
+                kind: ModelKind::Exact,
+                n_modes: 4,
+            },
+            ModelChoice::Exact => ModelSpec {
+                kind: ModelKind::Exact,
+                n_modes: req.modes,
+            },
+            ModelChoice::ThirdOrder => ModelSpec {
+                kind: ModelKind::ThirdOrder,
+                n_modes: req.modes,
+            },
+        },
+        ..Default::default()
+    };
+    let fitted = match time_scale_level(manifest, req, level, &rows, &provisional) {
+        None => None,
+        Some(at) => {
+            let at_rows: Vec<FrfRow> = rows
+                .iter()
+                .filter(|r| r.level == at.name)
+                .cloned()
+                .collect();
+            let (cal, _, groups, fit) = calibrate_with_time_scale(
+                manifest_groups,
+                &at.name,
+                at.base_rms_g,
+                &at_rows,
+                &provisional,
+                |m| progress(m),
+            )
+            .with_context(|| format!("calibrating eta_d and f1 at level {}", at.name))?;
+            Some((cal, groups, fit))
+        }
+    };
+    let groups = fitted.as_ref().map_or(manifest_groups, |f| f.1);
+    let (model, choice) = model_for(manifest, groups, level, req, &rows, &mut progress)?;
+    let settings = CalibrationSettings {
+        model,
+        ..provisional.clone()
+    };
+    let (cal, time_scale_fit) = match fitted {
+        Some((cal, _, fit)) if fit.level == level.name && model == provisional.model => {
+            (cal, Some(fit))
+        }
+        fitted => {
+            let a_z = groups.a_z_from_rms_g(level.base_rms_g);
+            let (mut cal, _) = calibrate(groups, a_z, &level_rows, &settings, |m| progress(m))
+                .with_context(|| format!("calibrating at level {}", level.name))?;
+            let fit = fitted.map(|f| f.2);
+            if let Some(fit) = fit.as_ref().filter(|f| f.level == level.name) {
+                // the part of η_d's σ that follows f₁, as the fit measured it
+                let follows = (fit.eta_d_sigma.powi(2) - fit.eta_d_sigma_at_fixed_f1.powi(2))
+                    .max(0.0)
+                    .sqrt();
+                cal.eta_d_sigma = cal.eta_d_sigma.hypot(follows);
+            }
+            (cal, fit)
+        }
+    };
+    let time_scale_from = match &time_scale_fit {
+        Some(fit) => format!(
+            "fitted with eta_d at level {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",
+            fit.level, fit.f1_hz, fit.f1_sigma_hz, fit.youngs_modulus_factor, fit.f1_manifest_hz
+        ),
+        None => manifest.time_scale_source(),
+    };
     let (mut validation, mut model_responses) = (Vec::new(), Vec::new());
     for lv in &manifest.levels {
         let level_model = LevelModel {
@@ -305,7 +421,8 @@ pub fn calibrate_experiment(
         validation,
         model_responses,
         beam_groups: groups,
-        time_scale_from: manifest.time_scale_source(),
+        time_scale_from,
+        time_scale_fit,
         first_mode,
     };
     file.write(&results.calibration_json())?;

@@ -20,6 +20,7 @@ pub mod document;
 pub mod experiment;
 pub mod objective;
 pub mod response;
+pub mod time_scale;
 pub mod validate;
 
 pub use objective::{MeasuredPoint, ObjectivePoint};
@@ -65,7 +66,7 @@ impl Objective {
     }
 }
 
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ModelSpec {
     pub kind: ModelKind,
     pub n_modes: usize,
@@ -415,6 +416,41 @@ fn eta_tables(
         .collect()
 }
 
+/// A level's usable runs as the calibration sees them.
+struct Measured {
+    points: Vec<MeasuredPoint>,
+    /// The run with the largest measured w_d.
+    peak: usize,
+    /// The frequencies the model's responses must cover, Hz.
+    f_range: (f64, f64),
+}
+
+impl Measured {
+    fn from_rows(rows: &[FrfRow], settings: &CalibrationSettings) -> anyhow::Result<Measured> {
+        let points: Vec<MeasuredPoint> = rows
+            .iter()
+            .filter_map(|r| MeasuredPoint::from_row(r, settings.relative_floor))
+            .collect();
+        if points.len() < 3 {
+            anyhow::bail!(
+                "only {} usable runs; a calibration needs at least three",
+                points.len()
+            );
+        }
+        let peak = (0..points.len())
+            .max_by(|&a, &b| points[a].w_d.total_cmp(&points[b].w_d))
+            .unwrap();
+        let (f_lo, f_hi) = points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
+            (a.min(p.f_hz), b.max(p.f_hz))
+        });
+        Ok(Measured {
+            points,
+            peak,
+            f_range: (f_lo - 0.15, f_hi + 0.15),
+        })
+    }
+}
+
 /// Calibrates η_d at one level from its frequency-response rows.
 pub fn calibrate(
     groups: BeamGroups,
@@ -425,24 +461,12 @@ pub fn calibrate(
 ) -> anyhow::Result<(Calibration, ModelResponse)> {
     let started = std::time::Instant::now();
     let mut stages = Vec::new();
-    let points: Vec<MeasuredPoint> = rows
-        .iter()
-        .filter_map(|r| MeasuredPoint::from_row(r, settings.relative_floor))
-        .collect();
-    if points.len() < 3 {
-        anyhow::bail!(
-            "only {} usable runs; a calibration needs at least three",
-            points.len()
-        );
-    }
+    let Measured {
+        points,
+        peak,
+        f_range,
+    } = Measured::from_rows(rows, settings)?;
     let objective = settings.objective.resolve(points.len());
-    let peak = (0..points.len())
-        .max_by(|&a, &b| points[a].w_d.total_cmp(&points[b].w_d))
-        .unwrap();
-    let (f_lo, f_hi) = points.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
-        (a.min(p.f_hz), b.max(p.f_hz))
-    });
-    let f_range = (f_lo - 0.15, f_hi + 0.15);
     let level = LevelModel {
         groups,
         a_z,

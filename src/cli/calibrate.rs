@@ -4,8 +4,8 @@
 //! `beamscope frf`), otherwise runs the frequency-response batch first.
 
 use crate::calibrate::document::CalibrationFile;
-pub use crate::calibrate::experiment::ModelChoice;
 use crate::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
+pub use crate::calibrate::experiment::{ModelChoice, TimeScaleChoice};
 use crate::calibrate::Objective;
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
 use crate::experiment::frf::{read_frf_csv, FrfRow};
@@ -40,6 +40,11 @@ pub struct CalibrateArgs {
     /// relative to the measured values (0.005 = 0.5 %).
     #[arg(long, default_value_t = 0.005)]
     pub model_tolerance: f64,
+    /// The model's time scale (its first natural frequency f₁, through Young's modulus):
+    /// fitted with eta_d (`fit`; `auto` does so where the manifest gives no
+    /// natural_frequency_hz and the level has five usable runs), or the manifest's (`given`).
+    #[arg(long, value_enum, default_value_t = TimeScaleChoice::Auto)]
+    pub time_scale: TimeScaleChoice,
 }
 
 impl CalibrateArgs {
@@ -50,6 +55,7 @@ impl CalibrateArgs {
             model: self.model,
             modes: self.modes,
             model_tolerance: self.model_tolerance,
+            time_scale: self.time_scale,
         }
     }
 }
@@ -103,9 +109,29 @@ pub fn calibrate_manifest(
         Sig2(file.eta_d_sigma),
         file.objective,
         file.model.name(),
-        file.calibration.seconds,
+        file.time_scale_fit
+            .as_ref()
+            .filter(|f| f.level == file.level)
+            .map_or(file.calibration.seconds, |f| f.seconds),
         results.calibration_json().display()
     );
+    match &file.time_scale_fit {
+        Some(f) => eprintln!(
+            "beamscope calibrate: f1 fitted with eta_d at level {}: {:.4} ± {} Hz (the manifest's beam: {:.4} Hz; E × {:.4}), correlation with eta_d {:.2}, {} calibrations, {:.1} s",
+            f.level,
+            f.f1_hz,
+            Sig2(f.f1_sigma_hz),
+            f.f1_manifest_hz,
+            f.youngs_modulus_factor,
+            f.correlation,
+            f.calibrations,
+            f.seconds
+        ),
+        None => eprintln!(
+            "beamscope calibrate: time scale from {}",
+            file.time_scale_from
+        ),
+    }
     for w in &file.calibration.warnings {
         eprintln!("beamscope calibrate: warning: level {}: {w}", file.level);
     }

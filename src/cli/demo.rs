@@ -7,7 +7,7 @@
 //! mislabelled frequency); the demo succeeds when they are found and reported.
 
 use crate::calibrate::Objective;
-use crate::cli::calibrate::ModelChoice;
+use crate::cli::calibrate::{ModelChoice, TimeScaleChoice};
 use crate::cli::run::{run_pipeline, RunArgs};
 use crate::extract::Method;
 use crate::synth::experiment::{render_experiment, ExperimentSpec};
@@ -78,6 +78,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         no_overlays: a.no_overlays,
         model: ModelChoice::Auto,
         modes: 6,
+        time_scale: TimeScaleChoice::Auto,
     })?;
     eprintln!(
         "beamscope demo: {:.0} s (footage ready after {rendered_s:.0} s)",

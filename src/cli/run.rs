@@ -4,7 +4,7 @@
 //! again. A failed calibration still gets a report, with the failure on the page.
 
 use crate::calibrate::Objective;
-use crate::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice};
+use crate::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice, TimeScaleChoice};
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
 use crate::cli::report::report_manifest;
 use crate::extract::Method;
@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// Modes for `--model exact` or `third-order`.
     #[arg(long, default_value_t = 6)]
     pub modes: usize,
+    /// The model's time scale: fitted with eta_d, or the manifest's (see `beamscope
+    /// calibrate --help`).
+    #[arg(long, value_enum, default_value_t = TimeScaleChoice::Auto)]
+    pub time_scale: TimeScaleChoice,
 }
 
 /// How a whole run went; the report (when it was written) lists the details.
@@ -75,6 +79,7 @@ pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
         model: a.model,
         modes: a.modes,
         model_tolerance: 0.005,
+        time_scale: a.time_scale,
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
     let mut notes = Vec::new();

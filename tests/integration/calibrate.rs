@@ -154,3 +154,41 @@ fn runs_all_below_the_resonance_are_warned_of() {
     let (cal, _) = calibrate(g, a_z, &rows, &settings, |_| {}).unwrap();
     assert!(cal.warnings.is_empty(), "{:?}", cal.warnings);
 }
+
+#[test]
+fn a_youngs_modulus_three_percent_off_is_fitted_with_the_damping() {
+    use beamscope::calibrate::time_scale::{
+        calibrate_with_time_scale, first_frequency_hz, with_youngs_factor,
+    };
+    // the sweep that misses the peak, computed with the true beam; the manifest's E 3 %
+    // high (f₁ about 1.5 % high): η_d alone then fails at the physical bound
+    let freqs = [8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0];
+    let (g, _, rows) = model_sweep(&freqs);
+    let settings = CalibrationSettings {
+        objective: Objective::Curve,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        ..Default::default()
+    };
+    let true_f1 = first_frequency_hz(g, &settings);
+    // the other direction (E low) is the rendered experiment's case (tests/integration/experiment.rs)
+    let factor = 1.03;
+    let off = with_youngs_factor(g, factor).unwrap();
+    let (cal, _, fitted, fit) =
+        calibrate_with_time_scale(off, "0.2g", 0.2, &rows, &settings, |_| {}).unwrap();
+    let (eta_err, f1_err) = (cal.eta_d / TRUE_ETA - 1.0, fit.f1_hz / true_f1 - 1.0);
+    eprintln!(
+        "E x {factor:.4}: eta_d {:.6} ± {:.6} ({eta_err:+.5}), f1 {:.5} ± {:.5} Hz ({f1_err:+.6}), corr {:.2}, {} calibrations, {:.1} s",
+        cal.eta_d, cal.eta_d_sigma, fit.f1_hz, fit.f1_sigma_hz, fit.correlation, fit.calibrations, fit.seconds
+    );
+    assert!(eta_err.abs() < 0.03, "eta_d {}", cal.eta_d);
+    assert!(f1_err.abs() < 0.001, "f1 {}", fit.f1_hz);
+    assert!((fitted.time_scale_s / g.time_scale_s - 1.0).abs() < 0.002);
+    // an honest interval: the truth inside 3σ, σ not absurdly wide
+    assert!(fit.f1_sigma_hz > 0.0 && fit.f1_sigma_hz < 0.005 * true_f1);
+    assert!((fit.f1_hz - true_f1).abs() < 3.0 * fit.f1_sigma_hz + 1e-4 * true_f1);
+    assert!(cal.eta_d_sigma >= fit.eta_d_sigma_at_fixed_f1);
+    assert!(fit.warnings.is_empty(), "{:?}", fit.warnings);
+}

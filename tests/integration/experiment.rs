@@ -126,6 +126,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     runs_are_checked_and_steady_runs_match_the_rendered_orbits(&p);
     a_second_pass_redoes_nothing(&p);
     the_curve_fit_recovers_eta_and_predicts_the_other_level(&p);
+    a_youngs_modulus_three_percent_off_is_fitted_or_given(&p);
     the_calibrate_stage_chooses_its_model_and_the_report_shows_it(&p);
     a_full_disk_during_the_overlays_leaves_no_broken_video(&p);
     let reloaded = a_run_whose_footage_disappears_fails_alone(&p);
@@ -246,6 +247,55 @@ fn the_curve_fit_recovers_eta_and_predicts_the_other_level(p: &Processed) {
     );
 }
 
+/// The manifest's E 3 % low (f₁ 1.5 % low), as a beam's thickness 1 % off gives: f₁ fitted
+/// with η_d, or given as measured, recovers both.
+fn a_youngs_modulus_three_percent_off_is_fitted_or_given(p: &Processed) {
+    use beamscope::calibrate::time_scale::{
+        calibrate_with_time_scale, first_frequency_hz, with_youngs_factor,
+    };
+    let rows: Vec<_> = p
+        .batch
+        .rows
+        .iter()
+        .filter(|r| r.level == "0.2g")
+        .cloned()
+        .collect();
+    let settings = CalibrationSettings {
+        objective: Objective::Curve,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        ..Default::default()
+    };
+    let truth = p.manifest.groups();
+    let true_f1 = first_frequency_hz(truth, &settings);
+    let off = with_youngs_factor(truth, 1.0 / 1.03).unwrap();
+    let (cal, _, _, fit) =
+        calibrate_with_time_scale(off, "0.2g", 0.2, &rows, &settings, |_| {}).unwrap();
+    let (eta_err, f1_err) = (cal.eta_d / TRUE_ETA - 1.0, fit.f1_hz / true_f1 - 1.0);
+    eprintln!(
+        "E / 1.03, fitted: eta_d {:.6} ± {:.6} ({eta_err:+.4}), f1 {:.5} ± {:.5} Hz ({f1_err:+.6}) in {:.1} s",
+        cal.eta_d, cal.eta_d_sigma, fit.f1_hz, fit.f1_sigma_hz, fit.seconds
+    );
+    assert!(eta_err.abs() < 0.03, "fitted: eta_d {}", cal.eta_d);
+    assert!(f1_err.abs() < 0.001, "fitted: f1 {}", fit.f1_hz);
+    // given: the measured f₁ sets E back (to the N = 6 model's f₁, as the manifest does)
+    let mut beam = p.manifest.beam;
+    let f1_n6 = beamscope_model::linear::first_frequency_hz(&beam, 6).unwrap();
+    beam.youngs_modulus_pa /= 1.03;
+    let given = beamscope_model::linear::beam_with_first_frequency(&beam, f1_n6, 6)
+        .unwrap()
+        .dimensionless()
+        .unwrap();
+    let a_z = given.a_z_from_rms_g(0.2);
+    let (cal, _) = calibrate(given, a_z, &rows, &settings, |_| {}).unwrap();
+    let eta_err = cal.eta_d / TRUE_ETA - 1.0;
+    assert!(eta_err.abs() < 0.03, "given: eta_d {}", cal.eta_d);
+    let f1_err = first_frequency_hz(given, &settings) / true_f1 - 1.0;
+    assert!(f1_err.abs() < 0.001, "given: f1 {f1_err:+.6}");
+}
+
 /// The calibrate stage as `beamscope run` does it (the model chosen, the `peak` objective,
 /// validation at every level, the model orbits at the peak runs), then the report.
 fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) {
@@ -258,6 +308,7 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         model: ModelChoice::Auto,
         modes: 6,
         model_tolerance: 0.005,
+        time_scale: beamscope::cli::calibrate::TimeScaleChoice::Auto,
     };
     calibrate_manifest(manifest, out, &ca, batch.rows.clone()).unwrap();
     let written: serde_json::Value =
