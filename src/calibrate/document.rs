@@ -2,6 +2,7 @@
 //! report, so a field renamed on one side fails on the other instead of showing as "?".
 
 use super::choice::ModelChoiceReport;
+use super::levels::AcrossLevels;
 use super::time_scale::TimeScaleFit;
 use super::{Calibration, CalibrationSettings, ModelSpec, Objective, Validation};
 use crate::io::write_atomic;
@@ -43,6 +44,10 @@ pub struct CalibrationFile {
     /// The fit of f₁ with η_d, where the time scale was fitted.
     #[serde(default)]
     pub time_scale_fit: Option<TimeScaleFit>,
+    /// Every level's own η_d side by side and the joint fit (`--across-levels`); with a
+    /// joint fit, `eta_d` is the joint one.
+    #[serde(default)]
+    pub across_levels: Option<AcrossLevels>,
     /// What η_d means for the first linear mode of the model used.
     pub first_mode: FirstMode,
 }

@@ -6,6 +6,7 @@
 
 use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
 use super::document::{CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry};
+use super::levels::{across_levels, LevelRows};
 use super::time_scale::calibrate_with_time_scale;
 use super::{
     calibrate, model_at_runs, model_response, orbit_for_run, validate_at, CalibrationSettings,
@@ -46,6 +47,19 @@ pub enum TimeScaleChoice {
     Given,
 }
 
+/// What is fitted across the levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum AcrossLevelsChoice {
+    /// η_d fitted at one level, validated at the others.
+    Validate,
+    /// Also every other level fitted on its own, side by side, with whether they agree.
+    Each,
+    /// As `each`, and η_d fitted to every level's runs at once; the model is validated at
+    /// that η_d.
+    Joint,
+}
+
 /// What to calibrate, and how.
 #[derive(Debug, Clone)]
 pub struct CalibrationRequest {
@@ -59,6 +73,7 @@ pub struct CalibrationRequest {
     /// relative to the measured values.
     pub model_tolerance: f64,
     pub time_scale: TimeScaleChoice,
+    pub across_levels: AcrossLevelsChoice,
 }
 
 impl Default for CalibrationRequest {
@@ -70,6 +85,7 @@ impl Default for CalibrationRequest {
             modes: 6,
             model_tolerance: ChoiceSettings::default().tolerance,
             time_scale: TimeScaleChoice::Auto,
+            across_levels: AcrossLevelsChoice::Validate,
         }
     }
 }
@@ -381,12 +397,38 @@ pub fn calibrate_experiment(
         ),
         None => manifest.time_scale_source(),
     };
+    let across = (req.across_levels != AcrossLevelsChoice::Validate).then(|| {
+        let levels: Vec<LevelRows> = manifest
+            .levels
+            .iter()
+            .filter(|l| manifest.level_problems(l).is_empty())
+            .map(|l| LevelRows {
+                name: &l.name,
+                base_rms_g: l.base_rms_g,
+                rows: rows.iter().filter(|r| r.level == l.name).cloned().collect(),
+            })
+            .collect();
+        let joint = req.across_levels == AcrossLevelsChoice::Joint;
+        across_levels(
+            groups,
+            &levels,
+            &settings,
+            (&level.name, &cal),
+            joint,
+            |m| progress(m),
+        )
+    });
+    // the η_d the model is validated at and reported: the joint fit's where asked for
+    let (eta_d, eta_d_sigma) = match across.as_ref().and_then(|a| a.joint.as_ref()) {
+        Some(j) if j.eta_d.is_finite() => (j.eta_d, j.eta_d_sigma),
+        _ => (cal.eta_d, cal.eta_d_sigma),
+    };
     let (mut validation, mut model_responses) = (Vec::new(), Vec::new());
     for lv in &manifest.levels {
         let level_model = LevelModel {
             groups,
             a_z: groups.a_z_from_rms_g(lv.base_rms_g),
-            eta_d: cal.eta_d,
+            eta_d,
             model,
         };
         if let Some((response, v)) =
@@ -400,7 +442,7 @@ pub fn calibrate_experiment(
     let built = model.build(groups);
     let (omega_1, damping_ratio) = with_model!(&built, m => (
         natural_modes(m).omega[0],
-        kelvin_voigt_damping_ratio(m, cal.eta_d, 0)
+        kelvin_voigt_damping_ratio(m, eta_d, 0)
     ));
     let first_mode = FirstMode {
         f_hz: groups.hz_from_omega(omega_1),
@@ -409,8 +451,8 @@ pub fn calibrate_experiment(
     let file = CalibrationFile {
         level: level.name.clone(),
         base_rms_g: level.base_rms_g,
-        eta_d: cal.eta_d,
-        eta_d_sigma: cal.eta_d_sigma,
+        eta_d,
+        eta_d_sigma,
         objective: cal.objective,
         objective_value: cal.objective_value,
         reduced_chi2: cal.reduced_chi2,
@@ -423,6 +465,7 @@ pub fn calibrate_experiment(
         beam_groups: groups,
         time_scale_from,
         time_scale_fit,
+        across_levels: across,
         first_mode,
     };
     file.write(&results.calibration_json())?;

@@ -18,6 +18,7 @@
 pub mod choice;
 pub mod document;
 pub mod experiment;
+pub mod levels;
 pub mod objective;
 pub mod response;
 pub mod time_scale;

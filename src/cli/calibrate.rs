@@ -5,7 +5,7 @@
 
 use crate::calibrate::document::CalibrationFile;
 use crate::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
-pub use crate::calibrate::experiment::{ModelChoice, TimeScaleChoice};
+pub use crate::calibrate::experiment::{AcrossLevelsChoice, ModelChoice, TimeScaleChoice};
 use crate::calibrate::Objective;
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
 use crate::experiment::frf::{read_frf_csv, FrfRow};
@@ -45,6 +45,12 @@ pub struct CalibrateArgs {
     /// natural_frequency_hz and the level has five usable runs), or the manifest's (`given`).
     #[arg(long, value_enum, default_value_t = TimeScaleChoice::Auto)]
     pub time_scale: TimeScaleChoice,
+    /// Across the levels: fit one and validate at the others (`validate`), also fit every
+    /// level on its own and say whether they agree (`each`: levels that disagree are the
+    /// signature of physics the model lacks, such as air drag), or also fit them all at
+    /// once and validate at that eta_d (`joint`).
+    #[arg(long, value_enum, default_value_t = AcrossLevelsChoice::Validate)]
+    pub across_levels: AcrossLevelsChoice,
 }
 
 impl CalibrateArgs {
@@ -56,6 +62,7 @@ impl CalibrateArgs {
             modes: self.modes,
             model_tolerance: self.model_tolerance,
             time_scale: self.time_scale,
+            across_levels: self.across_levels,
         }
     }
 }
@@ -101,9 +108,17 @@ pub fn calibrate_manifest(
             c.reason
         );
     }
+    let joint = file
+        .across_levels
+        .as_ref()
+        .is_some_and(|a| a.joint.as_ref().is_some_and(|j| j.eta_d.is_finite()));
     eprintln!(
-        "beamscope calibrate: level {}: eta_d = {:.5} ± {} ({:?} objective, {}, {:.1} s) -> {}",
-        file.level,
+        "beamscope calibrate: {}: eta_d = {:.5} ± {} ({:?} objective, {}, {:.1} s) -> {}",
+        if joint {
+            "every level at once".to_string()
+        } else {
+            format!("level {}", file.level)
+        },
         file.eta_d,
         // two significant digits: on rendered data σ is far below the fifth decimal
         Sig2(file.eta_d_sigma),
@@ -131,6 +146,35 @@ pub fn calibrate_manifest(
             "beamscope calibrate: time scale from {}",
             file.time_scale_from
         ),
+    }
+    if let Some(a) = &file.across_levels {
+        for f in &a.fits {
+            match &f.error {
+                None => eprintln!(
+                    "  level {} on its own: eta_d = {:.5} ± {} ({:?}, {} runs)",
+                    f.level,
+                    f.eta_d,
+                    Sig2(f.eta_d_sigma),
+                    f.objective,
+                    f.runs
+                ),
+                Some(e) => eprintln!("  level {} on its own: not calibrated: {e}", f.level),
+            }
+        }
+        eprintln!("beamscope calibrate: {}", a.verdict);
+        if let Some(j) = &a.joint {
+            eprintln!(
+                "beamscope calibrate: every level at once: eta_d = {:.5} ± {} ({} runs, reduced chi2 {:.2}){}",
+                j.eta_d,
+                Sig2(j.eta_d_sigma),
+                j.runs,
+                j.reduced_chi2,
+                j.warnings
+                    .iter()
+                    .map(|w| format!("; {w}"))
+                    .collect::<String>()
+            );
+        }
     }
     for w in &file.calibration.warnings {
         eprintln!("beamscope calibrate: warning: level {}: {w}", file.level);

@@ -7,7 +7,7 @@
 //! mislabelled frequency); the demo succeeds when they are found and reported.
 
 use crate::calibrate::Objective;
-use crate::cli::calibrate::{ModelChoice, TimeScaleChoice};
+use crate::cli::calibrate::{AcrossLevelsChoice, ModelChoice, TimeScaleChoice};
 use crate::cli::run::{run_pipeline, RunArgs};
 use crate::extract::Method;
 use crate::synth::experiment::{render_experiment, ExperimentSpec};
@@ -79,6 +79,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         model: ModelChoice::Auto,
         modes: 6,
         time_scale: TimeScaleChoice::Auto,
+        across_levels: AcrossLevelsChoice::Each,
     })?;
     eprintln!(
         "beamscope demo: {:.0} s (footage ready after {rendered_s:.0} s)",

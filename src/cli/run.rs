@@ -4,7 +4,9 @@
 //! again. A failed calibration still gets a report, with the failure on the page.
 
 use crate::calibrate::Objective;
-use crate::cli::calibrate::{calibrate_manifest, CalibrateArgs, ModelChoice, TimeScaleChoice};
+use crate::cli::calibrate::{
+    calibrate_manifest, AcrossLevelsChoice, CalibrateArgs, ModelChoice, TimeScaleChoice,
+};
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
 use crate::cli::report::report_manifest;
 use crate::extract::Method;
@@ -42,6 +44,9 @@ pub struct RunArgs {
     /// calibrate --help`).
     #[arg(long, value_enum, default_value_t = TimeScaleChoice::Auto)]
     pub time_scale: TimeScaleChoice,
+    /// Across the levels: validate, each, or joint (see `beamscope calibrate --help`).
+    #[arg(long, value_enum, default_value_t = AcrossLevelsChoice::Validate)]
+    pub across_levels: AcrossLevelsChoice,
 }
 
 /// How a whole run went; the report (when it was written) lists the details.
@@ -80,6 +85,7 @@ pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
         modes: a.modes,
         model_tolerance: 0.005,
         time_scale: a.time_scale,
+        across_levels: a.across_levels,
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
     let mut notes = Vec::new();

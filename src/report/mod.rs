@@ -387,6 +387,52 @@ fn num(v: Option<f64>, digits: usize) -> String {
     v.map(|x| format!("{x:.digits$}")).unwrap_or_default()
 }
 
+/// Every level's own η_d, whether they agree, and the joint fit.
+fn levels_side_by_side(h: &mut String, a: &crate::calibrate::levels::AcrossLevels) {
+    use crate::calibrate::levels::with_sigma;
+    let _ = writeln!(
+        h,
+        "<p>Each level fitted on its own:</p>\n<table><tr><th class=\"l\">level</th>\
+<th>g RMS</th><th>η<sub>d</sub></th><th>runs</th><th class=\"l\">objective</th>\
+<th class=\"l\">note</th></tr>"
+    );
+    for f in &a.fits {
+        let note = f
+            .error
+            .iter()
+            .chain(&f.warnings)
+            .cloned()
+            .collect::<Vec<_>>()
+            .join("; ");
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td>{}</td><td>{}</td><td>{}</td><td class=\"l\">{}</td><td class=\"l\">{}</td></tr>",
+            esc(&f.level),
+            f.base_rms_g,
+            if f.eta_d.is_finite() {
+                esc(&with_sigma(f.eta_d, f.eta_d_sigma))
+            } else {
+                "—".into()
+            },
+            f.runs,
+            esc(&format!("{:?}", f.objective).to_lowercase()),
+            esc(&note),
+        );
+    }
+    if let Some(j) = &a.joint {
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\"><b>all, jointly</b></td><td></td><td><b>{}</b></td><td>{}</td><td class=\"l\">curve</td><td class=\"l\">{}</td></tr>",
+            esc(&with_sigma(j.eta_d, j.eta_d_sigma)),
+            j.runs,
+            esc(&j.warnings.join("; ")),
+        );
+    }
+    let _ = writeln!(h, "</table>");
+    let class = if a.agree { "" } else { " class=\"warn\"" };
+    let _ = writeln!(h, "<p{class}>{}.</p>", esc(&a.verdict));
+}
+
 /// The calibration, the model choice's evidence and the validation at every level.
 fn calibration_section(h: &mut String, c: &CalibrationFile) {
     let _ = writeln!(
@@ -414,6 +460,9 @@ of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RM
     }
     for w in &c.calibration.warnings {
         let _ = writeln!(h, "<p class=\"warn\"><b>Warning:</b> {}</p>", esc(w));
+    }
+    if let Some(a) = &c.across_levels {
+        levels_side_by_side(h, a);
     }
     match &c.model_choice {
         Some(choice) => {

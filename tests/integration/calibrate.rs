@@ -16,13 +16,23 @@ const TRUE_ETA: f64 = 0.0037;
 
 /// The 0.2 g up-sweep at `freqs` (Hz), each run's peaks the model's with 0.1 % spreads.
 fn model_sweep(freqs: &[f64]) -> (BeamGroups, f64, Vec<FrfRow>) {
+    model_sweep_at("0.2g", 0.2, TRUE_ETA, freqs)
+}
+
+/// The up-sweep of level `name` (base RMS `rms_g`) with damping `eta_d` at `freqs`.
+fn model_sweep_at(
+    name: &str,
+    rms_g: f64,
+    eta_d: f64,
+    freqs: &[f64],
+) -> (BeamGroups, f64, Vec<FrfRow>) {
     let g = BeamGroups::reference();
     let model = ExactModel::new(g, 4, QuadratureOrder::for_modes(4));
-    let a_z = g.a_z_from_rms_g(0.2);
+    let a_z = g.a_z_from_rms_g(rms_g);
     let (w0, w1) = (g.omega_from_hz(8.4), g.omega_from_hz(10.4));
     let exc = Excitation {
         a_z,
-        eta_d: TRUE_ETA,
+        eta_d,
         omega: w0,
     };
     let mut s = ContinuationSettings::frequency_sweep(w0, w1);
@@ -36,9 +46,9 @@ fn model_sweep(freqs: &[f64]) -> (BeamGroups, f64, Vec<FrfRow>) {
             // the up-sweep's branch: the first stable orbit met from below
             let o = orbits.iter().find(|o| o.stable()).expect("a stable orbit");
             FrfRow {
-                level: "0.2g".into(),
-                base_rms_g: 0.2,
-                run: format!("0.2g/f{:05.0}mHz_up", f * 1e3),
+                level: name.into(),
+                base_rms_g: rms_g,
+                run: format!("{name}/f{:05.0}mHz_up", f * 1e3),
                 footage: String::new(),
                 f_hz: f,
                 f_measured_hz: Some(f),
@@ -191,4 +201,70 @@ fn a_youngs_modulus_three_percent_off_is_fitted_with_the_damping() {
     assert!((fit.f1_hz - true_f1).abs() < 3.0 * fit.f1_sigma_hz + 1e-4 * true_f1);
     assert!(cal.eta_d_sigma >= fit.eta_d_sigma_at_fixed_f1);
     assert!(fit.warnings.is_empty(), "{:?}", fit.warnings);
+}
+
+#[test]
+fn levels_whose_damping_differs_are_told_apart() {
+    use beamscope::calibrate::levels::{across_levels, LevelRows};
+    // 0.5 g with 20 % more dissipation than 0.2 g, as air drag gives a beam shaken in air
+    let (g, a_z, low) = model_sweep(&[8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0]);
+    let high_eta = 1.2 * TRUE_ETA;
+    let (_, _, high) = model_sweep_at("0.5g", 0.5, high_eta, &[8.6, 9.0, 9.2, 9.35, 9.6, 10.0]);
+    let settings = CalibrationSettings {
+        objective: Objective::Curve,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        ..Default::default()
+    };
+    let (at_low, _) = calibrate(g, a_z, &low, &settings, |_| {}).unwrap();
+    let levels = [
+        LevelRows {
+            name: "0.2g",
+            base_rms_g: 0.2,
+            rows: low,
+        },
+        LevelRows {
+            name: "0.5g",
+            base_rms_g: 0.5,
+            rows: high,
+        },
+    ];
+    let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), true, |_| {});
+    eprintln!("{}", a.verdict);
+    let eta = |name: &str| a.fits.iter().find(|f| f.level == name).unwrap().eta_d;
+    assert!(
+        (eta("0.2g") / TRUE_ETA - 1.0).abs() < 0.005,
+        "{}",
+        eta("0.2g")
+    );
+    assert!(
+        (eta("0.5g") / high_eta - 1.0).abs() < 0.02,
+        "{}",
+        eta("0.5g")
+    );
+    assert!(!a.agree && a.largest_difference_sigma > 3.0, "{a:?}");
+    assert!(a.verdict.contains("disagree") && a.verdict.contains("air drag"));
+    // the joint η_d is a compromise between the two
+    let j = a.joint.as_ref().unwrap();
+    assert!(j.eta_d > eta("0.2g") && j.eta_d < eta("0.5g"), "{j:?}");
+    assert_eq!(j.runs, 13);
+    // the same η_d at both levels agrees
+    let (_, _, same) = model_sweep_at("0.5g", 0.5, TRUE_ETA, &[8.6, 9.0, 9.2, 9.35, 9.6, 10.0]);
+    let levels = [
+        LevelRows {
+            name: "0.2g",
+            base_rms_g: 0.2,
+            rows: levels[0].rows.clone(),
+        },
+        LevelRows {
+            name: "0.5g",
+            base_rms_g: 0.5,
+            rows: same,
+        },
+    ];
+    let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), false, |_| {});
+    assert!(a.agree, "{}", a.verdict);
+    assert!(a.joint.is_none());
 }

@@ -309,6 +309,9 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         modes: 6,
         model_tolerance: 0.005,
         time_scale: beamscope::cli::calibrate::TimeScaleChoice::Auto,
+        // `each`, not `joint`: the orbit drawn at the 0.2 g peak run, next to the fold, is
+        // checked against the measured one and moves with η_d
+        across_levels: beamscope::cli::calibrate::AcrossLevelsChoice::Each,
     };
     calibrate_manifest(manifest, out, &ca, batch.rows.clone()).unwrap();
     let written: serde_json::Value =
@@ -333,6 +336,18 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         "peak: eta_d {eta}"
     );
     assert!(written["eta_d_sigma"].as_f64().unwrap() > 0.0);
+    // rendered in vacuo: every level's own η_d agrees with the other and holds the truth
+    // within its σ (`peak` at 0.5 g is flat, and says so)
+    let across = &written["across_levels"];
+    assert_eq!(across["agree"], true, "{across}");
+    for f in across["fits"].as_array().unwrap() {
+        let (e, sigma) = (
+            f["eta_d"].as_f64().unwrap(),
+            f["eta_d_sigma"].as_f64().unwrap(),
+        );
+        assert!((e - TRUE_ETA).abs() < 3.0 * sigma + 0.03 * TRUE_ETA, "{f}");
+    }
+    assert!(across["joint"].is_null());
     let v05 = written["validation"]
         .as_array()
         .unwrap()
@@ -345,6 +360,11 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
     );
     let report = build_report(manifest, out, &[], &ReportOptions::default(), |_| {}).unwrap();
     report_checks::check_report(out, manifest, &report);
+    let html = std::fs::read_to_string(&report.html).unwrap();
+    assert!(
+        html.contains("Each level fitted on its own") && html.contains("agree within"),
+        "the levels side by side are not on the report"
+    );
     assert_eq!(report.overlays.len(), 4);
     for v in &report.overlays {
         // <level>_<stem>.overlay.mp4: every recorded frame, in order
