@@ -36,6 +36,9 @@ pub struct LevelFit {
     pub runs: usize,
     pub warnings: Vec<String>,
     pub error: Option<String>,
+    /// The level's objective over η_d.
+    #[serde(default)]
+    pub profile: Vec<ObjectivePoint>,
 }
 
 /// η_d fitted to every level's runs at once.
@@ -108,6 +111,7 @@ pub fn across_levels(
                     runs: c.tables.len(),
                     warnings: c.warnings.clone(),
                     error: None,
+                    profile: c.profile.clone(),
                 };
                 calibrations.push((i, c));
                 fit
@@ -122,6 +126,7 @@ pub fn across_levels(
                 runs: 0,
                 warnings: Vec::new(),
                 error: Some(format!("{e:#}")),
+                profile: Vec::new(),
             },
         });
     }

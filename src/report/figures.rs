@@ -8,6 +8,9 @@
 //!   circles beside the model's shape at the same base phase (Figs. 3 and 9);
 //! - [`exact_vs_third_order`] and [`convergence_in_modes`] from the bundled model output
 //!   (Figs. 11 and 12), embedded in the binary ([`crate::bundled`]);
+//! - [`calibration_profile`]: the calibration's objective against η_d (each level's and
+//!   the joint one where fitted) and against f₁ where fitted, with the chosen values and
+//!   their intervals;
 //! - [`bench_extract`] and [`bench_solver`] from `bench/*.json`, for the developers'
 //!   `beamscope bench-charts` (not in a user's report).
 
@@ -482,6 +485,139 @@ pub fn convergence_in_modes() -> anyhow::Result<Figure> {
     })
 }
 
+/// A profile drawn as Δχ² over the interval's criterion, so it crosses 1 at ±σ: its points
+/// within 6σ of the chosen x (and below 40), the chosen x and its interval.
+fn profile_series(
+    name: &str,
+    colour: RGBColor,
+    points: impl Iterator<Item = (f64, f64)>,
+    criterion: f64,
+    chosen: (f64, f64),
+) -> Vec<Series> {
+    let pts: Vec<(f64, f64)> = points
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
+    let lowest = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let (x, sigma) = chosen;
+    let window = if sigma.is_finite() && sigma > 0.0 {
+        6.0 * sigma
+    } else {
+        f64::INFINITY
+    };
+    let curve: Vec<(f64, f64)> = pts
+        .iter()
+        .filter(|p| (p.0 - x).abs() <= window)
+        .map(|p| (p.0, (p.1 - lowest) / criterion))
+        .filter(|p| p.1 <= 40.0)
+        .collect();
+    let mut out = vec![Series::new(name, Mark::Line, colour).with_points(curve)];
+    let mut at =
+        Series::new(format!("{name}: chosen"), Mark::Circle, colour).with_points(vec![(x, 0.0)]);
+    at.legend = false;
+    at.size = 5;
+    out.push(at);
+    if sigma.is_finite() {
+        let mut bar = Series::new(format!("{name}: ±σ"), Mark::ErrorBar, colour)
+            .with_points(vec![(x - sigma, 1.0), (x + sigma, 1.0)]);
+        bar.legend = false;
+        out.push(bar);
+    }
+    out
+}
+
+/// The calibration's objective against η_d (the fitted level's, each level's on its own
+/// and the joint one where fitted) and against f₁ where it was fitted. Each curve is Δχ²
+/// over its interval's criterion (the reduced χ² where above 1), so each crosses 1 at ±σ.
+pub fn calibration_profile(
+    c: &crate::calibrate::document::CalibrationFile,
+) -> anyhow::Result<Figure> {
+    let criterion = |reduced: Option<f64>| reduced.unwrap_or(1.0).max(1.0);
+    let cal = &c.calibration;
+    let mut series = Vec::new();
+    let main_sigma = c
+        .time_scale_fit
+        .as_ref()
+        .map_or(cal.eta_d_sigma, |f| f.eta_d_sigma_at_fixed_f1);
+    series.extend(profile_series(
+        &format!("{} (the fit)", c.level),
+        BLUE,
+        cal.profile.iter().map(|p| (p.eta_d, p.value)),
+        criterion(cal.reduced_chi2),
+        (cal.eta_d, main_sigma),
+    ));
+    if let Some(a) = &c.across_levels {
+        for (i, f) in a.fits.iter().filter(|f| f.level != c.level).enumerate() {
+            series.extend(profile_series(
+                &f.level,
+                palette(i + 1),
+                f.profile.iter().map(|p| (p.eta_d, p.value)),
+                criterion(f.reduced_chi2),
+                (f.eta_d, f.eta_d_sigma),
+            ));
+        }
+        if let Some(j) = &a.joint {
+            series.extend(profile_series(
+                "every level at once",
+                GREY,
+                j.profile.iter().map(|p| (p.eta_d, p.value)),
+                criterion(Some(j.reduced_chi2)),
+                (j.eta_d, j.eta_d_sigma),
+            ));
+        }
+    }
+    if series.iter().all(|s| s.polylines.is_empty()) {
+        bail!("the calibration has no profile");
+    }
+    let mut panels = vec![Panel {
+        title: "objective against the damping (at the time scale used)".into(),
+        x_label: "η_d".into(),
+        y_label: "Δχ² / criterion (1 at ±σ)".into(),
+        series,
+        y_range: Some((0.0, 12.0)),
+        ..Default::default()
+    }];
+    if let Some(f) = &c.time_scale_fit {
+        let best = f
+            .profile
+            .iter()
+            .map(|p| p.objective)
+            .fold(f64::INFINITY, f64::min);
+        let dof = (2 * cal.tables.len()).saturating_sub(2).max(1) as f64;
+        panels.push(Panel {
+            title: format!(
+                "f₁ fitted with η_d at level {} (each point a calibration)",
+                f.level
+            ),
+            x_label: "first natural frequency f₁ (Hz)".into(),
+            y_label: "Δχ² / criterion (1 at ±σ)".into(),
+            series: profile_series(
+                "profile over E",
+                RED,
+                f.profile.iter().map(|p| (p.f1_hz, p.objective)),
+                (best / dof).max(1.0),
+                (f.f1_hz, f.f1_sigma_hz),
+            ),
+            y_range: Some((0.0, 12.0)),
+            ..Default::default()
+        });
+    }
+    Ok(Figure {
+        name: "calibration_profile".into(),
+        caption: format!(
+            "The calibration's profile: η_d = {} at level {}{}",
+            crate::calibrate::levels::with_sigma(c.eta_d, c.eta_d_sigma),
+            c.level,
+            c.time_scale_fit.as_ref().map_or(String::new(), |f| format!(
+                ", f₁ = {}",
+                crate::calibrate::levels::with_sigma(f.f1_hz, f.f1_sigma_hz)
+            ))
+        ),
+        columns: panels.len(),
+        size: (600 * panels.len() as u32 + 200, 560),
+        panels,
+    })
+}
+
 /// Extraction speed against accuracy from `bench/extract.json`: one point per method and
 /// setting, as ms per frame against the centreline and the tip-rotation error.
 pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
@@ -793,4 +929,43 @@ pub fn file_safe(s: &str) -> String {
 /// Reads one level's model response (if calibration wrote it).
 pub fn model_curve(out: &Path, level: &str) -> Option<ResponseCurve> {
     ResponseCurve::read(&crate::results::ResultsDir::new(out).model_response_csv(level)).ok()
+}
+
+#[cfg(test)]
+mod profile_tests {
+    use super::*;
+
+    #[test]
+    fn a_profile_is_drawn_so_that_it_crosses_one_at_its_sigma() {
+        // χ² = 7 + criterion·((η − η₀)/σ)²: drawn, it is 1 at η₀ ± σ and 0 at η₀
+        let (eta0, sigma, criterion) = (0.0037, 0.00004, 2.5);
+        let pts = (0..=200).map(|i| {
+            let eta = eta0 + (i as f64 - 100.0) * sigma / 20.0;
+            (eta, 7.0 + criterion * ((eta - eta0) / sigma).powi(2))
+        });
+        let s = profile_series("t", BLUE, pts, criterion, (eta0, sigma));
+        let curve = &s[0].polylines[0];
+        let at = |x: f64| {
+            curve
+                .iter()
+                .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
+                .unwrap()
+                .1
+        };
+        assert!(at(eta0).abs() < 1e-9);
+        assert!(
+            (at(eta0 + sigma) - 1.0).abs() < 1e-6,
+            "{}",
+            at(eta0 + sigma)
+        );
+        assert!((at(eta0 - sigma) - 1.0).abs() < 1e-6);
+        // within 6σ only
+        assert!(curve
+            .iter()
+            .all(|p| (p.0 - eta0).abs() <= 6.0 * sigma + 1e-12));
+        assert_eq!(
+            s[2].polylines[0],
+            vec![(eta0 - sigma, 1.0), (eta0 + sigma, 1.0)]
+        );
+    }
 }

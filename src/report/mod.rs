@@ -318,6 +318,13 @@ pub fn build_report(
             }
         }
     }
+    if let Some(c) = &calibration {
+        draw(
+            figures::calibration_profile(c),
+            "calibration profile",
+            &mut problems,
+        );
+    }
     progress("figures from the bundled model output");
     draw(figures::exact_vs_third_order(), "Fig. 11", &mut problems);
     draw(figures::convergence_in_modes(), "Fig. 12", &mut problems);

@@ -365,6 +365,13 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         html.contains("Each level fitted on its own") && html.contains("agree within"),
         "the levels side by side are not on the report"
     );
+    assert!(
+        report
+            .figures
+            .iter()
+            .any(|f| f.name == "calibration_profile" && f.png.exists()),
+        "no profile figure"
+    );
     assert_eq!(report.overlays.len(), 4);
     for v in &report.overlays {
         // <level>_<stem>.overlay.mp4: every recorded frame, in order
