@@ -217,7 +217,8 @@ pub fn calibrate_with_time_scale(
                 eta_max: settings.eta_max.min(prior * 1.6),
                 ..settings.clone()
             };
-            calibrate(g, g.a_z_from_rms_g(rms_g), rows, &s, |_| {})
+            let a_z = g.a_z_from_rms_g(rms_g);
+            calibrate(g, a_z, rows, &s, |_| {})
                 .ok()
                 .map(|(c, r)| (c, r, g))
         });
@@ -232,6 +233,21 @@ pub fn calibrate_with_time_scale(
         let v = e.objective();
         evaluations.push(e);
         v
+    };
+    // The manifest's own E is evidence too: the search starts from whichever of it and the
+    // estimate fits better. With sparse runs (6 over 8.5–10.5 Hz) the parabola put the
+    // peak 0.5 % high, and a search around it alone took 18 calibrations to find its way
+    // back; a bracket holding both, with E 3 % off, put every first point where nothing fits.
+    let centre = if centre.abs() > 2.0 * TOLERANCE {
+        let at_estimate = evaluate(centre, &mut evaluations);
+        let at_manifest = evaluate(0.0, &mut evaluations);
+        if at_manifest < at_estimate {
+            0.0
+        } else {
+            centre
+        }
+    } else {
+        centre
     };
     let mut lo = centre - HALF_WIDTH;
     let mut hi = centre + HALF_WIDTH;
@@ -368,6 +384,7 @@ fn summarise(
     let dof = (2 * n_runs).saturating_sub(2).max(1) as f64;
     let inflate = (c_best / dof).max(1.0);
     let (mut sigma_x, mut slope_eta, mut slope_f1) = (f64::NAN, f64::NAN, f64::NAN);
+    let mut step_at = None;
     if let Some(Curvature {
         below,
         centre,
@@ -381,6 +398,22 @@ fn summarise(
             2.0 * (c1 - c0) / (x1 - x0).powi(2)
         };
         let curvature = match (below, above) {
+            // Where one side rises 25 times as steeply as the other, the profile has a step
+            // there (a run's branch assignment changes as f₁ moves past a fold), and a
+            // parabola through it gave σ(f₁) = 2·10⁻⁵ Hz for an error of 0.0025 Hz: the
+            // softer side is the profile's.
+            (Some(b), Some(a))
+                if one_sided(a).max(one_sided(b))
+                    > 25.0 * one_sided(a).min(one_sided(b)).max(0.0) =>
+            {
+                let (soft, steep) = if one_sided(a) < one_sided(b) {
+                    (a, b)
+                } else {
+                    (b, a)
+                };
+                step_at = Some((evaluations[steep].f1_hz, evaluations[steep].ln_factor));
+                Some(one_sided(soft))
+            }
             (Some(b), Some(a)) => parabola([point(b), point(centre), point(a)]).map(|p| p.1),
             (Some(s), None) | (None, Some(s)) => Some(one_sided(s)),
             (None, None) => None,
@@ -395,9 +428,20 @@ fn summarise(
         slope_f1 = (evaluations[a].f1_hz - evaluations[b].f1_hz) / dx;
     }
     let mut warnings = Vec::new();
+    if let Some((f, x)) = step_at {
+        // the truth may lie past the step (on the rendered `ci.toml` it did): the interval
+        // reaches at least to it
+        let reach = (x - evaluations[best].ln_factor).abs();
+        if sigma_x.is_nan() || sigma_x < reach {
+            sigma_x = reach;
+        }
+        warnings.push(format!(
+            "the profile in f1 has a step towards {f:.4} Hz (a run near a fold changes branch there): f1's interval reaches at least to it, and the best f1 may lie past it"
+        ));
+    }
     // A failed calibration nearer the best point than any that succeeded on its side is a
     // cliff (a run's branch ends at a fold there): the truth may lie anywhere up to it.
-    let x_best = evaluations[curvature_at.as_ref().map_or(best, |c| c.centre)].ln_factor;
+    let x_best = evaluations[best].ln_factor;
     let nearest_failure = cliff(&evaluations, x_best).map_or(f64::INFINITY, |x| (x - x_best).abs());
     if nearest_failure.is_finite() && (sigma_x.is_nan() || sigma_x < nearest_failure) {
         sigma_x = nearest_failure;
