@@ -3,9 +3,9 @@
 # speed on rendered 1024x1024 8-bit MRAW footage read from the page cache.
 # Writes bench/solver.json, bench/render.json, bench/extract.json, bench/storage.json,
 # bench/video.json, bench/setup.json, bench/memory.json,
-# bench/calibrate.json and bench/boundaries.json, and draws
-# bench/bench_extract.png and bench/bench_solver.png from them.
-# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|axis|memory|calibrate|boundaries
+# bench/calibrate.json, bench/calibration.json and bench/boundaries.json, and draws
+# bench/bench_extract.png, bench_solver.png, bench_axis.png and bench_calibration.png.
+# BEAMSCOPE_BENCH_QUICK=1 for a short run; BEAMSCOPE_BENCH_ONLY=solver|render|extract|storage|video|setup|axis|memory|calibrate|calibration|boundaries
 # for one section.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -128,6 +128,10 @@ fi
 if want memory; then
 echo "== memory against recording length, 256² and 1024² (bench/memory.json)"
 scripts/bench/memory.sh "$work"
+fi
+if want calibration; then
+echo "== the calibration's speed against accuracy: runs per level, cycles a run (bench/calibration.json)"
+scripts/bench/calibration.sh "$work"
 fi
 if want axis; then
 echo "== the rest axis from the beam: rolled, askew and off-centre clamps (bench/axis.json)"

@@ -73,7 +73,8 @@ pub struct BenchChartsArgs {
 }
 
 /// Draws the speed-against-accuracy charts of the benchmark results beside them, as PNG,
-/// SVG and the plotted numbers: `bench_extract.*`, `bench_solver.*` and `bench_axis.*`.
+/// SVG and the plotted numbers: `bench_extract.*`, `bench_solver.*`, `bench_axis.*` and
+/// `bench_calibration.*`.
 pub fn bench_charts(a: BenchChartsArgs) -> anyhow::Result<ExitCode> {
     use crate::report::{figures, plot::write_figure};
     let mut failed = false;
@@ -84,6 +85,7 @@ pub fn bench_charts(a: BenchChartsArgs) -> anyhow::Result<ExitCode> {
         ),
         ("solver.json", figures::bench_solver),
         ("axis.json", figures::bench_axis),
+        ("calibration.json", figures::bench_calibration),
     ] {
         let path = a.bench.join(json);
         match draw(&path).and_then(|fig| write_figure(&fig, &a.bench)) {

@@ -618,6 +618,105 @@ pub fn calibration_profile(
     })
 }
 
+/// The calibration's speed against accuracy from `bench/calibration.json`: η_d's error
+/// (with its σ) against the runs per level and against the cycles recorded, and the time
+/// each calibration took.
+pub fn bench_calibration(path: &Path) -> anyhow::Result<Figure> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", path.display()))?;
+    let Some(variants) = v["variants"].as_array() else {
+        bail!("{}: no variants", path.display());
+    };
+    let full_runs = variants
+        .iter()
+        .filter_map(|x| x["runs"].as_f64())
+        .fold(0.0, f64::max);
+    let full_cycles = variants
+        .iter()
+        .filter_map(|x| x["cycles"].as_f64())
+        .fold(0.0, f64::max);
+    // the runs series at the longest recording, the cycles series at 8 runs
+    let along = |x: &str, fixed: &str, at: f64| -> Vec<&serde_json::Value> {
+        let mut pts: Vec<&serde_json::Value> = variants
+            .iter()
+            .filter(|e| e[fixed].as_f64() == Some(at) && e["eta_d_error"].is_number())
+            .collect();
+        pts.sort_by(|a, b| {
+            let key = |e: &serde_json::Value| e[x].as_f64().unwrap_or(f64::NAN);
+            key(a).total_cmp(&key(b))
+        });
+        pts
+    };
+    let error_panel = |x: &str, fixed: &str, at: f64, label: &str, title: String| {
+        let pts = along(x, fixed, at);
+        let xy = |e: &serde_json::Value| {
+            (
+                e[x].as_f64().unwrap_or(f64::NAN),
+                100.0 * e["eta_d_error"].as_f64().unwrap_or(f64::NAN),
+            )
+        };
+        let mut errors = Series::new("η_d error", Mark::Circle, BLUE)
+            .with_points(pts.iter().map(|e| xy(e)).collect());
+        errors.size = 5;
+        let mut bars = Series::new("±σ", Mark::ErrorBar, BLUE);
+        for e in &pts {
+            let (px, py) = xy(e);
+            let sigma = 100.0 * e["eta_d_sigma"].as_f64().unwrap_or(0.0) / 0.0037;
+            bars.polylines
+                .push(vec![(px, py - sigma), (px, py + sigma)]);
+        }
+        let fixed_f1: Vec<(f64, f64)> = pts
+            .iter()
+            .filter(|e| e["f1_fitted"] == true)
+            .filter_map(|e| Some((e[x].as_f64()?, 100.0 * e["f1_error"].as_f64()?)))
+            .collect();
+        let f1 = Series::new("f₁ error (fitted)", Mark::Circle, RED).with_points(fixed_f1);
+        let target = Series::new("η_d target ±2 %", Mark::Dashed, GREY).with_points(
+            pts.iter()
+                .map(|e| (e[x].as_f64().unwrap_or(0.0), 2.0))
+                .collect(),
+        );
+        Panel {
+            title,
+            x_label: label.into(),
+            y_label: "error (%)".into(),
+            series: vec![errors, bars, f1, target],
+            ..Default::default()
+        }
+    };
+    let mut time = Vec::new();
+    for (x, fixed, at, name, colour) in [
+        ("runs", "cycles", full_cycles, "against runs", BLUE),
+        ("cycles", "runs", 8.0, "against cycles", ORANGE),
+    ] {
+        let pts: Vec<(f64, f64)> = along(x, fixed, at)
+            .iter()
+            .filter_map(|e| Some((e[x].as_f64()?, e["calibration_seconds"].as_f64()?)))
+            .collect();
+        time.push(Series::new(name, Mark::Circle, colour).with_points(pts));
+    }
+    Ok(Figure {
+        name: "bench_calibration".into(),
+        caption: "Calibration: η_d and f₁ errors against runs per level and cycles recorded, and the time (0.2 g, rendered, η_d = 0.0037)".into(),
+        columns: 3,
+        size: (1800, 560),
+        panels: vec![
+            error_panel("runs", "cycles", full_cycles, "runs per level", format!("{full_cycles} cycles a run")),
+            error_panel("cycles", "runs", 8.0, "cycles recorded a run", "8 runs".into()),
+            Panel {
+                title: format!("calibration time (up to {full_runs} runs)"),
+                x_label: "runs per level, or cycles a run".into(),
+                y_label: "seconds".into(),
+                series: time,
+                legend_lower_right: true,
+                ..Default::default()
+            },
+        ],
+    })
+}
+
 /// Extraction speed against accuracy from `bench/extract.json`: one point per method and
 /// setting, as ms per frame against the centreline and the tip-rotation error.
 pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
