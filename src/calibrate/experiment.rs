@@ -7,10 +7,10 @@
 use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
 use super::document::{CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry};
 use super::levels::{across_levels, LevelRows};
-use super::time_scale::calibrate_with_time_scale;
+use super::time_scale::{calibrate_with_time_scale, TimeScaleFit};
 use super::{
-    calibrate, model_at_runs, model_response, orbit_for_run, validate_at, CalibrationSettings,
-    LevelModel, ModelResponse, ModelSpec, Objective, Validation,
+    calibrate, model_at_runs, model_response, orbit_for_run, validate_at, Calibration,
+    CalibrationSettings, LevelModel, ModelResponse, ModelSpec, Objective, Validation,
 };
 use crate::experiment::frf::{write_frf_csv, FrfRow};
 use crate::experiment::manifest::{Level, Manifest};
@@ -307,23 +307,27 @@ fn time_scale_level<'a>(
         .or(Some(level))
 }
 
-/// Calibrates at one level and validates at every level; writes every result file and
-/// returns `calibration.json`'s content. `progress` hears what is being solved.
-pub fn calibrate_experiment(
+/// What [`fit_damping`] found.
+struct Fitted {
+    model: ModelSpec,
+    choice: Option<ModelChoiceReport>,
+    settings: CalibrationSettings,
+    cal: Calibration,
+    groups: BeamGroups,
+    time_scale_fit: Option<TimeScaleFit>,
+}
+
+/// η_d at `level`: f₁ with it first where the request fits it, then the model (named, or
+/// chosen at that f₁), then η_d again where the model or the level differs from the fit's.
+fn fit_damping(
     manifest: &Manifest,
-    results: &ResultsDir,
     req: &CalibrationRequest,
-    mut rows: Vec<FrfRow>,
-    mut progress: impl FnMut(&str),
-) -> anyhow::Result<CalibrationFile> {
-    let _held = results.lock()?;
+    level: &Level,
+    rows: &[FrfRow],
+    level_rows: &[FrfRow],
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<Fitted> {
     let manifest_groups = manifest.groups();
-    let level = fit_level(manifest, req.level.as_deref())?;
-    let level_rows: Vec<FrfRow> = rows
-        .iter()
-        .filter(|r| r.level == level.name)
-        .cloned()
-        .collect();
     // f₁ first, where it is fitted: the model choice compares models at the measured
     // frequencies, and with the manifest's E 3 % off it chose N = 3 where N = 4 was needed.
     // The fit's model is the one named, or the exact N = 4 where `auto` chooses after.
@@ -345,7 +349,7 @@ pub fn calibrate_experiment(
         },
         ..Default::default()
     };
-    let fitted = match time_scale_level(manifest, req, level, &rows, &provisional) {
+    let fitted = match time_scale_level(manifest, req, level, rows, &provisional) {
         None => None,
         Some(at) => {
             let at_rows: Vec<FrfRow> = rows
@@ -366,7 +370,7 @@ pub fn calibrate_experiment(
         }
     };
     let groups = fitted.as_ref().map_or(manifest_groups, |f| f.1);
-    let (model, choice) = model_for(manifest, groups, level, req, &rows, &mut progress)?;
+    let (model, choice) = model_for(manifest, groups, level, req, rows, progress)?;
     let settings = CalibrationSettings {
         model,
         ..provisional.clone()
@@ -377,7 +381,7 @@ pub fn calibrate_experiment(
         }
         fitted => {
             let a_z = groups.a_z_from_rms_g(level.base_rms_g);
-            let (mut cal, _) = calibrate(groups, a_z, &level_rows, &settings, |m| progress(m))
+            let (mut cal, _) = calibrate(groups, a_z, level_rows, &settings, |m| progress(m))
                 .with_context(|| format!("calibrating at level {}", level.name))?;
             let fit = fitted.map(|f| f.2);
             if let Some(fit) = fit.as_ref().filter(|f| f.level == level.name) {
@@ -390,6 +394,40 @@ pub fn calibrate_experiment(
             (cal, fit)
         }
     };
+    Ok(Fitted {
+        model,
+        choice,
+        settings,
+        cal,
+        groups,
+        time_scale_fit,
+    })
+}
+
+/// Calibrates at one level and validates at every level; writes every result file and
+/// returns `calibration.json`'s content. `progress` hears what is being solved.
+pub fn calibrate_experiment(
+    manifest: &Manifest,
+    results: &ResultsDir,
+    req: &CalibrationRequest,
+    mut rows: Vec<FrfRow>,
+    mut progress: impl FnMut(&str),
+) -> anyhow::Result<CalibrationFile> {
+    let _held = results.lock()?;
+    let level = fit_level(manifest, req.level.as_deref())?;
+    let level_rows: Vec<FrfRow> = rows
+        .iter()
+        .filter(|r| r.level == level.name)
+        .cloned()
+        .collect();
+    let Fitted {
+        model,
+        choice,
+        settings,
+        cal,
+        groups,
+        time_scale_fit,
+    } = fit_damping(manifest, req, level, &rows, &level_rows, &mut progress)?;
     let time_scale_from = match &time_scale_fit {
         Some(fit) => format!(
             "fitted with eta_d at level {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",

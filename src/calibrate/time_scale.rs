@@ -194,15 +194,50 @@ pub fn calibrate_with_time_scale(
         .map_or(measured.points[measured.peak].f_hz, |p| p.f_hz);
     let centre = 2.0 * (measured_peak_hz(&measured) / model_peak_hz).ln();
 
-    let mut evaluations: Vec<Evaluation> = Vec::new();
-    let mut prior = first.eta;
-    let mut evaluate = |ln_factor: f64, evaluations: &mut Vec<Evaluation>| -> f64 {
-        let at = with_youngs_factor(groups, ln_factor.exp()).ok();
-        let f1_hz = at.map_or(f64::NAN, |g| first_frequency_hz(g, &settings));
-        progress(&format!(
+    let mut profile = Profile {
+        groups,
+        rms_g,
+        rows,
+        settings: &settings,
+        prior: first.eta,
+        evaluations: Vec::new(),
+        progress,
+    };
+    let best_x = search(&mut profile, centre);
+    let (best, curvature_at) = refine(&mut profile, best_x);
+    summarise(
+        level_name,
+        profile.evaluations,
+        curvature_at,
+        best,
+        f1_manifest_hz,
+        started.elapsed().as_secs_f64(),
+    )
+}
+
+/// The calibrations of the fit so far, and what runs another.
+struct Profile<'a, P: FnMut(&str)> {
+    groups: BeamGroups,
+    rms_g: f64,
+    rows: &'a [FrfRow],
+    settings: &'a CalibrationSettings,
+    /// Where the next calibration starts: the last one's peak estimate.
+    prior: f64,
+    evaluations: Vec<Evaluation>,
+    progress: P,
+}
+
+impl<P: FnMut(&str)> Profile<'_, P> {
+    /// The calibration at E × exp(`ln_factor`), kept; its objective (∞ where it failed).
+    fn evaluate(&mut self, ln_factor: f64) -> f64 {
+        let settings = self.settings;
+        let at = with_youngs_factor(self.groups, ln_factor.exp()).ok();
+        let f1_hz = at.map_or(f64::NAN, |g| first_frequency_hz(g, settings));
+        (self.progress)(&format!(
             "natural frequency: eta_d at f1 = {f1_hz:.4} Hz (calibration {})",
-            evaluations.len() + 1
+            self.evaluations.len() + 1
         ));
+        let prior = self.prior;
         let fit = at.and_then(|g| {
             // Each calibration starts where the last one's peak estimate ended, so its first
             // response usually suffices (a 1 % tolerance on the peak), and its bracket is
@@ -217,13 +252,12 @@ pub fn calibrate_with_time_scale(
                 eta_max: settings.eta_max.min(prior * 1.6),
                 ..settings.clone()
             };
-            let a_z = g.a_z_from_rms_g(rms_g);
-            calibrate(g, a_z, rows, &s, |_| {})
+            calibrate(g, g.a_z_from_rms_g(self.rms_g), self.rows, &s, |_| {})
                 .ok()
                 .map(|(c, r)| (c, r, g))
         });
         if let Some((c, _, _)) = &fit {
-            prior = c.eta_first_estimate;
+            self.prior = c.eta_first_estimate;
         }
         let e = Evaluation {
             ln_factor,
@@ -231,30 +265,35 @@ pub fn calibrate_with_time_scale(
             fit,
         };
         let v = e.objective();
-        evaluations.push(e);
+        self.evaluations.push(e);
         v
-    };
+    }
+}
+
+/// Brent's search over ln E from `estimate`; returns the best ln E found.
+fn search<P: FnMut(&str)>(profile: &mut Profile<P>, estimate: f64) -> f64 {
     // The manifest's own E is evidence too: the search starts from whichever of it and the
     // estimate fits better. With sparse runs (6 over 8.5–10.5 Hz) the parabola put the
     // peak 0.5 % high, and a search around it alone took 18 calibrations to find its way
     // back; a bracket holding both, with E 3 % off, put every first point where nothing fits.
-    let centre = if centre.abs() > 2.0 * TOLERANCE {
-        let at_estimate = evaluate(centre, &mut evaluations);
-        let at_manifest = evaluate(0.0, &mut evaluations);
+    let centre = if estimate.abs() > 2.0 * TOLERANCE {
+        let at_estimate = profile.evaluate(estimate);
+        let at_manifest = profile.evaluate(0.0);
         if at_manifest < at_estimate {
             0.0
         } else {
-            centre
+            estimate
         }
     } else {
-        centre
+        estimate
     };
     let mut lo = centre - HALF_WIDTH;
     let mut hi = centre + HALF_WIDTH;
     let mut best_x = centre;
     for _ in 0..4 {
-        let m = brent_min(|x| evaluate(x, &mut evaluations), lo, hi, TOLERANCE, 12);
-        best_x = lowest(&evaluations).map_or(m.x, |i| evaluations[i].ln_factor);
+        let m = brent_min(|x| profile.evaluate(x), lo, hi, TOLERANCE, 12);
+        let e = &profile.evaluations;
+        best_x = lowest(e).map_or(m.x, |i| e[i].ln_factor);
         // at an edge: move the bracket there and search again
         if m.x - lo < 2.0 * TOLERANCE && m.value.is_finite() {
             (lo, hi) = (m.x - 2.0 * HALF_WIDTH, m.x + 1e-3);
@@ -264,13 +303,19 @@ pub fn calibrate_with_time_scale(
             break;
         }
     }
+    best_x
+}
+
+/// The fit's end: the vertex of the parabola through the best point and its nearest
+/// neighbours either side (evaluated, and kept where it is better), and the points the
+/// profile's curvature is taken from. η_d follows f₁ closely (a correlation near −0.9):
+/// Brent's tolerance in ln E alone moved η_d by about 0.5 %.
+fn refine<P: FnMut(&str)>(profile: &mut Profile<P>, best_x: f64) -> (usize, Option<Curvature>) {
+    let evaluations = &profile.evaluations;
     let brent_best = evaluations
         .iter()
         .position(|e| e.ln_factor == best_x)
         .expect("Brent's best point was evaluated");
-    // η_d follows f₁ closely (a correlation near −0.9): Brent's tolerance in ln E moves η_d
-    // by about 0.5 %, so the fit ends at the vertex of the parabola through the best point
-    // and its nearest neighbours either side, whose curvature is the profile's.
     let neighbour = |side: f64| {
         evaluations
             .iter()
@@ -304,21 +349,14 @@ pub fn calibrate_with_time_scale(
         if let Some((vertex, curvature)) = parabola([point(l), point(centre), point(r)]) {
             let inside = vertex > point(l).0 && vertex < point(r).0;
             if curvature > 0.0 && inside && (vertex - best_x).abs() > 1e-7 {
-                evaluate(vertex, &mut evaluations);
-                if evaluations[evaluations.len() - 1].objective() < evaluations[best].objective() {
-                    best = evaluations.len() - 1;
+                let at_vertex = profile.evaluate(vertex);
+                if at_vertex < profile.evaluations[best].objective() {
+                    best = profile.evaluations.len() - 1;
                 }
             }
         }
     }
-    summarise(
-        level_name,
-        evaluations,
-        curvature_at,
-        best,
-        f1_manifest_hz,
-        started.elapsed().as_secs_f64(),
-    )
+    (best, curvature_at)
 }
 
 /// The calibration with the lowest objective that did not fail.
