@@ -434,8 +434,9 @@ impl Measured {
             .collect();
         if points.len() < 3 {
             anyhow::bail!(
-                "only {} usable runs; a calibration needs at least three",
-                points.len()
+                "only {} usable run{}; a calibration needs at least three",
+                points.len(),
+                if points.len() == 1 { "" } else { "s" }
             );
         }
         let peak = (0..points.len())

@@ -267,4 +267,24 @@ fn levels_whose_damping_differs_are_told_apart() {
     let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), false, |_| {});
     assert!(a.agree, "{}", a.verdict);
     assert!(a.joint.is_none());
+    // a level with one usable run is listed with its reason; the others are kept
+    let (_, _, single) = model_sweep_at("0.35g", 0.35, TRUE_ETA, &[9.0]);
+    let levels = [
+        LevelRows {
+            name: "0.2g",
+            base_rms_g: 0.2,
+            rows: levels[0].rows.clone(),
+        },
+        LevelRows {
+            name: "0.35g",
+            base_rms_g: 0.35,
+            rows: single,
+        },
+    ];
+    let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), true, |_| {});
+    let lone = a.fits.iter().find(|f| f.level == "0.35g").unwrap();
+    let e = lone.error.as_deref().unwrap_or("");
+    assert!(e.contains("only 1 usable run;"), "{e}");
+    assert!(a.fits[0].eta_d.is_finite());
+    assert!(a.verdict.contains("fewer than two levels"), "{}", a.verdict);
 }
