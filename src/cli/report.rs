@@ -76,16 +76,16 @@ pub struct BenchChartsArgs {
 /// SVG and the plotted numbers: `bench_extract.*`, `bench_solver.*`, `bench_axis.*` and
 /// `bench_calibration.*`.
 pub fn bench_charts(a: BenchChartsArgs) -> anyhow::Result<ExitCode> {
-    use crate::report::{figures, plot::write_figure};
+    use crate::report::{bench_charts, plot::write_figure};
     let mut failed = false;
     for (json, draw) in [
         (
             "extract.json",
-            figures::bench_extract as fn(&Path) -> anyhow::Result<_>,
+            bench_charts::bench_extract as fn(&Path) -> anyhow::Result<_>,
         ),
-        ("solver.json", figures::bench_solver),
-        ("axis.json", figures::bench_axis),
-        ("calibration.json", figures::bench_calibration),
+        ("solver.json", bench_charts::bench_solver),
+        ("axis.json", bench_charts::bench_axis),
+        ("calibration.json", bench_charts::bench_calibration),
     ] {
         let path = a.bench.join(json);
         match draw(&path).and_then(|fig| write_figure(&fig, &a.bench)) {

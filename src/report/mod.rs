@@ -9,6 +9,7 @@
 //! run with links to its files, and every problem met on the way. A figure that cannot be
 //! drawn is listed as a problem; it never stops the others.
 
+pub mod bench_charts;
 pub mod figures;
 pub mod overlay;
 pub mod plot;
