@@ -90,6 +90,11 @@ impl Default for CalibrationRequest {
     }
 }
 
+/// The rows of one level, in order.
+fn level_rows_of(rows: &[FrfRow], level: &str) -> Vec<FrfRow> {
+    rows.iter().filter(|r| r.level == level).cloned().collect()
+}
+
 fn response_csv(r: &ModelResponse) -> String {
     let mut s = String::from("f_hz,w_d_peak,u_d_peak,rot_peak_deg,stable\n");
     for p in &r.points {
@@ -178,7 +183,7 @@ fn model_for(
                 .map(|l| LevelRuns {
                     name: l.name.clone(),
                     a_z: groups.a_z_from_rms_g(l.base_rms_g),
-                    rows: rows.iter().filter(|r| r.level == l.name).cloned().collect(),
+                    rows: level_rows_of(rows, &l.name),
                 })
                 .collect();
             let at = levels
@@ -230,11 +235,7 @@ fn solve_level(
         .with_context(|| format!("model response at level {}", lv.name))?;
     let file = results.model_response_csv(&lv.name);
     write_atomic(&file, response_csv(&resp).as_bytes())?;
-    let lv_rows: Vec<FrfRow> = rows
-        .iter()
-        .filter(|r| r.level == lv.name)
-        .cloned()
-        .collect();
+    let lv_rows = level_rows_of(rows, &lv.name);
     let at = model_at_runs(&resp, &lv_rows);
     for (i, label, p) in at.iter().cloned() {
         if let Some(r) = rows.iter_mut().find(|r| r.run == lv_rows[i].run) {
@@ -352,11 +353,7 @@ fn fit_damping(
     let fitted = match time_scale_level(manifest, req, level, rows, &provisional) {
         None => None,
         Some(at) => {
-            let at_rows: Vec<FrfRow> = rows
-                .iter()
-                .filter(|r| r.level == at.name)
-                .cloned()
-                .collect();
+            let at_rows = level_rows_of(rows, &at.name);
             let (cal, _, groups, fit) = calibrate_with_time_scale(
                 manifest_groups,
                 &at.name,
@@ -415,11 +412,7 @@ pub fn calibrate_experiment(
 ) -> anyhow::Result<CalibrationFile> {
     let _held = results.lock()?;
     let level = fit_level(manifest, req.level.as_deref())?;
-    let level_rows: Vec<FrfRow> = rows
-        .iter()
-        .filter(|r| r.level == level.name)
-        .cloned()
-        .collect();
+    let level_rows = level_rows_of(&rows, &level.name);
     let Fitted {
         model,
         choice,
@@ -443,7 +436,7 @@ pub fn calibrate_experiment(
             .map(|l| LevelRows {
                 name: &l.name,
                 base_rms_g: l.base_rms_g,
-                rows: rows.iter().filter(|r| r.level == l.name).cloned().collect(),
+                rows: level_rows_of(&rows, &l.name),
             })
             .collect();
         let joint = req.across_levels == AcrossLevelsChoice::Joint;

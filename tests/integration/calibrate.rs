@@ -76,6 +76,18 @@ fn model_sweep_at(
     (g, a_z, rows)
 }
 
+/// The `curve` objective with the exact model, N = 4 (what `--model auto` takes here).
+fn curve_n4() -> CalibrationSettings {
+    CalibrationSettings {
+        objective: Objective::Curve,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 4,
+        },
+        ..Default::default()
+    }
+}
+
 #[test]
 fn a_sweep_that_misses_the_peak_calibrates_without_bias() {
     // the resonance peak lies near 9.33 Hz; the nearest run is 9.24 Hz
@@ -143,14 +155,7 @@ fn a_narrow_first_bracket_grows_until_the_minimum_is_inside() {
 #[test]
 fn runs_all_below_the_resonance_are_warned_of() {
     let (g, a_z, rows) = model_sweep(&[8.6, 8.9, 9.05, 9.15]);
-    let settings = CalibrationSettings {
-        objective: Objective::Curve,
-        model: ModelSpec {
-            kind: ModelKind::Exact,
-            n_modes: 4,
-        },
-        ..Default::default()
-    };
+    let settings = curve_n4();
     let (cal, _) = calibrate(g, a_z, &rows, &settings, |_| {}).unwrap();
     assert!(
         cal.warnings
@@ -174,14 +179,7 @@ fn a_youngs_modulus_three_percent_off_is_fitted_with_the_damping() {
     // high (f₁ about 1.5 % high): η_d alone then fails at the physical bound
     let freqs = [8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0];
     let (g, _, rows) = model_sweep(&freqs);
-    let settings = CalibrationSettings {
-        objective: Objective::Curve,
-        model: ModelSpec {
-            kind: ModelKind::Exact,
-            n_modes: 4,
-        },
-        ..Default::default()
-    };
+    let settings = curve_n4();
     let true_f1 = first_frequency_hz(g, &settings);
     // the other direction (E low) is the rendered experiment's case (tests/integration/experiment.rs)
     let factor = 1.03;
@@ -203,34 +201,29 @@ fn a_youngs_modulus_three_percent_off_is_fitted_with_the_damping() {
     assert!(fit.warnings.is_empty(), "{:?}", fit.warnings);
 }
 
+/// A level's rows for [`across_levels`](beamscope::calibrate::levels::across_levels).
+fn level(
+    name: &str,
+    base_rms_g: f64,
+    rows: Vec<FrfRow>,
+) -> beamscope::calibrate::levels::LevelRows<'_> {
+    beamscope::calibrate::levels::LevelRows {
+        name,
+        base_rms_g,
+        rows,
+    }
+}
+
 #[test]
 fn levels_whose_damping_differs_are_told_apart() {
-    use beamscope::calibrate::levels::{across_levels, LevelRows};
+    use beamscope::calibrate::levels::across_levels;
     // 0.5 g with 20 % more dissipation than 0.2 g, as air drag gives a beam shaken in air
     let (g, a_z, low) = model_sweep(&[8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0]);
     let high_eta = 1.2 * TRUE_ETA;
     let (_, _, high) = model_sweep_at("0.5g", 0.5, high_eta, &[8.6, 9.0, 9.2, 9.35, 9.6, 10.0]);
-    let settings = CalibrationSettings {
-        objective: Objective::Curve,
-        model: ModelSpec {
-            kind: ModelKind::Exact,
-            n_modes: 4,
-        },
-        ..Default::default()
-    };
+    let settings = curve_n4();
     let (at_low, _) = calibrate(g, a_z, &low, &settings, |_| {}).unwrap();
-    let levels = [
-        LevelRows {
-            name: "0.2g",
-            base_rms_g: 0.2,
-            rows: low,
-        },
-        LevelRows {
-            name: "0.5g",
-            base_rms_g: 0.5,
-            rows: high,
-        },
-    ];
+    let levels = [level("0.2g", 0.2, low), level("0.5g", 0.5, high)];
     let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), true, |_| {});
     eprintln!("{}", a.verdict);
     let eta = |name: &str| a.fits.iter().find(|f| f.level == name).unwrap().eta_d;
@@ -253,16 +246,8 @@ fn levels_whose_damping_differs_are_told_apart() {
     // the same η_d at both levels agrees
     let (_, _, same) = model_sweep_at("0.5g", 0.5, TRUE_ETA, &[8.6, 9.0, 9.2, 9.35, 9.6, 10.0]);
     let levels = [
-        LevelRows {
-            name: "0.2g",
-            base_rms_g: 0.2,
-            rows: levels[0].rows.clone(),
-        },
-        LevelRows {
-            name: "0.5g",
-            base_rms_g: 0.5,
-            rows: same,
-        },
+        level("0.2g", 0.2, levels[0].rows.clone()),
+        level("0.5g", 0.5, same),
     ];
     let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), false, |_| {});
     assert!(a.agree, "{}", a.verdict);
@@ -270,16 +255,8 @@ fn levels_whose_damping_differs_are_told_apart() {
     // a level with one usable run is listed with its reason; the others are kept
     let (_, _, single) = model_sweep_at("0.35g", 0.35, TRUE_ETA, &[9.0]);
     let levels = [
-        LevelRows {
-            name: "0.2g",
-            base_rms_g: 0.2,
-            rows: levels[0].rows.clone(),
-        },
-        LevelRows {
-            name: "0.35g",
-            base_rms_g: 0.35,
-            rows: single,
-        },
+        level("0.2g", 0.2, levels[0].rows.clone()),
+        level("0.35g", 0.35, single),
     ];
     let a = across_levels(g, &levels, &settings, ("0.2g", &at_low), true, |_| {});
     let lone = a.fits.iter().find(|f| f.level == "0.35g").unwrap();
