@@ -10,8 +10,9 @@ use beamscope::experiment::frf::{read_frf_csv, FrfRow};
 use beamscope::experiment::manifest::Manifest;
 use beamscope::report::ReportResult;
 use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
 
 #[derive(Debug, Clone)]
 pub struct Point {
@@ -398,6 +399,12 @@ pub fn check_links(html: &Path) -> Vec<PathBuf> {
 /// Opens the page in headless chromium with a script that loads every image and fetches
 /// every link; `None` when chromium is not installed (test.sh installs it and sets
 /// BEAMSCOPE_REQUIRE_CHROMIUM, which makes its absence a failure).
+///
+/// The script's verdict comes back on the console (chromium's log on stderr), read as it
+/// is printed, so that its timeouts are in real time. `--dump-dom` with a virtual-time
+/// budget raced the media decoder instead: virtual time jumps to the next timer whenever
+/// the page's main thread is idle, so a "10 s" timeout fired as soon as a loaded CI
+/// machine was slower to decode a frame than the page was to finish its own work.
 pub fn check_in_chromium(html: &Path) -> Option<BrowserCheck> {
     let browser = ["chromium", "chromium-browser", "google-chrome"]
         .into_iter()
@@ -436,7 +443,7 @@ window.addEventListener('load', () => {
   const played = videos.map(v => new Promise(done => {
     const src = v.currentSrc || (v.querySelector('source') || {}).src;
     const fail = why => done(src + ': ' + why);
-    setTimeout(() => fail('no frame within 10 s (readyState ' + v.readyState + ')'), 10000);
+    setTimeout(() => fail('no frame within 30 s (readyState ' + v.readyState + ')'), 30000);
     v.addEventListener('error', () => fail('error ' + (v.error && v.error.message)));
     const check = () => {
       try {
@@ -458,48 +465,61 @@ window.addEventListener('load', () => {
   }));
   Promise.all(played).then(results => {
     const badVideos = results.filter(r => r !== null);
-    const r = document.createElement('pre');
-    r.id = 'beamscope-check';
     const tags = new Set(), attrs = new Set();
     for (const e of document.querySelectorAll('*')) {
       if (e.tagName === 'SCRIPT' && e.textContent.includes('beamscope-check')) continue;
       tags.add(e.tagName.toLowerCase());
       for (const a of e.attributes) attrs.add(a.name);
     }
-    r.textContent = 'tags=' + JSON.stringify([...tags].sort()) + ' attributes=' + JSON.stringify([...attrs].sort()) + ' images=' + imgs.length + ' links=' + links.length + ' videos=' + videos.length + ' bad_images=' + JSON.stringify(badImgs) + ' bad_links=' + JSON.stringify(badLinks) + ' bad_videos=' + JSON.stringify(badVideos);
-    document.body.appendChild(r);
+    console.log('beamscope-check: tags=' + JSON.stringify([...tags].sort()) + ' attributes=' + JSON.stringify([...attrs].sort()) + ' images=' + imgs.length + ' links=' + links.length + ' videos=' + videos.length + ' bad_images=' + JSON.stringify(badImgs) + ' bad_links=' + JSON.stringify(badLinks) + ' bad_videos=' + JSON.stringify(badVideos) + ' end');
   });
 });
 </script></body>"#;
     let check = html.with_file_name("report.check.html");
     std::fs::write(&check, page.replace("</body>", probe)).unwrap();
     let profile = tempfile::tempdir().unwrap();
-    let output = Command::new(browser)
+    let mut chromium = Command::new(browser)
         .args([
             "--headless",
             "--no-sandbox",
             "--disable-gpu",
             "--allow-file-access-from-files",
             "--autoplay-policy=no-user-gesture-required",
-            "--virtual-time-budget=30000",
+            "--enable-logging=stderr",
+            "--v=0",
         ])
         .arg(format!("--user-data-dir={}", profile.path().display()))
-        .arg("--dump-dom")
         .arg(file_url(&check.canonicalize().unwrap()))
-        .output()
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
         .unwrap();
+    let stderr = chromium.stderr.take().unwrap();
+    let (sender, verdict) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        let mut log = Vec::new();
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(found) = line.split("beamscope-check: ").nth(1) {
+                let found = found.split(" end").next().unwrap_or(found).to_string();
+                let _ = sender.send(found);
+            }
+            log.push(line);
+        }
+        log
+    });
+    // every video has 30 s of its own; the page's images, links and start take the rest
+    let result = verdict.recv_timeout(std::time::Duration::from_secs(120));
+    let _ = chromium.kill();
+    let _ = chromium.wait();
+    let log = reader.join().unwrap_or_default();
     let _ = std::fs::remove_file(&check);
-    let dom = String::from_utf8_lossy(&output.stdout);
-    let line = dom
-        .split("<pre id=\"beamscope-check\">")
-        .nth(1)
-        .and_then(|s| s.split("</pre>").next())
-        .unwrap_or_else(|| {
-            panic!(
-                "no check result from chromium: {}",
-                String::from_utf8_lossy(&output.stderr)
-            )
-        });
+    let line = result.unwrap_or_else(|_| {
+        panic!(
+            "no check result from chromium within 120 s: {}",
+            log.join("\n")
+        )
+    });
     assert!(
         line.contains("bad_images=[]"),
         "images that did not load: {line}"
@@ -525,7 +545,7 @@ window.addEventListener('load', () => {
             .nth(1)
             .and_then(|s| s.split(' ').next())
             .unwrap();
-        serde_json::from_str(&list.replace("&quot;", "\"")).unwrap()
+        serde_json::from_str(list).unwrap()
     };
     Some(BrowserCheck {
         images: count("images="),
