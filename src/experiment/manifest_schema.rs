@@ -3,65 +3,102 @@
 //! reading (serde) stops at the first of them, and a user fixing a manifest one error a run
 //! at a time is the slowest way to learn its format.
 //!
-//! The document is read into [`Node`]s that keep each key's and value's place in the text;
+//! The document is read (by `toml_edit`) into [`Node`]s that keep each key's and value's
+//! place in the text;
 //! [`problems`] walks them against the schema in [`TABLES`].
 
-use serde::de::{Deserialize, Deserializer, MapAccess, SeqAccess, Visitor};
 use std::ops::Range;
-use toml::Spanned;
+use toml_edit::{ImDocument, Item, Value};
 
 /// A TOML value with the places of its keys and values.
 enum Node {
-    Table(Vec<(Spanned<String>, Spanned<Node>)>),
-    Array(Vec<Spanned<Node>>),
+    Table(Vec<Entry>),
+    Array(Vec<Spanned>),
     Text,
     Number,
     Other,
 }
 
-impl<'de> Deserialize<'de> for Node {
-    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(NodeVisitor)
+/// A key, where it is, and its value.
+struct Entry {
+    key: String,
+    key_span: Range<usize>,
+    value: Spanned,
+}
+
+/// A node and where it is in the text: its own place, or where it has none (a table only
+/// implied by a dotted header such as `[camera.hints]`) the place of what holds it.
+struct Spanned {
+    node: Node,
+    span: Range<usize>,
+}
+
+/// The document read with the place of every key: `toml_edit` keeps them where serde's
+/// spans cannot follow a dotted table header (asking for one failed the whole reading,
+/// which left every shape check of such a manifest undone).
+fn read(text: &str) -> Option<Spanned> {
+    let doc = ImDocument::parse(text).ok()?;
+    Some(table(doc.as_table(), 0..0))
+}
+
+fn table(t: &toml_edit::Table, outer: Range<usize>) -> Spanned {
+    let span = t.span().unwrap_or(outer);
+    let entries = t
+        .iter()
+        .map(|(k, item)| {
+            let key_span = t.key(k).and_then(|k| k.span()).unwrap_or(span.clone());
+            Entry {
+                key: k.to_string(),
+                value: from_item(item, key_span.clone()),
+                key_span,
+            }
+        })
+        .collect();
+    Spanned {
+        node: Node::Table(entries),
+        span,
     }
 }
 
-struct NodeVisitor;
-
-impl<'de> Visitor<'de> for NodeVisitor {
-    type Value = Node;
-
-    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        f.write_str("a TOML value")
-    }
-    fn visit_bool<E>(self, _: bool) -> Result<Node, E> {
-        Ok(Node::Other)
-    }
-    fn visit_i64<E>(self, _: i64) -> Result<Node, E> {
-        Ok(Node::Number)
-    }
-    fn visit_u64<E>(self, _: u64) -> Result<Node, E> {
-        Ok(Node::Number)
-    }
-    fn visit_f64<E>(self, _: f64) -> Result<Node, E> {
-        Ok(Node::Number)
-    }
-    fn visit_str<E>(self, _: &str) -> Result<Node, E> {
-        Ok(Node::Text)
-    }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Node, A::Error> {
-        let mut items = Vec::new();
-        while let Some(v) = seq.next_element::<Spanned<Node>>()? {
-            items.push(v);
+fn from_item(item: &Item, outer: Range<usize>) -> Spanned {
+    match item {
+        Item::Table(t) => table(t, outer),
+        Item::ArrayOfTables(a) => {
+            let span = a.span().unwrap_or(outer);
+            Spanned {
+                node: Node::Array(a.iter().map(|t| table(t, span.clone())).collect()),
+                span,
+            }
         }
-        Ok(Node::Array(items))
+        Item::Value(v) => from_value(v, outer),
+        Item::None => Spanned {
+            node: Node::Other,
+            span: outer,
+        },
     }
-    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Node, A::Error> {
-        let mut entries = Vec::new();
-        while let Some(k) = map.next_key::<Spanned<String>>()? {
-            entries.push((k, map.next_value::<Spanned<Node>>()?));
-        }
-        Ok(Node::Table(entries))
-    }
+}
+
+fn from_value(v: &Value, outer: Range<usize>) -> Spanned {
+    let span = v.span().unwrap_or(outer);
+    let node = match v {
+        Value::String(_) => Node::Text,
+        Value::Integer(_) | Value::Float(_) => Node::Number,
+        Value::Array(a) => Node::Array(a.iter().map(|x| from_value(x, span.clone())).collect()),
+        Value::InlineTable(t) => Node::Table(
+            t.iter()
+                .map(|(k, x)| {
+                    let key_span = t.key(k).and_then(|k| k.span()).unwrap_or(span.clone());
+                    Entry {
+                        key: k.to_string(),
+                        value: from_value(x, key_span.clone()),
+                        key_span,
+                    }
+                })
+                .collect(),
+        ),
+        _ => Node::Other,
+    };
+    Spanned { node, span }
 }
 
 /// What a key must hold.
@@ -153,7 +190,7 @@ const TABLES: Schema = Schema {
 /// Every problem of the manifest's shape, each as `line N: ...`; empty where the typed
 /// reading can take over (a syntax error is left to it, which names its place).
 pub fn problems(text: &str) -> Vec<String> {
-    let Ok(doc) = toml::from_str::<Spanned<Node>>(text) else {
+    let Some(doc) = read(text) else {
         return Vec::new();
     };
     let mut out = Vec::new();
@@ -165,14 +202,19 @@ fn line(text: &str, span: Range<usize>) -> usize {
     super::manifest::line_of(text, span)
 }
 
-fn check(text: &str, node: &Spanned<Node>, schema: &Schema, out: &mut Vec<String>) {
-    let Node::Table(entries) = node.get_ref() else {
+fn check(text: &str, node: &Spanned, schema: &Schema, out: &mut Vec<String>) {
+    let Node::Table(entries) = &node.node else {
         return;
     };
-    let at = line(text, node.span());
-    for (key, value) in entries {
-        let k = key.get_ref().as_str();
-        let here = line(text, key.span());
+    let at = line(text, node.span.clone());
+    for Entry {
+        key,
+        key_span,
+        value,
+    } in entries
+    {
+        let k = key.as_str();
+        let here = line(text, key_span.clone());
         let Some(&(_, kind, _)) = schema.keys.iter().find(|(name, _, _)| *name == k) else {
             let known: Vec<&str> = schema.keys.iter().map(|(n, _, _)| *n).collect();
             out.push(format!(
@@ -185,7 +227,7 @@ fn check(text: &str, node: &Spanned<Node>, schema: &Schema, out: &mut Vec<String
         let wrong = |what: &str, out: &mut Vec<String>| {
             out.push(format!("line {here}: {}.{k}: must be {what}", schema.name));
         };
-        match (kind, value.get_ref()) {
+        match (kind, &value.node) {
             (Kind::Any, _) | (Kind::Number, Node::Number) | (Kind::Text, Node::Text) => {}
             (Kind::Number, _) => wrong("a number", out),
             (Kind::Text, _) => wrong("a string in quotes", out),
@@ -193,11 +235,11 @@ fn check(text: &str, node: &Spanned<Node>, schema: &Schema, out: &mut Vec<String
             (Kind::Table(_), _) => wrong("a table", out),
             (Kind::Tables(s), Node::Array(items)) => {
                 for item in items {
-                    match item.get_ref() {
+                    match &item.node {
                         Node::Table(_) => check(text, item, s, out),
                         _ => out.push(format!(
                             "line {}: {}.{k}: each entry must be a table",
-                            line(text, item.span()),
+                            line(text, item.span.clone()),
                             schema.name
                         )),
                     }
@@ -209,9 +251,7 @@ fn check(text: &str, node: &Spanned<Node>, schema: &Schema, out: &mut Vec<String
     let missing: Vec<&str> = schema
         .keys
         .iter()
-        .filter(|(name, _, required)| {
-            *required && !entries.iter().any(|(k, _)| k.get_ref() == name)
-        })
+        .filter(|(name, _, required)| *required && !entries.iter().any(|e| e.key == *name))
         .map(|(name, _, _)| *name)
         .collect();
     if !missing.is_empty() {
@@ -234,6 +274,18 @@ fn check(text: &str, node: &Spanned<Node>, schema: &Schema, out: &mut Vec<String
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A dotted table header once made the whole shape check give up silently.
+    #[test]
+    fn a_dotted_table_header_keeps_the_shape_checks() {
+        let text = "[camera.hints]\naxis = \"up\"\n\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\ncolour = 1\n";
+        let p = problems(text);
+        assert!(
+            p.iter()
+                .any(|m| m.starts_with("line 7: [[levels]]: unknown key `colour`")),
+            "{p:#?}"
+        );
+    }
 
     #[test]
     fn every_shape_problem_is_found_at_once_with_its_line() {
