@@ -11,6 +11,8 @@
 //!   model/<level>.peak.tip.csv    the model's orbit at the level's peak run: tip over a period
 //!   model/<level>.peak.shapes.csv ... and shapes over a period
 //!   runs/<level>/<stem>.*         each run's extraction and cycle average
+//!   ring_down/<stem>.*            the ring-down recording's extraction
+//!   ring_down.json                its f₁ and damping (experiment::ring_down::RingDown)
 //!   figures/  overlays/  report.html
 //! ```
 
@@ -58,6 +60,16 @@ impl ResultsDir {
     /// Where one level's runs keep their files.
     pub fn run_dir(&self, level: &str) -> PathBuf {
         self.root.join("runs").join(level)
+    }
+
+    /// Where the ring-down recording keeps its extraction.
+    pub fn ring_down_dir(&self) -> PathBuf {
+        self.root.join(crate::experiment::manifest::RING_DOWN)
+    }
+
+    /// The ring-down's analysis (`experiment::ring_down::RingDown`).
+    pub fn ring_down_json(&self) -> PathBuf {
+        self.root.join("ring_down.json")
     }
 
     pub fn figures_dir(&self) -> PathBuf {

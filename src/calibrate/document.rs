@@ -50,6 +50,34 @@ pub struct CalibrationFile {
     pub across_levels: Option<AcrossLevels>,
     /// What η_d means for the first linear mode of the model used.
     pub first_mode: FirstMode,
+    /// The ring-down's f₁ and damping beside the calibration's, where there is one.
+    #[serde(default)]
+    pub ring_down: Option<RingDownCheck>,
+}
+
+/// A ring-down recording against the calibration: its f₁ (the time scale, where used) and
+/// the η_d its first-mode damping ratio implies, a second measurement of the damping from
+/// a free decay rather than the forced response.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RingDownCheck {
+    #[serde(with = "crate::io::lossless_path")]
+    pub footage: PathBuf,
+    pub f1_hz: f64,
+    pub f1_sigma_hz: f64,
+    /// Whether the model's time scale is the ring-down's f₁ (not where the manifest gives
+    /// f₁, nor with `--time-scale fit`).
+    pub used_for_time_scale: bool,
+    /// The model's f₁ at the calibration's time scale, Hz.
+    pub model_f1_hz: f64,
+    pub damping_ratio: f64,
+    pub damping_ratio_sigma: f64,
+    /// η_d = ζ₁ / (ζ₁ per unit η_d) of the model used, and its σ.
+    pub eta_d: f64,
+    pub eta_d_sigma: f64,
+    /// (calibrated η_d − ring-down η_d) / their combined σ.
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
+    pub eta_d_difference_sigma: f64,
 }
 
 /// The model's first linear mode (with gravity) and its damping ratio at the calibrated

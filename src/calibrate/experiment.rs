@@ -5,7 +5,9 @@
 //! `frf.csv` again with the model columns filled.
 
 use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
-use super::document::{CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry};
+use super::document::{
+    CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry, RingDownCheck,
+};
 use super::levels::{across_levels, LevelRows};
 use super::time_scale::{calibrate_with_time_scale, TimeScaleFit};
 use super::{
@@ -14,6 +16,7 @@ use super::{
 };
 use crate::experiment::frf::{write_frf_csv, FrfRow};
 use crate::experiment::manifest::{Level, Manifest};
+use crate::experiment::ring_down::RingDown;
 use crate::io::write_atomic;
 use crate::results::ResultsDir;
 use anyhow::{bail, Context};
@@ -38,12 +41,13 @@ pub enum ModelChoice {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum TimeScaleChoice {
-    /// Fitted with η_d unless the manifest gives `[beam] natural_frequency_hz` or the
-    /// level has fewer than five usable runs.
+    /// The measured f₁ (`[beam] natural_frequency_hz`, else the ring-down's), else fitted
+    /// with η_d where a level has five usable runs, else the beam's dimensions and E.
     Auto,
-    /// Fitted with η_d (from five usable runs), even where the manifest gives f₁.
+    /// Fitted with η_d (from five usable runs), even where f₁ was measured.
     Fit,
-    /// The manifest's: its measured f₁, or else the beam's dimensions and E.
+    /// The measured f₁ (the manifest's, else the ring-down's), or else the beam's
+    /// dimensions and E.
     Given,
 }
 
@@ -87,6 +91,18 @@ impl Default for CalibrationRequest {
             time_scale: TimeScaleChoice::Auto,
             across_levels: AcrossLevelsChoice::Validate,
         }
+    }
+}
+
+/// The ring-down's analysis the experiment stage wrote, where there is one.
+fn read_ring_down(results: &ResultsDir) -> anyhow::Result<Option<RingDown>> {
+    let path = results.ring_down_json();
+    match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .with_context(|| format!("{}: not a ring-down result", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
     }
 }
 
@@ -411,6 +427,25 @@ pub fn calibrate_experiment(
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<CalibrationFile> {
     let _held = results.lock()?;
+    let ring = read_ring_down(results)?;
+    // a ring-down's f₁ is the time scale where the manifest gives none and none is fitted
+    let with_ring;
+    let ring_f1 = ring.as_ref().filter(|_| {
+        manifest.natural_frequency_hz.is_none() && req.time_scale != TimeScaleChoice::Fit
+    });
+    let manifest = match ring_f1 {
+        Some(r) => {
+            with_ring = manifest.with_natural_frequency(r.f1_hz).with_context(|| {
+                format!(
+                    "the ring-down's f1 {:.4} Hz ({})",
+                    r.f1_hz,
+                    r.footage.display()
+                )
+            })?;
+            &with_ring
+        }
+        None => manifest,
+    };
     let level = fit_level(manifest, req.level.as_deref())?;
     let level_rows = level_rows_of(&rows, &level.name);
     let Fitted {
@@ -426,7 +461,17 @@ pub fn calibrate_experiment(
             "fitted with eta_d at level {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",
             fit.level, fit.f1_hz, fit.f1_sigma_hz, fit.youngs_modulus_factor, fit.f1_manifest_hz
         ),
-        None => manifest.time_scale_source(),
+        None => match ring_f1 {
+            Some(r) => format!(
+                "the ring-down {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.3} GPa (the manifest's {:.3} GPa)",
+                r.footage.display(),
+                r.f1_hz,
+                r.f1_sigma_hz,
+                manifest.model_beam().youngs_modulus_pa * 1e-9,
+                manifest.beam.youngs_modulus_pa * 1e-9
+            ),
+            None => manifest.time_scale_source(),
+        },
     };
     let across = (req.across_levels != AcrossLevelsChoice::Validate).then(|| {
         let levels: Vec<LevelRows> = manifest
@@ -479,6 +524,21 @@ pub fn calibrate_experiment(
         f_hz: groups.hz_from_omega(omega_1),
         damping_ratio,
     };
+    let used_for_time_scale = ring_f1.is_some();
+    let ring_down = ring.clone().map(|r| RingDownCheck {
+        used_for_time_scale,
+        model_f1_hz: first_mode.f_hz,
+        // ζ₁ is linear in η_d: the ratio at the calibrated η_d gives ζ₁ per unit η_d
+        eta_d: r.damping_ratio * eta_d / damping_ratio,
+        eta_d_sigma: r.damping_ratio_sigma * eta_d / damping_ratio,
+        eta_d_difference_sigma: (eta_d - r.damping_ratio * eta_d / damping_ratio)
+            / eta_d_sigma.hypot(r.damping_ratio_sigma * eta_d / damping_ratio),
+        footage: r.footage,
+        f1_hz: r.f1_hz,
+        f1_sigma_hz: r.f1_sigma_hz,
+        damping_ratio: r.damping_ratio,
+        damping_ratio_sigma: r.damping_ratio_sigma,
+    });
     let file = CalibrationFile {
         level: level.name.clone(),
         base_rms_g: level.base_rms_g,
@@ -498,6 +558,7 @@ pub fn calibrate_experiment(
         time_scale_fit,
         across_levels: across,
         first_mode,
+        ring_down,
     };
     file.write(&results.calibration_json())?;
     Ok(file)

@@ -147,6 +147,20 @@ pub fn calibrate_manifest(
             file.time_scale_from
         ),
     }
+    if let Some(r) = &file.ring_down {
+        eprintln!(
+            "beamscope calibrate: ring-down: f1 {:.4} ± {} Hz ({}; the model's {:.4} Hz), damping ratio {:.5} ± {}: eta_d = {:.5} ± {}, {:+.1} sigma from the calibrated",
+            r.f1_hz,
+            Sig2(r.f1_sigma_hz),
+            if r.used_for_time_scale { "the time scale" } else { "not used for the time scale" },
+            r.model_f1_hz,
+            r.damping_ratio,
+            Sig2(r.damping_ratio_sigma),
+            r.eta_d,
+            Sig2(r.eta_d_sigma),
+            r.eta_d_difference_sigma
+        );
+    }
     if let Some(a) = &file.across_levels {
         for f in &a.fits {
             match &f.error {

@@ -62,6 +62,30 @@ pub fn run_batch(a: &FrfArgs, manifest: &Manifest) -> anyhow::Result<(BatchResul
             eprintln!("beamscope frf: {}: ok, with a warning: {}", r.run, r.note);
         }
     }
+    match &result.ring_down {
+        None => {}
+        Some(Ok(r)) => {
+            eprintln!(
+                "beamscope frf: ring-down: f1 = {:.4} ± {:.4} Hz, damping ratio {:.5} ± {:.5} ({} windows, {:.1} cycles, tip {:.2}-{:.2} mm) -> {}",
+                r.f1_hz,
+                r.f1_sigma_hz,
+                r.damping_ratio,
+                r.damping_ratio_sigma,
+                r.windows.len(),
+                r.cycles_fitted,
+                r.amplitude_range_mm[0],
+                r.amplitude_range_mm[1],
+                crate::results::ResultsDir::new(&a.out).ring_down_json().display()
+            );
+            for w in &r.warnings {
+                eprintln!("beamscope frf: ring-down: {w}");
+            }
+        }
+        Some(Err(e)) => {
+            all_ok = false;
+            eprintln!("beamscope frf: ring-down: failed: {e}");
+        }
+    }
     let ok = result.rows.iter().filter(|r| r.usable()).count();
     eprintln!(
         "beamscope frf: {} runs ({ok} ok; {} extracted, {} up to date) -> {}",

@@ -4,11 +4,13 @@
 //! Layout under the output folder: `runs/<level>/<stem>.{frames,shapes}.csv`,
 //! `<stem>.summary.json` (with the steady-state result filled in), `<stem>.period.csv` and
 //! `<stem>.period_shapes.csv` (the steady cycle averaged in base-phase bins), then
-//! `frf.csv` with one row per run. A run that fails keeps its row (status and note) and
+//! `frf.csv` with one row per run; the ring-down recording, where the manifest names one,
+//! beside them in `ring_down/` and `ring_down.json`. A run that fails keeps its row (status and note) and
 //! never stops the others; rerunning the batch redoes only what is missing or stale.
 
 use super::frf::{write_frf_csv, FrfRow, RunStatus};
-use super::manifest::{Level, Manifest, Run, SweepDirection};
+use super::manifest::{Level, Manifest, RingDownRun, Run, SweepDirection};
+use super::ring_down::{RingDown, RingDownSettings};
 use super::steady::{analyse, PeriodAverage, SteadySettings, SteadyState};
 use crate::extract::files::{extract_to, Fingerprint, Outputs};
 use crate::extract::ExtractOptions;
@@ -35,6 +37,9 @@ pub struct BatchResult {
     pub extracted: usize,
     pub reused: usize,
     pub frf_csv: PathBuf,
+    /// The ring-down's analysis (written to `ring_down.json`), or why there is none,
+    /// where the manifest names a ring-down recording.
+    pub ring_down: Option<Result<RingDown, String>>,
 }
 
 pub fn run_dir(out: &Path, level: &Level) -> PathBuf {
@@ -216,7 +221,7 @@ pub fn process(
     } else {
         "manifest [beam]"
     };
-    let rows: Vec<FrfRow> =
+    let runs = || -> Vec<FrfRow> {
         jobs.par_iter()
             .map(|&(level, run)| {
                 let mut row = base_row(level, run);
@@ -269,7 +274,24 @@ pub fn process(
                 progress(d, total, &run.id);
                 result
             })
-            .collect();
+            .collect()
+    };
+    let ring_down = || {
+        manifest.ring_down.as_ref().map(|r| {
+            ring_down_of(manifest, r, out, &opts, settings, length_note)
+                .map_err(|e| format!("{e:#}"))
+        })
+    };
+    let (rows, ring_down) = rayon::join(runs, ring_down);
+    let ring_json = ResultsDir::new(out).ring_down_json();
+    match &ring_down {
+        Some(Ok(r)) => write_atomic(&ring_json, serde_json::to_string_pretty(r)?.as_bytes())
+            .with_context(|| format!("writing {}", ring_json.display()))?,
+        // a result of other footage, or of footage that no longer gives one, misleads
+        _ => {
+            let _ = std::fs::remove_file(&ring_json);
+        }
+    }
     let frf_csv = ResultsDir::new(out).frf_csv();
     write_atomic(&frf_csv, write_frf_csv(&rows)?.as_bytes())
         .with_context(|| format!("writing {}", frf_csv.display()))?;
@@ -278,5 +300,34 @@ pub fn process(
         extracted: extracted.into_inner(),
         reused: reused.into_inner(),
         frf_csv,
+        ring_down,
     })
+}
+
+/// The ring-down recording extracted (where its outputs are not up to date) and its free
+/// decay analysed.
+fn ring_down_of(
+    manifest: &Manifest,
+    r: &RingDownRun,
+    out: &Path,
+    opts: &ExtractOptions,
+    settings: &BatchSettings,
+    length_note: &str,
+) -> anyhow::Result<RingDown> {
+    if let Some(p) = manifest.ring_down_problems().first() {
+        anyhow::bail!("{p}");
+    }
+    let outputs = Outputs::in_dir(&ResultsDir::new(out).ring_down_dir(), &r.name);
+    let opts = ExtractOptions {
+        hints: r.hints.clone(),
+        ..opts.clone()
+    };
+    let fresh = Fingerprint::of(&r.footage, &opts).is_some_and(|fp| outputs.up_to_date(&fp));
+    if !fresh || settings.force {
+        extract_to(&r.footage, &opts, outputs.clone(), length_note, |_, _| {})
+            .with_context(|| format!("ring-down {}", r.footage.display()))?;
+    }
+    let frames = read_frames_csv(&outputs.frames_csv)?;
+    super::ring_down::analyse(&r.footage, &frames, &RingDownSettings::default())
+        .with_context(|| format!("ring-down {}", r.footage.display()))
 }

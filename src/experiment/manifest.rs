@@ -22,6 +22,9 @@
 //!   { footage = "runs/0.2g_9.20Hz.mraw", f_hz = 9.20, sweep = "up", order = 7 },
 //! ]
 //!
+//! [ring_down]            # optional: the beam left to vibrate freely, for f₁ and ζ₁
+//! footage = "runs/ring_down.mraw"
+//!
 //! [camera.hints]         # optional, for where detection is unsure (also per level, and
 //! root_px = [512, 940]   # per run as `hints = { ... }`); see `beamscope extract --help`
 //! axis = "up"
@@ -48,6 +51,16 @@ struct RawManifest {
     camera: RawCamera,
     #[serde(default)]
     levels: Vec<Spanned<RawLevel>>,
+    #[serde(default)]
+    ring_down: Option<Spanned<RawRingDown>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRingDown {
+    footage: Spanned<String>,
+    #[serde(default)]
+    hints: Hints,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -128,6 +141,18 @@ pub struct Run {
     pub line: usize,
 }
 
+/// A recording of the beam vibrating freely (released, or the shaker stopped), from which
+/// its first natural frequency and damping are measured (`[ring_down]`).
+#[derive(Debug, Clone, Serialize)]
+pub struct RingDownRun {
+    pub footage: PathBuf,
+    /// Its files' name (`ring_down/<name>.*`): the footage's stem.
+    pub name: String,
+    /// Detection hints: its own over the camera's.
+    pub hints: Hints,
+    pub line: usize,
+}
+
 #[derive(Debug, Clone, Serialize)]
 pub struct Level {
     pub name: String,
@@ -175,6 +200,8 @@ pub struct Manifest {
     pub natural_frequency_hz: Option<f64>,
     pub camera: Camera,
     pub levels: Vec<Level>,
+    /// The ring-down recording, where there is one.
+    pub ring_down: Option<RingDownRun>,
     /// Runs and levels that cannot be processed, with why.
     pub problems: Vec<RunProblem>,
 }
@@ -193,6 +220,9 @@ pub enum ManifestError {
         problems: Vec<String>,
     },
 }
+
+/// The subject of the ring-down's problems, and its folder in the results.
+pub const RING_DOWN: &str = "ring_down";
 
 /// Modes of the exact model's linearisation the measured f₁ is matched with.
 const F1_MODES: usize = 6;
@@ -361,6 +391,32 @@ impl Checker<'_> {
         }
     }
 
+    /// The ring-down recording; a missing file stops it alone (its subject `ring_down`).
+    fn ring_down(&mut self, r: &Spanned<RawRingDown>, camera_hints: &Hints) -> RingDownRun {
+        let line = self.at(&r.span());
+        let r = r.get_ref();
+        let rel = PathBuf::from(r.footage.get_ref());
+        let footage = if rel.is_absolute() {
+            rel.clone()
+        } else {
+            self.base_dir.join(&rel)
+        };
+        if !footage.exists() {
+            self.problems.push(RunProblem {
+                subject: RING_DOWN.into(),
+                line: self.at(&r.footage.span()),
+                field: "footage".into(),
+                message: format!("{} does not exist", footage.display()),
+            });
+        }
+        RingDownRun {
+            name: crate::extract::files::stem_of(&footage),
+            footage,
+            hints: r.hints.over(camera_hints),
+            line,
+        }
+    }
+
     /// One run of level `name`, or None where it cannot be kept; `runs` are the level's
     /// runs so far, `ids` their ids and `shared` the footage stems more than one of the
     /// level's runs has.
@@ -518,6 +574,10 @@ impl Manifest {
             .iter()
             .map(|lv| check.level(lv, &mut names, &camera.hints))
             .collect();
+        let ring_down = raw
+            .ring_down
+            .as_ref()
+            .map(|r| check.ring_down(r, &camera.hints));
         if !check.fatal.is_empty() {
             return Err(invalid(check.fatal));
         }
@@ -528,6 +588,7 @@ impl Manifest {
             natural_frequency_hz,
             camera,
             levels,
+            ring_down,
             problems: check.problems,
         })
     }
@@ -547,6 +608,19 @@ impl Manifest {
             .expect("validated when the manifest was loaded")
     }
 
+    /// This manifest with a measured first natural frequency (a ring-down's), or why no
+    /// Young's modulus gives the beam that frequency.
+    pub fn with_natural_frequency(
+        &self,
+        f1_hz: f64,
+    ) -> Result<Manifest, beamscope_model::ModelError> {
+        model_beam(&self.beam, Some(f1_hz))?;
+        Ok(Manifest {
+            natural_frequency_hz: Some(f1_hz),
+            ..self.clone()
+        })
+    }
+
     /// Where the model's time scale comes from, in words, for `calibration.json`.
     pub fn time_scale_source(&self) -> String {
         match self.natural_frequency_hz {
@@ -557,6 +631,14 @@ impl Manifest {
                 self.beam.youngs_modulus_pa * 1e-9
             ),
         }
+    }
+
+    /// Problems that stop the ring-down recording.
+    pub fn ring_down_problems(&self) -> Vec<&RunProblem> {
+        self.problems
+            .iter()
+            .filter(|p| p.subject == RING_DOWN)
+            .collect()
     }
 
     /// Problems that stop this run.
@@ -635,6 +717,13 @@ impl Manifest {
                 s.push_str(" },\n");
             }
             s.push_str("]\n");
+        }
+        if let Some(r) = &self.ring_down {
+            let p = r.footage.strip_prefix(base).unwrap_or(&r.footage);
+            s.push_str(&format!(
+                "\n[ring_down]\nfootage = {}\n",
+                toml_string(&p.to_string_lossy())
+            ));
         }
         s
     }
@@ -729,6 +818,40 @@ runs = [
             "the run's own wins"
         );
         assert!(runs[2].hints.axis_unit().is_some());
+    }
+
+    #[test]
+    fn a_ring_down_is_read_its_missing_file_stops_it_alone_and_it_is_written_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.toml");
+        let text = format!(
+            "[camera.hints]\naxis = \"up\"\n\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\n{RUNS}\n\n[ring_down]\nfootage = \"free/decay.mraw\"\nhints = {{ polarity = \"bright\" }}\n"
+        );
+        let m = Manifest::parse(&text, &path).unwrap();
+        let r = m.ring_down.as_ref().unwrap();
+        assert_eq!(r.name, "decay");
+        assert_eq!(r.footage, dir.path().join("free/decay.mraw"));
+        assert!(r.hints.axis_unit().is_some(), "the camera's hints reach it");
+        assert_eq!(
+            r.hints.polarity,
+            Some(crate::extract::ridge::Polarity::Bright)
+        );
+        let stops = m.ring_down_problems();
+        assert_eq!(stops.len(), 1, "{stops:?}");
+        assert!(
+            stops[0].to_string().contains("decay.mraw does not exist"),
+            "{}",
+            stops[0]
+        );
+        assert_eq!(stops[0].line, 15, "{}", stops[0]);
+        let again = Manifest::parse(&m.to_toml(), &path).unwrap();
+        assert_eq!(again.ring_down.unwrap().footage, r.footage);
+        let bad = text.replace("footage = \"free", "file = \"free");
+        let e = Manifest::parse(&bad, &path).unwrap_err().to_string();
+        assert!(
+            e.contains("line 15: [ring_down]: unknown key `file`") && e.contains("lacks footage"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -178,12 +178,21 @@ const CAMERA: Schema = Schema {
     ],
 };
 
+const RING_DOWN: Schema = Schema {
+    name: "[ring_down]",
+    keys: &[
+        ("footage", Kind::Text, true),
+        ("hints", Kind::Table(&HINTS), false),
+    ],
+};
+
 const TABLES: Schema = Schema {
     name: "the manifest",
     keys: &[
         ("beam", Kind::Table(&BEAM), false),
         ("camera", Kind::Table(&CAMERA), false),
         ("levels", Kind::Tables(&LEVEL), false),
+        ("ring_down", Kind::Table(&RING_DOWN), false),
     ],
 };
 

@@ -11,6 +11,8 @@
 //! - [`calibration_profile`]: the calibration's objective against η_d (each level's and
 //!   the joint one where fitted) and against f₁ where fitted, with the chosen values and
 //!   their intervals;
+//! - [`ring_down`]: the ring-down's tip against time with the fitted envelope, and its
+//!   damped frequency against the amplitude squared, carried to zero amplitude;
 //!
 //! The benchmark charts (`bench/*.json`, for the developers' `beamscope bench-charts`) are
 //! in [`super::bench_charts`].
@@ -614,6 +616,107 @@ pub fn calibration_profile(
         columns: panels.len(),
         size: (600 * panels.len() as u32 + 200, 560),
         panels,
+    })
+}
+
+/// The ring-down: its tip's transverse displacement against time (every `ok` frame) within
+/// the fitted envelope, and each window's damped frequency against A² with the value at
+/// zero amplitude the calibration uses.
+pub fn ring_down(
+    ring: &crate::experiment::ring_down::RingDown,
+    frames: &[crate::records::FrameRecord],
+) -> anyhow::Result<Figure> {
+    use crate::experiment::ring_down::AmplitudeTrend;
+    if ring.windows.is_empty() {
+        bail!("the ring-down has no fitted window");
+    }
+    let tip: Vec<(f64, f64)> = frames
+        .iter()
+        .filter(|r| r.status == crate::records::FrameStatus::Ok)
+        .filter_map(|r| r.tip_w_mm.map(|w| (r.t_s, w)))
+        .collect();
+    let mean = tip.iter().map(|p| p.1).sum::<f64>() / tip.len().max(1) as f64;
+    let envelope = |sign: f64| -> Vec<(f64, f64)> {
+        ring.windows
+            .iter()
+            .map(|w| (w.t_s, mean + sign * w.amplitude_mm))
+            .collect()
+    };
+    let mut dots = Series::new("tip w (ok frames)", Mark::Line, GREY).with_points(tip);
+    dots.size = 1;
+    let mut lower = Series::new("envelope", Mark::Dashed, RED).with_points(envelope(-1.0));
+    lower.legend = false;
+    let decay = Panel {
+        title: format!(
+            "free decay: ζ₁ = {} ({} windows)",
+            crate::calibrate::levels::with_sigma(ring.damping_ratio, ring.damping_ratio_sigma),
+            ring.windows.len()
+        ),
+        x_label: "time (s)".into(),
+        y_label: "tip w (mm)".into(),
+        series: vec![
+            dots,
+            Series::new("fitted envelope", Mark::Dashed, RED).with_points(envelope(1.0)),
+            lower,
+        ],
+        ..Default::default()
+    };
+    let a2 = |w: &crate::experiment::ring_down::RingDownWindow| w.amplitude_mm.powi(2);
+    let mut series = vec![Series::new("windows", Mark::Circle, BLUE).with_points(
+        ring.windows
+            .iter()
+            .map(|w| (a2(w), w.f_damped_hz))
+            .collect(),
+    )];
+    for w in &ring.windows {
+        let mut bar = Series::new("±σ", Mark::ErrorBar, BLUE).with_points(vec![
+            (a2(w), w.f_damped_hz - w.f_damped_sigma_hz),
+            (a2(w), w.f_damped_hz + w.f_damped_sigma_hz),
+        ]);
+        bar.legend = false;
+        series.push(bar);
+    }
+    let top = ring.windows.iter().map(a2).fold(0.0, f64::max);
+    let slope = ring.frequency_slope_hz_per_mm2.unwrap_or(0.0);
+    series.push(
+        Series::new(
+            match ring.frequency_trend {
+                AmplitudeTrend::Extrapolated => "straight line to A = 0",
+                AmplitudeTrend::Mean => "weighted mean (no slope resolved)",
+            },
+            Mark::Dashed,
+            RED,
+        )
+        .with_points(vec![
+            (0.0, ring.f_damped_hz),
+            (top, ring.f_damped_hz + slope * top),
+        ]),
+    );
+    let mut at = Series::new("at zero amplitude", Mark::Circle, RED)
+        .with_points(vec![(0.0, ring.f_damped_hz)]);
+    at.size = 5;
+    series.push(at);
+    let backbone = Panel {
+        title: format!(
+            "damped frequency against amplitude²: f₁ = {} Hz",
+            crate::calibrate::levels::with_sigma(ring.f1_hz, ring.f1_sigma_hz)
+        ),
+        x_label: "tip amplitude² (mm²)".into(),
+        y_label: "damped frequency (Hz)".into(),
+        series,
+        ..Default::default()
+    };
+    Ok(Figure {
+        name: "ring_down".into(),
+        caption: format!(
+            "The ring-down {}: f₁ = {} Hz, ζ₁ = {}",
+            ring.footage.display(),
+            crate::calibrate::levels::with_sigma(ring.f1_hz, ring.f1_sigma_hz),
+            crate::calibrate::levels::with_sigma(ring.damping_ratio, ring.damping_ratio_sigma)
+        ),
+        columns: 2,
+        size: (1400, 560),
+        panels: vec![decay, backbone],
     })
 }
 

@@ -326,6 +326,9 @@ pub fn build_report(
             &mut problems,
         );
     }
+    if let Some(r) = &manifest.ring_down {
+        draw(ring_down_figure(out, r), "ring-down", &mut problems);
+    }
     progress("figures from the bundled model output");
     draw(figures::exact_vs_third_order(), "Fig. 11", &mut problems);
     draw(figures::convergence_in_modes(), "Fig. 12", &mut problems);
@@ -441,6 +444,33 @@ fn levels_side_by_side(h: &mut String, a: &crate::calibrate::levels::AcrossLevel
     let _ = writeln!(h, "<p{class}>{}.</p>", esc(&a.verdict));
 }
 
+/// The ring-down beside the forced-response calibration: its f₁, and the η_d its decay
+/// implies against the fitted one.
+fn ring_down_paragraph(h: &mut String, r: &crate::calibrate::document::RingDownCheck, sigma: f64) {
+    let agree = r.eta_d_difference_sigma.abs() <= 3.0;
+    let _ = writeln!(
+        h,
+        "<p{}>The ring-down <code>{}</code> gives f<sub>1</sub> = {:.4} ± {:.4} Hz ({}; the model's {:.4} Hz) and a first-mode damping ratio ζ<sub>1</sub> = {:.5} ± {:.5}, which is η<sub>d</sub> = {:.5} ± {:.5} by the model: {:+.1} σ from the calibrated {} (σ {:.5}).</p>",
+        if agree { "" } else { " class=\"warn\"" },
+        esc(&r.footage.display().to_string()),
+        r.f1_hz,
+        r.f1_sigma_hz,
+        if r.used_for_time_scale {
+            "the model's time scale"
+        } else {
+            "not used for the time scale"
+        },
+        r.model_f1_hz,
+        r.damping_ratio,
+        r.damping_ratio_sigma,
+        r.eta_d,
+        r.eta_d_sigma,
+        r.eta_d_difference_sigma,
+        if agree { "value, within 3 σ" } else { "value: the free decay and the forced response disagree" },
+        sigma
+    );
+}
+
 /// The calibration, the model choice's evidence and the validation at every level.
 fn calibration_section(h: &mut String, c: &CalibrationFile) {
     let _ = writeln!(
@@ -465,6 +495,9 @@ of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RM
             "<p>The model's time scale comes from {}.</p>",
             esc(&c.time_scale_from)
         );
+    }
+    if let Some(r) = &c.ring_down {
+        ring_down_paragraph(h, r, c.eta_d_sigma);
     }
     for w in &c.calibration.warnings {
         let _ = writeln!(h, "<p class=\"warn\"><b>Warning:</b> {}</p>", esc(w));
@@ -659,6 +692,26 @@ fn setup_images(manifest: &Manifest, out: &Path) -> Vec<String> {
                 .map(|e| format!("run {}: setup image not drawn: {e:#}", run.id))
         })
         .collect()
+}
+
+/// The ring-down's figure from `ring_down.json` and its extraction's frames.
+fn ring_down_figure(
+    out: &Path,
+    run: &crate::experiment::manifest::RingDownRun,
+) -> anyhow::Result<Figure> {
+    let results = ResultsDir::new(out);
+    let json = results.ring_down_json();
+    let text = std::fs::read_to_string(&json).with_context(|| {
+        format!(
+            "{} (the ring-down was not analysed: see `beamscope frf`)",
+            json.display()
+        )
+    })?;
+    let ring: crate::experiment::ring_down::RingDown =
+        serde_json::from_str(&text).with_context(|| format!("{}: invalid", json.display()))?;
+    let outputs = crate::extract::files::Outputs::in_dir(&results.ring_down_dir(), &run.name);
+    let frames = crate::records::read_frames_csv(&outputs.frames_csv)?;
+    figures::ring_down(&ring, &frames)
 }
 
 fn draw_setup(summary: &Path, footage: &Path, png: &Path) -> anyhow::Result<()> {

@@ -10,7 +10,9 @@
 
 use super::motion::{ModelMotion, Motion, Sweep};
 use super::{render_motion, MotionSpec, Scene};
-use crate::experiment::manifest::{Camera, Level, Manifest, Run, SweepDirection};
+use crate::experiment::manifest::{
+    Camera, Level, Manifest, RingDownRun, Run, SweepDirection, RING_DOWN,
+};
 use crate::io::write_atomic;
 use anyhow::{bail, Context};
 use beamscope_model::continuation::{
@@ -70,6 +72,29 @@ pub struct ExperimentSpec {
     #[serde(default)]
     pub state_scale: bool,
     pub levels: Vec<SpecLevel>,
+    /// A ring-down recording beside the sweeps, where wanted.
+    #[serde(default)]
+    pub ring_down: Option<SpecRingDown>,
+}
+
+/// A ring-down recording: the beam released from its first mode's shape and left to decay.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecRingDown {
+    /// The released tip's deflection, ÷ L.
+    #[serde(default = "release")]
+    pub tip_w_d: f64,
+    /// Cycles of the first mode recorded.
+    #[serde(default = "ring_cycles")]
+    pub cycles: f64,
+}
+
+fn release() -> f64 {
+    0.06
+}
+
+fn ring_cycles() -> f64 {
+    20.0
 }
 
 fn six() -> usize {
@@ -119,7 +144,8 @@ pub fn run_stem(run: &SpecRun) -> String {
     )
 }
 
-/// Renders every run into `out/footage/<level>/` and writes `out/manifest.toml`.
+/// Renders every run into `out/footage/<level>/` (and the ring-down, where the spec asks
+/// for one, into `out/footage/ring_down/`) and writes `out/manifest.toml`.
 /// Runs already rendered (their scene.json present) are kept.
 pub fn render_experiment(
     spec: &ExperimentSpec,
@@ -128,128 +154,16 @@ pub fn render_experiment(
 ) -> anyhow::Result<PathBuf> {
     let beam = spec.beam();
     let groups = beam.dimensionless()?;
-    let model = ExactModel::new(groups, spec.modes, QuadratureOrder::for_modes(spec.modes));
-    let mut levels = Vec::new();
-    for lv in &spec.levels {
-        let a_z = groups.a_z_from_rms_g(lv.base_rms_g);
-        let dir = out.join("footage").join(&lv.name);
-        let (fmin, fmax) = lv.runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
-            (a.min(r.f_hz), b.max(r.f_hz))
-        });
-        let pending: Vec<&SpecRun> = lv
-            .runs
-            .iter()
-            .filter(|r| !dir.join(format!("{}.scene.json", run_stem(r))).exists())
-            .collect();
-        if !pending.is_empty() {
-            progress(&format!("solving the {} response", lv.name));
-            let start = groups.omega_from_hz(fmin - 0.3);
-            let exc = Excitation {
-                a_z,
-                eta_d: spec.eta_d,
-                omega: start,
-            };
-            let mut settings =
-                ContinuationSettings::frequency_sweep(start, groups.omega_from_hz(fmax + 0.3));
-            // the branch only guides the shooting Newton at each run's frequency
-            settings.method = OrbitMethod::harmonic_balance();
-            let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
-                .map_err(|e| anyhow::anyhow!("level {}: {}", lv.name, e.error))?;
-            let shooting = ShootingSettings {
-                samples: 2048,
-                ..Default::default()
-            };
-            pending.par_iter().try_for_each(|r| -> anyhow::Result<()> {
-                let omega = groups.omega_from_hz(r.f_hz);
-                let motion = match r.start {
-                    Start::Orbit => {
-                        let mut orbits =
-                            orbits_crossing(&model, &branch, omega, Parameter::Omega, &shooting);
-                        if orbits.is_empty() {
-                            bail!("level {}: no orbit at {} Hz", lv.name, r.f_hz);
-                        }
-                        let o = match r.sweep {
-                            Sweep::Up => orbits.remove(0),
-                            Sweep::Down => orbits.pop().unwrap(),
-                        };
-                        ModelMotion::from_orbit(groups, &o, spec.modes)
-                    }
-                    Start::Rest => {
-                        let periods = (spec.cycles.ceil() as usize) + 2;
-                        ModelMotion::from_rest(
-                            groups,
-                            Excitation {
-                                a_z,
-                                eta_d: spec.eta_d,
-                                omega,
-                            },
-                            spec.modes,
-                            periods,
-                        )?
-                    }
-                };
-                let mut scene = spec.scene.clone();
-                scene.name = run_stem(r);
-                scene.frames = (spec.cycles * scene.camera.fps / r.f_hz).ceil() as usize;
-                scene.start_time_s = 0.0;
-                scene.motion = MotionSpec::Model {
-                    base_rms_g: lv.base_rms_g,
-                    f_hz: r.f_hz,
-                    eta_d: spec.eta_d,
-                    sweep: r.sweep,
-                    modes: spec.modes,
-                };
-                // Different noise per run, deterministic per spec.
-                scene.optics.seed = spec
-                    .scene
-                    .optics
-                    .seed
-                    .wrapping_mul(1_000_003)
-                    .wrapping_add((r.f_hz * 1000.0) as u64 + lv.base_rms_g.to_bits() % 997);
-                render_motion(&scene, &Motion::Model(Box::new(motion)), &dir, |_, _| {})
-                    .with_context(|| format!("rendering {}/{}", lv.name, scene.name))?;
-                progress(&format!("rendered {}/{}", lv.name, scene.name));
-                Ok(())
-            })?;
-        }
-        let runs = lv
-            .runs
-            .iter()
-            .enumerate()
-            .map(|(i, r)| {
-                let stem = run_stem(r);
-                let footage = match spec.scene.format {
-                    super::OutputFormat::Png => dir.join(format!("{stem}_png")),
-                    super::OutputFormat::Tiff => dir.join(format!("{stem}_tif")),
-                    f => match f.video_codec() {
-                        Some(c) => dir.join(format!("{stem}.{}", c.extension())),
-                        None => dir.join(format!("{stem}.mraw")),
-                    },
-                };
-                // named as the manifest, read back, names it
-                let name = crate::extract::files::stem_of(&footage);
-                Run {
-                    id: format!("{}/{name}", lv.name),
-                    name,
-                    footage,
-                    f_hz: r.stated_f_hz.unwrap_or(r.f_hz),
-                    sweep: Some(match r.sweep {
-                        Sweep::Up => SweepDirection::Up,
-                        Sweep::Down => SweepDirection::Down,
-                    }),
-                    order: Some(i + 1),
-                    hints: Default::default(),
-                    line: 0,
-                }
-            })
-            .collect();
-        levels.push(Level {
-            name: lv.name.clone(),
-            base_rms_g: lv.base_rms_g,
-            runs,
-            line: 0,
-        });
-    }
+    let levels = spec
+        .levels
+        .iter()
+        .map(|lv| render_level(spec, groups, lv, out, &progress))
+        .collect::<anyhow::Result<Vec<Level>>>()?;
+    let ring_down = spec
+        .ring_down
+        .as_ref()
+        .map(|r| render_ring_down(spec, groups, r, out, &progress))
+        .transpose()?;
     let manifest_path = out.join("manifest.toml");
     let manifest = Manifest {
         natural_frequency_hz: None,
@@ -262,6 +176,7 @@ pub fn render_experiment(
             hints: Default::default(),
         },
         levels,
+        ring_down,
         problems: Vec::new(),
     };
     let header = format!(
@@ -273,4 +188,174 @@ pub fn render_experiment(
         format!("{header}{}", manifest.to_toml()).as_bytes(),
     )?;
     Ok(manifest_path)
+}
+
+/// The footage path a rendered scene named `stem` in `dir` has, by the spec's format.
+fn footage_path(spec: &ExperimentSpec, dir: &Path, stem: &str) -> PathBuf {
+    match spec.scene.format {
+        super::OutputFormat::Png => dir.join(format!("{stem}_png")),
+        super::OutputFormat::Tiff => dir.join(format!("{stem}_tif")),
+        f => match f.video_codec() {
+            Some(c) => dir.join(format!("{stem}.{}", c.extension())),
+            None => dir.join(format!("{stem}.mraw")),
+        },
+    }
+}
+
+/// The ring-down recording, rendered unless already there.
+fn render_ring_down(
+    spec: &ExperimentSpec,
+    groups: beamscope_model::BeamGroups,
+    r: &SpecRingDown,
+    out: &Path,
+    progress: &(impl Fn(&str) + Sync),
+) -> anyhow::Result<RingDownRun> {
+    let dir = out.join("footage").join(RING_DOWN);
+    let stem = RING_DOWN;
+    if !dir.join(format!("{stem}.scene.json")).exists() {
+        progress("rendering the ring-down");
+        let model = ExactModel::new(groups, spec.modes, QuadratureOrder::for_modes(spec.modes));
+        let f1 = groups.hz_from_omega(beamscope_model::linear::natural_modes(&model).omega[0]);
+        let mut scene = spec.scene.clone();
+        scene.name = stem.into();
+        scene.frames = (r.cycles * scene.camera.fps / f1).ceil() as usize;
+        scene.start_time_s = 0.0;
+        scene.motion = MotionSpec::RingDown {
+            tip_w_d: r.tip_w_d,
+            eta_d: spec.eta_d,
+            modes: spec.modes,
+        };
+        scene.optics.seed = spec.scene.optics.seed.wrapping_mul(7_919).wrapping_add(17);
+        let motion = super::ring_down_motion(groups, &scene, r.tip_w_d, spec.eta_d, spec.modes)?;
+        render_motion(&scene, &Motion::Model(Box::new(motion)), &dir, |_, _| {})
+            .context("rendering the ring-down")?;
+    }
+    let footage = footage_path(spec, &dir, stem);
+    Ok(RingDownRun {
+        name: crate::extract::files::stem_of(&footage),
+        footage,
+        hints: Default::default(),
+        line: 0,
+    })
+}
+
+/// One level's runs, rendered where not already there, as the manifest lists them.
+fn render_level(
+    spec: &ExperimentSpec,
+    groups: beamscope_model::BeamGroups,
+    lv: &SpecLevel,
+    out: &Path,
+    progress: &(impl Fn(&str) + Sync),
+) -> anyhow::Result<Level> {
+    let model = ExactModel::new(groups, spec.modes, QuadratureOrder::for_modes(spec.modes));
+    let a_z = groups.a_z_from_rms_g(lv.base_rms_g);
+    let dir = out.join("footage").join(&lv.name);
+    let (fmin, fmax) = lv.runs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), r| {
+        (a.min(r.f_hz), b.max(r.f_hz))
+    });
+    let pending: Vec<&SpecRun> = lv
+        .runs
+        .iter()
+        .filter(|r| !dir.join(format!("{}.scene.json", run_stem(r))).exists())
+        .collect();
+    if !pending.is_empty() {
+        progress(&format!("solving the {} response", lv.name));
+        let start = groups.omega_from_hz(fmin - 0.3);
+        let exc = Excitation {
+            a_z,
+            eta_d: spec.eta_d,
+            omega: start,
+        };
+        let mut settings =
+            ContinuationSettings::frequency_sweep(start, groups.omega_from_hz(fmax + 0.3));
+        // the branch only guides the shooting Newton at each run's frequency
+        settings.method = OrbitMethod::harmonic_balance();
+        let branch = continue_branch(&model, &exc, &settings, None, &mut Silent)
+            .map_err(|e| anyhow::anyhow!("level {}: {}", lv.name, e.error))?;
+        let shooting = ShootingSettings {
+            samples: 2048,
+            ..Default::default()
+        };
+        pending.par_iter().try_for_each(|r| -> anyhow::Result<()> {
+            let omega = groups.omega_from_hz(r.f_hz);
+            let motion = match r.start {
+                Start::Orbit => {
+                    let mut orbits =
+                        orbits_crossing(&model, &branch, omega, Parameter::Omega, &shooting);
+                    if orbits.is_empty() {
+                        bail!("level {}: no orbit at {} Hz", lv.name, r.f_hz);
+                    }
+                    let o = match r.sweep {
+                        Sweep::Up => orbits.remove(0),
+                        Sweep::Down => orbits.pop().unwrap(),
+                    };
+                    ModelMotion::from_orbit(groups, &o, spec.modes)
+                }
+                Start::Rest => {
+                    let periods = (spec.cycles.ceil() as usize) + 2;
+                    ModelMotion::from_rest(
+                        groups,
+                        Excitation {
+                            a_z,
+                            eta_d: spec.eta_d,
+                            omega,
+                        },
+                        spec.modes,
+                        periods,
+                    )?
+                }
+            };
+            let mut scene = spec.scene.clone();
+            scene.name = run_stem(r);
+            scene.frames = (spec.cycles * scene.camera.fps / r.f_hz).ceil() as usize;
+            scene.start_time_s = 0.0;
+            scene.motion = MotionSpec::Model {
+                base_rms_g: lv.base_rms_g,
+                f_hz: r.f_hz,
+                eta_d: spec.eta_d,
+                sweep: r.sweep,
+                modes: spec.modes,
+            };
+            // Different noise per run, deterministic per spec.
+            scene.optics.seed = spec
+                .scene
+                .optics
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add((r.f_hz * 1000.0) as u64 + lv.base_rms_g.to_bits() % 997);
+            render_motion(&scene, &Motion::Model(Box::new(motion)), &dir, |_, _| {})
+                .with_context(|| format!("rendering {}/{}", lv.name, scene.name))?;
+            progress(&format!("rendered {}/{}", lv.name, scene.name));
+            Ok(())
+        })?;
+    }
+    let runs = lv
+        .runs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let footage = footage_path(spec, &dir, &run_stem(r));
+            // named as the manifest, read back, names it
+            let name = crate::extract::files::stem_of(&footage);
+            Run {
+                id: format!("{}/{name}", lv.name),
+                name,
+                footage,
+                f_hz: r.stated_f_hz.unwrap_or(r.f_hz),
+                sweep: Some(match r.sweep {
+                    Sweep::Up => SweepDirection::Up,
+                    Sweep::Down => SweepDirection::Down,
+                }),
+                order: Some(i + 1),
+                hints: Default::default(),
+                line: 0,
+            }
+        })
+        .collect();
+    Ok(Level {
+        name: lv.name.clone(),
+        base_rms_g: lv.base_rms_g,
+        runs,
+        line: 0,
+    })
 }

@@ -58,6 +58,18 @@ pub struct RenderSummary {
     pub frames_per_second_rendered: f64,
 }
 
+/// The beam a single scene renders: the reference beam's groups at the scene's length.
+fn scene_groups(scene: &Scene) -> BeamGroups {
+    let g = BeamGroups::reference();
+    BeamGroups {
+        length_m: scene.beam.length_mm * 1e-3,
+        time_scale_s: (g.gamma * scene.beam.length_mm * 1e-3
+            / beamscope_model::params::GRAVITY_M_S2)
+            .sqrt(),
+        ..g
+    }
+}
+
 /// The scene's motion, solved (for a model scene) as the renderer uses it.
 pub fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
     Ok(match &scene.motion {
@@ -68,19 +80,23 @@ pub fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
             sweep,
             modes,
         } => {
-            let g = BeamGroups::reference();
-            let groups = BeamGroups {
-                length_m: scene.beam.length_mm * 1e-3,
-                time_scale_s: (g.gamma * scene.beam.length_mm * 1e-3
-                    / beamscope_model::params::GRAVITY_M_S2)
-                    .sqrt(),
-                ..g
-            };
+            let groups = scene_groups(scene);
             let a_z = groups.a_z_from_rms_g(*base_rms_g);
             Motion::Model(Box::new(ModelMotion::solve(
                 groups, a_z, *eta_d, *f_hz, *sweep, *modes,
             )?))
         }
+        MotionSpec::RingDown {
+            tip_w_d,
+            eta_d,
+            modes,
+        } => Motion::Model(Box::new(ring_down_motion(
+            scene_groups(scene),
+            scene,
+            *tip_w_d,
+            *eta_d,
+            *modes,
+        )?)),
         MotionSpec::Prescribed {
             shape,
             base_amplitude_mm,
@@ -91,6 +107,25 @@ pub fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
             base_frequency_hz: *base_frequency_hz,
         },
     })
+}
+
+/// A ring-down long enough for the scene's frames (from its start time).
+pub fn ring_down_motion(
+    groups: BeamGroups,
+    scene: &Scene,
+    tip_w_d: f64,
+    eta_d: f64,
+    modes: usize,
+) -> anyhow::Result<ModelMotion> {
+    let model = beamscope_model::ExactModel::new(
+        groups,
+        modes,
+        beamscope_model::quadrature::QuadratureOrder::for_modes(modes),
+    );
+    let f1 = groups.hz_from_omega(beamscope_model::linear::natural_modes(&model).omega[0]);
+    let seconds = scene.start_time_s + scene.frames as f64 / scene.camera.fps;
+    let periods = (seconds * f1).ceil() as usize + 1;
+    ModelMotion::ring_down(groups, eta_d, modes, periods, tip_w_d)
 }
 
 /// Points of the beam in pixel coordinates at time t (clamp → tip), extended into the

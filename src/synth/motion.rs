@@ -183,12 +183,69 @@ impl ModelMotion {
         n_modes: usize,
         periods: usize,
     ) -> anyhow::Result<Self> {
+        Self::from_state(groups, exc, n_modes, periods, &vec![0.0; 2 * n_modes])
+    }
+
+    /// A ring-down: the base still, the beam released at rest from its first mode's shape
+    /// with the tip at `tip_w_d` (÷ L), decaying freely over `periods` periods of the
+    /// linear first mode (the clock the samples follow).
+    pub fn ring_down(
+        groups: BeamGroups,
+        eta_d: f64,
+        n_modes: usize,
+        periods: usize,
+        tip_w_d: f64,
+    ) -> anyhow::Result<Self> {
+        let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
+        let linear = beamscope_model::linear::natural_modes(&model);
+        let xi = modes(n_modes);
+        let v = linear.vectors.column(0);
+        // the linear mode's tip deflection per unit coordinate, scaled (ψ is not small at
+        // every amplitude, so twice) until the released tip sits at tip_w_d
+        let tip = |c: f64| {
+            integrate_centreline(
+                |s| {
+                    c * xi
+                        .iter()
+                        .zip(v.iter())
+                        .map(|(m, vk)| m.xi_derivative(0, s) * vk)
+                        .sum::<f64>()
+                },
+                51,
+            )
+            .w_d[50]
+        };
+        let mut c = tip_w_d / tip(1e-6) * 1e-6;
+        for _ in 0..3 {
+            c *= tip_w_d / tip(c);
+        }
+        let mut x0 = vec![0.0; 2 * n_modes];
+        for (k, vk) in v.iter().enumerate() {
+            x0[k] = c * vk;
+        }
+        let exc = Excitation {
+            a_z: 0.0,
+            eta_d,
+            omega: linear.omega[0],
+        };
+        Self::from_state(groups, exc, n_modes, periods, &x0)
+    }
+
+    /// The motion integrated from state `x0` (modal coordinates, then their rates per
+    /// forcing phase) over `periods` forcing periods.
+    fn from_state(
+        groups: BeamGroups,
+        exc: Excitation,
+        n_modes: usize,
+        periods: usize,
+        x0: &[f64],
+    ) -> anyhow::Result<Self> {
         let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
         let samples = 512;
         let sim = simulate(
             &model,
             &exc,
-            &vec![0.0; 2 * n_modes],
+            x0,
             periods.max(1),
             samples,
             &Tolerances::default(),

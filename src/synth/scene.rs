@@ -171,6 +171,16 @@ pub enum MotionSpec {
         #[serde(default = "default_modes")]
         modes: usize,
     },
+    /// A free decay of the exact model: the base still, the beam released at rest from its
+    /// first linear mode with the tip at `tip_w_d` (÷ L); what a ring-down test records.
+    RingDown {
+        #[serde(default = "default_release")]
+        tip_w_d: f64,
+        #[serde(default = "default_eta")]
+        eta_d: f64,
+        #[serde(default = "default_modes")]
+        modes: usize,
+    },
     /// Prescribed shapes.
     Prescribed {
         #[serde(flatten)]
@@ -184,6 +194,9 @@ pub enum MotionSpec {
 
 fn default_eta() -> f64 {
     0.0037
+}
+fn default_release() -> f64 {
+    0.06
 }
 fn default_modes() -> usize {
     6

@@ -127,6 +127,7 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     a_second_pass_redoes_nothing(&p);
     the_curve_fit_recovers_eta_and_predicts_the_other_level(&p);
     a_youngs_modulus_three_percent_off_is_fitted_or_given(&p);
+    the_ring_down_gives_f1_and_a_second_damping(&p);
     the_calibrate_stage_chooses_its_model_and_the_report_shows_it(&p);
     a_full_disk_during_the_overlays_leaves_no_broken_video(&p);
     let reloaded = a_run_whose_footage_disappears_fails_alone(&p);
@@ -294,6 +295,95 @@ fn a_youngs_modulus_three_percent_off_is_fitted_or_given(p: &Processed) {
     assert!(eta_err.abs() < 0.03, "given: eta_d {}", cal.eta_d);
     let f1_err = first_frequency_hz(given, &settings) / true_f1 - 1.0;
     assert!(f1_err.abs() < 0.001, "given: f1 {f1_err:+.6}");
+}
+
+/// The ring-down recording (20 cycles released from a tip deflection of 0.06 L) gives the
+/// rendered beam's f₁ and first-mode damping; with the manifest's E 3 % low, the calibration
+/// takes its f₁ as the time scale and recovers η_d, and the decay's own η_d agrees.
+fn the_ring_down_gives_f1_and_a_second_damping(p: &Processed) {
+    use beamscope::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
+    use beamscope::calibrate::experiment::{AcrossLevelsChoice, TimeScaleChoice};
+    let ring = p.batch.ring_down.clone().unwrap().unwrap();
+    let beam = p.manifest.beam;
+    let true_f1 = beamscope_model::linear::first_frequency_hz(&beam, 6).unwrap();
+    let groups = p.manifest.groups();
+    let model = beamscope_model::ExactModel::new(
+        groups,
+        6,
+        beamscope_model::quadrature::QuadratureOrder::for_modes(6),
+    );
+    let true_zeta = beamscope_model::linear::kelvin_voigt_damping_ratio(&model, TRUE_ETA, 0);
+    eprintln!(
+        "ring-down: f1 {:.5} ± {:.5} Hz (truth {true_f1:.5}, {:+.2e}), zeta {:.5} ± {:.5} (truth {true_zeta:.5}, {:+.4}), {} windows, {:?}",
+        ring.f1_hz,
+        ring.f1_sigma_hz,
+        ring.f1_hz / true_f1 - 1.0,
+        ring.damping_ratio,
+        ring.damping_ratio_sigma,
+        ring.damping_ratio / true_zeta - 1.0,
+        ring.windows.len(),
+        ring.frequency_trend
+    );
+    assert!((ring.f1_hz / true_f1 - 1.0).abs() < 2e-4, "{ring:?}");
+    assert!(
+        (ring.f1_hz - true_f1).abs() < 4.0 * ring.f1_sigma_hz + 1e-5,
+        "{ring:?}"
+    );
+    assert!(
+        (ring.damping_ratio / true_zeta - 1.0).abs() < 0.05,
+        "{ring:?}"
+    );
+    assert!(ring.warnings.is_empty(), "{:?}", ring.warnings);
+    // E 3 % low in the manifest: the ring-down's f₁ puts the time scale back
+    let mut manifest = p.manifest.clone();
+    manifest.beam.youngs_modulus_pa /= 1.03;
+    let results = tempfile::tempdir().unwrap();
+    let results = beamscope::results::ResultsDir::new(results.path());
+    std::fs::create_dir_all(&results.root).unwrap();
+    std::fs::copy(p.out.join("ring_down.json"), results.ring_down_json()).unwrap();
+    let req = CalibrationRequest {
+        level: Some("0.2g".into()),
+        objective: Objective::Curve,
+        model: beamscope::calibrate::experiment::ModelChoice::Exact,
+        modes: 4,
+        time_scale: TimeScaleChoice::Auto,
+        across_levels: AcrossLevelsChoice::Validate,
+        ..Default::default()
+    };
+    let file =
+        calibrate_experiment(&manifest, &results, &req, p.batch.rows.clone(), |_| {}).unwrap();
+    let check = file.ring_down.as_ref().unwrap();
+    eprintln!(
+        "E / 1.03, ring-down's f1: eta_d {:.6} ± {:.6} ({:+.4}), model f1 {:.5} Hz ({:+.2e}); the decay's eta_d {:.6} ± {:.6} ({:+.4}, {:+.1} sigma)",
+        file.eta_d,
+        file.eta_d_sigma,
+        file.eta_d / TRUE_ETA - 1.0,
+        file.first_mode.f_hz,
+        file.first_mode.f_hz / true_f1 - 1.0,
+        check.eta_d,
+        check.eta_d_sigma,
+        check.eta_d / TRUE_ETA - 1.0,
+        check.eta_d_difference_sigma
+    );
+    assert!(check.used_for_time_scale, "{check:?}");
+    assert!(file.time_scale_fit.is_none());
+    assert!(
+        file.time_scale_from.contains("ring-down"),
+        "{}",
+        file.time_scale_from
+    );
+    assert!(
+        (file.first_mode.f_hz / true_f1 - 1.0).abs() < 1e-3,
+        "{}",
+        file.first_mode.f_hz
+    );
+    assert!(
+        (file.eta_d / TRUE_ETA - 1.0).abs() < 0.03,
+        "eta_d {}",
+        file.eta_d
+    );
+    assert!((check.eta_d / TRUE_ETA - 1.0).abs() < 0.05, "{check:?}");
+    assert!(check.eta_d_difference_sigma.abs() < 3.0, "{check:?}");
 }
 
 /// The calibrate stage as `beamscope run` does it (the model chosen, the `peak` objective,
