@@ -5,9 +5,10 @@
 //! a damped sinusoid c + e^{−στ}(a cos ωτ + b sin ωτ) by Levenberg–Marquardt. Each window
 //! gives the damped frequency ω/2π and the decay rate σ at its amplitude A = √(a² + b²). A
 //! cantilever's first mode is mildly nonlinear (its frequency and damping move with A²), so
-//! both are taken to zero amplitude by a weighted straight line against A², where the
-//! windows' spread of A² resolves a slope; otherwise their weighted mean stands, and the
-//! record says which. For a linear mode with modal damping, ω_d = Ω√(1 − ζ²) and σ = ζΩ,
+//! both are taken to zero amplitude by a weighted straight line against A² (the backbone's
+//! first order), where the windows span a factor 2 in A²; otherwise their weighted mean
+//! stands, and the record says which. The windows overlap, so their σ are widened by the
+//! overlap's correlation before they are combined. For a linear mode with modal damping, ω_d = Ω√(1 − ζ²) and σ = ζΩ,
 //! so f₁ = √(f_d² + (σ/2π)²) and ζ = σ/(2πf₁): f₁ is the undamped frequency the model's
 //! linearisation gives (`beamscope_model::linear::first_frequency_hz`), ζ the ratio that
 //! `kelvin_voigt_damping_ratio` relates to η_d.
@@ -73,7 +74,7 @@ pub struct RingDownWindow {
 pub enum AmplitudeTrend {
     /// A straight line against A², evaluated at A = 0.
     Extrapolated,
-    /// The windows' weighted mean: no slope against A² stood out of their scatter.
+    /// The windows' weighted mean: their amplitudes spanned too little to draw a line.
     Mean,
 }
 
@@ -291,9 +292,15 @@ fn to_zero_amplitude(
         .map(|((x, v), w)| w * (v - intercept - slope * x).powi(2))
         .sum();
     let scale = inflate(chi2, n - 2);
-    let slope_sigma = scale / sxx.sqrt();
-    // no more model than the windows resolve: a slope within 2σ of none is not used
-    if slope.abs() < 2.0 * slope_sigma {
+    // The backbone's first order is a straight line in A², and a hardening mode's mean over
+    // the windows is high by its slope times their mean A²: on the rendered default (800
+    // frames/s) the mean was 3.4 σ from the rendered f₁ with a slope of 2 σ left out.
+    // The line is used wherever the windows span a factor 2 in A² (the amplitude decayed
+    // by 30 %); below that its intercept is no better than the mean.
+    let (lo, hi) = x
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+    if hi < 2.0 * lo || lo.is_nan() {
         return (mean, mean_sigma, AmplitudeTrend::Mean, None);
     }
     let intercept_sigma = scale * (1.0 / sw + xm * xm / sxx).sqrt();
@@ -379,7 +386,7 @@ pub fn analyse(
             residual_mm: largest.1,
         });
     }
-    Ok(summarise(footage, windows, span / period))
+    Ok(summarise(footage, windows, span / period, settings.hop))
 }
 
 /// The windows carried to zero amplitude, with what qualifies them.
@@ -387,12 +394,26 @@ fn summarise(
     footage: &std::path::Path,
     windows: Vec<RingDownWindow>,
     window_cycles: f64,
+    hop: f64,
 ) -> RingDown {
+    // Windows k hops apart share 1 − k·hop of their frames, and their estimates correlate
+    // about as much: combining them as independent would shrink σ by up to √(1 + 2Σ…).
+    let overlap: f64 = (1..)
+        .map(|k| 1.0 - k as f64 * hop)
+        .take_while(|o| *o > 0.0)
+        .sum();
+    let widen = (1.0 + 2.0 * overlap).sqrt();
     let a2: Vec<f64> = windows.iter().map(|w| w.amplitude_mm.powi(2)).collect();
     let f: Vec<f64> = windows.iter().map(|w| w.f_damped_hz).collect();
-    let fs: Vec<f64> = windows.iter().map(|w| w.f_damped_sigma_hz).collect();
+    let fs: Vec<f64> = windows
+        .iter()
+        .map(|w| w.f_damped_sigma_hz * widen)
+        .collect();
     let d: Vec<f64> = windows.iter().map(|w| w.decay_per_s).collect();
-    let ds: Vec<f64> = windows.iter().map(|w| w.decay_sigma_per_s).collect();
+    let ds: Vec<f64> = windows
+        .iter()
+        .map(|w| w.decay_sigma_per_s * widen)
+        .collect();
     let (f_d, f_d_sigma, frequency_trend, slope) = to_zero_amplitude(&a2, &f, &fs);
     let (decay, decay_sigma, damping_trend, _) = to_zero_amplitude(&a2, &d, &ds);
     let two_pi = 2.0 * std::f64::consts::PI;
@@ -489,8 +510,22 @@ mod tests {
         assert!((r.f1_hz / 9.1 - 1.0).abs() < 1e-4, "{r:?}");
         assert!((r.f1_hz - 9.1).abs() < 3.0 * r.f1_sigma_hz, "{r:?}");
         assert!((r.damping_ratio / 0.0065 - 1.0).abs() < 0.01, "{r:?}");
-        assert_eq!(r.frequency_trend, AmplitudeTrend::Mean, "{r:?}");
+        // 2.5 s decay to 0.4 of the start: the line against A² is drawn, and finds none
+        assert_eq!(r.frequency_trend, AmplitudeTrend::Extrapolated, "{r:?}");
+        let top = r.amplitude_range_mm[1].powi(2);
+        let slope = r.frequency_slope_hz_per_mm2.unwrap();
+        assert!((slope * top).abs() < 3.0 * r.f1_sigma_hz, "{r:?}");
         assert!(r.warnings.is_empty(), "{:?}", r.warnings);
+        // a decay too slight to span a factor 2 in A² keeps the windows' mean
+        let slight = linear_decay(1000, 0.02, 9.1, 0.001);
+        let r = analyse(
+            std::path::Path::new("x"),
+            &slight,
+            &RingDownSettings::default(),
+        )
+        .unwrap();
+        assert_eq!(r.frequency_trend, AmplitudeTrend::Mean, "{r:?}");
+        assert!((r.f1_hz - 9.1).abs() < 3.0 * r.f1_sigma_hz, "{r:?}");
     }
 
     #[test]

@@ -696,6 +696,12 @@ pub fn ring_down(
         .with_points(vec![(0.0, ring.f_damped_hz)]);
     at.size = 5;
     series.push(at);
+    let mut bar = Series::new("at zero amplitude: ±σ", Mark::ErrorBar, RED).with_points(vec![
+        (0.0, ring.f_damped_hz - ring.f1_sigma_hz),
+        (0.0, ring.f_damped_hz + ring.f1_sigma_hz),
+    ]);
+    bar.legend = false;
+    series.push(bar);
     let backbone = Panel {
         title: format!(
             "damped frequency against amplitude²: f₁ = {} Hz",

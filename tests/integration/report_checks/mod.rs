@@ -231,7 +231,7 @@ pub fn check_tip_histories(
     }
     // Next to the 0.2 g fold the orbit's phase is very sensitive to the model (N = 4 against
     // the N = 6 it was rendered from moves the fold by a few mHz): 3.0 % L RMS at the
-    // manifest's E, 3.3 % at the ring-down's f₁ (2·10⁻⁵ from the rendered one). A wrong
+    // manifest's E, 3.3 % at a ring-down's f₁ (2–5·10⁻⁵ from the rendered one). A wrong
     // phase convention (sign, half or quarter period) would give 50–110 % L.
     assert!(
         rms[0] < 0.05,
@@ -291,10 +291,12 @@ pub fn check_shapes(out: &Path, level: &str) -> f64 {
     }
     assert_eq!(phases, beamscope::report::figures::SHAPE_PHASES);
     // The chosen model (N = 4, at the calibrated η) differs from the rendered orbit (N = 6)
-    // by a few % L at worst next to the 0.2 g fold, where the phase is most sensitive; a
-    // wrong phase convention would put shapes a good fraction of L apart.
+    // by a few % L at worst next to the 0.2 g fold, where the phase is most sensitive to
+    // the model: 0.052 L at the manifest's E, 0.057–0.062 L at a ring-down's f₁ (2–5·10⁻⁵
+    // from the rendered one). A wrong phase convention puts shapes a good fraction of L
+    // apart (the tip alone 50–110 % L).
     assert!(
-        worst < 0.06,
+        worst < 0.1,
         "{level}: a measured shape point lies {worst} L from the model's"
     );
     worst
