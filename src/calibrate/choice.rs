@@ -2,8 +2,8 @@
 //!
 //! The candidates, cheapest first, are the exact model with N = 1, 2, … modes and the
 //! third-order model. At a damping estimated cheaply (the `peak` secant with the exact
-//! N = 2 model, which lands within a few per cent of the final η and so at the measured
-//! amplitudes), each candidate's response is solved at every level over the measured
+//! N = 2 model at the least excited level, which lands within a few per cent of the final
+//! η and so at the measured amplitudes), each candidate's response is solved at every level over the measured
 //! frequencies and compared, run by run on the branch each run lies on, with the next
 //! richer model:
 //! - the exact model's N is the smallest whose response matches N + 1's within the
@@ -13,13 +13,19 @@
 //!
 //! The difference at a run is |a − b| / max(measured, 5 % of the level's measured peak):
 //! relative to what was measured, with a floor so runs far from resonance, where w and u
-//! are tiny, do not decide alone. Every comparison is kept as evidence.
+//! are tiny, do not decide alone. A candidate must also move η_d little: where the tip
+//! bends back (0.5 g) the response barely depends on η_d, and a difference well inside the
+//! amplitude tolerance is a large change of the η_d that fits. The shift a fit of every
+//! run's w_d and u_d would take from the difference is, to first order,
+//! Δ ln η = −Σ gᵢδᵢ / Σ gᵢ², with δᵢ the difference and gᵢ = ∂(w, u)ᵢ/∂ ln η (from the
+//! exact N = 2 model at η and 1.2 η), both in units of the run's measured σ; it must stay
+//! within `eta_tolerance` at every level. Every comparison is kept as evidence.
 
 use super::{
     calibrate, model_at_runs, solve_response, CalibrationSettings, LevelModel, ModelResponse,
     ModelSpec, Objective,
 };
-use super::{estimate_from_peak, Measured};
+use super::{estimate_from_peak, Measured, MeasuredPoint, ResponsePoint};
 use crate::experiment::frf::FrfRow;
 use beamscope_model::continuation::Silent;
 use beamscope_model::{BeamGroups, ModelKind};
@@ -34,6 +40,14 @@ pub struct ChoiceSettings {
     pub tolerance: f64,
     /// The richest exact model tried.
     pub max_modes: usize,
+    /// Largest relative shift of the fitted η_d a model's difference from the next richer
+    /// one may bring, at any level.
+    #[serde(default = "eta_tolerance")]
+    pub eta_tolerance: f64,
+}
+
+fn eta_tolerance() -> f64 {
+    0.01
 }
 
 impl Default for ChoiceSettings {
@@ -43,6 +57,8 @@ impl Default for ChoiceSettings {
         ChoiceSettings {
             tolerance: 0.005,
             max_modes: 8,
+            // a third of the 3 % the calibration is held to at 0.5 g
+            eta_tolerance: eta_tolerance(),
         }
     }
 }
@@ -69,7 +85,59 @@ pub struct Comparison {
     /// The run where the larger of the two occurs.
     pub worst_run: String,
     pub runs_compared: usize,
+    /// The largest relative shift of η_d the difference would bring into a fit at one
+    /// level, and that level (NaN where no level's runs depend on η_d).
+    #[serde(default, deserialize_with = "crate::io::f64_or_nan")]
+    pub eta_d_shift: f64,
+    #[serde(default)]
+    pub eta_d_shift_level: String,
     pub passes: bool,
+}
+
+/// The model's ∂(w_d, u_d)/∂ ln η_d at every level, from one cheap model solved at two
+/// dampings, for weighing a difference by what it does to the fit.
+struct Sensitivity {
+    at_eta: Vec<ModelResponse>,
+    above: Vec<ModelResponse>,
+    /// ln of the ratio of the two dampings.
+    log_step: f64,
+    relative_floor: f64,
+}
+
+/// A model's point at a run (its index among the usable runs) on its branch.
+type AtRun = (usize, String, ResponsePoint);
+
+/// Δ ln η a fit at a level (its `usable` runs) would take from the difference between responses `a` and `b`, to
+/// first order; None where no run depends on η_d.
+fn eta_shift(
+    usable: &[FrfRow],
+    (a, b): (&[AtRun], &[AtRun]),
+    sens: (&ModelResponse, &ModelResponse, &Sensitivity),
+) -> Option<f64> {
+    let lo = model_at_runs(sens.0, usable);
+    let hi = model_at_runs(sens.1, usable);
+    let (mut gd, mut gg) = (0.0, 0.0);
+    for (k, r) in usable.iter().enumerate() {
+        let find = |v: &[AtRun]| v.iter().find(|x| x.0 == k).map(|x| x.2);
+        let (Some(pa), Some(pb), Some(pl), Some(ph)) = (find(a), find(b), find(&lo), find(&hi))
+        else {
+            continue;
+        };
+        let Some(m) = MeasuredPoint::from_row(r, sens.2.relative_floor) else {
+            continue;
+        };
+        for (d, g, sigma) in [
+            (pa.w_d - pb.w_d, ph.w_d - pl.w_d, m.w_sigma),
+            (pa.u_d - pb.u_d, ph.u_d - pl.u_d, m.u_sigma),
+        ] {
+            let g = g / sens.2.log_step / sigma;
+            gd += g * d / sigma;
+            gg += g * g;
+        }
+    }
+    // a level whose runs all but ignore η_d cannot have its fit moved by a model either;
+    // the calibration there warns of its flat profile
+    (gg > 1.0).then(|| (gd / gg).abs())
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -96,16 +164,27 @@ fn compare(
     levels: &[LevelRuns],
     a: (&ModelSpec, &[ModelResponse]),
     b: (&ModelSpec, &[ModelResponse]),
-    tolerance: f64,
+    settings: &ChoiceSettings,
+    sensitivity: &Sensitivity,
 ) -> Comparison {
     let (mut max_w, mut max_u, mut worst, mut worst_value, mut runs) =
         (0.0f64, 0.0f64, String::new(), -1.0f64, 0);
+    let (mut shift, mut shift_level) = (f64::NAN, String::new());
     for (i, lv) in levels.iter().enumerate() {
         let usable: Vec<FrfRow> = lv.rows.iter().filter(|r| r.usable()).cloned().collect();
         let peak_w = usable.iter().filter_map(|r| r.w_d_peak).fold(0.0, f64::max);
         let peak_u = usable.iter().filter_map(|r| r.u_d_peak).fold(0.0, f64::max);
         let at_a = model_at_runs(&a.1[i], &usable);
         let at_b = model_at_runs(&b.1[i], &usable);
+        let here = eta_shift(
+            &usable,
+            (&at_a, &at_b),
+            (&sensitivity.at_eta[i], &sensitivity.above[i], sensitivity),
+        );
+        if let Some(x) = here.filter(|&x| shift.is_nan() || x > shift) {
+            shift = x;
+            shift_level = lv.name.clone();
+        }
         for (k, r) in usable.iter().enumerate() {
             let pa = at_a.iter().find(|x| x.0 == k).map(|x| x.2);
             let pb = at_b.iter().find(|x| x.0 == k).map(|x| x.2);
@@ -134,8 +213,79 @@ fn compare(
         max_u_d_difference: max_u,
         worst_run: worst,
         runs_compared: runs,
-        passes: runs > 0 && max_w <= tolerance && max_u <= tolerance,
+        passes: runs > 0
+            && max_w <= settings.tolerance
+            && max_u <= settings.tolerance
+            // NaN (no level's runs depend on η_d) cannot fail it
+            && (shift.is_nan() || shift <= settings.eta_tolerance),
+        eta_d_shift: shift,
+        eta_d_shift_level: shift_level,
     }
+}
+
+/// "0.4 % (at 0.5g)", or "nothing measurable" where no level's runs depend on η_d.
+fn shift_words(c: &Comparison) -> String {
+    if c.eta_d_shift.is_finite() {
+        format!(
+            "{:.2} % (at {})",
+            100.0 * c.eta_d_shift,
+            c.eta_d_shift_level
+        )
+    } else {
+        "nothing measurable".into()
+    }
+}
+
+/// The damping the models are compared at: the `peak` secant with the exact N = 2 model at
+/// the least excited level with three usable runs (else `fallback`). There the response
+/// depends most on η_d; at 0.5 g the tip bends back, and the estimate came out 38 % low,
+/// which put every comparison at amplitudes the calibration never reaches.
+fn damping_estimate(
+    groups: BeamGroups,
+    levels: &[LevelRuns],
+    fallback: &LevelRuns,
+) -> anyhow::Result<f64> {
+    let settings_n2 = CalibrationSettings {
+        objective: Objective::Peak,
+        model: ModelSpec {
+            kind: ModelKind::Exact,
+            n_modes: 2,
+        },
+        ..Default::default()
+    };
+    let at = levels
+        .iter()
+        .filter(|l| l.rows.iter().filter(|r| r.usable()).count() >= 3)
+        .min_by(|a, b| a.a_z.total_cmp(&b.a_z))
+        .unwrap_or(fallback);
+    Ok(
+        match calibrate(groups, at.a_z, &at.rows, &settings_n2, |_| {}) {
+            Ok((estimate, _)) => estimate.eta_d,
+            // Where the manifest's f₁ is off (its E a few per cent wrong), the model at the
+            // peak run's frequency may never reach the measured amplitude; the η that matches
+            // the model's own peak to it is biased high by 10–30 % but sets the amplitudes
+            // the models are compared at well enough.
+            Err(_) => {
+                let measured = Measured::from_rows(&at.rows, &settings_n2)?;
+                let level = LevelModel {
+                    groups,
+                    a_z: at.a_z,
+                    eta_d: settings_n2.eta_prior,
+                    model: settings_n2.model,
+                };
+                estimate_from_peak(
+                    level,
+                    &measured.points,
+                    measured.peak,
+                    &settings_n2,
+                    measured.f_range,
+                    &mut Vec::new(),
+                    &mut |_| {},
+                )?
+                .eta
+            }
+        },
+    )
 }
 
 /// Chooses the model for a calibration at `levels[calibration_level]`, with the evidence.
@@ -156,40 +306,9 @@ pub fn choose_model(
         n_modes: n,
     };
     progress("model choice: damping estimate with the exact model, N = 2");
-    let settings_n2 = CalibrationSettings {
-        objective: Objective::Peak,
-        model: exact(2),
-        ..Default::default()
-    };
-    let at = &levels[calibration_level];
-    let eta = match calibrate(groups, at.a_z, &at.rows, &settings_n2, |_| {}) {
-        Ok((estimate, _)) => estimate.eta_d,
-        // Where the manifest's f₁ is off (its E a few per cent wrong), the model at the
-        // peak run's frequency may never reach the measured amplitude; the η that matches
-        // the model's own peak to it is biased high by 10–30 % but sets the amplitudes
-        // the models are compared at well enough.
-        Err(_) => {
-            let measured = Measured::from_rows(&at.rows, &settings_n2)?;
-            let level = LevelModel {
-                groups,
-                a_z: at.a_z,
-                eta_d: settings_n2.eta_prior,
-                model: settings_n2.model,
-            };
-            estimate_from_peak(
-                level,
-                &measured.points,
-                measured.peak,
-                &settings_n2,
-                measured.f_range,
-                &mut Vec::new(),
-                &mut |_| {},
-            )?
-            .eta
-        }
-    };
+    let eta = damping_estimate(groups, levels, &levels[calibration_level])?;
     let mut solve_seconds = BTreeMap::new();
-    let mut solve_all = |spec: ModelSpec, progress: &mut dyn FnMut(&str)| {
+    let mut solve_all = |spec: ModelSpec, eta: f64, progress: &mut dyn FnMut(&str)| {
         progress(&format!("model choice: responses of {}", spec.name()));
         let t = std::time::Instant::now();
         let r: anyhow::Result<Vec<ModelResponse>> = levels
@@ -205,21 +324,33 @@ pub fn choose_model(
                 solve_response(&at, lo, hi, &mut Silent)
             })
             .collect();
-        solve_seconds.insert(spec.name(), t.elapsed().as_secs_f64());
+        *solve_seconds.entry(spec.name()).or_insert(0.0) += t.elapsed().as_secs_f64();
         r
     };
     let mut comparisons = Vec::new();
     let mut current = exact(1);
-    let mut current_resp = solve_all(current, &mut progress)?;
+    let mut current_resp = solve_all(current, eta, &mut progress)?;
+    let log_step = 1.2f64.ln();
+    let sensitivity = Sensitivity {
+        at_eta: solve_all(exact(2), eta, &mut progress)?,
+        above: solve_all(exact(2), eta * log_step.exp(), &mut progress)?,
+        log_step,
+        relative_floor: CalibrationSettings::default().relative_floor,
+    };
+    let mut n2 = Some(sensitivity.at_eta.clone());
     let mut chosen = None;
     while current.n_modes < settings.max_modes {
         let next = exact(current.n_modes + 1);
-        let next_resp = solve_all(next, &mut progress)?;
+        let next_resp = match n2.take().filter(|_| next.n_modes == 2) {
+            Some(r) => r,
+            None => solve_all(next, eta, &mut progress)?,
+        };
         let c = compare(
             levels,
             (&current, &current_resp),
             (&next, &next_resp),
-            settings.tolerance,
+            settings,
+            &sensitivity,
         );
         let passes = c.passes;
         comparisons.push(c);
@@ -236,12 +367,13 @@ pub fn choose_model(
         kind: ModelKind::ThirdOrder,
         n_modes: exact_choice.n_modes,
     };
-    let third_resp = solve_all(third, &mut progress)?;
+    let third_resp = solve_all(third, eta, &mut progress)?;
     let c = compare(
         levels,
         (&third, &third_resp),
         (&exact_choice, &exact_resp),
-        settings.tolerance,
+        settings,
+        &sensitivity,
     );
     let third_ok = c.passes;
     let third_note = format!(
@@ -255,16 +387,21 @@ pub fn choose_model(
     comparisons.push(c);
     let exact_note = if converged {
         format!(
-            "the exact model with N = {} matches N = {} within {:.2} % at every measured run",
+            "the exact model with N = {} matches N = {} within {:.2} % at every measured run and moves eta_d by {} at most",
             exact_choice.n_modes,
             exact_choice.n_modes + 1,
-            100.0 * settings.tolerance
+            100.0 * settings.tolerance,
+            comparisons
+                .iter()
+                .rfind(|c| c.candidate.starts_with("exact"))
+                .map_or("?".into(), shift_words)
         )
     } else {
         format!(
-            "no N up to {} matches N + 1 within {:.2} %: the richest was taken",
+            "no N up to {} matches N + 1 within {:.2} % and moves eta_d by {:.1} % at most: the richest was taken",
             settings.max_modes,
-            100.0 * settings.tolerance
+            100.0 * settings.tolerance,
+            100.0 * settings.eta_tolerance
         )
     };
     let (chosen, reason) = if third_ok {
@@ -337,6 +474,7 @@ mod tests {
         let settings = ChoiceSettings {
             tolerance: 0.005,
             max_modes: 4,
+            ..Default::default()
         };
         let r = choose_model(groups, std::slice::from_ref(&small), 0, &settings, |_| {}).unwrap();
         assert_eq!(r.chosen.kind, ModelKind::ThirdOrder, "{}", r.reason);

@@ -26,10 +26,22 @@ fn model_sweep_at(
     eta_d: f64,
     freqs: &[f64],
 ) -> (BeamGroups, f64, Vec<FrfRow>) {
+    model_sweep_with(name, rms_g, eta_d, freqs, 4)
+}
+
+/// As [`model_sweep_at`], from the exact model with `modes` modes.
+fn model_sweep_with(
+    name: &str,
+    rms_g: f64,
+    eta_d: f64,
+    freqs: &[f64],
+    modes: usize,
+) -> (BeamGroups, f64, Vec<FrfRow>) {
     let g = BeamGroups::reference();
-    let model = ExactModel::new(g, 4, QuadratureOrder::for_modes(4));
+    let model = ExactModel::new(g, modes, QuadratureOrder::for_modes(modes));
     let a_z = g.a_z_from_rms_g(rms_g);
-    let (w0, w1) = (g.omega_from_hz(8.4), g.omega_from_hz(10.4));
+    let top = freqs.iter().fold(10.1f64, |a, &f| a.max(f));
+    let (w0, w1) = (g.omega_from_hz(8.4), g.omega_from_hz(top + 0.3));
     let exc = Excitation {
         a_z,
         eta_d,
@@ -264,4 +276,71 @@ fn levels_whose_damping_differs_are_told_apart() {
     assert!(e.contains("only 1 usable run;"), "{e}");
     assert!(a.fits[0].eta_d.is_finite());
     assert!(a.verdict.contains("fewer than two levels"), "{}", a.verdict);
+}
+
+/// At 0.5 g the tip bends back and w_d hardly depends on η_d: a model difference well
+/// inside the 0.5 % amplitude tolerance still moves the fitted η_d by per cents. The choice
+/// predicts, to first order, the shift each step of N brings into a fit of every run; here
+/// the prediction is checked against the shift itself (the N = 3 and N = 4 fits of an
+/// N = 6 sweep at the `miss_peak` frequencies), and the chosen model's is within 1 %.
+#[test]
+fn the_model_choice_predicts_what_a_difference_does_to_the_damping() {
+    use beamscope::calibrate::choice::{choose_model, ChoiceSettings, LevelRuns};
+    let freqs = [8.6, 9.0, 9.2, 9.35, 9.45, 9.7, 10.0, 10.5];
+    let (g, a_z, rows) = model_sweep_with("0.5g", 0.5, TRUE_ETA, &freqs, 6);
+    // the damping the models are compared at comes from the least excited level
+    let low = [8.6, 8.9, 9.1, 9.2, 9.26, 9.5, 9.8, 10.3];
+    let (_, a_z_low, rows_low) = model_sweep_with("0.2g", 0.2, TRUE_ETA, &low, 6);
+    let levels = [
+        LevelRuns {
+            name: "0.2g".into(),
+            a_z: a_z_low,
+            rows: rows_low,
+        },
+        LevelRuns {
+            name: "0.5g".into(),
+            a_z,
+            rows: rows.clone(),
+        },
+    ];
+    let report = choose_model(g, &levels, 1, &ChoiceSettings::default(), |_| {}).unwrap();
+    assert!(
+        (report.eta_d_used / TRUE_ETA - 1.0).abs() < 0.05,
+        "{}",
+        report.eta_d_used
+    );
+    let step = |n: usize| {
+        report
+            .comparisons
+            .iter()
+            .find(|c| c.candidate == format!("exact N={n}"))
+            .unwrap()
+    };
+    let fit = |n: usize| {
+        let settings = CalibrationSettings {
+            objective: Objective::Curve,
+            model: ModelSpec {
+                kind: ModelKind::Exact,
+                n_modes: n,
+            },
+            ..Default::default()
+        };
+        calibrate(g, a_z, &rows, &settings, |_| {}).unwrap().0.eta_d
+    };
+    let actual = (fit(3) / fit(4)).ln().abs();
+    let predicted = step(3).eta_d_shift;
+    eprintln!(
+        "{}; N = 3 against N = 4: eta_d shift predicted {predicted:.4}, fitted {actual:.4} (amplitudes within {:.4})",
+        report.reason,
+        step(3).max_w_d_difference.max(step(3).max_u_d_difference)
+    );
+    assert!(
+        predicted > 0.5 * actual && predicted < 2.0 * actual,
+        "predicted {predicted}, actual {actual}"
+    );
+    // N = 3's w_d is within the amplitude tolerance, and its η_d 5–7 % off
+    assert!(step(3).max_w_d_difference < 0.005, "{:?}", step(3));
+    assert!(!step(3).passes);
+    let chosen = step(report.chosen.n_modes);
+    assert!(chosen.passes && chosen.eta_d_shift <= 0.01, "{chosen:?}");
 }
