@@ -72,8 +72,11 @@ pub struct RingDownCheck {
     pub model_f1_hz: f64,
     pub damping_ratio: f64,
     pub damping_ratio_sigma: f64,
-    /// η_d = ζ₁ / (ζ₁ per unit η_d) of the model used, and its σ.
+    /// η_d = ζ₁ / (ζ₁ per unit η_d) of the model used, and its σ (NaN where the model's
+    /// first mode has no damping ratio).
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub eta_d: f64,
+    #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub eta_d_sigma: f64,
     /// (calibrated η_d − ring-down η_d) / their combined σ.
     #[serde(deserialize_with = "crate::io::f64_or_nan")]

@@ -391,17 +391,21 @@ impl Checker<'_> {
         }
     }
 
+    /// A footage path as the manifest gives it, from the manifest's folder.
+    fn footage_path(&self, rel: &Path) -> PathBuf {
+        if rel.is_absolute() {
+            rel.to_path_buf()
+        } else {
+            self.base_dir.join(rel)
+        }
+    }
+
     /// The ring-down recording; a missing file stops it alone (its subject `ring_down`).
     fn ring_down(&mut self, r: &Spanned<RawRingDown>, camera_hints: &Hints) -> RingDownRun {
         let line = self.at(&r.span());
         let r = r.get_ref();
-        let rel = PathBuf::from(r.footage.get_ref());
-        let footage = if rel.is_absolute() {
-            rel.clone()
-        } else {
-            self.base_dir.join(&rel)
-        };
-        if !footage.exists() {
+        let footage = self.footage_path(Path::new(r.footage.get_ref()));
+        if is_missing(&footage) {
             self.problems.push(RunProblem {
                 subject: RING_DOWN.into(),
                 line: self.at(&r.footage.span()),
@@ -434,11 +438,7 @@ impl Checker<'_> {
         let rline = self.at(&r.span());
         let r = r.get_ref();
         let rel = PathBuf::from(r.footage.get_ref());
-        let footage = if rel.is_absolute() {
-            rel.clone()
-        } else {
-            self.base_dir.join(&rel)
-        };
+        let footage = self.footage_path(&rel);
         let run_name = match &r.id {
             Some(given) => {
                 let given = given.get_ref().trim().to_string();
@@ -479,8 +479,7 @@ impl Checker<'_> {
             ));
             return None;
         }
-        let s = footage.to_string_lossy();
-        if !(s.contains('*') || s.contains('?') || footage.exists()) {
+        if is_missing(&footage) {
             self.problems.push(RunProblem {
                 subject: id.clone(),
                 line: self.at(&r.footage.span()),
@@ -727,6 +726,13 @@ impl Manifest {
         }
         s
     }
+}
+
+/// Whether footage the manifest names is absent (a glob, `frames/*.png`, is checked when
+/// it is read).
+fn is_missing(footage: &Path) -> bool {
+    let s = footage.to_string_lossy();
+    !(s.contains('*') || s.contains('?') || footage.exists())
 }
 
 /// Why `name` cannot be one component of a path (a level's folder), if it cannot: empty,

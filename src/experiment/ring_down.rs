@@ -471,6 +471,14 @@ mod tests {
         }
     }
 
+    fn fit(frames: &[FrameRecord]) -> Result<RingDown, RingDownError> {
+        analyse(
+            std::path::Path::new("x"),
+            frames,
+            &RingDownSettings::default(),
+        )
+    }
+
     /// A tiny deterministic generator for the noise (xorshift, Box–Muller).
     fn gaussian(state: &mut u64) -> f64 {
         let mut next = || {
@@ -501,12 +509,7 @@ mod tests {
     #[test]
     fn a_linear_decay_gives_its_undamped_frequency_and_damping_ratio() {
         let frames = linear_decay(1000, 0.02, 9.1, 0.0065);
-        let r = analyse(
-            std::path::Path::new("x"),
-            &frames,
-            &RingDownSettings::default(),
-        )
-        .unwrap();
+        let r = fit(&frames).unwrap();
         assert!((r.f1_hz / 9.1 - 1.0).abs() < 1e-4, "{r:?}");
         assert!((r.f1_hz - 9.1).abs() < 3.0 * r.f1_sigma_hz, "{r:?}");
         assert!((r.damping_ratio / 0.0065 - 1.0).abs() < 0.01, "{r:?}");
@@ -518,12 +521,7 @@ mod tests {
         assert!(r.warnings.is_empty(), "{:?}", r.warnings);
         // a decay too slight to span a factor 2 in A² keeps the windows' mean
         let slight = linear_decay(1000, 0.02, 9.1, 0.001);
-        let r = analyse(
-            std::path::Path::new("x"),
-            &slight,
-            &RingDownSettings::default(),
-        )
-        .unwrap();
+        let r = fit(&slight).unwrap();
         assert_eq!(r.frequency_trend, AmplitudeTrend::Mean, "{r:?}");
         assert!((r.f1_hz - 9.1).abs() < 3.0 * r.f1_sigma_hz, "{r:?}");
     }
@@ -544,12 +542,7 @@ mod tests {
                 record(i, t, env * phase.cos())
             })
             .collect();
-        let r = analyse(
-            std::path::Path::new("x"),
-            &frames,
-            &RingDownSettings::default(),
-        )
-        .unwrap();
+        let r = fit(&frames).unwrap();
         assert_eq!(r.frequency_trend, AmplitudeTrend::Extrapolated, "{r:?}");
         let slope = r.frequency_slope_hz_per_mm2.unwrap();
         assert!((slope / (f0 * kappa) - 1.0).abs() < 0.05, "slope {slope}");
@@ -568,22 +561,10 @@ mod tests {
             r.status = FrameStatus::Lost;
             r.tip_w_mm = None;
         }
-        let r = analyse(
-            std::path::Path::new("x"),
-            &frames,
-            &RingDownSettings::default(),
-        )
-        .unwrap();
+        let r = fit(&frames).unwrap();
         assert!((r.f1_hz - 9.1).abs() < 3.0 * r.f1_sigma_hz, "{r:?}");
         let short = linear_decay(150, 0.02, 9.1, 0.0065);
-        assert!(matches!(
-            analyse(
-                std::path::Path::new("x"),
-                &short,
-                &RingDownSettings::default()
-            ),
-            Err(RingDownError::TooShort { .. })
-        ));
+        assert!(matches!(fit(&short), Err(RingDownError::TooShort { .. })));
         let still: Vec<FrameRecord> = linear_decay(1000, 0.0, 9.1, 0.0065)
             .into_iter()
             .map(|mut r| {
@@ -591,20 +572,8 @@ mod tests {
                 r
             })
             .collect();
-        assert_eq!(
-            analyse(
-                std::path::Path::new("x"),
-                &still,
-                &RingDownSettings::default()
-            ),
-            Err(RingDownError::NoOscillation)
-        );
+        assert_eq!(fit(&still), Err(RingDownError::NoOscillation));
         let noise = linear_decay(1000, 5.0, 9.1, 0.5);
-        assert!(analyse(
-            std::path::Path::new("x"),
-            &noise,
-            &RingDownSettings::default()
-        )
-        .is_err());
+        assert!(fit(&noise).is_err());
     }
 }
