@@ -780,6 +780,32 @@ fn runs_section(h: &mut String, manifest: &Manifest, out: &Path, rows: &[FrfRow]
         );
     }
     h.push_str("</table>\n");
+    if let Some(r) = &manifest.ring_down {
+        ring_down_files(h, out, r);
+    }
+}
+
+/// The ring-down's extraction and analysis files, below the runs.
+fn ring_down_files(h: &mut String, out: &Path, r: &crate::experiment::manifest::RingDownRun) {
+    let results = ResultsDir::new(out);
+    let files = Outputs::in_dir(&results.ring_down_dir(), &r.name);
+    let links: Vec<String> = ["frames.csv", "shapes.csv", "summary.json"]
+        .iter()
+        .map(|ext| (ext.to_string(), files.sibling(ext)))
+        .chain([("ring_down.json".to_string(), results.ring_down_json())])
+        .filter(|(_, p)| p.exists())
+        .map(|(name, p)| format!("<a href=\"{}\">{name}</a>", rel(out, &p)))
+        .collect();
+    let _ = writeln!(
+        h,
+        "<p>The ring-down <code>{}</code>: {}.</p>",
+        esc(&r.footage.display().to_string()),
+        if links.is_empty() {
+            "not extracted".to_string()
+        } else {
+            links.join(" ")
+        }
+    );
 }
 
 /// Links to every result file, and the version that wrote them.

@@ -455,6 +455,15 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         html.contains("Each level fitted on its own") && html.contains("agree within"),
         "the levels side by side are not on the report"
     );
+    // the ring-down: its f₁ and damping beside the calibration, and its files
+    assert!(
+        html.contains("The ring-down <code>") && html.contains("href=\"ring_down.json\""),
+        "the ring-down is not on the report"
+    );
+    assert!(report
+        .figures
+        .iter()
+        .any(|f| f.name == "ring_down" && f.png.exists()));
     assert!(
         report
             .figures
