@@ -240,17 +240,17 @@ pub fn process(
                         hints: run.hints.clone(),
                         ..opts.clone()
                     };
-                    let fresh = Fingerprint::of(&run.footage, &opts)
-                        .is_some_and(|fp| outputs.up_to_date(&fp));
-                    let extraction = if fresh && !settings.force {
-                        reused.fetch_add(1, Ordering::Relaxed);
-                        Ok(())
-                    } else {
-                        extract_to(&run.footage, &opts, outputs.clone(), length_note, |_, _| {})
-                            .map(|_| {
-                                extracted.fetch_add(1, Ordering::Relaxed);
-                            })
-                    };
+                    let extraction = extract_if_stale(
+                        &run.footage,
+                        &opts,
+                        &outputs,
+                        settings.force,
+                        length_note,
+                    )
+                    .map(|did| {
+                        let count = if did { &extracted } else { &reused };
+                        count.fetch_add(1, Ordering::Relaxed);
+                    });
                     let mut r = match extraction.and_then(|_| {
                         analyse_run(level, run, &outputs, length_mm, &settings.steady)
                     }) {
@@ -304,6 +304,23 @@ pub fn process(
     })
 }
 
+/// Extracts `footage` into `outputs` unless they are up to date for the same footage and
+/// options (or `force`); true where it extracted.
+fn extract_if_stale(
+    footage: &Path,
+    opts: &ExtractOptions,
+    outputs: &Outputs,
+    force: bool,
+    length_note: &str,
+) -> anyhow::Result<bool> {
+    let fresh = Fingerprint::of(footage, opts).is_some_and(|fp| outputs.up_to_date(&fp));
+    if fresh && !force {
+        return Ok(false);
+    }
+    extract_to(footage, opts, outputs.clone(), length_note, |_, _| {})?;
+    Ok(true)
+}
+
 /// The ring-down recording extracted (where its outputs are not up to date) and its free
 /// decay analysed.
 fn ring_down_of(
@@ -322,11 +339,8 @@ fn ring_down_of(
         hints: r.hints.clone(),
         ..opts.clone()
     };
-    let fresh = Fingerprint::of(&r.footage, &opts).is_some_and(|fp| outputs.up_to_date(&fp));
-    if !fresh || settings.force {
-        extract_to(&r.footage, &opts, outputs.clone(), length_note, |_, _| {})
-            .with_context(|| format!("ring-down {}", r.footage.display()))?;
-    }
+    extract_if_stale(&r.footage, &opts, &outputs, settings.force, length_note)
+        .with_context(|| format!("ring-down {}", r.footage.display()))?;
     let frames = read_frames_csv(&outputs.frames_csv)?;
     super::ring_down::analyse(&r.footage, &frames, &RingDownSettings::default())
         .with_context(|| format!("ring-down {}", r.footage.display()))
