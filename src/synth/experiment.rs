@@ -214,8 +214,7 @@ fn render_ring_down(
     let stem = RING_DOWN;
     if !dir.join(format!("{stem}.scene.json")).exists() {
         progress("rendering the ring-down");
-        let model = ExactModel::new(groups, spec.modes, QuadratureOrder::for_modes(spec.modes));
-        let f1 = groups.hz_from_omega(beamscope_model::linear::natural_modes(&model).omega[0]);
+        let f1 = super::motion::first_mode_hz(groups, spec.modes);
         let mut scene = spec.scene.clone();
         scene.name = stem.into();
         scene.frames = (r.cycles * scene.camera.fps / f1).ceil() as usize;

@@ -117,15 +117,8 @@ pub fn ring_down_motion(
     eta_d: f64,
     modes: usize,
 ) -> anyhow::Result<ModelMotion> {
-    let model = beamscope_model::ExactModel::new(
-        groups,
-        modes,
-        beamscope_model::quadrature::QuadratureOrder::for_modes(modes),
-    );
-    let f1 = groups.hz_from_omega(beamscope_model::linear::natural_modes(&model).omega[0]);
     let seconds = scene.start_time_s + scene.frames as f64 / scene.camera.fps;
-    let periods = (seconds * f1).ceil() as usize + 1;
-    ModelMotion::ring_down(groups, eta_d, modes, periods, tip_w_d)
+    ModelMotion::ring_down(groups, eta_d, modes, seconds, tip_w_d)
 }
 
 /// Points of the beam in pixel coordinates at time t (clamp → tip), extended into the

@@ -187,17 +187,18 @@ impl ModelMotion {
     }
 
     /// A ring-down: the base still, the beam released at rest from its first mode's shape
-    /// with the tip at `tip_w_d` (÷ L), decaying freely over `periods` periods of the
-    /// linear first mode (the clock the samples follow).
+    /// with the tip at `tip_w_d` (÷ L), decaying freely for at least `seconds`, sampled in
+    /// periods of the linear first mode (the clock the samples follow).
     pub fn ring_down(
         groups: BeamGroups,
         eta_d: f64,
         n_modes: usize,
-        periods: usize,
+        seconds: f64,
         tip_w_d: f64,
     ) -> anyhow::Result<Self> {
         let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
         let linear = beamscope_model::linear::natural_modes(&model);
+        let periods = (seconds * groups.hz_from_omega(linear.omega[0])).ceil() as usize + 1;
         let xi = modes(n_modes);
         let v = linear.vectors.column(0);
         // the linear mode's tip deflection per unit coordinate, scaled (ψ is not small at
@@ -366,6 +367,12 @@ impl ModelMotion {
     pub fn base_m(&self, t_s: f64) -> f64 {
         self.base_amplitude_m * self.phase(t_s).sin()
     }
+}
+
+/// The first linear mode's frequency of the exact model with `n_modes` modes, Hz.
+pub fn first_mode_hz(groups: BeamGroups, n_modes: usize) -> f64 {
+    let model = ExactModel::new(groups, n_modes, QuadratureOrder::for_modes(n_modes));
+    groups.hz_from_omega(beamscope_model::linear::natural_modes(&model).omega[0])
 }
 
 /// Either source of motion.
