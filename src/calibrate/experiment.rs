@@ -94,18 +94,6 @@ impl Default for CalibrationRequest {
     }
 }
 
-/// The ring-down's analysis the experiment stage wrote, where there is one.
-fn read_ring_down(results: &ResultsDir) -> anyhow::Result<Option<RingDown>> {
-    let path = results.ring_down_json();
-    match std::fs::read_to_string(&path) {
-        Ok(text) => serde_json::from_str(&text)
-            .map(Some)
-            .with_context(|| format!("{}: not a ring-down result", path.display())),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-    }
-}
-
 /// The rows of one level, in order.
 fn level_rows_of(rows: &[FrfRow], level: &str) -> Vec<FrfRow> {
     rows.iter().filter(|r| r.level == level).cloned().collect()
@@ -427,7 +415,7 @@ pub fn calibrate_experiment(
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<CalibrationFile> {
     let _held = results.lock()?;
-    let ring = read_ring_down(results)?;
+    let ring = RingDown::read(&results.ring_down_json())?;
     // a ring-down's f₁ is the time scale where the manifest gives none and none is fitted
     let with_ring;
     let ring_f1 = ring.as_ref().filter(|_| {
@@ -525,19 +513,22 @@ pub fn calibrate_experiment(
         damping_ratio,
     };
     let used_for_time_scale = ring_f1.is_some();
-    let ring_down = ring.clone().map(|r| RingDownCheck {
-        used_for_time_scale,
-        model_f1_hz: first_mode.f_hz,
+    let ring_down = ring.map(|r| {
         // ζ₁ is linear in η_d: the ratio at the calibrated η_d gives ζ₁ per unit η_d
-        eta_d: r.damping_ratio * eta_d / damping_ratio,
-        eta_d_sigma: r.damping_ratio_sigma * eta_d / damping_ratio,
-        eta_d_difference_sigma: (eta_d - r.damping_ratio * eta_d / damping_ratio)
-            / eta_d_sigma.hypot(r.damping_ratio_sigma * eta_d / damping_ratio),
-        footage: r.footage,
-        f1_hz: r.f1_hz,
-        f1_sigma_hz: r.f1_sigma_hz,
-        damping_ratio: r.damping_ratio,
-        damping_ratio_sigma: r.damping_ratio_sigma,
+        let per_eta = eta_d / damping_ratio;
+        let (ring_eta, ring_sigma) = (r.damping_ratio * per_eta, r.damping_ratio_sigma * per_eta);
+        RingDownCheck {
+            used_for_time_scale,
+            model_f1_hz: first_mode.f_hz,
+            eta_d: ring_eta,
+            eta_d_sigma: ring_sigma,
+            eta_d_difference_sigma: (eta_d - ring_eta) / eta_d_sigma.hypot(ring_sigma),
+            footage: r.footage,
+            f1_hz: r.f1_hz,
+            f1_sigma_hz: r.f1_sigma_hz,
+            damping_ratio: r.damping_ratio,
+            damping_ratio_sigma: r.damping_ratio_sigma,
+        }
     });
     let file = CalibrationFile {
         level: level.name.clone(),

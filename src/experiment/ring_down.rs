@@ -103,6 +103,20 @@ pub struct RingDown {
     pub warnings: Vec<String>,
 }
 
+impl RingDown {
+    /// `ring_down.json` as the experiment stage wrote it; None where there is none.
+    pub fn read(path: &std::path::Path) -> anyhow::Result<Option<RingDown>> {
+        use anyhow::Context;
+        match std::fs::read_to_string(path) {
+            Ok(text) => serde_json::from_str(&text)
+                .map(Some)
+                .with_context(|| format!("{}: not a ring-down result", path.display())),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+        }
+    }
+}
+
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum RingDownError {
     #[error("too few usable frames ({0}): a ring-down needs at least {1} frames with a tip")]

@@ -701,14 +701,12 @@ fn ring_down_figure(
 ) -> anyhow::Result<Figure> {
     let results = ResultsDir::new(out);
     let json = results.ring_down_json();
-    let text = std::fs::read_to_string(&json).with_context(|| {
+    let ring = crate::experiment::ring_down::RingDown::read(&json)?.with_context(|| {
         format!(
             "{} (the ring-down was not analysed: see `beamscope frf`)",
             json.display()
         )
     })?;
-    let ring: crate::experiment::ring_down::RingDown =
-        serde_json::from_str(&text).with_context(|| format!("{}: invalid", json.display()))?;
     let outputs = crate::extract::files::Outputs::in_dir(&results.ring_down_dir(), &run.name);
     let frames = crate::records::read_frames_csv(&outputs.frames_csv)?;
     figures::ring_down(&ring, &frames)
