@@ -94,45 +94,62 @@ pub struct Comparison {
     pub passes: bool,
 }
 
-/// The model's ∂(w_d, u_d)/∂ ln η_d at every level, from one cheap model solved at two
-/// dampings, for weighing a difference by what it does to the fit.
-struct Sensitivity {
-    at_eta: Vec<ModelResponse>,
-    above: Vec<ModelResponse>,
-    /// ln of the ratio of the two dampings.
-    log_step: f64,
-    relative_floor: f64,
-}
+/// One usable run's ∂(w_d, u_d)/∂ ln η_d, in units of its measured σ (index among the
+/// level's usable runs, [w, u] sensitivities, [w, u] σ).
+type RunSensitivity = (usize, [f64; 2], [f64; 2]);
 
 /// A model's point at a run (its index among the usable runs) on its branch.
 type AtRun = (usize, String, ResponsePoint);
 
-/// Δ ln η a fit at a level (its `usable` runs) would take from the difference between responses `a` and `b`, to
-/// first order; None where no run depends on η_d.
-fn eta_shift(
-    usable: &[FrfRow],
-    (a, b): (&[AtRun], &[AtRun]),
-    sens: (&ModelResponse, &ModelResponse, &Sensitivity),
-) -> Option<f64> {
-    let lo = model_at_runs(sens.0, usable);
-    let hi = model_at_runs(sens.1, usable);
+/// Every level's runs' sensitivity to ln η_d, from one cheap model solved at η and at
+/// η·e^`log_step`: computed once, for weighing every comparison's difference by what it
+/// does to the fit.
+fn sensitivities(
+    levels: &[LevelRuns],
+    at_eta: &[ModelResponse],
+    above: &[ModelResponse],
+    log_step: f64,
+) -> Vec<Vec<RunSensitivity>> {
+    let floor = CalibrationSettings::default().relative_floor;
+    levels
+        .iter()
+        .zip(at_eta.iter().zip(above))
+        .map(|(lv, (lo, hi))| {
+            let usable: Vec<FrfRow> = lv.rows.iter().filter(|r| r.usable()).cloned().collect();
+            let (lo, hi) = (model_at_runs(lo, &usable), model_at_runs(hi, &usable));
+            usable
+                .iter()
+                .enumerate()
+                .filter_map(|(k, r)| {
+                    let pl = lo.iter().find(|x| x.0 == k)?.2;
+                    let ph = hi.iter().find(|x| x.0 == k)?.2;
+                    let m = MeasuredPoint::from_row(r, floor)?;
+                    Some((
+                        k,
+                        [
+                            (ph.w_d - pl.w_d) / log_step / m.w_sigma,
+                            (ph.u_d - pl.u_d) / log_step / m.u_sigma,
+                        ],
+                        [m.w_sigma, m.u_sigma],
+                    ))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Δ ln η a fit at a level would take from the difference between responses `a` and `b` at
+/// its runs, to first order; None where no run depends on η_d.
+fn eta_shift(sens: &[RunSensitivity], (a, b): (&[AtRun], &[AtRun])) -> Option<f64> {
     let (mut gd, mut gg) = (0.0, 0.0);
-    for (k, r) in usable.iter().enumerate() {
+    for &(k, g, sigma) in sens {
         let find = |v: &[AtRun]| v.iter().find(|x| x.0 == k).map(|x| x.2);
-        let (Some(pa), Some(pb), Some(pl), Some(ph)) = (find(a), find(b), find(&lo), find(&hi))
-        else {
+        let (Some(pa), Some(pb)) = (find(a), find(b)) else {
             continue;
         };
-        let Some(m) = MeasuredPoint::from_row(r, sens.2.relative_floor) else {
-            continue;
-        };
-        for (d, g, sigma) in [
-            (pa.w_d - pb.w_d, ph.w_d - pl.w_d, m.w_sigma),
-            (pa.u_d - pb.u_d, ph.u_d - pl.u_d, m.u_sigma),
-        ] {
-            let g = g / sens.2.log_step / sigma;
-            gd += g * d / sigma;
-            gg += g * g;
+        for (i, d) in [pa.w_d - pb.w_d, pa.u_d - pb.u_d].into_iter().enumerate() {
+            gd += g[i] * d / sigma[i];
+            gg += g[i] * g[i];
         }
     }
     // a level whose runs all but ignore η_d cannot have its fit moved by a model either;
@@ -165,7 +182,7 @@ fn compare(
     a: (&ModelSpec, &[ModelResponse]),
     b: (&ModelSpec, &[ModelResponse]),
     settings: &ChoiceSettings,
-    sensitivity: &Sensitivity,
+    sensitivity: &[Vec<RunSensitivity>],
 ) -> Comparison {
     let (mut max_w, mut max_u, mut worst, mut worst_value, mut runs) =
         (0.0f64, 0.0f64, String::new(), -1.0f64, 0);
@@ -176,11 +193,7 @@ fn compare(
         let peak_u = usable.iter().filter_map(|r| r.u_d_peak).fold(0.0, f64::max);
         let at_a = model_at_runs(&a.1[i], &usable);
         let at_b = model_at_runs(&b.1[i], &usable);
-        let here = eta_shift(
-            &usable,
-            (&at_a, &at_b),
-            (&sensitivity.at_eta[i], &sensitivity.above[i], sensitivity),
-        );
+        let here = eta_shift(&sensitivity[i], (&at_a, &at_b));
         if let Some(x) = here.filter(|&x| shift.is_nan() || x > shift) {
             shift = x;
             shift_level = lv.name.clone();
@@ -331,13 +344,10 @@ pub fn choose_model(
     let mut current = exact(1);
     let mut current_resp = solve_all(current, eta, &mut progress)?;
     let log_step = 1.2f64.ln();
-    let sensitivity = Sensitivity {
-        at_eta: solve_all(exact(2), eta, &mut progress)?,
-        above: solve_all(exact(2), eta * log_step.exp(), &mut progress)?,
-        log_step,
-        relative_floor: CalibrationSettings::default().relative_floor,
-    };
-    let mut n2 = Some(sensitivity.at_eta.clone());
+    let n2_at_eta = solve_all(exact(2), eta, &mut progress)?;
+    let n2_above = solve_all(exact(2), eta * log_step.exp(), &mut progress)?;
+    let sensitivity = sensitivities(levels, &n2_at_eta, &n2_above, log_step);
+    let mut n2 = Some(n2_at_eta);
     let mut chosen = None;
     while current.n_modes < settings.max_modes {
         let next = exact(current.n_modes + 1);
