@@ -746,10 +746,15 @@ fn track_chunk(
             format!("parking tracked frames in a temporary file: {e}"),
         )
     };
-    let (width, height, storage_bits) = {
+    let (width, height, storage_bits, sequential) = {
         let src = shared.lock().unwrap();
         let info = src.info();
-        (info.width, info.height, info.storage_bits as usize)
+        (
+            info.width,
+            info.height,
+            info.storage_bits as usize,
+            src.sequential(),
+        )
     };
     let window_frames = (MAPPED_WINDOW_BYTES / (width * height * storage_bits / 8).max(1)).max(1);
     let mut out = ChunkRows {
@@ -795,7 +800,9 @@ fn track_chunk(
             continue;
         }
         let mut tracked = None;
-        if let Some(r) = plan.region {
+        // A video decodes whole frames whatever is asked: the region would save nothing, and
+        // a frame it did not settle would be read a second time.
+        if let Some(r) = plan.region.filter(|_| !sequential) {
             if !read_rows(shared, i, r.y0..r.y1, &mut frame)? {
                 return out.done(true).map_err(parking);
             }

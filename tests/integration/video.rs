@@ -142,9 +142,18 @@ fn a_clip_cut_short_keeps_its_whole_frames() {
     assert!(ex.footage_notes[0].contains("decoding ended after"));
 }
 
-/// Runs `beamscope ARGS` with the helper's decoder counts left in `stats`.
-fn beamscope_with_stats(args: &[&std::ffi::OsStr], stats: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_beamscope"))
+/// Runs `beamscope ARGS` with the helper's decoder counts left in `stats`, every frame on
+/// the pipe where `pipe`.
+fn beamscope_with_stats(
+    args: &[&std::ffi::OsStr],
+    stats: &Path,
+    pipe: bool,
+) -> std::process::Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_beamscope"));
+    if pipe {
+        command.env("BEAMSCOPE_VIDEO_TRANSPORT", "pipe");
+    }
+    command
         .args(args)
         .env(
             "BEAMSCOPE_VIDEO_HELPER",
@@ -170,36 +179,49 @@ fn a_clip_without_a_seek_index_is_extracted_decoding_each_frame_once_in_order() 
     let dir = tempfile::tempdir().unwrap();
     let clip = rendered_mkv(dir.path(), 48);
     strip_seek_index(&clip);
-    let stats = dir.path().join("stats");
-    std::fs::create_dir(&stats).unwrap();
-    let out_dir = dir.path().join("out");
-    let out = beamscope_with_stats(
-        &[
+    // through the shared ring (where the system has one), then every frame on the pipe
+    let mut frames_csv = Vec::new();
+    for transport in ["ring", "pipe"] {
+        let stats = dir.path().join(format!("stats-{transport}"));
+        std::fs::create_dir(&stats).unwrap();
+        let out_dir = dir.path().join(format!("out-{transport}"));
+        let args: Vec<&std::ffi::OsStr> = vec![
             "extract".as_ref(),
             clip.as_os_str(),
             "--fps".as_ref(),
             "1600".as_ref(),
             "-o".as_ref(),
             out_dir.as_os_str(),
-        ],
-        &stats,
+        ];
+        let out = beamscope_with_stats(&args, &stats, transport == "pipe");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = decoder_stats(&stats);
+        assert_eq!(s.len(), 1, "one helper: {s:?}");
+        assert_eq!(s[0]["seeks"], 0, "{s:?}");
+        assert_eq!(s[0]["reopens"], 0, "{s:?}");
+        assert_eq!(s[0]["decoded"], 48, "each frame once: {s:?}");
+        let in_ring = if transport == "ring" && cfg!(target_os = "linux") {
+            48
+        } else {
+            0
+        };
+        assert_eq!(s[0]["ring_frames"], in_ring, "{transport}: {s:?}");
+        let csv = std::fs::read_to_string(out_dir.join(format!(
+            "{}.frames.csv",
+            clip.file_stem().unwrap().to_string_lossy()
+        )))
+        .unwrap();
+        assert_eq!(csv.lines().count(), 49);
+        frames_csv.push(csv);
+    }
+    assert_eq!(
+        frames_csv[0], frames_csv[1],
+        "the same pixels, so the same measurements, both ways"
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let s = decoder_stats(&stats);
-    assert_eq!(s.len(), 1, "one helper: {s:?}");
-    assert_eq!(s[0]["seeks"], 0, "{s:?}");
-    assert_eq!(s[0]["reopens"], 0, "{s:?}");
-    assert_eq!(s[0]["decoded"], 48, "each frame once: {s:?}");
-    let csv = std::fs::read_to_string(out_dir.join(format!(
-        "{}.frames.csv",
-        clip.file_stem().unwrap().to_string_lossy()
-    )))
-    .unwrap();
-    assert_eq!(csv.lines().count(), 49);
 }
 
 #[test]

@@ -16,6 +16,7 @@
 //! writer would (the same errors, naming the same files).
 
 pub mod opencv;
+pub mod ring;
 pub mod wire;
 
 use super::{apply_rate, time_of, FootageError, FootageInfo, Frame, FrameSource};
@@ -26,6 +27,7 @@ use std::io::{BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::mpsc::{sync_channel, Receiver, RecvTimeoutError, SyncSender};
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 /// Which codec a [`VideoWriter`] uses.
@@ -170,14 +172,21 @@ struct Helper {
     /// The video it works on, for errors.
     path: PathBuf,
     timeout: Duration,
+    /// Where the helper puts decoded pixels once it has been told (see [`ring`]).
+    ring: Arc<OnceLock<ring::ClientRing>>,
 }
 
 impl Helper {
-    fn start(path: &Path, args: Vec<OsString>) -> Result<Helper> {
-        Self::start_program(None, path, args)
+    fn start(path: &Path, args: Vec<OsString>, share: Option<&ring::SharedFile>) -> Result<Helper> {
+        Self::start_program(None, path, args, share)
     }
 
-    fn start_program(program: Option<&Path>, path: &Path, args: Vec<OsString>) -> Result<Helper> {
+    fn start_program(
+        program: Option<&Path>,
+        path: &Path,
+        args: Vec<OsString>,
+        share: Option<&ring::SharedFile>,
+    ) -> Result<Helper> {
         let program = program.map(Path::to_path_buf).or_else(helper_program);
         let program = program.ok_or_else(|| FootageError::Unsupported {
             path: path.to_path_buf(),
@@ -188,27 +197,41 @@ impl Helper {
                     .unwrap_or_else(|_| "this program".into())
             ),
         })?;
-        let mut child = Command::new(&program)
+        let mut command = Command::new(&program);
+        command
             .args(args)
             .env(PARENT_ENV, std::process::id().to_string())
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|e| FootageError::Unsupported {
-                path: path.to_path_buf(),
-                reason: format!(
-                    "could not start the video helper {}: {e}",
-                    program.display()
-                ),
-            })?;
+            .stderr(Stdio::inherit());
+        #[cfg(unix)]
+        if let Some(share) = share {
+            use std::os::unix::process::CommandExt;
+            let fd = share.raw_fd();
+            command.env(ring::FD_ENV, fd.to_string());
+            // SAFETY: the hook runs between fork and exec and makes only fcntl calls.
+            unsafe {
+                command.pre_exec(move || ring::keep_open_across_exec(fd));
+            }
+        }
+        #[cfg(not(unix))]
+        let _ = share;
+        let mut child = command.spawn().map_err(|e| FootageError::Unsupported {
+            path: path.to_path_buf(),
+            reason: format!(
+                "could not start the video helper {}: {e}",
+                program.display()
+            ),
+        })?;
         let to = child.stdin.take().map(BufWriter::new);
         let from = BufReader::new(child.stdout.take().expect("piped stdout"));
         let (send, replies) = sync_channel(READ_AHEAD_FRAMES + 1);
         let video = path.to_path_buf();
+        let ring = Arc::new(OnceLock::new());
+        let ring_for_reader = Arc::clone(&ring);
         std::thread::Builder::new()
             .name(format!("{HELPER} reader"))
-            .spawn(move || read_replies(from, &video, send))
+            .spawn(move || read_replies(from, &video, send, &ring_for_reader))
             .map_err(|e| FootageError::Unsupported {
                 path: path.to_path_buf(),
                 reason: format!("could not start the thread reading the video helper: {e}"),
@@ -219,6 +242,7 @@ impl Helper {
             replies: Some(replies),
             path: path.to_path_buf(),
             timeout: helper_timeout(),
+            ring,
         })
     }
 
@@ -271,6 +295,25 @@ impl Helper {
         }
     }
 
+    /// Sizes the shared file for frames of `info`'s size and tells the helper to use it.
+    /// A helper that cannot map it keeps sending pixels on the pipe, as it would without.
+    fn share_ring(&mut self, share: ring::SharedFile, info: &FootageInfo) -> Result<()> {
+        let bytes_per_px = if info.storage_bits > 8 { 2 } else { 1 };
+        let Ok(r) = share.into_ring(info.width * info.height * bytes_per_px) else {
+            return Ok(());
+        };
+        self.send(&format!("ring {} {}", ring::SLOTS, r.slot_bytes()), &[])?;
+        match self.next("setting up the shared ring")? {
+            Reply::Ok(_) => {
+                let _ = self.ring.set(r);
+                Ok(())
+            }
+            Reply::Err(_) => Ok(()),
+            Reply::Frame(..) => Err(self.broken("a frame came where none was asked for")),
+            Reply::Gone(e) => Err(self.broken(e)),
+        }
+    }
+
     /// Kills the helper: nothing it was doing is wanted.
     fn stop(&mut self) {
         drop(self.to.take());
@@ -281,18 +324,33 @@ impl Helper {
 }
 
 /// The helper's answers, read as they come: the reading thread of [`Helper`]. It ends when
-/// the helper's output closes or the client has gone.
-fn read_replies(mut from: BufReader<ChildStdout>, path: &Path, send: SyncSender<Reply>) {
+/// the helper's output closes or the client has gone. A frame in the shared ring is copied
+/// out here, before the next line is read (the ring's invariant, [`ring`]).
+fn read_replies(
+    mut from: BufReader<ChildStdout>,
+    path: &Path,
+    send: SyncSender<Reply>,
+    ring: &OnceLock<ring::ClientRing>,
+) {
     loop {
         let reply = match wire::read_reply(&mut from) {
             Ok(Some(wire::ReplyLine::Ok(fields))) => Reply::Ok(fields),
-            Ok(Some(wire::ReplyLine::Frame(h))) => {
-                let mut bytes = vec![0u8; h.payload_len()];
-                match from.read_exact(&mut bytes) {
-                    Ok(()) => Reply::Frame(h, bytes),
-                    Err(e) => Reply::Gone(e),
+            Ok(Some(wire::ReplyLine::Frame(h))) => match h.slot {
+                Some(slot) => match ring.get().and_then(|r| r.copy_out(slot, h.payload_len())) {
+                    Some(bytes) => Reply::Frame(h, bytes),
+                    None => Reply::Gone(std::io::Error::other(format!(
+                        "a frame of {} bytes in slot {slot} of a shared ring that does not hold it",
+                        h.payload_len()
+                    ))),
+                },
+                None => {
+                    let mut bytes = vec![0u8; h.payload_len()];
+                    match from.read_exact(&mut bytes) {
+                        Ok(()) => Reply::Frame(h, bytes),
+                        Err(e) => Reply::Gone(e),
+                    }
                 }
-            }
+            },
             Ok(Some(wire::ReplyLine::Err(json))) => {
                 match serde_json::from_str::<wire::WireError>(&json) {
                     Ok(e) => Reply::Err(e.into()),
@@ -346,11 +404,12 @@ pub struct VideoFile {
     helper: Helper,
     /// Frames asked for and not yet read, in the order asked.
     requested: VecDeque<usize>,
-    /// The frames read last, newest at the back, up to [`RECENT_FRAMES_BYTES`]: a caller that
-    /// reads a frame again (the tracker, when the part it read was not enough; extraction,
-    /// whose setup and axis read the first frames before tracking reads them all) gets it
-    /// without a second decode.
+    /// The stream's first frames as read, up to [`RECENT_FRAMES_BYTES`]: extraction's setup
+    /// and axis read them before tracking reads them all, and get them again without a
+    /// second decode (which would reopen the file).
     recent: VecDeque<Frame>,
+    /// The frame read last, to tell reading in order from a jump.
+    last_read: Option<usize>,
     /// The first index past the stream's end, once decoding has stopped.
     end: Option<usize>,
 }
@@ -363,15 +422,21 @@ impl VideoFile {
                 std::io::Error::from(std::io::ErrorKind::NotFound),
             ));
         }
-        let mut helper = Helper::start(path, vec!["read".into(), path.as_os_str().into()])?;
+        let share = ring::SharedFile::create();
+        let args = vec!["read".into(), path.as_os_str().into()];
+        let mut helper = Helper::start(path, args, share.as_ref())?;
         let fields = helper.reply("opening the video")?;
         let opened: wire::Opened = serde_json::from_str(&fields).map_err(|e| helper.broken(e))?;
+        if let Some(share) = share {
+            helper.share_ring(share, &opened.info)?;
+        }
         Ok(VideoFile {
             info: opened.info,
             container_rate_hz: opened.container_rate_hz,
             helper,
             requested: VecDeque::new(),
             recent: VecDeque::new(),
+            last_read: None,
             end: None,
         })
     }
@@ -466,9 +531,10 @@ impl FrameSource for VideoFile {
             });
         }
         if let Some(f) = self.recent.iter().find(|f| f.index == index) {
+            self.last_read = Some(index);
             return Ok(f.clone());
         }
-        let in_order = self.recent.back().is_some_and(|f| f.index + 1 == index);
+        let in_order = self.last_read.is_some_and(|i| i + 1 == index);
         if self.requested.front() != Some(&index) {
             self.drain()?;
             self.ask(index)?;
@@ -484,12 +550,17 @@ impl FrameSource for VideoFile {
         }
         self.requested.pop_front();
         let frame = self.receive(index)?;
+        self.last_read = Some(index);
         let bytes = self.info.width * self.info.height * frame.pixels.bytes_per_px();
         let keep = (RECENT_FRAMES_BYTES / bytes.max(1)).clamp(1, RECENT_FRAMES_MAX);
-        while self.recent.len() >= keep {
-            self.recent.pop_front();
+        // Only the stream's first frames are read twice (setup, then tracking); a copy of
+        // every later one cost the tracking thread a megabyte a frame at 1024².
+        if index < keep {
+            while self.recent.len() >= keep {
+                self.recent.pop_front();
+            }
+            self.recent.push_back(frame.clone());
         }
-        self.recent.push_back(frame.clone());
         Ok(frame)
     }
 
@@ -562,7 +633,7 @@ impl VideoWriter {
             height.to_string().into(),
             (colour as u8).to_string().into(),
         ];
-        let mut helper = Helper::start_program(helper, path, args)?;
+        let mut helper = Helper::start_program(helper, path, args, None)?;
         helper.reply("creating the video")?;
         Ok(VideoWriter {
             helper,
@@ -696,7 +767,7 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
 /// pointed at standard error from then on. OpenCV and FFmpeg print to standard output
 /// (`OPENCV_LOG_LEVEL=DEBUG` does), and a line of theirs among the replies made every
 /// video fail with "unreadable reply".
-fn protocol_output() -> Box<dyn Write> {
+fn protocol_output() -> Box<dyn Write + Send> {
     #[cfg(unix)]
     {
         use std::os::fd::FromRawFd;

@@ -8,6 +8,7 @@
 //! extracting a thousand frames. Only this helper pays it, and only when footage or output
 //! is a video file.
 
+use super::ring::HelperRing;
 use super::wire::{self, Request};
 use super::Codec;
 use crate::footage::{time_of, FootageError, FootageInfo, Frame, Pixels, Result};
@@ -37,7 +38,6 @@ pub struct OpenCvReader {
     /// The first index that did not decode, once decoding has stopped.
     end: Option<usize>,
     container_rate_hz: Option<f64>,
-    scratch: Mat,
     /// Frame 0, decoded at opening, until it is asked for (a second decode would reopen).
     first: Option<Frame>,
     /// What the decoder has done: seeks, frames decoded (or stepped over), reopens.
@@ -50,6 +50,8 @@ pub struct DecoderStats {
     pub seeks: usize,
     pub decoded: usize,
     pub reopens: usize,
+    /// Frames handed over in the shared ring rather than on the pipe.
+    pub ring_frames: usize,
 }
 
 fn open_capture(path: &Path) -> opencv::Result<videoio::VideoCapture> {
@@ -133,7 +135,6 @@ impl OpenCvReader {
             next_index: 0,
             end: None,
             container_rate_hz,
-            scratch: Mat::default(),
             first: None,
             stats: DecoderStats::default(),
         };
@@ -179,10 +180,10 @@ impl OpenCvReader {
         Ok(true)
     }
 
-    /// Positions the decoder and reads frame `index` into `scratch`: in order where it can,
+    /// Positions the decoder and reads frame `index` into `image`: in order where it can,
     /// stepping forward over a few frames, reopening for an early frame, and seeking only
     /// for a distant one. False where the stream ends before `index`.
-    fn read_into_scratch(&mut self, index: usize) -> opencv::Result<bool> {
+    fn read_into(&mut self, index: usize, image: &mut Mat) -> opencv::Result<bool> {
         let ahead = index.checked_sub(self.next_index);
         let sought = match ahead {
             Some(n) if n <= STEP_FORWARD_FRAMES => false,
@@ -198,7 +199,7 @@ impl OpenCvReader {
                 true
             }
         };
-        if self.step_to(index)? && self.read_next()? {
+        if self.step_to(index)? && self.read_next(image)? {
             return Ok(true);
         }
         if !sought {
@@ -208,12 +209,12 @@ impl OpenCvReader {
         // forward from the start, which is always exact.
         self.end = None;
         self.reopen()?;
-        Ok(self.step_to(index)? && self.read_next()?)
+        Ok(self.step_to(index)? && self.read_next(image)?)
     }
 
-    /// Decodes the frame at `next_index` into `scratch`.
-    fn read_next(&mut self) -> opencv::Result<bool> {
-        let ok = self.capture.read(&mut self.scratch)? && !self.scratch.empty();
+    /// Decodes the frame at `next_index` into `image`.
+    fn read_next(&mut self, image: &mut Mat) -> opencv::Result<bool> {
+        let ok = self.capture.read(image)? && !image.empty();
         if ok {
             self.next_index += 1;
             self.stats.decoded += 1;
@@ -223,77 +224,40 @@ impl OpenCvReader {
         Ok(ok)
     }
 
-    fn decode(&mut self, index: usize) -> Result<Frame> {
-        let path = self.info.path.clone();
-        let announced = self.info.frames;
+    /// Decodes frame `index` into `image` as OpenCV gives it (BGR, BGRA or grey).
+    fn decode_image(&mut self, index: usize, image: &mut Mat) -> Result<()> {
+        let path = &self.info.path;
         let end_at = |end: usize| FootageError::EndOfStream {
             path: path.clone(),
             index: end,
-            announced,
+            announced: self.info.frames,
         };
         if let Some(end) = self.end.filter(|&e| index >= e) {
             return Err(end_at(end));
         }
         let ok = self
-            .read_into_scratch(index)
-            .map_err(|e| cv_error(&path, "decoding failed", e))?;
+            .read_into(index, image)
+            .map_err(|e| cv_error(&self.info.path, "decoding failed", e))?;
         if !ok {
-            return Err(end_at(self.end.unwrap_or(index)));
-        }
-        let grey = if self.scratch.channels() == 1 {
-            self.scratch.clone()
-        } else {
-            let code = if self.scratch.channels() == 4 {
-                imgproc::COLOR_BGRA2GRAY
-            } else {
-                imgproc::COLOR_BGR2GRAY
-            };
-            let mut g = Mat::default();
-            imgproc::cvt_color_def(&self.scratch, &mut g, code)
-                .map_err(|e| cv_error(&path, "colour conversion failed", e))?;
-            g
-        };
-        let (width, height) = (grey.cols() as usize, grey.rows() as usize);
-        if width != self.info.width || height != self.info.height {
-            return Err(FootageError::BadFrame {
-                path,
-                index,
-                reason: format!(
-                    "frame is {width}×{height}, the container says {}×{}",
-                    self.info.width, self.info.height
-                ),
+            return Err(FootageError::EndOfStream {
+                path: self.info.path.clone(),
+                index: self.end.unwrap_or(index),
+                announced: self.info.frames,
             });
         }
-        let grey = if grey.is_continuous() {
-            grey
-        } else {
-            grey.try_clone()
-                .map_err(|e| cv_error(&path, "copy failed", e))?
-        };
-        let (pixels, bit_depth) = match grey.depth() {
-            CV_8U => (
-                Pixels::U8(
-                    grey.data_bytes()
-                        .map_err(|e| cv_error(&path, "pixel access failed", e))?
-                        .to_vec(),
-                ),
-                8,
-            ),
-            CV_16U => (
-                Pixels::U16(
-                    grey.data_typed::<u16>()
-                        .map_err(|e| cv_error(&path, "pixel access failed", e))?
-                        .to_vec(),
-                ),
-                16,
-            ),
-            d => {
-                return Err(FootageError::BadFrame {
-                    path,
-                    index,
-                    reason: format!("unsupported pixel depth (OpenCV depth code {d})"),
-                })
-            }
+        Ok(())
+    }
+
+    fn decode(&mut self, index: usize) -> Result<Frame> {
+        let mut image = Mat::default();
+        self.decode_image(index, &mut image)?;
+        let (width, height) = (self.info.width, self.info.height);
+        let mut grey = Mat::default();
+        to_grey(&self.info.path, index, (width, height), &image, &mut grey)?;
+        let (view, bit_depth) = grey_view(&self.info.path, index, &grey)?;
+        let pixels = match view {
+            GreyView::U8(p) => Pixels::U8(p.to_vec()),
+            GreyView::U16(p) => Pixels::U16(p.to_vec()),
         };
         Ok(Frame {
             index,
@@ -304,6 +268,66 @@ impl OpenCvReader {
             pixels,
         })
     }
+}
+
+/// `image` in grey, into `grey` (reused from frame to frame: a fresh megabyte for every
+/// frame cost page faults that showed in extraction's profile), checked against the
+/// container's frame size.
+fn to_grey(
+    path: &Path,
+    index: usize,
+    (width, height): (usize, usize),
+    image: &Mat,
+    grey: &mut Mat,
+) -> Result<()> {
+    if image.channels() == 1 {
+        image
+            .copy_to(grey)
+            .map_err(|e| cv_error(path, "copy failed", e))?;
+    } else {
+        let code = if image.channels() == 4 {
+            imgproc::COLOR_BGRA2GRAY
+        } else {
+            imgproc::COLOR_BGR2GRAY
+        };
+        imgproc::cvt_color_def(image, grey, code)
+            .map_err(|e| cv_error(path, "colour conversion failed", e))?;
+    }
+    let (w, h) = (grey.cols() as usize, grey.rows() as usize);
+    if (w, h) != (width, height) {
+        return Err(FootageError::BadFrame {
+            path: path.to_path_buf(),
+            index,
+            reason: format!("frame is {w}×{h}, the container says {width}×{height}"),
+        });
+    }
+    if !grey.is_continuous() {
+        *grey = grey
+            .try_clone()
+            .map_err(|e| cv_error(path, "copy failed", e))?;
+    }
+    Ok(())
+}
+
+/// The pixels of a grey image, and their bit depth.
+fn grey_view<'m>(path: &Path, index: usize, grey: &'m Mat) -> Result<(GreyView<'m>, u32)> {
+    let access = |e| cv_error(path, "pixel access failed", e);
+    match grey.depth() {
+        CV_8U => Ok((GreyView::U8(grey.data_bytes().map_err(access)?), 8)),
+        CV_16U => Ok((GreyView::U16(grey.data_typed::<u16>().map_err(access)?), 16)),
+        d => Err(FootageError::BadFrame {
+            path: path.to_path_buf(),
+            index,
+            reason: format!("unsupported pixel depth (OpenCV depth code {d})"),
+        }),
+    }
+}
+
+/// A decoded frame's pixels, borrowed.
+#[derive(Clone, Copy)]
+pub(super) enum GreyView<'a> {
+    U8(&'a [u8]),
+    U16(&'a [u16]),
 }
 
 impl OpenCvReader {
@@ -491,7 +515,7 @@ pub fn decode_rate(path: &Path) -> Result<(usize, f64)> {
 pub(super) fn serve_read<R: std::io::Read>(
     path: &Path,
     input: &mut std::io::BufReader<R>,
-    out: &mut impl std::io::Write,
+    out: &mut (impl std::io::Write + Send),
 ) -> std::io::Result<()> {
     let mut reader = match OpenCvReader::open(path) {
         Ok(r) => r,
@@ -515,43 +539,191 @@ pub(super) fn serve_read<R: std::io::Read>(
     served
 }
 
-/// Answers frame requests until input ends.
+/// What the decoding thread hands the replying thread, in the order of the requests.
+enum Answer {
+    /// Frame `index` as the decoder gave it (BGR, BGRA or grey), to be turned grey.
+    Image {
+        index: usize,
+        image: Mat,
+    },
+    /// A frame already grey (frame 0, decoded at opening).
+    Grey(Frame),
+    Error(FootageError),
+    /// The shared ring the client set up, or why it cannot be used.
+    Ring(std::io::Result<HelperRing>),
+}
+
+/// Answers frame requests until input ends, on two threads: this one reads requests and
+/// decodes, a second turns each image grey, puts it into the shared ring (once the client
+/// has set one up, else after its header on the pipe) and writes the reply. The decoder
+/// is the slow part of reading a video; with the conversion and the copies beside it
+/// rather than after it, the helper serves frames at nearly the rate OpenCV decodes them.
 fn answer_reads<R: std::io::Read>(
     path: &Path,
     reader: &mut OpenCvReader,
     input: &mut std::io::BufReader<R>,
-    out: &mut impl std::io::Write,
+    out: &mut (impl std::io::Write + Send),
 ) -> std::io::Result<()> {
-    while let Some(line) = super::next_request(input)? {
-        match wire::parse_request(&line) {
-            Some(Request::Frame(index)) => match reader.read_frame(index) {
-                Ok(f) => {
-                    let header = wire::FrameHeader {
-                        width: f.width,
-                        height: f.height,
-                        bit_depth: f.bit_depth,
-                        bytes_per_px: f.pixels.bytes_per_px(),
-                    };
-                    wire::send_frame(out, &header)?;
-                    match &f.pixels {
-                        Pixels::U8(p) => out.write_all(p)?,
-                        Pixels::U16(p) => {
-                            let b: Vec<u8> = p.iter().flat_map(|v| v.to_le_bytes()).collect();
-                            out.write_all(&b)?
+    let (info_width, info_height) = (reader.info.width, reader.info.height);
+    // two images in flight, and their buffers handed back to be decoded into again
+    let (answers, replies) = std::sync::mpsc::sync_channel::<Answer>(2);
+    let (recycle, recycled) = std::sync::mpsc::channel::<Mat>();
+    let mut ring_frames = 0;
+    let served = std::thread::scope(|scope| {
+        let counted = &mut ring_frames;
+        let replying = scope.spawn(move || {
+            let size = (info_width, info_height);
+            reply_all(path, size, replies, recycle, out, counted)
+        });
+        let mut served = Ok(());
+        loop {
+            let line = match super::next_request(input) {
+                Ok(Some(line)) => line,
+                Ok(None) => break,
+                Err(e) => {
+                    served = Err(e);
+                    break;
+                }
+            };
+            let answer = match wire::parse_request(&line) {
+                Some(Request::Frame(index)) => match reader.first.take() {
+                    Some(f) if index == 0 => Answer::Grey(f),
+                    _ => {
+                        let mut image = recycled.try_recv().unwrap_or_default();
+                        match reader.decode_image(index, &mut image) {
+                            Ok(()) => Answer::Image { index, image },
+                            Err(e) => Answer::Error(e),
                         }
                     }
+                },
+                Some(Request::Ring { slots, slot_bytes }) => {
+                    Answer::Ring(HelperRing::open(slots, slot_bytes))
                 }
-                Err(e) => wire::send_err(out, &e)?,
-            },
-            _ => wire::send_err(out, &protocol_error(path, &line))?,
+                _ => Answer::Error(protocol_error(path, &line)),
+            };
+            // the replying thread has stopped: the client has gone
+            if answers.send(answer).is_err() {
+                break;
+            }
         }
-        // Several requests may be waiting: answer them before flushing, so the pipe
-        // carries frames in as few writes as it can.
-        if input.buffer().is_empty() {
-            out.flush()?;
+        drop(answers);
+        let replied = replying
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the replying thread panicked")));
+        served.and(replied)
+    });
+    reader.stats.ring_frames = ring_frames;
+    served
+}
+
+/// The replying thread of [`answer_reads`]: every answer in order, flushed whenever no
+/// other is waiting, so that the pipe carries replies in as few writes as it can.
+fn reply_all(
+    path: &Path,
+    size: (usize, usize),
+    answers: std::sync::mpsc::Receiver<Answer>,
+    recycle: std::sync::mpsc::Sender<Mat>,
+    out: &mut impl std::io::Write,
+    ring_frames: &mut usize,
+) -> std::io::Result<()> {
+    let mut ring: Option<HelperRing> = None;
+    let mut grey = Mat::default();
+    let mut next = answers.recv().ok();
+    while let Some(answer) = next {
+        match answer {
+            Answer::Image { index, image } => {
+                match to_grey(path, index, size, &image, &mut grey)
+                    .and_then(|()| grey_view(path, index, &grey))
+                {
+                    Ok((view, bit_depth)) => {
+                        let h = frame_header(size, bit_depth, view);
+                        *ring_frames += send_frame(out, h, view, ring.as_mut())? as usize;
+                    }
+                    Err(e) => wire::send_err(out, &e)?,
+                }
+                let _ = recycle.send(image);
+            }
+            Answer::Grey(f) => {
+                let view = match &f.pixels {
+                    Pixels::U8(p) => GreyView::U8(p),
+                    Pixels::U16(p) => GreyView::U16(p),
+                };
+                let h = frame_header((f.width, f.height), f.bit_depth, view);
+                *ring_frames += send_frame(out, h, view, ring.as_mut())? as usize;
+            }
+            Answer::Error(e) => wire::send_err(out, &e)?,
+            Answer::Ring(Ok(r)) => {
+                ring = Some(r);
+                wire::send_ok(out, "")?
+            }
+            Answer::Ring(Err(e)) => wire::send_err(
+                out,
+                &FootageError::Unsupported {
+                    path: path.to_path_buf(),
+                    reason: format!("no shared ring: {e}"),
+                },
+            )?,
         }
+        next = match answers.try_recv() {
+            Ok(a) => Some(a),
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                out.flush()?;
+                answers.recv().ok()
+            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => None,
+        };
     }
     out.flush()
+}
+
+fn frame_header(size: (usize, usize), bit_depth: u32, view: GreyView<'_>) -> wire::FrameHeader {
+    wire::FrameHeader {
+        width: size.0,
+        height: size.1,
+        bit_depth,
+        bytes_per_px: view.bytes_per_px(),
+        slot: None,
+    }
+}
+
+/// A frame's header, and its pixels into the ring where they fit (true), else after the
+/// header.
+fn send_frame(
+    out: &mut impl std::io::Write,
+    mut header: wire::FrameHeader,
+    pixels: GreyView<'_>,
+    ring: Option<&mut HelperRing>,
+) -> std::io::Result<bool> {
+    let fill = |to: &mut [u8]| match pixels {
+        GreyView::U8(p) => to.copy_from_slice(p),
+        GreyView::U16(p) => {
+            for (b, v) in to.chunks_exact_mut(2).zip(p) {
+                b.copy_from_slice(&v.to_le_bytes());
+            }
+        }
+    };
+    let len = header.payload_len();
+    header.slot = ring.and_then(|r| r.put(len, fill));
+    wire::send_frame(out, &header)?;
+    match (header.slot, pixels) {
+        (Some(_), _) => return Ok(true),
+        (None, GreyView::U8(p)) => out.write_all(p)?,
+        (None, GreyView::U16(_)) => {
+            let mut bytes = vec![0u8; len];
+            fill(&mut bytes);
+            out.write_all(&bytes)?
+        }
+    }
+    Ok(false)
+}
+
+impl GreyView<'_> {
+    fn bytes_per_px(self) -> usize {
+        match self {
+            GreyView::U8(_) => 1,
+            GreyView::U16(_) => 2,
+        }
+    }
 }
 
 /// With `BEAMSCOPE_VIDEO_STATS` naming a folder, the decoder's counts are left there as
@@ -566,6 +738,7 @@ fn write_stats(path: &Path, s: DecoderStats) {
         "seeks": s.seeks,
         "decoded": s.decoded,
         "reopens": s.reopens,
+        "ring_frames": s.ring_frames,
     });
     let file = Path::new(&dir).join(format!("{}.json", std::process::id()));
     if let Err(e) = std::fs::write(&file, json.to_string()) {

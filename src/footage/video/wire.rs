@@ -174,6 +174,11 @@ pub struct Opened {
 pub enum Request {
     Frame(usize),
     Finish,
+    /// Frames go to the shared ring ([`super::ring`]) of this many slots of this many bytes.
+    Ring {
+        slots: usize,
+        slot_bytes: usize,
+    },
 }
 
 pub fn parse_request(line: &str) -> Option<Request> {
@@ -181,6 +186,10 @@ pub fn parse_request(line: &str) -> Option<Request> {
     let r = match (f.next()?, f.next()) {
         ("frame", Some(n)) => Request::Frame(n.parse().ok()?),
         ("finish", None) => Request::Finish,
+        ("ring", Some(n)) => Request::Ring {
+            slots: n.parse().ok()?,
+            slot_bytes: f.next()?.parse().ok()?,
+        },
         _ => return None,
     };
     f.next().is_none().then_some(r)
@@ -199,13 +208,15 @@ pub fn send_err(out: &mut impl Write, e: &FootageError) -> std::io::Result<()> {
     writeln!(out, "err {json}")
 }
 
-/// The header of a decoded frame; its pixels follow it.
+/// The header of a decoded frame; its pixels follow it, or are in a slot of the shared ring.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrameHeader {
     pub width: usize,
     pub height: usize,
     pub bit_depth: u32,
     pub bytes_per_px: usize,
+    /// The ring's slot holding the pixels; `None` where they follow on the pipe.
+    pub slot: Option<usize>,
 }
 
 impl FrameHeader {
@@ -215,11 +226,15 @@ impl FrameHeader {
 }
 
 pub fn send_frame(out: &mut impl Write, h: &FrameHeader) -> std::io::Result<()> {
-    writeln!(
+    write!(
         out,
         "frame {} {} {} {}",
         h.width, h.height, h.bit_depth, h.bytes_per_px
-    )
+    )?;
+    match h.slot {
+        Some(s) => writeln!(out, " {s}"),
+        None => writeln!(out),
+    }
 }
 
 /// One reply line as it arrives.
@@ -245,7 +260,12 @@ pub fn read_reply(input: &mut impl BufRead) -> std::io::Result<Option<ReplyLine>
             .split_whitespace()
             .map(|v| v.parse().ok())
             .collect::<Option<_>>()?;
-        let [width, height, bit_depth, bytes_per_px] = f[..] else {
+        let (dims, slot) = match f.len() {
+            4 => (&f[..], None),
+            5 => (&f[..4], Some(f[4])),
+            _ => return None,
+        };
+        let [width, height, bit_depth, bytes_per_px] = dims[..] else {
             return None;
         };
         ((1..=2).contains(&bytes_per_px) && bit_depth <= 16).then_some(FrameHeader {
@@ -253,6 +273,7 @@ pub fn read_reply(input: &mut impl BufRead) -> std::io::Result<Option<ReplyLine>
             height,
             bit_depth: bit_depth as u32,
             bytes_per_px,
+            slot,
         })
     };
     Ok(Some(match line.split_once(' ') {
@@ -303,12 +324,25 @@ mod tests {
             height: 2,
             bit_depth: 16,
             bytes_per_px: 2,
+            slot: None,
         };
-        send_frame(&mut buf, &h).unwrap();
+        // pixels on the pipe, and in a slot of the ring
+        for h in [h, FrameHeader { slot: Some(4), ..h }] {
+            buf.clear();
+            send_frame(&mut buf, &h).unwrap();
+            assert_eq!(
+                read_reply(&mut &buf[..]).unwrap(),
+                Some(ReplyLine::Frame(h))
+            );
+        }
         assert_eq!(
-            read_reply(&mut &buf[..]).unwrap(),
-            Some(ReplyLine::Frame(h))
+            parse_request("ring 11 268800\n"),
+            Some(Request::Ring {
+                slots: 11,
+                slot_bytes: 268800
+            })
         );
+        assert_eq!(parse_request("ring 11"), None);
         assert!(matches!(
             read_reply(&mut &b"frame 3 2 16 9\n"[..]).unwrap(),
             Some(ReplyLine::Err(_))
