@@ -2,7 +2,7 @@
 //! samples, Gaussian-derivative jets (value, gradient, Hessian) at a pixel by separable
 //! sampled kernels, and Steger's sub-pixel line offset from a jet.
 
-use crate::footage::{unit_scale, Frame, Pixels};
+use crate::footage::{unit_scale, Frame, MappedFrames, MappedPixels, Pixels};
 
 /// A pixel rectangle, ends exclusive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,6 +55,8 @@ enum Samples<'a> {
     U16(&'a [u16], f32),
     /// 12-bit pixels packed two to three bytes (Photron's layout), unpacked as read.
     Packed12(&'a [u8], f32),
+    /// 10-bit codes packed four to five bytes, each read through Phantom's 10→12-bit table.
+    Packed10(&'a [u8], f32),
 }
 
 /// Pixel `i` of 12-bit pixels packed two to three bytes, the first pixel's high bits first.
@@ -66,6 +68,16 @@ fn packed12(b: &[u8], i: usize) -> u16 {
     } else {
         (((b[at + 1] & 0x0f) as u16) << 8) | b[at + 2] as u16
     }
+}
+
+/// Pixel `i` of Phantom's packed 10-bit codes (four to five bytes, big-endian bit order),
+/// through the camera's table to its 12-bit value.
+#[inline(always)]
+fn packed10(b: &[u8], i: usize) -> u16 {
+    let bit = 10 * (i % 4);
+    let at = 5 * (i / 4) + bit / 8;
+    let code = ((((b[at] as u16) << 8) | b[at + 1] as u16) >> (6 - bit % 8)) & 0x3ff;
+    crate::footage::cine::p10_table()[code as usize]
 }
 
 /// A frame's pixels as values in [0, 1], of which only `valid` need have been decoded:
@@ -82,13 +94,17 @@ pub struct Image<'a> {
     pub height: usize,
     samples: Samples<'a>,
     pub valid: Rect,
+    /// Rows stored bottom row first (Phantom's unpacked images, mapped in place): row `y`
+    /// of the image is row `height − 1 − y` of the samples.
+    bottom_up: bool,
 }
 
 /// Dispatches once on the pixel type and runs `$body` with `$d` bound to the pixel slice,
 /// `$s` to the scale that takes its values to [0, 1]; packed pixels, which have no slice,
-/// run `$packed` with `$d` bound to the bytes and `$s` to the scale.
+/// run `$packed` with `$d` bound to the bytes, `$s` to the scale and `$unpack` to the
+/// function that reads pixel `i` of them.
 macro_rules! with_samples {
-    ($img:expr, $d:ident, $s:ident, $body:expr, packed => $packed:expr) => {
+    ($img:expr, $d:ident, $s:ident, $body:expr, packed($unpack:ident) => $packed:expr) => {
         match &$img.samples {
             Samples::F32(v) => {
                 let ($d, $s) = (&v[..], 1.0f32);
@@ -103,7 +119,11 @@ macro_rules! with_samples {
                 $body
             }
             Samples::Packed12(v, sc) => {
-                let ($d, $s) = (*v, *sc);
+                let ($d, $s, $unpack) = (*v, *sc, packed12);
+                $packed
+            }
+            Samples::Packed10(v, sc) => {
+                let ($d, $s, $unpack) = (*v, *sc, packed10);
                 $packed
             }
         }
@@ -163,6 +183,7 @@ impl<'a> Image<'a> {
                 x1: valid.x1.min(w),
                 y1: valid.y1.min(h),
             },
+            bottom_up: false,
         }
     }
 
@@ -172,7 +193,42 @@ impl<'a> Image<'a> {
             height,
             samples,
             valid: Rect::full(width, height),
+            bottom_up: false,
         }
+    }
+
+    /// Frame `index` of a mapped window, read in place (None outside it, or where its
+    /// 16-bit pixels are not aligned).
+    pub fn from_mapped(w: &'a MappedFrames, index: usize) -> Option<Self> {
+        let (width, height, bits) = (w.width, w.height, w.bit_depth);
+        let img = match w.pixels(index)? {
+            MappedPixels::U8(p) => Image::from_u8(width, height, bits, p),
+            MappedPixels::U16(p) => Image::from_u16_shifted(width, height, bits, w.value_shift, p),
+            MappedPixels::Packed12(p) => Image::from_packed12(width, height, bits, p),
+            MappedPixels::Packed10(p) => Image::from_packed10(width, height, bits, p),
+        };
+        Some(if w.bottom_up {
+            img.stored_bottom_up()
+        } else {
+            img
+        })
+    }
+
+    /// The same pixels, taken as stored bottom row first (Phantom's unpacked images).
+    pub fn stored_bottom_up(mut self) -> Self {
+        self.bottom_up = true;
+        self
+    }
+
+    /// Where row `y` of the image starts among the samples.
+    #[inline(always)]
+    fn row_start(&self, y: usize) -> usize {
+        let row = if self.bottom_up {
+            self.height - 1 - y
+        } else {
+            y
+        };
+        row * self.width
     }
 
     /// 8-bit pixels of a `width` × `height` frame in place, e.g. straight from a
@@ -204,6 +260,17 @@ impl<'a> Image<'a> {
         Image::whole(width, height, Samples::U16(pixels, scale))
     }
 
+    /// Phantom's packed 10-bit codes of a `width` × `height` frame in place, each pixel read
+    /// through the camera's 10→12-bit table as it is used.
+    pub fn from_packed10(width: usize, height: usize, bit_depth: u32, bytes: &'a [u8]) -> Self {
+        assert_eq!(bytes.len() * 4, width * height * 5, "image data size");
+        Image::whole(
+            width,
+            height,
+            Samples::Packed10(bytes, unit_scale(bit_depth)),
+        )
+    }
+
     /// 12-bit pixels packed two to three bytes (Photron's layout) of a `width` × `height`
     /// frame in place, e.g. straight from a memory-mapped file: only the pixels read are
     /// unpacked.
@@ -221,17 +288,13 @@ impl<'a> Image<'a> {
     pub fn to_f32(&self) -> std::borrow::Cow<'_, [f32]> {
         match &self.samples {
             Samples::F32(v) => std::borrow::Cow::Borrowed(&v[..]),
-            _ => with_samples!(
-                self,
-                d,
-                s,
-                std::borrow::Cow::Owned(d.iter().map(|&v| v.f32() * s).collect()),
-                packed => std::borrow::Cow::Owned(
-                    (0..self.width * self.height)
-                        .map(|i| packed12(d, i) as f32 * s)
-                        .collect()
-                )
-            ),
+            _ => {
+                let mut out = vec![0.0f32; self.width * self.height];
+                for (y, row) in out.chunks_exact_mut(self.width.max(1)).enumerate() {
+                    self.row_f32(y, row);
+                }
+                std::borrow::Cow::Owned(out)
+            }
         }
     }
 
@@ -252,18 +315,19 @@ impl<'a> Image<'a> {
     /// Row `y` in [0, 1] into `out` (the image's width long).
     pub fn row_f32(&self, y: usize, out: &mut [f32]) {
         let w = self.width;
+        let at = self.row_start(y);
         with_samples!(
             self,
             d,
             s,
             {
-                for (o, &v) in out.iter_mut().zip(&d[y * w..(y + 1) * w]) {
+                for (o, &v) in out.iter_mut().zip(&d[at..at + w]) {
                     *o = v.f32() * s;
                 }
             },
-            packed => {
+            packed(unpack) => {
                 for (x, o) in out.iter_mut().enumerate().take(w) {
-                    *o = packed12(d, y * w + x) as f32 * s;
+                    *o = unpack(d, at + x) as f32 * s;
                 }
             }
         )
@@ -271,19 +335,24 @@ impl<'a> Image<'a> {
 
     /// The pixels of `x0..x1` × `y0..y1` as a new f32 image.
     pub fn crop(&self, x0: usize, y0: usize, x1: usize, y1: usize) -> Image<'static> {
-        let w = self.width;
         let data: Vec<f32> = with_samples!(
             self,
             d,
             s,
             {
                 (y0..y1)
-                    .flat_map(|y| d[y * w + x0..y * w + x1].iter().map(move |&v| v.f32() * s))
+                    .flat_map(|y| {
+                        let at = self.row_start(y);
+                        d[at + x0..at + x1].iter().map(move |&v| v.f32() * s)
+                    })
                     .collect()
             },
-            packed => {
+            packed(unpack) => {
                 (y0..y1)
-                    .flat_map(|y| (x0..x1).map(move |x| packed12(d, y * w + x) as f32 * s))
+                    .flat_map(|y| {
+                        let at = self.row_start(y);
+                        (x0..x1).map(move |x| unpack(d, at + x) as f32 * s)
+                    })
                     .collect()
             }
         );
@@ -309,8 +378,8 @@ impl<'a> Image<'a> {
         let v = self.valid;
         let x = x.clamp(v.x0 as i64, v.x1 as i64 - 1) as usize;
         let y = y.clamp(v.y0 as i64, v.y1 as i64 - 1) as usize;
-        let i = y * self.width + x;
-        with_samples!(self, d, s, d[i].f32() * s, packed => packed12(d, i) as f32 * s)
+        let i = self.row_start(y) + x;
+        with_samples!(self, d, s, d[i].f32() * s, packed(unpack) => unpack(d, i) as f32 * s)
     }
 
     #[inline]
@@ -342,9 +411,9 @@ impl<'a> Image<'a> {
             d,
             s,
             d.iter().step_by(97).map(|&v| v.f32() * s).collect(),
-            packed => (0..self.width * self.height)
+            packed(unpack) => (0..self.width * self.height)
                 .step_by(97)
-                .map(|i| packed12(d, i) as f32 * s)
+                .map(|i| unpack(d, i) as f32 * s)
                 .collect()
         );
         v.sort_by(|a, b| a.total_cmp(b));
@@ -438,7 +507,7 @@ impl Jet {
             && x + r < v.x1 as i64
             && y + r < v.y1 as i64;
         if interior {
-            let (x0, y0, w) = ((x - r) as usize, (y - r) as usize, img.width);
+            let (x0, y0) = ((x - r) as usize, (y - r) as usize);
             // the jet is linear in the pixels: the scale to [0, 1] is applied once, after;
             // the usual radii get loops of constant length, which the compiler unrolls
             with_samples!(
@@ -447,7 +516,7 @@ impl Jet {
                 s,
                 {
                     let n = 2 * r as usize + 1;
-                    let row = |j: usize| &d[(y0 + j) * w + x0..][..n];
+                    let row = |j: usize| &d[img.row_start(y0 + j) + x0..][..n];
                     let s = s as f64;
                     match r {
                         3 => Jet::folded::<3, _>(k, s, row),
@@ -457,13 +526,13 @@ impl Jet {
                         _ => Jet::folded::<0, _>(k, s, row),
                     }
                 },
-                packed => {
+                packed(unpack) => {
                     // the window unpacked first: (2r + 1)² pixels, a few hundred at most
                     let n = 2 * r as usize + 1;
                     let mut window = [[0u16; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
                     for (j, row) in window.iter_mut().enumerate().take(n) {
                         for (i, v) in row.iter_mut().enumerate().take(n) {
-                            *v = packed12(d, (y0 + j) * w + x0 + i);
+                            *v = unpack(d, img.row_start(y0 + j) + x0 + i);
                         }
                     }
                     let row = |j: usize| &window[j][..n];

@@ -20,7 +20,7 @@ use super::image::{Image, Kernels, Rect};
 use super::ridge::{self, detect_all};
 use super::spill::{Segment, Spill, TrackLog, ROW_BLOCK};
 use super::{ExtractError, ExtractOptions, Method, Setup, Tracked};
-use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, MappedPixels, Pixels};
+use crate::footage::{FootageError, Frame, FrameSource, MappedFrames, Pixels};
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::ops::Range;
@@ -782,16 +782,7 @@ fn track_chunk(
             // (formats that map have exact counts: own.end is finite for them)
             window = shared.lock().unwrap().map_frames(next).transpose()?;
         }
-        if let Some((w, px)) = window.as_ref().and_then(|w| Some((w, w.pixels(i)?))) {
-            let img = match px {
-                MappedPixels::U8(p) => Image::from_u8(w.width, w.height, w.bit_depth, p),
-                MappedPixels::U16(p) => {
-                    Image::from_u16_shifted(w.width, w.height, w.bit_depth, w.value_shift, p)
-                }
-                MappedPixels::Packed12(p) => {
-                    Image::from_packed12(w.width, w.height, w.bit_depth, p)
-                }
-            };
+        if let Some(img) = window.as_ref().and_then(|w| Image::from_mapped(w, i)) {
             let tracked = tr
                 .frame(i, &img, &plan)
                 .expect("a whole frame is always tracked");

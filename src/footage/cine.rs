@@ -9,7 +9,8 @@
 //! and the image-size field), the annotation, a u32 image size and the pixels.
 
 use super::{
-    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, Pixels, Result,
+    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, MappedFrames,
+    MappedLayout, Pixels, Result,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -23,6 +24,13 @@ fn p10_lut() -> Vec<u16> {
         .lines()
         .filter_map(|l| l.trim().parse::<u16>().ok())
         .collect()
+}
+
+/// The 10→12-bit table, parsed once: mapped packed 10-bit frames read every pixel
+/// through it.
+pub fn p10_table() -> &'static [u16] {
+    static TABLE: std::sync::OnceLock<Vec<u16>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(p10_lut)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -259,6 +267,8 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
 pub struct Cine {
     info: FootageInfo,
     header: CineHeader,
+    /// The file, for the windows the tracker maps ([`FrameSource::map_frames`]).
+    file: std::fs::File,
     map: memmap2::Mmap,
     lut: Vec<u16>,
     /// The camera's per-image time stamps where they are used (see [`Cine::open`]); None
@@ -399,6 +409,7 @@ impl Cine {
         Ok(Cine {
             info,
             header,
+            file,
             map,
             lut: p10_lut(),
             image_times_s,
@@ -426,67 +437,131 @@ impl FrameSource for Cine {
     }
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
+        let (w, h) = (self.header.width, self.header.height);
+        let mut frame = Frame {
+            index,
+            time_s: None,
+            width: w,
+            height: h,
+            bit_depth: self.info.effective_bits,
+            pixels: match self.header.packing {
+                CinePacking::Unpacked8 => Pixels::U8(vec![0; w * h]),
+                _ => Pixels::U16(vec![0; w * h]),
+            },
+        };
+        self.read_rows_into(index, 0..h, &mut frame)?;
+        Ok(frame)
+    }
+
+    /// Only the rows asked for are decoded (setup and the axis read bands of a few
+    /// frames; decoding them whole cost CINE a third more than MRAW at 800 frames).
+    fn read_rows_into(
+        &mut self,
+        index: usize,
+        rows: std::ops::Range<usize>,
+        into: &mut Frame,
+    ) -> Result<()> {
         check_index(&self.info, index)?;
         let h = &self.header;
+        let (w, height) = (h.width, h.height);
+        let eight = h.packing == CinePacking::Unpacked8;
+        let fits = into.width == w
+            && into.height == height
+            && match &into.pixels {
+                Pixels::U8(p) => eight && p.len() == w * height,
+                Pixels::U16(p) => !eight && p.len() == w * height,
+            };
+        if !fits {
+            *into = Frame {
+                index,
+                time_s: None,
+                width: w,
+                height,
+                bit_depth: self.info.effective_bits,
+                pixels: if eight {
+                    Pixels::U8(vec![0; w * height])
+                } else {
+                    Pixels::U16(vec![0; w * height])
+                },
+            };
+        }
         let off = h.image_offsets[index] as usize;
         let ann = read_u32(&self.map, off).unwrap_or(0) as usize;
-        let start = off + ann;
-        let bytes = &self.map[start..start + frame_bytes(h)];
-        let (w, rows) = (h.width, h.height);
-        let mut pixels = match h.packing {
-            CinePacking::Unpacked8 => Pixels::U8(bytes.to_vec()),
-            CinePacking::Unpacked16 => Pixels::U16(
-                bytes
-                    .chunks_exact(2)
-                    .map(|c| u16::from_le_bytes([c[0], c[1]]))
-                    .collect(),
-            ),
-            CinePacking::Packed10 => {
-                let mut out = Vec::with_capacity(w * rows);
-                for c in bytes.chunks_exact(5) {
-                    let v = ((c[0] as u64) << 32)
-                        | ((c[1] as u64) << 24)
-                        | ((c[2] as u64) << 16)
-                        | ((c[3] as u64) << 8)
-                        | c[4] as u64;
-                    for k in 0..4 {
-                        let p = ((v >> (30 - 10 * k)) & 0x3ff) as usize;
-                        out.push(self.lut[p]);
-                    }
-                }
-                Pixels::U16(out)
-            }
-            CinePacking::Packed12 => {
-                let mut out = Vec::with_capacity(w * rows);
-                for c in bytes.chunks_exact(3) {
-                    out.push(((c[0] as u16) << 4) | ((c[1] as u16) >> 4));
-                    out.push((((c[1] & 0x0f) as u16) << 8) | c[2] as u16);
-                }
-                Pixels::U16(out)
-            }
-        };
+        let bytes = &self.map[off + ann..off + ann + frame_bytes(h)];
         // Only unpacked images are stored bottom-up: the packed P10/P12 layouts are written
         // top row first whatever biHeight says (pycine treats them the same way, and the
         // ColorChecker in chart1.cine then has its grey row at the bottom, as it should).
         let unpacked = matches!(h.packing, CinePacking::Unpacked8 | CinePacking::Unpacked16);
-        if h.bottom_up && unpacked {
-            match &mut pixels {
-                Pixels::U8(p) => flip_rows(p, w, rows),
-                Pixels::U16(p) => flip_rows(p, w, rows),
-            }
+        let flip = h.bottom_up && unpacked;
+        for y in rows.start.min(height)..rows.end.min(height) {
+            let stored = if flip { height - 1 - y } else { y };
+            decode_row(
+                h.packing,
+                &self.lut,
+                bytes,
+                stored * w,
+                w,
+                &mut into.pixels,
+                y * w,
+            );
         }
-        let time_s = match &self.image_times_s {
+        into.index = index;
+        into.bit_depth = self.info.effective_bits;
+        into.time_s = match &self.image_times_s {
             Some(t) => t.get(index).copied(),
             None => time_of(index, self.info.recording_rate_hz),
         };
-        Ok(Frame {
-            index,
-            time_s,
-            width: w,
-            height: rows,
-            bit_depth: self.info.effective_bits,
-            pixels,
-        })
+        Ok(())
+    }
+
+    /// Images read in place from a window of the file, as MRAW's are: every packing, the
+    /// unpacked ones bottom-up. The images must lie in the file in order (as cameras write
+    /// them); a window whose images do not is refused (None), and read image by image.
+    fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
+        let h = &self.header;
+        if frames.is_empty() || frames.end > self.info.frames {
+            return None;
+        }
+        let image_len = frame_bytes(h);
+        let starts: Option<Vec<u64>> = h.image_offsets[frames.clone()]
+            .iter()
+            .map(|&off| {
+                let ann = read_u32(&self.map, usize::try_from(off).ok()?)? as u64;
+                off.checked_add(ann)
+            })
+            .collect();
+        let starts = starts?;
+        if starts.windows(2).any(|w| w[1] < w[0] + image_len as u64) {
+            return None;
+        }
+        let (first, last) = (starts[0], *starts.last()?);
+        let len = usize::try_from(last - first).ok()? + image_len;
+        let layout = match h.packing {
+            CinePacking::Unpacked8 => MappedLayout::U8,
+            CinePacking::Unpacked16 => MappedLayout::U16,
+            CinePacking::Packed10 => MappedLayout::Packed10,
+            CinePacking::Packed12 => MappedLayout::Packed12,
+        };
+        let relative = starts.iter().map(|&s| (s - first) as usize).collect();
+        let dims = (h.width, h.height, self.info.effective_bits);
+        let mapped = MappedFrames::map_span(
+            &self.file,
+            &self.info.path,
+            (first, len),
+            frames,
+            relative,
+            dims,
+            layout,
+        );
+        // only unpacked images are stored bottom-up (see `read_frame`)
+        let unpacked = matches!(h.packing, CinePacking::Unpacked8 | CinePacking::Unpacked16);
+        Some(mapped.map(|m| {
+            if h.bottom_up && unpacked {
+                m.stored_bottom_up()
+            } else {
+                m
+            }
+        }))
     }
 
     fn set_recording_rate(&mut self, fps: f64) -> Option<String> {
@@ -498,9 +573,299 @@ impl FrameSource for Cine {
     }
 }
 
-fn flip_rows<T: Copy>(p: &mut [T], w: usize, rows: usize) {
-    for r in 0..rows / 2 {
-        let (top, bottom) = p.split_at_mut((rows - 1 - r) * w);
-        top[r * w..(r + 1) * w].swap_with_slice(&mut bottom[..w]);
+/// Decodes `n` pixels of an image's bytes from pixel `from` into `to` from pixel `at`
+/// (any start: a packed row need not begin on a byte).
+fn decode_row(
+    packing: CinePacking,
+    lut: &[u16],
+    bytes: &[u8],
+    from: usize,
+    n: usize,
+    to: &mut Pixels,
+    at: usize,
+) {
+    match (packing, to) {
+        (CinePacking::Unpacked8, Pixels::U8(p)) => {
+            p[at..at + n].copy_from_slice(&bytes[from..from + n])
+        }
+        (CinePacking::Unpacked16, Pixels::U16(p)) => {
+            let src = bytes[2 * from..2 * (from + n)].chunks_exact(2);
+            for (v, b) in p[at..at + n].iter_mut().zip(src) {
+                *v = u16::from_le_bytes([b[0], b[1]]);
+            }
+        }
+        (CinePacking::Packed10, Pixels::U16(p)) => {
+            for (k, v) in p[at..at + n].iter_mut().enumerate() {
+                let i = from + k;
+                let bit = 10 * (i % 4);
+                let byte = 5 * (i / 4) + bit / 8;
+                let pair = ((bytes[byte] as u16) << 8) | bytes[byte + 1] as u16;
+                *v = lut[((pair >> (6 - bit % 8)) & 0x3ff) as usize];
+            }
+        }
+        (CinePacking::Packed12, Pixels::U16(p)) => {
+            for (k, v) in p[at..at + n].iter_mut().enumerate() {
+                let i = from + k;
+                let b = &bytes[3 * (i / 2)..];
+                *v = if i.is_multiple_of(2) {
+                    ((b[0] as u16) << 4) | ((b[1] as u16) >> 4)
+                } else {
+                    (((b[1] & 0x0f) as u16) << 8) | b[2] as u16
+                };
+            }
+        }
+        // the buffer is made for the packing before any row is decoded
+        _ => unreachable!("pixel buffer of the wrong type for the packing"),
     }
+}
+
+/// Where [`CineWriter`] puts things: the file and bitmap headers, a setup block long enough
+/// to hold the black and white levels (the last fields read), a tagged time block, the
+/// offset table, then the images.
+const WRITER_SETUP_BYTES: usize = 5744;
+const WRITER_IMAGE_HEAD: usize = 8;
+
+/// Writes frames as a Phantom CINE file, atomically (a temporary name, renamed by
+/// [`CineWriter::finish`]): unpacked 8-bit or 16-bit images stored bottom-up, as cameras
+/// store them, or packed 10-bit (through the 10→12-bit table, each 12-bit value given the
+/// nearest code) or 12-bit images, top row first. The offset table comes before the images,
+/// so the count is fixed when the file is created. `synth` writes CINE with it: the
+/// real CINE files at hand are few and small, and the benchmarks need CINE at 1024².
+pub struct CineWriter {
+    tmp: std::path::PathBuf,
+    path: std::path::PathBuf,
+    file: std::io::BufWriter<std::fs::File>,
+    width: usize,
+    height: usize,
+    packing: CinePacking,
+    frames: usize,
+    written: usize,
+    /// For packed 10-bit: each 12-bit value's nearest 10-bit code.
+    p10_codes: Vec<u16>,
+}
+
+impl CineWriter {
+    /// `frames` images of `width` × `height` at `rate_hz` (written rounded to whole frames
+    /// a second, as the setup's FrameRate is) and `shutter_s`.
+    pub fn create(
+        path: &Path,
+        (width, height): (usize, usize),
+        packing: CinePacking,
+        frames: usize,
+        rate_hz: f64,
+        shutter_s: f64,
+    ) -> Result<Self> {
+        let pixels = width * height;
+        let refuse = |reason: &str| FootageError::Unsupported {
+            path: path.to_path_buf(),
+            reason: reason.into(),
+        };
+        match packing {
+            CinePacking::Packed10 if !pixels.is_multiple_of(4) => {
+                return Err(refuse("packed 10-bit CINE needs a multiple of 4 pixels"))
+            }
+            CinePacking::Packed12 if !pixels.is_multiple_of(2) => {
+                return Err(refuse("packed 12-bit CINE needs an even number of pixels"))
+            }
+            _ => {}
+        }
+        if frames == 0 || i32::try_from(height).is_err() || i32::try_from(width).is_err() {
+            return Err(refuse(
+                "a CINE file needs at least one image of a plausible size",
+            ));
+        }
+        let tmp = path.with_extension("cine.tmp");
+        if let Some(d) = path.parent() {
+            std::fs::create_dir_all(d).map_err(|e| FootageError::io(d, e))?;
+        }
+        let file = std::fs::File::create(&tmp).map_err(|e| FootageError::io(&tmp, e))?;
+        let mut w = CineWriter {
+            tmp,
+            path: path.to_path_buf(),
+            file: std::io::BufWriter::with_capacity(1 << 20, file),
+            width,
+            height,
+            packing,
+            frames,
+            written: 0,
+            p10_codes: Vec::new(),
+        };
+        if packing == CinePacking::Packed10 {
+            w.p10_codes = nearest_p10_codes(&p10_lut());
+        }
+        let head = w.headers(rate_hz, shutter_s);
+        use std::io::Write;
+        w.file
+            .write_all(&head)
+            .map_err(|e| FootageError::io(&w.tmp, e))?;
+        Ok(w)
+    }
+
+    fn image_bytes(&self) -> usize {
+        let n = self.width * self.height;
+        match self.packing {
+            CinePacking::Unpacked8 => n,
+            CinePacking::Unpacked16 => 2 * n,
+            CinePacking::Packed10 => n * 5 / 4,
+            CinePacking::Packed12 => n * 3 / 2,
+        }
+    }
+
+    /// Everything before the first image.
+    fn headers(&self, rate_hz: f64, shutter_s: f64) -> Vec<u8> {
+        let n = self.frames;
+        let (off_bih, off_setup) = (44usize, 84usize);
+        let off_times = off_setup + WRITER_SETUP_BYTES;
+        let off_offsets = off_times + 8 + 8 * n;
+        let first_image = off_offsets + 8 * n;
+        let mut b = vec![0u8; first_image];
+        let put16 = |b: &mut [u8], o: usize, v: u16| b[o..o + 2].copy_from_slice(&v.to_le_bytes());
+        let put32 = |b: &mut [u8], o: usize, v: u32| b[o..o + 4].copy_from_slice(&v.to_le_bytes());
+        b[0..2].copy_from_slice(b"CI");
+        put16(&mut b, 2, 44);
+        put16(&mut b, 6, 1);
+        put32(&mut b, 12, n as u32);
+        put32(&mut b, 20, n as u32);
+        put32(&mut b, 24, off_bih as u32);
+        put32(&mut b, 28, off_setup as u32);
+        put32(&mut b, 32, off_offsets as u32);
+        let (bits, compression, real_bpp) = match self.packing {
+            CinePacking::Unpacked8 => (8, 0, 8),
+            CinePacking::Unpacked16 => (16, 0, 12),
+            CinePacking::Packed10 => (16, 256, 12),
+            CinePacking::Packed12 => (16, 1024, 12),
+        };
+        put32(&mut b, off_bih, 40);
+        put32(&mut b, off_bih + 4, self.width as u32);
+        // positive: bottom-up, as cameras write unpacked images (packed ones are top first)
+        put32(&mut b, off_bih + 8, self.height as u32);
+        put16(&mut b, off_bih + 12, 1);
+        put16(&mut b, off_bih + 14, bits);
+        put32(&mut b, off_bih + 16, compression);
+        put32(&mut b, off_bih + 20, self.image_bytes() as u32);
+        put16(&mut b, off_setup + 142, WRITER_SETUP_BYTES as u16);
+        put32(&mut b, off_setup + 768, rate_hz.round() as u32);
+        put32(&mut b, off_setup + 896, real_bpp);
+        put32(&mut b, off_setup + 1568, (shutter_s * 1e9).round() as u32);
+        put32(&mut b, off_setup + 5736, (1u32 << real_bpp) - 1);
+        // the tagged time block: one TIME64 per image, k / rate after the first
+        put32(&mut b, off_times, (8 + 8 * n) as u32);
+        put16(&mut b, off_times + 4, 1002);
+        for k in 0..n {
+            let t = k as f64 / rate_hz.round().max(1.0);
+            let (s, f) = (t.floor(), t - t.floor());
+            let at = off_times + 8 + 8 * k;
+            put32(
+                &mut b,
+                at,
+                (f * 4294967296.0).round().min(u32::MAX as f64) as u32,
+            );
+            put32(&mut b, at + 4, s as u32);
+        }
+        let step = WRITER_IMAGE_HEAD + self.image_bytes();
+        for k in 0..n {
+            let off = (first_image + k * step) as u64;
+            b[off_offsets + 8 * k..off_offsets + 8 * k + 8].copy_from_slice(&off.to_le_bytes());
+        }
+        b
+    }
+
+    /// Writes the next image.
+    pub fn write(&mut self, frame: &Frame) -> Result<()> {
+        use std::io::Write;
+        let (w, h) = (self.width, self.height);
+        if frame.width != w || frame.height != h || self.written == self.frames {
+            return Err(FootageError::BadFrame {
+                path: self.path.clone(),
+                index: frame.index,
+                reason: format!(
+                    "{}x{} frame {} of a {w}x{h} CINE of {} images",
+                    frame.width, frame.height, self.written, self.frames
+                ),
+            });
+        }
+        let max = match self.packing {
+            CinePacking::Unpacked8 => 255,
+            _ => 4095,
+        };
+        let value = |i: usize| -> u32 {
+            match &frame.pixels {
+                Pixels::U8(p) => p[i] as u32,
+                Pixels::U16(p) => p[i] as u32,
+            }
+            .min(max)
+        };
+        // unpacked images bottom-up: row r of the file is row h−1−r of the frame
+        let stored = |i: usize| value((h - 1 - i / w) * w + i % w);
+        let n = w * h;
+        let mut buf = Vec::with_capacity(WRITER_IMAGE_HEAD + self.image_bytes());
+        buf.extend_from_slice(&(WRITER_IMAGE_HEAD as u32).to_le_bytes());
+        buf.extend_from_slice(&(self.image_bytes() as u32).to_le_bytes());
+        match self.packing {
+            CinePacking::Unpacked8 => buf.extend((0..n).map(|i| stored(i) as u8)),
+            CinePacking::Unpacked16 => {
+                for i in 0..n {
+                    buf.extend_from_slice(&(stored(i) as u16).to_le_bytes());
+                }
+            }
+            CinePacking::Packed10 => {
+                for i in (0..n).step_by(4) {
+                    let v = (0..4).fold(0u64, |v, k| {
+                        (v << 10) | self.p10_codes[value(i + k) as usize] as u64
+                    });
+                    buf.extend_from_slice(&v.to_be_bytes()[3..]);
+                }
+            }
+            CinePacking::Packed12 => {
+                for i in (0..n).step_by(2) {
+                    let (a, b) = (value(i), value(i + 1));
+                    buf.push((a >> 4) as u8);
+                    buf.push((((a & 0xf) << 4) | (b >> 8)) as u8);
+                    buf.push((b & 0xff) as u8);
+                }
+            }
+        }
+        self.file
+            .write_all(&buf)
+            .map_err(|e| FootageError::io(&self.tmp, e))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    /// Flushes and renames the file to its final name; every image promised must have
+    /// been written.
+    pub fn finish(mut self) -> Result<std::path::PathBuf> {
+        use std::io::Write;
+        if self.written != self.frames {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(FootageError::BadFrame {
+                path: self.path.clone(),
+                index: self.written,
+                reason: format!(
+                    "{} of the {} images promised were written",
+                    self.written, self.frames
+                ),
+            });
+        }
+        self.file
+            .flush()
+            .map_err(|e| FootageError::io(&self.tmp, e))?;
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| FootageError::io(&self.path, e))?;
+        Ok(self.path.clone())
+    }
+}
+
+/// For every 12-bit value, the 10-bit code whose table value is nearest (the table rises).
+fn nearest_p10_codes(lut: &[u16]) -> Vec<u16> {
+    (0..4096u16)
+        .map(|v| {
+            let above = lut.partition_point(|&t| t < v).min(lut.len() - 1);
+            let below = above.saturating_sub(1);
+            if v.abs_diff(lut[below]) <= v.abs_diff(lut[above]) {
+                below as u16
+            } else {
+                above as u16
+            }
+        })
+        .collect()
 }

@@ -269,9 +269,9 @@ pub trait FrameSource: Send {
     }
     /// Overrides (or supplies) the recording rate; returns a note when it contradicts the header.
     fn set_recording_rate(&mut self, fps: f64) -> Option<String>;
-    /// Frames `frames` mapped from the file, for formats whose stored frames are grey pixels
-    /// of 8 bits, or 16 little-endian bits with the significant ones at the bottom, top row
-    /// first, as they lie on disk (None for every other format).
+    /// Frames `frames` mapped from the file, for formats whose stored frames are grey
+    /// pixels the tracker reads in place ([`MappedLayout`]), as they lie on disk (None for
+    /// every other format).
     fn map_frames(&self, frames: std::ops::Range<usize>) -> Option<Result<MappedFrames>> {
         let _ = frames;
         None
@@ -280,8 +280,8 @@ pub trait FrameSource: Send {
 
 /// A window of consecutive frames mapped from their file and read in place: nothing is
 /// copied or converted. Frames are 8-bit pixels, 16-bit little-endian pixels with their
-/// significant bits at the bottom, or 12-bit pixels packed two to three bytes, top row
-/// first, as they lie on disk. Dropping the window
+/// significant bits at the bottom, 12-bit pixels packed two to three bytes or Phantom's
+/// packed 10-bit codes, top row first or (`bottom_up`) last, as they lie on disk. Dropping the window
 /// unmaps it, so a reader that maps a few dozen frames at a time keeps its resident set at
 /// that window, whatever the file's size.
 pub struct MappedFrames {
@@ -295,6 +295,11 @@ pub struct MappedFrames {
     /// `side = Higher`): the values read are 2^shift times the pixels'.
     pub value_shift: u32,
     pub layout: MappedLayout,
+    /// Each frame's first byte within the map, where frames are not evenly spaced (CINE
+    /// puts a header before each image); None where frame k starts at k · frame bytes.
+    starts: Option<Vec<usize>>,
+    /// Rows stored bottom row first (Phantom's unpacked images).
+    pub bottom_up: bool,
 }
 
 /// How mapped frames store their pixels.
@@ -305,6 +310,9 @@ pub enum MappedLayout {
     U16,
     /// 12-bit pixels two to three bytes, the first pixel's high bits first (Photron).
     Packed12,
+    /// 10-bit codes four to five bytes, big-endian bit order, to be read through Phantom's
+    /// 10→12-bit table ([`cine::p10_table`]).
+    Packed10,
 }
 
 impl MappedLayout {
@@ -313,6 +321,7 @@ impl MappedLayout {
             MappedLayout::U8 => pixels,
             MappedLayout::U16 => 2 * pixels,
             MappedLayout::Packed12 => pixels * 3 / 2,
+            MappedLayout::Packed10 => pixels * 5 / 4,
         }
     }
 }
@@ -323,6 +332,8 @@ pub enum MappedPixels<'a> {
     U16(&'a [u16]),
     /// The packed bytes (see [`MappedLayout::Packed12`]).
     Packed12(&'a [u8]),
+    /// The packed bytes (see [`MappedLayout::Packed10`]).
+    Packed10(&'a [u8]),
 }
 
 impl MappedFrames {
@@ -355,7 +366,56 @@ impl MappedFrames {
             bit_depth,
             value_shift: 0,
             layout,
+            starts: None,
+            bottom_up: false,
         })
+    }
+
+    /// Maps the `len` bytes from `first_byte` of a file in which frame `frames.start + k`
+    /// starts `starts[k]` bytes into that span (each checked to lie within it).
+    pub(crate) fn map_span(
+        file: &std::fs::File,
+        path: &Path,
+        (first_byte, len): (u64, usize),
+        frames: std::ops::Range<usize>,
+        starts: Vec<usize>,
+        (width, height, bit_depth): (usize, usize, u32),
+        layout: MappedLayout,
+    ) -> Result<Self> {
+        let frame_bytes = layout.frame_bytes(width * height);
+        if starts.len() != frames.len() || starts.iter().any(|&s| s + frame_bytes > len) {
+            return Err(FootageError::header(
+                path,
+                "image offsets",
+                format!("frames {frames:?} do not lie within the {len} bytes mapped for them"),
+            ));
+        }
+        // SAFETY: as in `map`.
+        let map = unsafe {
+            memmap2::MmapOptions::new()
+                .offset(first_byte)
+                .len(len)
+                .map(file)
+        }
+        .map_err(|e| FootageError::io(path, e))?;
+        Ok(MappedFrames {
+            map,
+            frames,
+            frame_bytes,
+            width,
+            height,
+            bit_depth,
+            value_shift: 0,
+            layout,
+            starts: Some(starts),
+            bottom_up: false,
+        })
+    }
+
+    /// The same frames, stored bottom row first.
+    pub(crate) fn stored_bottom_up(mut self) -> Self {
+        self.bottom_up = true;
+        self
     }
 
     /// The same frames, their significant bits `shift` above the bottom of each word.
@@ -373,7 +433,11 @@ impl MappedFrames {
         if !self.frames.contains(&index) {
             return None;
         }
-        let at = (index - self.frames.start) * self.frame_bytes;
+        let k = index - self.frames.start;
+        let at = match &self.starts {
+            Some(s) => s[k],
+            None => k * self.frame_bytes,
+        };
         self.map.get(at..at + self.frame_bytes)
     }
 
@@ -384,6 +448,7 @@ impl MappedFrames {
         match self.layout {
             MappedLayout::U8 => Some(MappedPixels::U8(bytes)),
             MappedLayout::Packed12 => Some(MappedPixels::Packed12(bytes)),
+            MappedLayout::Packed10 => Some(MappedPixels::Packed10(bytes)),
             MappedLayout::U16 if cfg!(target_endian = "little") => {
                 // SAFETY: every bit pattern is a valid u16; align_to puts any unaligned
                 // head in `head`, which is then refused

@@ -195,6 +195,7 @@ fn footage_path(spec: &ExperimentSpec, dir: &Path, stem: &str) -> PathBuf {
     match spec.scene.format {
         super::OutputFormat::Png => dir.join(format!("{stem}_png")),
         super::OutputFormat::Tiff => dir.join(format!("{stem}_tif")),
+        f if f.cine_packing().is_some() => dir.join(format!("{stem}.cine")),
         f => match f.video_codec() {
             Some(c) => dir.join(format!("{stem}.{}", c.extension())),
             None => dir.join(format!("{stem}.mraw")),

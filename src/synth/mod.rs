@@ -18,6 +18,7 @@ pub mod sweep;
 
 pub use scene::*;
 
+use crate::footage::cine::CineWriter;
 use crate::footage::photron::MrawWriter;
 use crate::footage::sequence::{write_image, ImageFormat};
 use crate::footage::video::VideoWriter;
@@ -294,8 +295,13 @@ impl<'a> Renderer<'a> {
             | OutputFormat::Tiff
             | OutputFormat::Mkv
             | OutputFormat::Mp4
-            | OutputFormat::Avi => (8, 1.0f32, 255.0f32),
-            OutputFormat::Mraw12 | OutputFormat::Mraw16 => (12, 16.0, 4095.0),
+            | OutputFormat::Avi
+            | OutputFormat::Cine8 => (8, 1.0f32, 255.0f32),
+            OutputFormat::Mraw12
+            | OutputFormat::Mraw16
+            | OutputFormat::Cine10
+            | OutputFormat::Cine12
+            | OutputFormat::Cine16 => (12, 16.0, 4095.0),
         };
         // round half away from zero, then clamp: written out because f32::round is a
         // library call here (4 % of the render); exact for the clamped range
@@ -428,6 +434,7 @@ enum Sink {
     Mraw(MrawWriter),
     Images(PathBuf, ImageFormat),
     Video(VideoWriter, PathBuf),
+    Cine(CineWriter),
 }
 
 /// The writer for the scene's output format, created under `out_dir` (`stem` is the MRAW's
@@ -457,6 +464,17 @@ fn open_sink(scene: &Scene, out_dir: &Path, stem: &Path) -> anyhow::Result<Sink>
             out_dir.join(format!("{}_tif", scene.name)),
             ImageFormat::Tiff,
         ),
+        OutputFormat::Cine8
+        | OutputFormat::Cine10
+        | OutputFormat::Cine12
+        | OutputFormat::Cine16 => Sink::Cine(CineWriter::create(
+            &stem.with_extension("cine"),
+            (w, h),
+            scene.format.cine_packing().expect("a CINE format"),
+            scene.frames,
+            scene.camera.fps,
+            scene.camera.shutter_s,
+        )?),
         OutputFormat::Mkv | OutputFormat::Mp4 | OutputFormat::Avi => {
             let codec = scene.format.video_codec().expect("a video format");
             let path = out_dir.join(format!("{}.{}", scene.name, codec.extension()));
@@ -497,6 +515,7 @@ pub fn render_motion(
                 for f in &frames {
                     match &mut sink {
                         Sink::Mraw(m) => m.write(f)?,
+                        Sink::Cine(c) => c.write(f)?,
                         Sink::Video(v, _) => v.write_frame(f)?,
                         Sink::Images(dir, fmt) => {
                             let ext = if *fmt == ImageFormat::Png {
@@ -539,6 +558,7 @@ pub fn render_motion(
     })?;
     let footage = match sink {
         Sink::Mraw(m) => m.finish()?,
+        Sink::Cine(c) => c.finish()?,
         Sink::Images(dir, _) => dir,
         Sink::Video(v, path) => {
             v.finish()?;

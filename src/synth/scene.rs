@@ -2,6 +2,7 @@
 //! what is written, read from TOML and checked before anything is drawn.
 
 use super::motion::{Prescribed, Sweep};
+use crate::footage::cine::CinePacking;
 use crate::footage::video::Codec;
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
@@ -234,6 +235,14 @@ pub enum OutputFormat {
     Mp4,
     /// Motion JPEG in AVI: every frame its own JPEG.
     Avi,
+    /// Phantom CINE, unpacked 8-bit, stored bottom-up.
+    Cine8,
+    /// Phantom CINE, packed 10-bit through the camera's 10→12-bit table (12-bit values).
+    Cine10,
+    /// Phantom CINE, packed 12-bit.
+    Cine12,
+    /// Phantom CINE, unpacked 16-bit holding 12-bit values, stored bottom-up.
+    Cine16,
 }
 
 impl OutputFormat {
@@ -243,6 +252,17 @@ impl OutputFormat {
             OutputFormat::Mkv => Some(Codec::Ffv1),
             OutputFormat::Mp4 => Some(Codec::H264),
             OutputFormat::Avi => Some(Codec::Mjpeg),
+            _ => None,
+        }
+    }
+
+    /// The CINE packing of the CINE formats.
+    pub fn cine_packing(self) -> Option<CinePacking> {
+        match self {
+            OutputFormat::Cine8 => Some(CinePacking::Unpacked8),
+            OutputFormat::Cine10 => Some(CinePacking::Packed10),
+            OutputFormat::Cine12 => Some(CinePacking::Packed12),
+            OutputFormat::Cine16 => Some(CinePacking::Unpacked16),
             _ => None,
         }
     }
@@ -320,6 +340,13 @@ impl Scene {
         }
         if matches!(self.format, OutputFormat::Mraw12) && c.width % 2 == 1 {
             bail!("12-bit MRAW needs an even width");
+        }
+        let pixels = c.width * c.height;
+        if matches!(self.format, OutputFormat::Cine10) && !pixels.is_multiple_of(4) {
+            bail!("packed 10-bit CINE needs width × height a multiple of 4");
+        }
+        if matches!(self.format, OutputFormat::Cine12) && !pixels.is_multiple_of(2) {
+            bail!("packed 12-bit CINE needs width × height even");
         }
         Ok(())
     }

@@ -197,6 +197,7 @@ fn mraw_round_trips_are_bit_exact_at_8_12_and_16_bits() {
                                 [(a << 4) | (b >> 4), ((b & 15) << 8) | c]
                             })
                             .collect(),
+                        footage::MappedPixels::Packed10(_) => panic!("MRAW is never 10-bit"),
                     };
                     let a: Vec<u32> = (0..20 * 34).map(|i| f.get(i / 34, i % 34)).collect();
                     assert_eq!(a, b, "mapped frame {}", f.index);
@@ -783,4 +784,80 @@ fn sixteen_bit_mraw_with_its_bits_at_the_top_maps_and_extracts_as_the_bottom_one
         beamscope::records::shapes_csv(&low.shapes),
         beamscope::records::shapes_csv(&high.shapes)
     );
+}
+
+/// CINE as `synth` writes it, in each of Phantom's four packings, against MRAW of the same
+/// rendered scene. Each CINE reads back as the MRAW's pixels (the packed 10-bit one through
+/// the camera's 10→12-bit table: each value the table's nearest); the frames the tracker
+/// maps in place (bottom row first for the unpacked packings) are the frames read; and where
+/// the pixels are the MRAW's, extraction gives the MRAW's rows, bit for bit.
+#[test]
+fn cine_of_every_packing_maps_in_place_and_extracts_as_mraw_does() {
+    use beamscope::extract::image::Image;
+    use beamscope::synth::OutputFormat;
+    let dir = tempfile::tempdir().unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut scene =
+        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
+            .unwrap();
+    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
+    scene.camera.mm_per_px = 0.45;
+    let fps = scene.camera.fps;
+    let mut render_as = |format: OutputFormat| {
+        scene.format = format;
+        scene.name = format!("{format:?}");
+        beamscope::synth::render(&scene, dir.path(), |_, _| {})
+            .unwrap()
+            .footage
+    };
+    let (mraw8, mraw16) = (
+        render_as(OutputFormat::Mraw8),
+        render_as(OutputFormat::Mraw16),
+    );
+    let opts = beamscope::extract::ExtractOptions::default();
+    let rows = |path: &Path| {
+        let ex =
+            beamscope::extract::extract(footage::open(path).unwrap(), &opts, |_, _| {}).unwrap();
+        beamscope::records::frames_csv(&ex.frames)
+    };
+    let (rows8, rows16) = (rows(&mraw8), rows(&mraw16));
+    let table = cine::p10_table();
+    for (format, bits, bottom_up) in [
+        (OutputFormat::Cine8, 8, true),
+        (OutputFormat::Cine16, 12, true),
+        (OutputFormat::Cine12, 12, false),
+        (OutputFormat::Cine10, 12, false),
+    ] {
+        let path = render_as(format);
+        let mut src = footage::open(&path).unwrap();
+        let info = src.info().clone();
+        assert_eq!((info.width, info.height, info.frames), (256, 256, 40));
+        assert_eq!(info.effective_bits, bits, "{format:?}");
+        assert_eq!(info.recording_rate_hz, Some(fps));
+        let mut reference = footage::open(if bits == 8 { &mraw8 } else { &mraw16 }).unwrap();
+        for i in [0, 23, 39] {
+            let (f, m) = (src.read_frame(i).unwrap(), reference.read_frame(i).unwrap());
+            if format == OutputFormat::Cine10 {
+                for (r, c) in (0..256).flat_map(|r| (0..256).map(move |c| (r, c))) {
+                    let (got, want) = (f.get(r, c), m.get(r, c));
+                    let nearest = table.iter().map(|&t| (t as u32).abs_diff(want)).min();
+                    assert_eq!(Some(got.abs_diff(want)), nearest, "{format:?} ({r}, {c})");
+                }
+            } else {
+                assert_eq!(f.pixels, m.pixels, "{format:?} frame {i}");
+            }
+            let window = src.map_frames(i..i + 1).unwrap().unwrap();
+            assert_eq!(window.bottom_up, bottom_up, "{format:?}");
+            let mapped = Image::from_mapped(&window, i).unwrap();
+            assert_eq!(
+                mapped.to_f32(),
+                Image::from_frame(&f).to_f32(),
+                "{format:?} frame {i} mapped"
+            );
+        }
+        if format != OutputFormat::Cine10 {
+            let want = if bits == 8 { &rows8 } else { &rows16 };
+            assert_eq!(&rows(&path), want, "{format:?} extracted");
+        }
+    }
 }
