@@ -55,8 +55,9 @@ enum Samples<'a> {
     U16(&'a [u16], f32),
     /// 12-bit pixels packed two to three bytes (Photron's layout), unpacked as read.
     Packed12(&'a [u8], f32),
-    /// 10-bit codes packed four to five bytes, each read through Phantom's 10→12-bit table.
-    Packed10(&'a [u8], f32),
+    /// 10-bit codes packed four to five bytes, each read through Phantom's 10→12-bit table
+    /// (the second field).
+    Packed10(&'a [u8], &'static [u16], f32),
 }
 
 /// Pixel `i` of 12-bit pixels packed two to three bytes, the first pixel's high bits first.
@@ -71,13 +72,60 @@ fn packed12(b: &[u8], i: usize) -> u16 {
 }
 
 /// Pixel `i` of Phantom's packed 10-bit codes (four to five bytes, big-endian bit order),
-/// through the camera's table to its 12-bit value.
+/// through the camera's table `lut` to its 12-bit value.
 #[inline(always)]
-fn packed10(b: &[u8], i: usize) -> u16 {
+fn packed10(b: &[u8], lut: &[u16], i: usize) -> u16 {
     let bit = 10 * (i % 4);
     let at = 5 * (i / 4) + bit / 8;
     let code = ((((b[at] as u16) << 8) | b[at + 1] as u16) >> (6 - bit % 8)) & 0x3ff;
-    crate::footage::cine::p10_table()[code as usize]
+    // the table has 1024 entries and the code 10 bits: never out of range
+    lut[code as usize]
+}
+
+/// Pixels `start..start + out.len()` of packed samples decoded as a run, a 12-bit pair or
+/// a 10-bit group of four at a time (the jet's window rows: a pixel at a time cost the
+/// packed formats a tenth of their extraction rate); false for unpacked samples.
+fn unpack_run(samples: &Samples, start: usize, out: &mut [u16]) -> bool {
+    let n = out.len();
+    let (mut i, mut k) = (start, 0);
+    match samples {
+        Samples::Packed12(b, _) => {
+            if i % 2 == 1 && k < n {
+                out[k] = packed12(b, i);
+                (i, k) = (i + 1, k + 1);
+            }
+            while k + 2 <= n {
+                let at = 3 * (i / 2);
+                let (b0, b1, b2) = (b[at] as u16, b[at + 1] as u16, b[at + 2] as u16);
+                out[k] = (b0 << 4) | (b1 >> 4);
+                out[k + 1] = ((b1 & 0x0f) << 8) | b2;
+                (i, k) = (i + 2, k + 2);
+            }
+            if k < n {
+                out[k] = packed12(b, i);
+            }
+        }
+        Samples::Packed10(b, lut, _) => {
+            while k < n && i % 4 != 0 {
+                out[k] = packed10(b, lut, i);
+                (i, k) = (i + 1, k + 1);
+            }
+            while k + 4 <= n {
+                let g = &b[5 * (i / 4)..5 * (i / 4) + 5];
+                let v = g.iter().fold(0u64, |v, &x| (v << 8) | x as u64);
+                for (m, o) in out[k..k + 4].iter_mut().enumerate() {
+                    *o = lut[((v >> (30 - 10 * m)) & 0x3ff) as usize];
+                }
+                (i, k) = (i + 4, k + 4);
+            }
+            while k < n {
+                out[k] = packed10(b, lut, i);
+                (i, k) = (i + 1, k + 1);
+            }
+        }
+        _ => return false,
+    }
+    true
 }
 
 /// A frame's pixels as values in [0, 1], of which only `valid` need have been decoded:
@@ -122,8 +170,10 @@ macro_rules! with_samples {
                 let ($d, $s, $unpack) = (*v, *sc, packed12);
                 $packed
             }
-            Samples::Packed10(v, sc) => {
-                let ($d, $s, $unpack) = (*v, *sc, packed10);
+            Samples::Packed10(v, lut, sc) => {
+                let lut: &[u16] = lut;
+                let ($d, $s) = (*v, *sc);
+                let $unpack = |b: &[u8], i: usize| packed10(b, lut, i);
                 $packed
             }
         }
@@ -267,7 +317,11 @@ impl<'a> Image<'a> {
         Image::whole(
             width,
             height,
-            Samples::Packed10(bytes, unit_scale(bit_depth)),
+            Samples::Packed10(
+                bytes,
+                crate::footage::cine::p10_table(),
+                unit_scale(bit_depth),
+            ),
         )
     }
 
@@ -531,8 +585,11 @@ impl Jet {
                     let n = 2 * r as usize + 1;
                     let mut window = [[0u16; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
                     for (j, row) in window.iter_mut().enumerate().take(n) {
-                        for (i, v) in row.iter_mut().enumerate().take(n) {
-                            *v = unpack(d, img.row_start(y0 + j) + x0 + i);
+                        let start = img.row_start(y0 + j) + x0;
+                        if !unpack_run(&img.samples, start, &mut row[..n]) {
+                            for (i, v) in row.iter_mut().enumerate().take(n) {
+                                *v = unpack(d, start + i);
+                            }
                         }
                     }
                     let row = |j: usize| &window[j][..n];
@@ -652,6 +709,32 @@ impl Jet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The jet's run decoder against the pixel-at-a-time one, from every phase of a
+    /// packed group and for every run length a window row has.
+    #[test]
+    fn packed_runs_decode_as_single_pixels_do() {
+        let bytes: Vec<u8> = (0..600u32)
+            .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+            .collect();
+        let lut = crate::footage::cine::p10_table();
+        let p12 = Samples::Packed12(&bytes, 1.0);
+        let p10 = Samples::Packed10(&bytes, lut, 1.0);
+        for start in 0..9 {
+            for n in 1..=2 * MAX_RADIUS + 1 {
+                let mut run = vec![0u16; n];
+                assert!(unpack_run(&p12, start, &mut run));
+                let single: Vec<u16> = (start..start + n).map(|i| packed12(&bytes, i)).collect();
+                assert_eq!(run, single, "packed 12 from {start}, {n} pixels");
+                assert!(unpack_run(&p10, start, &mut run));
+                let single: Vec<u16> = (start..start + n)
+                    .map(|i| packed10(&bytes, lut, i))
+                    .collect();
+                assert_eq!(run, single, "packed 10 from {start}, {n} pixels");
+            }
+        }
+        assert!(!unpack_run(&Samples::U8(&bytes, 1.0), 0, &mut [0u16; 4]));
+    }
 
     fn quadratic(w: usize, h: usize) -> Image<'static> {
         let data = (0..w * h)

@@ -1,6 +1,9 @@
 //! Phantom CINE footage: unpacked 8/16-bit, packed 10-bit (with the camera's 10→12-bit
-//! table) and packed 12-bit; bottom-up rows (unpacked images) flipped to top-first; recording rate, shutter,
-//! black and white levels from the setup block (only fields below its own length are read).
+//! table) and packed 12-bit; recording rate, shutter, black and white levels from the setup
+//! block (only fields below its own length are read). Frames read by copy come top row
+//! first (unpacked images are stored bottom-up); the tracker maps windows of images and
+//! reads them in place as stored ([`MappedFrames`], `bottom_up`). [`CineWriter`] writes all
+//! four packings (for `synth`).
 //!
 //! Layout (little-endian): a 44-byte file header ("CI", ImageCount @20, OffSetup @28,
 //! OffImageOffsets @32), a 40-byte bitmap header at OffImageHeader @24 (width @4, height @8
@@ -30,7 +33,12 @@ fn p10_lut() -> Vec<u16> {
 /// through it.
 pub fn p10_table() -> &'static [u16] {
     static TABLE: std::sync::OnceLock<Vec<u16>> = std::sync::OnceLock::new();
-    TABLE.get_or_init(p10_lut)
+    // exactly one entry per 10-bit code, so that no code can index past it
+    TABLE.get_or_init(|| {
+        let mut t = p10_lut();
+        t.resize(1024, 4095);
+        t
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -837,7 +845,6 @@ impl CineWriter {
     pub fn finish(mut self) -> Result<std::path::PathBuf> {
         use std::io::Write;
         if self.written != self.frames {
-            let _ = std::fs::remove_file(&self.tmp);
             return Err(FootageError::BadFrame {
                 path: self.path.clone(),
                 index: self.written,
@@ -852,6 +859,14 @@ impl CineWriter {
             .map_err(|e| FootageError::io(&self.tmp, e))?;
         std::fs::rename(&self.tmp, &self.path).map_err(|e| FootageError::io(&self.path, e))?;
         Ok(self.path.clone())
+    }
+}
+
+impl Drop for CineWriter {
+    /// A writer dropped unfinished leaves nothing behind (after `finish` the temporary
+    /// name no longer exists).
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.tmp);
     }
 }
 
