@@ -749,7 +749,15 @@ impl MrawWriter {
             .map_err(|e| FootageError::io(&self.raw_path, e))?;
         crate::io::write_atomic(&self.header_path, xml.as_bytes())
             .map_err(|e| FootageError::io(&self.header_path, e))?;
-        Ok(self.raw_path)
+        Ok(self.raw_path.clone())
+    }
+}
+
+impl Drop for MrawWriter {
+    /// A writer dropped unfinished leaves nothing behind (after `finish` the temporary
+    /// name no longer exists).
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.raw_tmp);
     }
 }
 

@@ -861,3 +861,40 @@ fn cine_of_every_packing_maps_in_place_and_extracts_as_mraw_does() {
         }
     }
 }
+
+/// A CINE or MRAW writer dropped (or finished) before every frame is written leaves no file
+/// under either name.
+#[test]
+fn an_unfinished_cine_or_mraw_writer_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let frame = synthetic_frame(0, 8, 4, 8);
+    let cine_path = dir.path().join("a.cine");
+    let mut c = cine::CineWriter::create(
+        &cine_path,
+        (8, 4),
+        cine::CinePacking::Unpacked8,
+        2,
+        1000.0,
+        1e-4,
+    )
+    .unwrap();
+    c.write(&frame).unwrap();
+    let e = c.finish().unwrap_err().to_string();
+    assert!(e.contains("a.cine") && e.contains("1 of the 2"), "{e}");
+    let mut c = cine::CineWriter::create(
+        &cine_path,
+        (8, 4),
+        cine::CinePacking::Unpacked8,
+        2,
+        1000.0,
+        1e-4,
+    )
+    .unwrap();
+    c.write(&frame).unwrap();
+    drop(c);
+    let mut m = MrawWriter::create(&dir.path().join("b"), 8, 4, 8, 8, 1000.0, 1e-4).unwrap();
+    m.write(&frame).unwrap();
+    drop(m);
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
+}
