@@ -118,7 +118,7 @@ PY
 cat bench/extract.json
 fi
 if want storage; then
-echo "== MRAW storage: 8-bit, 12-bit packed, 16-bit (bench/storage.json)"
+echo "== storage: MRAW 8, 12 packed, 16; CINE 8, 10 and 12 packed, 16 (bench/storage.json)"
 scripts/bench/storage.sh "$work"
 fi
 if want setup; then

@@ -8,8 +8,9 @@ work=$1
 mkdir -p "$work/video"
 : > "$work/video/runs"
 now() { date +%s.%N; }
-# (size, frames, mm/px): 1024² as the camera records, 640x420 as a phone or export does
-for size in "1024 1024 240 0.14" "640 420 600 0.32"; do
+# (size, frames, mm/px): 1024² as the camera records, 640x420 as a phone or export does;
+# long enough (2-4 s of decoding) that the rate is the rate, not the start-up
+for size in "1024 1024 960 0.14" "640 420 2400 0.32"; do
   set -- $size
   w=$1; h=$2; frames=$3; scale=$4
   for format in mkv mp4 avi; do
