@@ -49,6 +49,18 @@ pub enum CinePacking {
     Packed12,
 }
 
+impl CinePacking {
+    /// The bytes an image of `pixels` pixels takes.
+    pub fn image_bytes(self, pixels: usize) -> usize {
+        match self {
+            CinePacking::Unpacked8 => pixels,
+            CinePacking::Unpacked16 => 2 * pixels,
+            CinePacking::Packed10 => pixels * 5 / 4,
+            CinePacking::Packed12 => pixels * 3 / 2,
+        }
+    }
+}
+
 /// The parsed header: everything needed to find and decode frames.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CineHeader {
@@ -430,13 +442,7 @@ impl Cine {
 }
 
 fn frame_bytes(h: &CineHeader) -> usize {
-    let n = h.width * h.height;
-    match h.packing {
-        CinePacking::Unpacked8 => n,
-        CinePacking::Unpacked16 => 2 * n,
-        CinePacking::Packed10 => n * 5 / 4,
-        CinePacking::Packed12 => n * 3 / 2,
-    }
+    h.packing.image_bytes(h.width * h.height)
 }
 
 impl FrameSource for Cine {
@@ -710,13 +716,7 @@ impl CineWriter {
     }
 
     fn image_bytes(&self) -> usize {
-        let n = self.width * self.height;
-        match self.packing {
-            CinePacking::Unpacked8 => n,
-            CinePacking::Unpacked16 => 2 * n,
-            CinePacking::Packed10 => n * 5 / 4,
-            CinePacking::Packed12 => n * 3 / 2,
-        }
+        self.packing.image_bytes(self.width * self.height)
     }
 
     /// Everything before the first image.

@@ -348,27 +348,16 @@ impl MappedFrames {
     ) -> Result<Self> {
         let frame_bytes = layout.frame_bytes(width * height);
         let len = frame_bytes * frames.len();
-        // SAFETY: the map is read-only; as with any mapped file, another process
-        // truncating it while we read would fault, which footage files are not subject to.
-        let map = unsafe {
-            memmap2::MmapOptions::new()
-                .offset(first_byte + (frames.start * frame_bytes) as u64)
-                .len(len)
-                .map(file)
-        }
-        .map_err(|e| FootageError::io(path, e))?;
-        Ok(MappedFrames {
-            map,
+        let first_byte = first_byte + (frames.start * frame_bytes) as u64;
+        Self::mapped(
+            file,
+            path,
+            (first_byte, len),
             frames,
-            frame_bytes,
-            width,
-            height,
-            bit_depth,
-            value_shift: 0,
+            None,
+            (width, height, bit_depth),
             layout,
-            starts: None,
-            bottom_up: false,
-        })
+        )
     }
 
     /// Maps the `len` bytes from `first_byte` of a file in which frame `frames.start + k`
@@ -376,13 +365,14 @@ impl MappedFrames {
     pub(crate) fn map_span(
         file: &std::fs::File,
         path: &Path,
-        (first_byte, len): (u64, usize),
+        span: (u64, usize),
         frames: std::ops::Range<usize>,
         starts: Vec<usize>,
-        (width, height, bit_depth): (usize, usize, u32),
+        dims: (usize, usize, u32),
         layout: MappedLayout,
     ) -> Result<Self> {
-        let frame_bytes = layout.frame_bytes(width * height);
+        let frame_bytes = layout.frame_bytes(dims.0 * dims.1);
+        let len = span.1;
         if starts.len() != frames.len() || starts.iter().any(|&s| s + frame_bytes > len) {
             return Err(FootageError::header(
                 path,
@@ -390,7 +380,20 @@ impl MappedFrames {
                 format!("frames {frames:?} do not lie within the {len} bytes mapped for them"),
             ));
         }
-        // SAFETY: as in `map`.
+        Self::mapped(file, path, span, frames, Some(starts), dims, layout)
+    }
+
+    fn mapped(
+        file: &std::fs::File,
+        path: &Path,
+        (first_byte, len): (u64, usize),
+        frames: std::ops::Range<usize>,
+        starts: Option<Vec<usize>>,
+        (width, height, bit_depth): (usize, usize, u32),
+        layout: MappedLayout,
+    ) -> Result<Self> {
+        // SAFETY: the map is read-only; as with any mapped file, another process
+        // truncating it while we read would fault, which footage files are not subject to.
         let map = unsafe {
             memmap2::MmapOptions::new()
                 .offset(first_byte)
@@ -401,13 +404,13 @@ impl MappedFrames {
         Ok(MappedFrames {
             map,
             frames,
-            frame_bytes,
+            frame_bytes: layout.frame_bytes(width * height),
             width,
             height,
             bit_depth,
             value_shift: 0,
             layout,
-            starts: Some(starts),
+            starts,
             bottom_up: false,
         })
     }

@@ -717,6 +717,18 @@ fn cine_tagged_time_stamps_give_frame_times_and_show_dropped_frames() {
     assert!(w.contains("slow.cine") && w.contains("disagree"), "{w}");
 }
 
+/// The moderate scene, 40 frames at 256² (0.45 mm/px): small enough to render in each of
+/// several storages.
+fn small_moderate_scene() -> beamscope::synth::Scene {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut scene =
+        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
+            .unwrap();
+    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
+    scene.camera.mm_per_px = 0.45;
+    scene
+}
+
 /// 16-bit MRAW whose 12 significant bits sit at the top of each word (`side = Higher`)
 /// was read by copying, each pixel shifted down; it now maps in place like the others. The
 /// mapped words are the pixels × 16, and extraction gives the same rows, bit for bit, as
@@ -724,12 +736,7 @@ fn cine_tagged_time_stamps_give_frame_times_and_show_dropped_frames() {
 #[test]
 fn sixteen_bit_mraw_with_its_bits_at_the_top_maps_and_extracts_as_the_bottom_one() {
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut scene =
-        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
-            .unwrap();
-    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
-    scene.camera.mm_per_px = 0.45;
+    let mut scene = small_moderate_scene();
     scene.format = beamscope::synth::OutputFormat::Mraw16;
     let lower = beamscope::synth::render(&scene, dir.path(), |_, _| {})
         .unwrap()
@@ -796,12 +803,7 @@ fn cine_of_every_packing_maps_in_place_and_extracts_as_mraw_does() {
     use beamscope::extract::image::Image;
     use beamscope::synth::OutputFormat;
     let dir = tempfile::tempdir().unwrap();
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut scene =
-        beamscope::synth::Scene::from_toml_file(&root.join("fixtures/scenes/moderate.toml"))
-            .unwrap();
-    (scene.frames, scene.camera.width, scene.camera.height) = (40, 256, 256);
-    scene.camera.mm_per_px = 0.45;
+    let mut scene = small_moderate_scene();
     let fps = scene.camera.fps;
     let mut render_as = |format: OutputFormat| {
         scene.format = format;
