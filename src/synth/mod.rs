@@ -480,12 +480,63 @@ fn open_sink(scene: &Scene, out_dir: &Path, stem: &Path) -> anyhow::Result<Sink>
             let path = out_dir.join(format!("{}.{}", scene.name, codec.extension()));
             // Muxers mangle rates above 1000 fps; the playback rate is only for viewing.
             let playback = scene.camera.fps.min(1000.0);
+            let colour = scene.optics.colour.is_some();
             Sink::Video(
-                VideoWriter::create(&path, codec, playback, w, h, false)?,
+                VideoWriter::create(&path, codec, playback, w, h, colour)?,
                 path,
             )
         }
     })
+}
+
+/// Colour footage from a grey frame: each channel the grey value times its gain, with its
+/// own read noise (a colour sensor's channels are read separately).
+struct Tint {
+    gains: [f64; 3],
+    read_noise_dn: f64,
+    seed: u64,
+    normals: NormalTable,
+}
+
+impl Tint {
+    /// Red, green and blue, 8 bits each, pixel by pixel.
+    fn rgb(&self, f: &Frame) -> Vec<u8> {
+        let grey = crate::footage::video::to_u8(f);
+        let mut rng =
+            Rng::new(self.seed ^ 0xc010 ^ (f.index as u64).wrapping_mul(0x2545_f491_4f6c_dd1d));
+        let mut out = Vec::with_capacity(3 * grey.len());
+        for &g in &grey {
+            let (n1, n2) = self.normals.sample(&mut rng);
+            let (n3, _) = self.normals.sample(&mut rng);
+            for (gain, n) in self.gains.iter().zip([n1, n2, n3]) {
+                let v = g as f64 * gain + self.read_noise_dn * n as f64;
+                out.push(v.round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        out
+    }
+
+    /// Blue, green and red, as OpenCV's writer takes them.
+    fn bgr(&self, f: &Frame) -> Vec<u8> {
+        let mut px = self.rgb(f);
+        px.chunks_exact_mut(3).for_each(|c| c.swap(0, 2));
+        px
+    }
+
+    fn write_image(&self, f: &Frame, path: &Path, fmt: ImageFormat) -> anyhow::Result<()> {
+        let (w, h) = (f.width as u32, f.height as u32);
+        let img = image::RgbImage::from_raw(w, h, self.rgb(f))
+            .ok_or_else(|| anyhow::anyhow!("frame {} is not {w}×{h}", f.index))?;
+        let format = match fmt {
+            ImageFormat::Png => image::ImageFormat::Png,
+            ImageFormat::Tiff => image::ImageFormat::Tiff,
+        };
+        let mut buf = std::io::Cursor::new(Vec::new());
+        image::DynamicImage::ImageRgb8(img)
+            .write_to(&mut buf, format)
+            .with_context(|| format!("encoding {}", path.display()))?;
+        write_atomic(path, buf.get_ref()).with_context(|| format!("writing {}", path.display()))
+    }
 }
 
 /// Renders a scene whose motion is already solved (the experiment renderer solves one
@@ -509,6 +560,12 @@ pub fn render_motion(
     let batch = 4 * rayon::current_num_threads().max(1);
     let canvases = std::sync::Mutex::new(Vec::<CoverageCanvas>::new());
     let (to_writer, from_renderer) = std::sync::mpsc::sync_channel::<Vec<Frame>>(1);
+    let tint = scene.optics.colour.map(|gains| Tint {
+        gains,
+        read_noise_dn: scene.optics.read_noise_dn,
+        seed: scene.optics.seed,
+        normals: NormalTable::new(scene.optics.seed ^ 0xc010),
+    });
     let sink = std::thread::scope(|scope| -> anyhow::Result<Sink> {
         let writer = scope.spawn(move || -> anyhow::Result<Sink> {
             for frames in from_renderer {
@@ -516,14 +573,21 @@ pub fn render_motion(
                     match &mut sink {
                         Sink::Mraw(m) => m.write(f)?,
                         Sink::Cine(c) => c.write(f)?,
-                        Sink::Video(v, _) => v.write_frame(f)?,
+                        Sink::Video(v, _) => match &tint {
+                            Some(t) => v.write(&t.bgr(f))?,
+                            None => v.write_frame(f)?,
+                        },
                         Sink::Images(dir, fmt) => {
                             let ext = if *fmt == ImageFormat::Png {
                                 "png"
                             } else {
                                 "tif"
                             };
-                            write_image(f, &dir.join(format!("frame_{:06}.{ext}", f.index)), *fmt)?
+                            let path = dir.join(format!("frame_{:06}.{ext}", f.index));
+                            match &tint {
+                                Some(t) => t.write_image(f, &path, *fmt)?,
+                                None => write_image(f, &path, *fmt)?,
+                            }
                         }
                     }
                 }

@@ -84,6 +84,10 @@ pub struct Optics {
     /// A second, still line parallel to the beam's rest axis this far from it along +w,
     /// mm, as long as the beam (a fork's other tine, a ruler's edge, a cable).
     pub parallel_line_mm: Option<f64>,
+    /// Colour footage: the light's red, green and blue gains. Each channel is the grey
+    /// image times its gain with its own read noise, written as colour PNG, TIFF or video
+    /// (MRAW and CINE are grey only).
+    pub colour: Option<[f64; 3]>,
 }
 
 impl Default for Optics {
@@ -106,6 +110,7 @@ impl Default for Optics {
             seed: 1,
             clutter: false,
             parallel_line_mm: None,
+            colour: None,
         }
     }
 }
@@ -340,6 +345,23 @@ impl Scene {
         }
         if matches!(self.format, OutputFormat::Mraw12) && c.width % 2 == 1 {
             bail!("12-bit MRAW needs an even width");
+        }
+        if let Some(g) = self.optics.colour {
+            if !matches!(
+                self.format,
+                OutputFormat::Png
+                    | OutputFormat::Tiff
+                    | OutputFormat::Mkv
+                    | OutputFormat::Mp4
+                    | OutputFormat::Avi
+            ) {
+                bail!("optics.colour needs an image or video format (MRAW and CINE are grey)");
+            }
+            if g.iter()
+                .any(|v| !(v.is_finite() && (0.0..=4.0).contains(v)))
+            {
+                bail!("optics.colour gains must lie in [0, 4], not {g:?}");
+            }
         }
         let pixels = c.width * c.height;
         if matches!(self.format, OutputFormat::Cine10) && !pixels.is_multiple_of(4) {

@@ -1,6 +1,6 @@
 //! The set-ups labs have, rendered with known truth: front-lit, hanging, horizontal from the
 //! left, a thin clamp bar, a clamp out of view with the root given, a second parallel line
-//! in view. Each is measured as a user would run
+//! in view, colour footage. Each is measured as a user would run
 //! it (the scale and the length given, hints only where the scene needs them) and held to
 //! the targets: centreline ≤ 0.1 px RMS, tip rotation ≤ 0.3°
 //! RMS, and no frame more than 1 px off reported `ok`.
@@ -93,6 +93,26 @@ fn a_front_lit_bright_beam_on_a_dark_background_is_measured_to_a_tenth_of_a_pixe
     s.optics.dark_dn = 25.0;
     s.clamp.level_dn = 120.0;
     check("front-lit", &s, Hints::default(), &UNCOMPRESSED);
+}
+
+/// Colour footage under a warm light (red 1.0, green 0.8, blue 0.55 of the grey image, each
+/// channel with its own read noise): a colour PNG sequence (0.069 px, 0.18°: the channels'
+/// noise and rounding cost a little against grey), and the same frames as MJPEG, whose
+/// colour is subsampled and compressed, both read as grey.
+#[test]
+fn colour_footage_is_read_as_grey_and_measured_as_grey_is() {
+    let mut s = base_scene();
+    s.optics.colour = Some([1.0, 0.8, 0.55]);
+    s.format = beamscope::synth::OutputFormat::Png;
+    check("colour png", &s, Hints::default(), &UNCOMPRESSED);
+    // MJPEG's own loss sets the rotation here: the same frames in grey MJPEG give 0.34°
+    // (0.04 px), in colour 0.41° (0.07 px); the centreline target holds
+    s.format = beamscope::synth::OutputFormat::Avi;
+    let mjpeg = Targets {
+        centreline_px: 0.1,
+        tip_rotation_deg: 0.5,
+    };
+    check("colour mjpeg", &s, Hints::default(), &mjpeg);
 }
 
 #[test]

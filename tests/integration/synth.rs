@@ -147,6 +147,17 @@ fn bad_scenes_are_refused_with_the_field_named() {
     std::fs::write(&p, "name = \"x\"\n[camera]\nshuter_s = 0.001\n").unwrap();
     let e = format!("{:#}", Scene::from_toml_file(&p).unwrap_err());
     assert!(e.contains("shuter_s"), "{e}");
+    // colour where the format is grey only, and a gain out of range
+    std::fs::write(&p, "name = \"x\"\n[optics]\ncolour = [1.0, 0.8, 0.5]\n").unwrap();
+    let e = format!("{:#}", Scene::from_toml_file(&p).unwrap_err());
+    assert!(e.contains("optics.colour") && e.contains("MRAW"), "{e}");
+    std::fs::write(
+        &p,
+        "name = \"x\"\nformat = \"png\"\n[optics]\ncolour = [1.0, -0.8, 0.5]\n",
+    )
+    .unwrap();
+    let e = format!("{:#}", Scene::from_toml_file(&p).unwrap_err());
+    assert!(e.contains("optics.colour") && e.contains("-0.8"), "{e}");
 }
 
 #[test]
