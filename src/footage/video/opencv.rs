@@ -226,18 +226,10 @@ impl OpenCvReader {
 
     /// Decodes frame `index` into `image` as OpenCV gives it (BGR, BGRA or grey).
     fn decode_image(&mut self, index: usize, image: &mut Mat) -> Result<()> {
-        let path = &self.info.path;
-        let end_at = |end: usize| FootageError::EndOfStream {
-            path: path.clone(),
-            index: end,
-            announced: self.info.frames,
-        };
-        if let Some(end) = self.end.filter(|&e| index >= e) {
-            return Err(end_at(end));
-        }
-        let ok = self
-            .read_into(index, image)
-            .map_err(|e| cv_error(&self.info.path, "decoding failed", e))?;
+        let ok = self.end.is_none_or(|e| index < e)
+            && self
+                .read_into(index, image)
+                .map_err(|e| cv_error(&self.info.path, "decoding failed", e))?;
         if !ok {
             return Err(FootageError::EndOfStream {
                 path: self.info.path.clone(),
@@ -330,18 +322,18 @@ pub(super) enum GreyView<'a> {
     U16(&'a [u16]),
 }
 
+impl<'a> From<&'a Pixels> for GreyView<'a> {
+    fn from(p: &'a Pixels) -> Self {
+        match p {
+            Pixels::U8(p) => GreyView::U8(p),
+            Pixels::U16(p) => GreyView::U16(p),
+        }
+    }
+}
+
 impl OpenCvReader {
     pub fn info(&self) -> &FootageInfo {
         &self.info
-    }
-
-    /// Frame `index`, whatever the container announced: past the stream's end, an
-    /// [`FootageError::EndOfStream`].
-    pub fn read_frame(&mut self, index: usize) -> Result<Frame> {
-        match self.first.take() {
-            Some(f) if index == 0 => Ok(f),
-            _ => self.decode(index),
-        }
     }
 }
 
@@ -568,12 +560,14 @@ fn answer_reads<R: std::io::Read>(
     // two images in flight, and their buffers handed back to be decoded into again
     let (answers, replies) = std::sync::mpsc::sync_channel::<Answer>(2);
     let (recycle, recycled) = std::sync::mpsc::channel::<Mat>();
-    let mut ring_frames = 0;
+    // the client's ring, once it has set one up: kept here so that its count survives a
+    // client that went mid-answer
+    let mut ring: Option<HelperRing> = None;
     let served = std::thread::scope(|scope| {
-        let counted = &mut ring_frames;
+        let ring = &mut ring;
         let replying = scope.spawn(move || {
             let size = (info_width, info_height);
-            reply_all(path, size, replies, recycle, out, counted)
+            reply_all(path, size, replies, recycle, out, ring)
         });
         let mut served = Ok(());
         loop {
@@ -612,7 +606,7 @@ fn answer_reads<R: std::io::Read>(
             .unwrap_or_else(|_| Err(std::io::Error::other("the replying thread panicked")));
         served.and(replied)
     });
-    reader.stats.ring_frames = ring_frames;
+    reader.stats.ring_frames = ring.map_or(0, |r| r.written());
     served
 }
 
@@ -624,9 +618,8 @@ fn reply_all(
     answers: std::sync::mpsc::Receiver<Answer>,
     recycle: std::sync::mpsc::Sender<Mat>,
     out: &mut impl std::io::Write,
-    ring_frames: &mut usize,
+    ring: &mut Option<HelperRing>,
 ) -> std::io::Result<()> {
-    let mut ring: Option<HelperRing> = None;
     let mut grey = Mat::default();
     let mut next = answers.recv().ok();
     while let Some(answer) = next {
@@ -635,25 +628,18 @@ fn reply_all(
                 match to_grey(path, index, size, &image, &mut grey)
                     .and_then(|()| grey_view(path, index, &grey))
                 {
-                    Ok((view, bit_depth)) => {
-                        let h = frame_header(size, bit_depth, view);
-                        *ring_frames += send_frame(out, h, view, ring.as_mut())? as usize;
-                    }
+                    Ok((view, bit_depth)) => send_frame(out, size, bit_depth, view, ring.as_mut())?,
                     Err(e) => wire::send_err(out, &e)?,
                 }
                 let _ = recycle.send(image);
             }
             Answer::Grey(f) => {
-                let view = match &f.pixels {
-                    Pixels::U8(p) => GreyView::U8(p),
-                    Pixels::U16(p) => GreyView::U16(p),
-                };
-                let h = frame_header((f.width, f.height), f.bit_depth, view);
-                *ring_frames += send_frame(out, h, view, ring.as_mut())? as usize;
+                let view = GreyView::from(&f.pixels);
+                send_frame(out, (f.width, f.height), f.bit_depth, view, ring.as_mut())?
             }
             Answer::Error(e) => wire::send_err(out, &e)?,
             Answer::Ring(Ok(r)) => {
-                ring = Some(r);
+                *ring = Some(r);
                 wire::send_ok(out, "")?
             }
             Answer::Ring(Err(e)) => wire::send_err(
@@ -676,24 +662,14 @@ fn reply_all(
     out.flush()
 }
 
-fn frame_header(size: (usize, usize), bit_depth: u32, view: GreyView<'_>) -> wire::FrameHeader {
-    wire::FrameHeader {
-        width: size.0,
-        height: size.1,
-        bit_depth,
-        bytes_per_px: view.bytes_per_px(),
-        slot: None,
-    }
-}
-
-/// A frame's header, and its pixels into the ring where they fit (true), else after the
-/// header.
+/// A frame's header, and its pixels into the ring where they fit, else after the header.
 fn send_frame(
     out: &mut impl std::io::Write,
-    mut header: wire::FrameHeader,
+    (width, height): (usize, usize),
+    bit_depth: u32,
     pixels: GreyView<'_>,
     ring: Option<&mut HelperRing>,
-) -> std::io::Result<bool> {
+) -> std::io::Result<()> {
     let fill = |to: &mut [u8]| match pixels {
         GreyView::U8(p) => to.copy_from_slice(p),
         GreyView::U16(p) => {
@@ -702,19 +678,25 @@ fn send_frame(
             }
         }
     };
+    let mut header = wire::FrameHeader {
+        width,
+        height,
+        bit_depth,
+        bytes_per_px: pixels.bytes_per_px(),
+        slot: None,
+    };
     let len = header.payload_len();
     header.slot = ring.and_then(|r| r.put(len, fill));
     wire::send_frame(out, &header)?;
     match (header.slot, pixels) {
-        (Some(_), _) => return Ok(true),
-        (None, GreyView::U8(p)) => out.write_all(p)?,
+        (Some(_), _) => Ok(()),
+        (None, GreyView::U8(p)) => out.write_all(p),
         (None, GreyView::U16(_)) => {
             let mut bytes = vec![0u8; len];
             fill(&mut bytes);
-            out.write_all(&bytes)?
+            out.write_all(&bytes)
         }
     }
-    Ok(false)
 }
 
 impl GreyView<'_> {

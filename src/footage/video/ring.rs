@@ -158,6 +158,11 @@ impl HelperRing {
         }
     }
 
+    /// Frames written so far.
+    pub fn written(&self) -> usize {
+        self.written
+    }
+
     /// Writes `bytes` (produced by `fill`, `len` of them) to the next slot and returns its
     /// number, or `None` where a frame does not fit (it then goes on the pipe).
     pub fn put(&mut self, len: usize, fill: impl FnOnce(&mut [u8])) -> Option<usize> {
