@@ -2,7 +2,7 @@
 //! samples, Gaussian-derivative jets (value, gradient, Hessian) at a pixel by separable
 //! sampled kernels, and Steger's sub-pixel line offset from a jet.
 
-use crate::footage::{unit_scale, Frame, MappedFrames, MappedPixels, Pixels};
+use crate::footage::{packed, unit_scale, Frame, MappedFrames, MappedPixels, Pixels};
 
 /// A pixel rectangle, ends exclusive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,69 +60,13 @@ enum Samples<'a> {
     Packed10(&'a [u8], &'static [u16], f32),
 }
 
-/// Pixel `i` of 12-bit pixels packed two to three bytes, the first pixel's high bits first.
-#[inline(always)]
-fn packed12(b: &[u8], i: usize) -> u16 {
-    let at = 3 * (i / 2);
-    if i.is_multiple_of(2) {
-        ((b[at] as u16) << 4) | ((b[at + 1] as u16) >> 4)
-    } else {
-        (((b[at + 1] & 0x0f) as u16) << 8) | b[at + 2] as u16
-    }
-}
-
-/// Pixel `i` of Phantom's packed 10-bit codes (four to five bytes, big-endian bit order),
-/// through the camera's table `lut` to its 12-bit value.
-#[inline(always)]
-fn packed10(b: &[u8], lut: &[u16], i: usize) -> u16 {
-    let bit = 10 * (i % 4);
-    let at = 5 * (i / 4) + bit / 8;
-    let code = ((((b[at] as u16) << 8) | b[at + 1] as u16) >> (6 - bit % 8)) & 0x3ff;
-    // the table has 1024 entries and the code 10 bits: never out of range
-    lut[code as usize]
-}
-
 /// Pixels `start..start + out.len()` of packed samples decoded as a run, a 12-bit pair or
 /// a 10-bit group of four at a time (the jet's window rows: a pixel at a time cost the
 /// packed formats a tenth of their extraction rate); false for unpacked samples.
 fn unpack_run(samples: &Samples, start: usize, out: &mut [u16]) -> bool {
-    let n = out.len();
-    let (mut i, mut k) = (start, 0);
     match samples {
-        Samples::Packed12(b, _) => {
-            if i % 2 == 1 && k < n {
-                out[k] = packed12(b, i);
-                (i, k) = (i + 1, k + 1);
-            }
-            while k + 2 <= n {
-                let at = 3 * (i / 2);
-                let (b0, b1, b2) = (b[at] as u16, b[at + 1] as u16, b[at + 2] as u16);
-                out[k] = (b0 << 4) | (b1 >> 4);
-                out[k + 1] = ((b1 & 0x0f) << 8) | b2;
-                (i, k) = (i + 2, k + 2);
-            }
-            if k < n {
-                out[k] = packed12(b, i);
-            }
-        }
-        Samples::Packed10(b, lut, _) => {
-            while k < n && i % 4 != 0 {
-                out[k] = packed10(b, lut, i);
-                (i, k) = (i + 1, k + 1);
-            }
-            while k + 4 <= n {
-                let g = &b[5 * (i / 4)..5 * (i / 4) + 5];
-                let v = g.iter().fold(0u64, |v, &x| (v << 8) | x as u64);
-                for (m, o) in out[k..k + 4].iter_mut().enumerate() {
-                    *o = lut[((v >> (30 - 10 * m)) & 0x3ff) as usize];
-                }
-                (i, k) = (i + 4, k + 4);
-            }
-            while k < n {
-                out[k] = packed10(b, lut, i);
-                (i, k) = (i + 1, k + 1);
-            }
-        }
+        Samples::Packed12(b, _) => packed::p12_run(b, start, out),
+        Samples::Packed10(b, lut, _) => packed::p10_run(b, lut, start, out),
         _ => return false,
     }
     true
@@ -167,13 +111,13 @@ macro_rules! with_samples {
                 $body
             }
             Samples::Packed12(v, sc) => {
-                let ($d, $s, $unpack) = (*v, *sc, packed12);
+                let ($d, $s, $unpack) = (*v, *sc, packed::p12);
                 $packed
             }
             Samples::Packed10(v, lut, sc) => {
                 let lut: &[u16] = lut;
                 let ($d, $s) = (*v, *sc);
-                let $unpack = |b: &[u8], i: usize| packed10(b, lut, i);
+                let $unpack = |b: &[u8], i: usize| packed::p10(b, lut, i);
                 $packed
             }
         }
@@ -724,11 +668,11 @@ mod tests {
             for n in 1..=2 * MAX_RADIUS + 1 {
                 let mut run = vec![0u16; n];
                 assert!(unpack_run(&p12, start, &mut run));
-                let single: Vec<u16> = (start..start + n).map(|i| packed12(&bytes, i)).collect();
+                let single: Vec<u16> = (start..start + n).map(|i| packed::p12(&bytes, i)).collect();
                 assert_eq!(run, single, "packed 12 from {start}, {n} pixels");
                 assert!(unpack_run(&p10, start, &mut run));
                 let single: Vec<u16> = (start..start + n)
-                    .map(|i| packed10(&bytes, lut, i))
+                    .map(|i| packed::p10(&bytes, lut, i))
                     .collect();
                 assert_eq!(run, single, "packed 10 from {start}, {n} pixels");
             }

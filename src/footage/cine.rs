@@ -12,8 +12,8 @@
 //! and the image-size field), the annotation, a u32 image size and the pixels.
 
 use super::{
-    apply_rate, check_index, time_of, FootageError, FootageInfo, Frame, FrameSource, MappedFrames,
-    MappedLayout, Pixels, Result,
+    apply_rate, check_index, packed, time_of, FootageError, FootageInfo, Frame, FrameSource,
+    MappedFrames, MappedLayout, Pixels, Result,
 };
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -284,13 +284,26 @@ pub fn parse_header(path: &Path, b: &[u8]) -> Result<CineHeader> {
     })
 }
 
+impl CineHeader {
+    /// Whether the images' rows are stored bottom row first. Only unpacked images are: the
+    /// packed P10/P12 layouts are written top row first whatever biHeight says (pycine
+    /// treats them the same way, and the ColorChecker in chart1.cine then has its grey row
+    /// at the bottom, as it should).
+    pub fn rows_stored_bottom_up(&self) -> bool {
+        self.bottom_up
+            && matches!(
+                self.packing,
+                CinePacking::Unpacked8 | CinePacking::Unpacked16
+            )
+    }
+}
+
 pub struct Cine {
     info: FootageInfo,
     header: CineHeader,
     /// The file, for the windows the tracker maps ([`FrameSource::map_frames`]).
     file: std::fs::File,
     map: memmap2::Mmap,
-    lut: Vec<u16>,
     /// The camera's per-image time stamps where they are used (see [`Cine::open`]); None
     /// once a recording rate is given, which then sets the times.
     image_times_s: Option<Vec<f64>>,
@@ -431,7 +444,6 @@ impl Cine {
             header,
             file,
             map,
-            lut: p10_lut(),
             image_times_s,
         })
     }
@@ -451,17 +463,15 @@ impl FrameSource for Cine {
     }
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
-        let (w, h) = (self.header.width, self.header.height);
+        let h = self.header.height;
+        // an empty buffer: read_rows_into makes one of the packing's type and size
         let mut frame = Frame {
             index,
             time_s: None,
-            width: w,
-            height: h,
-            bit_depth: self.info.effective_bits,
-            pixels: match self.header.packing {
-                CinePacking::Unpacked8 => Pixels::U8(vec![0; w * h]),
-                _ => Pixels::U16(vec![0; w * h]),
-            },
+            width: 0,
+            height: 0,
+            bit_depth: 8,
+            pixels: Pixels::U8(Vec::new()),
         };
         self.read_rows_into(index, 0..h, &mut frame)?;
         Ok(frame)
@@ -502,21 +512,15 @@ impl FrameSource for Cine {
         let off = h.image_offsets[index] as usize;
         let ann = read_u32(&self.map, off).unwrap_or(0) as usize;
         let bytes = &self.map[off + ann..off + ann + frame_bytes(h)];
-        // Only unpacked images are stored bottom-up: the packed P10/P12 layouts are written
-        // top row first whatever biHeight says (pycine treats them the same way, and the
-        // ColorChecker in chart1.cine then has its grey row at the bottom, as it should).
-        let unpacked = matches!(h.packing, CinePacking::Unpacked8 | CinePacking::Unpacked16);
-        let flip = h.bottom_up && unpacked;
+        let flip = h.rows_stored_bottom_up();
         for y in rows.start.min(height)..rows.end.min(height) {
             let stored = if flip { height - 1 - y } else { y };
             decode_row(
                 h.packing,
-                &self.lut,
                 bytes,
                 stored * w,
-                w,
                 &mut into.pixels,
-                y * w,
+                y * w..(y + 1) * w,
             );
         }
         into.index = index;
@@ -567,10 +571,8 @@ impl FrameSource for Cine {
             dims,
             layout,
         );
-        // only unpacked images are stored bottom-up (see `read_frame`)
-        let unpacked = matches!(h.packing, CinePacking::Unpacked8 | CinePacking::Unpacked16);
         Some(mapped.map(|m| {
-            if h.bottom_up && unpacked {
+            if h.rows_stored_bottom_up() {
                 m.stored_bottom_up()
             } else {
                 m
@@ -587,47 +589,28 @@ impl FrameSource for Cine {
     }
 }
 
-/// Decodes `n` pixels of an image's bytes from pixel `from` into `to` from pixel `at`
-/// (any start: a packed row need not begin on a byte).
+/// Decodes an image's pixels from pixel `from` into `to`'s pixels `at` (any start: a
+/// packed row need not begin on a byte).
 fn decode_row(
     packing: CinePacking,
-    lut: &[u16],
     bytes: &[u8],
     from: usize,
-    n: usize,
     to: &mut Pixels,
-    at: usize,
+    at: std::ops::Range<usize>,
 ) {
+    let n = at.len();
     match (packing, to) {
-        (CinePacking::Unpacked8, Pixels::U8(p)) => {
-            p[at..at + n].copy_from_slice(&bytes[from..from + n])
-        }
+        (CinePacking::Unpacked8, Pixels::U8(p)) => p[at].copy_from_slice(&bytes[from..from + n]),
         (CinePacking::Unpacked16, Pixels::U16(p)) => {
             let src = bytes[2 * from..2 * (from + n)].chunks_exact(2);
-            for (v, b) in p[at..at + n].iter_mut().zip(src) {
+            for (v, b) in p[at].iter_mut().zip(src) {
                 *v = u16::from_le_bytes([b[0], b[1]]);
             }
         }
         (CinePacking::Packed10, Pixels::U16(p)) => {
-            for (k, v) in p[at..at + n].iter_mut().enumerate() {
-                let i = from + k;
-                let bit = 10 * (i % 4);
-                let byte = 5 * (i / 4) + bit / 8;
-                let pair = ((bytes[byte] as u16) << 8) | bytes[byte + 1] as u16;
-                *v = lut[((pair >> (6 - bit % 8)) & 0x3ff) as usize];
-            }
+            packed::p10_run(bytes, p10_table(), from, &mut p[at])
         }
-        (CinePacking::Packed12, Pixels::U16(p)) => {
-            for (k, v) in p[at..at + n].iter_mut().enumerate() {
-                let i = from + k;
-                let b = &bytes[3 * (i / 2)..];
-                *v = if i.is_multiple_of(2) {
-                    ((b[0] as u16) << 4) | ((b[1] as u16) >> 4)
-                } else {
-                    (((b[1] & 0x0f) as u16) << 8) | b[2] as u16
-                };
-            }
-        }
+        (CinePacking::Packed12, Pixels::U16(p)) => packed::p12_run(bytes, from, &mut p[at]),
         // the buffer is made for the packing before any row is decoded
         _ => unreachable!("pixel buffer of the wrong type for the packing"),
     }
@@ -705,7 +688,7 @@ impl CineWriter {
             p10_codes: Vec::new(),
         };
         if packing == CinePacking::Packed10 {
-            w.p10_codes = nearest_p10_codes(&p10_lut());
+            w.p10_codes = nearest_p10_codes(p10_table());
         }
         let head = w.headers(rate_hz, shutter_s);
         use std::io::Write;

@@ -13,6 +13,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 pub mod cine;
+pub mod packed;
 pub mod photron;
 pub mod sequence;
 pub mod video;

@@ -871,27 +871,22 @@ fn an_unfinished_cine_or_mraw_writer_leaves_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let frame = synthetic_frame(0, 8, 4, 8);
     let cine_path = dir.path().join("a.cine");
-    let mut c = cine::CineWriter::create(
-        &cine_path,
-        (8, 4),
-        cine::CinePacking::Unpacked8,
-        2,
-        1000.0,
-        1e-4,
-    )
-    .unwrap();
+    let two_images = || {
+        cine::CineWriter::create(
+            &cine_path,
+            (8, 4),
+            cine::CinePacking::Unpacked8,
+            2,
+            1000.0,
+            1e-4,
+        )
+        .unwrap()
+    };
+    let mut c = two_images();
     c.write(&frame).unwrap();
     let e = c.finish().unwrap_err().to_string();
     assert!(e.contains("a.cine") && e.contains("1 of the 2"), "{e}");
-    let mut c = cine::CineWriter::create(
-        &cine_path,
-        (8, 4),
-        cine::CinePacking::Unpacked8,
-        2,
-        1000.0,
-        1e-4,
-    )
-    .unwrap();
+    let mut c = two_images();
     c.write(&frame).unwrap();
     drop(c);
     let mut m = MrawWriter::create(&dir.path().join("b"), 8, 4, 8, 8, 1000.0, 1e-4).unwrap();
