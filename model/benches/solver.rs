@@ -47,6 +47,7 @@ fn main() {
             a_z: 0.3027,
             eta_d: 0.0037,
             omega: w0,
+            drag: 0.0,
         },
         w0,
         w1,

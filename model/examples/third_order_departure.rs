@@ -18,6 +18,7 @@ fn peak(kind: ModelKind, a_z: f64) -> Peaks {
         a_z,
         eta_d: 0.0037,
         omega: w0,
+        drag: 0.0,
     };
     let s = ContinuationSettings::frequency_sweep(w0, w1);
     let b = with_model!(&m, mm => continue_branch(mm, &exc, &s, None, &mut Silent))

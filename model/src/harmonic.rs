@@ -29,12 +29,12 @@
 
 use crate::error::ModelError;
 use crate::orbit::{
-    damped_newton_step, floquet_multipliers, inf_norm, peaks_of, phases, tip_history, DualBuffers,
-    Parameter, Peaks, PeriodicOrbit,
+    damped_newton_step, dual_load, floquet_multipliers, inf_norm, peaks_of, phases, tip_history,
+    DualBuffers, Parameter, Peaks, PeriodicOrbit,
 };
 use crate::params::Excitation;
 use crate::scalar::{Dual, Scalar};
-use crate::system::{BeamModel, Tip};
+use crate::system::{BeamModel, Load, Tip};
 use nalgebra::{Complex, DMatrix};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -327,12 +327,11 @@ impl<'a, M: BeamModel> HarmonicBalance<'a, M> {
                 qd[l] = om * b;
                 qdd[l] = om * om * cc;
             }
-            let base = -exc.a_z * self.thetas[j].sin();
+            let load = Load::at_phase(exc, self.thetas[j]);
             self.model.mass_and_force(
                 &q,
                 &qd,
-                base,
-                exc.eta_d,
+                &load,
                 &mut self.ws,
                 &mut self.mass,
                 &mut self.force,
@@ -452,9 +451,7 @@ fn linearize_dual<const D: usize, M: BeamModel>(
         mut qd,
         mut mass,
         mut force,
-        a_z,
-        eta,
-    } = DualBuffers::<D, M>::new(hb.model, exc, parameter);
+    } = DualBuffers::<D, M>::new(hb.model);
     let mut first_order = Vec::with_capacity(s);
     let mut regular = true;
     // per sample j: ∂r_k/∂q_l, ∂r_k/∂q̇_l, M_kl, r_k and ∂r_k/∂λ
@@ -474,9 +471,9 @@ fn linearize_dual<const D: usize, M: BeamModel>(
             qdd[l] = om * om * cc;
             dq[l] = b;
         }
-        let base = -(a_z * hb.thetas[j].sin());
+        let load = dual_load::<D>(exc, parameter, hb.thetas[j]);
         hb.model
-            .mass_and_force(&q, &qd, base, eta, &mut ws, &mut mass, &mut force);
+            .mass_and_force(&q, &qd, &load, &mut ws, &mut mass, &mut force);
         hb.evaluations += 1;
         let at = j * n * n;
         for k in 0..n {
@@ -493,12 +490,18 @@ fn linearize_dual<const D: usize, M: BeamModel>(
                 a_qd[at + k * n + l] = r.d[n + l];
             }
             r_val[(j, k)] = r.v;
+            // for Ω, r.d[m] holds only the clamp velocity's share; q̇ = Ω dq/dθ and
+            // q̈ = Ω² d²q/dθ² carry the rest
             r_val[(j, n + k)] = match parameter {
-                Parameter::Omega => (0..n)
-                    .map(|l| {
-                        a_qd[at + k * n + l] * dq[l] + 2.0 * m_val[at + k * n + l] * qdd[l] / om
-                    })
-                    .sum(),
+                Parameter::Omega => {
+                    r.d[m]
+                        + (0..n)
+                            .map(|l| {
+                                a_qd[at + k * n + l] * dq[l]
+                                    + 2.0 * m_val[at + k * n + l] * qdd[l] / om
+                            })
+                            .sum::<f64>()
+                }
                 _ => r.d[m],
             };
         }
@@ -703,12 +706,18 @@ mod tests {
         };
         let mut hb = HarmonicBalance::new(&model, set).unwrap();
         let c = rich(&hb);
-        let exc = Excitation {
-            a_z: 0.3,
-            eta_d: 0.0037,
-            omega: 3.5,
-        };
-        for parameter in [Parameter::Omega, Parameter::AZ, Parameter::EtaD] {
+        // in vacuo, and in air with the reference strip's drag group (|v|v is only C¹,
+        // which is all a Newton step needs)
+        let cases = [(0.0, Parameter::Omega), (0.123, Parameter::Omega)]
+            .into_iter()
+            .chain([Parameter::AZ, Parameter::EtaD, Parameter::Drag].map(|p| (0.123, p)));
+        for (drag, parameter) in cases {
+            let exc = Excitation {
+                a_z: 0.3,
+                eta_d: 0.0037,
+                omega: 3.5,
+                drag,
+            };
             let lin = hb.linearize(&c, &exc, parameter).unwrap();
             let r0 = hb.residual(&c, &exc).unwrap();
             for (a, b) in r0.iter().zip(&lin.residual) {
@@ -743,7 +752,8 @@ mod tests {
             }
             assert!(
                 worst < 1e-6 * scale,
-                "{parameter:?}: Jacobian off finite differences by {worst:.3e} (scale {scale:.3e})"
+                "{parameter:?}, drag {drag}: Jacobian off finite differences by {worst:.3e} \
+                 (scale {scale:.3e})"
             );
         }
     }
@@ -779,6 +789,7 @@ mod tests {
             a_z: 0.0,
             eta_d: 0.0037,
             omega: 3.5,
+            drag: 0.0,
         };
         let lin = hb.linearize(&hb.zero(), &exc, Parameter::Omega).unwrap();
         let a = DMatrix::from_row_slice(8, 8, &lin.first_order[0]);

@@ -18,7 +18,7 @@ use crate::error::ModelError;
 use crate::integrate::{Dopri5, IntegrationStats, Mesh, Tolerances};
 use crate::params::Excitation;
 use crate::scalar::{solve_in_place, Dual, Scalar};
-use crate::system::{stable_phase_step, BeamModel, Tip};
+use crate::system::{stable_phase_step, BeamModel, Load, Tip};
 use nalgebra::{Complex, DMatrix, DVector, Schur};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -30,6 +30,8 @@ pub enum Parameter {
     Omega,
     AZ,
     EtaD,
+    /// The quadratic drag group D.
+    Drag,
 }
 
 impl Parameter {
@@ -38,6 +40,7 @@ impl Parameter {
             Parameter::Omega => "omega",
             Parameter::AZ => "a_z",
             Parameter::EtaD => "eta_d",
+            Parameter::Drag => "drag",
         }
     }
     pub fn get(self, e: &Excitation) -> f64 {
@@ -45,6 +48,7 @@ impl Parameter {
             Parameter::Omega => e.omega,
             Parameter::AZ => e.a_z,
             Parameter::EtaD => e.eta_d,
+            Parameter::Drag => e.drag,
         }
     }
     pub fn set(self, e: &mut Excitation, v: f64) {
@@ -52,6 +56,7 @@ impl Parameter {
             Parameter::Omega => e.omega = v,
             Parameter::AZ => e.a_z = v,
             Parameter::EtaD => e.eta_d = v,
+            Parameter::Drag => e.drag = v,
         }
     }
 }
@@ -110,16 +115,9 @@ impl<'a, M: BeamModel> PlainRhs<'a, M> {
     pub fn eval(&mut self, theta: f64, x: &[f64], dx: &mut [f64]) {
         let n = self.model.n_modes();
         let (q, qd) = x.split_at(n);
-        let base = -self.exc.a_z * theta.sin();
-        self.model.mass_and_force(
-            q,
-            qd,
-            base,
-            self.exc.eta_d,
-            &mut self.ws,
-            &mut self.mass,
-            &mut self.force,
-        );
+        let load = Load::at_phase(&self.exc, theta);
+        self.model
+            .mass_and_force(q, qd, &load, &mut self.ws, &mut self.mass, &mut self.force);
         if !solve_in_place(&mut self.mass, &mut self.force, n) {
             dx.iter_mut().for_each(|v| *v = f64::NAN);
             return;
@@ -177,39 +175,57 @@ pub struct Simulation {
     pub end: Vec<f64>,
 }
 
-/// Work arrays of one model evaluation in dual numbers of width D = 2n + 1, with the
-/// excitation's a_z or η_d seeded in the last direction when it is the parameter.
+/// Work arrays of one model evaluation in dual numbers of width D = 2n + 1 (the state's
+/// directions, then the continuation parameter's).
 pub(crate) struct DualBuffers<const D: usize, M: BeamModel> {
     pub ws: M::Workspace<Dual<D>>,
     pub q: Vec<Dual<D>>,
     pub qd: Vec<Dual<D>>,
     pub mass: Vec<Dual<D>>,
     pub force: Vec<Dual<D>>,
-    pub a_z: Dual<D>,
-    pub eta: Dual<D>,
 }
 
 impl<const D: usize, M: BeamModel> DualBuffers<D, M> {
-    pub fn new(model: &M, exc: &Excitation, parameter: Parameter) -> Self {
+    pub fn new(model: &M) -> Self {
         let n = model.n_modes();
         let zero = Dual::<D>::constant(0.0);
-        let mut a_z = Dual::<D>::constant(exc.a_z);
-        let mut eta = Dual::<D>::constant(exc.eta_d);
-        match parameter {
-            Parameter::AZ => a_z.d[D - 1] = 1.0,
-            Parameter::EtaD => eta.d[D - 1] = 1.0,
-            Parameter::Omega => {}
-        }
         DualBuffers {
             ws: model.workspace::<Dual<D>>(),
             q: vec![zero; n],
             qd: vec![zero; n],
             mass: vec![zero; n * n],
             force: vec![zero; n],
-            a_z,
-            eta,
         }
     }
+}
+
+/// The load at phase θ in dual numbers, the parameter's derivative in the last
+/// direction. For Ω only the clamp's velocity (a_z/Ω) cos θ carries one explicitly: the
+/// phase-time factor 1/Ω is the caller's.
+pub(crate) fn dual_load<const D: usize>(
+    exc: &Excitation,
+    parameter: Parameter,
+    theta: f64,
+) -> Load<Dual<D>> {
+    let plain = Load::at_phase(exc, theta);
+    let mut load = Load {
+        base_acceleration: Dual::<D>::constant(plain.base_acceleration),
+        base_velocity: Dual::<D>::constant(plain.base_velocity),
+        eta_d: Dual::<D>::constant(plain.eta_d),
+        drag: Dual::<D>::constant(plain.drag),
+    };
+    let (s, c) = theta.sin_cos();
+    let last = D - 1;
+    match parameter {
+        Parameter::AZ => {
+            load.base_acceleration.d[last] = -s;
+            load.base_velocity.d[last] = c / exc.omega;
+        }
+        Parameter::EtaD => load.eta_d.d[last] = 1.0,
+        Parameter::Drag => load.drag.d[last] = 1.0,
+        Parameter::Omega => load.base_velocity.d[last] = -exc.a_z * c / (exc.omega * exc.omega),
+    }
+    load
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -238,9 +254,7 @@ fn variational<const D: usize, M: BeamModel>(
         mut qd,
         mut mass,
         mut force,
-        a_z,
-        eta,
-    } = DualBuffers::<D, M>::new(model, exc, parameter);
+    } = DualBuffers::<D, M>::new(model);
     let inv = 1.0 / exc.omega;
     let mut singular = false;
     let mut rhs = |theta: f64, y: &[f64], dy: &mut [f64]| {
@@ -252,8 +266,8 @@ fn variational<const D: usize, M: BeamModel>(
                 .d
                 .copy_from_slice(&y[m + (n + r) * D..m + (n + r + 1) * D]);
         }
-        let base = -(a_z * theta.sin());
-        model.mass_and_force(&q, &qd, base, eta, &mut ws, &mut mass, &mut force);
+        let load = dual_load::<D>(exc, parameter, theta);
+        model.mass_and_force(&q, &qd, &load, &mut ws, &mut mass, &mut force);
         if !solve_in_place(&mut mass, &mut force, n) {
             singular = true;
             dy.iter_mut().for_each(|v| *v = f64::NAN);

@@ -10,6 +10,9 @@ use serde::{Deserialize, Serialize};
 /// The gravitational acceleration the reference numbers were derived with.
 pub const GRAVITY_M_S2: f64 = 9.81;
 
+/// Dry air at 20 °C and 1013 hPa.
+pub const AIR_DENSITY_KG_M3: f64 = 1.204;
+
 /// Self-weight buckling value of γ for an upright cantilever (heavy column, Greenhill):
 /// the first zero of J_{-1/3}(2/3 √γ), γ_cr ≈ 7.8373.
 pub const UPRIGHT_BUCKLING_GAMMA: f64 = 7.837_347;
@@ -102,6 +105,15 @@ impl Beam {
     /// T = L² √(m/EI) in seconds.
     pub fn time_scale_s(&self) -> f64 {
         self.length_m.powi(2) * (self.mass_per_length_kg_m() / self.bending_stiffness_n_m2()).sqrt()
+    }
+
+    /// The drag group D = ½ ρ_air C_d b L / m = ρ_air C_d L / (2 ρ h): the quadratic
+    /// drag per unit length, ½ ρ_air C_d b V², in the scale m L / T² of the model's
+    /// forces, with V in L / T. For the reference strip in air (1.204 kg/m³) with
+    /// C_d = 1.5, D = 0.123.
+    pub fn drag_group(&self, air_density_kg_m3: f64, drag_coefficient: f64) -> f64 {
+        air_density_kg_m3 * drag_coefficient * self.length_m
+            / (2.0 * self.density_kg_m3 * self.thickness_m)
     }
 
     /// The dimensionless beam, refused where it buckles under its own weight.
@@ -215,11 +227,19 @@ pub struct Excitation {
     pub eta_d: f64,
     /// Dimensionless excitation frequency Ω = ωT.
     pub omega: f64,
+    /// Dimensionless quadratic drag D = ρ_air C_d L / (2 ρ h) ([`Beam::drag_group`]);
+    /// 0 in vacuo.
+    #[serde(default)]
+    pub drag: f64,
 }
 
 impl Excitation {
     pub fn validate(&self) -> Result<(), ModelError> {
-        for (name, v) in [("a_z", self.a_z), ("eta_d", self.eta_d)] {
+        for (name, v) in [
+            ("a_z", self.a_z),
+            ("eta_d", self.eta_d),
+            ("drag", self.drag),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(ModelError::InvalidParameter {
                     name,

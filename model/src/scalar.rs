@@ -27,6 +27,8 @@ pub trait Scalar:
     /// The value, without derivatives.
     fn re(&self) -> f64;
     fn sin_cos(self) -> (Self, Self);
+    /// Zero in value and in every derivative: a term it multiplies can be skipped.
+    fn is_zero(&self) -> bool;
 }
 
 impl Scalar for f64 {
@@ -41,6 +43,10 @@ impl Scalar for f64 {
     #[inline]
     fn sin_cos(self) -> (Self, Self) {
         f64::sin_cos(self)
+    }
+    #[inline]
+    fn is_zero(&self) -> bool {
+        *self == 0.0
     }
 }
 
@@ -171,6 +177,10 @@ impl<const D: usize> Scalar for Dual<D> {
             dc[i] = -s * self.d[i];
         }
         (Dual { v: s, d: ds }, Dual { v: c, d: dc })
+    }
+    #[inline]
+    fn is_zero(&self) -> bool {
+        self.v == 0.0 && self.d.iter().all(|&d| d == 0.0)
     }
 }
 

@@ -46,6 +46,61 @@ pub struct Tip {
     pub rotation_rad: f64,
 }
 
+/// What drives and damps the beam at one instant, dimensionless: the clamp's acceleration
+/// z̈_b and velocity ż_b in the lab (transverse to the beam at rest), the Kelvin–Voigt
+/// damping η_d and the quadratic drag group D.
+///
+/// Drag acts on the velocity relative to still air, so it needs the clamp's velocity as
+/// well as its acceleration: per unit length it is −D |v_n| v_n along the normal, with
+/// D = ρ_air C_d b L / (2 m) = ρ_air C_d L / (2 ρ h) (the dimensional force
+/// ½ ρ_air C_d b |V_n| V_n divided by m L/T², the scale of every force per length here).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Load<S> {
+    pub base_acceleration: S,
+    pub base_velocity: S,
+    pub eta_d: S,
+    pub drag: S,
+}
+
+impl Load<f64> {
+    /// The load of an excitation at phase θ = Ωτ: z̈_b = −a_z sin θ, ż_b = (a_z/Ω) cos θ
+    /// (the clamp oscillates about rest; it does not drift).
+    pub fn at_phase(exc: &crate::params::Excitation, theta: f64) -> Self {
+        let (s, c) = theta.sin_cos();
+        Load {
+            base_acceleration: -exc.a_z * s,
+            base_velocity: exc.a_z * c / exc.omega,
+            eta_d: exc.eta_d,
+            drag: exc.drag,
+        }
+    }
+}
+
+/// The terms of the power balance at one state, dimensionless (units of E I / (L T)).
+///
+/// Over a period of a periodic orbit, `base_input` = `material` + `drag`: what the clamp
+/// delivers is what Kelvin–Voigt damping and the air take.
+/// * `base_input`: the clamp's power less a total time derivative, −z̈_b ∫ ẇ dς − ż_b F_z,
+///   with F_z the drag's resultant along the base motion;
+/// * `material`: the Kelvin–Voigt dissipation η_d ∫ κ̇² dς (≥ 0);
+/// * `drag`: the air's, D ∫ |v_n|³ dς (≥ 0).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Power {
+    pub base_input: f64,
+    pub material: f64,
+    pub drag: f64,
+}
+
+/// |v| v, the drag law, with its derivative 2|v| carried by dual numbers.
+#[inline]
+fn signed_square<S: Scalar>(v: S) -> S {
+    if v.re() < 0.0 {
+        -(v * v)
+    } else {
+        v * v
+    }
+}
+
 /// Linearisation about the straight beam: M0 q̈ + (K_el − σγ G) q = 0.
 #[derive(Debug, Clone)]
 pub struct LinearParts {
@@ -64,17 +119,20 @@ pub trait BeamModel: Send + Sync {
     fn workspace<S: Scalar>(&self) -> Self::Workspace<S>;
 
     /// Fills `mass` (row-major n×n) and `force` so that mass · q̈ = force.
-    #[allow(clippy::too_many_arguments)]
     fn mass_and_force<S: Scalar>(
         &self,
         q: &[S],
         qd: &[S],
-        base_acceleration: S,
-        eta_d: S,
+        load: &Load<S>,
         ws: &mut Self::Workspace<S>,
         mass: &mut [S],
         force: &mut [S],
     );
+
+    /// The power balance's terms at one state (see [`Power`]), computed from the
+    /// kinematics directly rather than through the generalised forces, so that a
+    /// periodic orbit of [`BeamModel::mass_and_force`] checks them.
+    fn power(&self, q: &[f64], qd: &[f64], load: &Load<f64>) -> Power;
 
     fn tip(&self, q: &[f64]) -> Tip;
 
@@ -153,6 +211,8 @@ pub struct ExactWorkspace<S> {
     c_k: Vec<S>,
     acc_cos: Vec<S>,
     acc_sin: Vec<S>,
+    /// |v_n| v_n times the quadrature weight at each node (drag only).
+    drag_load: Vec<S>,
 }
 
 impl ExactModel {
@@ -209,6 +269,23 @@ impl ExactModel {
             .zip(q)
             .map(|(m, &qk)| m.xi_derivative(0, x) * qk)
             .sum()
+    }
+
+    /// |v_n| v_n w_i at every node, from the cumulative integrals S_k and C_k already in
+    /// the workspace: the lab-frame velocity is (ż_b + Σ C_k q̇_k, −Σ S_k q̇_k) in
+    /// (transverse, axial) and the normal n = (cos ψ, −sin ψ).
+    fn drag_loads<S: Scalar>(&self, qd: &[S], load: &Load<S>, ws: &mut ExactWorkspace<S>) {
+        let nq = self.quad.len();
+        for i in 0..nq {
+            let mut transverse = load.base_velocity;
+            let mut axial_neg = S::zero();
+            for k in 0..self.n {
+                transverse += ws.c_k[k * nq + i] * qd[k];
+                axial_neg += ws.s_k[k * nq + i] * qd[k];
+            }
+            let v_n = transverse * ws.cos[i] + axial_neg * ws.sin[i];
+            ws.drag_load[i] = signed_square(v_n) * self.quad.weights[i];
+        }
     }
 
     /// The paper's Eq. (14) residual as printed (nested integrals ∫_ς^1 ∫_0^{ς*}), for
@@ -296,6 +373,7 @@ impl BeamModel for ExactModel {
             c_k: vec![z; nq * self.n],
             acc_cos: vec![z; nq],
             acc_sin: vec![z; nq],
+            drag_load: vec![z; nq],
         }
     }
 
@@ -303,12 +381,12 @@ impl BeamModel for ExactModel {
         &self,
         q: &[S],
         qd: &[S],
-        base_acceleration: S,
-        eta_d: S,
+        load: &Load<S>,
         ws: &mut ExactWorkspace<S>,
         mass: &mut [S],
         force: &mut [S],
     ) {
+        let eta_d = load.eta_d;
         let n = self.n;
         let nq = self.quad.len();
         let w = &self.quad.weights;
@@ -349,6 +427,10 @@ impl BeamModel for ExactModel {
             ws.tmp[i] = v2 * ws.sin[i];
         }
         self.quad.cumulative(&ws.tmp, &mut ws.acc_sin);
+        let drag = !load.drag.is_zero();
+        if drag {
+            self.drag_loads(qd, load, ws);
+        }
 
         let chi = self.groups.chi;
         let sg = self.gravity_sign * self.groups.gamma;
@@ -381,8 +463,62 @@ impl BeamModel for ExactModel {
             }
             f += grav * sg;
             f -= centripetal;
-            f -= base_acceleration * transverse;
+            f -= load.base_acceleration * transverse;
+            if drag {
+                // the normal's work per unit q̇_j: ∂r/∂q_j · n = C_j cos ψ + S_j sin ψ
+                let mut along_normal = S::zero();
+                for i in 0..nq {
+                    along_normal += (cj[i] * ws.cos[i] + sj[i] * ws.sin[i]) * ws.drag_load[i];
+                }
+                f -= load.drag * along_normal;
+            }
             force[j] = f;
+        }
+    }
+
+    fn power(&self, q: &[f64], qd: &[f64], load: &Load<f64>) -> Power {
+        // velocities as ∂τ of the positions ∫(sin ψ, cos ψ): ∫ ψ̇ (cos ψ, −sin ψ)
+        let nq = self.quad.len();
+        let w = &self.quad.weights;
+        let mut rate = vec![0.0; nq];
+        let mut transverse = vec![0.0; nq];
+        let mut axial = vec![0.0; nq];
+        let mut tmp = vec![0.0; nq];
+        let mut psi = vec![0.0; nq];
+        let mut material = 0.0;
+        for i in 0..nq {
+            let mut curvature_rate = 0.0;
+            for k in 0..self.n {
+                let x = self.quad.nodes[i];
+                psi[i] += q[k] * self.xi[k * nq + i];
+                rate[i] += qd[k] * self.xi[k * nq + i];
+                curvature_rate += qd[k] * self.modes[k].xi_derivative(1, x);
+            }
+            material += load.eta_d * w[i] * curvature_rate * curvature_rate;
+        }
+        for i in 0..nq {
+            tmp[i] = rate[i] * psi[i].cos();
+        }
+        self.quad.cumulative(&tmp, &mut transverse);
+        for i in 0..nq {
+            tmp[i] = -rate[i] * psi[i].sin();
+        }
+        self.quad.cumulative(&tmp, &mut axial);
+        let mut deflection_rate = 0.0;
+        let mut drag_z = 0.0;
+        let mut drag = 0.0;
+        for i in 0..nq {
+            let (s, c) = psi[i].sin_cos();
+            let v_n = (load.base_velocity + transverse[i]) * c - axial[i] * s;
+            deflection_rate += w[i] * transverse[i];
+            // the force −D |v_n| v_n n has transverse component −D |v_n| v_n cos ψ
+            drag_z -= load.drag * w[i] * v_n.abs() * v_n * c;
+            drag += load.drag * w[i] * v_n.abs().powi(3);
+        }
+        Power {
+            base_input: -load.base_acceleration * deflection_rate - load.base_velocity * drag_z,
+            material,
+            drag,
         }
     }
 
@@ -487,6 +623,8 @@ pub struct ThirdOrderWorkspace<S> {
     cum: Vec<S>,
     inertia_velocity: Vec<S>,
     inertia_mode: Vec<S>,
+    /// |v| v times the quadrature weight at each node (drag only).
+    drag_load: Vec<S>,
 }
 
 impl ThirdOrderModel {
@@ -576,6 +714,7 @@ impl BeamModel for ThirdOrderModel {
             cum: vec![z; nq],
             inertia_velocity: vec![z; nq],
             inertia_mode: vec![z; nq * self.n],
+            drag_load: vec![z; nq],
         }
     }
 
@@ -583,12 +722,12 @@ impl BeamModel for ThirdOrderModel {
         &self,
         q: &[S],
         qd: &[S],
-        base_acceleration: S,
-        eta_d: S,
+        load: &Load<S>,
         ws: &mut ThirdOrderWorkspace<S>,
         mass: &mut [S],
         force: &mut [S],
     ) {
+        let eta_d = load.eta_d;
         let n = self.n;
         let nq = self.quad.len();
         let w = &self.quad.weights;
@@ -621,6 +760,19 @@ impl BeamModel for ThirdOrderModel {
             self.quad
                 .cumulative_from_end(&ws.cum, &mut ws.inertia_mode[k * nq..(k + 1) * nq]);
         }
+        let drag = !load.drag.is_zero();
+        if drag {
+            // leading order: v_n ≈ ż_b + ẇ, the force projected on Φ_j; the cubic
+            // geometric corrections of a quadratic force are not kept
+            let d0 = &self.phi[0];
+            for i in 0..nq {
+                let mut v = load.base_velocity;
+                for k in 0..n {
+                    v += qd[k] * d0[k * nq + i];
+                }
+                ws.drag_load[i] = signed_square(v) * w[i];
+            }
+        }
         let sg = self.gravity_sign * self.groups.gamma;
         for j in 0..n {
             let pj1 = &d1[j * nq..(j + 1) * nq];
@@ -637,7 +789,15 @@ impl BeamModel for ThirdOrderModel {
                 mass[j * n + k] = m;
             }
             let mut f = -(q[j] + eta_d * qd[j]) * self.beta4[j];
-            f -= base_acceleration * self.phi_integral[j];
+            f -= load.base_acceleration * self.phi_integral[j];
+            if drag {
+                let pj0 = &self.phi[0][j * nq..(j + 1) * nq];
+                let mut along = S::zero();
+                for i in 0..nq {
+                    along += ws.drag_load[i] * pj0[i];
+                }
+                f -= load.drag * along;
+            }
             let mut nl = S::zero();
             let mut damp = S::zero();
             let mut grav = S::zero();
@@ -657,6 +817,35 @@ impl BeamModel for ThirdOrderModel {
             f -= eta_d * damp;
             f += grav * sg;
             force[j] = f;
+        }
+    }
+
+    fn power(&self, q: &[f64], qd: &[f64], load: &Load<f64>) -> Power {
+        let nq = self.quad.len();
+        let w = &self.quad.weights;
+        let field = |c: &[f64], d: usize, i: usize| -> f64 {
+            (0..self.n).map(|k| c[k] * self.phi[d][k * nq + i]).sum()
+        };
+        // Kelvin–Voigt on the curvature to third order, κ = w''(1 + w'²/2): its
+        // dissipation η ∫ κ̇² kept to the fourth order the model's forces have
+        let mut material = 0.0;
+        let mut deflection_rate = 0.0;
+        let mut drag_z = 0.0;
+        let mut drag = 0.0;
+        for i in 0..nq {
+            let (a, b) = (field(q, 1, i), field(q, 2, i));
+            let (c, d) = (field(qd, 1, i), field(qd, 2, i));
+            material += load.eta_d * w[i] * (d * d * (1.0 + a * a) + 2.0 * b * a * c * d);
+            let rate = field(qd, 0, i);
+            deflection_rate += w[i] * rate;
+            let v = load.base_velocity + rate;
+            drag_z -= load.drag * w[i] * v.abs() * v;
+            drag += load.drag * w[i] * v.abs().powi(3);
+        }
+        Power {
+            base_input: -load.base_acceleration * deflection_rate - load.base_velocity * drag_z,
+            material,
+            drag,
         }
     }
 

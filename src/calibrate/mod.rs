@@ -378,6 +378,7 @@ fn eta_tables(
                     a_z,
                     eta_d: eta1,
                     omega,
+                    drag: 0.0,
                 };
                 with_model!(model, m => balanced_orbit_from_rest(m, &exc))
                     .filter(|o| o.stable())

@@ -123,6 +123,7 @@ pub fn solve_response(
         a_z,
         eta_d,
         omega: w0,
+        drag: 0.0,
     };
     let mut settings = ContinuationSettings::frequency_sweep(w0, w1);
     settings.method = OrbitMethod::harmonic_balance();
@@ -353,7 +354,12 @@ pub fn orbit_for_run(
             .filter(|o| o.stable())
             .collect();
     if orbits.is_empty() {
-        let exc = Excitation { a_z, eta_d, omega };
+        let exc = Excitation {
+            a_z,
+            eta_d,
+            omega,
+            drag: 0.0,
+        };
         let zero = vec![0.0; 2 * model.n_modes];
         orbits.push(
             with_model!(&m, mm => periodic_orbit(mm, &exc, &zero, &shooting))

@@ -306,6 +306,7 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         a_z,
         eta_d: a.eta_d,
         omega: w0,
+        drag: 0.0,
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
 

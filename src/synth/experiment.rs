@@ -265,6 +265,7 @@ fn render_level(
             a_z,
             eta_d: spec.eta_d,
             omega: start,
+            drag: 0.0,
         };
         let mut settings =
             ContinuationSettings::frequency_sweep(start, groups.omega_from_hz(fmax + 0.3));
@@ -299,6 +300,7 @@ fn render_level(
                             a_z,
                             eta_d: spec.eta_d,
                             omega,
+                            drag: 0.0,
                         },
                         spec.modes,
                         periods,

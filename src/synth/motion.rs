@@ -135,6 +135,7 @@ impl ModelMotion {
             a_z,
             eta_d,
             omega: start,
+            drag: 0.0,
         };
         let mut settings = ContinuationSettings::frequency_sweep(start, target);
         // the branch only guides the shooting Newton at the target frequency
@@ -228,6 +229,7 @@ impl ModelMotion {
             a_z: 0.0,
             eta_d,
             omega: linear.omega[0],
+            drag: 0.0,
         };
         Self::from_state(groups, exc, n_modes, periods, &x0)
     }

@@ -46,6 +46,7 @@ fn model_sweep_with(
         a_z,
         eta_d,
         omega: w0,
+        drag: 0.0,
     };
     let mut s = ContinuationSettings::frequency_sweep(w0, w1);
     s.method = OrbitMethod::harmonic_balance();

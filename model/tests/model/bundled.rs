@@ -26,6 +26,7 @@ fn bundled_curve_is_regenerated_to_1e6() {
         a_z: record["a_z"].as_f64().unwrap(),
         eta_d: record["eta_d"].as_f64().unwrap(),
         omega: settings.start,
+        drag: 0.0,
     };
     let model = ExactModel::new(groups, modes, order);
     let branch = continue_branch(&model, &exc, &settings, None, &mut Silent).expect("continuation");

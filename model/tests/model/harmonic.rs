@@ -26,6 +26,7 @@ fn balanced_05g(n: usize, f0: f64, f1: f64) -> (ExactModel, Branch) {
         a_z: 0.3027,
         eta_d: 0.0037,
         omega: w0,
+        drag: 0.0,
     };
     let mut s = ContinuationSettings::frequency_sweep(w0, w1);
     harmonic_sweep(&mut s);
@@ -100,6 +101,7 @@ fn harmonic_balance_resolves_the_two_close_folds_of_the_02g_curve() {
         a_z: record["a_z"].as_f64().unwrap(),
         eta_d: record["eta_d"].as_f64().unwrap(),
         omega: settings.start,
+        drag: 0.0,
     };
     let model = ExactModel::new(groups, record["modes"].as_u64().unwrap() as usize, order);
     let branch = continue_branch(&model, &exc, &settings, None, &mut Silent).expect("continuation");

@@ -9,7 +9,7 @@ use beamscope_model::linear::{
 use beamscope_model::params::{BeamGroups, Orientation, UPRIGHT_BUCKLING_GAMMA};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::scalar::{solve_in_place, Dual, Scalar};
-use beamscope_model::system::{BeamModel, ExactModel, ThirdOrderModel};
+use beamscope_model::system::{BeamModel, ExactModel, Load, ThirdOrderModel};
 
 fn groups(gamma: f64, chi: f64) -> BeamGroups {
     BeamGroups {
@@ -106,7 +106,13 @@ fn virtual_work_form_equals_the_papers_galerkin_equations() {
         let base = 0.3 * lcg(&mut seed);
         let mut mass = vec![0.0; 36];
         let mut force = vec![0.0; 6];
-        model.mass_and_force(&q, &qd, base, 0.0037, &mut ws, &mut mass, &mut force);
+        let load = Load {
+            base_acceleration: base,
+            base_velocity: 0.0,
+            eta_d: 0.0037,
+            drag: 0.0,
+        };
+        model.mass_and_force(&q, &qd, &load, &mut ws, &mut mass, &mut force);
         let paper = model.paper_residual(&q, &qd, &qdd, base, 0.0037);
         for j in 0..6 {
             let ours: f64 = (0..6).map(|k| mass[j * 6 + k] * qdd[k]).sum::<f64>() - force[j];
@@ -140,15 +146,13 @@ fn check_linearisation<M: BeamModel>(model: &M) {
     let qd = vec![Dual::<6>::constant(0.0); n];
     let mut mass = vec![Dual::<6>::constant(0.0); n * n];
     let mut force = vec![Dual::<6>::constant(0.0); n];
-    model.mass_and_force(
-        &q,
-        &qd,
-        Dual::constant(0.0),
-        Dual::constant(0.0),
-        &mut ws,
-        &mut mass,
-        &mut force,
-    );
+    let still = Load {
+        base_acceleration: Dual::constant(0.0),
+        base_velocity: Dual::constant(0.0),
+        eta_d: Dual::constant(0.0),
+        drag: Dual::constant(0.0),
+    };
+    model.mass_and_force(&q, &qd, &still, &mut ws, &mut mass, &mut force);
     let parts = model.linear_parts();
     let sg = model.groups().orientation.gravity_sign() * model.groups().gamma;
     for j in 0..n {
@@ -224,7 +228,14 @@ fn default_quadrature_error_is_below_1e6_at_the_largest_amplitude() {
             let mut ws = m.workspace::<f64>();
             let mut mass = vec![0.0; n * n];
             let mut f = vec![0.0; n];
-            m.mass_and_force(&q, &qd, 0.3, 0.0037, &mut ws, &mut mass, &mut f);
+            // drag in air, the clamp moving: |v_n| v_n has a kink where v_n changes sign
+            let load = Load {
+                base_acceleration: 0.3,
+                base_velocity: 0.4,
+                eta_d: 0.0037,
+                drag: 0.12,
+            };
+            m.mass_and_force(&q, &qd, &load, &mut ws, &mut mass, &mut f);
             assert!(solve_in_place(&mut mass, &mut f, n));
             f
         };

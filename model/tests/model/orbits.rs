@@ -38,6 +38,7 @@ fn sweep_by<M: BeamModel>(model: &M, a_z: f64, f0: f64, f1: f64, method: OrbitMe
         a_z,
         eta_d: ETA,
         omega: g.omega_from_hz(f0),
+        drag: 0.0,
     };
     let mut s = ContinuationSettings::frequency_sweep(g.omega_from_hz(f0), g.omega_from_hz(f1));
     s.method = method;
@@ -167,6 +168,7 @@ fn away_from_the_overhang_the_orbit_reached_from_rest_is_the_shot_one_at_half_g(
             a_z,
             eta_d: ETA,
             omega,
+            drag: 0.0,
         };
         let orbit = periodic_orbit(
             &model,
@@ -294,6 +296,7 @@ fn at_tiny_excitation_both_models_agree_and_match_linear_modal_theory() {
             a_z,
             eta_d: ETA,
             omega,
+            drag: 0.0,
         };
         let oe = periodic_orbit(&ex, &exc, &[0.0; 12], &ShootingSettings::default()).unwrap();
         let ot = periodic_orbit(&th, &exc, &[0.0; 12], &ShootingSettings::default()).unwrap();
@@ -369,6 +372,7 @@ fn six_modes_are_converged_against_ten_at_half_g() {
             a_z,
             eta_d: ETA,
             omega,
+            drag: 0.0,
         };
         let o6 = periodic_orbit(&six, &exc, &p.x0, &ShootingSettings::default()).unwrap();
         let mut guess = vec![0.0; 20];
@@ -403,6 +407,7 @@ fn bad_input_is_refused_and_a_stalled_continuation_keeps_its_points() {
         a_z: f64::NAN,
         eta_d: ETA,
         omega: 3.0,
+        drag: 0.0,
     };
     assert!(matches!(
         periodic_orbit(&model, &exc, &[0.0; 4], &ShootingSettings::default()),
@@ -412,12 +417,14 @@ fn bad_input_is_refused_and_a_stalled_continuation_keeps_its_points() {
         a_z: 0.1,
         eta_d: ETA,
         omega: -1.0,
+        drag: 0.0,
     };
     assert!(periodic_orbit(&model, &exc, &[0.0; 4], &ShootingSettings::default()).is_err());
     let exc = Excitation {
         a_z: 0.1,
         eta_d: ETA,
         omega: 3.0,
+        drag: 0.0,
     };
     let empty = ContinuationSettings::frequency_sweep(3.2, 3.2);
     let e = continue_branch(&model, &exc, &empty, None, &mut Silent).unwrap_err();
@@ -462,6 +469,7 @@ fn continuation_in_excitation_level_and_damping_meets_fixed_parameter_orbits() {
         a_z: 0.05,
         eta_d: ETA,
         omega,
+        drag: 0.0,
     };
     let mut s = ContinuationSettings::frequency_sweep(0.05, 0.15);
     s.parameter = beamscope_model::orbit::Parameter::AZ;
@@ -494,6 +502,7 @@ fn continuation_in_excitation_level_and_damping_meets_fixed_parameter_orbits() {
         a_z: 0.1,
         eta_d: 0.002,
         omega,
+        drag: 0.0,
     };
     let mut s = ContinuationSettings::frequency_sweep(0.002, 0.008);
     s.parameter = beamscope_model::orbit::Parameter::EtaD;
