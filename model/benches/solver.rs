@@ -54,6 +54,7 @@ fn main() {
         quick,
     };
     let curves = curve_methods(&case);
+    let drag_rows = drag_curves(&case, curves.default_run.0);
     let (brute_s, n_freq, brute) = brute_force(&case);
     let (n_ref, rows) = time_vs_accuracy(&case, &curves);
     let (continuation_s, default_points, default_peak, default_h) = curves.default_run;
@@ -62,13 +63,14 @@ fn main() {
         .map(|(o, d, w)| format!("[{o:.6},{d},{w:.8}]"))
         .collect();
     let json = format!(
-        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"method\": \"harmonic_balance\", \"harmonics\": {default_h}, \"seconds\": {continuation_s:.3}, \"points\": {default_points}, \"peak_w_d\": {default_peak:.6}, \"target_seconds\": 2.0}},\n\"continuation_shooting\": {{\"seconds\": {:.3}, \"points\": {}, \"peak_w_d\": {:.7}, \"folds_hz\": {:?}}},\n\"curve_methods\": [\n{}\n],\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
+        "{{\n\"machine_cores\": {},\n\"continuation_n6_az0.3027_8_11hz\": {{\"method\": \"harmonic_balance\", \"harmonics\": {default_h}, \"seconds\": {continuation_s:.3}, \"points\": {default_points}, \"peak_w_d\": {default_peak:.6}, \"target_seconds\": 2.0}},\n\"continuation_shooting\": {{\"seconds\": {:.3}, \"points\": {}, \"peak_w_d\": {:.7}, \"folds_hz\": {:?}}},\n\"curve_methods\": [\n{}\n],\n\"drag_curves\": [\n{}\n],\n\"brute_force_sweeps\": {{\"seconds\": {brute_s:.3}, \"frequencies_each_way\": {n_freq}, \"points\": [{}]}},\n\"reference\": \"N={n_ref}, 12x8 quadrature, rtol 1e-10, orbit at 9.45 Hz on the upper branch\",\n\"time_vs_accuracy\": [\n{}\n]\n}}\n",
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         curves.shooting_s,
         curves.branch.points.len(),
         curves.peak,
         curves.shot_folds,
         curves.rows.join(",\n"),
+        drag_rows.join(",\n"),
         brute_json.join(","),
         rows.join(",\n")
     );
@@ -139,6 +141,35 @@ fn curve_methods(c: &Case) -> Curves {
         default_run: default_run.expect("the default harmonics are in the sweep"),
         harmonics,
     }
+}
+
+/// The same curve in air by the default harmonic balance: a drag group small enough to
+/// keep the overhang (D = 0.01, a strip about twelve times as thick as the reference, or a
+/// low C_d) and the reference strip's with C_d = 1.5 (D = 0.123, overhang gone). Target:
+/// at most 3× the drag-free curve's time, folds and stability included.
+fn drag_curves(c: &Case, vacuum_s: f64) -> Vec<String> {
+    let mut rows = Vec::new();
+    for drag in [0.01, 0.123] {
+        let mut settings = ContinuationSettings::frequency_sweep(c.w0, c.w1);
+        settings.method = OrbitMethod::harmonic_balance();
+        let exc = Excitation { drag, ..c.exc };
+        let t = Instant::now();
+        let b = continue_branch(&c.model, &exc, &settings, None, &mut Silent).unwrap();
+        let secs = t.elapsed().as_secs_f64();
+        let peak = b.points.iter().map(|p| p.peaks.w_d).fold(0.0, f64::max);
+        let folds = b
+            .bifurcations
+            .iter()
+            .filter(|x| x.kind == BifurcationKind::Fold)
+            .count();
+        let ratio = secs / vacuum_s;
+        println!(
+            "in air, D = {drag}: {secs:.2} s ({ratio:.2}x the drag-free curve; target 3x), {} points, {folds} folds, peak w_d {peak:.4}",
+            b.points.len()
+        );
+        rows.push(format!("{{\"drag_group\":{drag},\"seconds\":{secs:.3},\"ratio_to_drag_free\":{ratio:.3},\"target_ratio\":3.0,\"points\":{},\"folds\":{folds},\"peak_w_d\":{peak:.6}}}", b.points.len()));
+    }
+    rows
 }
 
 /// Up and down sweeps, each frequency integrated until the peaks settle: (seconds,

@@ -59,6 +59,18 @@ pub struct SolveArgs {
     /// Kelvin–Voigt damping η_d.
     #[arg(long, default_value_t = 0.0037)]
     pub eta_d: f64,
+    /// Air drag: the strip's drag coefficient C_d (a flat strip moving broadside, about
+    /// 1.2–2). With the beam's length, thickness and density (the reference beam's where
+    /// not given) and --air-density-kg-m3 it sets the drag group ρ_air C_d L/(2ρh).
+    /// Default: none (in vacuo).
+    #[arg(long, conflicts_with = "drag_group")]
+    pub drag_cd: Option<f64>,
+    /// Air density for --drag-cd, kg/m³ (dry air at 20 °C and 1 atm: 1.204).
+    #[arg(long, default_value_t = beamscope_model::params::AIR_DENSITY_KG_M3)]
+    pub air_density_kg_m3: f64,
+    /// Air drag as the dimensionless group D itself, for dimensionless studies.
+    #[arg(long)]
+    pub drag_group: Option<f64>,
     /// Override the beam's γ = mgL³/EI.
     #[arg(long)]
     pub gamma: Option<f64>,
@@ -137,6 +149,10 @@ struct SolveRecord<'a> {
     a_z: f64,
     base_rms_g: f64,
     eta_d: f64,
+    /// The drag group D (0 in vacuo) and, where it came from C_d, the values that set it.
+    drag_group: f64,
+    drag_cd: Option<f64>,
+    air_density_kg_m3: Option<f64>,
     omega_range: [f64; 2],
     f_range_hz: [f64; 2],
     continuation: &'a ContinuationSettings,
@@ -219,6 +235,29 @@ fn beam_groups(a: &SolveArgs) -> anyhow::Result<(BeamGroups, Option<Beam>)> {
     Ok((g, beam))
 }
 
+/// The drag group from --drag-group, or from --drag-cd with the air density and the beam
+/// (the reference beam's properties where only dimensionless groups were given).
+fn drag_group(a: &SolveArgs, beam: Option<Beam>) -> anyhow::Result<f64> {
+    let finite_non_negative = |name: &str, v: f64| {
+        if v.is_finite() && v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(anyhow::anyhow!(
+                "{name} must be a finite non-negative number, got {v}"
+            ))
+        }
+    };
+    match (a.drag_group, a.drag_cd) {
+        (Some(d), _) => finite_non_negative("--drag-group", d),
+        (None, Some(cd)) => {
+            let cd = finite_non_negative("--drag-cd", cd)?;
+            let rho = finite_non_negative("--air-density-kg-m3", a.air_density_kg_m3)?;
+            Ok(beam.unwrap_or_default().drag_group(rho, cd))
+        }
+        (None, None) => Ok(0.0),
+    }
+}
+
 fn bifurcations(b: &Branch, g: &BeamGroups) -> Vec<BifurcationRecord> {
     b.bifurcations
         .iter()
@@ -263,6 +302,7 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         (None, Some(g)) => groups.a_z_from_rms_g(g),
         (None, None) => bail!("give the excitation level with --base-rms-g or --az"),
     };
+    let drag = drag_group(&a, beam)?;
     for (name, v) in [("--az", a_z), ("--eta-d", a.eta_d)] {
         if !(v.is_finite() && v >= 0.0) {
             bail!("{name} must be a finite non-negative number, got {v}");
@@ -306,7 +346,7 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         a_z,
         eta_d: a.eta_d,
         omega: w0,
-        drag: 0.0,
+        drag,
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
 
@@ -366,6 +406,9 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         a_z,
         base_rms_g: groups.rms_g_from_a_z(a_z),
         eta_d: a.eta_d,
+        drag_group: drag,
+        drag_cd: a.drag_cd,
+        air_density_kg_m3: a.drag_cd.map(|_| a.air_density_kg_m3),
         omega_range: [w0, w1],
         f_range_hz: [groups.hz_from_omega(w0), groups.hz_from_omega(w1)],
         continuation: &settings,
@@ -452,6 +495,58 @@ mod tests {
         for (x, y) in a.iter().zip(&b) {
             assert!(((x - y) / y).abs() < 1e-5, "{x} vs {y}");
         }
+    }
+
+    #[test]
+    fn a_drag_coefficient_sets_the_drag_group_from_the_beam_and_lowers_the_peak() {
+        let dir = tempfile::tempdir().unwrap();
+        let peak = |extra: &[&str], name: &str| -> serde_json::Value {
+            let out = dir.path().join(name);
+            let mut v = vec!["--az", "0.1211", "--modes", "3"];
+            v.extend_from_slice(extra);
+            assert_eq!(run(args(&v, &out)).unwrap(), ExitCode::SUCCESS);
+            serde_json::from_str(&std::fs::read_to_string(out.join("solve.json")).unwrap()).unwrap()
+        };
+        let vacuum = peak(&["--f-min", "8.5", "--f-max", "10"], "vacuum");
+        // a 60 mm strip (resonance near 17 Hz): D = ρ_air C_d L / (2 ρ h) from its own length
+        let air = peak(
+            &[
+                "--drag-cd",
+                "1.5",
+                "--length-mm",
+                "60",
+                "--f-min",
+                "15",
+                "--f-max",
+                "19",
+            ],
+            "air",
+        );
+        let expected = 1.204 * 1.5 * 0.060 / (2.0 * 7850.0 * 0.0762e-3);
+        let d = air["drag_group"].as_f64().unwrap();
+        assert!((d - expected).abs() < 1e-12, "{d} vs {expected}");
+        assert_eq!(vacuum["drag_group"].as_f64(), Some(0.0));
+        assert_eq!(air["air_density_kg_m3"].as_f64(), Some(1.204));
+        // the same strip in vacuo, to compare like with like
+        let same_in_vacuo = peak(
+            &["--length-mm", "60", "--f-min", "15", "--f-max", "19"],
+            "vacuum60",
+        );
+        let w = |v: &serde_json::Value| v["peak"]["w_d"].as_f64().unwrap();
+        assert!(
+            w(&air) < 0.95 * w(&same_in_vacuo),
+            "{} vs {}",
+            w(&air),
+            w(&same_in_vacuo)
+        );
+        assert!(
+            w(&vacuum) > 0.5,
+            "the reference curve bends far: {}",
+            w(&vacuum)
+        );
+        let out = dir.path().join("refused");
+        let e = run(args(&["--az", "0.1", "--drag-cd=-1"], &out)).unwrap_err();
+        assert!(e.to_string().contains("--drag-cd"), "{e}");
     }
 
     #[test]
