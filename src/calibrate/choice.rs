@@ -284,6 +284,7 @@ fn damping_estimate(
                     groups,
                     a_z: at.a_z,
                     eta_d: settings_n2.eta_prior,
+                    drag: settings_n2.drag_group,
                     model: settings_n2.model,
                 };
                 estimate_from_peak(
@@ -332,6 +333,7 @@ pub fn choose_model(
                     groups,
                     a_z: lv.a_z,
                     eta_d: eta,
+                    drag: 0.0,
                     model: spec,
                 };
                 solve_response(&at, lo, hi, &mut Silent)
@@ -467,6 +469,7 @@ mod tests {
                 groups,
                 a_z,
                 eta_d: 0.0037,
+                drag: 0.0,
                 model: ModelSpec {
                     kind: ModelKind::Exact,
                     n_modes: 3,

@@ -493,6 +493,7 @@ pub fn calibrate_experiment(
             groups,
             a_z: groups.a_z_from_rms_g(lv.base_rms_g),
             eta_d,
+            drag: settings.drag_group,
             model,
         };
         if let Some((response, v)) =

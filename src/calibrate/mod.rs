@@ -17,6 +17,7 @@
 
 pub mod choice;
 pub mod document;
+pub mod drag;
 pub mod experiment;
 pub mod levels;
 pub mod objective;
@@ -93,6 +94,8 @@ pub struct LevelModel {
     pub groups: BeamGroups,
     pub a_z: f64,
     pub eta_d: f64,
+    /// The quadratic drag group D (0 in vacuo).
+    pub drag: f64,
     pub model: ModelSpec,
 }
 
@@ -110,6 +113,9 @@ pub struct CalibrationSettings {
     pub relative_floor: f64,
     /// The peak iteration stops when the model's peak is this close to the measured one.
     pub peak_tolerance: f64,
+    /// The air drag group D held fixed while η_d is fitted (0 in vacuo).
+    #[serde(default)]
+    pub drag_group: f64,
 }
 
 impl Default for CalibrationSettings {
@@ -126,6 +132,7 @@ impl Default for CalibrationSettings {
             bracket_factor: 1.15,
             relative_floor: 0.002,
             peak_tolerance: 0.002,
+            drag_group: 0.0,
         }
     }
 }
@@ -355,12 +362,17 @@ fn estimate_from_peak(
 fn eta_tables(
     model: &AnyModel,
     branch: &Branch,
-    groups: BeamGroups,
-    a_z: f64,
-    eta1: f64,
+    at: LevelModel,
     points: &[MeasuredPoint],
     bracket: (f64, f64),
 ) -> Vec<(Assignment, EtaTable)> {
+    let LevelModel {
+        groups,
+        a_z,
+        eta_d: eta1,
+        drag,
+        ..
+    } = at;
     points
         .par_iter()
         .map(|p| {
@@ -378,7 +390,7 @@ fn eta_tables(
                     a_z,
                     eta_d: eta1,
                     omega,
-                    drag: 0.0,
+                    drag,
                 };
                 with_model!(model, m => balanced_orbit_from_rest(m, &exc))
                     .filter(|o| o.stable())
@@ -474,6 +486,7 @@ pub fn calibrate(
         groups,
         a_z,
         eta_d: settings.eta_prior,
+        drag: settings.drag_group,
         model: settings.model,
     };
     let est = estimate_from_peak(
@@ -509,7 +522,16 @@ pub fn calibrate(
             bracket.0, bracket.1
         ));
         let t = std::time::Instant::now();
-        let per_run = eta_tables(&model, branch, groups, a_z, est.eta, &runs, bracket);
+        let per_run = eta_tables(
+            &model,
+            branch,
+            LevelModel {
+                eta_d: est.eta,
+                ..level
+            },
+            &runs,
+            bracket,
+        );
         stages.push((
             format!("eta continuation over [{:.5}, {:.5}]", bracket.0, bracket.1),
             t.elapsed().as_secs_f64(),

@@ -115,6 +115,7 @@ pub fn solve_response(
         groups,
         a_z,
         eta_d,
+        drag,
         ref model,
     } = *at;
     let m = model.build(groups);
@@ -123,7 +124,7 @@ pub fn solve_response(
         a_z,
         eta_d,
         omega: w0,
-        drag: 0.0,
+        drag,
     };
     let mut settings = ContinuationSettings::frequency_sweep(w0, w1);
     settings.method = OrbitMethod::harmonic_balance();
@@ -312,6 +313,10 @@ pub fn bundled_response(
 /// [`BundleTolerance`]), otherwise solved over [f_lo, f_hi].
 pub fn model_response(at: &LevelModel, f_lo: f64, f_hi: f64) -> anyhow::Result<ModelResponse> {
     let tol = BundleTolerance::default();
+    // the bundled curves are all in vacuo
+    if at.drag != 0.0 {
+        return solve_response(at, f_lo, f_hi, &mut Silent);
+    }
     if let Some(r) = bundled_response(&at.groups, at.a_z, at.eta_d, &at.model, tol) {
         return Ok(r);
     }
@@ -332,6 +337,7 @@ pub fn orbit_for_run(
         groups,
         a_z,
         eta_d,
+        drag,
         ref model,
     } = *at;
     let solved;
@@ -358,7 +364,7 @@ pub fn orbit_for_run(
             a_z,
             eta_d,
             omega,
-            drag: 0.0,
+            drag,
         };
         let zero = vec![0.0; 2 * model.n_modes];
         orbits.push(

@@ -176,6 +176,7 @@ pub fn calibrate_with_time_scale(
         groups,
         a_z: groups.a_z_from_rms_g(rms_g),
         eta_d: settings.eta_prior,
+        drag: settings.drag_group,
         model: settings.model,
     };
     let mut stages = Vec::new();

@@ -26,16 +26,17 @@ fn model_sweep_at(
     eta_d: f64,
     freqs: &[f64],
 ) -> (BeamGroups, f64, Vec<FrfRow>) {
-    model_sweep_with(name, rms_g, eta_d, freqs, 4)
+    model_sweep_with(name, rms_g, eta_d, freqs, 4, 0.0)
 }
 
-/// As [`model_sweep_at`], from the exact model with `modes` modes.
+/// As [`model_sweep_at`], from the exact model with `modes` modes and drag group `drag`.
 fn model_sweep_with(
     name: &str,
     rms_g: f64,
     eta_d: f64,
     freqs: &[f64],
     modes: usize,
+    drag: f64,
 ) -> (BeamGroups, f64, Vec<FrfRow>) {
     let g = BeamGroups::reference();
     let model = ExactModel::new(g, modes, QuadratureOrder::for_modes(modes));
@@ -46,7 +47,7 @@ fn model_sweep_with(
         a_z,
         eta_d,
         omega: w0,
-        drag: 0.0,
+        drag,
     };
     let mut s = ContinuationSettings::frequency_sweep(w0, w1);
     s.method = OrbitMethod::harmonic_balance();
@@ -288,10 +289,10 @@ fn levels_whose_damping_differs_are_told_apart() {
 fn the_model_choice_predicts_what_a_difference_does_to_the_damping() {
     use beamscope::calibrate::choice::{choose_model, ChoiceSettings, LevelRuns};
     let freqs = [8.6, 9.0, 9.2, 9.35, 9.45, 9.7, 10.0, 10.5];
-    let (g, a_z, rows) = model_sweep_with("0.5g", 0.5, TRUE_ETA, &freqs, 6);
+    let (g, a_z, rows) = model_sweep_with("0.5g", 0.5, TRUE_ETA, &freqs, 6, 0.0);
     // the damping the models are compared at comes from the least excited level
     let low = [8.6, 8.9, 9.1, 9.2, 9.26, 9.5, 9.8, 10.3];
-    let (_, a_z_low, rows_low) = model_sweep_with("0.2g", 0.2, TRUE_ETA, &low, 6);
+    let (_, a_z_low, rows_low) = model_sweep_with("0.2g", 0.2, TRUE_ETA, &low, 6, 0.0);
     let levels = [
         LevelRuns {
             name: "0.2g".into(),
@@ -344,4 +345,34 @@ fn the_model_choice_predicts_what_a_difference_does_to_the_damping() {
     assert!(!step(3).passes);
     let chosen = step(report.chosen.n_modes);
     assert!(chosen.passes && chosen.eta_d_shift <= 0.01, "{chosen:?}");
+}
+
+/// A strip shaken in air: the reference beam with C_d = 1.5 (drag group 0.123), which at
+/// 0.5 g takes most of the dissipation. Each level alone fits any drag with some η_d; the
+/// two together fix both.
+#[test]
+fn damping_and_air_drag_are_recovered_together_from_two_levels() {
+    use beamscope::calibrate::drag::fit_damping_and_drag;
+    use beamscope_model::params::{Beam, AIR_DENSITY_KG_M3};
+    let drag = Beam::default().drag_group(AIR_DENSITY_KG_M3, 1.5);
+    let low_f = [8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0];
+    let high_f = [8.6, 9.0, 9.2, 9.35, 9.6, 10.0];
+    let (g, _, low) = model_sweep_with("0.2g", 0.2, TRUE_ETA, &low_f, 4, drag);
+    let (_, _, high) = model_sweep_with("0.5g", 0.5, TRUE_ETA, &high_f, 4, drag);
+    let settings = curve_n4();
+    let levels = [level("0.2g", 0.2, low), level("0.5g", 0.5, high)];
+    let fit = fit_damping_and_drag(g, &levels, &settings, |_| {}).unwrap();
+    // measured: η_d −0.007 %, D −3e-6 (σ 2.1 % and 0.8 %, correlation −0.97), 4 trials
+    assert!((fit.eta_d / TRUE_ETA - 1.0).abs() < 0.01, "{fit:?}");
+    assert!((fit.drag_group / drag - 1.0).abs() < 0.01, "{fit:?}");
+    assert!(fit.correlation < 0.0, "{fit:?}");
+    // in vacuo each level would have called for its own, larger η_d, 0.5 g's the larger
+    let vacuum = &fit.trials[0].levels;
+    assert!(
+        vacuum[1].1 > vacuum[0].1 && vacuum[0].1 > 1.2 * TRUE_ETA,
+        "{vacuum:?}"
+    );
+    // one level cannot separate them
+    let e = fit_damping_and_drag(g, &levels[..1], &settings, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("two or more levels"), "{e}");
 }

@@ -236,6 +236,7 @@ fn the_curve_fit_recovers_eta_and_predicts_the_other_level(p: &Processed) {
         groups,
         a_z: a_z_05,
         eta_d: cal.eta_d,
+        drag: 0.0,
         model,
     };
     let resp = model_response(&at_05, 7.85, 11.15).unwrap();
