@@ -2,6 +2,7 @@
 //! report, so a field renamed on one side fails on the other instead of showing as "?".
 
 use super::choice::ModelChoiceReport;
+use super::drag::DragReport;
 use super::levels::AcrossLevels;
 use super::time_scale::TimeScaleFit;
 use super::{Calibration, CalibrationSettings, ModelSpec, Objective, Validation};
@@ -48,6 +49,9 @@ pub struct CalibrationFile {
     /// joint fit, `eta_d` is the joint one.
     #[serde(default)]
     pub across_levels: Option<AcrossLevels>,
+    /// Whether the model has air drag, and why (`--drag`).
+    #[serde(default)]
+    pub drag: Option<DragReport>,
     /// What η_d means for the first linear mode of the model used.
     pub first_mode: FirstMode,
     /// The ring-down's f₁ and damping beside the calibration's, where there is one.

@@ -249,3 +249,40 @@ pub fn fit_damping_and_drag(
         warnings,
     })
 }
+
+/// Whether the calibration's model has air drag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum DragChoice {
+    /// Kelvin–Voigt alone first; drag added only where the levels' own η_d disagree
+    /// beyond their uncertainties (never in vacuo).
+    #[default]
+    Auto,
+    /// Kelvin–Voigt damping alone.
+    None,
+    /// η_d and the drag coefficient fitted together (two or more levels).
+    Fit,
+}
+
+/// What the calibration decided about air drag, and why.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DragReport {
+    /// As asked (`--drag`).
+    pub choice: DragChoice,
+    /// Whether the model validated and reported has drag.
+    pub used: bool,
+    /// The evidence, in words.
+    pub reason: String,
+    /// None in vacuo.
+    pub air_density_kg_m3: Option<f64>,
+    pub drag_group: f64,
+    pub drag_group_sigma: Option<f64>,
+    /// The drag coefficient the group means for this beam and air.
+    pub drag_cd: Option<f64>,
+    pub drag_cd_sigma: Option<f64>,
+    /// Kelvin–Voigt alone at the calibrated level, for comparison.
+    pub eta_d_kelvin_voigt_alone: f64,
+    /// The joint fit, where drag was fitted.
+    pub fit: Option<DragFit>,
+}

@@ -4,11 +4,12 @@
 //! ([`CalibrationFile`]), `model/<level>.response.csv`, `model/<level>.peak.*.csv`, and
 //! `frf.csv` again with the model columns filled.
 
+use super::air::{across_and_drag, known_drag_group, Dissipation};
 use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
 use super::document::{
     CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry, RingDownCheck,
 };
-use super::levels::{across_levels, LevelRows};
+use super::drag::DragChoice;
 use super::time_scale::{calibrate_with_time_scale, TimeScaleFit};
 use super::{
     calibrate, model_at_runs, model_response, orbit_for_run, validate_at, Calibration,
@@ -78,6 +79,7 @@ pub struct CalibrationRequest {
     pub model_tolerance: f64,
     pub time_scale: TimeScaleChoice,
     pub across_levels: AcrossLevelsChoice,
+    pub drag: DragChoice,
 }
 
 impl Default for CalibrationRequest {
@@ -90,6 +92,7 @@ impl Default for CalibrationRequest {
             model_tolerance: ChoiceSettings::default().tolerance,
             time_scale: TimeScaleChoice::Auto,
             across_levels: AcrossLevelsChoice::Validate,
+            drag: DragChoice::Auto,
         }
     }
 }
@@ -352,6 +355,7 @@ fn fit_damping(
                 n_modes: req.modes,
             },
         },
+        drag_group: known_drag_group(manifest, req.drag).unwrap_or(0.0),
         ..Default::default()
     };
     let fitted = match time_scale_level(manifest, req, level, rows, &provisional) {
@@ -461,31 +465,28 @@ pub fn calibrate_experiment(
             None => manifest.time_scale_source(),
         },
     };
-    let across = (req.across_levels != AcrossLevelsChoice::Validate).then(|| {
-        let levels: Vec<LevelRows> = manifest
-            .levels
-            .iter()
-            .filter(|l| manifest.level_problems(l).is_empty())
-            .map(|l| LevelRows {
-                name: &l.name,
-                base_rms_g: l.base_rms_g,
-                rows: level_rows_of(&rows, &l.name),
-            })
-            .collect();
-        let joint = req.across_levels == AcrossLevelsChoice::Joint;
-        across_levels(
-            groups,
-            &levels,
-            &settings,
-            (&level.name, &cal),
-            joint,
-            |m| progress(m),
-        )
-    });
-    // the η_d the model is validated at and reported: the joint fit's where asked for
-    let (eta_d, eta_d_sigma) = match across.as_ref().and_then(|a| a.joint.as_ref()) {
-        Some(j) if j.eta_d.is_finite() => (j.eta_d, j.eta_d_sigma),
-        _ => (cal.eta_d, cal.eta_d_sigma),
+    // the η_d (and drag) the model is validated at and reported: the joint fit's where
+    // asked for, η_d with drag where the levels call for it
+    let Dissipation {
+        eta_d,
+        eta_d_sigma,
+        drag_group,
+        across,
+        drag,
+    } = across_and_drag(
+        manifest,
+        req.across_levels,
+        req.drag,
+        groups,
+        &settings,
+        level,
+        &cal,
+        &rows,
+        &mut progress,
+    )?;
+    let settings = CalibrationSettings {
+        drag_group,
+        ..settings
     };
     let (mut validation, mut model_responses) = (Vec::new(), Vec::new());
     for lv in &manifest.levels {
@@ -549,6 +550,7 @@ pub fn calibrate_experiment(
         time_scale_from,
         time_scale_fit,
         across_levels: across,
+        drag: Some(drag),
         first_mode,
         ring_down,
     };

@@ -15,6 +15,7 @@
 //! where the fit is worse than the spread says). [`model_response`] solves (or takes from
 //! the bundled output) the response at the calibrated η for comparison and validation.
 
+pub mod air;
 pub mod choice;
 pub mod document;
 pub mod drag;

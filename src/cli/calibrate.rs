@@ -4,6 +4,7 @@
 //! `beamscope frf`), otherwise runs the frequency-response batch first.
 
 use crate::calibrate::document::CalibrationFile;
+pub use crate::calibrate::drag::DragChoice;
 use crate::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
 pub use crate::calibrate::experiment::{AcrossLevelsChoice, ModelChoice, TimeScaleChoice};
 use crate::calibrate::Objective;
@@ -51,6 +52,11 @@ pub struct CalibrateArgs {
     /// once and validate at that eta_d (`joint`).
     #[arg(long, value_enum, default_value_t = AcrossLevelsChoice::Validate)]
     pub across_levels: AcrossLevelsChoice,
+    /// Air drag: Kelvin–Voigt alone first, and drag fitted with eta_d only where the
+    /// levels' own eta_d disagree (`auto`; never where `[environment]` says vacuum), always
+    /// (`fit`, two or more levels), or never (`none`). A manifest's `drag_cd` is held fixed.
+    #[arg(long, value_enum, default_value_t = DragChoice::Auto)]
+    pub drag: DragChoice,
 }
 
 impl CalibrateArgs {
@@ -63,6 +69,7 @@ impl CalibrateArgs {
             model_tolerance: self.model_tolerance,
             time_scale: self.time_scale,
             across_levels: self.across_levels,
+            drag: self.drag,
         }
     }
 }
@@ -108,13 +115,16 @@ pub fn calibrate_manifest(
             c.reason
         );
     }
+    let drag_fitted = file.drag.as_ref().is_some_and(|d| d.fit.is_some());
     let joint = file
         .across_levels
         .as_ref()
         .is_some_and(|a| a.joint.as_ref().is_some_and(|j| j.eta_d.is_finite()));
     eprintln!(
         "beamscope calibrate: {}: eta_d = {:.5} ± {} ({:?} objective, {}, {:.1} s) -> {}",
-        if joint {
+        if drag_fitted {
+            "every level, with air drag".to_string()
+        } else if joint {
             "every level at once".to_string()
         } else {
             format!("level {}", file.level)
@@ -188,6 +198,25 @@ pub fn calibrate_manifest(
                     .map(|w| format!("; {w}"))
                     .collect::<String>()
             );
+        }
+    }
+    if let Some(d) = &file.drag {
+        match (&d.fit, d.drag_cd, d.drag_cd_sigma) {
+            (Some(f), Some(cd), Some(cd_sigma)) => eprintln!(
+                "beamscope calibrate: air drag: C_d = {cd:.3} ± {} (drag group {:.4}), eta_d = {:.5} ± {} (Kelvin–Voigt alone at level {}: {:.5}), correlation {:.2}: {}",
+                Sig2(cd_sigma),
+                f.drag_group,
+                f.eta_d,
+                Sig2(f.eta_d_sigma),
+                file.level,
+                d.eta_d_kelvin_voigt_alone,
+                f.correlation,
+                d.reason
+            ),
+            _ => eprintln!("beamscope calibrate: air drag: {}", d.reason),
+        }
+        for w in d.fit.iter().flat_map(|f| &f.warnings) {
+            eprintln!("beamscope calibrate: warning: air drag: {w}");
         }
     }
     for w in &file.calibration.warnings {

@@ -80,6 +80,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         modes: 6,
         time_scale: TimeScaleChoice::Auto,
         across_levels: AcrossLevelsChoice::Each,
+        drag: crate::cli::calibrate::DragChoice::Auto,
     })?;
     eprintln!(
         "beamscope demo: {:.0} s (footage ready after {rendered_s:.0} s)",

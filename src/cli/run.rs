@@ -5,7 +5,7 @@
 
 use crate::calibrate::Objective;
 use crate::cli::calibrate::{
-    calibrate_manifest, AcrossLevelsChoice, CalibrateArgs, ModelChoice, TimeScaleChoice,
+    calibrate_manifest, AcrossLevelsChoice, CalibrateArgs, DragChoice, ModelChoice, TimeScaleChoice,
 };
 use crate::cli::frf::{load_manifest, run_batch, FrfArgs};
 use crate::cli::report::report_manifest;
@@ -47,6 +47,9 @@ pub struct RunArgs {
     /// Across the levels: validate, each, or joint (see `beamscope calibrate --help`).
     #[arg(long, value_enum, default_value_t = AcrossLevelsChoice::Validate)]
     pub across_levels: AcrossLevelsChoice,
+    /// Air drag: auto, fit or none (see `beamscope calibrate --help`).
+    #[arg(long, value_enum, default_value_t = DragChoice::Auto)]
+    pub drag: DragChoice,
 }
 
 /// How a whole run went; the report (when it was written) lists the details.
@@ -86,6 +89,7 @@ pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
         model_tolerance: 0.005,
         time_scale: a.time_scale,
         across_levels: a.across_levels,
+        drag: a.drag,
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
     let mut notes = Vec::new();

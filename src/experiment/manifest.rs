@@ -25,6 +25,10 @@
 //! [ring_down]            # optional: the beam left to vibrate freely, for f₁ and ζ₁
 //! footage = "runs/ring_down.mraw"
 //!
+//! [environment]          # optional: where the beam was shaken
+//! air_density_kg_m3 = 1.204  # in air (or `vacuum = true`); unstated: air at 1.204 may be
+//! drag_cd = 1.5          # assumed where the levels call for drag; optional: a known C_d
+//!
 //! [camera.hints]         # optional, for where detection is unsure (also per level, and
 //! root_px = [512, 940]   # per run as `hints = { ... }`); see `beamscope extract --help`
 //! axis = "up"
@@ -36,6 +40,7 @@
 //! [`RunProblem`]s, so the other runs can still be processed.
 
 use crate::extract::hints::Hints;
+use beamscope_model::params::AIR_DENSITY_KG_M3;
 use beamscope_model::{Beam, BeamGroups, Orientation};
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -53,6 +58,19 @@ struct RawManifest {
     levels: Vec<Spanned<RawLevel>>,
     #[serde(default)]
     ring_down: Option<Spanned<RawRingDown>>,
+    #[serde(default)]
+    environment: Option<Spanned<RawEnvironment>>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEnvironment {
+    #[serde(default)]
+    vacuum: Option<Spanned<bool>>,
+    #[serde(default)]
+    air_density_kg_m3: Option<Spanned<f64>>,
+    #[serde(default)]
+    drag_cd: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -202,8 +220,45 @@ pub struct Manifest {
     pub levels: Vec<Level>,
     /// The ring-down recording, where there is one.
     pub ring_down: Option<RingDownRun>,
+    /// Where the beam was shaken (`[environment]`).
+    pub environment: Environment,
     /// Runs and levels that cannot be processed, with why.
     pub problems: Vec<RunProblem>,
+}
+
+/// The medium around the beam, which decides whether air drag may be fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "medium")]
+pub enum Environment {
+    /// Not stated: air at [`AIR_DENSITY_KG_M3`] may be assumed where the levels call for
+    /// drag.
+    Unstated,
+    /// In a vacuum chamber: no drag, ever.
+    Vacuum,
+    /// In air of this density, with a known drag coefficient where the lab has one.
+    Air {
+        density_kg_m3: f64,
+        drag_cd: Option<f64>,
+    },
+}
+
+impl Environment {
+    /// The air density drag is computed with, None in vacuo.
+    pub fn air_density_kg_m3(&self) -> Option<f64> {
+        match *self {
+            Environment::Unstated => Some(AIR_DENSITY_KG_M3),
+            Environment::Vacuum => None,
+            Environment::Air { density_kg_m3, .. } => Some(density_kg_m3),
+        }
+    }
+
+    /// The known drag coefficient, where the manifest gives one.
+    pub fn drag_cd(&self) -> Option<f64> {
+        match *self {
+            Environment::Air { drag_cd, .. } => drag_cd,
+            _ => None,
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -323,6 +378,38 @@ impl Checker<'_> {
             }
         }
         (beam, false, f1)
+    }
+
+    /// The `[environment]` section: vacuum, or air of a plausible density (0.5–1.5 kg/m³
+    /// spans the labs from 3000 m up to cold air at sea level), with an optional C_d.
+    fn environment(&mut self, raw: Option<&Spanned<RawEnvironment>>) -> Environment {
+        let Some(e) = raw else {
+            return Environment::Unstated;
+        };
+        let line = self.at(&e.span());
+        let e = e.get_ref();
+        let vacuum = e.vacuum.as_ref().is_some_and(|v| *v.get_ref());
+        let density = e
+            .air_density_kg_m3
+            .as_ref()
+            .map(|v| self.within("environment.air_density_kg_m3", "kg/m³", v, (0.5, 1.5)));
+        let drag_cd = e
+            .drag_cd
+            .as_ref()
+            .map(|v| self.within("environment.drag_cd", "", v, (0.05, 10.0)));
+        if vacuum && (density.is_some() || drag_cd.is_some()) {
+            self.fatal.push(format!(
+                "line {line}: [environment]: vacuum = true contradicts an air density or drag_cd"
+            ));
+        }
+        if vacuum {
+            Environment::Vacuum
+        } else {
+            Environment::Air {
+                density_kg_m3: density.unwrap_or(AIR_DENSITY_KG_M3),
+                drag_cd,
+            }
+        }
     }
 
     /// One `[[levels]]` entry and its runs; `names` holds the levels seen so far.
@@ -549,6 +636,7 @@ impl Manifest {
         };
         use crate::footage::plausible;
         let (beam, beam_is_default, natural_frequency_hz) = check.beam(raw.beam.as_ref());
+        let environment = check.environment(raw.environment.as_ref());
         let camera = Camera {
             fps: raw
                 .camera
@@ -588,6 +676,7 @@ impl Manifest {
             camera,
             levels,
             ring_down,
+            environment,
             problems: check.problems,
         })
     }
@@ -724,6 +813,21 @@ impl Manifest {
                 toml_string(&p.to_string_lossy())
             ));
         }
+        match self.environment {
+            Environment::Unstated => {}
+            Environment::Vacuum => s.push_str("\n[environment]\nvacuum = true\n"),
+            Environment::Air {
+                density_kg_m3,
+                drag_cd,
+            } => {
+                s.push_str(&format!(
+                    "\n[environment]\nair_density_kg_m3 = {density_kg_m3}\n"
+                ));
+                if let Some(c) = drag_cd {
+                    s.push_str(&format!("drag_cd = {c}\n"));
+                }
+            }
+        }
         s
     }
 }
@@ -796,117 +900,5 @@ fn toml_string(s: &str) -> String {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    const RUNS: &str = r#"
-runs = [
-  { footage = "a.mraw", f_hz = 9.0, hints = { roi_px = [0, 0, 400, 300] } },
-  { footage = "b.mraw", f_hz = 9.5 },
-  { footage = "c.mraw", f_hz = 10.0, hints = { root_px = [7, 8] } },
-]"#;
-
-    #[test]
-    fn hints_given_for_the_camera_a_level_or_a_run_reach_each_run_field_by_field() {
-        let text = format!(
-            "[camera.hints]\nroot_px = [100, 200]\naxis = \"up\"\n\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\nhints = {{ polarity = \"bright\" }}\n{RUNS}\n"
-        );
-        let m = Manifest::parse(&text, Path::new("/tmp/m.toml")).unwrap();
-        let runs = &m.levels[0].runs;
-        let a = &runs[0].hints;
-        assert_eq!(a.roi_px, Some([0.0, 0.0, 400.0, 300.0]));
-        assert_eq!(a.root_px, Some([100.0, 200.0]), "the camera's root");
-        assert_eq!(a.polarity, Some(crate::extract::ridge::Polarity::Bright));
-        assert_eq!(runs[1].hints.roi_px, None);
-        assert_eq!(
-            runs[2].hints.root_px,
-            Some([7.0, 8.0]),
-            "the run's own wins"
-        );
-        assert!(runs[2].hints.axis_unit().is_some());
-    }
-
-    #[test]
-    fn a_ring_down_is_read_its_missing_file_stops_it_alone_and_it_is_written_back() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("m.toml");
-        let text = format!(
-            "[camera.hints]\naxis = \"up\"\n\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\n{RUNS}\n\n[ring_down]\nfootage = \"free/decay.mraw\"\nhints = {{ polarity = \"bright\" }}\n"
-        );
-        let m = Manifest::parse(&text, &path).unwrap();
-        let r = m.ring_down.as_ref().unwrap();
-        assert_eq!(r.name, "decay");
-        assert_eq!(r.footage, dir.path().join("free/decay.mraw"));
-        assert!(r.hints.axis_unit().is_some(), "the camera's hints reach it");
-        assert_eq!(
-            r.hints.polarity,
-            Some(crate::extract::ridge::Polarity::Bright)
-        );
-        let stops = m.ring_down_problems();
-        assert_eq!(stops.len(), 1, "{stops:?}");
-        assert!(
-            stops[0].to_string().contains("decay.mraw does not exist"),
-            "{}",
-            stops[0]
-        );
-        assert_eq!(stops[0].line, 15, "{}", stops[0]);
-        let again = Manifest::parse(&m.to_toml(), &path).unwrap();
-        assert_eq!(again.ring_down.unwrap().footage, r.footage);
-        let bad = text.replace("footage = \"free", "file = \"free");
-        let e = Manifest::parse(&bad, &path).unwrap_err().to_string();
-        assert!(
-            e.contains("line 15: [ring_down]: unknown key `file`") && e.contains("lacks footage"),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn a_misspelt_hint_is_refused_with_its_line() {
-        let text = "[camera.hints]\nroot = [1, 2]\n\n[[levels]]\nname = \"x\"\nbase_rms_g = 0.2\n";
-        let e = Manifest::parse(text, Path::new("/tmp/m.toml"))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("line 2") && e.contains("root"), "{e}");
-    }
-
-    /// A beam 3 % stiffer in the manifest than the one filmed, with the filmed beam's
-    /// measured f₁: the model's γ and T are the filmed beam's, the manifest's E is kept as
-    /// written (and rewritten), and where the f₁ came from is said.
-    #[test]
-    fn a_measured_natural_frequency_sets_the_models_time_scale() {
-        let truth = Beam::default();
-        let f1 = beamscope_model::linear::first_frequency_hz(&truth, F1_MODES).unwrap();
-        let beam = |extra: &str| {
-            format!(
-                "[beam]\nlength_mm = 81.5\nthickness_mm = 0.0762\nwidth_mm = 10\nyoungs_modulus_gpa = {}\ndensity_kg_m3 = 7850\n{extra}\n[[levels]]\nname = \"0.2g\"\nbase_rms_g = 0.2\n{RUNS}\n",
-                truth.youngs_modulus_pa * 1.03e-9
-            )
-        };
-        let off = Manifest::parse(&beam(""), Path::new("/tmp/m.toml")).unwrap();
-        let given = Manifest::parse(
-            &beam(&format!("natural_frequency_hz = {f1}")),
-            Path::new("/tmp/m.toml"),
-        )
-        .unwrap();
-        let want = truth.dimensionless().unwrap();
-        let gap = |g: BeamGroups| (g.time_scale_s / want.time_scale_s - 1.0).abs();
-        assert!(gap(off.groups()) > 0.01);
-        assert!(gap(given.groups()) < 1e-9);
-        assert!((given.groups().gamma / want.gamma - 1.0).abs() < 1e-9);
-        assert_eq!(given.beam.youngs_modulus_pa, off.beam.youngs_modulus_pa);
-        assert!(given.time_scale_source().contains("natural frequency"));
-        let again = Manifest::parse(&given.to_toml(), Path::new("/tmp/m.toml")).unwrap();
-        assert_eq!(again.natural_frequency_hz, Some(f1));
-        // an f₁ no upright beam of these dimensions can have, refused with its line
-        let e = Manifest::parse(
-            &beam("natural_frequency_hz = 0.05"),
-            Path::new("/tmp/m.toml"),
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(
-            e.contains("line 7") && e.contains("natural_frequency_hz"),
-            "{e}"
-        );
-    }
-}
+#[path = "manifest_tests.rs"]
+mod tests;

@@ -186,6 +186,15 @@ const RING_DOWN: Schema = Schema {
     ],
 };
 
+const ENVIRONMENT: Schema = Schema {
+    name: "[environment]",
+    keys: &[
+        ("vacuum", Kind::Any, false),
+        ("air_density_kg_m3", Kind::Number, false),
+        ("drag_cd", Kind::Number, false),
+    ],
+};
+
 const TABLES: Schema = Schema {
     name: "the manifest",
     keys: &[
@@ -193,6 +202,7 @@ const TABLES: Schema = Schema {
         ("camera", Kind::Table(&CAMERA), false),
         ("levels", Kind::Tables(&LEVEL), false),
         ("ring_down", Kind::Table(&RING_DOWN), false),
+        ("environment", Kind::Table(&ENVIRONMENT), false),
     ],
 };
 

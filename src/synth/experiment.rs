@@ -11,7 +11,7 @@
 use super::motion::{ModelMotion, Motion, Sweep};
 use super::{render_motion, MotionSpec, Scene};
 use crate::experiment::manifest::{
-    Camera, Level, Manifest, RingDownRun, Run, SweepDirection, RING_DOWN,
+    Camera, Environment, Level, Manifest, RingDownRun, Run, SweepDirection, RING_DOWN,
 };
 use crate::io::write_atomic;
 use anyhow::{bail, Context};
@@ -60,6 +60,11 @@ pub struct SpecLevel {
 #[serde(deny_unknown_fields)]
 pub struct ExperimentSpec {
     pub eta_d: f64,
+    /// The strip's drag coefficient in air at 1.204 kg/m³; 0 (the default) renders the
+    /// experiment in vacuo. The manifest says "in air" where it is above 0, and nothing
+    /// about the environment otherwise.
+    #[serde(default)]
+    pub drag_cd: f64,
     #[serde(default = "six")]
     pub modes: usize,
     /// Base cycles recorded per run.
@@ -115,7 +120,36 @@ impl ExperimentSpec {
         if spec.levels.is_empty() || spec.cycles <= 0.0 || spec.eta_d <= 0.0 {
             bail!("{origin}: needs levels, cycles > 0 and eta_d > 0");
         }
+        if !(spec.drag_cd.is_finite() && spec.drag_cd >= 0.0) {
+            bail!("{origin}: drag_cd must be 0 or more, got {}", spec.drag_cd);
+        }
         Ok(spec)
+    }
+
+    /// The rendered strip's drag group.
+    pub fn drag_group(&self) -> f64 {
+        self.beam()
+            .drag_group(beamscope_model::params::AIR_DENSITY_KG_M3, self.drag_cd)
+    }
+
+    /// What the manifest states about the environment: air where drag was rendered.
+    pub fn environment(&self) -> Environment {
+        if self.drag_cd > 0.0 {
+            Environment::Air {
+                density_kg_m3: beamscope_model::params::AIR_DENSITY_KG_M3,
+                drag_cd: None,
+            }
+        } else {
+            Environment::Unstated
+        }
+    }
+
+    /// The damping the model renders with.
+    fn damping(&self) -> super::motion::Damping {
+        super::motion::Damping {
+            eta_d: self.eta_d,
+            drag: self.drag_group(),
+        }
     }
 
     /// The manifest's beam: the reference beam with the scene's length and thickness.
@@ -177,11 +211,12 @@ pub fn render_experiment(
         },
         levels,
         ring_down,
+        environment: spec.environment(),
         problems: Vec::new(),
     };
     let header = format!(
-        "# Rendered by `beamscope synth-experiment` from the exact model (N = {}, eta_d = {}).\n",
-        spec.modes, spec.eta_d
+        "# Rendered by `beamscope synth-experiment` from the exact model (N = {}, eta_d = {}, drag_cd = {}).\n",
+        spec.modes, spec.eta_d, spec.drag_cd
     );
     write_atomic(
         &manifest_path,
@@ -224,9 +259,11 @@ fn render_ring_down(
             tip_w_d: r.tip_w_d,
             eta_d: spec.eta_d,
             modes: spec.modes,
+            drag_cd: spec.drag_cd,
         };
         scene.optics.seed = spec.scene.optics.seed.wrapping_mul(7_919).wrapping_add(17);
-        let motion = super::ring_down_motion(groups, &scene, r.tip_w_d, spec.eta_d, spec.modes)?;
+        let motion =
+            super::ring_down_motion(groups, &scene, r.tip_w_d, spec.damping(), spec.modes)?;
         render_motion(&scene, &Motion::Model(Box::new(motion)), &dir, |_, _| {})
             .context("rendering the ring-down")?;
     }
@@ -265,7 +302,7 @@ fn render_level(
             a_z,
             eta_d: spec.eta_d,
             omega: start,
-            drag: 0.0,
+            drag: spec.drag_group(),
         };
         let mut settings =
             ContinuationSettings::frequency_sweep(start, groups.omega_from_hz(fmax + 0.3));
@@ -300,7 +337,7 @@ fn render_level(
                             a_z,
                             eta_d: spec.eta_d,
                             omega,
-                            drag: 0.0,
+                            drag: spec.drag_group(),
                         },
                         spec.modes,
                         periods,
@@ -317,6 +354,7 @@ fn render_level(
                 eta_d: spec.eta_d,
                 sweep: r.sweep,
                 modes: spec.modes,
+                drag_cd: spec.drag_cd,
             };
             // Different noise per run, deterministic per spec.
             scene.optics.seed = spec

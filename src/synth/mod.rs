@@ -29,7 +29,7 @@ use crate::records::{
 };
 use anyhow::Context;
 use beamscope_model::BeamGroups;
-use motion::{ModelMotion, Motion, Prescribed};
+use motion::{Damping, ModelMotion, Motion, Prescribed};
 use raster::{rectangle_cover, CoverageCanvas, NormalTable, Profile, Rng};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -60,7 +60,7 @@ pub struct RenderSummary {
 }
 
 /// The beam a single scene renders: the reference beam's groups at the scene's length.
-fn scene_groups(scene: &Scene) -> BeamGroups {
+pub(crate) fn scene_groups(scene: &Scene) -> BeamGroups {
     let g = BeamGroups::reference();
     BeamGroups {
         length_m: scene.beam.length_mm * 1e-3,
@@ -69,6 +69,17 @@ fn scene_groups(scene: &Scene) -> BeamGroups {
             .sqrt(),
         ..g
     }
+}
+
+/// The drag group of the scene's strip in air at 1.204 kg/m³ with drag coefficient
+/// `drag_cd` (the reference beam's density).
+pub fn scene_drag_group(scene: &Scene, drag_cd: f64) -> f64 {
+    beamscope_model::Beam {
+        length_m: scene.beam.length_mm * 1e-3,
+        thickness_m: scene.beam.thickness_mm * 1e-3,
+        ..Default::default()
+    }
+    .drag_group(beamscope_model::params::AIR_DENSITY_KG_M3, drag_cd)
 }
 
 /// The scene's motion, solved (for a model scene) as the renderer uses it.
@@ -80,22 +91,31 @@ pub fn build_motion(scene: &Scene) -> anyhow::Result<Motion> {
             eta_d,
             sweep,
             modes,
+            drag_cd,
         } => {
             let groups = scene_groups(scene);
             let a_z = groups.a_z_from_rms_g(*base_rms_g);
+            let damping = Damping {
+                eta_d: *eta_d,
+                drag: scene_drag_group(scene, *drag_cd),
+            };
             Motion::Model(Box::new(ModelMotion::solve(
-                groups, a_z, *eta_d, *f_hz, *sweep, *modes,
+                groups, a_z, damping, *f_hz, *sweep, *modes,
             )?))
         }
         MotionSpec::RingDown {
             tip_w_d,
             eta_d,
             modes,
+            drag_cd,
         } => Motion::Model(Box::new(ring_down_motion(
             scene_groups(scene),
             scene,
             *tip_w_d,
-            *eta_d,
+            Damping {
+                eta_d: *eta_d,
+                drag: scene_drag_group(scene, *drag_cd),
+            },
             *modes,
         )?)),
         MotionSpec::Prescribed {
@@ -115,11 +135,11 @@ pub fn ring_down_motion(
     groups: BeamGroups,
     scene: &Scene,
     tip_w_d: f64,
-    eta_d: f64,
+    damping: Damping,
     modes: usize,
 ) -> anyhow::Result<ModelMotion> {
     let seconds = scene.start_time_s + scene.frames as f64 / scene.camera.fps;
-    ModelMotion::ring_down(groups, eta_d, modes, seconds, tip_w_d)
+    ModelMotion::ring_down(groups, damping, modes, seconds, tip_w_d)
 }
 
 /// Points of the beam in pixel coordinates at time t (clamp → tip), extended into the

@@ -94,6 +94,14 @@ impl Prescribed {
     }
 }
 
+/// What takes energy out of the rendered beam: Kelvin–Voigt damping and the air's drag
+/// group (0 in vacuo).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Damping {
+    pub eta_d: f64,
+    pub drag: f64,
+}
+
 /// The model's motion at one level and frequency: its periodic orbit, or the transient
 /// from rest when the base starts moving at t = 0.
 pub struct ModelMotion {
@@ -120,7 +128,7 @@ impl ModelMotion {
     pub fn solve(
         groups: BeamGroups,
         a_z: f64,
-        eta_d: f64,
+        damping: Damping,
         f_hz: f64,
         sweep: Sweep,
         n_modes: usize,
@@ -133,9 +141,9 @@ impl ModelMotion {
         };
         let exc = Excitation {
             a_z,
-            eta_d,
+            eta_d: damping.eta_d,
             omega: start,
-            drag: 0.0,
+            drag: damping.drag,
         };
         let mut settings = ContinuationSettings::frequency_sweep(start, target);
         // the branch only guides the shooting Newton at the target frequency
@@ -192,7 +200,7 @@ impl ModelMotion {
     /// periods of the linear first mode (the clock the samples follow).
     pub fn ring_down(
         groups: BeamGroups,
-        eta_d: f64,
+        damping: Damping,
         n_modes: usize,
         seconds: f64,
         tip_w_d: f64,
@@ -227,9 +235,9 @@ impl ModelMotion {
         }
         let exc = Excitation {
             a_z: 0.0,
-            eta_d,
+            eta_d: damping.eta_d,
             omega: linear.omega[0],
-            drag: 0.0,
+            drag: damping.drag,
         };
         Self::from_state(groups, exc, n_modes, periods, &x0)
     }
@@ -423,5 +431,49 @@ mod tests {
             assert!((c.w_d[k] - w).abs() < 1e-13);
             assert!((c.u_d[k] - (x - s)).abs() < 1e-13);
         }
+    }
+
+    /// The rendered motion in air is the model's orbit with drag: its tip reaches the
+    /// peak harmonic balance gives with the same drag group, not the vacuum one.
+    #[test]
+    fn a_scene_in_air_moves_as_the_model_with_drag() {
+        use beamscope_model::harmonic::{harmonic_orbit, HarmonicBalance, HarmonicSettings};
+        let scene = crate::synth::Scene {
+            motion: crate::synth::MotionSpec::Model {
+                base_rms_g: 0.5,
+                f_hz: 9.0,
+                eta_d: 0.0037,
+                sweep: Sweep::Up,
+                modes: 3,
+                drag_cd: 1.5,
+            },
+            ..Default::default()
+        };
+        let drag = crate::synth::scene_drag_group(&scene, 1.5);
+        let Motion::Model(m) = crate::synth::build_motion(&scene).unwrap() else {
+            panic!("a model scene")
+        };
+        let period = 1.0 / 9.0;
+        let rendered = (0..400)
+            .map(|i| m.centreline(i as f64 * period / 400.0, 51).w_d[50].abs())
+            .fold(0.0, f64::max);
+        let groups = crate::synth::scene_groups(&scene);
+        let model = ExactModel::new(groups, 3, QuadratureOrder::for_modes(3));
+        let mut hb = HarmonicBalance::new(&model, HarmonicSettings::default()).unwrap();
+        let mut peak = |drag: f64| {
+            let exc = Excitation {
+                a_z: groups.a_z_from_rms_g(0.5),
+                eta_d: 0.0037,
+                omega: groups.omega_from_hz(9.0),
+                drag,
+            };
+            harmonic_orbit(&mut hb, &exc, None).unwrap().peaks.w_d
+        };
+        let (in_air, in_vacuo) = (peak(drag), peak(0.0));
+        assert!(
+            (rendered / in_air - 1.0).abs() < 1e-3,
+            "{rendered} vs {in_air}"
+        );
+        assert!(in_vacuo > 1.05 * in_air, "{in_vacuo} vs {in_air}");
     }
 }

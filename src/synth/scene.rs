@@ -176,6 +176,9 @@ pub enum MotionSpec {
         sweep: Sweep,
         #[serde(default = "default_modes")]
         modes: usize,
+        /// The strip's drag coefficient in air at 1.204 kg/m³ (0: in vacuo).
+        #[serde(default)]
+        drag_cd: f64,
     },
     /// A free decay of the exact model: the base still, the beam released at rest from its
     /// first linear mode with the tip at `tip_w_d` (÷ L); what a ring-down test records.
@@ -186,6 +189,9 @@ pub enum MotionSpec {
         eta_d: f64,
         #[serde(default = "default_modes")]
         modes: usize,
+        /// As for `model`.
+        #[serde(default)]
+        drag_cd: f64,
     },
     /// Prescribed shapes.
     Prescribed {
@@ -219,6 +225,7 @@ impl Default for MotionSpec {
             eta_d: 0.0037,
             sweep: Sweep::Up,
             modes: 6,
+            drag_cd: 0.0,
         }
     }
 }

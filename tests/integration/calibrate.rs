@@ -347,32 +347,96 @@ fn the_model_choice_predicts_what_a_difference_does_to_the_damping() {
     assert!(chosen.passes && chosen.eta_d_shift <= 0.01, "{chosen:?}");
 }
 
+/// A manifest (in a temporary folder, with empty footage files) for rows made by
+/// [`model_sweep_with`], its environment section `environment`.
+fn manifest_for(
+    dir: &std::path::Path,
+    levels: &[(&str, f64, &[FrfRow])],
+    environment: &str,
+) -> beamscope::experiment::manifest::Manifest {
+    let mut text = String::new();
+    for (name, g, rows) in levels {
+        text.push_str(&format!(
+            "[[levels]]\nname = \"{name}\"\nbase_rms_g = {g}\nruns = [\n"
+        ));
+        for r in rows.iter() {
+            let file = format!("{}.mraw", r.run);
+            std::fs::create_dir_all(dir.join(name)).unwrap();
+            std::fs::write(dir.join(&file), b"").unwrap();
+            text.push_str(&format!(
+                "  {{ footage = \"{file}\", f_hz = {}, sweep = \"up\" }},\n",
+                r.f_hz
+            ));
+        }
+        text.push_str("]\n");
+    }
+    // the reference beam with E set to give the paper's γ = 0.4280 exactly, the groups
+    // the rows were computed with
+    let b = beamscope_model::Beam::default();
+    let e_gpa = b.youngs_modulus_pa * b.gamma() / BeamGroups::reference().gamma * 1e-9;
+    text.push_str(&format!(
+        "[beam]\nlength_mm = 81.5\nthickness_mm = 0.0762\nwidth_mm = 10\nyoungs_modulus_gpa = {e_gpa}\ndensity_kg_m3 = 7850\n"
+    ));
+    text.push_str(environment);
+    let path = dir.join("manifest.toml");
+    std::fs::write(&path, &text).unwrap();
+    beamscope::experiment::manifest::Manifest::load(&path).unwrap()
+}
+
 /// A strip shaken in air: the reference beam with C_d = 1.5 (drag group 0.123), which at
-/// 0.5 g takes most of the dissipation. Each level alone fits any drag with some η_d; the
-/// two together fix both.
+/// 0.5 g takes most of the dissipation. Each level alone fits any drag with some η_d, and
+/// fitted in vacuo the two levels disagree; `--drag auto` sees that and fits both, from a
+/// manifest that says nothing of the air.
 #[test]
-fn damping_and_air_drag_are_recovered_together_from_two_levels() {
-    use beamscope::calibrate::drag::fit_damping_and_drag;
+fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
+    use beamscope::calibrate::drag::{fit_damping_and_drag, DragChoice};
+    use beamscope::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
+    use beamscope::calibrate::experiment::{ModelChoice, TimeScaleChoice};
     use beamscope_model::params::{Beam, AIR_DENSITY_KG_M3};
-    let drag = Beam::default().drag_group(AIR_DENSITY_KG_M3, 1.5);
+    let cd = 1.5;
+    let drag = Beam::default().drag_group(AIR_DENSITY_KG_M3, cd);
     let low_f = [8.6, 8.9, 9.05, 9.15, 9.24, 9.6, 10.0];
     let high_f = [8.6, 9.0, 9.2, 9.35, 9.6, 10.0];
     let (g, _, low) = model_sweep_with("0.2g", 0.2, TRUE_ETA, &low_f, 4, drag);
     let (_, _, high) = model_sweep_with("0.5g", 0.5, TRUE_ETA, &high_f, 4, drag);
-    let settings = curve_n4();
-    let levels = [level("0.2g", 0.2, low), level("0.5g", 0.5, high)];
-    let fit = fit_damping_and_drag(g, &levels, &settings, |_| {}).unwrap();
-    // measured: η_d −0.007 %, D −3e-6 (σ 2.1 % and 0.8 %, correlation −0.97), 4 trials
-    assert!((fit.eta_d / TRUE_ETA - 1.0).abs() < 0.01, "{fit:?}");
-    assert!((fit.drag_group / drag - 1.0).abs() < 0.01, "{fit:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = manifest_for(dir.path(), &[("0.2g", 0.2, &low), ("0.5g", 0.5, &high)], "");
+    let results = beamscope::results::ResultsDir::new(dir.path().join("out"));
+    let req = CalibrationRequest {
+        objective: Objective::Curve,
+        model: ModelChoice::Exact,
+        modes: 4,
+        time_scale: TimeScaleChoice::Given,
+        drag: DragChoice::Auto,
+        ..Default::default()
+    };
+    let rows: Vec<FrfRow> = low.iter().chain(&high).cloned().collect();
+    let file = calibrate_experiment(&manifest, &results, &req, rows, |_| {}).unwrap();
+    let d = file.drag.as_ref().unwrap();
+    let fit = d.fit.as_ref().expect("drag fitted");
+    // measured: η_d −0.007 %, C_d −3e-6 (σ 2.1 % and 0.8 %, correlation −0.97), 4 trials
+    assert!(d.used && d.reason.contains("disagree"), "{d:?}");
+    assert!((file.eta_d / TRUE_ETA - 1.0).abs() < 0.01, "{d:?}");
+    assert!((d.drag_cd.unwrap() / cd - 1.0).abs() < 0.01, "{d:?}");
     assert!(fit.correlation < 0.0, "{fit:?}");
-    // in vacuo each level would have called for its own, larger η_d, 0.5 g's the larger
+    // the evidence: in vacuo each level calls for its own, larger η_d, 0.5 g's the larger
+    let across = file.across_levels.as_ref().unwrap();
+    assert!(!across.agree, "{}", across.verdict);
     let vacuum = &fit.trials[0].levels;
     assert!(
         vacuum[1].1 > vacuum[0].1 && vacuum[0].1 > 1.2 * TRUE_ETA,
         "{vacuum:?}"
     );
+    // Kelvin–Voigt with drag predicts both levels
+    for v in &file.validation {
+        assert!(v.peak_amplitude_error.abs() < 0.005, "{v:?}");
+    }
+    // what the file says reads back
+    let again =
+        beamscope::calibrate::document::CalibrationFile::read(&results.calibration_json()).unwrap();
+    assert_eq!(again.drag.unwrap().drag_cd, d.drag_cd);
     // one level cannot separate them
-    let e = fit_damping_and_drag(g, &levels[..1], &settings, |_| {}).unwrap_err();
+    let one = [level("0.2g", 0.2, low)];
+    let e = fit_damping_and_drag(g, &one, &curve_n4(), |_| {}).unwrap_err();
     assert!(e.to_string().contains("two or more levels"), "{e}");
 }

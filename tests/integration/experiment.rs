@@ -403,11 +403,18 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         // `each`, not `joint`: the orbit drawn at the 0.2 g peak run, next to the fold, is
         // checked against the measured one and moves with η_d
         across_levels: beamscope::cli::calibrate::AcrossLevelsChoice::Each,
+        drag: beamscope::cli::calibrate::DragChoice::Auto,
     };
     calibrate_manifest(manifest, out, &ca, batch.rows.clone()).unwrap();
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap())
             .unwrap();
+    // rendered in vacuo, its manifest silent about the air: `--drag auto` finds the levels
+    // agree and keeps Kelvin–Voigt alone
+    let drag = &written["drag"];
+    eprintln!("drag: {drag}");
+    assert_eq!(drag["used"], false, "{drag}");
+    assert!(drag["reason"].as_str().unwrap().contains("agree"), "{drag}");
     // `--model auto`: an exact model (the third-order one disagrees at these amplitudes),
     // chosen with its evidence.
     let choice = &written["model_choice"];
