@@ -349,6 +349,8 @@ fn the_ring_down_gives_f1_and_a_second_damping(p: &Processed) {
         modes: 4,
         time_scale: TimeScaleChoice::Auto,
         across_levels: AcrossLevelsChoice::Validate,
+        // in vacuo, and about the ring-down: `auto` would fit the other level for nothing
+        drag: beamscope::calibrate::drag::DragChoice::None,
         ..Default::default()
     };
     let file =
