@@ -3,7 +3,7 @@
 //! alone kept, or η_d and the drag coefficient fitted together ([`super::drag`]) where the
 //! levels call for it. Hands forward the η_d and drag group the model is validated at.
 
-use super::drag::{fit_damping_and_drag, DragChoice, DragReport};
+use super::drag::{fit_damping_and_drag, vacuum_trial, DragChoice, DragReport};
 use super::experiment::AcrossLevelsChoice;
 use super::levels::{across_levels, AcrossLevels, LevelRows, DISAGREEMENT_SIGMA};
 use super::{Calibration, CalibrationSettings};
@@ -135,7 +135,20 @@ pub fn across_and_drag(
     };
     let mut drag_group = settings.drag_group;
     if fit_it {
-        let fit = fit_damping_and_drag(groups, &levels, settings, |m| progress(m))?;
+        // the across-levels fits are the vacuum trial, where every level has one
+        let in_vacuo = across.as_ref().and_then(|a| {
+            let fits: Option<Vec<_>> = levels
+                .iter()
+                .map(|l| {
+                    let f = a.fits.iter().find(|f| f.level == l.name)?;
+                    f.eta_d_sigma
+                        .is_finite()
+                        .then(|| (f.level.clone(), f.eta_d, f.eta_d_sigma))
+                })
+                .collect();
+            fits.map(vacuum_trial)
+        });
+        let fit = fit_damping_and_drag(groups, &levels, settings, in_vacuo, |m| progress(m))?;
         report.used = true;
         report.air_density_kg_m3 = rho;
         report.drag_group = fit.drag_group;

@@ -55,6 +55,20 @@ pub struct DragFit {
     pub warnings: Vec<String>,
 }
 
+/// The trial at D = 0 from levels already fitted in vacuo: (level, η_d, σ) in order.
+pub fn vacuum_trial(levels: Vec<(String, f64, f64)>) -> DragTrial {
+    let (mean, _) = weighted_mean(levels.iter().map(|l| (l.1, l.2)));
+    let disagreement_chi2 = levels
+        .iter()
+        .map(|(_, e, s)| ((e - mean) / s).powi(2))
+        .sum();
+    DragTrial {
+        drag_group: 0.0,
+        levels,
+        disagreement_chi2,
+    }
+}
+
 /// Every level's η_d at drag group `drag`, each calibration starting from `prior`.
 fn trial(
     groups: BeamGroups,
@@ -82,15 +96,9 @@ fn trial(
         }
         fitted.push((lv.name.to_string(), c.eta_d, c.eta_d_sigma));
     }
-    let (mean, _) = weighted_mean(fitted.iter().map(|l| (l.1, l.2)));
-    let disagreement_chi2 = fitted
-        .iter()
-        .map(|(_, e, s)| ((e - mean) / s).powi(2))
-        .sum();
     Ok(DragTrial {
         drag_group: drag,
-        levels: fitted,
-        disagreement_chi2,
+        ..vacuum_trial(fitted)
     })
 }
 
@@ -163,11 +171,14 @@ fn secant(a: &DragTrial, b: &DragTrial) -> Option<Secant> {
 }
 
 /// Fits η_d and the drag group D to every level in `levels` (at least two, at different
-/// amplitudes) with `settings` (its `drag_group` is ignored).
+/// amplitudes) with `settings` (its `drag_group` is ignored). `in_vacuo`, where given, is
+/// every level's own η_d ± σ without drag, in `levels`' order (the across-levels fits
+/// that showed the need), and saves calibrating them again.
 pub fn fit_damping_and_drag(
     groups: BeamGroups,
     levels: &[LevelRows],
     settings: &CalibrationSettings,
+    in_vacuo: Option<DragTrial>,
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<DragFit> {
     let amplitudes = levels
@@ -183,8 +194,20 @@ pub fn fit_damping_and_drag(
         );
     }
     let mut warnings = Vec::new();
-    progress("eta_d at every level in vacuo");
-    let mut trials = vec![trial(groups, levels, settings, 0.0, settings.eta_prior)?];
+    let given = in_vacuo.filter(|t| {
+        t.drag_group == 0.0
+            && t.levels.len() == levels.len()
+            && t.levels.iter().zip(levels).all(|(a, b)| a.0 == b.name)
+            && t.levels.iter().all(|l| l.2.is_finite() && l.2 > 0.0)
+    });
+    let first = match given {
+        Some(t) => t,
+        None => {
+            progress("eta_d at every level in vacuo");
+            trial(groups, levels, settings, 0.0, settings.eta_prior)?
+        }
+    };
+    let mut trials = vec![first];
     let mut next = FIRST_TRIAL;
     let mut best = None;
     for iteration in 0..8 {

@@ -437,6 +437,6 @@ fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
     assert_eq!(again.drag.unwrap().drag_cd, d.drag_cd);
     // one level cannot separate them
     let one = [level("0.2g", 0.2, low)];
-    let e = fit_damping_and_drag(g, &one, &curve_n4(), |_| {}).unwrap_err();
+    let e = fit_damping_and_drag(g, &one, &curve_n4(), None, |_| {}).unwrap_err();
     assert!(e.to_string().contains("two or more levels"), "{e}");
 }
