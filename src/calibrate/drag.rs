@@ -122,6 +122,8 @@ struct Secant {
     sigma_eta: f64,
     covariance: f64,
     chi2: f64,
+    /// η̄ and its σ at D = 0, where the levels ask for negative drag and none is used.
+    eta_without_drag: (f64, f64),
 }
 
 fn secant(a: &DragTrial, b: &DragTrial) -> Option<Secant> {
@@ -167,6 +169,7 @@ fn secant(a: &DragTrial, b: &DragTrial) -> Option<Secant> {
         sigma_eta: var_eta.sqrt(),
         covariance: b_mean * var_drag,
         chi2,
+        eta_without_drag: (a_mean, (inflation / sw).sqrt()),
     })
 }
 
@@ -249,12 +252,19 @@ pub fn fit_damping_and_drag(
     let Some(s) = best else {
         anyhow::bail!("no trial drag group could be calibrated at every level");
     };
-    if s.drag < 0.0 {
+    let (eta_d, eta_d_sigma, correlation) = if s.drag < 0.0 {
         warnings.push(format!(
             "the levels ask for negative drag ({:.4} ± {:.4}): no drag is evident, and the fit is held at none",
             s.drag, s.sigma_drag
         ));
-    }
+        (s.eta_without_drag.0, s.eta_without_drag.1, 0.0)
+    } else {
+        (
+            s.eta,
+            s.sigma_eta,
+            s.covariance / (s.sigma_eta * s.sigma_drag),
+        )
+    };
     if s.sigma_drag > 0.5 * s.drag.abs() {
         warnings.push(format!(
             "the drag group is poorly determined ({:.4} ± {:.4}): the levels' amplitudes are too close, or their eta_d too uncertain",
@@ -262,11 +272,11 @@ pub fn fit_damping_and_drag(
         ));
     }
     Ok(DragFit {
-        eta_d: s.eta,
-        eta_d_sigma: s.sigma_eta,
+        eta_d,
+        eta_d_sigma,
         drag_group: s.drag.max(0.0),
         drag_group_sigma: s.sigma_drag,
-        correlation: s.covariance / (s.sigma_eta * s.sigma_drag),
+        correlation,
         disagreement_chi2: s.chi2,
         trials,
         warnings,
