@@ -488,8 +488,8 @@ impl BeamModel for ExactModel {
         let mut material = 0.0;
         for i in 0..nq {
             let mut curvature_rate = 0.0;
+            let x = self.quad.nodes[i];
             for k in 0..self.n {
-                let x = self.quad.nodes[i];
                 psi[i] += q[k] * self.xi[k * nq + i];
                 rate[i] += qd[k] * self.xi[k * nq + i];
                 curvature_rate += qd[k] * self.modes[k].xi_derivative(1, x);
@@ -512,7 +512,7 @@ impl BeamModel for ExactModel {
             let v_n = (load.base_velocity + transverse[i]) * c - axial[i] * s;
             deflection_rate += w[i] * transverse[i];
             // the force −D |v_n| v_n n has transverse component −D |v_n| v_n cos ψ
-            drag_z -= load.drag * w[i] * v_n.abs() * v_n * c;
+            drag_z -= load.drag * w[i] * signed_square(v_n) * c;
             drag += load.drag * w[i] * v_n.abs().powi(3);
         }
         Power {
@@ -839,7 +839,7 @@ impl BeamModel for ThirdOrderModel {
             let rate = field(qd, 0, i);
             deflection_rate += w[i] * rate;
             let v = load.base_velocity + rate;
-            drag_z -= load.drag * w[i] * v.abs() * v;
+            drag_z -= load.drag * w[i] * signed_square(v);
             drag += load.drag * w[i] * v.abs().powi(3);
         }
         Power {

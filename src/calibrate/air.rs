@@ -4,7 +4,7 @@
 //! levels call for it. Hands forward the η_d and drag group the model is validated at.
 
 use super::drag::{fit_damping_and_drag, vacuum_trial, DragChoice, DragReport};
-use super::experiment::AcrossLevelsChoice;
+use super::experiment::{level_rows_of, AcrossLevelsChoice};
 use super::levels::{across_levels, AcrossLevels, LevelRows, DISAGREEMENT_SIGMA};
 use super::{Calibration, CalibrationSettings};
 use crate::experiment::frf::FrfRow;
@@ -49,7 +49,7 @@ pub fn across_and_drag(
         .map(|l| LevelRows {
             name: &l.name,
             base_rms_g: l.base_rms_g,
-            rows: rows.iter().filter(|r| r.level == l.name).cloned().collect(),
+            rows: level_rows_of(rows, &l.name),
         })
         .collect();
     let rho = manifest.environment.air_density_kg_m3();

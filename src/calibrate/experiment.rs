@@ -98,7 +98,7 @@ impl Default for CalibrationRequest {
 }
 
 /// The rows of one level, in order.
-fn level_rows_of(rows: &[FrfRow], level: &str) -> Vec<FrfRow> {
+pub(super) fn level_rows_of(rows: &[FrfRow], level: &str) -> Vec<FrfRow> {
     rows.iter().filter(|r| r.level == level).cloned().collect()
 }
 

@@ -245,11 +245,13 @@ impl Default for BundleTolerance {
 }
 
 /// The bundled solver output (`model/frf/`) that matches a level, if any: same model and
-/// N, γ, χ and T within `tol.groups` and a_z, η_d within `tol.forcing` (relative).
+/// N, γ, χ and T within `tol.groups`, a_z, η_d within `tol.forcing` (relative), and the
+/// same drag group (a `solve.json` without one was solved in vacuo).
 pub fn bundled_response(
     groups: &BeamGroups,
     a_z: f64,
     eta_d: f64,
+    drag: f64,
     model: &ModelSpec,
     tol: BundleTolerance,
 ) -> Option<ModelResponse> {
@@ -268,7 +270,8 @@ pub fn bundled_response(
             && close(num(&b["chi"]), groups.chi)
             && close(num(&b["time_scale_s"]), groups.time_scale_s)
             && close_forcing(num(&v["a_z"]), a_z)
-            && close_forcing(num(&v["eta_d"]), eta_d))
+            && close_forcing(num(&v["eta_d"]), eta_d)
+            && v["drag_group"].as_f64().unwrap_or(0.0) == drag)
         {
             continue;
         }
@@ -313,11 +316,7 @@ pub fn bundled_response(
 /// [`BundleTolerance`]), otherwise solved over [f_lo, f_hi].
 pub fn model_response(at: &LevelModel, f_lo: f64, f_hi: f64) -> anyhow::Result<ModelResponse> {
     let tol = BundleTolerance::default();
-    // the bundled curves are all in vacuo
-    if at.drag != 0.0 {
-        return solve_response(at, f_lo, f_hi, &mut Silent);
-    }
-    if let Some(r) = bundled_response(&at.groups, at.a_z, at.eta_d, &at.model, tol) {
+    if let Some(r) = bundled_response(&at.groups, at.a_z, at.eta_d, at.drag, &at.model, tol) {
         return Ok(r);
     }
     solve_response(at, f_lo, f_hi, &mut Silent)
@@ -400,7 +399,7 @@ mod tests {
             n_modes: 6,
         };
         let tol = BundleTolerance::default();
-        let r = bundled_response(&groups, a_z, eta, &model, tol).expect("the fig4 output");
+        let r = bundled_response(&groups, a_z, eta, 0.0, &model, tol).expect("the fig4 output");
         assert!(r.source.contains("fig4"), "{}", r.source);
         assert!(r.points.len() > 50 && r.folds_hz.len() == 2);
         // Another N, another model, or a time scale 0.07 % off (the beam of docs/design.md's E,
@@ -409,16 +408,18 @@ mod tests {
             n_modes: 4,
             ..model
         };
-        assert!(bundled_response(&groups, a_z, eta, &n4, tol).is_none());
+        assert!(bundled_response(&groups, a_z, eta, 0.0, &n4, tol).is_none());
         let third = ModelSpec {
             kind: ModelKind::ThirdOrder,
             ..model
         };
-        assert!(bundled_response(&groups, a_z, eta, &third, tol).is_none());
+        assert!(bundled_response(&groups, a_z, eta, 0.0, &third, tol).is_none());
         let mut slower = groups;
         slower.time_scale_s *= 1.0007;
-        assert!(bundled_response(&slower, a_z, eta, &model, tol).is_none());
-        assert!(bundled_response(&groups, a_z, eta * 1.01, &model, tol).is_none());
-        assert!(bundled_response(&groups, a_z, eta * 1.0005, &model, tol).is_some());
+        assert!(bundled_response(&slower, a_z, eta, 0.0, &model, tol).is_none());
+        assert!(bundled_response(&groups, a_z, eta * 1.01, 0.0, &model, tol).is_none());
+        assert!(bundled_response(&groups, a_z, eta * 1.0005, 0.0, &model, tol).is_some());
+        // the same beam and forcing in air: solved
+        assert!(bundled_response(&groups, a_z, eta, 0.123, &model, tol).is_none());
     }
 }

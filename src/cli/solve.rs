@@ -237,24 +237,11 @@ fn beam_groups(a: &SolveArgs) -> anyhow::Result<(BeamGroups, Option<Beam>)> {
 
 /// The drag group from --drag-group, or from --drag-cd with the air density and the beam
 /// (the reference beam's properties where only dimensionless groups were given).
-fn drag_group(a: &SolveArgs, beam: Option<Beam>) -> anyhow::Result<f64> {
-    let finite_non_negative = |name: &str, v: f64| {
-        if v.is_finite() && v >= 0.0 {
-            Ok(v)
-        } else {
-            Err(anyhow::anyhow!(
-                "{name} must be a finite non-negative number, got {v}"
-            ))
-        }
-    };
+fn drag_group(a: &SolveArgs, beam: Option<Beam>) -> f64 {
     match (a.drag_group, a.drag_cd) {
-        (Some(d), _) => finite_non_negative("--drag-group", d),
-        (None, Some(cd)) => {
-            let cd = finite_non_negative("--drag-cd", cd)?;
-            let rho = finite_non_negative("--air-density-kg-m3", a.air_density_kg_m3)?;
-            Ok(beam.unwrap_or_default().drag_group(rho, cd))
-        }
-        (None, None) => Ok(0.0),
+        (Some(d), _) => d,
+        (None, Some(cd)) => beam.unwrap_or_default().drag_group(a.air_density_kg_m3, cd),
+        (None, None) => 0.0,
     }
 }
 
@@ -302,12 +289,22 @@ pub fn run(a: SolveArgs) -> anyhow::Result<ExitCode> {
         (None, Some(g)) => groups.a_z_from_rms_g(g),
         (None, None) => bail!("give the excitation level with --base-rms-g or --az"),
     };
-    let drag = drag_group(&a, beam)?;
-    for (name, v) in [("--az", a_z), ("--eta-d", a.eta_d)] {
+    let given = [
+        ("--az", Some(a_z)),
+        ("--eta-d", Some(a.eta_d)),
+        ("--drag-cd", a.drag_cd),
+        ("--drag-group", a.drag_group),
+        (
+            "--air-density-kg-m3",
+            a.drag_cd.map(|_| a.air_density_kg_m3),
+        ),
+    ];
+    for (name, v) in given.iter().filter_map(|&(n, v)| Some((n, v?))) {
         if !(v.is_finite() && v >= 0.0) {
             bail!("{name} must be a finite non-negative number, got {v}");
         }
     }
+    let drag = drag_group(&a, beam);
     if a.modes == 0 || a.modes > beamscope_model::orbit::MAX_MODES {
         bail!(
             "--modes must be between 1 and {}, got {}",

@@ -128,8 +128,7 @@ impl ExperimentSpec {
 
     /// The rendered strip's drag group.
     pub fn drag_group(&self) -> f64 {
-        self.beam()
-            .drag_group(beamscope_model::params::AIR_DENSITY_KG_M3, self.drag_cd)
+        super::scene_drag_group(&self.scene, self.drag_cd)
     }
 
     /// What the manifest states about the environment: air where drag was rendered.
