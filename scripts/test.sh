@@ -15,18 +15,21 @@ fi
 export CARGO_TERM_COLOR=never
 # A clean build gains nothing from incremental state, and writing it costs time.
 if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
-echo "== cargo fmt --check"
+echo "== cargo fmt --check (at ${SECONDS} s)"
 cargo fmt --all -- --check
-echo "== cargo clippy"
+echo "== cargo clippy (at ${SECONDS} s)"
 cargo clippy --workspace --all-targets -q -- -D warnings
-echo "== cargo test"
+# Examples are compiled by clippy above; building them again at the test profile cost
+# 40 s of CI for no test. Built apart from the run so that the log shows which costs what.
+targets=(--workspace --lib --bins --tests)
+echo "== cargo test: build (at ${SECONDS} s)"
+cargo test "${targets[@]}" --no-run -q
+echo "== cargo test: run (at ${SECONDS} s)"
 log=$(mktemp)
 status=0
-# Examples are compiled by clippy above; building them again at the test profile cost
-# 40 s of CI for no test.
-cargo test --workspace --lib --bins --tests -q 2>&1 | tee "$log" || status=$?
+cargo test "${targets[@]}" -q 2>&1 | tee "$log" || status=$?
 passed=$(grep -Eo '[0-9]+ passed' "$log" | awk '{s+=$1} END {print s+0}')
 failed=$(grep -Eo '[0-9]+ failed' "$log" | awk '{s+=$1} END {print s+0}')
 rm -f "$log"
-echo "tests: $passed passed, $failed failed"
+echo "tests: $passed passed, $failed failed (at ${SECONDS} s)"
 exit $status
