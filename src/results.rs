@@ -49,6 +49,13 @@ impl ResultsDir {
         self.model_dir().join(format!("{level}.response.csv"))
     }
 
+    /// The model with Kelvin–Voigt damping alone at one level, where the calibration's
+    /// model has air drag: what the drag-free calibration would have predicted.
+    pub fn kelvin_voigt_alone_csv(&self, level: &str) -> PathBuf {
+        self.model_dir()
+            .join(format!("{level}.kelvin-voigt-alone.response.csv"))
+    }
+
     pub fn peak_tip_csv(&self, level: &str) -> PathBuf {
         self.model_dir().join(format!("{level}.peak.tip.csv"))
     }

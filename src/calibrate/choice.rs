@@ -167,6 +167,11 @@ pub struct ModelChoiceReport {
     /// Seconds to solve each candidate's responses at all levels.
     pub solve_seconds: BTreeMap<String, f64>,
     pub seconds: f64,
+    /// Where the calibration went on to fit air drag: the chosen model against the next
+    /// richer one again, with drag at the fitted η_d and drag group (the choice itself is
+    /// made without drag, before drag is known).
+    #[serde(default)]
+    pub with_drag: Option<Comparison>,
 }
 
 fn frequency_span(rows: &[FrfRow]) -> (f64, f64) {
@@ -432,7 +437,50 @@ pub fn choose_model(
         comparisons,
         solve_seconds,
         seconds: started.elapsed().as_secs_f64(),
+        with_drag: None,
     })
+}
+
+/// The chosen model against the one it was compared with (the exact model with one mode
+/// more, or with the same N for the third-order model), both with air drag at `eta_d` and
+/// `drag_group`: whether the choice made without drag still holds with it.
+pub fn recheck_with_drag(
+    groups: BeamGroups,
+    levels: &[LevelRuns],
+    chosen: ModelSpec,
+    (eta_d, drag_group): (f64, f64),
+    settings: &ChoiceSettings,
+) -> anyhow::Result<Comparison> {
+    let reference = ModelSpec {
+        kind: ModelKind::Exact,
+        n_modes: chosen.n_modes + usize::from(chosen.kind == ModelKind::Exact),
+    };
+    let solve = |spec: ModelSpec| -> anyhow::Result<Vec<ModelResponse>> {
+        levels
+            .par_iter()
+            .map(|lv| {
+                let (lo, hi) = frequency_span(&lv.rows);
+                let at = LevelModel {
+                    groups,
+                    a_z: lv.a_z,
+                    eta_d,
+                    drag: drag_group,
+                    model: spec,
+                };
+                solve_response(&at, lo, hi, &mut Silent)
+            })
+            .collect()
+    };
+    let (a, b) = (solve(chosen)?, solve(reference)?);
+    // without sensitivities the η_d shift is not judged: the amplitudes decide
+    let no_sensitivity = vec![Vec::new(); levels.len()];
+    Ok(compare(
+        levels,
+        (&chosen, &a),
+        (&reference, &b),
+        settings,
+        &no_sensitivity,
+    ))
 }
 
 #[cfg(test)]

@@ -17,7 +17,7 @@
 //! part that follows D, σ_η² = 1/Σw + b̄² σ_D², and cov(η, D) = b̄ σ_D².
 
 use super::levels::LevelRows;
-use super::{calibrate, CalibrationSettings};
+use super::{calibrate, CalibrationSettings, Validation};
 use beamscope_model::BeamGroups;
 use serde::{Deserialize, Serialize};
 
@@ -173,15 +173,24 @@ fn secant(a: &DragTrial, b: &DragTrial) -> Option<Secant> {
     })
 }
 
+/// Where a drag fit starts.
+#[derive(Debug, Clone)]
+pub enum DragStart {
+    /// From D = 0: every level's own η_d ± σ without drag, in `levels`' order, where known
+    /// (the across-levels fits that showed the need; saves calibrating them again).
+    InVacuo(Option<DragTrial>),
+    /// From near a drag group already found (at a slightly different time scale): the
+    /// first trials there and 2 % above, with `settings.eta_prior` the η_d found with it.
+    Near(f64),
+}
+
 /// Fits η_d and the drag group D to every level in `levels` (at least two, at different
-/// amplitudes) with `settings` (its `drag_group` is ignored). `in_vacuo`, where given, is
-/// every level's own η_d ± σ without drag, in `levels`' order (the across-levels fits
-/// that showed the need), and saves calibrating them again.
+/// amplitudes) with `settings` (its `drag_group` is ignored), from `start`.
 pub fn fit_damping_and_drag(
     groups: BeamGroups,
     levels: &[LevelRows],
     settings: &CalibrationSettings,
-    in_vacuo: Option<DragTrial>,
+    start: DragStart,
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<DragFit> {
     let amplitudes = levels
@@ -197,21 +206,34 @@ pub fn fit_damping_and_drag(
         );
     }
     let mut warnings = Vec::new();
-    let given = in_vacuo.filter(|t| {
-        t.drag_group == 0.0
-            && t.levels.len() == levels.len()
-            && t.levels.iter().zip(levels).all(|(a, b)| a.0 == b.name)
-            && t.levels.iter().all(|l| l.2.is_finite() && l.2 > 0.0)
-    });
-    let first = match given {
-        Some(t) => t,
-        None => {
+    let (first, mut next) = match start {
+        DragStart::Near(d) if d > 0.0 => {
+            progress(&format!("eta_d at every level with drag group {d:.4}"));
+            (
+                trial(groups, levels, settings, d, settings.eta_prior)?,
+                1.02 * d,
+            )
+        }
+        DragStart::Near(_) | DragStart::InVacuo(None) => {
             progress("eta_d at every level in vacuo");
-            trial(groups, levels, settings, 0.0, settings.eta_prior)?
+            let t = trial(groups, levels, settings, 0.0, settings.eta_prior)?;
+            (t, FIRST_TRIAL)
+        }
+        DragStart::InVacuo(Some(t)) => {
+            let usable = t.drag_group == 0.0
+                && t.levels.len() == levels.len()
+                && t.levels.iter().zip(levels).all(|(a, b)| a.0 == b.name)
+                && t.levels.iter().all(|l| l.2.is_finite() && l.2 > 0.0);
+            let t = if usable {
+                t
+            } else {
+                progress("eta_d at every level in vacuo");
+                trial(groups, levels, settings, 0.0, settings.eta_prior)?
+            };
+            (t, FIRST_TRIAL)
         }
     };
     let mut trials = vec![first];
-    let mut next = FIRST_TRIAL;
     let mut best = None;
     for iteration in 0..8 {
         let prior = trials.last().unwrap().levels[0].1;
@@ -318,4 +340,17 @@ pub struct DragReport {
     pub eta_d_kelvin_voigt_alone: f64,
     /// The joint fit, where drag was fitted.
     pub fit: Option<DragFit>,
+    /// Where drag was fitted: the model with Kelvin–Voigt damping alone (at
+    /// `eta_d_kelvin_voigt_alone`) against every level, the prediction the drag-free
+    /// calibration would have made (`model/<level>.kelvin-voigt-alone.response.csv`).
+    #[serde(default)]
+    pub kelvin_voigt_alone: Vec<Validation>,
+    /// Where f₁ was fitted: f₁ fitted again with the drag found, each pass. The last one,
+    /// within a fifth of its σ of the one before, confirms it and is not used (unless
+    /// the passes ran out).
+    #[serde(default)]
+    pub f1_with_drag_hz: Vec<f64>,
+    /// f₁ as fitted with Kelvin–Voigt alone, before the passes with drag.
+    #[serde(default)]
+    pub f1_kelvin_voigt_alone_hz: Option<f64>,
 }

@@ -4,15 +4,17 @@
 //! ([`CalibrationFile`]), `model/<level>.response.csv`, `model/<level>.peak.*.csv`, and
 //! `frf.csv` again with the model columns filled.
 
-use super::air::{across_and_drag, known_drag_group, Dissipation};
-use super::choice::{choose_model, ChoiceSettings, LevelRuns, ModelChoiceReport};
+use super::air::{across_and_drag, known_drag_group, time_scale_with_drag, Dissipation};
+use super::choice::{
+    choose_model, recheck_with_drag, ChoiceSettings, LevelRuns, ModelChoiceReport,
+};
 use super::document::{
     CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry, RingDownCheck,
 };
 use super::drag::DragChoice;
 use super::time_scale::{calibrate_with_time_scale, TimeScaleFit};
 use super::{
-    calibrate, model_at_runs, model_response, orbit_for_run, validate_at, Calibration,
+    calibrate, model_at_runs, model_response, orbit_for_run, validate, validate_at, Calibration,
     CalibrationSettings, LevelModel, ModelResponse, ModelSpec, Objective, Validation,
 };
 use crate::experiment::frf::{write_frf_csv, FrfRow};
@@ -170,6 +172,20 @@ fn fit_level<'a>(manifest: &'a Manifest, asked: Option<&str>) -> anyhow::Result<
     Ok(level)
 }
 
+/// Every level without problems, as the model choice needs it.
+fn level_runs(manifest: &Manifest, groups: BeamGroups, rows: &[FrfRow]) -> Vec<LevelRuns> {
+    manifest
+        .levels
+        .iter()
+        .filter(|l| manifest.level_problems(l).is_empty())
+        .map(|l| LevelRuns {
+            name: l.name.clone(),
+            a_z: groups.a_z_from_rms_g(l.base_rms_g),
+            rows: level_rows_of(rows, &l.name),
+        })
+        .collect()
+}
+
 /// The model the request names, or the one `auto` chooses from every usable level.
 fn model_for(
     manifest: &Manifest,
@@ -183,16 +199,7 @@ fn model_for(
         ModelChoice::Exact => ModelKind::Exact,
         ModelChoice::ThirdOrder => ModelKind::ThirdOrder,
         ModelChoice::Auto => {
-            let levels: Vec<LevelRuns> = manifest
-                .levels
-                .iter()
-                .filter(|l| manifest.level_problems(l).is_empty())
-                .map(|l| LevelRuns {
-                    name: l.name.clone(),
-                    a_z: groups.a_z_from_rms_g(l.base_rms_g),
-                    rows: level_rows_of(rows, &l.name),
-                })
-                .collect();
+            let levels = level_runs(manifest, groups, rows);
             let at = levels
                 .iter()
                 .position(|l| l.name == level.name)
@@ -277,6 +284,46 @@ fn solve_level(
         peak_orbit,
     };
     Ok(Some((response, validation)))
+}
+
+/// The drag-free model `kv` (its `a_z` set per level) against every level, written to
+/// `model/<level>.kelvin-voigt-alone.response.csv`: the prediction a calibration without
+/// drag would have made, for the report to show beside the model with drag.
+fn kelvin_voigt_alone(
+    results: &ResultsDir,
+    manifest: &Manifest,
+    kv: LevelModel,
+    rows: &[FrfRow],
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<Vec<Validation>> {
+    let mut validation = Vec::new();
+    for lv in manifest.levels.iter().filter(|l| !l.runs.is_empty()) {
+        let (lo, hi) = lv
+            .runs
+            .iter()
+            .map(|r| r.f_hz)
+            .fold((f64::INFINITY, 0.0f64), |(x, y), f| (x.min(f), y.max(f)));
+        progress(&format!(
+            "model response at {} with Kelvin–Voigt damping alone (eta_d = {:.5})",
+            lv.name, kv.eta_d
+        ));
+        let at = LevelModel {
+            a_z: kv.groups.a_z_from_rms_g(lv.base_rms_g),
+            ..kv
+        };
+        let resp = model_response(&at, lo - 0.15, hi + 0.15).with_context(|| {
+            format!(
+                "model response at level {} with Kelvin–Voigt damping alone",
+                lv.name
+            )
+        })?;
+        write_atomic(
+            &results.kelvin_voigt_alone_csv(&lv.name),
+            response_csv(&resp).as_bytes(),
+        )?;
+        validation.extend(validate(&lv.name, &resp, &level_rows_of(rows, &lv.name)));
+    }
+    Ok(validation)
 }
 
 /// The level f₁ is fitted at with η_d, where the request fits it (`auto`: where the
@@ -368,6 +415,7 @@ fn fit_damping(
                 at.base_rms_g,
                 &at_rows,
                 &provisional,
+                None,
                 |m| progress(m),
             )
             .with_context(|| format!("calibrating eta_d and f1 at level {}", at.name))?;
@@ -448,10 +496,53 @@ pub fn calibrate_experiment(
         groups,
         time_scale_fit,
     } = fit_damping(manifest, req, level, &rows, &level_rows, &mut progress)?;
+    // the η_d (and drag) the model is validated at and reported: the joint fit's where
+    // asked for, η_d with drag where the levels call for it
+    let mut dissipation = across_and_drag(
+        manifest,
+        req.across_levels,
+        req.drag,
+        groups,
+        &settings,
+        level,
+        &cal,
+        &rows,
+        &mut progress,
+    )?;
+    let (mut groups, mut time_scale_fit) = (groups, time_scale_fit);
+    if let Some(ts) = time_scale_fit.as_mut() {
+        time_scale_with_drag(
+            manifest,
+            &settings,
+            &mut dissipation,
+            ts,
+            &mut groups,
+            &rows,
+            &mut progress,
+        )?;
+    }
+    let Dissipation {
+        eta_d,
+        eta_d_sigma,
+        drag_group,
+        across,
+        mut drag,
+    } = dissipation;
     let time_scale_from = match &time_scale_fit {
         Some(fit) => format!(
-            "fitted with eta_d at level {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",
-            fit.level, fit.f1_hz, fit.f1_sigma_hz, fit.youngs_modulus_factor, fit.f1_manifest_hz
+            "fitted with eta_d at level {}{}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",
+            fit.level,
+            match drag.f1_kelvin_voigt_alone_hz {
+                Some(f) => format!(
+                    " and again with air drag ({} passes; with Kelvin–Voigt alone f1 was {f:.4} Hz)",
+                    drag.f1_with_drag_hz.len()
+                ),
+                None => String::new(),
+            },
+            fit.f1_hz,
+            fit.f1_sigma_hz,
+            fit.youngs_modulus_factor,
+            fit.f1_manifest_hz
         ),
         None => match ring_f1 {
             Some(r) => format!(
@@ -465,29 +556,29 @@ pub fn calibrate_experiment(
             None => manifest.time_scale_source(),
         },
     };
-    // the η_d (and drag) the model is validated at and reported: the joint fit's where
-    // asked for, η_d with drag where the levels call for it
-    let Dissipation {
-        eta_d,
-        eta_d_sigma,
-        drag_group,
-        across,
-        drag,
-    } = across_and_drag(
-        manifest,
-        req.across_levels,
-        req.drag,
-        groups,
-        &settings,
-        level,
-        &cal,
-        &rows,
-        &mut progress,
-    )?;
     let settings = CalibrationSettings {
         drag_group,
         ..settings
     };
+    let mut choice = choice;
+    if let (Some(c), Some(fit)) = (choice.as_mut(), drag.fit.as_mut()) {
+        progress("model choice: checked again with air drag");
+        let levels = level_runs(manifest, groups, &rows);
+        let k = recheck_with_drag(groups, &levels, model, (eta_d, drag_group), &c.settings)
+            .context("checking the model choice with air drag")?;
+        if !k.passes {
+            fit.warnings.push(format!(
+                "with air drag, {} differs from {} by {:.2} % in w_d and {:.2} % in u_d (at {}), beyond the model choice's {:.2} %: the model chosen without drag may be too small (--modes)",
+                k.candidate,
+                k.reference,
+                100.0 * k.max_w_d_difference,
+                100.0 * k.max_u_d_difference,
+                k.worst_run,
+                100.0 * c.settings.tolerance
+            ));
+        }
+        c.with_drag = Some(k);
+    }
     let (mut validation, mut model_responses) = (Vec::new(), Vec::new());
     for lv in &manifest.levels {
         let level_model = LevelModel {
@@ -505,6 +596,16 @@ pub fn calibrate_experiment(
         }
     }
     write_atomic(&results.frf_csv(), write_frf_csv(&rows)?.as_bytes())?;
+    if drag.fit.is_some() && drag.used && drag.eta_d_kelvin_voigt_alone.is_finite() {
+        let kv = LevelModel {
+            groups,
+            a_z: 0.0,
+            eta_d: drag.eta_d_kelvin_voigt_alone,
+            drag: 0.0,
+            model,
+        };
+        drag.kelvin_voigt_alone = kelvin_voigt_alone(results, manifest, kv, &rows, &mut progress)?;
+    }
     let built = model.build(groups);
     let (omega_1, damping_ratio) = with_model!(&built, m => (
         natural_modes(m).omega[0],

@@ -141,6 +141,9 @@ impl Evaluation {
 /// the first estimate within 0.2 % of f₁ on rendered sweeps that miss the peak), moved
 /// where the minimum is at its edge.
 const HALF_WIDTH: f64 = 0.012;
+/// The half-width around a ln E already fitted (with a slightly different model, such as
+/// without drag): ±0.2 % in f₁, ten times what drag moved it on a sweep in air.
+const NEAR_HALF_WIDTH: f64 = 0.004;
 /// Brent's tolerance in ln E: 0.0125 % in f₁.
 const TOLERANCE: f64 = 2.5e-4;
 
@@ -153,6 +156,7 @@ pub fn calibrate_with_time_scale(
     rms_g: f64,
     rows: &[FrfRow],
     settings: &CalibrationSettings,
+    near: Option<f64>,
     mut progress: impl FnMut(&str),
 ) -> anyhow::Result<(Calibration, ModelResponse, BeamGroups, TimeScaleFit)> {
     let started = std::time::Instant::now();
@@ -168,9 +172,43 @@ pub fn calibrate_with_time_scale(
         ..settings.clone()
     };
     let f1_manifest_hz = first_frequency_hz(groups, &settings);
+    let (centre, prior, half_width) = match near {
+        Some(x) => (x, settings.eta_prior, NEAR_HALF_WIDTH),
+        None => {
+            let (centre, eta) = peak_estimate(groups, rms_g, &measured, &settings, &mut progress)?;
+            (centre, eta, HALF_WIDTH)
+        }
+    };
+    let mut profile = Profile {
+        groups,
+        rms_g,
+        rows,
+        settings: &settings,
+        prior,
+        evaluations: Vec::new(),
+        progress,
+    };
+    let best_x = search(&mut profile, centre, half_width, near.is_none());
+    let (best, curvature_at) = refine(&mut profile, best_x);
+    summarise(
+        level_name,
+        profile.evaluations,
+        curvature_at,
+        best,
+        f1_manifest_hz,
+        started.elapsed().as_secs_f64(),
+    )
+}
 
-    // The first factor: the model's peak frequency at the η that matches the largest
-    // measured amplitude, against the measured response's peak.
+/// The first estimate of ln E, from the model's peak frequency at the η that matches the
+/// largest measured amplitude against the measured response's peak, and that η.
+fn peak_estimate(
+    groups: BeamGroups,
+    rms_g: f64,
+    measured: &Measured,
+    settings: &CalibrationSettings,
+    progress: &mut impl FnMut(&str),
+) -> anyhow::Result<(f64, f64)> {
     progress("natural frequency: first estimate from the peak frequencies");
     let level = LevelModel {
         groups,
@@ -184,7 +222,7 @@ pub fn calibrate_with_time_scale(
         level,
         &measured.points,
         measured.peak,
-        &settings,
+        settings,
         measured.f_range,
         &mut stages,
         &mut |m| progress(m),
@@ -193,27 +231,10 @@ pub fn calibrate_with_time_scale(
         .response
         .peak()
         .map_or(measured.points[measured.peak].f_hz, |p| p.f_hz);
-    let centre = 2.0 * (measured_peak_hz(&measured) / model_peak_hz).ln();
-
-    let mut profile = Profile {
-        groups,
-        rms_g,
-        rows,
-        settings: &settings,
-        prior: first.eta,
-        evaluations: Vec::new(),
-        progress,
-    };
-    let best_x = search(&mut profile, centre);
-    let (best, curvature_at) = refine(&mut profile, best_x);
-    summarise(
-        level_name,
-        profile.evaluations,
-        curvature_at,
-        best,
-        f1_manifest_hz,
-        started.elapsed().as_secs_f64(),
-    )
+    Ok((
+        2.0 * (measured_peak_hz(measured) / model_peak_hz).ln(),
+        first.eta,
+    ))
 }
 
 /// The calibrations of the fit so far, and what runs another.
@@ -271,13 +292,20 @@ impl<P: FnMut(&str)> Profile<'_, P> {
     }
 }
 
-/// Brent's search over ln E from `estimate`; returns the best ln E found.
-fn search<P: FnMut(&str)>(profile: &mut Profile<P>, estimate: f64) -> f64 {
+/// Brent's search over ln E from `estimate` within ±`half_width` (moved where the
+/// minimum is at an edge), first against the manifest's own E where `with_manifest`;
+/// returns the best ln E found.
+fn search<P: FnMut(&str)>(
+    profile: &mut Profile<P>,
+    estimate: f64,
+    half_width: f64,
+    with_manifest: bool,
+) -> f64 {
     // The manifest's own E is evidence too: the search starts from whichever of it and the
     // estimate fits better. With sparse runs (6 over 8.5–10.5 Hz) the parabola put the
     // peak 0.5 % high, and a search around it alone took 18 calibrations to find its way
     // back; a bracket holding both, with E 3 % off, put every first point where nothing fits.
-    let centre = if estimate.abs() > 2.0 * TOLERANCE {
+    let centre = if with_manifest && estimate.abs() > 2.0 * TOLERANCE {
         let at_estimate = profile.evaluate(estimate);
         let at_manifest = profile.evaluate(0.0);
         if at_manifest < at_estimate {
@@ -288,8 +316,8 @@ fn search<P: FnMut(&str)>(profile: &mut Profile<P>, estimate: f64) -> f64 {
     } else {
         estimate
     };
-    let mut lo = centre - HALF_WIDTH;
-    let mut hi = centre + HALF_WIDTH;
+    let mut lo = centre - half_width;
+    let mut hi = centre + half_width;
     let mut best_x = centre;
     for _ in 0..4 {
         let m = brent_min(|x| profile.evaluate(x), lo, hi, TOLERANCE, 12);
@@ -297,9 +325,9 @@ fn search<P: FnMut(&str)>(profile: &mut Profile<P>, estimate: f64) -> f64 {
         best_x = lowest(e).map_or(m.x, |i| e[i].ln_factor);
         // at an edge: move the bracket there and search again
         if m.x - lo < 2.0 * TOLERANCE && m.value.is_finite() {
-            (lo, hi) = (m.x - 2.0 * HALF_WIDTH, m.x + 1e-3);
+            (lo, hi) = (m.x - 2.0 * half_width, m.x + 1e-3);
         } else if hi - m.x < 2.0 * TOLERANCE && m.value.is_finite() {
-            (lo, hi) = (m.x - 1e-3, m.x + 2.0 * HALF_WIDTH);
+            (lo, hi) = (m.x - 1e-3, m.x + 2.0 * half_width);
         } else {
             break;
         }

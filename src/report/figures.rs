@@ -17,7 +17,7 @@
 //! The benchmark charts (`bench/*.json`, for the developers' `beamscope bench-charts`) are
 //! in [`super::bench_charts`].
 
-use super::plot::{palette, Figure, Mark, Panel, Picture, Series, BLUE, GREY, ORANGE, RED};
+use super::plot::{palette, Figure, Mark, Panel, Picture, Series, BLUE, GREY, ORANGE, PURPLE, RED};
 use super::tables::{ResponseCurve, ShapePeriod, Table, TipPeriod};
 use crate::experiment::frf::FrfRow;
 use anyhow::bail;
@@ -27,22 +27,24 @@ use std::path::Path;
 /// Phases drawn in the shapes figure.
 pub const SHAPE_PHASES: usize = 8;
 
-fn model_series(curve: &ResponseCurve, y: &[f64], name: &str) -> Vec<Series> {
+fn model_series(curve: &ResponseCurve, y: &[f64], name: &str, colour: RGBColor) -> Vec<Series> {
     let (stable, unstable) = curve.pieces(y);
-    let mut s = Series::new(format!("{name} stable"), Mark::Line, ORANGE);
+    let mut s = Series::new(format!("{name} stable"), Mark::Line, colour);
     s.polylines = stable;
-    let mut u = Series::new(format!("{name} unstable"), Mark::Dashed, ORANGE);
+    let mut u = Series::new(format!("{name} unstable"), Mark::Dashed, colour);
     u.polylines = unstable;
     vec![s, u]
 }
 
-/// Measured w_d and u_d peaks of one level's usable runs against the model response.
+/// Measured w_d and u_d peaks of one level's usable runs against the model response,
+/// and, where the model has air drag, against the model with Kelvin–Voigt damping alone.
 pub fn frequency_response(
     level: &str,
     base_rms_g: f64,
     length_mm: f64,
     rows: &[FrfRow],
     model: Option<&ResponseCurve>,
+    kelvin_voigt_alone: Option<&ResponseCurve>,
 ) -> Figure {
     let usable: Vec<&FrfRow> = rows.iter().filter(|r| r.usable()).collect();
     let measured = |down: bool, pick: fn(&FrfRow) -> Option<f64>| -> Vec<(f64, f64)> {
@@ -89,7 +91,16 @@ pub fn frequency_response(
         ];
         series.retain(|s| !s.polylines.is_empty());
         if let (Some(m), Some(y)) = (model, model_y) {
-            series.extend(model_series(m, &y, "model"));
+            let name = if kelvin_voigt_alone.is_some() {
+                "model with air drag"
+            } else {
+                "model"
+            };
+            series.extend(model_series(m, &y, name, ORANGE));
+        }
+        if let Some(kv) = kelvin_voigt_alone {
+            let y = if quantity == "w_d" { &kv.w_d } else { &kv.u_d };
+            series.extend(model_series(kv, y, "Kelvin–Voigt alone", PURPLE));
         }
         panels.push(Panel {
             title: format!("peak tip {quantity}"),
@@ -742,6 +753,12 @@ pub fn file_safe(s: &str) -> String {
 /// Reads one level's model response (if calibration wrote it).
 pub fn model_curve(out: &Path, level: &str) -> Option<ResponseCurve> {
     ResponseCurve::read(&crate::results::ResultsDir::new(out).model_response_csv(level)).ok()
+}
+
+/// The model with Kelvin–Voigt damping alone at `level`, where the calibration's model has
+/// air drag.
+pub fn kelvin_voigt_alone_curve(out: &Path, level: &str) -> Option<ResponseCurve> {
+    ResponseCurve::read(&crate::results::ResultsDir::new(out).kelvin_voigt_alone_csv(level)).ok()
 }
 
 #[cfg(test)]

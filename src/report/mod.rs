@@ -236,6 +236,14 @@ pub fn build_report(
             .cloned()
             .collect();
         let curve = figures::model_curve(out, &level.name);
+        // only a calibration that chose drag wrote these; an older file must not show
+        let with_drag = calibration
+            .as_ref()
+            .and_then(|c| c.drag.as_ref())
+            .is_some_and(|d| !d.kelvin_voigt_alone.is_empty());
+        let kelvin_voigt_alone = with_drag
+            .then(|| figures::kelvin_voigt_alone_curve(out, &level.name))
+            .flatten();
         draw(
             Ok(figures::frequency_response(
                 &level.name,
@@ -243,6 +251,7 @@ pub fn build_report(
                 manifest.beam.length_m * 1e3,
                 &level_rows,
                 curve.as_ref(),
+                kelvin_voigt_alone.as_ref(),
             )),
             &format!("frequency response {}", level.name),
             &mut problems,
@@ -471,6 +480,67 @@ fn ring_down_paragraph(h: &mut String, r: &crate::calibrate::document::RingDownC
     );
 }
 
+/// Air drag: whether the model has it and why, the joint fit with its trials, and the
+/// drag-free calibration's prediction beside the model's at every level.
+fn drag_paragraph(h: &mut String, d: &crate::calibrate::drag::DragReport, c: &CalibrationFile) {
+    let Some(f) = &d.fit else {
+        let _ = writeln!(h, "<p>Air drag: {}.</p>", esc(&d.reason));
+        return;
+    };
+    let cd = match (d.drag_cd, d.drag_cd_sigma, d.air_density_kg_m3) {
+        (Some(cd), Some(s), Some(rho)) => {
+            format!(
+                "drag coefficient C<sub>d</sub> = <b>{cd:.3} ± {s:.3}</b> in air of {rho} kg/m³, "
+            )
+        }
+        _ => String::new(),
+    };
+    let _ = writeln!(
+        h,
+        "<p>Air drag: {}. η<sub>d</sub> = <b>{:.5} ± {:.5}</b> with {cd}drag group D = {:.4} ± {:.4}, correlation {:.2}; the levels' agreement χ² {:.2}. Kelvin–Voigt damping alone at level {} gave η<sub>d</sub> = {:.5}.</p>",
+        esc(&d.reason),
+        f.eta_d,
+        f.eta_d_sigma,
+        f.drag_group,
+        f.drag_group_sigma,
+        f.correlation,
+        f.disagreement_chi2,
+        esc(&c.level),
+        d.eta_d_kelvin_voigt_alone,
+    );
+    for w in &f.warnings {
+        let _ = writeln!(h, "<p class=\"warn\"><b>Warning:</b> {}</p>", esc(w));
+    }
+    if d.kelvin_voigt_alone.is_empty() {
+        return;
+    }
+    h.push_str(
+        "<table><tr><th>level</th><th>peak run</th><th>measured peak w_d</th>\
+<th>Kelvin–Voigt alone there</th><th>error</th><th>with air drag</th><th>error</th>\
+<th>RMS w_d, Kelvin–Voigt alone</th><th>RMS w_d, with drag</th></tr>\n",
+    );
+    for kv in &d.kelvin_voigt_alone {
+        let Some(v) = c.validation.iter().find(|v| v.level == kv.level) else {
+            continue;
+        };
+        let _ = writeln!(
+            h,
+            "<tr><td class=\"l\">{}</td><td class=\"l\">{}</td><td>{:.4}</td><td>{:.4}</td>\
+<td>{:+.2} %</td><td>{:.4}</td><td>{:+.2} %</td><td>{:.4}</td><td>{:.4}</td></tr>",
+            esc(&kv.level),
+            esc(&kv.peak_run),
+            kv.measured_peak_w_d,
+            kv.model_w_d_at_peak_run,
+            100.0 * kv.peak_amplitude_error,
+            v.model_w_d_at_peak_run,
+            100.0 * v.peak_amplitude_error,
+            kv.rms_w_d,
+            v.rms_w_d,
+        );
+    }
+    h.push_str("</table>\n");
+}
+
 /// The calibration, the model choice's evidence and the validation at every level.
 fn calibration_section(h: &mut String, c: &CalibrationFile) {
     let _ = writeln!(
@@ -504,6 +574,9 @@ of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RM
     }
     if let Some(a) = &c.across_levels {
         levels_side_by_side(h, a);
+    }
+    if let Some(d) = &c.drag {
+        drag_paragraph(h, d, c);
     }
     match &c.model_choice {
         Some(choice) => {
@@ -540,6 +613,24 @@ of the model's first mode, f<sub>1</sub> = {:.3} Hz) at level <b>{}</b> ({} g RM
                 );
             }
             h.push_str("</table>\n");
+            if let Some(k) = &choice.with_drag {
+                let _ = writeln!(
+                    h,
+                    "<p{}>Checked again with air drag at the fitted η<sub>d</sub> and drag group: \
+{} against {}, largest Δw_d {:.3} %, Δu_d {:.3} % (at {}): {}.</p>",
+                    if k.passes { "" } else { " class=\"warn\"" },
+                    esc(&k.candidate),
+                    esc(&k.reference),
+                    100.0 * k.max_w_d_difference,
+                    100.0 * k.max_u_d_difference,
+                    esc(&k.worst_run),
+                    if k.passes {
+                        "the choice holds"
+                    } else {
+                        "the choice made without drag may be too small"
+                    },
+                );
+            }
         }
         None => h.push_str("<p>Model given on the command line (no automatic choice).</p>\n"),
     }

@@ -199,7 +199,7 @@ fn a_youngs_modulus_three_percent_off_is_fitted_with_the_damping() {
     let factor = 1.03;
     let off = with_youngs_factor(g, factor).unwrap();
     let (cal, _, fitted, fit) =
-        calibrate_with_time_scale(off, "0.2g", 0.2, &rows, &settings, |_| {}).unwrap();
+        calibrate_with_time_scale(off, "0.2g", 0.2, &rows, &settings, None, |_| {}).unwrap();
     let (eta_err, f1_err) = (cal.eta_d / TRUE_ETA - 1.0, fit.f1_hz / true_f1 - 1.0);
     eprintln!(
         "E x {factor:.4}: eta_d {:.6} ± {:.6} ({eta_err:+.5}), f1 {:.5} ± {:.5} Hz ({f1_err:+.6}), corr {:.2}, {} calibrations, {:.1} s",
@@ -353,6 +353,7 @@ fn manifest_for(
     dir: &std::path::Path,
     levels: &[(&str, f64, &[FrfRow])],
     environment: &str,
+    youngs_modulus_factor: f64,
 ) -> beamscope::experiment::manifest::Manifest {
     let mut text = String::new();
     for (name, g, rows) in levels {
@@ -373,7 +374,9 @@ fn manifest_for(
     // the reference beam with E set to give the paper's γ = 0.4280 exactly, the groups
     // the rows were computed with
     let b = beamscope_model::Beam::default();
-    let e_gpa = b.youngs_modulus_pa * b.gamma() / BeamGroups::reference().gamma * 1e-9;
+    let e_gpa = b.youngs_modulus_pa * b.gamma() / BeamGroups::reference().gamma
+        * 1e-9
+        * youngs_modulus_factor;
     text.push_str(&format!(
         "[beam]\nlength_mm = 81.5\nthickness_mm = 0.0762\nwidth_mm = 10\nyoungs_modulus_gpa = {e_gpa}\ndensity_kg_m3 = 7850\n"
     ));
@@ -389,9 +392,10 @@ fn manifest_for(
 /// manifest that says nothing of the air.
 #[test]
 fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
-    use beamscope::calibrate::drag::{fit_damping_and_drag, DragChoice};
+    use beamscope::calibrate::drag::{fit_damping_and_drag, DragChoice, DragStart};
     use beamscope::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
     use beamscope::calibrate::experiment::{ModelChoice, TimeScaleChoice};
+    use beamscope::calibrate::time_scale::first_frequency_hz;
     use beamscope_model::params::{Beam, AIR_DENSITY_KG_M3};
     let cd = 1.5;
     let drag = Beam::default().drag_group(AIR_DENSITY_KG_M3, cd);
@@ -400,13 +404,19 @@ fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
     let (g, _, low) = model_sweep_with("0.2g", 0.2, TRUE_ETA, &low_f, 4, drag);
     let (_, _, high) = model_sweep_with("0.5g", 0.5, TRUE_ETA, &high_f, 4, drag);
     let dir = tempfile::tempdir().unwrap();
-    let manifest = manifest_for(dir.path(), &[("0.2g", 0.2, &low), ("0.5g", 0.5, &high)], "");
+    // E 2 % off, as a thickness 0.7 % off would make it: f₁ is fitted with the damping
+    let manifest = manifest_for(
+        dir.path(),
+        &[("0.2g", 0.2, &low), ("0.5g", 0.5, &high)],
+        "",
+        1.02,
+    );
     let results = beamscope::results::ResultsDir::new(dir.path().join("out"));
     let req = CalibrationRequest {
         objective: Objective::Curve,
         model: ModelChoice::Exact,
         modes: 4,
-        time_scale: TimeScaleChoice::Given,
+        time_scale: TimeScaleChoice::Auto,
         drag: DragChoice::Auto,
         ..Default::default()
     };
@@ -414,29 +424,72 @@ fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
     let file = calibrate_experiment(&manifest, &results, &req, rows, |_| {}).unwrap();
     let d = file.drag.as_ref().unwrap();
     let fit = d.fit.as_ref().expect("drag fitted");
-    // measured: η_d −0.007 %, C_d −3e-6 (σ 2.1 % and 0.8 %, correlation −0.97), 4 trials
+    // measured (E 2 % off): f₁ with Kelvin–Voigt alone 9.1220 Hz, with drag 9.12550 (true
+    // 9.12555, σ 0.0006); then η_d +0.03 %, C_d −0.01 % (σ 2.1 % and 0.8 %, correlation
+    // −0.97). Without the passes (f₁ as fitted with Kelvin–Voigt alone, σ 0.005 Hz there)
+    // η_d came out +2.4 %, C_d −1.0 %.
+    let f1_true = first_frequency_hz(g, &file.settings);
+    let ts = file.time_scale_fit.as_ref().unwrap();
+    let f1_kv = d.f1_kelvin_voigt_alone_hz.unwrap();
+    assert!((ts.f1_hz - f1_true).abs() < 2.0 * ts.f1_sigma_hz, "{ts:?}");
+    assert!(
+        (f1_kv - f1_true).abs() > 3.0 * ts.f1_sigma_hz,
+        "{f1_kv} {ts:?}"
+    );
+    assert!(!d.f1_with_drag_hz.is_empty());
     assert!(d.used && d.reason.contains("disagree"), "{d:?}");
-    assert!((file.eta_d / TRUE_ETA - 1.0).abs() < 0.01, "{d:?}");
-    assert!((d.drag_cd.unwrap() / cd - 1.0).abs() < 0.01, "{d:?}");
+    assert!((file.eta_d / TRUE_ETA - 1.0).abs() < 0.005, "{d:?}");
+    assert!((d.drag_cd.unwrap() / cd - 1.0).abs() < 0.005, "{d:?}");
     assert!(fit.correlation < 0.0, "{fit:?}");
     // the evidence: in vacuo each level calls for its own, larger η_d, 0.5 g's the larger
     let across = file.across_levels.as_ref().unwrap();
     assert!(!across.agree, "{}", across.verdict);
-    let vacuum = &fit.trials[0].levels;
+    let vacuum: Vec<f64> = across.fits.iter().map(|f| f.eta_d).collect();
     assert!(
-        vacuum[1].1 > vacuum[0].1 && vacuum[0].1 > 1.2 * TRUE_ETA,
+        vacuum[1] > vacuum[0] && vacuum[0] > 1.2 * TRUE_ETA,
         "{vacuum:?}"
     );
-    // Kelvin–Voigt with drag predicts both levels
+    // Kelvin–Voigt with drag predicts both levels; fitted at 0.2 g without drag, the
+    // model over-predicts 0.5 g, where the drag dissipates most
     for v in &file.validation {
         assert!(v.peak_amplitude_error.abs() < 0.005, "{v:?}");
     }
+    let kv = &d.kelvin_voigt_alone;
+    assert_eq!(kv.len(), 2, "{kv:?}");
+    assert!(
+        kv[1].level == "0.5g" && kv[1].peak_amplitude_error > 0.02,
+        "{kv:?}"
+    );
+    // and the report draws both models over the measured peaks
+    let out = results.calibration_json().parent().unwrap().to_path_buf();
+    use beamscope::report::figures;
+    let figure = figures::frequency_response(
+        "0.5g",
+        0.5,
+        81.5,
+        &high,
+        figures::model_curve(&out, "0.5g").as_ref(),
+        figures::kelvin_voigt_alone_curve(&out, "0.5g").as_ref(),
+    );
+    let names: Vec<&str> = figure.panels[0]
+        .series
+        .iter()
+        .filter(|s| !s.polylines.is_empty())
+        .map(|s| s.name.as_str())
+        .collect();
+    assert!(
+        names.contains(&"model with air drag stable")
+            && names.contains(&"Kelvin–Voigt alone stable"),
+        "{names:?}"
+    );
     // what the file says reads back
     let again =
         beamscope::calibrate::document::CalibrationFile::read(&results.calibration_json()).unwrap();
-    assert_eq!(again.drag.unwrap().drag_cd, d.drag_cd);
+    let read_back = again.drag.unwrap().drag_cd.unwrap();
+    assert!((read_back / d.drag_cd.unwrap() - 1.0).abs() < 1e-12);
     // one level cannot separate them
     let one = [level("0.2g", 0.2, low)];
-    let e = fit_damping_and_drag(g, &one, &curve_n4(), None, |_| {}).unwrap_err();
+    let start = DragStart::InVacuo(None);
+    let e = fit_damping_and_drag(g, &one, &curve_n4(), start, |_| {}).unwrap_err();
     assert!(e.to_string().contains("two or more levels"), "{e}");
 }

@@ -274,7 +274,7 @@ fn a_youngs_modulus_three_percent_off_is_fitted_or_given(p: &Processed) {
     let true_f1 = first_frequency_hz(truth, &settings);
     let off = with_youngs_factor(truth, 1.0 / 1.03).unwrap();
     let (cal, _, _, fit) =
-        calibrate_with_time_scale(off, "0.2g", 0.2, &rows, &settings, |_| {}).unwrap();
+        calibrate_with_time_scale(off, "0.2g", 0.2, &rows, &settings, None, |_| {}).unwrap();
     let (eta_err, f1_err) = (cal.eta_d / TRUE_ETA - 1.0, fit.f1_hz / true_f1 - 1.0);
     eprintln!(
         "E / 1.03, fitted: eta_d {:.6} ± {:.6} ({eta_err:+.4}), f1 {:.5} ± {:.5} Hz ({f1_err:+.6}) in {:.1} s",
