@@ -101,6 +101,7 @@ pub fn calibrate_manifest(
 ) -> anyhow::Result<CalibrationFile> {
     let bar = crate::cli::progress::spinner("calibrate");
     let results = ResultsDir::new(out);
+    let started = std::time::Instant::now();
     let file = calibrate_experiment(manifest, &results, &a.request(), rows, |m| {
         bar.set_message(m.to_string());
         bar.tick();
@@ -134,15 +135,18 @@ pub fn calibrate_manifest(
         Sig2(file.eta_d_sigma),
         file.objective,
         file.model.name(),
-        file.time_scale_fit
-            .as_ref()
-            .filter(|f| f.level == file.level)
-            .map_or(file.calibration.seconds, |f| f.seconds),
+        // the whole calibration: model choice, f₁, every level and drag
+        started.elapsed().as_secs_f64(),
         results.calibration_json().display()
     );
+    let with_drag = file.drag.as_ref().and_then(|d| {
+        let kv = d.f1_kelvin_voigt_alone_hz?;
+        (!d.f1_with_drag_hz.is_empty()).then_some((kv, d.f1_with_drag_hz.len()))
+    });
     match &file.time_scale_fit {
         Some(f) => eprintln!(
-            "beamscope calibrate: f1 fitted with eta_d at level {}: {:.4} ± {} Hz (the manifest's beam: {:.4} Hz; E × {:.4}), correlation with eta_d {:.2}, {} calibrations, {:.1} s",
+            "beamscope calibrate: f1 fitted with eta_d{} at level {}: {:.4} ± {} Hz (the manifest's beam: {:.4} Hz; E × {:.4}), correlation with eta_d {:.2}, {} calibrations, {:.1} s{}",
+            if with_drag.is_some() { " and air drag" } else { "" },
             f.level,
             f.f1_hz,
             Sig2(f.f1_sigma_hz),
@@ -150,7 +154,10 @@ pub fn calibrate_manifest(
             f.youngs_modulus_factor,
             f.correlation,
             f.calibrations,
-            f.seconds
+            f.seconds,
+            with_drag.map_or(String::new(), |(kv, passes)| format!(
+                " (fitted again in {passes} passes with drag; with Kelvin–Voigt alone f1 was {kv:.4} Hz)"
+            ))
         ),
         None => eprintln!(
             "beamscope calibrate: time scale from {}",
