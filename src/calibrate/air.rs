@@ -3,11 +3,15 @@
 //! alone kept, or η_d and the drag coefficient fitted together ([`super::drag`]) where the
 //! levels call for it. Hands forward the η_d and drag group the model is validated at.
 
-use super::drag::{fit_damping_and_drag, vacuum_trial, DragChoice, DragFit, DragReport, DragStart};
+use super::drag::{
+    fit_damping_and_drag, vacuum_trial, DragChoice, DragFit, DragReport, DragStart, DragTrial,
+};
 use super::experiment::{level_rows_of, AcrossLevelsChoice};
 use super::levels::{across_levels, AcrossLevels, LevelRows, DISAGREEMENT_SIGMA};
 use super::time_scale::{calibrate_with_time_scale, TimeScaleFit};
-use super::{Calibration, CalibrationSettings};
+use super::{
+    model_response, validate, Calibration, CalibrationSettings, LevelModel, ModelSpec, Validation,
+};
 use crate::experiment::frf::FrfRow;
 use crate::experiment::manifest::{Environment, Level, Manifest};
 use anyhow::Context;
@@ -30,20 +34,40 @@ pub fn known_drag_group(manifest: &Manifest, choice: DragChoice) -> Option<f64> 
     (choice != DragChoice::None).then(|| manifest.beam.drag_group(rho, cd))
 }
 
-/// Across the levels and air drag, after η_d was fitted at `level` (`cal`, with
-/// `settings`, whose drag group is the manifest's known one or 0).
-#[allow(clippy::too_many_arguments)]
+/// What the air stage works from: η_d fitted at `level` (`cal`, with `settings`, whose
+/// drag group is the manifest's known one or 0), and every run.
+pub struct FittedLevel<'a> {
+    pub manifest: &'a Manifest,
+    pub groups: BeamGroups,
+    pub settings: &'a CalibrationSettings,
+    pub level: &'a Level,
+    pub cal: &'a Calibration,
+    pub rows: &'a [FrfRow],
+}
+
+/// Whether to fit drag, and why.
+enum Decision {
+    /// Fit drag; the evidence, where `auto` found some.
+    Fit(Option<String>),
+    /// Kelvin–Voigt alone (or the manifest's known drag), for this reason.
+    Keep(String),
+}
+
+/// Across the levels and air drag, after η_d was fitted at one level (`at`).
 pub fn across_and_drag(
-    manifest: &Manifest,
+    at: &FittedLevel,
     across_choice: AcrossLevelsChoice,
     drag_choice: DragChoice,
-    groups: BeamGroups,
-    settings: &CalibrationSettings,
-    level: &Level,
-    cal: &Calibration,
-    rows: &[FrfRow],
     progress: &mut dyn FnMut(&str),
 ) -> anyhow::Result<Dissipation> {
+    let FittedLevel {
+        manifest,
+        groups,
+        settings,
+        level,
+        cal,
+        rows,
+    } = *at;
     let levels = usable_levels(manifest, rows);
     let rho = manifest.environment.air_density_kg_m3();
     let known = known_drag_group(manifest, drag_choice);
@@ -67,7 +91,6 @@ pub fn across_and_drag(
             |m| progress(m),
         )
     });
-    let cd_per_group = rho.map(|r| 1.0 / manifest.beam.drag_group(r, 1.0));
     let mut report = DragReport {
         choice: drag_choice,
         used: known.is_some(),
@@ -77,7 +100,7 @@ pub fn across_and_drag(
         drag_group_sigma: None,
         drag_cd: manifest.environment.drag_cd().filter(|_| known.is_some()),
         drag_cd_sigma: None,
-        eta_d_kelvin_voigt_alone: cal.eta_d,
+        eta_d_kelvin_voigt_alone: if known.is_some() { f64::NAN } else { cal.eta_d },
         fit: None,
         kelvin_voigt_alone: Vec::new(),
         f1_with_drag_hz: Vec::new(),
@@ -87,75 +110,35 @@ pub fn across_and_drag(
         Some(j) if j.eta_d.is_finite() => (j.eta_d, j.eta_d_sigma),
         _ => (cal.eta_d, cal.eta_d_sigma),
     };
-    let fit_it = match (drag_choice, known) {
-        (_, Some(d)) => {
-            report.reason = format!(
-                "the manifest's drag coefficient {} in air of {} kg/m³ (drag group {d:.4}), held fixed",
-                manifest.environment.drag_cd().unwrap_or(f64::NAN),
-                rho.unwrap_or(f64::NAN)
-            );
-            report.eta_d_kelvin_voigt_alone = f64::NAN;
-            false
-        }
+    let decision = match (drag_choice, known) {
+        (_, Some(d)) => Decision::Keep(format!(
+            "the manifest's drag coefficient {} in air of {} kg/m³ (drag group {d:.4}), held fixed",
+            manifest.environment.drag_cd().unwrap_or(f64::NAN),
+            rho.unwrap_or(f64::NAN)
+        )),
         (DragChoice::None, None) => {
-            report.reason = "not asked for (--drag none): Kelvin–Voigt damping alone".into();
-            false
+            Decision::Keep("not asked for (--drag none): Kelvin–Voigt damping alone".into())
         }
-        (_, None) if vacuum => {
-            report.reason =
-                "in vacuo ([environment] vacuum = true): Kelvin–Voigt damping alone".into();
-            false
-        }
-        (DragChoice::Fit, None) => true,
-        (DragChoice::Auto, None) => match across.as_ref() {
-            Some(a) if a.fits.iter().filter(|f| f.eta_d.is_finite()).count() >= 2 => {
-                if a.agree {
-                    report.reason = format!(
-                        "the levels' own eta_d agree (largest difference {:.1} sigma, within {DISAGREEMENT_SIGMA}): Kelvin–Voigt damping alone",
-                        a.largest_difference_sigma
-                    );
-                    false
-                } else {
-                    progress(&format!(
-                        "the levels' eta_d differ by {:.1} sigma: fitting air drag with eta_d",
-                        a.largest_difference_sigma
-                    ));
-                    true
-                }
-            }
-            _ => {
-                report.reason = "fewer than two calibrated levels: drag cannot be told from eta_d, Kelvin–Voigt damping alone".into();
-                false
-            }
-        },
+        (_, None) if vacuum => Decision::Keep(
+            "in vacuo ([environment] vacuum = true): Kelvin–Voigt damping alone".into(),
+        ),
+        (DragChoice::Fit, None) => Decision::Fit(None),
+        (DragChoice::Auto, None) => auto_decision(at, across.as_ref(), &levels, progress)?,
     };
     let mut drag_group = settings.drag_group;
-    if fit_it {
-        // the across-levels fits are the vacuum trial, where every level has one
-        let in_vacuo = across.as_ref().and_then(|a| {
-            let fits: Option<Vec<_>> = levels
-                .iter()
-                .map(|l| {
-                    let f = a.fits.iter().find(|f| f.level == l.name)?;
-                    f.eta_d_sigma
-                        .is_finite()
-                        .then(|| (f.level.clone(), f.eta_d, f.eta_d_sigma))
-                })
-                .collect();
-            fits.map(vacuum_trial)
-        });
-        let start = DragStart::InVacuo(in_vacuo);
-        let fit = fit_damping_and_drag(groups, &levels, settings, start, |m| progress(m))?;
-        report.air_density_kg_m3 = rho;
-        report.reason = match (drag_choice, across.as_ref()) {
-            (DragChoice::Auto, Some(a)) => format!(
-                "the levels' own eta_d disagree by {:.1} sigma (beyond {DISAGREEMENT_SIGMA}): eta_d and air drag fitted together",
-                a.largest_difference_sigma
-            ),
-            _ => "asked for (--drag fit): eta_d and air drag fitted together".into(),
-        };
-        (eta_d, eta_d_sigma, drag_group) = (fit.eta_d, fit.eta_d_sigma, fit.drag_group);
-        report.take(fit, cd_per_group);
+    match decision {
+        Decision::Keep(reason) => report.reason = reason,
+        Decision::Fit(evidence) => {
+            let start = DragStart::InVacuo(in_vacuo_trial(across.as_ref(), &levels));
+            let fit = fit_damping_and_drag(groups, &levels, settings, start, |m| progress(m))?;
+            report.air_density_kg_m3 = rho;
+            report.reason = match evidence {
+                None => "asked for (--drag fit): eta_d and air drag fitted together".into(),
+                Some(e) => format!("{e}: eta_d and air drag fitted together"),
+            };
+            (eta_d, eta_d_sigma, drag_group) = (fit.eta_d, fit.eta_d_sigma, fit.drag_group);
+            report.take(fit, rho.map(|r| 1.0 / manifest.beam.drag_group(r, 1.0)));
+        }
     }
     Ok(Dissipation {
         eta_d,
@@ -164,6 +147,68 @@ pub fn across_and_drag(
         across,
         drag: report,
     })
+}
+
+/// `--drag auto` where the air is not ruled out: drag where the levels' own η_d disagree,
+/// or, where they agree, where Kelvin–Voigt alone from the fitted level misses another
+/// level's peak.
+fn auto_decision(
+    at: &FittedLevel,
+    across: Option<&AcrossLevels>,
+    levels: &[LevelRows],
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<Decision> {
+    let a = match across {
+        Some(a) if a.fits.iter().filter(|f| f.eta_d.is_finite()).count() >= 2 => a,
+        _ => return Ok(Decision::Keep(
+            "fewer than two calibrated levels: drag cannot be told from eta_d, Kelvin–Voigt damping alone".into(),
+        )),
+    };
+    let fit = |evidence: String, progress: &mut dyn FnMut(&str)| {
+        progress(&format!("{evidence}: fitting air drag with eta_d"));
+        Decision::Fit(Some(evidence))
+    };
+    if !a.agree {
+        let evidence = format!(
+            "the levels' own eta_d disagree by {:.1} sigma (beyond {DISAGREEMENT_SIGMA})",
+            a.largest_difference_sigma
+        );
+        return Ok(fit(evidence, progress));
+    }
+    let name = &at.level.name;
+    let kv = (at.groups, at.settings.model, at.cal.eta_d);
+    Ok(match kelvin_voigt_miss(kv, levels, name, progress)? {
+        Some(miss) => fit(
+            format!(
+                "the levels' own eta_d agree (largest difference {:.1} sigma), but Kelvin–Voigt alone from level {name} misses the peak of level {} by {:+.1} % (beyond {:.0} %)",
+                a.largest_difference_sigma,
+                miss.level,
+                100.0 * miss.peak_amplitude_error,
+                100.0 * VALIDATION_TOLERANCE
+            ),
+            progress,
+        ),
+        None => Decision::Keep(format!(
+            "the levels' own eta_d agree (largest difference {:.1} sigma, within {DISAGREEMENT_SIGMA}) and Kelvin–Voigt alone from level {name} meets every other level's peak within {:.0} %: Kelvin–Voigt damping alone",
+            a.largest_difference_sigma,
+            100.0 * VALIDATION_TOLERANCE
+        )),
+    })
+}
+
+/// The across-levels fits as the drag fit's trial at D = 0, where every level has one.
+fn in_vacuo_trial(across: Option<&AcrossLevels>, levels: &[LevelRows]) -> Option<DragTrial> {
+    let a = across?;
+    let fits: Option<Vec<_>> = levels
+        .iter()
+        .map(|l| {
+            let f = a.fits.iter().find(|f| f.level == l.name)?;
+            f.eta_d_sigma
+                .is_finite()
+                .then(|| (f.level.clone(), f.eta_d, f.eta_d_sigma))
+        })
+        .collect();
+    fits.map(vacuum_trial)
 }
 
 impl DragReport {
@@ -176,6 +221,63 @@ impl DragReport {
         self.drag_cd_sigma = cd_per_group.map(|k| k * fit.drag_group_sigma);
         self.fit = Some(fit);
     }
+}
+
+/// A calibration at one level may miss another level's measured peak by this much before
+/// `--drag auto` adds drag where the levels' own η_d agree: the 3 % the calibration is
+/// held to at 0.5 g. Levels whose η_d are too uncertain to disagree can still show drag
+/// this way.
+pub const VALIDATION_TOLERANCE: f64 = 0.03;
+
+/// Kelvin–Voigt damping alone at `at` = (groups, model, η_d fitted at level `fitted`)
+/// against every other level: the validation that misses its measured peak by most, where
+/// that is beyond [`VALIDATION_TOLERANCE`].
+pub fn kelvin_voigt_miss(
+    (groups, model, eta_d): (BeamGroups, ModelSpec, f64),
+    levels: &[LevelRows],
+    fitted: &str,
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<Option<Validation>> {
+    let mut worst: Option<Validation> = None;
+    for lv in levels.iter().filter(|l| l.name != fitted) {
+        let Some((lo, hi)) = run_span(&lv.rows) else {
+            continue;
+        };
+        progress(&format!(
+            "Kelvin–Voigt alone from level {fitted} against level {}",
+            lv.name
+        ));
+        let at = LevelModel {
+            groups,
+            a_z: groups.a_z_from_rms_g(lv.base_rms_g),
+            eta_d,
+            drag: 0.0,
+            model,
+        };
+        let response = model_response(&at, lo - 0.15, hi + 0.15)
+            .with_context(|| format!("Kelvin–Voigt alone at level {}", lv.name))?;
+        let Some(v) = validate(lv.name, &response, &lv.rows) else {
+            continue;
+        };
+        let miss = v.peak_amplitude_error.abs();
+        if miss > VALIDATION_TOLERANCE
+            && worst
+                .as_ref()
+                .is_none_or(|w| miss > w.peak_amplitude_error.abs())
+        {
+            worst = Some(v);
+        }
+    }
+    Ok(worst)
+}
+
+/// The lowest and highest run frequency, where there are runs.
+fn run_span(rows: &[FrfRow]) -> Option<(f64, f64)> {
+    let (lo, hi) = rows
+        .iter()
+        .map(|r| r.f_hz)
+        .fold((f64::INFINITY, 0.0f64), |(x, y), f| (x.min(f), y.max(f)));
+    (lo <= hi).then_some((lo, hi))
 }
 
 /// The most times f₁ is fitted again with drag.

@@ -4,7 +4,9 @@
 //! ([`CalibrationFile`]), `model/<level>.response.csv`, `model/<level>.peak.*.csv`, and
 //! `frf.csv` again with the model columns filled.
 
-use super::air::{across_and_drag, known_drag_group, time_scale_with_drag, Dissipation};
+use super::air::{
+    across_and_drag, known_drag_group, time_scale_with_drag, Dissipation, FittedLevel,
+};
 use super::choice::{
     choose_model, recheck_with_drag, ChoiceSettings, LevelRuns, ModelChoiceReport,
 };
@@ -498,17 +500,15 @@ pub fn calibrate_experiment(
     } = fit_damping(manifest, req, level, &rows, &level_rows, &mut progress)?;
     // the η_d (and drag) the model is validated at and reported: the joint fit's where
     // asked for, η_d with drag where the levels call for it
-    let mut dissipation = across_and_drag(
+    let fitted = FittedLevel {
         manifest,
-        req.across_levels,
-        req.drag,
         groups,
-        &settings,
+        settings: &settings,
         level,
-        &cal,
-        &rows,
-        &mut progress,
-    )?;
+        cal: &cal,
+        rows: &rows,
+    };
+    let mut dissipation = across_and_drag(&fitted, req.across_levels, req.drag, &mut progress)?;
     let (mut groups, mut time_scale_fit) = (groups, time_scale_fit);
     if let Some(ts) = time_scale_fit.as_mut() {
         time_scale_with_drag(

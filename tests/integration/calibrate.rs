@@ -392,6 +392,7 @@ fn manifest_for(
 /// manifest that says nothing of the air.
 #[test]
 fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
+    use beamscope::calibrate::air::kelvin_voigt_miss;
     use beamscope::calibrate::drag::{fit_damping_and_drag, DragChoice, DragStart};
     use beamscope::calibrate::experiment::{calibrate_experiment, CalibrationRequest};
     use beamscope::calibrate::experiment::{ModelChoice, TimeScaleChoice};
@@ -459,6 +460,19 @@ fn damping_and_air_drag_are_recovered_together_where_the_levels_call_for_it() {
     assert!(
         kv[1].level == "0.5g" && kv[1].peak_amplitude_error > 0.02,
         "{kv:?}"
+    );
+    // that miss alone is evidence for `auto` where the levels' η_d are too uncertain to
+    // disagree. Measured: +23 % at 0.5 g.
+    let both = [
+        level("0.2g", 0.2, low.clone()),
+        level("0.5g", 0.5, high.clone()),
+    ];
+    let kv_at = (file.beam_groups, file.model, d.eta_d_kelvin_voigt_alone);
+    let miss = kelvin_voigt_miss(kv_at, &both, "0.2g", &mut |_| {}).unwrap();
+    assert!(
+        miss.as_ref()
+            .is_some_and(|m| m.level == "0.5g" && m.peak_amplitude_error > 0.1),
+        "{miss:?}"
     );
     // and the report draws both models over the measured peaks
     let out = results.calibration_json().parent().unwrap().to_path_buf();

@@ -412,11 +412,14 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap())
             .unwrap();
     // rendered in vacuo, its manifest silent about the air: `--drag auto` finds the levels
-    // agree and keeps Kelvin–Voigt alone
+    // agree and the 0.2 g calibration meets 0.5 g's peak, and keeps Kelvin–Voigt alone
     let drag = &written["drag"];
-    eprintln!("drag: {drag}");
     assert_eq!(drag["used"], false, "{drag}");
-    assert!(drag["reason"].as_str().unwrap().contains("agree"), "{drag}");
+    let reason = drag["reason"].as_str().unwrap();
+    assert!(
+        reason.contains("agree") && reason.contains("meets every other level"),
+        "{drag}"
+    );
     // `--model auto`: an exact model (the third-order one disagrees at these amplitudes),
     // chosen with its evidence.
     let choice = &written["model_choice"];
