@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Runs every check CI runs: formatting, clippy with warnings as errors, and all tests.
+# What CI runs: formatting and every test. Clippy, which CI cannot afford (3.5 minutes of
+# a clean build, most of it checking the dependencies a second time), is in
+# scripts/check.sh, the check before every commit.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # chromium: the report test opens report.html in a headless browser.
@@ -17,10 +19,9 @@ export CARGO_TERM_COLOR=never
 if [ -n "${CI:-}" ]; then export CARGO_INCREMENTAL=0; fi
 echo "== cargo fmt --check (at ${SECONDS} s)"
 cargo fmt --all -- --check
-echo "== cargo clippy (at ${SECONDS} s)"
-cargo clippy --workspace --all-targets -q -- -D warnings
-# Examples are compiled by clippy above; building them again at the test profile cost
-# 40 s of CI for no test. Built apart from the run so that the log shows which costs what.
+# Examples are compiled by scripts/check.sh's clippy; building them at the test profile
+# cost 40 s of CI for no test. Built apart from the run so that the log shows which costs
+# what.
 targets=(--workspace --lib --bins --tests)
 echo "== cargo test: build (at ${SECONDS} s)"
 cargo test "${targets[@]}" --no-run -q
