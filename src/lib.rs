@@ -21,4 +21,5 @@ pub mod minimise;
 pub mod records;
 pub mod report;
 pub mod results;
+pub mod special;
 pub mod synth;

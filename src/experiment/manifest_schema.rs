@@ -131,6 +131,7 @@ const HINTS: Schema = Schema {
         ("frames", Kind::Any, false),
         ("gravity", Kind::Any, false),
         ("rest_frames", Kind::Any, false),
+        ("free_end", Kind::Any, false),
     ],
 };
 

@@ -20,6 +20,8 @@ pub struct Curve {
     pub end_s: f64,
     /// RMS distance of the raw points from the smoothed curve, px.
     pub residual_px: f64,
+    /// The end's blur along the line, σ px ([`super::free_end::blur_along`]).
+    pub end_blur_px: Option<f64>,
 }
 
 /// Local quadratic smoothing in the arc-length parameter over ±`half` points.
@@ -77,7 +79,7 @@ fn chord_lengths(root: [f64; 2], pts: &[[f64; 2]]) -> Vec<f64> {
 }
 
 /// Line depth at c across normal n: |extremum within ±1 px − mean of samples at ±4 px|.
-fn depth_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> f64 {
+pub(super) fn depth_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> f64 {
     let bg = 0.5
         * (img.bilinear(c[0] + 4.0 * n[0], c[1] + 4.0 * n[1])
             + img.bilinear(c[0] - 4.0 * n[0], c[1] - 4.0 * n[1])) as f64;
@@ -182,7 +184,15 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
         .collect();
     inside.sort_by(|a, b| a.total_cmp(b));
     let reference = inside[inside.len() / 2];
-    let end_s = s[n - 1] + free_end_offset(img, pol, last, t, reference).unwrap_or(0.0);
+    let end_tau = free_end_offset(img, pol, last, t, reference);
+    let end_s = s[n - 1] + end_tau.unwrap_or(0.0);
+    let end_blur_px = end_tau.and_then(|tau| {
+        super::free_end::blur_along(
+            super::free_end::depth_along(img, pol, last, t),
+            reference,
+            tau,
+        )
+    });
     // Points within a few smoothing scales of the free end are pulled by the end itself
     // (the Hessian of a line's end is blob-like); the tip is reached by extrapolation from
     // the points before them, where the free end's vanishing curvature makes it straight.
@@ -199,6 +209,7 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
         s,
         end_s,
         residual_px: residual,
+        end_blur_px,
     })
 }
 

@@ -54,6 +54,12 @@ pub struct Hints {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[arg(long, value_name = "FIRST..END", value_parser = parse_frames)]
     pub rest_frames: Option<[usize; 2]>,
+    /// The shape of the beam's free end: flat (a cut strip, the default) or round (a
+    /// half-disc cap as wide as the line, as a stroked drawing or a rod's rounded tip):
+    /// a round end's detected end is moved back by the amount its width and blur give.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[arg(long = "free-end", value_enum)]
+    pub free_end: Option<super::free_end::EndShape>,
 }
 
 /// A direction in the image.
@@ -202,6 +208,7 @@ impl Hints {
             frames: self.frames.or(general.frames),
             gravity: self.gravity.or(general.gravity),
             rest_frames: self.rest_frames.or(general.rest_frames),
+            free_end: self.free_end.or(general.free_end),
         }
     }
 
@@ -341,6 +348,12 @@ impl Hints {
         }
         if let Some([a, b]) = self.rest_frames {
             out.push(format!("at rest in frames {a}..{b}"));
+        }
+        if let Some(shape) = self.free_end {
+            out.push(format!(
+                "free end {}",
+                serde_json::to_value(shape).unwrap_or_default()
+            ));
         }
         out
     }

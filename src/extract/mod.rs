@@ -22,6 +22,7 @@ pub mod canny;
 pub mod centreline;
 pub mod clamp;
 pub mod files;
+pub mod free_end;
 pub mod hints;
 pub mod image;
 pub mod preview;
@@ -188,6 +189,8 @@ pub struct Tracked {
     /// The line ran to the edge of the region of interest: its end there is not the free
     /// end, so the detected length says nothing of the scale or the length.
     pub end_cut: bool,
+    /// The end's blur along the line, σ px (see [`free_end`]).
+    pub end_blur_px: Option<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -195,6 +198,8 @@ pub struct Extraction {
     pub setup: Setup,
     /// The rest axis used and where it came from.
     pub axis: axis::AxisReport,
+    /// The free end's shape and the correction taken off each detected end.
+    pub free_end: free_end::FreeEnd,
     pub scale: ScaleReport,
     pub fps: f64,
     pub fps_source: String,
@@ -426,14 +431,24 @@ pub fn extract_into(
         mut log,
         stream_end_note,
     } = tracking::track_all(src, &su, opts, &kernels, progress)?;
+    let free_end = free_end::FreeEnd::assess(
+        opts.hints.free_end.unwrap_or_default(),
+        opts.hints.free_end.is_some(),
+        su.line_width_px,
+        &scale::with_tip_speed(&log, |t| t.end_blur_px),
+    );
+    let end_correction_px = free_end.correction_px;
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
-        None => ScaleReport::from_length(opts.length_mm, &scale::slow_ends(&log), &path).map_err(
-            |e| match e {
-                ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, log.len()),
-                e => e,
-            },
-        )?,
+        None => ScaleReport::from_length(
+            opts.length_mm,
+            &scale::slow_ends(&log, end_correction_px),
+            &path,
+        )
+        .map_err(|e| match e {
+            ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, log.len()),
+            e => e,
+        })?,
     };
     let tracked_in = su.clamp.clone();
     let axis = if hinted_axis.is_some() {
@@ -453,7 +468,7 @@ pub fn extract_into(
         &su,
         &scale,
         opts,
-        (&clock, shutter_s),
+        (&clock, shutter_s, end_correction_px),
         kernels.sigma,
         sink,
     )
@@ -477,6 +492,7 @@ pub fn extract_into(
     Ok(Extraction {
         preview,
         axis,
+        free_end,
         setup: su,
         scale,
         fps,
@@ -517,7 +533,7 @@ fn measure_frames(
     su: &Setup,
     scale: &ScaleReport,
     opts: &ExtractOptions,
-    (clock, shutter_s): (&Clock, Option<f64>),
+    (clock, shutter_s, end_correction_px): (&Clock, Option<f64>, f64),
     sigma_px: f64,
     sink: &mut dyn FrameSink,
 ) -> std::io::Result<Totals> {
@@ -571,7 +587,8 @@ fn measure_frames(
             continue;
         };
         let m = lab.measure(&c);
-        let dev = c.end_s - l_px;
+        let end_s = c.end_s - end_correction_px;
+        let dev = end_s - l_px;
         let tips = [before.flatten(), Some(c.at(l_px)), after.flatten()];
         let q = FrameQuality::assess(&QualityInputs {
             method: opts.method,
@@ -588,7 +605,7 @@ fn measure_frames(
         record.tip_w_mm = Some(tip[0] * l_mm);
         record.tip_u_mm = Some(tip[1] * l_mm);
         record.tip_rot_deg = Some(m.tip_rotation_rad.to_degrees());
-        record.length_mm = Some(c.end_s * s_mm);
+        record.length_mm = Some(end_s * s_mm);
         record.quality = q.value();
         record.status = q.status();
         record.flag = q.flag();

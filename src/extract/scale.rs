@@ -56,20 +56,33 @@ impl ScaleReport {
     }
 }
 
-/// Each frame's detected free-end arc length with the tip's speed there (px, px/frame),
-/// over an evenly spaced sample of the tracked frames whose end is not cut by the region
-/// of interest: what [`ScaleReport::from_length`] takes.
-pub fn slow_ends(log: &super::spill::TrackLog) -> Vec<(f64, f64)> {
-    let mut detected = super::spill::Decimated::default();
+/// Each frame's detected free-end arc length less `end_correction_px` with the tip's
+/// speed there (px, px/frame), over an evenly spaced sample of the tracked frames whose
+/// end is not cut by the region of interest: what [`ScaleReport::from_length`] takes.
+pub fn slow_ends(log: &super::spill::TrackLog, end_correction_px: f64) -> Vec<(f64, f64)> {
+    with_tip_speed(log, |t| {
+        t.end
+            .filter(|_| !t.end_cut)
+            .map(|e| e.0 - end_correction_px)
+    })
+}
+
+/// `value` of each tracked frame that has one, with the tip's speed there (px/frame),
+/// over an evenly spaced sample of the frames.
+pub fn with_tip_speed(
+    log: &super::spill::TrackLog,
+    value: impl Fn(&super::Tracked) -> Option<f64>,
+) -> Vec<(f64, f64)> {
+    let mut sampled = super::spill::Decimated::default();
     let tip = |t: &std::borrow::Cow<super::Tracked>| (t.frame, t.end.map(|e| e.1));
     for (before, t, after) in super::spill::with_neighbours(log.iter(), tip) {
         let speed = tip_speed(before, tip(&t), after);
-        if let (Some(end), false) = (t.end, t.end_cut) {
+        if let Some(v) = value(&t) {
             // a frame with no tracked neighbour has no speed: taken last
-            detected.push((end.0, speed.unwrap_or(f64::INFINITY)));
+            sampled.push((v, speed.unwrap_or(f64::INFINITY)));
         }
     }
-    detected.into_items()
+    sampled.into_items()
 }
 
 /// The tip's speed in each frame, px per frame: the change of its position between the

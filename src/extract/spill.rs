@@ -25,7 +25,7 @@ pub const ROW_BLOCK: usize = 1024;
 
 /// One parked row: frame, flags, where its curve lies, base, midline, the end and the two
 /// line measures, each as its 8 bytes.
-const ROW_BYTES: usize = 96;
+const ROW_BYTES: usize = 104;
 
 /// Where one parked curve lies in the file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -100,6 +100,8 @@ impl Spill {
             s,
             end_s: f(0),
             residual_px: f(1),
+            // the row keeps it (Tracked::end_blur_px)
+            end_blur_px: None,
         })
     }
 
@@ -127,7 +129,8 @@ fn encode_row(t: &Tracked, buf: &mut Vec<u8>) {
         | u64::from(t.parked.is_some()) << 2
         | u64::from(t.end.is_some()) << 3
         | u64::from(t.acquired) << 4
-        | u64::from(t.end_cut) << 5;
+        | u64::from(t.end_cut) << 5
+        | u64::from(t.end_blur_px.is_some()) << 6;
     let midline = t.midline.unwrap_or_default();
     let (end_s, end) = t.end.unwrap_or_default();
     let parked = t.parked.unwrap_or(Parked { at: 0, points: 0 });
@@ -144,6 +147,7 @@ fn encode_row(t: &Tracked, buf: &mut Vec<u8>) {
         end[1],
         t.found_fraction,
         t.median_strength,
+        t.end_blur_px.unwrap_or_default(),
     ] {
         buf.extend(v.to_le_bytes());
     }
@@ -169,6 +173,7 @@ fn decode_row(b: &[u8]) -> Tracked {
         median_strength: f(11),
         acquired: has(4),
         end_cut: has(5),
+        end_blur_px: has(6).then(|| f(12)),
     }
 }
 
@@ -434,6 +439,7 @@ mod tests {
             s: (0..50).map(|i| i as f64 * 1.5001).collect(),
             end_s: 73.25,
             residual_px: 0.031,
+            end_blur_px: Some(0.7),
         }
     }
 
@@ -469,6 +475,7 @@ mod tests {
             median_strength: 12.5 + i as f64,
             acquired: i.is_multiple_of(11),
             end_cut: i.is_multiple_of(13),
+            end_blur_px: (!i.is_multiple_of(17)).then_some(0.7 + i as f64 * 1e-4),
         };
         // two whole blocks and a part
         let total = 2 * ROW_BLOCK + 100;
@@ -493,6 +500,7 @@ mod tests {
                     want.end_cut
                 )
             );
+            assert_eq!(t.end_blur_px, want.end_blur_px, "frame {i}");
             assert_eq!(
                 (t.found_fraction, t.median_strength),
                 (want.found_fraction, want.median_strength)

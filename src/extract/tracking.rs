@@ -513,6 +513,7 @@ impl<'a> Tracker<'a> {
             base_px: base,
             midline,
             end: curve.as_ref().map(|c| (c.end_s, c.at(c.end_s))),
+            end_blur_px: curve.as_ref().and_then(|c| c.end_blur_px),
             parked: None,
             curve,
             found_fraction: frac,

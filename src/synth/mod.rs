@@ -230,6 +230,19 @@ impl<'a> Renderer<'a> {
     }
 
     /// The still line beside the beam (`optics.parallel_line_mm`), where the scene has one.
+    /// The strip's free end as the optics draw it: flat, or capped by a half-disc as wide
+    /// as the strip.
+    fn end_drawing(&self) -> raster::EndDrawing {
+        let s = self.scene;
+        raster::EndDrawing {
+            sigma_px: s.optics.blur_sigma_px,
+            cap_radius_px: s
+                .optics
+                .round_end
+                .then(|| 0.5 * s.beam.thickness_mm / s.camera.mm_per_px),
+        }
+    }
+
     fn draw_parallel_line(
         &self,
         canvas: &mut CoverageCanvas,
@@ -260,7 +273,7 @@ impl<'a> Renderer<'a> {
             self.pixel_profile.as_deref(),
             o.supersample,
             1.0,
-            o.blur_sigma_px,
+            self.end_drawing(),
         );
     }
 
@@ -281,7 +294,7 @@ impl<'a> Renderer<'a> {
                 self.pixel_profile.as_deref(),
                 o.supersample,
                 1.0 / m as f32,
-                o.blur_sigma_px,
+                self.end_drawing(),
             );
         }
         let (up, wdir) = s.directions();

@@ -7,17 +7,45 @@
 //! distance d from its centre is ½[erf((d + t/2)/(σ√2)) − erf((d − t/2)/(σ√2))]; it is
 //! tabulated once per scene. Only pixels within a few σ of the curve are visited.
 
-/// Error function, |error| < 1.5e-7 (Abramowitz & Stegun 7.1.26).
-pub fn erf(x: f64) -> f64 {
-    let s = x.signum();
-    let x = x.abs();
-    let t = 1.0 / (1.0 + 0.327_591_1 * x);
-    let y = 1.0
-        - (((((1.061_405_429 * t - 1.453_152_027) * t) + 1.421_413_741) * t - 0.284_496_736) * t
-            + 0.254_829_592)
-            * t
-            * (-x * x).exp();
-    s * y
+pub use crate::special::erf;
+
+/// How the strip's free end is drawn.
+#[derive(Debug, Clone, Copy)]
+pub struct EndDrawing {
+    /// The blur along the strip at its end, px.
+    pub sigma_px: f64,
+    /// A half-disc cap of this radius beyond the end (a stroked line's round cap); None
+    /// for a flat cut.
+    pub cap_radius_px: Option<f64>,
+}
+
+/// The blocked fraction at `along` px beyond the end and `across` px from the strip's
+/// axis due to a half-disc cap of `radius` beyond a flat end, blurred by a Gaussian σ:
+/// ∫ g_σ(across − y) [Φ((√(r² − y²) − along)/σ) − Φ(−along/σ)] dy over |y| < r, by the
+/// midpoint rule on 48 strips (the flat end's own part is the across-profile times
+/// Φ(−along/σ)).
+pub fn blurred_cap(along: f64, across: f64, radius: f64, sigma: f64) -> f64 {
+    if along < -radius - 5.0 * sigma
+        || along > radius + 5.0 * sigma
+        || across.abs() > radius + 5.0 * sigma
+    {
+        return 0.0;
+    }
+    const STRIPS: usize = 48;
+    let dy = 2.0 * radius / STRIPS as f64;
+    let k = 1.0 / (sigma * std::f64::consts::SQRT_2);
+    let phi = |x: f64| 0.5 * (1.0 + erf(x * k));
+    let flat = phi(-along);
+    let norm = 1.0 / (sigma * (2.0 * std::f64::consts::PI).sqrt());
+    (0..STRIPS)
+        .map(|i| {
+            let y = -radius + (i as f64 + 0.5) * dy;
+            let g = norm * (-0.5 * ((across - y) / sigma).powi(2)).exp();
+            let x_cap = (radius * radius - y * y).max(0.0).sqrt();
+            g * (phi(x_cap - along) - flat)
+        })
+        .sum::<f64>()
+        * dy
 }
 
 /// Tabulated cross-profile of the blurred strip.
@@ -201,7 +229,8 @@ impl CoverageCanvas {
     /// Adds `weight` × the blurred strip along `curve` (pixel coordinates, x = column,
     /// y = row, pixel centres at integers), each pixel integrated on an s×s grid.
     /// The free end (the curve's last point) is a flat cut seen through the PSF of scale
-    /// `end_sigma`: the across-profile times Φ(−along/σ), half strength at the end itself.
+    /// `end.sigma_px`: the across-profile times Φ(−along/σ), half strength at the end
+    /// itself; with `end.cap_radius_px` a half-disc cap beyond it is added, blurred exactly.
     pub fn add_curve(
         &mut self,
         curve: &[[f64; 2]],
@@ -209,8 +238,9 @@ impl CoverageCanvas {
         pixel: Option<&PixelProfile>,
         supersample: usize,
         weight: f32,
-        end_sigma: f64,
+        end_drawing: EndDrawing,
     ) {
+        let end_sigma = end_drawing.sigma_px;
         self.pass = self.pass.wrapping_add(1).max(1);
         self.touched.clear();
         let r = profile.radius;
@@ -293,6 +323,9 @@ impl CoverageCanvas {
                         let across = -(qx - end[0]) * dir[1] + (qy - end[1]) * dir[0];
                         d2 = d2.min(across * across);
                         acc += profile.at(d2.sqrt()) * (0.5 * (1.0 - erf(along * k_end))) as f32;
+                        if let Some(radius) = end_drawing.cap_radius_px {
+                            acc += blurred_cap(along, across, radius, end_sigma) as f32;
+                        }
                     } else {
                         acc += profile.at(d2.sqrt());
                     }
@@ -397,19 +430,6 @@ impl NormalTable {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn erf_is_accurate() {
-        for (x, v) in [
-            (0.0, 0.0),
-            (0.5, 0.520_499_877_8),
-            (1.0, 0.842_700_792_9),
-            (2.0, 0.995_322_265),
-            (-1.0, -0.842_700_792_9),
-        ] {
-            assert!((erf(x) - v).abs() < 2e-7, "erf({x})");
-        }
-    }
 
     #[test]
     fn strip_profile_integrates_to_its_width() {

@@ -88,6 +88,9 @@ pub struct Optics {
     /// image times its gain with its own read noise, written as colour PNG, TIFF or video
     /// (MRAW and CINE are grey only).
     pub colour: Option<[f64; 3]>,
+    /// The free end drawn as a half-disc cap as wide as the strip (as a stroking renderer
+    /// draws a line), blurred exactly; false: a flat cut, as a strip is.
+    pub round_end: bool,
 }
 
 impl Default for Optics {
@@ -111,6 +114,7 @@ impl Default for Optics {
             clutter: false,
             parallel_line_mm: None,
             colour: None,
+            round_end: false,
         }
     }
 }

@@ -7,6 +7,7 @@ mod calibrate;
 mod experiment;
 mod extract;
 mod footage;
+mod free_end;
 mod fuzz_corpus;
 mod hardening;
 mod header_mutations;
