@@ -7,6 +7,7 @@
 //! inextensible) and the detected free end is kept beside it. Tip rotation is the
 //! direction of a straight line fitted to the last 5 % of the length, as in the paper.
 
+use super::free_end::EndBlock;
 use super::image::Image;
 use super::ridge::Polarity;
 
@@ -22,6 +23,9 @@ pub struct Curve {
     pub residual_px: f64,
     /// The end's blur along the line, σ px ([`super::free_end::blur_along`]).
     pub end_blur_px: Option<f64>,
+    /// The line ended at a block it carries (a tip mass, a marker): `end_s` is the block's
+    /// near face ([`super::free_end::block_start`]).
+    pub end_on_block: bool,
 }
 
 /// Local quadratic smoothing in the arc-length parameter over ±`half` points.
@@ -80,6 +84,14 @@ fn chord_lengths(root: [f64; 2], pts: &[[f64; 2]]) -> Vec<f64> {
 
 /// Line depth at c across normal n: |extremum within ±1 px − mean of samples at ±4 px|.
 pub(super) fn depth_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> f64 {
+    let (centre, side) = levels_at(img, pol, c, n);
+    side - centre
+}
+
+/// The two levels [`depth_at`] takes the difference of, signed so that the line is low:
+/// the extremum within ±1 px across the normal (the centre) and the mean of the samples
+/// at ±4 px (the side).
+pub(super) fn levels_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> (f64, f64) {
     let bg = 0.5
         * (img.bilinear(c[0] + 4.0 * n[0], c[1] + 4.0 * n[1])
             + img.bilinear(c[0] - 4.0 * n[0], c[1] - 4.0 * n[1])) as f64;
@@ -89,7 +101,7 @@ pub(super) fn depth_at(img: &Image, pol: Polarity, c: [f64; 2], n: [f64; 2]) -> 
         let v = pol.sign() * img.bilinear(c[0] + o * n[0], c[1] + o * n[1]) as f64;
         ext = ext.min(v);
     }
-    pol.sign() * bg - ext
+    (ext, pol.sign() * bg)
 }
 
 /// Where the line's depth falls to half of `reference` along the tangent `t` from its last
@@ -151,6 +163,9 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
     if raw.len() < 8 {
         return None;
     }
+    // points on a block the line carries at its end are not the beam's
+    let block = block_at_end(img, pol, raw).filter(|b| b.start >= 8);
+    let raw = &raw[..block.map_or(raw.len(), |b| b.start)];
     let s_raw = chord_lengths(root, raw);
     let sm = smooth(raw, &s_raw, 3);
     let residual = (raw
@@ -171,28 +186,8 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
     let (tx, ty) = (last[0] - points[back][0], last[1] - points[back][1]);
     let tl = (tx * tx + ty * ty).sqrt().max(1e-9);
     let t = [tx / tl, ty / tl];
-    let nrm = [-t[1], t[0]];
-    let mut inside: Vec<f64> = (2..10)
-        .map(|k| {
-            depth_at(
-                img,
-                pol,
-                [last[0] - k as f64 * t[0], last[1] - k as f64 * t[1]],
-                nrm,
-            )
-        })
-        .collect();
-    inside.sort_by(|a, b| a.total_cmp(b));
-    let reference = inside[inside.len() / 2];
-    let end_tau = free_end_offset(img, pol, last, t, reference);
-    let end_s = s[n - 1] + end_tau.unwrap_or(0.0);
-    let end_blur_px = end_tau.and_then(|tau| {
-        super::free_end::blur_along(
-            super::free_end::depth_along(img, pol, last, t),
-            reference,
-            tau,
-        )
-    });
+    let end = end_along(img, pol, last, t, block);
+    let end_s = s[n - 1] + end.tau.unwrap_or(0.0);
     // Points within a few smoothing scales of the free end are pulled by the end itself
     // (the Hessian of a line's end is blob-like); the tip is reached by extrapolation from
     // the points before them, where the free end's vanishing curvature makes it straight.
@@ -209,8 +204,95 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
         s,
         end_s,
         residual_px: residual,
-        end_blur_px,
+        end_blur_px: end.blur_px,
+        end_on_block: end.on_block,
     })
+}
+
+/// Where the line ends along the tangent `t` from its last point `last`.
+struct LineEnd {
+    /// px along `t` (None: not found, the last point is taken).
+    tau: Option<f64>,
+    /// The end's blur along the line where it falls off ([`super::free_end::blur_along`]).
+    blur_px: Option<f64>,
+    /// The end is the near face of a block the line carries.
+    on_block: bool,
+}
+
+/// The free end: the near face of a block, where the points ran onto one (`block`) or
+/// the line's centre darkens onto one before its depth falls to half
+/// ([`super::free_end::block_ahead`]); otherwise where the depth falls to half of the
+/// line's 2–10 px behind the last point.
+fn end_along(
+    img: &Image,
+    pol: Polarity,
+    last: [f64; 2],
+    t: [f64; 2],
+    block: Option<EndBlock>,
+) -> LineEnd {
+    let levels = super::free_end::levels_along(img, pol, last, t);
+    let nrm = [-t[1], t[0]];
+    let behind: Vec<(f64, f64)> = (2..10)
+        .map(|k| {
+            let k = k as f64;
+            levels_at(img, pol, [last[0] - k * t[0], last[1] - k * t[1]], nrm)
+        })
+        .collect();
+    let mut inside: Vec<f64> = behind.iter().map(|(c, s)| s - c).collect();
+    inside.sort_by(|a, b| a.total_cmp(b));
+    let reference = inside[inside.len() / 2];
+    let mut sides: Vec<f64> = behind.iter().map(|b| b.1).collect();
+    sides.sort_by(|a, b| a.total_cmp(b));
+    let side = sides[sides.len() / 2];
+    let flat = free_end_offset(img, pol, last, t, reference);
+    let block_centre = block.map(|b| b.block_centre).or_else(|| {
+        flat.and_then(|end| super::free_end::block_ahead(&levels, side, reference, end))
+    });
+    let face = block_centre.and_then(|centre| {
+        super::free_end::block_face(|tau| side - levels(tau).0, reference, side - centre)
+    });
+    let tau = face.or(flat);
+    // a block's face rises: it has no falling edge to fit
+    let blur_px = tau.filter(|_| face.is_none()).and_then(|tau| {
+        super::free_end::blur_along(
+            super::free_end::depth_along(img, pol, last, t),
+            reference,
+            tau,
+        )
+    });
+    LineEnd {
+        tau,
+        blur_px,
+        on_block: face.is_some(),
+    }
+}
+
+/// The block at the end of `raw`, from each point's levels across the chain's local
+/// normal ([`super::free_end::block_start`]). Most lines carry none: the last point is
+/// first compared with 6 points further in, and only a last point that is darker looks
+/// further (the whole outer half cost 14 % of the extraction's time on every frame).
+fn block_at_end(img: &Image, pol: Polarity, raw: &[[f64; 2]]) -> Option<EndBlock> {
+    let n = raw.len();
+    if n < 16 {
+        return None;
+    }
+    let levels = |i: usize| {
+        let (a, b) = (raw[i.saturating_sub(1)], raw[(i + 1).min(n - 1)]);
+        let (tx, ty) = (b[0] - a[0], b[1] - a[1]);
+        let l = tx.hypot(ty).max(1e-9);
+        levels_at(img, pol, raw[i], [-ty / l, tx / l])
+    };
+    let inner = n.saturating_sub(40).max(n / 2);
+    let window: Vec<(f64, f64)> = (inner..inner + 6).map(levels).collect();
+    if !super::free_end::darker_than_the_line(levels(n - 1).0, &window) {
+        return None;
+    }
+    // block_start looks at the outer half and the few points before it
+    let from = (n / 2).saturating_sub(8);
+    let (centre, side): (Vec<f64>, Vec<f64>) = (0..n)
+        .map(|i| if i < from { (0.0, 0.0) } else { levels(i) })
+        .unzip();
+    super::free_end::block_start(&centre, &side)
 }
 
 /// Points closer than this to the detected free end are dropped, px.

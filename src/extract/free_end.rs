@@ -49,8 +49,11 @@ pub struct FreeEnd {
     pub ink_width_px: Option<f64>,
     /// How far a round end's half-depth point lies beyond the centreline's end, px.
     pub round_end_offset_px: Option<f64>,
-    /// Taken off every detected end, px.
+    /// Taken off every detected end, px, except a block's face.
     pub correction_px: f64,
+    /// Frames whose line ended at a block it carries (a tip mass, a marker): their end is
+    /// the block's near face ([`block_start`]).
+    pub block_frames: usize,
     pub note: String,
 }
 
@@ -102,8 +105,21 @@ impl FreeEnd {
             ink_width_px,
             round_end_offset_px,
             correction_px,
+            block_frames: 0,
             note,
         }
+    }
+
+    /// Records that `block_frames` of `frames` tracked ended at a block's face.
+    pub fn with_blocks(mut self, block_frames: usize, frames: usize) -> FreeEnd {
+        self.block_frames = block_frames;
+        if block_frames > 0 {
+            self.note = format!(
+                "{}; in {block_frames} of {frames} frames a block was seen at the line's end (a tip mass or marker): there the free end is its near face, uncorrected (a block wider than the depth's side samples reads as a flat end at its face anyway)",
+                self.note
+            );
+        }
+        self
     }
 }
 
@@ -230,6 +246,137 @@ pub fn round_end_offset(w: f64, sigma: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// Where a block carried at the free end (a tip mass, a magnet, a marker) begins among the
+/// line's ordered points, from each point's centre level and side level (signed so that
+/// the line is low, [`super::centreline`]): the first of a run of points that reaches the
+/// last one and whose centre lies further below the line's own side level than 1.4× the
+/// line's depth just before it (both the medians over the 6 points ending 2 before). A
+/// block is far darker at its centre than a thin line, whether narrower than the side
+/// samples' offset (the detector then follows it as a line) or wider (it follows its
+/// faces); a crossing line or a dark patch is passed and the line goes on, so only a run
+/// that ends the chain counts. Only the outer half of the chain is searched, away from
+/// the clamp.
+pub fn block_start(centre: &[f64], side: &[f64]) -> Option<EndBlock> {
+    let n = centre.len();
+    if n < 16 || side.len() != n {
+        return None;
+    }
+    let block_from = |i: usize| {
+        let window: Vec<(f64, f64)> = (i - 8..i - 2).map(|j| (centre[j], side[j])).collect();
+        let (side_level, line) = line_levels(&window);
+        (line > 0.0
+            && centre[i..]
+                .iter()
+                .all(|&c| side_level - c > BLOCK_DEPTH_RATIO * line))
+        .then(|| EndBlock {
+            start: i,
+            block_centre: centre[i..].iter().copied().fold(f64::INFINITY, f64::min),
+        })
+    };
+    let mut found = None;
+    for i in (n / 2..n - 1).rev() {
+        match block_from(i) {
+            Some(b) => found = Some(b),
+            None if found.is_some() => break,
+            None => {}
+        }
+    }
+    found
+}
+
+/// The line's side level and its depth below it over a window of points' (centre, side)
+/// levels: their medians.
+fn line_levels(window: &[(f64, f64)]) -> (f64, f64) {
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        0.5 * (v[(v.len() - 1) / 2] + v[v.len() / 2])
+    };
+    (
+        median(window.iter().map(|w| w.1).collect()),
+        median(window.iter().map(|w| w.1 - w.0).collect()),
+    )
+}
+
+/// Whether a point's `centre` level lies below the side level of the line over `window`
+/// (points' centre and side levels) by more than 1.4× the line's depth there: the quick
+/// test of a block at the end before [`block_start`] looks for where it begins.
+pub fn darker_than_the_line(centre: f64, window: &[(f64, f64)]) -> bool {
+    let (side_level, line) = line_levels(window);
+    line > 0.0 && side_level - centre > BLOCK_DEPTH_RATIO * line
+}
+
+/// A block found at the end of the line's points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EndBlock {
+    /// The first point on the block.
+    pub start: usize,
+    /// The block's centre level (its extreme over its points: a short block's plateau is
+    /// reached only at its middle).
+    pub block_centre: f64,
+}
+
+/// A block ahead of the line's last point, which the points stopped short of: where the
+/// line's centre lies below the line's `side` level by more than 1.4× the line's `depth`
+/// for 2 px on end before `end_tau` (where the depth along the line fell to half: a block
+/// narrower than the side samples' offset keeps the depth up to its far end). Returns the
+/// block's centre level (its extreme up to 8 px on); None where nothing darkens.
+pub fn block_ahead(
+    levels: impl Fn(f64) -> (f64, f64),
+    side: f64,
+    depth: f64,
+    end_tau: f64,
+) -> Option<f64> {
+    const STEP: f64 = 0.5;
+    if depth <= 0.0 {
+        return None;
+    }
+    let mut run = 0;
+    let mut tau = -2.0;
+    while tau <= end_tau {
+        let centre = levels(tau).0;
+        run = if side - centre > BLOCK_DEPTH_RATIO * depth {
+            run + 1
+        } else {
+            0
+        };
+        if run >= 4 {
+            let on = (0..=16).map(|k| levels(tau + k as f64 * STEP).0);
+            return Some(on.filter(|c| c.is_finite()).fold(centre, f64::min));
+        }
+        tau += STEP;
+    }
+    None
+}
+
+/// How much deeper than the line the points on a block read, at the least.
+const BLOCK_DEPTH_RATIO: f64 = 1.4;
+
+/// The near face of a block at the free end, px along the last tangent from the line's
+/// last point: where the depth below the line's side level (`depth`), rising from the
+/// line's `line_depth` to the block's `block_depth`, crosses their midpoint (a blurred step between two levels crosses its
+/// midpoint at the step, as a flat end crosses half depth). Searched forward from 2 px
+/// behind the last point; None where it does not cross within 12 px.
+pub fn block_face(depth: impl Fn(f64) -> f64, line_depth: f64, block_depth: f64) -> Option<f64> {
+    let mid = 0.5 * (line_depth + block_depth);
+    const STEP: f64 = 0.25;
+    let mut prev = (-2.0, depth(-2.0));
+    if !prev.1.is_finite() || prev.1 >= mid {
+        return None;
+    }
+    while prev.0 < 12.0 {
+        let tau = prev.0 + STEP;
+        let d = depth(tau);
+        if !d.is_finite() {
+            return None;
+        }
+        if d >= mid {
+            return Some(prev.0 + STEP * ((mid - prev.1) / (d - prev.1)).clamp(0.0, 1.0));
+        }
+        prev = (tau, d);
+    }
+    None
+}
+
 /// The line's depth at `c` across the normal `n` for the end-profile fit (see
 /// [`super::centreline`]'s depth): a thin wrapper so the fit sees only a function of τ.
 pub fn depth_along<'a>(
@@ -238,13 +385,28 @@ pub fn depth_along<'a>(
     last: [f64; 2],
     t: [f64; 2],
 ) -> impl Fn(f64) -> f64 + 'a {
+    let levels = levels_along(img, pol, last, t);
+    move |tau: f64| {
+        let (centre, side) = levels(tau);
+        side - centre
+    }
+}
+
+/// The line's centre and side levels along the tangent `t` from `last`
+/// ([`super::centreline`]'s levels); NaN within 5 px of the image's edge.
+pub fn levels_along<'a>(
+    img: &'a Image,
+    pol: Polarity,
+    last: [f64; 2],
+    t: [f64; 2],
+) -> impl Fn(f64) -> (f64, f64) + 'a {
     let n = [-t[1], t[0]];
     move |tau: f64| {
         let c = [last[0] + tau * t[0], last[1] + tau * t[1]];
         if !img.inside(c[0], c[1], 5.0) {
-            return f64::NAN;
+            return (f64::NAN, f64::NAN);
         }
-        super::centreline::depth_at(img, pol, c, n)
+        super::centreline::levels_at(img, pol, c, n)
     }
 }
 
@@ -277,5 +439,40 @@ mod tests {
         }
         // no edge, no σ
         assert!(blur_along(|_| 120.0, 120.0, 0.0).is_none());
+    }
+
+    #[test]
+    fn a_block_that_ends_the_line_is_found_and_its_face_is_the_steps_midpoint() {
+        // a line 30 below a background of 200 at its centre, slowly shallower (smear grows
+        // towards the tip), then 5 points on a block 150 deep whose sides are as dark
+        // (wider than the side samples' offset)
+        let mut centre: Vec<f64> = (0..60).map(|i| 170.0 + 0.1 * i as f64).collect();
+        let mut side = vec![200.0; 60];
+        centre.extend([50.0; 5]);
+        side.extend([60.0; 5]);
+        let b = block_start(&centre, &side).unwrap();
+        assert_eq!((b.start, b.block_centre), (60, 50.0));
+        // a crossing line deepens two points mid-chain and the line goes on: no block
+        let mut crossed = vec![170.0; 60];
+        crossed[50] = 110.0;
+        crossed[51] = 110.0;
+        let side = vec![200.0; 60];
+        assert_eq!(block_start(&crossed, &side), None);
+        // a plain end: no block
+        assert_eq!(block_start(&crossed[..45], &side[..45]), None);
+        // the step 30 → 150 blurred by σ 0.8 at τ = 1.3
+        let step = |tau: f64| 30.0 + 120.0 * normal_cdf((tau - 1.3) / 0.8);
+        let face = block_face(step, 30.0, 150.0).unwrap();
+        assert!((face - 1.3).abs() < 1e-3, "{face}");
+        // already deeper behind the last point: not a face ahead
+        assert!(block_face(|_| 150.0, 30.0, 150.0).is_none());
+        // ahead of the last point, the centre darkening from 170 to 50 at τ = 1.3, before
+        // the depth along the line fell to half at τ = 6 (the block's far end)
+        let levels = |tau: f64| (170.0 - 120.0 * normal_cdf((tau - 1.3) / 0.8), 200.0);
+        let centre = block_ahead(levels, 200.0, 30.0, 6.0).unwrap();
+        assert!((centre - 50.0).abs() < 0.01, "{centre}");
+        // a line that only fades has nothing ahead
+        let fading = |tau: f64| (170.0 + 30.0 * normal_cdf(tau / 0.8), 200.0);
+        assert!(block_ahead(fading, 200.0, 30.0, 0.0).is_none());
     }
 }

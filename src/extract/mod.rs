@@ -191,6 +191,9 @@ pub struct Tracked {
     pub end_cut: bool,
     /// The end's blur along the line, σ px (see [`free_end`]).
     pub end_blur_px: Option<f64>,
+    /// The detected end is the near face of a block the beam carries (see [`free_end`]):
+    /// no end-shape correction applies to it.
+    pub end_on_block: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -436,7 +439,8 @@ pub fn extract_into(
         opts.hints.free_end.is_some(),
         su.line_width_px,
         &scale::with_tip_speed(&log, |t| t.end_blur_px),
-    );
+    )
+    .with_blocks(log.iter().filter(|t| t.end_on_block).count(), log.len());
     let end_correction_px = free_end.correction_px;
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
@@ -587,7 +591,12 @@ fn measure_frames(
             continue;
         };
         let m = lab.measure(&c);
-        let end_s = c.end_s - end_correction_px;
+        let end_s = c.end_s
+            - if t.end_on_block {
+                0.0
+            } else {
+                end_correction_px
+            };
         let dev = end_s - l_px;
         let tips = [before.flatten(), Some(c.at(l_px)), after.flatten()];
         let q = FrameQuality::assess(&QualityInputs {

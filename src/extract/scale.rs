@@ -61,9 +61,13 @@ impl ScaleReport {
 /// end is not cut by the region of interest: what [`ScaleReport::from_length`] takes.
 pub fn slow_ends(log: &super::spill::TrackLog, end_correction_px: f64) -> Vec<(f64, f64)> {
     with_tip_speed(log, |t| {
-        t.end
-            .filter(|_| !t.end_cut)
-            .map(|e| e.0 - end_correction_px)
+        t.end.filter(|_| !t.end_cut).map(|e| {
+            e.0 - if t.end_on_block {
+                0.0
+            } else {
+                end_correction_px
+            }
+        })
     })
 }
 

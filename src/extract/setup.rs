@@ -532,7 +532,10 @@ fn mount_at_root(
     ClampGeometry::fixed(root, axis)
 }
 
-/// The clamp block at whichever end of the beam has one (the more contrasted if both).
+/// The clamp block at whichever end of the beam has one; where both ends have one (a tip
+/// mass or a marker at the free end), the wider: a clamp holds the strip across its whole
+/// width and more, a mass rides on it. (The more contrasted, the first rule, took a mass
+/// as dark as the beam for the clamp and measured everything from the tip.)
 fn block_at_either_end(
     img: &Image,
     map: &ridge::PointMap,
@@ -540,7 +543,7 @@ fn block_at_either_end(
 ) -> Result<ClampGeometry, ClampError> {
     let (e1, e2) = component_ends(map, comp);
     let mut errors = Vec::new();
-    let mut found: Option<(f32, ClampGeometry)> = None;
+    let mut found: Option<(f64, ClampGeometry)> = None;
     for (end, other) in [(e1, e2), (e2, e1)] {
         // the beam's local direction at this end, from the points within 6 px of it (the
         // direction to the other end can be far off on a strongly bent beam)
@@ -563,12 +566,9 @@ fn block_at_either_end(
         let il = (into[0] * into[0] + into[1] * into[1]).sqrt();
         match ClampGeometry::find(img, end, [into[0] / il, into[1] / il], &chain) {
             Ok(g) => {
-                let contrast = g
-                    .block
-                    .as_ref()
-                    .map_or(0.0, |b| (b.level - b.background_level).abs());
-                if found.as_ref().map(|f| contrast > f.0).unwrap_or(true) {
-                    found = Some((contrast, g));
+                let width = g.block.as_ref().map_or(0.0, |b| b.half_width_px);
+                if found.as_ref().map(|f| width > f.0).unwrap_or(true) {
+                    found = Some((width, g));
                 }
             }
             Err(e) => errors.push(e),

@@ -100,8 +100,9 @@ impl Spill {
             s,
             end_s: f(0),
             residual_px: f(1),
-            // the row keeps it (Tracked::end_blur_px)
+            // the row keeps them (Tracked::end_blur_px, Tracked::end_on_block)
             end_blur_px: None,
+            end_on_block: false,
         })
     }
 
@@ -130,7 +131,8 @@ fn encode_row(t: &Tracked, buf: &mut Vec<u8>) {
         | u64::from(t.end.is_some()) << 3
         | u64::from(t.acquired) << 4
         | u64::from(t.end_cut) << 5
-        | u64::from(t.end_blur_px.is_some()) << 6;
+        | u64::from(t.end_blur_px.is_some()) << 6
+        | u64::from(t.end_on_block) << 7;
     let midline = t.midline.unwrap_or_default();
     let (end_s, end) = t.end.unwrap_or_default();
     let parked = t.parked.unwrap_or(Parked { at: 0, points: 0 });
@@ -174,6 +176,7 @@ fn decode_row(b: &[u8]) -> Tracked {
         acquired: has(4),
         end_cut: has(5),
         end_blur_px: has(6).then(|| f(12)),
+        end_on_block: has(7),
     }
 }
 
@@ -440,6 +443,7 @@ mod tests {
             end_s: 73.25,
             residual_px: 0.031,
             end_blur_px: Some(0.7),
+            end_on_block: false,
         }
     }
 
@@ -476,6 +480,7 @@ mod tests {
             acquired: i.is_multiple_of(11),
             end_cut: i.is_multiple_of(13),
             end_blur_px: (!i.is_multiple_of(17)).then_some(0.7 + i as f64 * 1e-4),
+            end_on_block: i.is_multiple_of(19),
         };
         // two whole blocks and a part
         let total = 2 * ROW_BLOCK + 100;
@@ -501,6 +506,7 @@ mod tests {
                 )
             );
             assert_eq!(t.end_blur_px, want.end_blur_px, "frame {i}");
+            assert_eq!(t.end_on_block, want.end_on_block, "frame {i}");
             assert_eq!(
                 (t.found_fraction, t.median_strength),
                 (want.found_fraction, want.median_strength)

@@ -514,6 +514,7 @@ impl<'a> Tracker<'a> {
             midline,
             end: curve.as_ref().map(|c| (c.end_s, c.at(c.end_s))),
             end_blur_px: curve.as_ref().and_then(|c| c.end_blur_px),
+            end_on_block: curve.as_ref().is_some_and(|c| c.end_on_block),
             parked: None,
             curve,
             found_fraction: frac,

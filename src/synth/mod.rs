@@ -229,7 +229,6 @@ impl<'a> Renderer<'a> {
         }
     }
 
-    /// The still line beside the beam (`optics.parallel_line_mm`), where the scene has one.
     /// The strip's free end as the optics draw it: flat, or capped by a half-disc as wide
     /// as the strip.
     fn end_drawing(&self) -> raster::EndDrawing {
@@ -243,6 +242,25 @@ impl<'a> Renderer<'a> {
         }
     }
 
+    /// The block at the free end (`beam.tip_mass`), its near face on the end of `curve`
+    /// and its length along the last segment's direction.
+    fn tip_mass(&self, curve: &[[f64; 2]]) -> Option<raster::Rectangle> {
+        let (s, n) = (self.scene, curve.len());
+        let mass = s.beam.tip_mass?;
+        let (end, before) = (curve[n - 1], curve[n - 2]);
+        let (dx, dy) = (end[0] - before[0], end[1] - before[1]);
+        let l = dx.hypot(dy).max(1e-12);
+        let axis = [dx / l, dy / l];
+        let half_len = 0.5 * mass.length_mm / s.camera.mm_per_px;
+        Some(raster::Rectangle {
+            centre: [end[0] + half_len * axis[0], end[1] + half_len * axis[1]],
+            axis,
+            half_len,
+            half_width: 0.5 * mass.width_mm / s.camera.mm_per_px,
+        })
+    }
+
+    /// The still line beside the beam (`optics.parallel_line_mm`), where the scene has one.
     fn draw_parallel_line(
         &self,
         canvas: &mut CoverageCanvas,
@@ -296,6 +314,9 @@ impl<'a> Renderer<'a> {
                 1.0 / m as f32,
                 self.end_drawing(),
             );
+            if let Some(mass) = self.tip_mass(&curve) {
+                canvas.add_rectangle(&mass, o.blur_sigma_px, 1.0 / m as f32);
+            }
         }
         let (up, wdir) = s.directions();
         let root = s.root_px();

@@ -339,6 +339,50 @@ impl CoverageCanvas {
     }
 }
 
+impl CoverageCanvas {
+    /// Adds `weight` × a rectangle seen through the optics ([`rectangle_cover`]): a block
+    /// carried by the beam, drawn in every sub-exposure as the strip is, so it smears with it.
+    pub fn add_rectangle(&mut self, rect: &Rectangle, sigma: f64, weight: f32) {
+        let reach = rect.half_len.hypot(rect.half_width) + 4.0 * sigma + 2.0;
+        let (w, h) = (self.width as i64, self.height as i64);
+        let x0 = ((rect.centre[0] - reach).floor() as i64).max(0);
+        let x1 = ((rect.centre[0] + reach).ceil() as i64).min(w - 1);
+        let y0 = ((rect.centre[1] - reach).floor() as i64).max(0);
+        let y1 = ((rect.centre[1] + reach).ceil() as i64).min(h - 1);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let c = rectangle_cover(
+                    x as f64,
+                    y as f64,
+                    rect.centre,
+                    rect.axis,
+                    rect.half_len,
+                    rect.half_width,
+                    sigma,
+                ) as f32;
+                if c <= 0.0 {
+                    continue;
+                }
+                let i = (y * w + x) as usize;
+                if self.coverage[i] == 0.0 {
+                    self.all_touched.push(i as u32);
+                }
+                self.coverage[i] += weight * c;
+            }
+        }
+    }
+}
+
+/// A rectangle in pixel coordinates: its centre, the unit direction of its length, and
+/// its half extents along and across that direction, px.
+#[derive(Debug, Clone, Copy)]
+pub struct Rectangle {
+    pub centre: [f64; 2],
+    pub axis: [f64; 2],
+    pub half_len: f64,
+    pub half_width: f64,
+}
+
 /// A rectangle seen through the optics: the product of blurred steps across its two pairs
 /// of sides (exact for a Gaussian PSF and a rectangle aligned with its own axes), with
 /// σ including the pixel's box integration (σ² + 1/12).

@@ -124,6 +124,11 @@ impl Default for Optics {
 pub struct BeamGeometry {
     pub length_mm: f64,
     pub thickness_mm: f64,
+    /// A block at the free end (a tip mass, a magnet, a marker), as dark or as bright as
+    /// the beam; its near face is at the free length. Drawn only: the motion stays the
+    /// massless beam's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tip_mass: Option<TipMass>,
 }
 
 impl Default for BeamGeometry {
@@ -131,8 +136,19 @@ impl Default for BeamGeometry {
         BeamGeometry {
             length_mm: 81.5,
             thickness_mm: 0.0762,
+            tip_mass: None,
         }
     }
+}
+
+/// A rectangle carried at the beam's free end, turning with the tip's tangent.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TipMass {
+    /// Along the beam beyond its free end, mm.
+    pub length_mm: f64,
+    /// Across the beam, centred on it, mm.
+    pub width_mm: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -372,6 +388,20 @@ impl Scene {
                 .any(|v| !(v.is_finite() && (0.0..=4.0).contains(v)))
             {
                 bail!("optics.colour gains must lie in [0, 4], not {g:?}");
+            }
+        }
+        if let Some(m) = self.beam.tip_mass {
+            let sized = m.length_mm.is_finite()
+                && m.length_mm > 0.0
+                && m.width_mm.is_finite()
+                && m.width_mm >= self.beam.thickness_mm;
+            if !sized {
+                bail!(
+                    "beam.tip_mass needs a positive length and a width no less than the beam's \
+                     thickness, not {} × {} mm",
+                    m.length_mm,
+                    m.width_mm
+                );
             }
         }
         let pixels = c.width * c.height;

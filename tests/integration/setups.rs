@@ -1,12 +1,12 @@
 //! The set-ups labs have, rendered with known truth: front-lit, hanging, horizontal from the
 //! left, a thin clamp bar, a clamp out of view with the root given, a second parallel line
-//! in view, colour footage. Each is measured as a user would run
+//! in view, colour footage, a tip mass or marker. Each is measured as a user would run
 //! it (the scale and the length given, hints only where the scene needs them) and held to
 //! the targets: centreline ≤ 0.1 px RMS, tip rotation ≤ 0.3°
 //! RMS, and no frame more than 1 px off reported `ok`.
 
 use beamscope::extract::hints::{AxisHint, Hints};
-use beamscope::extract::{extract, ExtractOptions};
+use beamscope::extract::{extract, ExtractOptions, Extraction};
 use beamscope::footage;
 use beamscope::records::FrameStatus;
 use beamscope::synth::scene::Polarity;
@@ -37,7 +37,7 @@ const UNCOMPRESSED: Targets = Targets {
     tip_rotation_deg: 0.3,
 };
 
-fn check(name: &str, scene: &Scene, hints: Hints, t: &Targets) {
+fn check(name: &str, scene: &Scene, hints: Hints, t: &Targets) -> Extraction {
     let dir = tempfile::tempdir().unwrap();
     let summary = render(scene, dir.path(), |_, _| {}).unwrap();
     let opts = ExtractOptions {
@@ -83,6 +83,7 @@ fn check(name: &str, scene: &Scene, hints: Hints, t: &Targets) {
         );
     }
     assert!(ok * 10 >= acc.frames * 9, "{name}: {ok} frames ok");
+    ex
 }
 
 #[test]
@@ -183,6 +184,37 @@ fn a_second_parallel_line_in_view_is_not_taken_for_the_beam() {
     s.frames = 20;
     s.optics.parallel_line_mm = Some(14.0);
     check("parallel line", &s, Hints::default(), &UNCOMPRESSED);
+}
+
+/// A block carried at the free end, as dark as the beam: a magnet or tip mass 3 mm across
+/// and 2 mm along (15 × 10 px), and a marker 1 mm square (5 × 5 px). The free length ends
+/// at the block's near face; the centreline stops there and the tip is taken at L, and
+/// the scale inferred from the length holds. Measured: 0.026 px, 0.135° and 0.150°, 39/40
+/// ok; scale +0.006 % both (the same scene without a block: 0.026 px, 0.166°, −0.007 %).
+/// Before, setup took the mass for the clamp (it was the more contrasted block) and the
+/// marker lengthened every line by its own length.
+#[test]
+fn a_tip_mass_or_marker_ends_the_free_length_at_its_near_face() {
+    use beamscope::synth::scene::TipMass;
+    for (name, length_mm, width_mm) in [("tip mass", 2.0, 3.0), ("tip marker", 1.0, 1.0)] {
+        let mut s = base_scene();
+        s.beam.tip_mass = Some(TipMass {
+            length_mm,
+            width_mm,
+        });
+        let ex = check(name, &s, Hints::default(), &UNCOMPRESSED);
+        assert!(ex.free_end.block_frames > 0, "{name}: {:?}", ex.free_end);
+        let dir = tempfile::tempdir().unwrap();
+        let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
+        let opts = ExtractOptions {
+            length_mm: s.beam.length_mm,
+            ..Default::default()
+        };
+        let inferred = extract(footage::open(&footage).unwrap(), &opts, |_, _| {}).unwrap();
+        let err = inferred.scale.mm_per_px / MM_PER_PX - 1.0;
+        eprintln!("{name}: scale {err:+.2e}; {}", ex.free_end.note);
+        assert!(err.abs() < 3e-4, "{name}: scale from the length {err:+e}");
+    }
 }
 
 /// `beamscope setup` on a rendered scene: the findings name the root and the roll the scene
