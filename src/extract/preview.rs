@@ -93,14 +93,39 @@ impl Preview {
         (method_used, method_note, sigma_px): (Method, String, f64),
         tracked: Option<&Tracked>,
     ) -> Preview {
-        let curve: Option<&Curve> = tracked.and_then(|t| t.curve.as_ref());
+        // this frame's end, less what its shape makes it read long by, as extraction
+        // corrects every frame's (`free_end`)
+        let free_end = super::free_end::FreeEnd::assess(
+            opts.hints.free_end.unwrap_or_default(),
+            opts.hints.free_end.is_some(),
+            su.line_width_px,
+            &tracked
+                .and_then(|t| t.end_blur_px)
+                .map(|b| vec![(b, 0.0)])
+                .unwrap_or_default(),
+        );
+        let curve: Option<Curve> = tracked.and_then(|t| t.curve.clone()).map(|mut c| {
+            if !c.end_on_block {
+                c.end_s -= free_end.correction_px;
+            }
+            c
+        });
+        let curve = curve.as_ref();
         let length_px = opts.mm_per_px.map(|s| opts.length_mm / s);
         let tip_px = curve.map(|c| c.at(length_px.unwrap_or(c.end_s).min(c.end_s.max(1.0))));
         let mm_per_px = opts
             .mm_per_px
             .or_else(|| curve.map(|c| opts.length_mm / c.end_s));
         let end_cut = tracked.is_some_and(|t| t.end_cut);
-        let findings = findings(&su, sample, opts, curve, length_px, end_cut);
+        let findings = findings(
+            &su,
+            sample,
+            opts,
+            curve,
+            length_px,
+            end_cut,
+            free_end.correction_px,
+        );
         Preview {
             centreline_px: curve.map(|c| c.points.clone()).unwrap_or_default(),
             tip_px,
@@ -125,6 +150,8 @@ struct Seen<'a> {
     curve: Option<&'a Curve>,
     length_px: Option<f64>,
     end_cut: bool,
+    /// Taken off the detected end for its shape (`--free-end`), px.
+    end_correction_px: f64,
     /// The beam's line strength over the noise.
     snr: f64,
 }
@@ -136,6 +163,7 @@ fn findings(
     curve: Option<&Curve>,
     length_px: Option<f64>,
     end_cut: bool,
+    end_correction_px: f64,
 ) -> Vec<Finding> {
     let seen = Seen {
         su,
@@ -144,6 +172,7 @@ fn findings(
         curve,
         length_px,
         end_cut,
+        end_correction_px,
         snr: su.beam_strength / su.strength_noise,
     };
     vec![
@@ -303,8 +332,14 @@ impl Seen<'_> {
             curve,
             length_px,
             end_cut,
+            end_correction_px,
             ..
         } = *self;
+        let corrected = if end_correction_px > 0.0 {
+            format!(" (a round end: {end_correction_px:.2} px taken off where it was detected)")
+        } else {
+            String::new()
+        };
         match (length_px, curve) {
             (Some(l), Some(c)) if end_cut => Finding {
                 part: "tip".into(),
@@ -316,13 +351,13 @@ impl Seen<'_> {
                 part: "tip".into(),
                 value: format!("at {l:.0} px along the line (the given length and scale)"),
                 confidence: 1.0 - ramp((c.end_s - l).abs(), 2.0, 10.0),
-                why: format!("the detected end lies {:+.1} px from it", c.end_s - l),
+                why: format!("the detected end lies {:+.1} px from it{corrected}", c.end_s - l),
             },
             (None, Some(c)) => Finding {
                 part: "tip".into(),
                 value: format!("the detected end, {:.0} px along the line", c.end_s),
                 confidence: 0.5,
-                why: "the scale is inferred from the length: the tip is the detected end, over every frame during extraction".into(),
+                why: format!("the scale is inferred from the length: the tip is the detected end{corrected}, over every frame during extraction"),
             },
             (_, None) => Finding {
                 part: "tip".into(),

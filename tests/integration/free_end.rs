@@ -113,3 +113,38 @@ fn the_independent_renders_round_end_is_corrected_when_given() {
     assert!(err.abs() < 6e-4, "round {err:+e}: {:?}", round.free_end);
     assert!(round.free_end.note.contains("taken off"));
 }
+
+/// `beamscope setup`'s scale from one frame's length takes the same correction: a round
+/// cap read as flat puts it a quarter percent small, given as round a few hundredths.
+#[test]
+fn the_setup_previews_scale_takes_the_round_ends_correction() {
+    let scene = bend_scene(true);
+    let dir = tempfile::tempdir().unwrap();
+    let footage = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
+    let scale_as = |shape: EndShape| {
+        let opts = ExtractOptions {
+            length_mm: 81.5,
+            hints: Hints {
+                free_end: Some(shape),
+                ..Hints::default()
+            },
+            ..Default::default()
+        };
+        let mut src = footage::open(&footage).unwrap();
+        let (p, _) = beamscope::extract::preview::preview(&mut *src, &opts).unwrap();
+        let tip = p
+            .findings
+            .iter()
+            .find(|f| f.part == "tip")
+            .unwrap()
+            .why
+            .clone();
+        (p.mm_per_px.unwrap() / 0.25 - 1.0, tip)
+    };
+    let (flat, _) = scale_as(EndShape::Flat);
+    let (round, why) = scale_as(EndShape::Round);
+    eprintln!("setup frame's scale: {flat:+.2e} as flat, {round:+.2e} as round ({why})");
+    assert!(flat < -1.5e-3, "flat {flat:+e}");
+    assert!(round.abs() < 1e-3, "round {round:+e}");
+    assert!(why.contains("taken off"), "{why}");
+}
