@@ -120,7 +120,13 @@ pub struct Setup {
     pub clamp: ClampGeometry,
     /// Noise floor of the line strength (robust σ), for quality.
     pub strength_noise: f64,
+    /// The line's strength along the setup frame's line (median).
     pub beam_strength: f64,
+    /// Its 10th percentile: a highlight on a front-lit strip (or a strong smear) can make
+    /// most of a line several times stronger than its faintest part, which a search from
+    /// the root must still find.
+    #[serde(default)]
+    pub beam_strength_faint: f64,
     /// Full width at half depth of the beam's image across it, px (median along the beam).
     pub line_width_px: f64,
 }

@@ -471,6 +471,12 @@ fn setup_polarity(
     }
     let mut strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
     let beam_strength = median(&mut strengths).max(1e-6);
+    // `median` sorted them
+    let beam_strength_faint = strengths
+        .get(strengths.len() / 10)
+        .copied()
+        .unwrap_or(beam_strength)
+        .max(1e-6);
     let line_width_px = line_width(img, pol, map, comp, clamp.root);
     Ok((
         comp.len(),
@@ -480,6 +486,7 @@ fn setup_polarity(
             clamp,
             strength_noise: strength_noise(img, k, pol),
             beam_strength,
+            beam_strength_faint,
             line_width_px,
         },
     ))

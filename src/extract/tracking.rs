@@ -217,7 +217,15 @@ impl<'a> Tracker<'a> {
                 &crop,
                 &self.k,
                 self.setup.polarity,
-                Some(0.35 * self.setup.beam_strength),
+                // the line's typical strength, unless its faintest tenth is under half of
+                // it (a highlight along most of a front-lit strip): the search from the
+                // root must reach the faint part
+                Some(
+                    0.35 * self
+                        .setup
+                        .beam_strength
+                        .min(2.0 * self.setup.beam_strength_faint),
+                ),
                 keep,
             )
         };

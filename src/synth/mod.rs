@@ -177,6 +177,8 @@ struct Renderer<'a> {
     hot: Vec<usize>,
     /// background illumination (before flicker), per pixel
     illumination: Vec<f32>,
+    /// the backdrop's level where it has folds (`optics.folds`), per pixel
+    folds: Option<Vec<f32>>,
     /// the clutter's shading: a window-frame post by column, a bar by row
     clutter_columns: Vec<f32>,
     clutter_rows: Vec<f32>,
@@ -201,6 +203,15 @@ impl<'a> Renderer<'a> {
                 illumination[y * w + x] = v as f32;
             }
         }
+        // a cloth's soft pleats, slanted 20° from the columns: the backdrop's level only
+        let folds = (o.folds > 0.0).then(|| {
+            (0..w * h)
+                .map(|i| {
+                    let a = (i % w) as f64 * 0.94 + (i / w) as f64 * 0.34;
+                    (1.0 + o.folds * (std::f64::consts::TAU * a / o.fold_period_px).cos()) as f32
+                })
+                .collect()
+        });
         let profile = Profile::new(
             scene.beam.thickness_mm / scene.camera.mm_per_px,
             o.blur_sigma_px,
@@ -215,6 +226,7 @@ impl<'a> Renderer<'a> {
             .map(|y| ramp(8.0 - (y as f64 - clutter_y).abs()) * 0.4)
             .collect();
         Renderer {
+            folds,
             clutter_columns,
             clutter_rows,
             scene,
@@ -240,6 +252,27 @@ impl<'a> Renderer<'a> {
                 .round_end
                 .then(|| 0.5 * s.beam.thickness_mm / s.camera.mm_per_px),
         }
+    }
+
+    /// Each segment's brightness under the front light's highlight (`optics.highlight`):
+    /// 1 + gain·exp(−½((θ − θ₀)/w)²), θ the segment's angle from the rest axis towards +w,
+    /// so the highlight slides along the strip as it bends.
+    fn highlight_gains(&self, curve: &[[f64; 2]]) -> Option<Vec<f32>> {
+        let h = self.scene.optics.highlight?;
+        let (up, wdir) = self.scene.directions();
+        Some(
+            curve
+                .windows(2)
+                .map(|p| {
+                    let d = [p[1][0] - p[0][0], p[1][1] - p[0][1]];
+                    let along = d[0] * up[0] + d[1] * up[1];
+                    let across = d[0] * wdir[0] + d[1] * wdir[1];
+                    let theta = across.atan2(along).to_degrees();
+                    let z = (theta - h.angle_deg) / h.width_deg;
+                    (1.0 + h.gain * (-0.5 * z * z).exp()) as f32
+                })
+                .collect(),
+        )
     }
 
     /// The block at the free end (`beam.tip_mass`), its near face on the end of `curve`
@@ -290,7 +323,7 @@ impl<'a> Renderer<'a> {
             &self.profile,
             self.pixel_profile.as_deref(),
             o.supersample,
-            1.0,
+            raster::Weight::uniform(1.0),
             self.end_drawing(),
         );
     }
@@ -306,12 +339,16 @@ impl<'a> Renderer<'a> {
         for k in 0..m {
             let tk = t + s.camera.shutter_s * ((k as f64 + 0.5) / m as f64 - 0.5);
             let curve = curve_px(s, self.motion, tk, stations);
+            let gains = self.highlight_gains(&curve);
             canvas.add_curve(
                 &curve,
                 &self.profile,
                 self.pixel_profile.as_deref(),
                 o.supersample,
-                1.0 / m as f32,
+                raster::Weight {
+                    overall: 1.0 / m as f32,
+                    segment_gain: gains.as_deref(),
+                },
                 self.end_drawing(),
             );
             if let Some(mass) = self.tip_mass(&curve) {
@@ -388,9 +425,10 @@ impl<'a> Renderer<'a> {
             for x in 0..w {
                 let illum = illumination[x] * flicker;
                 let cov = coverage[x].min(1.0);
+                let fold = self.folds.as_ref().map_or(1.0, |f| f[y * w + x]);
                 let mut v = match o.polarity {
-                    Polarity::Dark => illum * (light - (light - dark) * cov),
-                    Polarity::Bright => illum * (dark + (light - dark) * cov),
+                    Polarity::Dark => illum * (light * fold - (light * fold - dark) * cov),
+                    Polarity::Bright => illum * (dark * fold + (light - dark * fold) * cov),
                 };
                 if o.clutter {
                     // a dark window-frame post on the left and a bar across the top

@@ -188,6 +188,30 @@ fn seg_dist2(px: f64, py: f64, a: [f64; 2], b: [f64; 2]) -> f64 {
     ex * ex + ey * ey
 }
 
+/// How strongly a curve is drawn: `overall` (a sub-exposure's share) times each
+/// segment's own gain where given (a front-lit strip's highlight).
+#[derive(Debug, Clone, Copy)]
+pub struct Weight<'a> {
+    pub overall: f32,
+    pub segment_gain: Option<&'a [f32]>,
+}
+
+impl Weight<'_> {
+    pub fn uniform(overall: f32) -> Self {
+        Weight {
+            overall,
+            segment_gain: None,
+        }
+    }
+
+    fn of_segment(&self, k: usize) -> f32 {
+        match self.segment_gain {
+            Some(g) if !g.is_empty() => self.overall * g[k.min(g.len() - 1)],
+            _ => self.overall,
+        }
+    }
+}
+
 /// Per-frame scratch buffers for the curve coverage.
 pub struct CoverageCanvas {
     pub width: usize,
@@ -237,7 +261,7 @@ impl CoverageCanvas {
         profile: &Profile,
         pixel: Option<&PixelProfile>,
         supersample: usize,
-        weight: f32,
+        weight: Weight,
         end_drawing: EndDrawing,
     ) {
         let end_sigma = end_drawing.sigma_px;
@@ -306,7 +330,7 @@ impl CoverageCanvas {
                 if self.coverage[i] == 0.0 {
                     self.all_touched.push(i as u32);
                 }
-                self.coverage[i] += weight * acc * inv;
+                self.coverage[i] += weight.of_segment(k) * acc * inv;
                 continue;
             }
             for sy in 0..s {
@@ -334,7 +358,7 @@ impl CoverageCanvas {
             if self.coverage[i] == 0.0 {
                 self.all_touched.push(i as u32);
             }
-            self.coverage[i] += weight * acc * inv;
+            self.coverage[i] += weight.of_segment(k) * acc * inv;
         }
     }
 }

@@ -91,6 +91,23 @@ pub struct Optics {
     /// The free end drawn as a half-disc cap as wide as the strip (as a stroking renderer
     /// draws a line), blurred exactly; false: a flat cut, as a strip is.
     pub round_end: bool,
+    /// A front light's specular highlight on the strip, which moves along it as it bends.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub highlight: Option<Highlight>,
+    /// A backdrop with folds: the illumination times 1 + folds·cos(2π a/fold_period_px),
+    /// a measured 20° from the image's rows (a cloth's soft pleats); 0: none.
+    pub folds: f64,
+    pub fold_period_px: f64,
+}
+
+/// Where a front-lit strip shines: each part brightened by gain·exp(−½((θ − angle_deg)/
+/// width_deg)²), θ its tangent's angle from the rest axis towards +w, degrees.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Highlight {
+    pub gain: f64,
+    pub angle_deg: f64,
+    pub width_deg: f64,
 }
 
 impl Default for Optics {
@@ -115,6 +132,9 @@ impl Default for Optics {
             parallel_line_mm: None,
             colour: None,
             round_end: false,
+            highlight: None,
+            folds: 0.0,
+            fold_period_px: 90.0,
         }
     }
 }
@@ -388,6 +408,24 @@ impl Scene {
                 .any(|v| !(v.is_finite() && (0.0..=4.0).contains(v)))
             {
                 bail!("optics.colour gains must lie in [0, 4], not {g:?}");
+            }
+        }
+        let o = &self.optics;
+        if !(o.folds.is_finite() && (0.0..0.9).contains(&o.folds) && o.fold_period_px > 2.0) {
+            bail!(
+                "optics.folds must lie in [0, 0.9) with fold_period_px above 2, not {} and {}",
+                o.folds,
+                o.fold_period_px
+            );
+        }
+        if let Some(h) = o.highlight {
+            let sane = h.gain.is_finite()
+                && (0.0..=20.0).contains(&h.gain)
+                && h.angle_deg.is_finite()
+                && h.width_deg.is_finite()
+                && h.width_deg > 0.0;
+            if !sane {
+                bail!("optics.highlight needs a gain in [0, 20], an angle and a positive width, not {h:?}");
             }
         }
         if let Some(m) = self.beam.tip_mass {

@@ -1,6 +1,7 @@
 //! The set-ups labs have, rendered with known truth: front-lit, hanging, horizontal from the
 //! left, a thin clamp bar, a clamp out of view with the root given, a second parallel line
-//! in view, colour footage, a tip mass or marker. Each is measured as a user would run
+//! in view, colour footage, a tip mass or marker, a highlight sliding along a front-lit
+//! strip. Each is measured as a user would run
 //! it (the scale and the length given, hints only where the scene needs them) and held to
 //! the targets: centreline ≤ 0.1 px RMS, tip rotation ≤ 0.3°
 //! RMS, and no frame more than 1 px off reported `ok`.
@@ -94,6 +95,35 @@ fn a_front_lit_bright_beam_on_a_dark_background_is_measured_to_a_tenth_of_a_pixe
     s.optics.dark_dn = 25.0;
     s.clamp.level_dn = 120.0;
     check("front-lit", &s, Hints::default(), &UNCOMPRESSED);
+}
+
+/// Front-lit with a specular highlight that slides along the strip as it bends: each part
+/// brightened by gain·exp(−½((θ − θ₀)/w)²) of its tangent's angle θ. A broad one (3× at
+/// 30°, w 10°) and a sharp one (5× at −40°, w 4°) over the outer half, while the tip turns
+/// from −43° to +35° over the 40 frames. Measured: 0.065 px, 0.19°; 0.060 px, 0.14°.
+/// Before, the sharp one lost every frame: setup's median strength was the highlight's,
+/// and the search from the root did not see the faint part under 0.35 of it.
+#[test]
+fn a_highlight_sliding_along_a_front_lit_strip_is_measured_through() {
+    use beamscope::synth::scene::Highlight;
+    for (gain, angle_deg, width_deg) in [(2.0, 30.0, 10.0), (4.0, -40.0, 4.0)] {
+        let mut s = base_scene();
+        s.optics.polarity = Polarity::Bright;
+        s.optics.light_dn = 210.0;
+        s.optics.dark_dn = 25.0;
+        s.clamp.level_dn = 120.0;
+        s.optics.highlight = Some(Highlight {
+            gain,
+            angle_deg,
+            width_deg,
+        });
+        let name = format!("highlight of gain {gain} at {angle_deg}°");
+        let ex = check(&name, &s, Hints::default(), &UNCOMPRESSED);
+        assert_eq!(
+            ex.free_end.block_frames, 0,
+            "{name}: a highlight is no block"
+        );
+    }
 }
 
 /// Colour footage under a warm light (red 1.0, green 0.8, blue 0.55 of the grey image, each
