@@ -328,14 +328,11 @@ impl<'a> Renderer<'a> {
         );
     }
 
-    fn frame(&self, index: usize, canvas: &mut CoverageCanvas) -> Frame {
-        let s = self.scene;
-        let o = &s.optics;
-        let (w, h) = (s.camera.width, s.camera.height);
-        let t = s.start_time_s + index as f64 / s.camera.fps;
-        canvas.clear();
+    /// The strip (with its highlight and tip mass) over the exposure centred at `t`: the
+    /// mean of the sub-exposures' coverages.
+    fn draw_beam(&self, t: f64, stations: usize, canvas: &mut CoverageCanvas) {
+        let (s, o) = (self.scene, &self.scene.optics);
         let m = o.motion_samples;
-        let stations = 241;
         for k in 0..m {
             let tk = t + s.camera.shutter_s * ((k as f64 + 0.5) / m as f64 - 0.5);
             let curve = curve_px(s, self.motion, tk, stations);
@@ -355,6 +352,16 @@ impl<'a> Renderer<'a> {
                 canvas.add_rectangle(&mass, o.blur_sigma_px, 1.0 / m as f32);
             }
         }
+    }
+
+    fn frame(&self, index: usize, canvas: &mut CoverageCanvas) -> Frame {
+        let s = self.scene;
+        let o = &s.optics;
+        let (w, h) = (s.camera.width, s.camera.height);
+        let t = s.start_time_s + index as f64 / s.camera.fps;
+        canvas.clear();
+        let stations = 241;
+        self.draw_beam(t, stations, canvas);
         let (up, wdir) = s.directions();
         let root = s.root_px();
         self.draw_parallel_line(canvas, root, (up, wdir), stations);
