@@ -14,9 +14,16 @@
 //! the end's own blur σ along it (each frame's end profile fitted by Φ, the median over
 //! the frames where the tip is nearly still).
 //!
-//! Flow: [`blur_along`] per frame while tracking → [`FreeEnd::assess`] once the frames are
-//! tracked → its `correction_px` is taken off every detected end (the scale from the
-//! length, each frame's length check) and the summary reports it.
+//! A block the beam carries at its end (a tip mass, a magnet, a marker) ends the free
+//! length at its near face: [`block_start`] finds it among the line's points, or
+//! [`block_ahead`] along the tangent past them, from the line's centre and side levels,
+//! and [`block_face`] places the face at the midpoint of the step onto it. No shape
+//! correction applies to a face (decision 0015).
+//!
+//! Flow: [`blur_along`] (or a block's face) per frame while tracking →
+//! [`FreeEnd::assess`] once the frames are tracked → its `correction_px` is taken off
+//! every detected end that is not a block's face (the scale from the length, each frame's
+//! length check) and the summary reports it with the frames that showed a block.
 
 use super::image::Image;
 use super::ridge::Polarity;
