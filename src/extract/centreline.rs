@@ -238,12 +238,8 @@ fn end_along(
             levels_at(img, pol, [last[0] - k * t[0], last[1] - k * t[1]], nrm)
         })
         .collect();
-    let mut inside: Vec<f64> = behind.iter().map(|(c, s)| s - c).collect();
-    inside.sort_by(|a, b| a.total_cmp(b));
-    let reference = inside[inside.len() / 2];
-    let mut sides: Vec<f64> = behind.iter().map(|b| b.1).collect();
-    sides.sort_by(|a, b| a.total_cmp(b));
-    let side = sides[sides.len() / 2];
+    let reference = super::median(&mut behind.iter().map(|(c, s)| s - c).collect::<Vec<_>>());
+    let side = super::median(&mut behind.iter().map(|b| b.1).collect::<Vec<_>>());
     let flat = free_end_offset(img, pol, last, t, reference);
     let block_centre = block.map(|b| b.block_centre).or_else(|| {
         flat.and_then(|end| super::free_end::block_ahead(&levels, side, reference, end))

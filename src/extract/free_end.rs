@@ -73,12 +73,12 @@ impl FreeEnd {
         line_width_px: f64,
         blurs: &[(f64, f64)],
     ) -> FreeEnd {
-        let mut by_speed = blurs.to_vec();
-        by_speed.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let n = (by_speed.len() / 4).max(8).min(by_speed.len());
-        let mut slow: Vec<f64> = by_speed[..n].iter().map(|b| b.0).collect();
-        slow.sort_by(f64::total_cmp);
-        let blur_px = (!slow.is_empty()).then(|| slow[slow.len() / 2]);
+        let mut slow: Vec<f64> = super::scale::slowest_quarter(blurs)
+            .iter()
+            .map(|b| b.0)
+            .collect();
+        let frames_fitted = slow.len();
+        let blur_px = (!slow.is_empty()).then(|| super::median(&mut slow));
         let ink_width_px = blur_px.and_then(|s| ink_width(line_width_px, s));
         let round_end_offset_px = ink_width_px
             .zip(blur_px)
@@ -107,13 +107,23 @@ impl FreeEnd {
             shape,
             source,
             blur_px,
-            frames_fitted: n.min(blurs.len()),
+            frames_fitted,
             line_width_px,
             ink_width_px,
             round_end_offset_px,
             correction_px,
             block_frames: 0,
             note,
+        }
+    }
+
+    /// A frame's detected end (px along the line) less the correction, which a block's
+    /// face does not take.
+    pub fn corrected_end_px(&self, end_s: f64, on_block: bool) -> f64 {
+        if on_block {
+            end_s
+        } else {
+            end_s - self.correction_px
         }
     }
 

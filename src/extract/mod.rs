@@ -447,18 +447,13 @@ pub fn extract_into(
         &scale::with_tip_speed(&log, |t| t.end_blur_px),
     )
     .with_blocks(log.iter().filter(|t| t.end_on_block).count(), log.len());
-    let end_correction_px = free_end.correction_px;
     let scale = match opts.mm_per_px {
         Some(s) => ScaleReport::given(s),
-        None => ScaleReport::from_length(
-            opts.length_mm,
-            &scale::slow_ends(&log, end_correction_px),
-            &path,
-        )
-        .map_err(|e| match e {
-            ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, log.len()),
-            e => e,
-        })?,
+        None => ScaleReport::from_length(opts.length_mm, &scale::slow_ends(&log, &free_end), &path)
+            .map_err(|e| match e {
+                ExtractError::NoCentreline(p, _) => ExtractError::NoCentreline(p, log.len()),
+                e => e,
+            })?,
     };
     let tracked_in = su.clamp.clone();
     let axis = if hinted_axis.is_some() {
@@ -478,7 +473,7 @@ pub fn extract_into(
         &su,
         &scale,
         opts,
-        (&clock, shutter_s, end_correction_px),
+        (&clock, shutter_s, &free_end),
         kernels.sigma,
         sink,
     )
@@ -543,7 +538,7 @@ fn measure_frames(
     su: &Setup,
     scale: &ScaleReport,
     opts: &ExtractOptions,
-    (clock, shutter_s, end_correction_px): (&Clock, Option<f64>, f64),
+    (clock, shutter_s, free_end): (&Clock, Option<f64>, &free_end::FreeEnd),
     sigma_px: f64,
     sink: &mut dyn FrameSink,
 ) -> std::io::Result<Totals> {
@@ -597,12 +592,7 @@ fn measure_frames(
             continue;
         };
         let m = lab.measure(&c);
-        let end_s = c.end_s
-            - if t.end_on_block {
-                0.0
-            } else {
-                end_correction_px
-            };
+        let end_s = free_end.corrected_end_px(c.end_s, t.end_on_block);
         let dev = end_s - l_px;
         let tips = [before.flatten(), Some(c.at(l_px)), after.flatten()];
         let q = FrameQuality::assess(&QualityInputs {

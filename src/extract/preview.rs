@@ -105,9 +105,7 @@ impl Preview {
                 .unwrap_or_default(),
         );
         let curve: Option<Curve> = tracked.and_then(|t| t.curve.clone()).map(|mut c| {
-            if !c.end_on_block {
-                c.end_s -= free_end.correction_px;
-            }
+            c.end_s = free_end.corrected_end_px(c.end_s, c.end_on_block);
             c
         });
         let curve = curve.as_ref();

@@ -37,14 +37,13 @@ impl ScaleReport {
         if detected.is_empty() {
             return Err(ExtractError::NoCentreline(path.into(), 0));
         }
-        let mut by_speed: Vec<(f64, f64)> = detected.to_vec();
-        by_speed.sort_by(|a, b| a.1.total_cmp(&b.1));
-        let n = (detected.len() / 4).max(8).min(detected.len());
-        let mut lengths: Vec<f64> = by_speed[..n].iter().map(|d| d.0).collect();
+        let slow = slowest_quarter(detected);
+        let n = slow.len();
+        let mut lengths: Vec<f64> = slow.iter().map(|d| d.0).collect();
         let length = median(&mut lengths);
         let mut dev: Vec<f64> = lengths.iter().map(|l| (l - length).abs()).collect();
         let mad = median(&mut dev);
-        let fastest = by_speed[n - 1].1;
+        let fastest = slow[n - 1].1;
         Ok(ScaleReport {
             mm_per_px: length_mm / length,
             source: format!(
@@ -56,18 +55,28 @@ impl ScaleReport {
     }
 }
 
-/// Each frame's detected free-end arc length less `end_correction_px` with the tip's
-/// speed there (px, px/frame), over an evenly spaced sample of the tracked frames whose
-/// end is not cut by the region of interest: what [`ScaleReport::from_length`] takes.
-pub fn slow_ends(log: &super::spill::TrackLog, end_correction_px: f64) -> Vec<(f64, f64)> {
+/// Of (value, tip speed) pairs, the quarter (at least 8, or all) where the tip moved
+/// least, slowest first: where the tip is nearly still and sharp.
+pub fn slowest_quarter(values: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut by_speed = values.to_vec();
+    by_speed.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let n = (values.len() / 4).max(8).min(values.len());
+    by_speed.truncate(n);
+    by_speed
+}
+
+/// Each frame's detected free-end arc length, corrected for the end's shape
+/// ([`super::free_end::FreeEnd::corrected_end_px`]), with the tip's speed there (px,
+/// px/frame), over an evenly spaced sample of the tracked frames whose end is not cut by
+/// the region of interest: what [`ScaleReport::from_length`] takes.
+pub fn slow_ends(
+    log: &super::spill::TrackLog,
+    free_end: &super::free_end::FreeEnd,
+) -> Vec<(f64, f64)> {
     with_tip_speed(log, |t| {
-        t.end.filter(|_| !t.end_cut).map(|e| {
-            e.0 - if t.end_on_block {
-                0.0
-            } else {
-                end_correction_px
-            }
-        })
+        t.end
+            .filter(|_| !t.end_cut)
+            .map(|e| free_end.corrected_end_px(e.0, t.end_on_block))
     })
 }
 
