@@ -30,7 +30,7 @@ use crate::records::{
 use anyhow::Context;
 use beamscope_model::BeamGroups;
 use motion::{Damping, ModelMotion, Motion, Prescribed};
-use raster::{rectangle_cover, CoverageCanvas, NormalTable, Profile, Rng};
+use raster::{CoverageCanvas, NormalTable, Profile, Rng};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -379,6 +379,12 @@ impl<'a> Renderer<'a> {
             root[0] + base_px * wdir[0] - clamp_half_len * clamp_axis[0] - offset_px * clamp_w[0],
             root[1] + base_px * wdir[1] - clamp_half_len * clamp_axis[1] - offset_px * clamp_w[1],
         ];
+        let clamp = raster::Rectangle {
+            centre: clamp_centre,
+            axis: clamp_axis,
+            half_len: clamp_half_len,
+            half_width: clamp_half_w,
+        };
         let clamp_r = clamp_half_len.max(clamp_half_w) * 1.5 + 2.0;
         let mut rng = Rng::new(o.seed ^ (index as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let shot_gain = if o.full_well_e > 0.0 {
@@ -444,15 +450,7 @@ impl<'a> Renderer<'a> {
                 }
                 let fx = x as f64;
                 if s.clamp.visible && near_clamp_row && (fx - clamp_centre[0]).abs() < clamp_r {
-                    let c = rectangle_cover(
-                        fx,
-                        fy,
-                        clamp_centre,
-                        clamp_axis,
-                        clamp_half_len,
-                        clamp_half_w,
-                        o.blur_sigma_px,
-                    ) as f32;
+                    let c = clamp.cover(fx, fy, o.blur_sigma_px) as f32;
                     v = v * (1.0 - c) + c * s.clamp.level_dn as f32 * illum;
                 }
                 let sigma = (v.max(0.0) * shot_gain as f32 + read2).sqrt();

@@ -361,10 +361,8 @@ impl CoverageCanvas {
             self.coverage[i] += weight.of_segment(k) * acc * inv;
         }
     }
-}
 
-impl CoverageCanvas {
-    /// Adds `weight` × a rectangle seen through the optics ([`rectangle_cover`]): a block
+    /// Adds `weight` × a rectangle seen through the optics ([`Rectangle::cover`]): a block
     /// carried by the beam, drawn in every sub-exposure as the strip is, so it smears with it.
     pub fn add_rectangle(&mut self, rect: &Rectangle, sigma: f64, weight: f32) {
         let reach = rect.half_len.hypot(rect.half_width) + 4.0 * sigma + 2.0;
@@ -375,15 +373,7 @@ impl CoverageCanvas {
         let y1 = ((rect.centre[1] + reach).ceil() as i64).min(h - 1);
         for y in y0..=y1 {
             for x in x0..=x1 {
-                let c = rectangle_cover(
-                    x as f64,
-                    y as f64,
-                    rect.centre,
-                    rect.axis,
-                    rect.half_len,
-                    rect.half_width,
-                    sigma,
-                ) as f32;
+                let c = rect.cover(x as f64, y as f64, sigma) as f32;
                 if c <= 0.0 {
                     continue;
                 }
@@ -407,24 +397,19 @@ pub struct Rectangle {
     pub half_width: f64,
 }
 
-/// A rectangle seen through the optics: the product of blurred steps across its two pairs
-/// of sides (exact for a Gaussian PSF and a rectangle aligned with its own axes), with
-/// σ including the pixel's box integration (σ² + 1/12).
-pub fn rectangle_cover(
-    px: f64,
-    py: f64,
-    centre: [f64; 2],
-    axis: [f64; 2],
-    half_len: f64,
-    half_width: f64,
-    sigma: f64,
-) -> f64 {
-    let (dx, dy) = (px - centre[0], py - centre[1]);
-    let along = dx * axis[0] + dy * axis[1];
-    let across = -dx * axis[1] + dy * axis[0];
-    let k = 1.0 / ((sigma * sigma + 1.0 / 12.0).sqrt() * std::f64::consts::SQRT_2);
-    let step = |d: f64| 0.5 * (1.0 + erf(d * k));
-    step(half_len - along.abs()) * step(half_width - across.abs())
+impl Rectangle {
+    /// The fraction of pixel (px, py) the rectangle covers seen through the optics: the
+    /// product of blurred steps across its two pairs of sides (exact for a Gaussian PSF
+    /// and a rectangle aligned with its own axes), with σ including the pixel's box
+    /// integration (σ² + 1/12).
+    pub fn cover(&self, px: f64, py: f64, sigma: f64) -> f64 {
+        let (dx, dy) = (px - self.centre[0], py - self.centre[1]);
+        let along = dx * self.axis[0] + dy * self.axis[1];
+        let across = -dx * self.axis[1] + dy * self.axis[0];
+        let k = 1.0 / ((sigma * sigma + 1.0 / 12.0).sqrt() * std::f64::consts::SQRT_2);
+        let step = |d: f64| 0.5 * (1.0 + erf(d * k));
+        step(self.half_len - along.abs()) * step(self.half_width - across.abs())
+    }
 }
 
 /// xoshiro256** seeded by splitmix64: fast, deterministic per (seed, frame).

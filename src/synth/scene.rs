@@ -94,8 +94,9 @@ pub struct Optics {
     /// A front light's specular highlight on the strip, which moves along it as it bends.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub highlight: Option<Highlight>,
-    /// A backdrop with folds: the illumination times 1 + folds·cos(2π a/fold_period_px),
-    /// a measured 20° from the image's rows (a cloth's soft pleats); 0: none.
+    /// A backdrop with folds: the backdrop's level (not the beam's or the clamp's) times
+    /// 1 + folds·cos(2π a/fold_period_px), a measured 20° from the image's rows (a cloth's
+    /// soft pleats); 0: none.
     pub folds: f64,
     pub fold_period_px: f64,
 }
