@@ -12,7 +12,7 @@ use beamscope::footage;
 use beamscope::records::FrameStatus;
 use beamscope::synth::scene::Polarity;
 use beamscope::synth::{build_motion, evaluate::evaluate, render, Scene};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 const MM_PER_PX: f64 = 0.2;
 const SIZE: usize = 640;
@@ -38,7 +38,14 @@ const UNCOMPRESSED: Targets = Targets {
     tip_rotation_deg: 0.3,
 };
 
-fn check(name: &str, scene: &Scene, hints: Hints, t: &Targets) -> Extraction {
+/// Renders `scene`, extracts it as a user would and holds it to `t`; the extraction comes
+/// back with the footage (kept while the folder lives) for a second look.
+fn check(
+    name: &str,
+    scene: &Scene,
+    hints: Hints,
+    t: &Targets,
+) -> (Extraction, tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let summary = render(scene, dir.path(), |_, _| {}).unwrap();
     let opts = ExtractOptions {
@@ -84,7 +91,7 @@ fn check(name: &str, scene: &Scene, hints: Hints, t: &Targets) -> Extraction {
         );
     }
     assert!(ok * 10 >= acc.frames * 9, "{name}: {ok} frames ok");
-    ex
+    (ex, dir, summary.footage)
 }
 
 #[test]
@@ -118,7 +125,7 @@ fn a_highlight_sliding_along_a_front_lit_strip_is_measured_through() {
             width_deg,
         });
         let name = format!("highlight of gain {gain} at {angle_deg}°");
-        let ex = check(&name, &s, Hints::default(), &UNCOMPRESSED);
+        let (ex, ..) = check(&name, &s, Hints::default(), &UNCOMPRESSED);
         assert_eq!(
             ex.free_end.block_frames, 0,
             "{name}: a highlight is no block"
@@ -232,10 +239,8 @@ fn a_tip_mass_or_marker_ends_the_free_length_at_its_near_face() {
             length_mm,
             width_mm,
         });
-        let ex = check(name, &s, Hints::default(), &UNCOMPRESSED);
+        let (ex, _dir, footage) = check(name, &s, Hints::default(), &UNCOMPRESSED);
         assert!(ex.free_end.block_frames > 0, "{name}: {:?}", ex.free_end);
-        let dir = tempfile::tempdir().unwrap();
-        let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
         let opts = ExtractOptions {
             length_mm: s.beam.length_mm,
             ..Default::default()
