@@ -85,7 +85,7 @@ pub struct SteadyState {
     pub rot_peak_deg: f64,
     pub rot_spread_deg: f64,
     pub settings: SteadySettings,
-    /// Harmonics of the series the peaks are taken from.
+    /// The most harmonics any of the three peaks' series took (each chosen by its own data).
     pub harmonics: usize,
     #[serde(skip)]
     pub period: Option<PeriodAverage>,
@@ -170,42 +170,75 @@ pub fn base_frequency(t: &[f64], b: &[f64], f_guess_hz: f64) -> (f64, f64, f64) 
     (f, s.hypot(co), co.atan2(s))
 }
 
-/// max |y(θ)| of the least-squares series c₀ + Σₕ aₕ cos hθ + bₕ sin hθ (h ≤ `harmonics`).
-pub fn harmonic_peak(theta: &[f64], y: &[f64], harmonics: usize) -> f64 {
-    let m = 2 * harmonics + 1;
+/// The peak of a periodic signal sampled at phases θ: max |y(θ)| of the least-squares
+/// series c₀ + Σₕ aₕ cos hθ + bₕ sin hθ, h ≤ H, with H chosen among 1..=`max_harmonics` by
+/// the Bayesian information criterion (G. Schwarz, "Estimating the dimension of a model",
+/// Ann. Statist. 6 (1978) 461–464). Returns the peak and H.
+///
+/// A fixed H does not serve both ends: a strongly nonlinear orbit needs many harmonics (the
+/// rendered 0.5 g peak, 42 frames a cycle: H = 7 put w_d 0.13 % above the orbit's, which is
+/// 34 % of η_d there; H ≥ 14 is within 0.003 %), while noisy samples fitted with many
+/// harmonics carry their noise into the peak. The criterion adds a harmonic only where the
+/// residual falls by more than its cost, ln n per coefficient.
+pub fn harmonic_peak(theta: &[f64], y: &[f64], max_harmonics: usize) -> (f64, usize) {
+    let sampled_max = || y.iter().fold(0.0f64, |p, v| p.max(v.abs()));
+    let n = theta.len().min(y.len());
+    let hmax = max_harmonics.min(n.saturating_sub(1) / 2);
+    if hmax == 0 {
+        return (sampled_max(), 0);
+    }
+    let m = 2 * hmax + 1;
     let basis = |t: f64, out: &mut [f64]| {
         out[0] = 1.0;
-        for h in 1..=harmonics {
+        for h in 1..=hmax {
             let (sn, cs) = (h as f64 * t).sin_cos();
             out[2 * h - 1] = cs;
             out[2 * h] = sn;
         }
     };
-    let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
-    let mut rhs = nalgebra::DVector::<f64>::zeros(m);
+    // One design matrix at hmax: a series with H harmonics uses its first 2H + 1 columns.
+    let mut design = nalgebra::DMatrix::<f64>::zeros(n, m);
     let mut row = vec![0.0; m];
-    for (&t, &v) in theta.iter().zip(y) {
+    for (i, &t) in theta.iter().take(n).enumerate() {
         basis(t, &mut row);
-        for i in 0..m {
-            rhs[i] += row[i] * v;
-            for j in 0..m {
-                a[(i, j)] += row[i] * row[j];
-            }
+        for (j, &b) in row.iter().enumerate() {
+            design[(i, j)] = b;
         }
     }
-    let Some(c) = a.lu().solve(&rhs) else {
-        return y.iter().fold(0.0f64, |p, v| p.max(v.abs()));
+    let y = nalgebra::DVector::from_column_slice(&y[..n]);
+    let scale = y.norm_squared().max(f64::MIN_POSITIVE);
+    let mut best: Option<(f64, usize, nalgebra::DVector<f64>)> = None;
+    for h in 1..=hmax {
+        let k = 2 * h + 1;
+        let a = design.columns(0, k);
+        let Some(c) = (a.transpose() * a)
+            .cholesky()
+            .map(|ch| ch.solve(&(a.transpose() * &y)))
+        else {
+            break; // the phases no longer separate this many harmonics
+        };
+        // A floor on the residual: samples of an exact series fit to rounding, and every
+        // H beyond it would otherwise tie at ln 0.
+        let rss = (&y - a * &c).norm_squared().max(scale * 1e-24);
+        let bic = n as f64 * (rss / n as f64).ln() + k as f64 * (n as f64).ln();
+        if best.as_ref().is_none_or(|(b, _, _)| bic < *b) {
+            best = Some((bic, h, c));
+        }
+    }
+    let Some((_, h, c)) = best else {
+        return (sampled_max(), 0);
     };
-    (0..2048)
+    let peak = (0..4096)
         .map(|i| {
-            basis(2.0 * PI * i as f64 / 2048.0, &mut row);
+            basis(2.0 * PI * i as f64 / 4096.0, &mut row);
             row.iter()
                 .zip(c.iter())
                 .map(|(b, c)| b * c)
                 .sum::<f64>()
                 .abs()
         })
-        .fold(0.0f64, f64::max)
+        .fold(0.0f64, f64::max);
+    (peak, h)
 }
 
 fn std_dev(v: &[f64]) -> f64 {
@@ -459,7 +492,9 @@ pub fn analyse(
     let period = period_average(frames, shapes, &theta, (kfirst, klast), frames_per_cycle)?;
     // Peaks from a harmonic series fitted to every steady frame: the maximum of noisy
     // samples is biased upwards by about one noise σ, the fitted curve's is not.
-    let harmonics = ((frames_per_cycle / 6.0).floor() as usize).clamp(2, 10);
+    // Up to the per-cycle Nyquist limit (a rate that is a whole multiple of f samples the
+    // same phases every cycle) and no more than a third as many coefficients as frames.
+    let max_harmonics = (((frames_per_cycle - 1.0) / 2.0).floor().max(1.0) as usize).min(20);
     let steady_frames: Vec<(f64, &FrameRecord)> = frames
         .iter()
         .filter(|r| r.status == FrameStatus::Ok && r.tip_w_mm.is_some())
@@ -475,12 +510,19 @@ pub fn analyse(
             .iter()
             .map(|(_, r)| g(r).unwrap_or(0.0))
             .collect();
-        harmonic_peak(&th, &y, harmonics)
+        harmonic_peak(
+            &th,
+            &y,
+            max_harmonics.min((y.len() / 3).saturating_sub(1) / 2),
+        )
     };
-    st.w_peak_mm = peak(|r| r.tip_w_mm);
-    st.u_peak_mm = peak(|r| r.tip_u_mm);
-    st.rot_peak_deg = peak(|r| r.tip_rot_deg);
-    st.harmonics = harmonics;
+    let (w, u, rot) = (
+        peak(|r| r.tip_w_mm),
+        peak(|r| r.tip_u_mm),
+        peak(|r| r.tip_rot_deg),
+    );
+    (st.w_peak_mm, st.u_peak_mm, st.rot_peak_deg) = (w.0, u.0, rot.0);
+    st.harmonics = w.1.max(u.1).max(rot.1);
     let col = |g: fn(&CyclePeaks) -> f64| steady.iter().map(g).collect::<Vec<_>>();
     st.w_spread_mm = std_dev(&col(|p| p.w_mm));
     st.u_spread_mm = std_dev(&col(|p| p.u_mm));
@@ -509,6 +551,53 @@ mod tests {
             status: FrameStatus::Ok,
             flag: None,
         }
+    }
+
+    /// A periodic signal as rich in harmonics as a tip bending past horizontal (flattened
+    /// crests), 42.3 frames a cycle over three cycles: the old fixed 7 harmonics put its peak
+    /// 0.7 % high.
+    fn flattened_crests(t: f64) -> f64 {
+        (3.0 * (t - 1.0).sin()).tanh() + 0.1 * (2.0 * t).cos()
+    }
+
+    #[test]
+    fn the_peak_of_a_harmonic_rich_cycle_takes_the_harmonics_its_samples_call_for() {
+        let truth = (0..200_000)
+            .map(|i| flattened_crests(2.0 * PI * i as f64 / 200_000.0).abs())
+            .fold(0.0f64, f64::max);
+        let theta: Vec<f64> = (0..126).map(|i| 2.0 * PI * i as f64 / 42.3 + 0.3).collect();
+        let clean: Vec<f64> = theta.iter().map(|&t| flattened_crests(t)).collect();
+        let (peak, h) = harmonic_peak(&theta, &clean, 20);
+        assert!(
+            (peak / truth - 1.0).abs() < 1e-4,
+            "{peak} against {truth} (H = {h})"
+        );
+        let (peak7, _) = harmonic_peak(&theta, &clean, 7);
+        assert!((peak7 / truth - 1.0).abs() > 3e-3, "7 harmonics: {peak7}");
+
+        // Noise of 0.1 % of the amplitude: fewer harmonics, and the peak still within 0.25 %.
+        let mut state = 0x2545_f491_u64;
+        let mut gauss = || {
+            // Box–Muller on a 64-bit LCG: deterministic, no dependency
+            let mut uniform = || {
+                state = state
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            let (a, b) = (uniform(), uniform());
+            (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+        };
+        let noisy: Vec<f64> = clean.iter().map(|v| v + 1e-3 * gauss()).collect();
+        let (peak, hn) = harmonic_peak(&theta, &noisy, 20);
+        assert!(
+            (peak / truth - 1.0).abs() < 2.5e-3,
+            "{peak} against {truth}"
+        );
+        assert!(
+            hn < h,
+            "noise must not be fitted: {hn} harmonics against {h} without it"
+        );
     }
 
     #[test]
