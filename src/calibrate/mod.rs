@@ -296,6 +296,8 @@ struct PeakEstimates {
     /// The last response solved (at `eta`).
     response: ModelResponse,
     eta: f64,
+    /// The frequencies the responses span, Hz.
+    range: (f64, f64),
 }
 
 fn estimate_from_peak(
@@ -355,7 +357,76 @@ fn estimate_from_peak(
     Ok(PeakEstimates {
         response: first.expect("at least one response"),
         eta,
+        range: (r_lo, r_hi),
     })
+}
+
+/// Stage 1b. The peak's estimate is biased high, and at a high level that can move the fold
+/// below a run beside it (the rendered 0.5 g sweep: η₁ 0.0049 against 0.0037, the fold
+/// below the 9.45 Hz run): that run then has no stable orbit near its amplitude, is
+/// assigned to the lower branch, and no η in any bracket continued from there matches it.
+/// Lowers η₁ until every run inside the response has one; where none does within a few
+/// steps (a natural frequency far off, as the time-scale fit tries), the estimate stays.
+fn lower_until_every_run_has_its_orbit(
+    level: LevelModel,
+    points: &[MeasuredPoint],
+    est: PeakEstimates,
+    settings: &CalibrationSettings,
+    stages: &mut Vec<(String, f64)>,
+    progress: &mut dyn FnMut(&str),
+) -> anyhow::Result<PeakEstimates> {
+    if run_above_the_model(&est.response, points, est.range).is_none() {
+        return Ok(est);
+    }
+    let mut eta = est.eta;
+    for _ in 0..4 {
+        eta = (eta / (settings.bracket_factor * settings.bracket_factor)).max(settings.eta_min);
+        progress(&format!(
+            "model response at eta_d = {eta:.5} (a run lies above every stable orbit at {:.5})",
+            est.eta
+        ));
+        let t = std::time::Instant::now();
+        let at = LevelModel {
+            eta_d: eta,
+            ..level
+        };
+        let response = solve_response(&at, est.range.0, est.range.1, &mut Silent)?;
+        stages.push((
+            format!("response at eta_d = {eta:.5}"),
+            t.elapsed().as_secs_f64(),
+        ));
+        if run_above_the_model(&response, points, est.range).is_none() {
+            return Ok(PeakEstimates {
+                response,
+                eta,
+                range: est.range,
+            });
+        }
+        if eta <= settings.eta_min {
+            break;
+        }
+    }
+    Ok(est)
+}
+
+/// A run inside `range` whose measured w_d lies more than 15 % above every stable orbit of
+/// `response` at its frequency (the model's upper branch ends before it).
+fn run_above_the_model<'a>(
+    response: &ModelResponse,
+    points: &'a [MeasuredPoint],
+    range: (f64, f64),
+) -> Option<&'a str> {
+    points
+        .iter()
+        .filter(|p| p.f_hz > range.0 && p.f_hz < range.1)
+        .find(|p| {
+            let highest = response
+                .stable_at(p.f_hz)
+                .iter()
+                .fold(0.0f64, |m, o| m.max(o.w_d));
+            highest > 0.0 && highest < p.w_d / 1.15
+        })
+        .map(|p| p.run.as_str())
 }
 
 /// Stage 2: every run assigned to the branch it lies on (the stable orbit at its frequency
@@ -496,6 +567,14 @@ pub fn calibrate(
         peak,
         settings,
         f_range,
+        &mut stages,
+        &mut progress,
+    )?;
+    let est = lower_until_every_run_has_its_orbit(
+        level,
+        &points,
+        est,
+        settings,
         &mut stages,
         &mut progress,
     )?;

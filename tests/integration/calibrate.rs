@@ -139,6 +139,57 @@ fn a_sweep_that_misses_the_peak_calibrates_without_bias() {
     assert_eq!(peak.peak_run, "0.2g/f09240mHz_up");
 }
 
+/// The case that once failed: the 0.5 g runs measured from `miss_peak.toml`'s footage
+/// (480×320, rendered with N = 6), calibrated with the N = 4 that `--model auto` chooses.
+/// The peak's first estimate (0.0055) lies high, far enough at 0.5 g to move the fold below
+/// the 9.45 Hz run, which was then assigned to the lower branch, and every bracket ended at
+/// the physical bound ("the best eta_d (0.00020) lies at the physical bound").
+#[test]
+fn a_run_beside_the_fold_keeps_its_upper_branch_when_the_first_estimate_is_high() {
+    // (f stated, f measured, w_d, its spread, u_d, its spread), as frf.csv gave them
+    let measured = [
+        (8.6, 8.600104, 0.325344, 0.000305, 0.063882, 0.000141),
+        (9.0, 8.999734, 0.613971, 0.000238, 0.259499, 0.000289),
+        (9.2, 9.200440, 0.777588, 0.000178, 0.508668, 0.000609),
+        (9.35, 9.349832, 0.835837, 0.000125, 0.763349, 0.000472),
+        (9.45, 9.450163, 0.850377, 0.000541, 0.959803, 0.000977),
+        (9.7, 9.699638, 0.300288, 0.000023, 0.054390, 0.000003),
+        (10.0, 9.999562, 0.197569, 0.000066, 0.023134, 0.000019),
+        (10.5, 10.499651, 0.124198, 0.000031, 0.009125, 0.000012),
+    ];
+    let (_, _, template) = model_sweep_at("0.5g", 0.5, TRUE_ETA, &[9.0]);
+    let rows: Vec<FrfRow> = measured
+        .iter()
+        .map(|&(f, fm, w, ws, u, us)| FrfRow {
+            run: format!("0.5g/f{:05.0}mHz_up", f * 1e3),
+            f_hz: f,
+            f_measured_hz: Some(fm),
+            w_d_peak: Some(w),
+            w_d_spread: Some(ws),
+            u_d_peak: Some(u),
+            u_d_spread: Some(us),
+            cycles_steady: Some(2),
+            ..template[0].clone()
+        })
+        .collect();
+    // the manifest's beam (docs/design.md's reference), as `calibrate` builds it
+    let g = beamscope_model::Beam::default().dimensionless().unwrap();
+    let a_z = g.a_z_from_rms_g(0.5);
+    let (cal, _) = calibrate(g, a_z, &rows, &curve_n4(), |_| {}).unwrap();
+    let err = cal.eta_d / TRUE_ETA - 1.0;
+    eprintln!(
+        "0.5 g: eta_d {:.6} ± {:.6} ({err:+.4}), first estimate {:.6}",
+        cal.eta_d, cal.eta_d_sigma, cal.eta_first_estimate
+    );
+    assert!(err.abs() < 0.03, "eta_d {} ({err:+.4})", cal.eta_d);
+    let beside_the_fold = cal
+        .assignments
+        .iter()
+        .find(|a| a.run == "0.5g/f09450mHz_up")
+        .unwrap();
+    assert_eq!(beside_the_fold.branch, "upper", "{beside_the_fold:?}");
+}
+
 #[test]
 fn a_narrow_first_bracket_grows_until_the_minimum_is_inside() {
     // a first estimate far off (a prior of 0.05 and a bracket of ±2 %): the bracket must
