@@ -2,7 +2,9 @@
 //! samples, Gaussian-derivative jets (value, gradient, Hessian) at a pixel by separable
 //! sampled kernels, and Steger's sub-pixel line offset from a jet.
 
+use super::defects::{median_of_good, DefectMap};
 use crate::footage::{packed, unit_scale, Frame, MappedFrames, MappedPixels, Pixels};
+use std::sync::Arc;
 
 /// A pixel rectangle, ends exclusive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -89,6 +91,8 @@ pub struct Image<'a> {
     /// Rows stored bottom row first (Phantom's unpacked images, mapped in place): row `y`
     /// of the image is row `height − 1 − y` of the samples.
     bottom_up: bool,
+    /// The sensor's stuck pixels, each read as the median of its good neighbours.
+    defects: Option<Arc<DefectMap>>,
 }
 
 /// Dispatches once on the pixel type and runs `$body` with `$d` bound to the pixel slice,
@@ -178,6 +182,7 @@ impl<'a> Image<'a> {
                 y1: valid.y1.min(h),
             },
             bottom_up: false,
+            defects: None,
         }
     }
 
@@ -188,6 +193,7 @@ impl<'a> Image<'a> {
             samples,
             valid: Rect::full(width, height),
             bottom_up: false,
+            defects: None,
         }
     }
 
@@ -206,6 +212,13 @@ impl<'a> Image<'a> {
         } else {
             img
         })
+    }
+
+    /// The same pixels with the sensor's stuck pixels in `defects` read as the median of
+    /// their good neighbours.
+    pub fn with_defects(mut self, defects: &Arc<DefectMap>) -> Self {
+        self.defects = (!defects.is_empty()).then(|| defects.clone());
+        self
     }
 
     /// The same pixels, taken as stored bottom row first (Phantom's unpacked images).
@@ -328,7 +341,12 @@ impl<'a> Image<'a> {
                     *o = unpack(d, at + x) as f32 * s;
                 }
             }
-        )
+        );
+        if let Some(defects) = &self.defects {
+            for x in defects.in_row(y) {
+                out[x] = self.corrected(defects, x as i64, y as i64);
+            }
+        }
     }
 
     /// The pixels of `x0..x1` × `y0..y1` as a new f32 image.
@@ -354,7 +372,15 @@ impl<'a> Image<'a> {
                     .collect()
             }
         );
-        Image::new(x1 - x0, y1 - y0, data)
+        let mut crop = Image::new(x1 - x0, y1 - y0, data);
+        if let (Some(defects), Samples::F32(v)) = (&self.defects, &mut crop.samples) {
+            for y in y0..y1 {
+                for x in defects.in_row(y).filter(|x| (x0..x1).contains(x)) {
+                    v[(y - y0) * (x1 - x0) + x - x0] = self.corrected(defects, x as i64, y as i64);
+                }
+            }
+        }
+        crop
     }
 
     pub fn is_whole(&self) -> bool {
@@ -371,13 +397,54 @@ impl<'a> Image<'a> {
             && (v.y1 == self.height || y <= v.y1 as f64 - 1.0 - margin)
     }
 
+    /// The pixel at (x, y), reads outside the valid region clamped to its edge, a stuck
+    /// pixel read as the median of its good neighbours.
     #[inline]
     pub fn at(&self, x: i64, y: i64) -> f32 {
+        if let Some(defects) = &self.defects {
+            let v = self.valid;
+            let xc = x.clamp(v.x0 as i64, v.x1 as i64 - 1);
+            let yc = y.clamp(v.y0 as i64, v.y1 as i64 - 1);
+            if defects.is_defect(xc as usize, yc as usize) {
+                return self.corrected(defects, xc, yc);
+            }
+        }
+        self.raw_at(x, y)
+    }
+
+    /// The pixel as stored (no defect corrected), reads outside the valid region clamped.
+    #[inline]
+    pub fn raw_at(&self, x: i64, y: i64) -> f32 {
         let v = self.valid;
         let x = x.clamp(v.x0 as i64, v.x1 as i64 - 1) as usize;
         let y = y.clamp(v.y0 as i64, v.y1 as i64 - 1) as usize;
         let i = self.row_start(y) + x;
         with_samples!(self, d, s, d[i].f32() * s, packed(unpack) => unpack(d, i) as f32 * s)
+    }
+
+    /// The stuck pixel (x, y) as the median of its neighbours inside the valid region that
+    /// are not stuck themselves.
+    fn corrected(&self, defects: &DefectMap, x: i64, y: i64) -> f32 {
+        let v = self.valid;
+        let mut values = [0.0f32; 8];
+        let mut good = [false; 8];
+        let mut k = 0;
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                if (dx, dy) == (0, 0) {
+                    continue;
+                }
+                let (nx, ny) = (x + dx, y + dy);
+                let inside =
+                    nx >= v.x0 as i64 && ny >= v.y0 as i64 && nx < v.x1 as i64 && ny < v.y1 as i64;
+                good[k] = inside && !defects.is_defect(nx as usize, ny as usize);
+                if good[k] {
+                    values[k] = self.raw_at(nx, ny);
+                }
+                k += 1;
+            }
+        }
+        median_of_good(values, good, self.raw_at(x, y))
     }
 
     #[inline]
@@ -504,6 +571,32 @@ impl Jet {
             && y - r >= v.y0 as i64
             && x + r < v.x1 as i64
             && y + r < v.y1 as i64;
+        // a window that holds a stuck pixel: read in place, that pixel corrected
+        let stuck = img.defects.as_ref().filter(|d| {
+            interior
+                && d.in_window(
+                    (x - r) as usize,
+                    (y - r) as usize,
+                    (x + r) as usize,
+                    (y + r) as usize,
+                )
+                .next()
+                .is_some()
+        });
+        if let Some(defects) = stuck {
+            let n = (2 * r + 1) as usize;
+            let mut window = [[0.0f32; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
+            for (j, row) in window.iter_mut().enumerate().take(n) {
+                for (i, v) in row.iter_mut().enumerate().take(n) {
+                    *v = img.raw_at(x + i as i64 - r, y + j as i64 - r);
+                }
+            }
+            let (x0, y0) = ((x - r) as usize, (y - r) as usize);
+            for [dx, dy] in defects.in_window(x0, y0, x0 + n - 1, y0 + n - 1) {
+                window[dy - y0][dx - x0] = img.corrected(defects, dx as i64, dy as i64);
+            }
+            return Jet::folded::<0, f32>(k, 1.0, |j| &window[j][..n]);
+        }
         if interior {
             let (x0, y0) = ((x - r) as usize, (y - r) as usize);
             // the jet is linear in the pixels: the scale to [0, 1] is applied once, after;

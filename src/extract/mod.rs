@@ -21,6 +21,7 @@ pub mod base;
 pub mod canny;
 pub mod centreline;
 pub mod clamp;
+pub mod defects;
 pub mod files;
 pub mod free_end;
 pub mod hints;
@@ -129,6 +130,10 @@ pub struct Setup {
     pub beam_strength_faint: f64,
     /// Full width at half depth of the beam's image across it, px (median along the beam).
     pub line_width_px: f64,
+    /// The sensor's stuck pixels `[x, y]` (hot or dead in every setup frame), each read as
+    /// the median of its good neighbours while tracking.
+    #[serde(default)]
+    pub defective_pixels: Vec<[u32; 2]>,
 }
 
 impl Setup {

@@ -173,7 +173,7 @@ fn findings(
         end_correction_px,
         snr: su.beam_strength / su.strength_noise,
     };
-    vec![
+    let mut out = vec![
         seen.polarity(),
         seen.clamp(),
         seen.root(),
@@ -181,7 +181,36 @@ fn findings(
         seen.line(),
         seen.tip(),
         seen.scale(),
-    ]
+    ];
+    out.extend(stuck_pixels(su));
+    out
+}
+
+/// The sensor's stuck pixels, where there are any.
+fn stuck_pixels(su: &Setup) -> Option<Finding> {
+    let px = &su.defective_pixels;
+    if px.is_empty() {
+        return None;
+    }
+    let listed: Vec<String> = px
+        .iter()
+        .take(6)
+        .map(|p| format!("({}, {})", p[0], p[1]))
+        .collect();
+    Some(Finding {
+        part: "defects".into(),
+        value: format!(
+            "{} read as their neighbours: {}{}",
+            px.len(),
+            listed.join(", "),
+            if px.len() > 6 { ", …" } else { "" }
+        ),
+        confidence: 1.0,
+        why: format!(
+            "beyond all eight neighbours by more than {:.0} % of full scale in every setup frame (hot or dead pixels of the sensor)",
+            100.0 * super::defects::DEPARTURE
+        ),
+    })
 }
 
 impl Seen<'_> {

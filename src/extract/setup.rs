@@ -134,12 +134,36 @@ pub fn choose_method(
             su.line_width_px
         ),
     };
+    su.defective_pixels = stuck_pixels(src, su.frame, last)?;
     Ok(Chosen {
         setup: su,
         kernels: k,
         method_used,
         method_note,
     })
+}
+
+/// Setup frames that confirm a pixel is stuck: it departs from its neighbours in each.
+const DEFECT_FRAMES: usize = 5;
+
+/// The sensor's stuck pixels in the setup frame and the next few (the setup has read them
+/// already; a video's are in its decoder's prefix).
+fn stuck_pixels(
+    src: &mut dyn FrameSource,
+    from: usize,
+    last: usize,
+) -> Result<Vec<[u32; 2]>, ExtractError> {
+    let mut frames = Vec::new();
+    for i in from..last.min(from + DEFECT_FRAMES).max(from + 1) {
+        match src.read_frame(i) {
+            Ok(f) => frames.push(f),
+            // a stream shorter than its estimate: the frames there are
+            Err(crate::footage::FootageError::EndOfStream { .. }) if !frames.is_empty() => break,
+            Err(e) => return Err(e.into()),
+        }
+    }
+    let images: Vec<Image> = frames.iter().map(Image::from_frame).collect();
+    Ok(super::defects::find(&images))
 }
 
 /// The error for a setup that found no beam: what was looked for, the lines found
@@ -488,6 +512,7 @@ fn setup_polarity(
             beam_strength,
             beam_strength_faint,
             line_width_px,
+            defective_pixels: Vec::new(),
         },
     ))
 }

@@ -16,6 +16,7 @@
 
 use super::canny;
 use super::centreline;
+use super::defects::DefectMap;
 use super::image::{Image, Kernels, Rect};
 use super::ridge::{self, detect_all};
 use super::spill::{Segment, Spill, TrackLog, ROW_BLOCK};
@@ -25,7 +26,7 @@ use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// Bytes mapped at a time by each decoder thread where the format allows it (32 frames of
 /// 8-bit 1024², 21 of 12-bit, 16 of 16-bit): enough to make the mapping's cost vanish per
@@ -44,6 +45,8 @@ struct Tracker<'a> {
     recent_lengths: VecDeque<f64>,
     history: VecDeque<Vec<[f64; 2]>>,
     base: VecDeque<f64>,
+    /// The setup's stuck pixels, handed to every frame's image.
+    defects: Arc<DefectMap>,
 }
 
 fn extrapolate(h: &VecDeque<f64>) -> Option<f64> {
@@ -61,6 +64,7 @@ fn extrapolate(h: &VecDeque<f64>) -> Option<f64> {
 impl<'a> Tracker<'a> {
     fn new(setup: &'a Setup, opts: &'a ExtractOptions, k: Kernels, reach_px: f64) -> Self {
         Tracker {
+            defects: Arc::new(DefectMap::new(&setup.defective_pixels)),
             setup,
             opts,
             k,
@@ -792,7 +796,11 @@ fn track_chunk(
             // (formats that map have exact counts: own.end is finite for them)
             window = shared.lock().unwrap().map_frames(next).transpose()?;
         }
-        if let Some(img) = window.as_ref().and_then(|w| Image::from_mapped(w, i)) {
+        if let Some(img) = window
+            .as_ref()
+            .and_then(|w| Image::from_mapped(w, i))
+            .map(|img| img.with_defects(&tr.defects))
+        {
             let tracked = tr
                 .frame(i, &img, &plan)
                 .expect("a whole frame is always tracked");
@@ -807,7 +815,8 @@ fn track_chunk(
             if !read_rows(shared, i, r.y0..r.y1, &mut frame)? {
                 return out.done(true).map_err(parking);
             }
-            tracked = tr.frame(i, &Image::view(&frame, r), &plan);
+            let img = Image::view(&frame, r).with_defects(&tr.defects);
+            tracked = tr.frame(i, &img, &plan);
         }
         let tracked = match tracked {
             Some(t) => t,
@@ -815,7 +824,8 @@ fn track_chunk(
                 if !read_rows(shared, i, 0..height, &mut frame)? {
                     return out.done(true).map_err(parking);
                 }
-                tr.frame(i, &Image::from_frame(&frame), &plan)
+                let img = Image::from_frame(&frame).with_defects(&tr.defects);
+                tr.frame(i, &img, &plan)
                     .expect("a whole frame is always tracked")
             }
         };

@@ -175,6 +175,7 @@ struct Renderer<'a> {
     pixel_profile: Option<std::sync::Arc<raster::PixelProfile>>,
     normals: NormalTable,
     hot: Vec<usize>,
+    dead: Vec<usize>,
     /// background illumination (before flicker), per pixel
     illumination: Vec<f32>,
     /// the backdrop's level where it has folds (`optics.folds`), per pixel
@@ -189,9 +190,12 @@ impl<'a> Renderer<'a> {
         let (w, h) = (scene.camera.width, scene.camera.height);
         let o = &scene.optics;
         let mut rng = Rng::new(o.seed.wrapping_mul(31).wrapping_add(7));
+        let at = |p: &[usize; 2]| (p[0] < w && p[1] < h).then(|| p[1] * w + p[0]);
         let hot = (0..o.hot_pixels)
             .map(|_| (rng.next_u64() % (w * h) as u64) as usize)
+            .chain(o.hot_pixels_at.iter().filter_map(at))
             .collect();
+        let dead = o.dead_pixels_at.iter().filter_map(at).collect();
         let (cx, cy) = (0.5 * w as f64, 0.5 * h as f64);
         let r2max = cx * cx + cy * cy;
         let mut illumination = vec![0.0f32; w * h];
@@ -237,6 +241,7 @@ impl<'a> Renderer<'a> {
             profile,
             normals: NormalTable::new(o.seed),
             hot,
+            dead,
             illumination,
         }
     }
@@ -471,10 +476,15 @@ impl<'a> Renderer<'a> {
             }
         }
         let hot = quant(255.0);
-        for &p in &self.hot {
+        let stuck = self
+            .hot
+            .iter()
+            .map(|&p| (p, hot))
+            .chain(self.dead.iter().map(|&p| (p, 0)));
+        for (p, v) in stuck {
             match &mut pixels {
-                Pixels::U8(px) => px[p] = hot as u8,
-                Pixels::U16(px) => px[p] = hot as u16,
+                Pixels::U8(px) => px[p] = v as u8,
+                Pixels::U16(px) => px[p] = v as u16,
             }
         }
         Frame {

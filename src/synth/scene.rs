@@ -78,6 +78,13 @@ pub struct Optics {
     pub full_well_e: f64,
     pub read_noise_dn: f64,
     pub hot_pixels: usize,
+    /// Pixels `[x, y]` stuck at full scale besides the random `hot_pixels` (one placed on
+    /// the tip's path tests what a stuck pixel there does).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub hot_pixels_at: Vec<[usize; 2]>,
+    /// Pixels `[x, y]` stuck at zero (dead).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub dead_pixels_at: Vec<[usize; 2]>,
     pub seed: u64,
     /// A window-frame edge and bar in the background.
     pub clutter: bool,
@@ -128,6 +135,8 @@ impl Default for Optics {
             full_well_e: 60_000.0,
             read_noise_dn: 0.6,
             hot_pixels: 4,
+            hot_pixels_at: Vec::new(),
+            dead_pixels_at: Vec::new(),
             seed: 1,
             clutter: false,
             parallel_line_mm: None,

@@ -302,8 +302,16 @@ fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
             "rest axis",
             "line",
             "tip",
-            "scale"
+            "scale",
+            "defects"
         ]
+    );
+    // the scene's hot pixels, none of them on the frame's edge
+    let stuck = p["setup"]["defective_pixels"].as_array().unwrap().len();
+    assert_eq!(
+        stuck, s.optics.hot_pixels,
+        "{}",
+        p["setup"]["defective_pixels"]
     );
     let img = image::open(&png).unwrap();
     assert_eq!(img.width() as usize, SIZE);
@@ -318,4 +326,88 @@ fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
     assert!(!bad.status.success());
     assert!(err.contains("root") && err.contains("outside"), "{err}");
     assert!(!dir.path().join("bad.png").exists());
+}
+
+/// A stuck pixel on the tip's path: the beam passes over it at the same phase of every
+/// cycle, so its error does not average out (one under the tip's turning point put the tip
+/// 1.4 px off there, in frames marked `ok`, and a run's w_d 2.6 % high). A hot pixel at
+/// one turning point and a dead one at the other are found and read as their neighbours:
+/// the frames beside them are measured within 0.25 px.
+#[test]
+fn stuck_pixels_on_the_tips_path_are_found_and_read_as_their_neighbours() {
+    let mut s = base_scene();
+    s.optics.hot_pixels = 0;
+    s.frames = 176; // a whole cycle: both turning points
+    let dir = tempfile::tempdir().unwrap();
+    let clean = render(&s, dir.path(), |_, _| {}).unwrap();
+    let truth = beamscope::records::read_frames_csv(&clean.truth_frames).unwrap();
+    let tip_px = |r: &beamscope::records::FrameRecord| {
+        let along = (s.beam.length_mm + r.tip_u_mm.unwrap()) / MM_PER_PX;
+        let across = (r.tip_w_mm.unwrap() + r.base_mm.unwrap()) / MM_PER_PX;
+        let (o, up, w) = (
+            clean.clamp_root_px,
+            clean.beam_up_unit_px,
+            clean.w_positive_unit_px,
+        );
+        [
+            o[0] + along * up[0] + across * w[0],
+            o[1] + along * up[1] + across * w[1],
+        ]
+    };
+    // the tip's two turning points, a pixel inside the free end
+    let w = |r: &&beamscope::records::FrameRecord| r.tip_w_mm.unwrap();
+    let turning = [
+        truth.iter().max_by(|a, b| w(a).total_cmp(&w(b))).unwrap(),
+        truth.iter().min_by(|a, b| w(a).total_cmp(&w(b))).unwrap(),
+    ];
+    let stuck: Vec<(usize, [usize; 2])> = turning
+        .iter()
+        .map(|r| {
+            let [x, y] = tip_px(r);
+            // two pixels inside the free end, along the tip's tangent (uncorrected, there
+            // the frames beside it were 0.4 px off and the tip rotation 0.32° RMS)
+            let (sin, cos) = r.tip_rot_deg.unwrap().to_radians().sin_cos();
+            let (up, w) = (clean.beam_up_unit_px, clean.w_positive_unit_px);
+            let t = [cos * up[0] + sin * w[0], cos * up[1] + sin * w[1]];
+            let p = [
+                (x - 2.0 * t[0]).round() as usize,
+                (y - 2.0 * t[1]).round() as usize,
+            ];
+            (r.frame, p)
+        })
+        .collect();
+    // the pixels lie on the beam in those frames: darker than the background by half the
+    // line's depth
+    let mut src = footage::open(&clean.footage).unwrap();
+    for &(i, [x, y]) in &stuck {
+        let f = src.read_frame(i).unwrap();
+        let v = beamscope::extract::image::Image::from_frame(&f).at(x as i64, y as i64) * 255.0;
+        assert!(
+            (v as f64) < s.optics.light_dn - 0.5 * clean.line_contrast_dn,
+            "({x}, {y}) in frame {i} is not on the beam: {v} DN"
+        );
+    }
+    s.optics.hot_pixels_at = vec![stuck[0].1];
+    s.optics.dead_pixels_at = vec![stuck[1].1];
+    let (ex, _dir, _) = check("stuck pixels", &s, Hints::default(), &UNCOMPRESSED);
+    // where the tip lies on them, the frames are measured as the clean footage's are
+    let motion = build_motion(&s).unwrap();
+    let acc = evaluate(&s, &motion, &ex.frames, &ex.shapes, false);
+    for &(i, p) in &stuck {
+        let near: Vec<f64> = (i.saturating_sub(3)..(i + 4).min(s.frames))
+            .map(|j| acc.frame_max_px[j])
+            .collect();
+        eprintln!(
+            "frames {}..: worst {near:.3?} px (stuck pixel at {p:?})",
+            i.saturating_sub(3)
+        );
+        assert!(near.iter().all(|&e| e < 0.25), "{near:?} around frame {i}");
+    }
+    let found: Vec<[usize; 2]> = ex
+        .setup
+        .defective_pixels
+        .iter()
+        .map(|p| [p[0] as usize, p[1] as usize])
+        .collect();
+    assert_eq!(found, vec![stuck[0].1, stuck[1].1], "{found:?}");
 }
