@@ -1,9 +1,10 @@
 //! Kelvin–Voigt damping calibrated against the model, with the model solver run live.
 //!
 //! Data flow for one level: a first frequency response at a prior η₀ gives the model's
-//! peak, and the peak's ~1/η scaling a first estimate η₁; a second response at η₁ assigns
-//! every measured run to the branch it lies on (inside an overhang, the stable orbit
-//! nearest its measured amplitude). Each run's orbit is then continued in η_d across a
+//! peak, and the peak's ~1/η scaling a first estimate η₁ (biased high; lowered where that
+//! moved the fold below a run, which then has no stable orbit near its amplitude); a
+//! second response at η₁ assigns every measured run to the branch it lies on (inside an
+//! overhang, the stable orbit nearest its measured amplitude). Each run's orbit is then continued in η_d across a
 //! bracket around η₁ (in parallel), which tabulates the model's w_d, u_d and rotation at
 //! that run's frequency on that branch as functions of η_d: every objective is then cheap.
 //! - `peak`: the η where the model matches the largest measured w_d at that run's frequency
