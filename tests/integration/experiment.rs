@@ -694,3 +694,86 @@ fn a_corrupt_run_fails_alone_and_a_rerun_finishes_only_it() {
         second.rows
     );
 }
+
+/// A sweep as a lab records it (`fixtures/experiments/miss_peak.toml`, 480×320): 8 runs a
+/// level, none within 0.05 Hz of the resonance peak, 4 cycles each. Every run's peak is
+/// measured within 0.15 % of its rendered orbit's, and `curve` with the N = 4 that
+/// `--model auto` chooses recovers η_d within 2 % at 0.2 g and 3 % at 0.5 g. `peak` at
+/// 0.2 g is within 2 %; at 0.5 g its single run moves 0.004 % for 1 % of η_d, and the
+/// calibration says its profile is flat, with an interval that holds the truth.
+#[test]
+fn a_sweep_that_misses_the_peak_recovers_its_damping_at_both_levels() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = ExperimentSpec::load(&root.join("fixtures/experiments/miss_peak.toml")).unwrap();
+    assert_eq!(spec.eta_d, TRUE_ETA);
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = Manifest::load(&render_experiment(&spec, dir.path(), |_| {}).unwrap()).unwrap();
+    let settings = BatchSettings {
+        extract: ExtractOptions::default(),
+        steady: SteadySettings::default(),
+        force: false,
+    };
+    let batch = process(&manifest, &dir.path().join("out"), &settings, |_, _, _| {}).unwrap();
+    for r in &batch.rows {
+        assert_eq!(r.status, RunStatus::Ok, "{}: {}", r.run, r.note);
+        let stem = Path::new(&r.footage).file_stem().unwrap().to_string_lossy();
+        let scene: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(
+                Path::new(&r.footage).with_file_name(format!("{stem}.scene.json")),
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        let truth = scene["model_peak_w_d"].as_f64().unwrap();
+        let err = r.w_d_peak.unwrap() / truth - 1.0;
+        assert!(err.abs() < 1.5e-3, "{}: w_d {err:+.5}", r.run);
+    }
+    let groups = manifest.groups();
+    let model = ModelSpec {
+        kind: ModelKind::Exact,
+        n_modes: 4,
+    };
+    for (level, rms_g, tolerance) in [("0.2g", 0.2, 0.02), ("0.5g", 0.5, 0.03)] {
+        let rows: Vec<_> = batch
+            .rows
+            .iter()
+            .filter(|r| r.level == level)
+            .cloned()
+            .collect();
+        let a_z = groups.a_z_from_rms_g(rms_g);
+        let at = |objective| CalibrationSettings {
+            objective,
+            model,
+            ..Default::default()
+        };
+        let (curve, _) = calibrate(groups, a_z, &rows, &at(Objective::Curve), |_| {}).unwrap();
+        let (peak, _) = calibrate(groups, a_z, &rows, &at(Objective::Peak), |_| {}).unwrap();
+        let err = |c: &beamscope::calibrate::Calibration| c.eta_d / TRUE_ETA - 1.0;
+        eprintln!(
+            "{level}: curve {:.6} ± {:.6} ({:+.4}), peak {:.6} ± {:.6} ({:+.4}) {:?}",
+            curve.eta_d,
+            curve.eta_d_sigma,
+            err(&curve),
+            peak.eta_d,
+            peak.eta_d_sigma,
+            err(&peak),
+            peak.warnings
+        );
+        assert!(
+            err(&curve).abs() < tolerance,
+            "{level} curve: {}",
+            curve.eta_d
+        );
+        assert!(curve.warnings.is_empty(), "{:?}", curve.warnings);
+        if level == "0.2g" {
+            assert!(err(&peak).abs() < tolerance, "{level} peak: {}", peak.eta_d);
+        } else {
+            assert!(
+                peak.warnings.iter().any(|w| w.contains("profile is flat")),
+                "{:?}",
+                peak.warnings
+            );
+            assert!((peak.eta_d - TRUE_ETA).abs() < 2.0 * peak.eta_d_sigma);
+        }
+    }
+}
