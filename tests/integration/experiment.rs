@@ -134,6 +134,13 @@ fn rendered_experiment_recovers_its_damping_and_predicts_the_other_level() {
     a_renamed_calibration_field_is_a_named_problem(&p, &reloaded);
 }
 
+/// The `<stem>.scene.json` the renderer wrote beside a run's footage (its orbit's peaks).
+fn rendered_scene(r: &beamscope::experiment::frf::FrfRow) -> serde_json::Value {
+    let stem = Path::new(&r.footage).file_stem().unwrap().to_string_lossy();
+    let path = Path::new(&r.footage).with_file_name(format!("{stem}.scene.json"));
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 /// The run from rest is flagged, not averaged; the mislabelled run is reported with both
 /// frequencies; every other run is steady and its peaks agree with the rendered orbit's.
 fn runs_are_checked_and_steady_runs_match_the_rendered_orbits(p: &Processed) {
@@ -154,19 +161,12 @@ fn runs_are_checked_and_steady_runs_match_the_rendered_orbits(p: &Processed) {
 
     // Every other run is steady and its peaks agree with the rendered orbit's.
     for r in batch.rows.iter().filter(|r| r.status == RunStatus::Ok) {
-        let stem = Path::new(&r.footage).file_stem().unwrap().to_string_lossy();
-        let scene: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(
-                Path::new(&r.footage).with_file_name(format!("{stem}.scene.json")),
-            )
-            .unwrap(),
-        )
-        .unwrap();
+        let scene = rendered_scene(r);
         let truth_w = scene["model_peak_w_d"].as_f64().unwrap();
         let truth_rot = scene["model_peak_rotation_deg"].as_f64().unwrap();
         let w = r.w_d_peak.unwrap();
         assert!(
-            ((w - truth_w) / truth_w).abs() < 5e-3,
+            ((w - truth_w) / truth_w).abs() < 1.5e-3,
             "{}: w_d {w} vs {truth_w}",
             r.run
         );
@@ -716,14 +716,7 @@ fn a_sweep_that_misses_the_peak_recovers_its_damping_at_both_levels() {
     let batch = process(&manifest, &dir.path().join("out"), &settings, |_, _, _| {}).unwrap();
     for r in &batch.rows {
         assert_eq!(r.status, RunStatus::Ok, "{}: {}", r.run, r.note);
-        let stem = Path::new(&r.footage).file_stem().unwrap().to_string_lossy();
-        let scene: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(
-                Path::new(&r.footage).with_file_name(format!("{stem}.scene.json")),
-            )
-            .unwrap(),
-        )
-        .unwrap();
+        let scene = rendered_scene(r);
         let truth = scene["model_peak_w_d"].as_f64().unwrap();
         let err = r.w_d_peak.unwrap() / truth - 1.0;
         assert!(err.abs() < 1.5e-3, "{}: w_d {err:+.5}", r.run);
