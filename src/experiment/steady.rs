@@ -241,6 +241,48 @@ pub fn harmonic_peak(theta: &[f64], y: &[f64], max_harmonics: usize) -> (f64, us
     (peak, h)
 }
 
+/// The peaks of tip w, u and rotation over the steady cycles `cycles` (from, to) of the base
+/// phase `theta`, each from a harmonic series fitted to every `ok` frame there, and the most
+/// harmonics any of the three took. The maximum of noisy samples is biased upwards by about
+/// one noise σ; the fitted curve's is not.
+fn series_peaks(
+    frames: &[FrameRecord],
+    theta: &dyn Fn(f64) -> f64,
+    cycles: (f64, f64),
+    frames_per_cycle: f64,
+) -> ([f64; 3], usize) {
+    // Up to the per-cycle Nyquist limit (a rate that is a whole multiple of f samples the
+    // same phases every cycle) and no more than a third as many coefficients as frames.
+    let max_harmonics = (((frames_per_cycle - 1.0) / 2.0).floor().max(1.0) as usize).min(20);
+    let steady_frames: Vec<(f64, &FrameRecord)> = frames
+        .iter()
+        .filter(|r| r.status == FrameStatus::Ok && r.tip_w_mm.is_some())
+        .map(|r| (theta(r.t_s), r))
+        .filter(|(th, _)| {
+            let c = th / (2.0 * PI);
+            c >= cycles.0 && c < cycles.1
+        })
+        .collect();
+    let th: Vec<f64> = steady_frames.iter().map(|(t, _)| *t).collect();
+    let peak = |g: fn(&FrameRecord) -> Option<f64>| {
+        let y: Vec<f64> = steady_frames
+            .iter()
+            .map(|(_, r)| g(r).unwrap_or(0.0))
+            .collect();
+        harmonic_peak(
+            &th,
+            &y,
+            max_harmonics.min((y.len() / 3).saturating_sub(1) / 2),
+        )
+    };
+    let (w, u, rot) = (
+        peak(|r| r.tip_w_mm),
+        peak(|r| r.tip_u_mm),
+        peak(|r| r.tip_rot_deg),
+    );
+    ([w.0, u.0, rot.0], w.1.max(u.1).max(rot.1))
+}
+
 fn std_dev(v: &[f64]) -> f64 {
     if v.len() < 2 {
         return 0.0;
@@ -490,39 +532,9 @@ pub fn analyse(
     let kfirst = steady[0].cycle as f64;
     let klast = steady[steady.len() - 1].cycle as f64 + 1.0;
     let period = period_average(frames, shapes, &theta, (kfirst, klast), frames_per_cycle)?;
-    // Peaks from a harmonic series fitted to every steady frame: the maximum of noisy
-    // samples is biased upwards by about one noise σ, the fitted curve's is not.
-    // Up to the per-cycle Nyquist limit (a rate that is a whole multiple of f samples the
-    // same phases every cycle) and no more than a third as many coefficients as frames.
-    let max_harmonics = (((frames_per_cycle - 1.0) / 2.0).floor().max(1.0) as usize).min(20);
-    let steady_frames: Vec<(f64, &FrameRecord)> = frames
-        .iter()
-        .filter(|r| r.status == FrameStatus::Ok && r.tip_w_mm.is_some())
-        .map(|r| (theta(r.t_s), r))
-        .filter(|(th, _)| {
-            let c = th / (2.0 * PI);
-            c >= kfirst && c < klast
-        })
-        .collect();
-    let th: Vec<f64> = steady_frames.iter().map(|(t, _)| *t).collect();
-    let peak = |g: fn(&FrameRecord) -> Option<f64>| {
-        let y: Vec<f64> = steady_frames
-            .iter()
-            .map(|(_, r)| g(r).unwrap_or(0.0))
-            .collect();
-        harmonic_peak(
-            &th,
-            &y,
-            max_harmonics.min((y.len() / 3).saturating_sub(1) / 2),
-        )
-    };
-    let (w, u, rot) = (
-        peak(|r| r.tip_w_mm),
-        peak(|r| r.tip_u_mm),
-        peak(|r| r.tip_rot_deg),
-    );
-    (st.w_peak_mm, st.u_peak_mm, st.rot_peak_deg) = (w.0, u.0, rot.0);
-    st.harmonics = w.1.max(u.1).max(rot.1);
+    let (peaks, harmonics) = series_peaks(frames, &theta, (kfirst, klast), frames_per_cycle);
+    (st.w_peak_mm, st.u_peak_mm, st.rot_peak_deg) = (peaks[0], peaks[1], peaks[2]);
+    st.harmonics = harmonics;
     let col = |g: fn(&CyclePeaks) -> f64| steady.iter().map(g).collect::<Vec<_>>();
     st.w_spread_mm = std_dev(&col(|p| p.w_mm));
     st.u_spread_mm = std_dev(&col(|p| p.u_mm));
