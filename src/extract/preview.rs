@@ -192,22 +192,20 @@ fn stuck_pixels(su: &Setup) -> Option<Finding> {
     if px.is_empty() {
         return None;
     }
-    let listed: Vec<String> = px
-        .iter()
-        .take(6)
-        .map(|p| format!("({}, {})", p[0], p[1]))
-        .collect();
+    // the first only: the legend under a small frame has room for one line (the summary's
+    // `setup.defective_pixels` lists them all)
     Some(Finding {
         part: "defects".into(),
         value: format!(
-            "{} read as their neighbours: {}{}",
+            "{} stuck pixel{}, corrected; the first at ({}, {})",
             px.len(),
-            listed.join(", "),
-            if px.len() > 6 { ", …" } else { "" }
+            if px.len() == 1 { "" } else { "s" },
+            px[0][0],
+            px[0][1]
         ),
         confidence: 1.0,
         why: format!(
-            "beyond all eight neighbours by more than {:.0} % of full scale in every setup frame (hot or dead pixels of the sensor)",
+            "beyond all eight neighbours by more than {:.0} % of full scale in every setup frame (hot or dead pixels of the sensor), read as the median of their neighbours",
             100.0 * super::defects::DEPARTURE
         ),
     })
