@@ -20,6 +20,18 @@ use super::image::Image;
 /// 0.01–0.04 of full scale.
 pub const DEPARTURE: f32 = 0.12;
 
+/// The eight neighbours' offsets (dx, dy), row by row.
+pub const NEIGHBOURS: [(i64, i64); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
+
 /// More candidates than this share of the frame is a texture (a speckled backdrop), not a
 /// sensor's defects: nothing is corrected.
 const MOST_DEFECTS_SHARE: f64 = 1e-3;
@@ -114,7 +126,8 @@ pub fn find(frames: &[Image]) -> Vec<[u32; 2]> {
             if (v - rows[1][x - 1]).abs() <= DEPARTURE || (v - rows[1][x + 1]).abs() <= DEPARTURE {
                 continue;
             }
-            if departs(v, neighbours(&rows, x)) {
+            let n = NEIGHBOURS.map(|(dx, dy)| rows[(1 + dy) as usize][(x as i64 + dx) as usize]);
+            if departs(v, n) {
                 candidates.push([x as u32, y as u32]);
                 if candidates.len() > most {
                     return Vec::new();
@@ -125,34 +138,11 @@ pub fn find(frames: &[Image]) -> Vec<[u32; 2]> {
     candidates.retain(|&[x, y]| {
         frames[1..].iter().all(|img| {
             let (x, y) = (x as i64, y as i64);
-            let v = img.raw_at(x, y);
-            let mut n = [0.0f32; 8];
-            let mut k = 0;
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if (dx, dy) != (0, 0) {
-                        n[k] = img.raw_at(x + dx, y + dy);
-                        k += 1;
-                    }
-                }
-            }
-            departs(v, n)
+            let n = NEIGHBOURS.map(|(dx, dy)| img.raw_at(x + dx, y + dy));
+            departs(img.raw_at(x, y), n)
         })
     });
     candidates
-}
-
-fn neighbours(rows: &[Vec<f32>; 3], x: usize) -> [f32; 8] {
-    [
-        rows[0][x - 1],
-        rows[0][x],
-        rows[0][x + 1],
-        rows[1][x - 1],
-        rows[1][x + 1],
-        rows[2][x - 1],
-        rows[2][x],
-        rows[2][x + 1],
-    ]
 }
 
 /// Whether `v` lies beyond every neighbour by more than [`DEPARTURE`], on one side.
@@ -165,27 +155,18 @@ fn departs(v: f32, n: [f32; 8]) -> bool {
     v - hi > DEPARTURE || lo - v > DEPARTURE
 }
 
-/// The median of the good ones among `values` (the eight neighbours of a defect; `good`
-/// says which), or `fallback` where none is good.
-pub fn median_of_good(values: [f32; 8], good: [bool; 8], fallback: f32) -> f32 {
-    let mut v = [0.0f32; 8];
-    let mut n = 0;
-    for (x, g) in values.iter().zip(good) {
-        if g {
-            v[n] = *x;
-            n += 1;
-        }
-    }
+/// The median of `v` (the mean of the middle two of an even count); None where empty.
+pub fn median(v: &mut [f32]) -> Option<f32> {
+    let n = v.len();
     if n == 0 {
-        return fallback;
+        return None;
     }
-    let v = &mut v[..n];
     v.sort_unstable_by(f32::total_cmp);
-    if n % 2 == 1 {
+    Some(if n % 2 == 1 {
         v[n / 2]
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    })
 }
 
 #[cfg(test)]
@@ -200,19 +181,15 @@ mod tests {
     /// A bright background with read noise, a dark line 2 px wide (x = 30, 31), a bright
     /// line 1 px wide on a dark band (x = 60), and the pixels `stuck` set to their values.
     fn frame(seed: u64, stuck: &[([usize; 2], f32)]) -> Image<'static> {
-        let mut state = seed;
-        let mut noise = || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            ((state >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.04
-        };
+        // uniform in ±0.02
+        let mut rng = crate::synth::raster::Rng::new(seed);
+        let mut noise = || (rng.uniform() as f32 - 0.5) * 0.04;
         let mut v = vec![0.0f32; W * H];
         for y in 0..H {
             for x in 0..W {
                 let base = match x {
                     30 | 31 => 0.25,
-                    56..=64 if x == 60 => 0.9,
+                    60 => 0.9,
                     56..=64 => 0.2,
                     _ => 0.75,
                 };

@@ -2,7 +2,7 @@
 //! samples, Gaussian-derivative jets (value, gradient, Hessian) at a pixel by separable
 //! sampled kernels, and Steger's sub-pixel line offset from a jet.
 
-use super::defects::{median_of_good, DefectMap};
+use super::defects::{self, DefectMap};
 use crate::footage::{packed, unit_scale, Frame, MappedFrames, MappedPixels, Pixels};
 use std::sync::Arc;
 
@@ -425,26 +425,18 @@ impl<'a> Image<'a> {
     /// The stuck pixel (x, y) as the median of its neighbours inside the valid region that
     /// are not stuck themselves.
     fn corrected(&self, defects: &DefectMap, x: i64, y: i64) -> f32 {
-        let v = self.valid;
-        let mut values = [0.0f32; 8];
-        let mut good = [false; 8];
-        let mut k = 0;
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                if (dx, dy) == (0, 0) {
-                    continue;
-                }
-                let (nx, ny) = (x + dx, y + dy);
-                let inside =
-                    nx >= v.x0 as i64 && ny >= v.y0 as i64 && nx < v.x1 as i64 && ny < v.y1 as i64;
-                good[k] = inside && !defects.is_defect(nx as usize, ny as usize);
-                if good[k] {
-                    values[k] = self.raw_at(nx, ny);
-                }
-                k += 1;
+        let mut good = [0.0f32; 8];
+        let mut n = 0;
+        for (dx, dy) in defects::NEIGHBOURS {
+            let (nx, ny) = (x + dx, y + dy);
+            if self.inside(nx as f64, ny as f64, 0.0)
+                && !defects.is_defect(nx as usize, ny as usize)
+            {
+                good[n] = self.raw_at(nx, ny);
+                n += 1;
             }
         }
-        median_of_good(values, good, self.raw_at(x, y))
+        defects::median(&mut good[..n]).unwrap_or_else(|| self.raw_at(x, y))
     }
 
     #[inline]
@@ -567,36 +559,16 @@ impl Jet {
     pub fn at(img: &Image, k: &Kernels, x: i64, y: i64) -> Jet {
         let v = img.valid;
         let r = k.radius;
+        // a window holding a stuck pixel is gathered below, through `at`, which corrects it
         let interior = x - r >= v.x0 as i64
             && y - r >= v.y0 as i64
             && x + r < v.x1 as i64
-            && y + r < v.y1 as i64;
-        // a window that holds a stuck pixel: read in place, that pixel corrected
-        let stuck = img.defects.as_ref().filter(|d| {
-            interior
-                && d.in_window(
-                    (x - r) as usize,
-                    (y - r) as usize,
-                    (x + r) as usize,
-                    (y + r) as usize,
-                )
-                .next()
-                .is_some()
-        });
-        if let Some(defects) = stuck {
-            let n = (2 * r + 1) as usize;
-            let mut window = [[0.0f32; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
-            for (j, row) in window.iter_mut().enumerate().take(n) {
-                for (i, v) in row.iter_mut().enumerate().take(n) {
-                    *v = img.raw_at(x + i as i64 - r, y + j as i64 - r);
-                }
-            }
-            let (x0, y0) = ((x - r) as usize, (y - r) as usize);
-            for [dx, dy] in defects.in_window(x0, y0, x0 + n - 1, y0 + n - 1) {
-                window[dy - y0][dx - x0] = img.corrected(defects, dx as i64, dy as i64);
-            }
-            return Jet::folded::<0, f32>(k, 1.0, |j| &window[j][..n]);
-        }
+            && y + r < v.y1 as i64
+            && img.defects.as_ref().is_none_or(|d| {
+                let (x0, y0, x1, y1) = (x - r, y - r, x + r, y + r);
+                let mut inside = d.in_window(x0 as usize, y0 as usize, x1 as usize, y1 as usize);
+                inside.next().is_none()
+            });
         if interior {
             let (x0, y0) = ((x - r) as usize, (y - r) as usize);
             // the jet is linear in the pixels: the scale to [0, 1] is applied once, after;
@@ -639,7 +611,7 @@ impl Jet {
                 }
             )
         } else {
-            // the window with its reads clamped, gathered first
+            // the window gathered first: reads clamped at the edge, stuck pixels corrected
             let n = (2 * r + 1) as usize;
             let mut window = [[0.0f32; 2 * MAX_RADIUS + 1]; 2 * MAX_RADIUS + 1];
             for (j, row) in window.iter_mut().enumerate().take(n) {
