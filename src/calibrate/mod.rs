@@ -4,8 +4,8 @@
 //! peak, and the peak's ~1/η scaling a first estimate η₁ (biased high; lowered where that
 //! moved the fold below a run, which then has no stable orbit near its amplitude); a
 //! second response at η₁ assigns every measured run to the branch it lies on (inside an
-//! overhang, the stable orbit nearest its measured amplitude). Each run's orbit is then continued in η_d across a
-//! bracket around η₁ (in parallel), which tabulates the model's w_d, u_d and rotation at
+//! overhang, the stable orbit nearest its measured amplitude). Each run's orbit is then
+//! continued in η_d across a bracket around η₁ (in parallel), which tabulates the model's w_d, u_d and rotation at
 //! that run's frequency on that branch as functions of η_d: every objective is then cheap.
 //! - `peak`: the η where the model matches the largest measured w_d at that run's frequency
 //!   (the paper's procedure, made independent of how close a run came to the true peak);
@@ -324,16 +324,7 @@ fn estimate_from_peak(
         progress(&format!(
             "model response at eta_d = {eta:.5} (estimate {iteration})"
         ));
-        let t = std::time::Instant::now();
-        let at = LevelModel {
-            eta_d: eta,
-            ..level
-        };
-        let resp = solve_response(&at, r_lo, r_hi, &mut Silent)?;
-        stages.push((
-            format!("response at eta_d = {eta:.5}"),
-            t.elapsed().as_secs_f64(),
-        ));
+        let resp = timed_response(level, eta, (r_lo, r_hi), stages)?;
         let p = resp.peak().map_or(points[peak].w_d, |p| p.w_d);
         history.push((eta, p));
         let ratio = p / points[peak].w_d;
@@ -362,6 +353,26 @@ fn estimate_from_peak(
     })
 }
 
+/// The level's response at `eta` over `range` (Hz), its time kept among the `stages`.
+fn timed_response(
+    level: LevelModel,
+    eta: f64,
+    range: (f64, f64),
+    stages: &mut Vec<(String, f64)>,
+) -> anyhow::Result<ModelResponse> {
+    let t = std::time::Instant::now();
+    let at = LevelModel {
+        eta_d: eta,
+        ..level
+    };
+    let response = solve_response(&at, range.0, range.1, &mut Silent)?;
+    stages.push((
+        format!("response at eta_d = {eta:.5}"),
+        t.elapsed().as_secs_f64(),
+    ));
+    Ok(response)
+}
+
 /// Stage 1b. The peak's estimate is biased high, and at a high level that can move the fold
 /// below a run beside it (the rendered 0.5 g sweep: η₁ 0.0049 against 0.0037, the fold
 /// below the 9.45 Hz run): that run then has no stable orbit near its amplitude, is
@@ -386,16 +397,7 @@ fn lower_until_every_run_has_its_orbit(
             "model response at eta_d = {eta:.5} (a run lies above every stable orbit at {:.5})",
             est.eta
         ));
-        let t = std::time::Instant::now();
-        let at = LevelModel {
-            eta_d: eta,
-            ..level
-        };
-        let response = solve_response(&at, est.range.0, est.range.1, &mut Silent)?;
-        stages.push((
-            format!("response at eta_d = {eta:.5}"),
-            t.elapsed().as_secs_f64(),
-        ));
+        let response = timed_response(level, eta, est.range, stages)?;
         if run_above_the_model(&response, points, est.range).is_none() {
             return Ok(PeakEstimates {
                 response,

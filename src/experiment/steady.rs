@@ -588,19 +588,8 @@ mod tests {
         assert!((peak7 / truth - 1.0).abs() > 3e-3, "7 harmonics: {peak7}");
 
         // Noise of 0.1 % of the amplitude: fewer harmonics, and the peak still within 0.25 %.
-        let mut state = 0x2545_f491_u64;
-        let mut gauss = || {
-            // Box–Muller on a 64-bit LCG: deterministic, no dependency
-            let mut uniform = || {
-                state = state
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
-            let (a, b) = (uniform(), uniform());
-            (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
-        };
-        let noisy: Vec<f64> = clean.iter().map(|v| v + 1e-3 * gauss()).collect();
+        let mut rng = crate::synth::raster::Rng::new(0x2545_f491);
+        let noisy: Vec<f64> = clean.iter().map(|v| v + 1e-3 * rng.normal()).collect();
         let (peak, hn) = harmonic_peak(&theta, &noisy, 20);
         assert!(
             (peak / truth - 1.0).abs() < 2.5e-3,
