@@ -274,17 +274,26 @@ pub fn fit_damping_and_drag(
     let Some(s) = best else {
         anyhow::bail!("no trial drag group could be calibrated at every level");
     };
-    let (eta_d, eta_d_sigma, correlation) = if s.drag < 0.0 {
+    let (eta_d, eta_d_sigma, correlation, drag_group) = if s.drag < 0.0 {
         warnings.push(format!(
             "the levels ask for negative drag ({:.4} ± {:.4}): no drag is evident, and the fit is held at none",
             s.drag, s.sigma_drag
         ));
-        (s.eta_without_drag.0, s.eta_without_drag.1, 0.0)
+        (s.eta_without_drag.0, s.eta_without_drag.1, 0.0, 0.0)
+    } else if s.eta < settings.eta_min {
+        // The secant carried the levels' η_d past zero: no drag with a positive η_d makes
+        // them agree, so drag is not what separates them.
+        warnings.push(format!(
+            "the levels ask for more drag ({:.4}) than leaves any eta_d ({:.5}): drag does not explain their disagreement, and the fit is held at none",
+            s.drag, s.eta
+        ));
+        (s.eta_without_drag.0, s.eta_without_drag.1, 0.0, 0.0)
     } else {
         (
             s.eta,
             s.sigma_eta,
             s.covariance / (s.sigma_eta * s.sigma_drag),
+            s.drag,
         )
     };
     if s.sigma_drag > 0.5 * s.drag.abs() {
@@ -296,7 +305,7 @@ pub fn fit_damping_and_drag(
     Ok(DragFit {
         eta_d,
         eta_d_sigma,
-        drag_group: s.drag.max(0.0),
+        drag_group,
         drag_group_sigma: s.sigma_drag,
         correlation,
         disagreement_chi2: s.chi2,
