@@ -29,6 +29,8 @@ fn peak(kind: ModelKind, a_z: f64) -> Peaks {
         w_d: max(&|p| p.w_d),
         u_d: max(&|p| p.u_d),
         rotation_deg: max(&|p| p.rotation_deg),
+        // the maxima over a sweep come from different orbits: no one lag goes with them
+        w_lag_deg: f64::NAN,
     }
 }
 

@@ -383,12 +383,38 @@ pub fn shooting_residual<M: BeamModel>(
 /// Below this closure the step mesh is frozen for the remaining Newton iterations.
 pub const FREEZE_MESH_BELOW: f64 = 1e-6;
 
-/// Peak amplitudes over one period: maxima of |·| of the tip values.
+/// Peak amplitudes over one period (maxima of |·| of the tip values), and the phase of the
+/// tip's transverse motion against the base's.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Peaks {
     pub w_d: f64,
     pub u_d: f64,
     pub rotation_deg: f64,
+    /// How far the fundamental of w lags the base displacement z_b ∝ sin θ, degrees in
+    /// (−180, 180]: 0 well below resonance, 90 at phase resonance, 180 well above. Where the
+    /// tip's amplitude barely moves with η_d (beside a fold) the lag still does: the power
+    /// the clamp delivers, which the damping takes, goes with its sine. NaN in output
+    /// written before it was kept.
+    #[serde(default = "not_kept")]
+    pub w_lag_deg: f64,
+}
+
+fn not_kept() -> f64 {
+    f64::NAN
+}
+
+/// The lag (degrees) of the fundamental of a periodic signal sampled at θ_k = 2πk/n behind
+/// sin θ: y ≈ R sin(θ − lag).
+pub fn lag_behind_sine_deg(values: &[f64]) -> f64 {
+    let n = values.len() as f64;
+    let (mut a1, mut b1) = (0.0, 0.0);
+    for (k, v) in values.iter().enumerate() {
+        let (s, c) = (2.0 * PI * k as f64 / n).sin_cos();
+        a1 += v * c;
+        b1 += v * s;
+    }
+    // R sin(θ − φ) = R cos φ sin θ − R sin φ cos θ
+    (-a1).atan2(b1).to_degrees()
 }
 
 /// Maximum of |f| over a periodic sampled signal, refined by a parabola through the
@@ -435,6 +461,7 @@ pub fn peaks_of(history: &[Tip]) -> Peaks {
         w_d: periodic_peak(&w),
         u_d: periodic_peak(&u),
         rotation_deg: periodic_peak(&r).to_degrees(),
+        w_lag_deg: lag_behind_sine_deg(&w),
     }
 }
 

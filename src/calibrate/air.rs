@@ -315,7 +315,9 @@ pub fn time_scale_with_drag(
             "natural frequency again with air drag (drag group {:.4})",
             dissipation.drag_group
         ));
+        // the time scale is fitted with `curve`, as without drag
         let with_drag = CalibrationSettings {
+            objective: super::Objective::Curve,
             drag_group: dissipation.drag_group,
             eta_prior: dissipation.eta_d,
             ..settings.clone()

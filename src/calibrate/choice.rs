@@ -27,6 +27,7 @@ use super::{
 };
 use super::{estimate_from_peak, Measured, MeasuredPoint, ResponsePoint};
 use crate::experiment::frf::FrfRow;
+use crate::experiment::steady::wrap_deg;
 use beamscope_model::continuation::Silent;
 use beamscope_model::{BeamGroups, ModelKind};
 use rayon::prelude::*;
@@ -94,9 +95,10 @@ pub struct Comparison {
     pub passes: bool,
 }
 
-/// One usable run's ∂(w_d, u_d)/∂ ln η_d, in units of its measured σ (index among the
-/// level's usable runs, [w, u] sensitivities, [w, u] σ).
-type RunSensitivity = (usize, [f64; 2], [f64; 2]);
+/// One usable run's ∂(w_d, u_d, lag)/∂ ln η_d, in units of its measured σ (index among the
+/// level's usable runs, [w, u, lag] sensitivities, [w, u, lag] σ; the lag's are 0 where
+/// the run has none to compare).
+type RunSensitivity = (usize, [f64; 3], [f64; 3]);
 
 /// A model's point at a run (its index among the usable runs) on its branch.
 type AtRun = (usize, String, ResponsePoint);
@@ -110,7 +112,7 @@ fn sensitivities(
     above: &[ModelResponse],
     log_step: f64,
 ) -> Vec<Vec<RunSensitivity>> {
-    let floor = CalibrationSettings::default().relative_floor;
+    let settings = CalibrationSettings::default();
     levels
         .iter()
         .zip(at_eta.iter().zip(above))
@@ -123,14 +125,21 @@ fn sensitivities(
                 .filter_map(|(k, r)| {
                     let pl = lo.iter().find(|x| x.0 == k)?.2;
                     let ph = hi.iter().find(|x| x.0 == k)?.2;
-                    let m = MeasuredPoint::from_row(r, floor)?;
+                    let m = MeasuredPoint::from_row(r, &settings)?;
+                    let lag = wrap_deg(ph.w_lag_deg - pl.w_lag_deg);
+                    let lag = if m.w_lag_deg.is_some() && lag.is_finite() {
+                        lag / log_step / m.w_lag_sigma
+                    } else {
+                        0.0
+                    };
                     Some((
                         k,
                         [
                             (ph.w_d - pl.w_d) / log_step / m.w_sigma,
                             (ph.u_d - pl.u_d) / log_step / m.u_sigma,
+                            lag,
                         ],
-                        [m.w_sigma, m.u_sigma],
+                        [m.w_sigma, m.u_sigma, m.w_lag_sigma],
                     ))
                 })
                 .collect()
@@ -147,9 +156,13 @@ fn eta_shift(sens: &[RunSensitivity], (a, b): (&[AtRun], &[AtRun])) -> Option<f6
         let (Some(pa), Some(pb)) = (find(a), find(b)) else {
             continue;
         };
-        for (i, d) in [pa.w_d - pb.w_d, pa.u_d - pb.u_d].into_iter().enumerate() {
-            gd += g[i] * d / sigma[i];
-            gg += g[i] * g[i];
+        let lag = wrap_deg(pa.w_lag_deg - pb.w_lag_deg);
+        let differences = [pa.w_d - pb.w_d, pa.u_d - pb.u_d, lag];
+        for (i, d) in differences.into_iter().enumerate() {
+            if g[i] != 0.0 && d.is_finite() {
+                gd += g[i] * d / sigma[i];
+                gg += g[i] * g[i];
+            }
         }
     }
     // a level whose runs all but ignore η_d cannot have its fit moved by a model either;

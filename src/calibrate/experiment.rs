@@ -84,6 +84,8 @@ pub struct CalibrationRequest {
     pub time_scale: TimeScaleChoice,
     pub across_levels: AcrossLevelsChoice,
     pub drag: DragChoice,
+    /// Compare the tip's lag behind the base as well as its amplitudes.
+    pub use_lag: bool,
 }
 
 impl Default for CalibrationRequest {
@@ -97,6 +99,7 @@ impl Default for CalibrationRequest {
             time_scale: TimeScaleChoice::Auto,
             across_levels: AcrossLevelsChoice::Validate,
             drag: DragChoice::Auto,
+            use_lag: true,
         }
     }
 }
@@ -107,11 +110,11 @@ pub(super) fn level_rows_of(rows: &[FrfRow], level: &str) -> Vec<FrfRow> {
 }
 
 fn response_csv(r: &ModelResponse) -> String {
-    let mut s = String::from("f_hz,w_d_peak,u_d_peak,rot_peak_deg,stable\n");
+    let mut s = String::from("f_hz,w_d_peak,u_d_peak,rot_peak_deg,stable,w_lag_deg\n");
     for p in &r.points {
         s.push_str(&format!(
-            "{:.7},{:.7e},{:.7e},{:.5},{}\n",
-            p.f_hz, p.w_d, p.u_d, p.rot_deg, p.stable
+            "{:.7},{:.7e},{:.7e},{:.5},{},{:.5}\n",
+            p.f_hz, p.w_d, p.u_d, p.rot_deg, p.stable, p.w_lag_deg
         ));
     }
     s
@@ -259,6 +262,7 @@ fn solve_level(
             r.w_d_model = Some(p.w_d);
             r.u_d_model = Some(p.u_d);
             r.rot_model_deg = Some(p.rot_deg);
+            r.w_lag_model_deg = p.w_lag_deg.is_finite().then_some(p.w_lag_deg);
         }
     }
     let validation = validate_at(&lv.name, &resp, &lv_rows, &at);
@@ -344,9 +348,10 @@ fn time_scale_level<'a>(
         let usable = rows
             .iter()
             .filter(|r| r.level == l.name)
-            .filter(|r| super::MeasuredPoint::from_row(r, settings.relative_floor).is_some())
+            .filter(|r| super::MeasuredPoint::from_row(r, settings).is_some())
             .count();
-        manifest.level_problems(l).is_empty() && req.objective.resolve(usable) != Objective::Peak
+        // the time scale is fitted with `curve` whatever η_d is then fitted with
+        manifest.level_problems(l).is_empty() && Objective::Auto.resolve(usable) != Objective::Peak
     };
     let wanted = match req.time_scale {
         TimeScaleChoice::Given => false,
@@ -405,9 +410,16 @@ fn fit_damping(
             },
         },
         drag_group: known_drag_group(manifest, req.drag).unwrap_or(0.0),
+        use_lag: req.use_lag,
         ..Default::default()
     };
-    let fitted = match time_scale_level(manifest, req, level, rows, &provisional) {
+    // f₁ from every run (`curve`), even for a `peak` calibration: a model whose f₁ is off
+    // moves the peak run's lag far more than its amplitude (decision 0018)
+    let time_scale_settings = CalibrationSettings {
+        objective: Objective::Curve,
+        ..provisional.clone()
+    };
+    let fitted = match time_scale_level(manifest, req, level, rows, &time_scale_settings) {
         None => None,
         Some(at) => {
             let at_rows = level_rows_of(rows, &at.name);
@@ -416,7 +428,7 @@ fn fit_damping(
                 &at.name,
                 at.base_rms_g,
                 &at_rows,
-                &provisional,
+                &time_scale_settings,
                 None,
                 |m| progress(m),
             )
@@ -430,8 +442,16 @@ fn fit_damping(
         model,
         ..provisional.clone()
     };
+    let usable = level_rows
+        .iter()
+        .filter(|r| super::MeasuredPoint::from_row(r, &settings).is_some())
+        .count();
     let (cal, time_scale_fit) = match fitted {
-        Some((cal, _, fit)) if fit.level == level.name && model == provisional.model => {
+        Some((cal, _, fit))
+            if fit.level == level.name
+                && model == provisional.model
+                && cal.objective == req.objective.resolve(usable) =>
+        {
             (cal, Some(fit))
         }
         fitted => {

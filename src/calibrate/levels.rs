@@ -204,7 +204,7 @@ fn joint_fit(
     for (i, c) in calibrations {
         for t in &c.tables {
             let row = levels[*i].rows.iter().find(|r| r.run == t.run)?;
-            let point = MeasuredPoint::from_row(row, settings.relative_floor)?;
+            let point = MeasuredPoint::from_row(row, settings)?;
             if t.samples.is_empty() {
                 continue;
             }

@@ -52,10 +52,11 @@ use serde::{Deserialize, Serialize};
 pub enum Objective {
     /// `curve` where the level has five or more usable runs, else `peak`.
     Auto,
-    /// The largest measured w_d, with the model at that run's own frequency (the paper's
-    /// procedure).
+    /// The run with the largest measured w_d, against the model at that run's own
+    /// frequency: its w_d (the paper's procedure) and its lag behind the base.
     Peak,
-    /// Every run's w_d and u_d, weighted by their cycle-to-cycle spread.
+    /// Every run's w_d, u_d and lag behind the base, weighted by their cycle-to-cycle
+    /// spread.
     Curve,
 }
 
@@ -118,6 +119,22 @@ pub struct CalibrationSettings {
     /// The air drag group D held fixed while η_d is fitted (0 in vacuo).
     #[serde(default)]
     pub drag_group: f64,
+    /// Whether the objectives compare the tip's lag behind the base as well as its
+    /// amplitudes (where the runs measured it).
+    #[serde(default = "yes")]
+    pub use_lag: bool,
+    /// Floor of a measured lag's σ, degrees: what the cycle-to-cycle spread cannot show
+    /// (the base's and the tip's timing errors common to every cycle).
+    #[serde(default = "default_lag_floor_deg")]
+    pub lag_floor_deg: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn default_lag_floor_deg() -> f64 {
+    0.1
 }
 
 impl Default for CalibrationSettings {
@@ -135,6 +152,8 @@ impl Default for CalibrationSettings {
             relative_floor: 0.002,
             peak_tolerance: 0.002,
             drag_group: 0.0,
+            use_lag: true,
+            lag_floor_deg: default_lag_floor_deg(),
         }
     }
 }
@@ -145,33 +164,31 @@ pub struct EtaTable {
     pub run: String,
     pub f_hz: f64,
     pub branch: String,
-    /// (η, w_d, u_d, rot_deg), sorted by η, stable points of the run's branch only.
-    pub samples: Vec<[f64; 4]>,
+    /// (η, w_d, u_d, rot_deg, w_lag_deg), sorted by η, stable points of the run's branch
+    /// only.
+    pub samples: Vec<[f64; 5]>,
 }
 
 impl EtaTable {
     /// Linear interpolation in log η, clamped at the ends (where the branch ends at a
     /// fold, the model value there is the nearest this branch comes).
-    pub fn at(&self, eta: f64) -> Option<[f64; 3]> {
+    /// (w_d, u_d, rot_deg, w_lag_deg) at η.
+    pub fn at(&self, eta: f64) -> Option<[f64; 4]> {
         let s = &self.samples;
+        let values = |p: &[f64; 5]| [p[1], p[2], p[3], p[4]];
         if s.is_empty() {
             return None;
         }
         if eta <= s[0][0] {
-            return Some([s[0][1], s[0][2], s[0][3]]);
+            return Some(values(&s[0]));
         }
         if eta >= s[s.len() - 1][0] {
-            let l = s[s.len() - 1];
-            return Some([l[1], l[2], l[3]]);
+            return Some(values(&s[s.len() - 1]));
         }
         let i = s.partition_point(|p| p[0] < eta);
-        let (a, b) = (s[i - 1], s[i]);
-        let t = (eta.ln() - a[0].ln()) / (b[0].ln() - a[0].ln());
-        Some([
-            a[1] + t * (b[1] - a[1]),
-            a[2] + t * (b[2] - a[2]),
-            a[3] + t * (b[3] - a[3]),
-        ])
+        let (a, b) = (values(&s[i - 1]), values(&s[i]));
+        let t = (eta.ln() - s[i - 1][0].ln()) / (s[i][0].ln() - s[i - 1][0].ln());
+        Some(std::array::from_fn(|k| a[k] + t * (b[k] - a[k])))
     }
 
     /// Whether the branch exists (was tabulated) at η, not only clamped to it.
@@ -193,7 +210,7 @@ fn balanced_orbit_from_rest<M: BeamModel>(model: &M, exc: &Excitation) -> Option
 
 /// Continues `orbit` in η_d from its value to `end`, keeping the stable points until the
 /// branch turns back (a fold in η) or loses stability.
-fn continue_in_eta(model: &AnyModel, orbit: &PeriodicOrbit, end: f64) -> Vec<[f64; 4]> {
+fn continue_in_eta(model: &AnyModel, orbit: &PeriodicOrbit, end: f64) -> Vec<[f64; 5]> {
     let start = orbit.excitation.eta_d;
     let settings = ContinuationSettings {
         parameter: Parameter::EtaD,
@@ -226,7 +243,13 @@ fn continue_in_eta(model: &AnyModel, orbit: &PeriodicOrbit, end: f64) -> Vec<[f6
             break;
         }
         last = eta;
-        out.push([eta, p.peaks.w_d, p.peaks.u_d, p.peaks.rotation_deg]);
+        out.push([
+            eta,
+            p.peaks.w_d,
+            p.peaks.u_d,
+            p.peaks.rotation_deg,
+            p.peaks.w_lag_deg,
+        ]);
     }
     out
 }
@@ -518,7 +541,7 @@ impl Measured {
     fn from_rows(rows: &[FrfRow], settings: &CalibrationSettings) -> anyhow::Result<Measured> {
         let points: Vec<MeasuredPoint> = rows
             .iter()
-            .filter_map(|r| MeasuredPoint::from_row(r, settings.relative_floor))
+            .filter_map(|r| MeasuredPoint::from_row(r, settings))
             .collect();
         if points.len() < 3 {
             anyhow::bail!(
@@ -642,12 +665,26 @@ pub fn calibrate(
         // widen on a log scale: the bracket's log-width doubles
         factor *= factor;
     };
+    // `peak` with the lag compares two values at its run, and η_d need not meet both.
+    let overdetermined = objective != Objective::Peak || runs[0].w_lag_deg.is_some();
+    let mut warnings = warnings(
+        fit.eta,
+        fit.sigma,
+        &points,
+        est.response.peak().map(|p| p.f_hz),
+    );
+    if objective == Objective::Peak && overdetermined && fit.reduced_chi2 > 9.0 {
+        warnings.push(format!(
+            "at the peak run the amplitude and the lag behind the base ask for different eta_d (chi2 {:.1} against 1): the model's natural frequency is likely off (give [beam] natural_frequency_hz or --time-scale fit), or the base's timing (--amplitudes-only matches the amplitude alone)",
+            fit.reduced_chi2
+        ));
+    }
     let cal = Calibration {
         eta_d: fit.eta,
         eta_d_sigma: fit.sigma,
         objective,
         objective_value: fit.best,
-        reduced_chi2: (objective != Objective::Peak).then_some(fit.reduced_chi2),
+        reduced_chi2: overdetermined.then_some(fit.reduced_chi2),
         model: settings.model,
         a_z,
         eta_first_estimate: est.eta,
@@ -657,12 +694,7 @@ pub fn calibrate(
         tables,
         seconds: started.elapsed().as_secs_f64(),
         stages,
-        warnings: warnings(
-            fit.eta,
-            fit.sigma,
-            &points,
-            est.response.peak().map(|p| p.f_hz),
-        ),
+        warnings,
     };
     Ok((cal, est.response))
 }

@@ -1,10 +1,13 @@
 //! The calibration's objectives over η_d, from each run's η table: `peak` matches the
 //! largest measured w_d with the model at that run's own frequency, on its branch; `curve`
-//! is the weighted least squares of every run's w_d and u_d. [`fit_over_bracket`]
-//! minimises one over a bracket and takes the uncertainty from its profile.
+//! is the weighted least squares of every run's w_d and u_d. Both add the tip's lag behind
+//! the base where the runs measured it (docs/decisions/0018): beside a fold the amplitude
+//! barely moves with η_d, the lag does. [`fit_over_bracket`] minimises one over a bracket
+//! and takes the uncertainty from its profile.
 
-use super::{EtaTable, Objective};
+use super::{CalibrationSettings, EtaTable, Objective};
 use crate::experiment::frf::FrfRow;
+use crate::experiment::steady::wrap_deg;
 use crate::minimise::golden_section_min;
 use serde::{Deserialize, Serialize};
 
@@ -17,13 +20,17 @@ pub struct MeasuredPoint {
     pub w_sigma: f64,
     pub u_d: f64,
     pub u_sigma: f64,
+    /// The lag of w's fundamental behind the base (degrees) and its σ, where it is used.
+    pub w_lag_deg: Option<f64>,
+    pub w_lag_sigma: f64,
 }
 
 impl MeasuredPoint {
-    pub fn from_row(r: &FrfRow, floor: f64) -> Option<MeasuredPoint> {
+    pub fn from_row(r: &FrfRow, settings: &CalibrationSettings) -> Option<MeasuredPoint> {
         if !r.usable() {
             return None;
         }
+        let floor = settings.relative_floor;
         let (w, u) = (r.w_d_peak?, r.u_d_peak?);
         // σ: the measured cycle-to-cycle spread, never below the extraction's floor.
         let sig = |v: f64, spread: Option<f64>| {
@@ -37,7 +44,28 @@ impl MeasuredPoint {
             w_sigma: sig(w, r.w_d_spread),
             u_d: u,
             u_sigma: sig(u, r.u_d_spread),
+            w_lag_deg: r.w_lag_deg.filter(|_| settings.use_lag),
+            w_lag_sigma: r
+                .w_lag_spread_deg
+                .unwrap_or(0.0)
+                .hypot(settings.lag_floor_deg),
         })
+    }
+
+    /// The squared, σ-weighted misfit of the model's lag (0 where either is missing).
+    fn lag_misfit(&self, model_lag_deg: f64) -> f64 {
+        match self.w_lag_deg {
+            Some(m) if model_lag_deg.is_finite() => {
+                (wrap_deg(model_lag_deg - m) / self.w_lag_sigma).powi(2)
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// How many values of this run an objective compares: w_d and, where used, the lag.
+    fn compared(&self, objective: Objective) -> usize {
+        let amplitudes = if objective == Objective::Peak { 1 } else { 2 };
+        amplitudes + usize::from(self.w_lag_deg.is_some())
     }
 }
 
@@ -59,8 +87,10 @@ pub fn objective_value(
     match objective {
         Objective::Peak => {
             let m = &points[peak];
-            let v = tables[peak].at(eta).map_or(f64::INFINITY, |v| v[0]);
-            ((v - m.w_d) / m.w_sigma).powi(2)
+            match tables[peak].at(eta) {
+                Some(v) => ((v[0] - m.w_d) / m.w_sigma).powi(2) + m.lag_misfit(v[3]),
+                None => f64::INFINITY,
+            }
         }
         // `auto` is resolved before; taken as `curve` should it arrive here
         Objective::Curve | Objective::Auto => points
@@ -68,7 +98,9 @@ pub fn objective_value(
             .zip(tables)
             .map(|(m, t)| match t.at(eta) {
                 Some(v) => {
-                    ((v[0] - m.w_d) / m.w_sigma).powi(2) + ((v[1] - m.u_d) / m.u_sigma).powi(2)
+                    ((v[0] - m.w_d) / m.w_sigma).powi(2)
+                        + ((v[1] - m.u_d) / m.u_sigma).powi(2)
+                        + m.lag_misfit(v[3])
                 }
                 None => 0.0,
             })
@@ -92,9 +124,9 @@ pub struct BracketFit {
 }
 
 /// Minimises the objective over `bracket` (in log η: the lowest of 81 points, refined by
-/// golden section); σ is where the
-/// objective rises by Δχ² = 1 (inflated by the reduced χ² for `curve` where the fit is
-/// worse than the spread says), either side. A minimum at the bracket's edge is flagged
+/// golden section); σ is where the objective rises by Δχ² = 1 either side, inflated by the
+/// reduced χ² where more values are compared than η_d can meet and the fit is worse than
+/// their σ say. A minimum at the bracket's edge is flagged
 /// (`at_edge`): the caller widens the bracket.
 pub fn fit_over_bracket(
     objective: Objective,
@@ -125,11 +157,17 @@ pub fn fit_over_bracket(
     let best = obj(eta);
     let at_edge = i == 0 || i == 80;
     let dof = match objective {
-        Objective::Peak => 1.0,
-        Objective::Curve | Objective::Auto => (2 * points.len()).saturating_sub(1).max(1) as f64,
+        Objective::Peak => points[peak].compared(objective).saturating_sub(1).max(1) as f64,
+        Objective::Curve | Objective::Auto => {
+            let compared: usize = points.iter().map(|p| p.compared(objective)).sum();
+            compared.saturating_sub(1).max(1) as f64
+        }
     };
     let reduced = best / dof;
-    let inflate = if objective != Objective::Peak {
+    // Where more values are compared than η_d can meet, a misfit beyond their σ widens the
+    // interval; the amplitude alone at the peak run is always met.
+    let overdetermined = objective != Objective::Peak || points[peak].compared(objective) > 1;
+    let inflate = if overdetermined {
         reduced.max(1.0)
     } else {
         1.0

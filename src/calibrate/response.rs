@@ -20,6 +20,8 @@ pub struct ResponsePoint {
     pub w_d: f64,
     pub u_d: f64,
     pub rot_deg: f64,
+    /// The lag of tip w's fundamental behind the base, degrees (NaN from bundled output).
+    pub w_lag_deg: f64,
     pub stable: bool,
 }
 
@@ -57,6 +59,7 @@ impl ModelResponse {
                 w_d: lerp(a.w_d, b.w_d),
                 u_d: lerp(a.u_d, b.u_d),
                 rot_deg: lerp(a.rot_deg, b.rot_deg),
+                w_lag_deg: lerp(a.w_lag_deg, b.w_lag_deg),
                 stable: true,
             });
         }
@@ -87,6 +90,7 @@ fn response_from_branch(
                 w_d: p.peaks.w_d,
                 u_d: p.peaks.u_d,
                 rot_deg: p.peaks.rotation_deg,
+                w_lag_deg: p.peaks.w_lag_deg,
                 stable: p.stable,
             })
             .collect(),
@@ -169,6 +173,7 @@ fn stable_at_runs(response: &ModelResponse, rows: &[FrfRow]) -> Vec<Vec<Response
                 w_d: o.peaks.w_d,
                 u_d: o.peaks.u_d,
                 rot_deg: o.peaks.rotation_deg,
+                w_lag_deg: o.peaks.w_lag_deg,
                 stable: true,
             })
             .collect();
@@ -285,6 +290,7 @@ pub fn bundled_response(
                 w_d: f(2)?,
                 u_d: f(3)?,
                 rot_deg: f(4)?,
+                w_lag_deg: f64::NAN,
                 stable: rec.get(5) == Some("true"),
             });
             if rec.get(7) == Some("fold") {

@@ -161,9 +161,11 @@ pub fn calibrate_with_time_scale(
 ) -> anyhow::Result<(Calibration, ModelResponse, BeamGroups, TimeScaleFit)> {
     let started = std::time::Instant::now();
     let measured = Measured::from_rows(rows, settings)?;
-    if settings.objective.resolve(measured.points.len()) == Objective::Peak {
+    // f₁ is fitted with `curve` whatever the calibration's objective: it needs the runs
+    // that objective needs
+    if Objective::Auto.resolve(measured.points.len()) == Objective::Peak {
         anyhow::bail!(
-            "fitting the natural frequency needs the curve objective and at least five usable runs ({} here): give [beam] natural_frequency_hz or fit with --time-scale given",
+            "fitting the natural frequency needs at least five usable runs ({} here): give [beam] natural_frequency_hz or fit with --time-scale given",
             measured.points.len()
         );
     }

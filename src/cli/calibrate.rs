@@ -26,9 +26,9 @@ pub struct CalibrateArgs {
     /// The level to fit (default: the lowest base acceleration).
     #[arg(short, long)]
     pub level: Option<String>,
-    /// What the fit matches: every run's w_d and u_d weighted by their spread (`curve`, the
-    /// default from five usable runs), or the largest measured w_d at its run's frequency
-    /// (`peak`, the paper's procedure).
+    /// What the fit matches: every run's w_d, u_d and lag weighted by their spread (`curve`,
+    /// the default from five usable runs), or the run with the largest measured w_d at its
+    /// own frequency (`peak`, the paper's procedure, with that run's lag).
     #[arg(long, value_enum, default_value_t = Objective::Auto)]
     pub objective: Objective,
     /// The model: chosen from the data, or the one named.
@@ -57,6 +57,11 @@ pub struct CalibrateArgs {
     /// (`fit`, two or more levels), or never (`none`). A manifest's `drag_cd` is held fixed.
     #[arg(long, value_enum, default_value_t = DragChoice::Auto)]
     pub drag: DragChoice,
+    /// Match the amplitudes only, as the paper did; by default the tip's lag behind the
+    /// base is matched too (where the runs measured it), which is what tells eta_d at a
+    /// run beside a fold.
+    #[arg(long)]
+    pub amplitudes_only: bool,
 }
 
 impl CalibrateArgs {
@@ -70,6 +75,7 @@ impl CalibrateArgs {
             time_scale: self.time_scale,
             across_levels: self.across_levels,
             drag: self.drag,
+            use_lag: !self.amplitudes_only,
         }
     }
 }

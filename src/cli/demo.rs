@@ -81,6 +81,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<ExitCode> {
         time_scale: TimeScaleChoice::Auto,
         across_levels: AcrossLevelsChoice::Each,
         drag: crate::cli::calibrate::DragChoice::Auto,
+        amplitudes_only: false,
     })?;
     eprintln!(
         "beamscope demo: {:.0} s (footage ready after {rendered_s:.0} s)",

@@ -50,6 +50,9 @@ pub struct RunArgs {
     /// Air drag: auto, fit or none (see `beamscope calibrate --help`).
     #[arg(long, value_enum, default_value_t = DragChoice::Auto)]
     pub drag: DragChoice,
+    /// Match the amplitudes only (see `beamscope calibrate --help`).
+    #[arg(long)]
+    pub amplitudes_only: bool,
 }
 
 /// How a whole run went; the report (when it was written) lists the details.
@@ -90,6 +93,7 @@ pub fn run_pipeline(a: &RunArgs) -> anyhow::Result<Outcome> {
         time_scale: a.time_scale,
         across_levels: a.across_levels,
         drag: a.drag,
+        amplitudes_only: a.amplitudes_only,
     };
     // A failed calibration still leaves frf.csv and every run's results in place.
     let mut notes = Vec::new();

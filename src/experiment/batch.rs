@@ -81,10 +81,13 @@ fn base_row(level: &Level, run: &Run) -> FrfRow {
         u_d_spread: None,
         rot_peak_deg: None,
         rot_spread_deg: None,
+        w_lag_deg: None,
+        w_lag_spread_deg: None,
         branch: None,
         w_d_model: None,
         u_d_model: None,
         rot_model_deg: None,
+        w_lag_model_deg: None,
     }
 }
 
@@ -163,6 +166,10 @@ pub fn analyse_run(
         row.u_d_spread = Some(st.u_spread_mm / length_mm);
         row.rot_peak_deg = Some(st.rot_peak_deg);
         row.rot_spread_deg = Some(st.rot_spread_deg);
+        if st.w_lag_deg.is_finite() {
+            row.w_lag_deg = Some(st.w_lag_deg);
+            row.w_lag_spread_deg = Some(st.w_lag_spread_deg);
+        }
     }
     if let Some(p) = &st.period {
         write_atomic(&outputs.sibling("period.csv"), period_csv(p).as_bytes())?;

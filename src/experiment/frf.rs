@@ -56,11 +56,19 @@ pub struct FrfRow {
     pub u_d_spread: Option<f64>,
     pub rot_peak_deg: Option<f64>,
     pub rot_spread_deg: Option<f64>,
+    /// How far tip w's fundamental lags the base displacement, degrees, with its
+    /// cycle-to-cycle spread (absent from tables written before it was measured).
+    #[serde(default)]
+    pub w_lag_deg: Option<f64>,
+    #[serde(default)]
+    pub w_lag_spread_deg: Option<f64>,
     /// Model branch the run lies on: `upper`/`lower` inside an overhang, `single` outside.
     pub branch: Option<String>,
     pub w_d_model: Option<f64>,
     pub u_d_model: Option<f64>,
     pub rot_model_deg: Option<f64>,
+    #[serde(default)]
+    pub w_lag_model_deg: Option<f64>,
 }
 
 impl FrfRow {

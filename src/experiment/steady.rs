@@ -45,6 +45,9 @@ pub struct CyclePeaks {
     pub w_mm: f64,
     pub u_mm: f64,
     pub rot_deg: f64,
+    /// The lag of tip w's fundamental behind the base over this cycle, degrees (a single
+    /// sinusoid fitted to its ok frames; NaN where there are too few).
+    pub w_lag_deg: f64,
     /// Fraction of the cycle's frames measured `ok`.
     pub coverage: f64,
 }
@@ -84,6 +87,11 @@ pub struct SteadyState {
     pub u_spread_mm: f64,
     pub rot_peak_deg: f64,
     pub rot_spread_deg: f64,
+    /// How far the fundamental of tip w lags the base displacement, degrees (the model's
+    /// `w_lag_deg`), from the series fitted over the steady cycles, and its cycle-to-cycle
+    /// spread.
+    pub w_lag_deg: f64,
+    pub w_lag_spread_deg: f64,
     pub settings: SteadySettings,
     /// The most harmonics any of the three peaks' series took (each chosen by its own data).
     pub harmonics: usize,
@@ -173,19 +181,23 @@ pub fn base_frequency(t: &[f64], b: &[f64], f_guess_hz: f64) -> (f64, f64, f64) 
 /// The peak of a periodic signal sampled at phases θ: max |y(θ)| of the least-squares
 /// series c₀ + Σₕ aₕ cos hθ + bₕ sin hθ, h ≤ H, with H chosen among 1..=`max_harmonics` by
 /// the Bayesian information criterion (G. Schwarz, "Estimating the dimension of a model",
-/// Ann. Statist. 6 (1978) 461–464). Returns the peak and H.
+/// Ann. Statist. 6 (1978) 461–464).
 ///
 /// A fixed H does not serve both ends: a strongly nonlinear orbit needs many harmonics (the
 /// rendered 0.5 g peak, 42 frames a cycle: H = 7 put w_d 0.13 % above the orbit's, which is
 /// 34 % of η_d there; H ≥ 14 is within 0.003 %), while noisy samples fitted with many
 /// harmonics carry their noise into the peak. The criterion adds a harmonic only where the
 /// residual falls by more than its cost, ln n per coefficient.
-pub fn harmonic_peak(theta: &[f64], y: &[f64], max_harmonics: usize) -> (f64, usize) {
-    let sampled_max = || y.iter().fold(0.0f64, |p, v| p.max(v.abs()));
+pub fn harmonic_peak(theta: &[f64], y: &[f64], max_harmonics: usize) -> FittedSeries {
+    let sampled_max = || FittedSeries {
+        peak: y.iter().fold(0.0f64, |p, v| p.max(v.abs())),
+        harmonics: 0,
+        lag_deg: f64::NAN,
+    };
     let n = theta.len().min(y.len());
     let hmax = max_harmonics.min(n.saturating_sub(1) / 2);
     if hmax == 0 {
-        return (sampled_max(), 0);
+        return sampled_max();
     }
     let m = 2 * hmax + 1;
     let basis = |t: f64, out: &mut [f64]| {
@@ -226,7 +238,7 @@ pub fn harmonic_peak(theta: &[f64], y: &[f64], max_harmonics: usize) -> (f64, us
         }
     }
     let Some((_, h, c)) = best else {
-        return (sampled_max(), 0);
+        return sampled_max();
     };
     let peak = (0..4096)
         .map(|i| {
@@ -238,19 +250,33 @@ pub fn harmonic_peak(theta: &[f64], y: &[f64], max_harmonics: usize) -> (f64, us
                 .abs()
         })
         .fold(0.0f64, f64::max);
-    (peak, h)
+    FittedSeries {
+        peak,
+        harmonics: h,
+        // c₁ cos θ + d₁ sin θ = R sin(θ − φ): R cos φ = d₁, R sin φ = −c₁
+        lag_deg: (-c[1]).atan2(c[2]).to_degrees(),
+    }
+}
+
+/// A harmonic series fitted to one periodic signal: its peak max |y(θ)|, its number of
+/// harmonics H, and how far its fundamental lags sin θ (degrees, (−180, 180]).
+#[derive(Debug, Clone, Copy)]
+pub struct FittedSeries {
+    pub peak: f64,
+    pub harmonics: usize,
+    pub lag_deg: f64,
 }
 
 /// The peaks of tip w, u and rotation over the steady cycles `cycles` (from, to) of the base
-/// phase `theta`, each from a harmonic series fitted to every `ok` frame there, and the most
-/// harmonics any of the three took. The maximum of noisy samples is biased upwards by about
-/// one noise σ; the fitted curve's is not.
+/// phase `theta`, each from a harmonic series fitted to every `ok` frame there, the lag of
+/// w's fundamental, and the most harmonics any of the three took. The maximum of noisy
+/// samples is biased upwards by about one noise σ; the fitted curve's is not.
 fn series_peaks(
     frames: &[FrameRecord],
     theta: &dyn Fn(f64) -> f64,
     cycles: (f64, f64),
     frames_per_cycle: f64,
-) -> ([f64; 3], usize) {
+) -> ([f64; 3], f64, usize) {
     // Up to the per-cycle Nyquist limit (a rate that is a whole multiple of f samples the
     // same phases every cycle) and no more than a third as many coefficients as frames.
     let max_harmonics = (((frames_per_cycle - 1.0) / 2.0).floor().max(1.0) as usize).min(20);
@@ -280,7 +306,16 @@ fn series_peaks(
         peak(|r| r.tip_u_mm),
         peak(|r| r.tip_rot_deg),
     );
-    ([w.0, u.0, rot.0], w.1.max(u.1).max(rot.1))
+    (
+        [w.peak, u.peak, rot.peak],
+        w.lag_deg,
+        w.harmonics.max(u.harmonics).max(rot.harmonics),
+    )
+}
+
+/// An angle difference (degrees) brought into (−180, 180].
+pub fn wrap_deg(d: f64) -> f64 {
+    d - 360.0 * ((d + 180.0) / 360.0).ceil() + 360.0
 }
 
 fn std_dev(v: &[f64]) -> f64 {
@@ -317,11 +352,21 @@ fn cycle_peaks(
                 .filter_map(|r| g(r).map(f64::abs))
                 .fold(0.0, f64::max)
         };
+        let th: Vec<f64> = ok.iter().map(|r| theta(r.t_s)).collect();
+        let w: Vec<f64> = ok.iter().map(|r| r.tip_w_mm.unwrap_or(0.0)).collect();
+        // a sin θ + c cos θ + d over the cycle: a = R cos φ, c = −R sin φ
+        let w_lag_deg = if ok.len() >= 6 {
+            let (_, a, c) = sine_fit(&th, &w, 1.0);
+            (-c).atan2(a).to_degrees()
+        } else {
+            f64::NAN
+        };
         peaks.push(CyclePeaks {
             cycle: k,
             w_mm: max_abs(&|r| r.tip_w_mm),
             u_mm: max_abs(&|r| r.tip_u_mm),
             rot_deg: max_abs(&|r| r.tip_rot_deg),
+            w_lag_deg,
             coverage: ok.len() as f64 / frames_per_cycle,
         });
     }
@@ -464,6 +509,8 @@ pub fn analyse(
         u_spread_mm: f64::NAN,
         rot_peak_deg: f64::NAN,
         rot_spread_deg: f64::NAN,
+        w_lag_deg: f64::NAN,
+        w_lag_spread_deg: f64::NAN,
         settings: *settings,
         harmonics: 0,
         period: None,
@@ -532,13 +579,23 @@ pub fn analyse(
     let kfirst = steady[0].cycle as f64;
     let klast = steady[steady.len() - 1].cycle as f64 + 1.0;
     let period = period_average(frames, shapes, &theta, (kfirst, klast), frames_per_cycle)?;
-    let (peaks, harmonics) = series_peaks(frames, &theta, (kfirst, klast), frames_per_cycle);
+    let (peaks, w_lag_deg, harmonics) =
+        series_peaks(frames, &theta, (kfirst, klast), frames_per_cycle);
     (st.w_peak_mm, st.u_peak_mm, st.rot_peak_deg) = (peaks[0], peaks[1], peaks[2]);
+    st.w_lag_deg = w_lag_deg;
     st.harmonics = harmonics;
     let col = |g: fn(&CyclePeaks) -> f64| steady.iter().map(g).collect::<Vec<_>>();
     st.w_spread_mm = std_dev(&col(|p| p.w_mm));
     st.u_spread_mm = std_dev(&col(|p| p.u_mm));
     st.rot_spread_deg = std_dev(&col(|p| p.rot_deg));
+    // the lag's spread about the series' own (the cycles' lags never wrap across ±180°
+    // from it: each is within a few degrees of it in a steady run)
+    let lags: Vec<f64> = steady
+        .iter()
+        .map(|p| st.w_lag_deg + wrap_deg(p.w_lag_deg - st.w_lag_deg))
+        .filter(|v| v.is_finite())
+        .collect();
+    st.w_lag_spread_deg = std_dev(&lags);
     st.period = Some(period);
     Ok(st)
 }
@@ -579,18 +636,20 @@ mod tests {
             .fold(0.0f64, f64::max);
         let theta: Vec<f64> = (0..126).map(|i| 2.0 * PI * i as f64 / 42.3 + 0.3).collect();
         let clean: Vec<f64> = theta.iter().map(|&t| flattened_crests(t)).collect();
-        let (peak, h) = harmonic_peak(&theta, &clean, 20);
+        let fit = harmonic_peak(&theta, &clean, 20);
+        let (peak, h) = (fit.peak, fit.harmonics);
         assert!(
             (peak / truth - 1.0).abs() < 1e-4,
             "{peak} against {truth} (H = {h})"
         );
-        let (peak7, _) = harmonic_peak(&theta, &clean, 7);
+        let peak7 = harmonic_peak(&theta, &clean, 7).peak;
         assert!((peak7 / truth - 1.0).abs() > 3e-3, "7 harmonics: {peak7}");
 
         // Noise of 0.1 % of the amplitude: fewer harmonics, and the peak still within 0.25 %.
         let mut rng = crate::synth::raster::Rng::new(0x2545_f491);
         let noisy: Vec<f64> = clean.iter().map(|v| v + 1e-3 * rng.normal()).collect();
-        let (peak, hn) = harmonic_peak(&theta, &noisy, 20);
+        let noisy_fit = harmonic_peak(&theta, &noisy, 20);
+        let (peak, hn) = (noisy_fit.peak, noisy_fit.harmonics);
         assert!(
             (peak / truth - 1.0).abs() < 2.5e-3,
             "{peak} against {truth}"
@@ -632,6 +691,13 @@ mod tests {
             .max_by(|&a, &b| p.tip_w_mm[a].total_cmp(&p.tip_w_mm[b]))
             .unwrap();
         assert!((p.phase[imax] * 2.0 * PI - (PI / 2.0 + 1.2)).abs() < 0.05);
+        // and the series' fundamental says so, each cycle alike
+        assert!(
+            (s.w_lag_deg - 1.2f64.to_degrees()).abs() < 1e-6,
+            "lag {}",
+            s.w_lag_deg
+        );
+        assert!(s.w_lag_spread_deg < 1e-6, "{}", s.w_lag_spread_deg);
 
         let growing: Vec<_> = (0..800).map(|i| record(i, fps, f, 40.0, 0.9)).collect();
         let s = analyse(&growing, None, f, 0.01, &SteadySettings::default()).unwrap();

@@ -56,6 +56,8 @@ pub struct RenderSummary {
     pub noise_dn: f64,
     pub model_peak_w_d: Option<f64>,
     pub model_peak_rotation_deg: Option<f64>,
+    /// The lag of the orbit's tip w behind the base, degrees (a periodic orbit only).
+    pub model_w_lag_deg: Option<f64>,
     pub frames_per_second_rendered: f64,
 }
 
@@ -776,6 +778,10 @@ pub fn render_motion(
         },
         model_peak_rotation_deg: match motion {
             Motion::Model(m) => Some(m.peak_rotation_deg),
+            _ => None,
+        },
+        model_w_lag_deg: match motion {
+            Motion::Model(m) => Some(m.w_lag_deg).filter(|v| v.is_finite()),
             _ => None,
         },
         frames_per_second_rendered: scene.frames as f64 / elapsed.max(1e-9),

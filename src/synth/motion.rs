@@ -120,6 +120,9 @@ pub struct ModelMotion {
     pub excitation: Excitation,
     pub peak_w_d: f64,
     pub peak_rotation_deg: f64,
+    /// The lag of the tip's w behind the base over the orbit, degrees (NaN for a
+    /// transient, which has no one phase).
+    pub w_lag_deg: f64,
 }
 
 impl ModelMotion {
@@ -181,6 +184,7 @@ impl ModelMotion {
             excitation: exc,
             peak_w_d: orbit.peaks.w_d,
             peak_rotation_deg: orbit.peaks.rotation_deg,
+            w_lag_deg: orbit.peaks.w_lag_deg,
         }
     }
 
@@ -281,6 +285,7 @@ impl ModelMotion {
             excitation: exc,
             peak_w_d: peaks.w_d,
             peak_rotation_deg: peaks.rotation_deg,
+            w_lag_deg: f64::NAN,
         })
     }
 

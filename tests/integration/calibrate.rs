@@ -80,10 +80,13 @@ fn model_sweep_with(
                 u_d_spread: Some(1e-3 * o.peaks.u_d.abs()),
                 rot_peak_deg: Some(o.peaks.rotation_deg),
                 rot_spread_deg: None,
+                w_lag_deg: Some(o.peaks.w_lag_deg),
+                w_lag_spread_deg: Some(0.0),
                 branch: None,
                 w_d_model: None,
                 u_d_model: None,
                 rot_model_deg: None,
+                w_lag_model_deg: None,
             }
         })
         .collect();
@@ -169,6 +172,8 @@ fn a_run_beside_the_fold_keeps_its_upper_branch_when_the_first_estimate_is_high(
             u_d_peak: Some(u),
             u_d_spread: Some(us),
             cycles_steady: Some(2),
+            // measured before the lag was: the amplitudes alone, as they failed
+            w_lag_deg: None,
             ..template[0].clone()
         })
         .collect();

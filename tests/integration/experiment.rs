@@ -406,6 +406,7 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         // checked against the measured one and moves with η_d
         across_levels: beamscope::cli::calibrate::AcrossLevelsChoice::Each,
         drag: beamscope::cli::calibrate::DragChoice::Auto,
+        amplitudes_only: false,
     };
     calibrate_manifest(manifest, out, &ca, batch.rows.clone()).unwrap();
     let written: serde_json::Value =
@@ -697,10 +698,11 @@ fn a_corrupt_run_fails_alone_and_a_rerun_finishes_only_it() {
 
 /// A sweep as a lab records it (`fixtures/experiments/miss_peak.toml`, 480×320): 8 runs a
 /// level, none within 0.05 Hz of the resonance peak, 4 cycles each. Every run's peak is
-/// measured within 0.15 % of its rendered orbit's, and `curve` with the N = 4 that
-/// `--model auto` chooses recovers η_d within 2 % at 0.2 g and 3 % at 0.5 g. `peak` at
-/// 0.2 g is within 2 %; at 0.5 g its single run moves 0.004 % for 1 % of η_d, and the
-/// calibration says its profile is flat, with an interval that holds the truth.
+/// measured within 0.15 % of its rendered orbit's and its lag behind the base within 0.1°,
+/// and both objectives with the N = 4 that `--model auto` chooses recover η_d within 2 % at
+/// 0.2 g and 3 % at 0.5 g. Matching the amplitudes alone (the paper's `peak`), the 0.5 g
+/// run beside the fold moves 0.004 % for 1 % of η_d: the calibration says its profile is
+/// flat, with an interval that holds the truth. Its lag moves some 10° for 3 % of η_d.
 #[test]
 fn a_sweep_that_misses_the_peak_recovers_its_damping_at_both_levels() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -720,6 +722,18 @@ fn a_sweep_that_misses_the_peak_recovers_its_damping_at_both_levels() {
         let truth = scene["model_peak_w_d"].as_f64().unwrap();
         let err = r.w_d_peak.unwrap() / truth - 1.0;
         assert!(err.abs() < 1.5e-3, "{}: w_d {err:+.5}", r.run);
+        let lag_truth = scene["model_w_lag_deg"].as_f64().unwrap();
+        let lag = r.w_lag_deg.unwrap();
+        eprintln!(
+            "{}: lag {lag:.3} deg (rendered {lag_truth:.3}, spread {:.3})",
+            r.run,
+            r.w_lag_spread_deg.unwrap()
+        );
+        assert!(
+            (lag - lag_truth).abs() < 0.1,
+            "{}: lag {lag} against {lag_truth}",
+            r.run
+        );
     }
     let groups = manifest.groups();
     let model = ModelSpec {
@@ -734,39 +748,41 @@ fn a_sweep_that_misses_the_peak_recovers_its_damping_at_both_levels() {
             .cloned()
             .collect();
         let a_z = groups.a_z_from_rms_g(rms_g);
-        let at = |objective| CalibrationSettings {
+        let at = |objective, use_lag| CalibrationSettings {
             objective,
             model,
+            use_lag,
             ..Default::default()
         };
-        let (curve, _) = calibrate(groups, a_z, &rows, &at(Objective::Curve), |_| {}).unwrap();
-        let (peak, _) = calibrate(groups, a_z, &rows, &at(Objective::Peak), |_| {}).unwrap();
         let err = |c: &beamscope::calibrate::Calibration| c.eta_d / TRUE_ETA - 1.0;
-        eprintln!(
-            "{level}: curve {:.6} ± {:.6} ({:+.4}), peak {:.6} ± {:.6} ({:+.4}) {:?}",
-            curve.eta_d,
-            curve.eta_d_sigma,
-            err(&curve),
-            peak.eta_d,
-            peak.eta_d_sigma,
-            err(&peak),
-            peak.warnings
-        );
-        assert!(
-            err(&curve).abs() < tolerance,
-            "{level} curve: {}",
-            curve.eta_d
-        );
-        assert!(curve.warnings.is_empty(), "{:?}", curve.warnings);
-        if level == "0.2g" {
-            assert!(err(&peak).abs() < tolerance, "{level} peak: {}", peak.eta_d);
-        } else {
-            assert!(
-                peak.warnings.iter().any(|w| w.contains("profile is flat")),
-                "{:?}",
-                peak.warnings
+        for objective in [Objective::Curve, Objective::Peak] {
+            let (c, _) = calibrate(groups, a_z, &rows, &at(objective, true), |_| {}).unwrap();
+            eprintln!(
+                "{level} {objective:?}: {:.6} ± {:.6} ({:+.4}) {:?}",
+                c.eta_d,
+                c.eta_d_sigma,
+                err(&c),
+                c.warnings
             );
-            assert!((peak.eta_d - TRUE_ETA).abs() < 2.0 * peak.eta_d_sigma);
+            assert!(
+                err(&c).abs() < tolerance,
+                "{level} {objective:?}: {}",
+                c.eta_d
+            );
+            assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+        }
+        if level == "0.5g" {
+            let (amplitude, _) =
+                calibrate(groups, a_z, &rows, &at(Objective::Peak, false), |_| {}).unwrap();
+            assert!(
+                amplitude
+                    .warnings
+                    .iter()
+                    .any(|w| w.contains("profile is flat")),
+                "{:?}",
+                amplitude.warnings
+            );
+            assert!((amplitude.eta_d - TRUE_ETA).abs() < 2.0 * amplitude.eta_d_sigma);
         }
     }
 }

@@ -3,6 +3,7 @@
 //! against forward-mode Jacobians, and quadrature convergence at the largest amplitude.
 
 use beamscope_model::basis::cantilever_root;
+use beamscope_model::harmonic::{harmonic_orbit, HarmonicBalance, HarmonicSettings};
 use beamscope_model::linear::{
     kelvin_voigt_damping_ratio, natural_modes, self_weight_buckling_gamma,
 };
@@ -10,6 +11,7 @@ use beamscope_model::params::{BeamGroups, Orientation, UPRIGHT_BUCKLING_GAMMA};
 use beamscope_model::quadrature::QuadratureOrder;
 use beamscope_model::scalar::{solve_in_place, Dual, Scalar};
 use beamscope_model::system::{BeamModel, ExactModel, Load, ThirdOrderModel};
+use beamscope_model::Excitation;
 
 fn groups(gamma: f64, chi: f64) -> BeamGroups {
     BeamGroups {
@@ -281,6 +283,36 @@ fn the_kelvin_voigt_damping_ratio_is_eta_omega_over_two_without_gravity_and_rise
         (zeta / (eta * b4 / (2.0 * omega1)) - 1.0).abs() < 0.02,
         "{zeta}"
     );
+}
+
+/// The tip's lag behind the base at small amplitude is the single-mode oscillator's,
+/// tan φ = 2ζr / (1 − r²) with r = Ω/Ω₁ and ζ the first mode's Kelvin–Voigt ratio: 90°
+/// at resonance and moving by some 2/ζ degrees per unit r there, which is what lets a run
+/// beside the peak tell η_d where its amplitude cannot. Upright with gravity, both from
+/// the harmonic balance's orbit; the higher modes' in-phase share is below 0.05°.
+#[test]
+fn the_tips_lag_behind_the_base_is_the_linear_oscillators_at_small_amplitude() {
+    let g = groups(0.428, 0.0);
+    let model = ExactModel::new(g, 4, QuadratureOrder::for_modes(4));
+    let eta_d = 0.0037;
+    let omega1 = natural_modes(&model).omega[0];
+    let zeta = kelvin_voigt_damping_ratio(&model, eta_d, 0);
+    for r in [0.97, 0.995, 1.0, 1.005, 1.03] {
+        let exc = Excitation {
+            a_z: 1e-4,
+            eta_d,
+            omega: r * omega1,
+            drag: 0.0,
+        };
+        let mut hb = HarmonicBalance::new(&model, HarmonicSettings::default()).unwrap();
+        let orbit = harmonic_orbit(&mut hb, &exc, None).expect("balance");
+        let expected = (2.0 * zeta * r).atan2(1.0 - r * r).to_degrees();
+        assert!(
+            (orbit.peaks.w_lag_deg - expected).abs() < 0.05,
+            "r = {r}: lag {:.3} deg, single-mode {expected:.3}",
+            orbit.peaks.w_lag_deg
+        );
+    }
 }
 
 /// A measured first natural frequency fixes the Young's modulus: a manifest whose E is 3 %
