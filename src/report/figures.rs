@@ -36,8 +36,9 @@ fn model_series(curve: &ResponseCurve, y: &[f64], name: &str, colour: RGBColor) 
     vec![s, u]
 }
 
-/// Measured w_d and u_d peaks of one level's usable runs against the model response,
-/// and, where the model has air drag, against the model with Kelvin–Voigt damping alone.
+/// Measured w_d and u_d peaks and the tip's lag behind the base of one level's usable runs
+/// against the model response, and, where the model has air drag, against the model with
+/// Kelvin–Voigt damping alone.
 pub fn frequency_response(
     level: &str,
     base_rms_g: f64,
@@ -68,18 +69,32 @@ pub fn frequency_response(
     };
     type Pick = fn(&FrfRow) -> Option<f64>;
     let mut panels = Vec::new();
-    for (quantity, pick, spread, model_y) in [
+    type Curve = fn(&ResponseCurve) -> Option<Vec<f64>>;
+    let amplitude_label = |q: &str| format!("{q} = {}/L  (L = {length_mm:.1} mm)", &q[..1]);
+    for (quantity, title, y_label, pick, spread, model_y) in [
         (
             "w_d",
+            "peak tip w_d".to_string(),
+            amplitude_label("w_d"),
             (|r: &FrfRow| r.w_d_peak) as Pick,
             (|r: &FrfRow| r.w_d_spread) as Pick,
-            model.map(|m| m.w_d.clone()),
+            (|m: &ResponseCurve| Some(m.w_d.clone())) as Curve,
         ),
         (
             "u_d",
+            "peak tip u_d".to_string(),
+            amplitude_label("u_d"),
             |r: &FrfRow| r.u_d_peak,
             |r: &FrfRow| r.u_d_spread,
-            model.map(|m| m.u_d.clone()),
+            |m: &ResponseCurve| Some(m.u_d.clone()),
+        ),
+        (
+            "lag",
+            "tip w behind the base".to_string(),
+            "lag of w's fundamental (deg)".to_string(),
+            |r: &FrfRow| r.w_lag_deg,
+            |r: &FrfRow| r.w_lag_spread_deg,
+            |m: &ResponseCurve| m.w_lag_deg.clone(),
         ),
     ] {
         let mut series = vec![
@@ -90,7 +105,10 @@ pub fn frequency_response(
                 .with_points(measured(true, pick)),
         ];
         series.retain(|s| !s.polylines.is_empty());
-        if let (Some(m), Some(y)) = (model, model_y) {
+        if quantity == "lag" && series.is_empty() {
+            continue; // runs measured before the lag was
+        }
+        if let Some((m, y)) = model.and_then(|m| Some((m, model_y(m)?))) {
             let name = if kelvin_voigt_alone.is_some() {
                 "model with air drag"
             } else {
@@ -98,15 +116,14 @@ pub fn frequency_response(
             };
             series.extend(model_series(m, &y, name, ORANGE));
         }
-        if let Some(kv) = kelvin_voigt_alone {
-            let y = if quantity == "w_d" { &kv.w_d } else { &kv.u_d };
-            series.extend(model_series(kv, y, "Kelvin–Voigt alone", PURPLE));
+        if let Some((kv, y)) = kelvin_voigt_alone.and_then(|kv| Some((kv, model_y(kv)?))) {
+            series.extend(model_series(kv, &y, "Kelvin–Voigt alone", PURPLE));
         }
         panels.push(Panel {
-            title: format!("peak tip {quantity}"),
+            title,
             x_label: "excitation frequency (Hz)".into(),
-            // dimensionless as the paper plots it, with L to read it in mm
-            y_label: format!("{quantity} = {}/L  (L = {length_mm:.1} mm)", &quantity[..1]),
+            // amplitudes dimensionless as the paper plots them, with L to read them in mm
+            y_label,
             series,
             ..Default::default()
         });
@@ -114,8 +131,8 @@ pub fn frequency_response(
     Figure {
         name: format!("frf_{}", file_safe(level)),
         caption: format!("Frequency response at {level} ({base_rms_g} g RMS)"),
-        columns: 2,
-        size: (1400, 560),
+        columns: panels.len(),
+        size: (700 * panels.len() as u32, 560),
         panels,
     }
 }

@@ -184,6 +184,8 @@ pub struct ResponseCurve {
     pub f_hz: Vec<f64>,
     pub w_d: Vec<f64>,
     pub u_d: Vec<f64>,
+    /// The tip's lag behind the base, degrees (absent from responses written before it).
+    pub w_lag_deg: Option<Vec<f64>>,
     pub stable: Vec<bool>,
 }
 
@@ -197,6 +199,7 @@ impl ResponseCurve {
             f_hz: t.column("f_hz")?,
             w_d: t.column("w_d_peak")?,
             u_d: t.column("u_d_peak")?,
+            w_lag_deg: t.column("w_lag_deg").ok(),
             stable: t.column("stable")?.iter().map(|&s| s == 1.0).collect(),
         })
     }
@@ -257,6 +260,7 @@ mod tests {
             f_hz: vec![1.0, 2.0, 3.0, 4.0, 5.0],
             w_d: vec![0.0; 5],
             u_d: vec![0.0; 5],
+            w_lag_deg: None,
             stable: vec![true, true, false, false, true],
         };
         let (s, u) = c.pieces(&[1.0, 2.0, 3.0, 4.0, 5.0]);

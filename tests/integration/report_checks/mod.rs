@@ -62,9 +62,10 @@ fn num(cols: &HashMap<String, Vec<String>>, name: &str) -> Vec<f64> {
     cols[name].iter().map(|s| s.parse().unwrap()).collect()
 }
 
-/// Measured circles are exactly the usable runs of frf.csv; model lines are exactly the
-/// model file's points, stable ones solid and unstable ones dashed; the SVG has one circle
-/// per measured point (plus the legend's).
+/// Measured circles are exactly the usable runs of frf.csv (their w_d, u_d and lag behind
+/// the base, one panel each); model lines are exactly the model file's points, stable ones
+/// solid and unstable ones dashed; the SVG has one circle per measured point (plus the
+/// legend's).
 pub fn check_frequency_response(out: &Path, level: &str) {
     let rows: Vec<FrfRow> = read_frf_csv(&out.join("frf.csv"))
         .unwrap()
@@ -82,6 +83,7 @@ pub fn check_frequency_response(out: &Path, level: &str) {
             "w_d_peak",
         ),
         (1, |r: &FrfRow| r.u_d_peak.unwrap(), "u_d_peak"),
+        (2, |r: &FrfRow| r.w_lag_deg.unwrap(), "w_lag_deg"),
     ] {
         let circles: Vec<&Point> = pts
             .iter()
@@ -105,10 +107,10 @@ pub fn check_frequency_response(out: &Path, level: &str) {
             .filter(|p| p.panel == panel && (p.mark == "line" || p.mark == "dashed"))
             .collect();
         // an error bar of ±1 cycle-to-cycle spread through every run that has one
-        let spread_of: fn(&FrfRow) -> Option<f64> = if panel == 0 {
-            |r| r.w_d_spread
-        } else {
-            |r| r.u_d_spread
+        let spread_of: fn(&FrfRow) -> Option<f64> = match panel {
+            0 => |r| r.w_d_spread,
+            1 => |r| r.u_d_spread,
+            _ => |r| r.w_lag_spread_deg,
         };
         let bars: Vec<&Point> = pts
             .iter()
@@ -155,16 +157,18 @@ pub fn check_frequency_response(out: &Path, level: &str) {
     }
     let svg =
         std::fs::read_to_string(out.join("figures").join(format!("frf_{level}.svg"))).unwrap();
-    let legend_circles = 2 * [
-        rows.iter().any(|r| r.sweep.as_deref() != Some("down")),
-        rows.iter().any(|r| r.sweep.as_deref() == Some("down")),
-    ]
-    .iter()
-    .filter(|&&b| b)
-    .count();
+    let panels = 3;
+    let legend_circles = panels
+        * [
+            rows.iter().any(|r| r.sweep.as_deref() != Some("down")),
+            rows.iter().any(|r| r.sweep.as_deref() == Some("down")),
+        ]
+        .iter()
+        .filter(|&&b| b)
+        .count();
     assert_eq!(
         svg.matches("<circle").count(),
-        2 * rows.len() + legend_circles
+        panels * rows.len() + legend_circles
     );
 }
 
