@@ -13,7 +13,7 @@ use super::choice::{
 use super::document::{
     CalibrationFile, FirstMode, LevelResponse, PeakOrbit, PeakOrbitEntry, RingDownCheck,
 };
-use super::drag::DragChoice;
+use super::drag::{DragChoice, DragFit, DragReport};
 use super::time_scale::{calibrate_with_time_scale, TimeScaleFit};
 use super::{
     calibrate, model_at_runs, model_response, orbit_for_run, validate, validate_at, Calibration,
@@ -548,34 +548,7 @@ pub fn calibrate_experiment(
         across,
         mut drag,
     } = dissipation;
-    let time_scale_from = match &time_scale_fit {
-        Some(fit) => format!(
-            "fitted with eta_d at level {}{}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",
-            fit.level,
-            match drag.f1_kelvin_voigt_alone_hz {
-                Some(f) => format!(
-                    " and again with air drag ({} passes; with Kelvin–Voigt alone f1 was {f:.4} Hz)",
-                    drag.f1_with_drag_hz.len()
-                ),
-                None => String::new(),
-            },
-            fit.f1_hz,
-            fit.f1_sigma_hz,
-            fit.youngs_modulus_factor,
-            fit.f1_manifest_hz
-        ),
-        None => match ring_f1 {
-            Some(r) => format!(
-                "the ring-down {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.3} GPa (the manifest's {:.3} GPa)",
-                r.footage.display(),
-                r.f1_hz,
-                r.f1_sigma_hz,
-                manifest.model_beam().youngs_modulus_pa * 1e-9,
-                manifest.beam.youngs_modulus_pa * 1e-9
-            ),
-            None => manifest.time_scale_source(),
-        },
-    };
+    let time_scale_from = time_scale_source(manifest, time_scale_fit.as_ref(), &drag, ring_f1);
     let settings = CalibrationSettings {
         drag_group,
         ..settings
@@ -584,20 +557,7 @@ pub fn calibrate_experiment(
     if let (Some(c), Some(fit)) = (choice.as_mut(), drag.fit.as_mut()) {
         progress("model choice: checked again with air drag");
         let levels = level_runs(manifest, groups, &rows);
-        let k = recheck_with_drag(groups, &levels, model, (eta_d, drag_group), &c.settings)
-            .context("checking the model choice with air drag")?;
-        if !k.passes {
-            fit.warnings.push(format!(
-                "with air drag, {} differs from {} by {:.2} % in w_d and {:.2} % in u_d (at {}), beyond the model choice's {:.2} %: the model chosen without drag may be too small (--modes)",
-                k.candidate,
-                k.reference,
-                100.0 * k.max_w_d_difference,
-                100.0 * k.max_u_d_difference,
-                k.worst_run,
-                100.0 * c.settings.tolerance
-            ));
-        }
-        c.with_drag = Some(k);
+        recheck_choice_with_drag(c, fit, groups, &levels, model, (eta_d, drag_group))?;
     }
     let (mut validation, mut model_responses) = (Vec::new(), Vec::new());
     for lv in &manifest.levels {
@@ -636,23 +596,8 @@ pub fn calibrate_experiment(
         damping_ratio,
     };
     let used_for_time_scale = ring_f1.is_some();
-    let ring_down = ring.map(|r| {
-        // ζ₁ is linear in η_d: the ratio at the calibrated η_d gives ζ₁ per unit η_d
-        let per_eta = eta_d / damping_ratio;
-        let (ring_eta, ring_sigma) = (r.damping_ratio * per_eta, r.damping_ratio_sigma * per_eta);
-        RingDownCheck {
-            used_for_time_scale,
-            model_f1_hz: first_mode.f_hz,
-            eta_d: ring_eta,
-            eta_d_sigma: ring_sigma,
-            eta_d_difference_sigma: (eta_d - ring_eta) / eta_d_sigma.hypot(ring_sigma),
-            footage: r.footage,
-            f1_hz: r.f1_hz,
-            f1_sigma_hz: r.f1_sigma_hz,
-            damping_ratio: r.damping_ratio,
-            damping_ratio_sigma: r.damping_ratio_sigma,
-        }
-    });
+    let ring_down =
+        ring.map(|r| ring_down_check(r, used_for_time_scale, &first_mode, (eta_d, eta_d_sigma)));
     let file = CalibrationFile {
         level: level.name.clone(),
         base_rms_g: level.base_rms_g,
@@ -677,4 +622,92 @@ pub fn calibrate_experiment(
     };
     file.write(&results.calibration_json())?;
     Ok(file)
+}
+
+/// Where the model's time scale came from, as `calibration.json` and the report say it.
+fn time_scale_source(
+    manifest: &Manifest,
+    time_scale_fit: Option<&TimeScaleFit>,
+    drag: &DragReport,
+    ring_f1: Option<&RingDown>,
+) -> String {
+    match time_scale_fit {
+        Some(fit) => format!(
+            "fitted with eta_d at level {}{}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.4} × the manifest's (its f1 {:.4} Hz)",
+            fit.level,
+            match drag.f1_kelvin_voigt_alone_hz {
+                Some(f) => format!(
+                    " and again with air drag ({} passes; with Kelvin–Voigt alone f1 was {f:.4} Hz)",
+                    drag.f1_with_drag_hz.len()
+                ),
+                None => String::new(),
+            },
+            fit.f1_hz,
+            fit.f1_sigma_hz,
+            fit.youngs_modulus_factor,
+            fit.f1_manifest_hz
+        ),
+        None => match ring_f1 {
+            Some(r) => format!(
+                "the ring-down {}: f1 = {:.4} ± {:.4} Hz, Young's modulus {:.3} GPa (the manifest's {:.3} GPa)",
+                r.footage.display(),
+                r.f1_hz,
+                r.f1_sigma_hz,
+                manifest.model_beam().youngs_modulus_pa * 1e-9,
+                manifest.beam.youngs_modulus_pa * 1e-9
+            ),
+            None => manifest.time_scale_source(),
+        },
+    }
+}
+
+/// The model choice made without drag, checked again with the fitted drag: a model that
+/// no longer matches the next richer one is warned of in the drag fit.
+fn recheck_choice_with_drag(
+    c: &mut ModelChoiceReport,
+    fit: &mut DragFit,
+    groups: BeamGroups,
+    levels: &[LevelRuns],
+    model: ModelSpec,
+    (eta_d, drag_group): (f64, f64),
+) -> anyhow::Result<()> {
+    let k = recheck_with_drag(groups, levels, model, (eta_d, drag_group), &c.settings)
+        .context("checking the model choice with air drag")?;
+    if !k.passes {
+        fit.warnings.push(format!(
+            "with air drag, {} differs from {} by {:.2} % in w_d and {:.2} % in u_d (at {}), beyond the model choice's {:.2} %: the model chosen without drag may be too small (--modes)",
+            k.candidate,
+            k.reference,
+            100.0 * k.max_w_d_difference,
+            100.0 * k.max_u_d_difference,
+            k.worst_run,
+            100.0 * c.settings.tolerance
+        ));
+    }
+    c.with_drag = Some(k);
+    Ok(())
+}
+
+/// The ring-down's damping beside the calibration's: ζ₁ is linear in η_d, so the ratio at
+/// the calibrated η_d gives ζ₁ per unit η_d.
+fn ring_down_check(
+    r: RingDown,
+    used_for_time_scale: bool,
+    first_mode: &FirstMode,
+    (eta_d, eta_d_sigma): (f64, f64),
+) -> RingDownCheck {
+    let per_eta = eta_d / first_mode.damping_ratio;
+    let (ring_eta, ring_sigma) = (r.damping_ratio * per_eta, r.damping_ratio_sigma * per_eta);
+    RingDownCheck {
+        used_for_time_scale,
+        model_f1_hz: first_mode.f_hz,
+        eta_d: ring_eta,
+        eta_d_sigma: ring_sigma,
+        eta_d_difference_sigma: (eta_d - ring_eta) / eta_d_sigma.hypot(ring_sigma),
+        footage: r.footage,
+        f1_hz: r.f1_hz,
+        f1_sigma_hz: r.f1_sigma_hz,
+        damping_ratio: r.damping_ratio,
+        damping_ratio_sigma: r.damping_ratio_sigma,
+    }
 }
