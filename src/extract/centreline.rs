@@ -291,6 +291,15 @@ fn block_at_end(img: &Image, pol: Polarity, raw: &[[f64; 2]]) -> Option<EndBlock
     super::free_end::block_start(&centre, &side)
 }
 
+/// A straight line through the tail's detected points ([`Curve::tail_line`]).
+struct TailLine {
+    centre: [f64; 2],
+    /// Unit, towards the free end.
+    direction: [f64; 2],
+    /// The mean arc length of the points the line went through, px.
+    s_mean: f64,
+}
+
 /// Points closer than this to the detected free end are dropped, px.
 pub const END_TRIM_PX: f64 = 3.5;
 
@@ -333,9 +342,63 @@ impl Curve {
         }
     }
 
+    /// The straight line (TLS) through the detected points from arc length `from` on: a
+    /// point on it, its unit direction (towards the free end) and the points' mean arc
+    /// length. None with fewer than four points there.
+    fn tail_line(&self, from: f64) -> Option<TailLine> {
+        let tail: Vec<([f64; 2], f64)> = self
+            .points
+            .iter()
+            .zip(&self.s)
+            .filter(|(_, s)| **s >= from)
+            .map(|(p, s)| (*p, *s))
+            .collect();
+        if tail.len() < 4 {
+            return None;
+        }
+        let pts: Vec<[f64; 2]> = tail.iter().map(|(p, _)| *p).collect();
+        let (centre, d) = super::clamp::fit_line(&pts)?;
+        let (first, last) = (pts[0], pts[pts.len() - 1]);
+        let direction = if d[0] * (last[0] - first[0]) + d[1] * (last[1] - first[1]) < 0.0 {
+            [-d[0], -d[1]]
+        } else {
+            d
+        };
+        Some(TailLine {
+            centre,
+            direction,
+            s_mean: tail.iter().map(|(_, s)| s).sum::<f64>() / tail.len() as f64,
+        })
+    }
+
+    /// The point at arc length `at` on the line through the detected points from arc
+    /// length `from` on ([`Curve::tail_line`]); None with fewer than four points there.
+    ///
+    /// Near the free end the bending moment and the shear vanish, so the curvature falls
+    /// as (L − s)²: over the last 5 % of the length the line is straight to far below a
+    /// pixel, and the tip placed on it averages the tail's points. [`Curve::at`] past the
+    /// last point extrapolates from that point alone, whose noise a smeared end multiplies
+    /// (tip w 0.21 px RMS where the tip moved 5.7 px in the exposure; decision 0019).
+    pub fn on_tail_line(&self, from: f64, at: f64) -> Option<[f64; 2]> {
+        let l = self.tail_line(from)?;
+        let f = at - l.s_mean;
+        Some([
+            l.centre[0] + f * l.direction[0],
+            l.centre[1] + f * l.direction[1],
+        ])
+    }
+
     /// Direction (unit) of the TLS line through the curve between arc lengths a and b,
     /// oriented from a to b.
     pub fn direction_between(&self, a: f64, b: f64) -> [f64; 2] {
+        // a span that runs past the detected points (the tip's): the line through those
+        // points alone; the end extrapolated from the last of them would add their noise
+        // at the longest lever arm
+        if b >= self.s[self.s.len() - 1] {
+            if let Some(l) = self.tail_line(a) {
+                return l.direction;
+            }
+        }
         let mut pts: Vec<[f64; 2]> = self
             .s
             .iter()

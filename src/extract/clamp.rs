@@ -129,7 +129,7 @@ fn crossing(img: &Image, from: [f64; 2], dir: [f64; 2], max: f64, level: f32) ->
 }
 
 /// Total-least-squares line through points: (centroid, unit direction).
-fn fit_line(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
+pub(crate) fn fit_line(pts: &[[f64; 2]]) -> Option<([f64; 2], [f64; 2])> {
     if pts.len() < 3 {
         return None;
     }

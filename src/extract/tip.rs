@@ -13,6 +13,10 @@ use super::clamp::ClampGeometry;
 use crate::records::SHAPE_STATIONS;
 use std::f64::consts::TAU;
 
+/// The share of the length at the free end that the tip rotation's line is fitted to (the
+/// paper's 5 %); the tip itself is placed on that line.
+const TIP_FIT_SHARE: f64 = 0.05;
+
 /// One frame's shape and tip, in the clamp's frame.
 #[derive(Debug, Clone)]
 pub struct TipMeasurement {
@@ -61,14 +65,20 @@ impl LabFrame {
                 d[0] * self.w_dir[0] + d[1] * self.w_dir[1],
             )
         };
+        let tail_from = (1.0 - TIP_FIT_SHARE) * l_px;
         let stations: Vec<[f64; 2]> = (0..SHAPE_STATIONS)
             .map(|k| {
                 let s = k as f64 / (SHAPE_STATIONS - 1) as f64 * l_px;
-                let (x, w) = lab(c.at(s));
+                let p = if k == SHAPE_STATIONS - 1 {
+                    c.on_tail_line(tail_from, l_px).unwrap_or_else(|| c.at(s))
+                } else {
+                    c.at(s)
+                };
+                let (x, w) = lab(p);
                 [w / l_px, (x - s) / l_px]
             })
             .collect();
-        let dir = c.direction_between(0.95 * l_px, l_px);
+        let dir = c.direction_between(tail_from, l_px);
         let fitted = (dir[0] * self.w_dir[0] + dir[1] * self.w_dir[1])
             .atan2(dir[0] * self.axis[0] + dir[1] * self.axis[1]);
         // The turn is counted along the beam, not in time: the tangent is 0 at the clamp

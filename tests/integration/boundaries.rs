@@ -103,9 +103,12 @@ fn ridge_optical_blur_boundary() {
 
 #[test]
 fn ridge_shutter_boundary() {
-    // 1/4000 s: tip 0.07 px; 1/3200 s: tip w 0.13 px, the most smeared frames flagged
+    // 1/4000 s: tip u 0.052 px, rotation 0.10°; 1/3200 s still meets, but its rotation
+    // (0.200°) sits on the target, too close for a noise realisation that differs between
+    // builds; 1/2400 s: tip w 0.97 px, the most smeared frames flagged (decision 0019 moved
+    // the boundary from between 1/4000 and 1/3200 s)
     holds(Knob::Shutter, 4000.0, Method::Ridge);
-    flagged(Knob::Shutter, 3200.0, Method::Ridge);
+    flagged(Knob::Shutter, 2400.0, Method::Ridge);
 }
 
 #[test]
