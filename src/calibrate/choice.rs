@@ -45,6 +45,14 @@ pub struct ChoiceSettings {
     /// one may bring, at any level.
     #[serde(default = "eta_tolerance")]
     pub eta_tolerance: f64,
+    /// Whether the calibration the choice serves matches the runs' lag (and so whether a
+    /// model's lag difference moves its η_d).
+    #[serde(default = "yes")]
+    pub use_lag: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn eta_tolerance() -> f64 {
@@ -60,6 +68,7 @@ impl Default for ChoiceSettings {
             max_modes: 8,
             // a third of the 3 % the calibration is held to at 0.5 g
             eta_tolerance: eta_tolerance(),
+            use_lag: true,
         }
     }
 }
@@ -111,8 +120,12 @@ fn sensitivities(
     at_eta: &[ModelResponse],
     above: &[ModelResponse],
     log_step: f64,
+    use_lag: bool,
 ) -> Vec<Vec<RunSensitivity>> {
-    let settings = CalibrationSettings::default();
+    let settings = CalibrationSettings {
+        use_lag,
+        ..Default::default()
+    };
     levels
         .iter()
         .zip(at_eta.iter().zip(above))
@@ -366,7 +379,7 @@ pub fn choose_model(
     let log_step = 1.2f64.ln();
     let n2_at_eta = solve_all(exact(2), eta, &mut progress)?;
     let n2_above = solve_all(exact(2), eta * log_step.exp(), &mut progress)?;
-    let sensitivity = sensitivities(levels, &n2_at_eta, &n2_above, log_step);
+    let sensitivity = sensitivities(levels, &n2_at_eta, &n2_above, log_step, settings.use_lag);
     let mut n2 = Some(n2_at_eta);
     let mut chosen = None;
     while current.n_modes < settings.max_modes {

@@ -211,6 +211,7 @@ fn model_for(
                 .context("the calibration level has problems")?;
             let settings = ChoiceSettings {
                 tolerance: req.model_tolerance,
+                use_lag: req.use_lag,
                 ..Default::default()
             };
             let report = choose_model(groups, &levels, at, &settings, |m| progress(m))

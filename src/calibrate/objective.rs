@@ -62,7 +62,8 @@ impl MeasuredPoint {
         }
     }
 
-    /// How many values of this run an objective compares: w_d and, where used, the lag.
+    /// How many values of this run an objective compares: w_d (with u_d for `curve`) and,
+    /// where used, the lag.
     fn compared(&self, objective: Objective) -> usize {
         let amplitudes = if objective == Objective::Peak { 1 } else { 2 };
         amplitudes + usize::from(self.w_lag_deg.is_some())

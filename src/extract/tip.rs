@@ -6,7 +6,8 @@
 //! the clamp condition implies (the median over frames of `Curve::root_offset`). The tip
 //! rotation is the direction of a straight line fitted to the last 5 % of the length
 //! (`Curve::direction_between`), as in the reference paper, measured from the rest axis
-//! towards +w and unwrapped along the beam ([`tangent_turn`]).
+//! towards +w and unwrapped along the beam ([`tangent_turn`]). The tip itself is the point
+//! at arc length L on that line (`Curve::on_tail_line`, docs/decisions/0019).
 
 use super::centreline::Curve;
 use super::clamp::ClampGeometry;

@@ -401,7 +401,10 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         model: ModelChoice::Auto,
         modes: 6,
         model_tolerance: 0.005,
-        time_scale: beamscope::cli::calibrate::TimeScaleChoice::Auto,
+        // the manifest's E is the renderer's: `auto` would fit f₁ (with `curve`, for this
+        // `peak` calibration too) and find it unchanged, for some 50 s of CI; the fit has
+        // its own check above (`a_youngs_modulus_three_percent_off_is_fitted_or_given`)
+        time_scale: beamscope::cli::calibrate::TimeScaleChoice::Given,
         // `each`, not `joint`: the orbit drawn at the 0.2 g peak run, next to the fold, is
         // checked against the measured one and moves with η_d
         across_levels: beamscope::cli::calibrate::AcrossLevelsChoice::Each,

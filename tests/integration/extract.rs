@@ -51,6 +51,76 @@ fn independent_render_is_reproduced_to_a_small_fraction_of_a_pixel() {
     );
 }
 
+/// The lag of a tip w's fundamental behind the base, degrees, over whole periods of the
+/// base's own fitted sinusoid (`experiment::steady`'s definition).
+fn lag_behind_base_deg(t: &[f64], base: &[f64], w: &[f64], f_hz: f64) -> f64 {
+    use beamscope::experiment::steady::{base_frequency, harmonic_peak};
+    let (f, _, phi) = base_frequency(t, base, f_hz);
+    let theta: Vec<f64> = t
+        .iter()
+        .map(|&t| 2.0 * std::f64::consts::PI * f * t + phi)
+        .collect();
+    harmonic_peak(&theta, w, 8).lag_deg
+}
+
+/// The phase convention the calibration's lag rests on (decision 0018), against a program
+/// that is not beamscope's: the independent render's own orbit (its truth), the lag
+/// measured from its frames, and beamscope's model at its frequency and level all put the
+/// tip's w the same distance behind the base. A +w or base sign flipped anywhere would be
+/// 180° off, a time origin off by a frame 15°.
+#[test]
+fn the_tips_lag_behind_the_base_agrees_with_an_independent_render_and_the_model() {
+    use beamscope::synth::motion::{Damping, ModelMotion, Sweep};
+    let dir = fixtures().join("independent-render");
+    let scene: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("scene.json")).unwrap()).unwrap();
+    let f_hz = scene["frequency_hz"].as_f64().unwrap();
+    let truth = read_frames_csv(&dir.join("truth.csv")).unwrap();
+    let column = |rows: &[beamscope::records::FrameRecord],
+                  g: fn(&beamscope::records::FrameRecord) -> Option<f64>| {
+        rows.iter().map(|r| g(r).unwrap()).collect::<Vec<f64>>()
+    };
+    let t: Vec<f64> = truth.iter().map(|r| r.t_s).collect();
+    let truth_lag = lag_behind_base_deg(
+        &t,
+        &column(&truth, |r| r.base_mm),
+        &column(&truth, |r| r.tip_w_mm),
+        f_hz,
+    );
+    let opts = ExtractOptions {
+        fps: Some(200.0),
+        mm_per_px: Some(0.28),
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&dir.join("png")).unwrap(), &opts, |_, _| {}).unwrap();
+    let measured_lag = lag_behind_base_deg(
+        &t,
+        &column(&ex.frames, |r| r.base_mm),
+        &column(&ex.frames, |r| r.tip_w_mm),
+        f_hz,
+    );
+    let groups = beamscope_model::Beam::default().dimensionless().unwrap();
+    let damping = Damping {
+        eta_d: 0.0037,
+        drag: 0.0,
+    };
+    let a_z = groups.a_z_from_rms_g(scene["base_rms_g"].as_f64().unwrap());
+    let model = ModelMotion::solve(groups, a_z, damping, f_hz, Sweep::Up, 6).unwrap();
+    eprintln!(
+        "lag behind the base at {f_hz:.4} Hz: truth {truth_lag:.3}°, measured {measured_lag:.3}°, model {:.3}°",
+        model.w_lag_deg
+    );
+    assert!(
+        (measured_lag - truth_lag).abs() < 0.3,
+        "measured {measured_lag}° against {truth_lag}°"
+    );
+    assert!(
+        (model.w_lag_deg - truth_lag).abs() < 0.5,
+        "model {}° against {truth_lag}°",
+        model.w_lag_deg
+    );
+}
+
 #[derive(Debug)]
 struct Figures {
     centreline: f64,
