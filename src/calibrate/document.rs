@@ -20,9 +20,15 @@ pub struct CalibrationFile {
     pub level: String,
     pub base_rms_g: f64,
     pub eta_d: f64,
-    /// NaN where the objective's profile gave no interval.
+    /// NaN where the objective's profile gave no interval. Where `--model auto` chose the
+    /// model, it includes `eta_d_sigma_model`.
     #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub eta_d_sigma: f64,
+    /// The model's truncation share of σ: the shift of η_d that one more mode would bring,
+    /// as the model choice predicted it. Beside a fold the lag makes the measurement's own
+    /// σ a few hundredths of a per cent, below what the truncation moves η_d.
+    #[serde(default)]
+    pub eta_d_sigma_model: Option<f64>,
     pub objective: Objective,
     #[serde(deserialize_with = "crate::io::f64_or_nan")]
     pub objective_value: f64,

@@ -554,6 +554,12 @@ pub fn calibrate_experiment(
         drag_group,
         ..settings
     };
+    let eta_d_sigma_model = choice
+        .as_ref()
+        .and_then(|c| c.comparisons.iter().find(|k| k.candidate == model.name()))
+        .map(|k| k.eta_d_shift * eta_d)
+        .filter(|v| v.is_finite());
+    let eta_d_sigma = eta_d_sigma_model.map_or(eta_d_sigma, |m| eta_d_sigma.hypot(m));
     let mut choice = choice;
     if let (Some(c), Some(fit)) = (choice.as_mut(), drag.fit.as_mut()) {
         progress("model choice: checked again with air drag");
@@ -604,6 +610,7 @@ pub fn calibrate_experiment(
         base_rms_g: level.base_rms_g,
         eta_d,
         eta_d_sigma,
+        eta_d_sigma_model,
         objective: cal.objective,
         objective_value: cal.objective_value,
         reduced_chi2: cal.reduced_chi2,

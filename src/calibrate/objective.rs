@@ -118,7 +118,8 @@ pub struct BracketFit {
     pub reduced_chi2: f64,
     /// NaN where the profile never rises by the criterion on either side.
     pub sigma: f64,
-    /// The objective at 81 values of η over the bracket.
+    /// The objective at 81 values of η over the bracket, and 49 more within 6σ of the
+    /// minimum (with the lag a profile can be far narrower than the bracket's steps).
     pub profile: Vec<ObjectivePoint>,
     /// The minimum lies at the bracket's edge: the bracket must grow.
     pub at_edge: bool,
@@ -203,6 +204,18 @@ pub fn fit_over_bracket(
         (None, Some(b)) => b - eta,
         (None, None) => f64::NAN,
     };
+    let mut profile = profile;
+    if sigma.is_finite() && sigma > 0.0 {
+        let (a, b) = ((eta - 6.0 * sigma).max(lo), (eta + 6.0 * sigma).min(hi));
+        profile.extend((0..=48).map(|i| {
+            let e = a + (b - a) * i as f64 / 48.0;
+            ObjectivePoint {
+                eta_d: e,
+                value: obj(e),
+            }
+        }));
+        profile.sort_by(|p, q| p.eta_d.total_cmp(&q.eta_d));
+    }
     Ok(BracketFit {
         eta,
         best,
@@ -233,5 +246,68 @@ pub fn worst_runs(tables: &[EtaTable], points: &[MeasuredPoint], eta: f64, n: us
         "no run has a stable model orbit there".into()
     } else {
         names.join("; ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run whose w_d moves 50 % for a doubling of η_d and is measured to 1e-5: σ is far
+    /// below the 81-point grid's 0.4 % steps, and the profile must still draw its minimum.
+    #[test]
+    fn a_profile_narrower_than_the_brackets_steps_is_sampled_around_its_minimum() {
+        let model = |eta: f64| 0.5 + 0.72 * (eta / 0.0037).ln();
+        let table = EtaTable {
+            run: "r".into(),
+            f_hz: 9.3,
+            branch: "single".into(),
+            samples: (0..=40)
+                .map(|i| {
+                    let eta = 0.0032 * (0.0043f64 / 0.0032).powf(i as f64 / 40.0);
+                    [eta, model(eta), 0.0, 0.0, f64::NAN]
+                })
+                .collect(),
+        };
+        let point = MeasuredPoint {
+            run: "r".into(),
+            f_hz: 9.3,
+            w_d: model(0.0037),
+            w_sigma: 1e-5,
+            u_d: 0.0,
+            u_sigma: 1.0,
+            w_lag_deg: None,
+            w_lag_sigma: 0.1,
+        };
+        let fit =
+            fit_over_bracket(Objective::Peak, &[table], &[point], 0, (0.0032, 0.0043)).unwrap();
+        // Δχ² = 1 where 0.72 Δ ln η = 1e-5: σ = 0.0037 · 1.39e-5
+        let expected_sigma = 0.0037 * 1e-5 / 0.72;
+        assert!((fit.eta / 0.0037 - 1.0).abs() < 1e-6, "{}", fit.eta);
+        assert!(
+            (fit.sigma / expected_sigma - 1.0).abs() < 0.05,
+            "σ {} against {expected_sigma}",
+            fit.sigma
+        );
+        let near: Vec<&ObjectivePoint> = fit
+            .profile
+            .iter()
+            .filter(|p| (p.eta_d - fit.eta).abs() <= 6.0 * fit.sigma)
+            .collect();
+        assert!(near.len() >= 49, "{} points within 6σ", near.len());
+        assert!(fit.profile.windows(2).all(|w| w[0].eta_d <= w[1].eta_d));
+        // and the sampled profile crosses Δχ² = 1 at ±σ
+        let at_sigma = near
+            .iter()
+            .min_by(|a, b| {
+                ((a.eta_d - fit.eta - fit.sigma).abs())
+                    .total_cmp(&(b.eta_d - fit.eta - fit.sigma).abs())
+            })
+            .unwrap();
+        assert!(
+            (at_sigma.value - fit.best - 1.0).abs() < 0.3,
+            "{}",
+            at_sigma.value
+        );
     }
 }

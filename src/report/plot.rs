@@ -402,6 +402,7 @@ fn draw_panel<DB: DrawingBackend>(
         ranges = equalise(ranges, inner);
     }
     let ((x0, x1), (y0, y1)) = ranges;
+    let (x_decimals, y_decimals) = (decimals_for(x1 - x0), decimals_for(y1 - y0));
     let mut builder = ChartBuilder::on(area);
     builder
         .margin(MARGIN_PX)
@@ -424,9 +425,9 @@ fn draw_panel<DB: DrawingBackend>(
                 .light_line_style(RGBColor(242, 242, 242))
                 .y_label_formatter(&|v: &f64| {
                     let v = if y_neg { -*v } else { *v };
-                    tick_label(v)
+                    tick_label(v, y_decimals)
                 })
-                .x_label_formatter(&|v: &f64| tick_label(*v))
+                .x_label_formatter(&|v: &f64| tick_label(*v, x_decimals))
                 .draw()
                 .map_err(err)?;
             if let Some(p) = &panel.picture {
@@ -486,14 +487,24 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     }
 }
 
-fn tick_label(v: f64) -> String {
+/// Decimals that tell an axis's ticks apart: a digit below a tenth of its span, and at
+/// least four. A calibration profile spans 0.00369–0.00371, where four decimals printed
+/// every tick as 0.0037.
+fn decimals_for(span: f64) -> usize {
+    if !(span.is_finite() && span > 0.0) {
+        return 4;
+    }
+    ((-(span / 10.0).log10()).ceil().max(0.0) as usize + 1).clamp(4, 10)
+}
+
+fn tick_label(v: f64, decimals: usize) -> String {
     let a = v.abs();
     if a < 1e-12 {
         "0".into()
     } else if !(1e-3..1e5).contains(&a) {
         format!("{v:.0e}")
     } else {
-        let s = format!("{v:.4}");
+        let s = format!("{v:.decimals$}");
         let s = s.trim_end_matches('0').trim_end_matches('.');
         s.to_string()
     }

@@ -443,6 +443,14 @@ fn the_calibrate_stage_chooses_its_model_and_the_report_shows_it(p: &Processed) 
         "peak: eta_d {eta}"
     );
     assert!(written["eta_d_sigma"].as_f64().unwrap() > 0.0);
+    // `peak` at a run beside the fold: the lag leaves the measurement's σ at some 0.04 %,
+    // below the N = 4 model's own error here (the footage is N = 6), and the model's share
+    // (one more mode's predicted shift) keeps the truth within the interval's 3σ
+    let sigma_model = written["eta_d_sigma_model"].as_f64().unwrap();
+    let sigma = written["eta_d_sigma"].as_f64().unwrap();
+    eprintln!("peak: eta_d {eta:.6} ± {sigma:.7} (model's share {sigma_model:.7})");
+    assert!(sigma >= sigma_model && sigma_model > 0.0);
+    assert!((eta - TRUE_ETA).abs() < 3.0 * sigma, "{eta} ± {sigma}");
     // rendered in vacuo: every level's own η_d agrees with the other and holds the truth
     // within its σ (`peak` at 0.5 g is flat, and says so)
     let across = &written["across_levels"];
