@@ -1,4 +1,9 @@
-//! Special functions shared by the renderer and extraction.
+//! Special functions shared by the renderer, extraction and the stages after it.
+
+/// An angle difference (degrees) brought into (−180, 180].
+pub fn wrap_deg(d: f64) -> f64 {
+    d - 360.0 * ((d + 180.0) / 360.0).ceil() + 360.0
+}
 
 /// Error function, |error| < 1.5e-7 (Abramowitz & Stegun 7.1.26).
 pub fn erf(x: f64) -> f64 {

@@ -27,7 +27,7 @@ use super::{
 };
 use super::{estimate_from_peak, Measured, MeasuredPoint, ResponsePoint};
 use crate::experiment::frf::FrfRow;
-use crate::experiment::steady::wrap_deg;
+use crate::special::wrap_deg;
 use beamscope_model::continuation::Silent;
 use beamscope_model::{BeamGroups, ModelKind};
 use rayon::prelude::*;
@@ -47,12 +47,8 @@ pub struct ChoiceSettings {
     pub eta_tolerance: f64,
     /// Whether the calibration the choice serves matches the runs' lag (and so whether a
     /// model's lag difference moves its η_d).
-    #[serde(default = "yes")]
+    #[serde(default = "super::yes")]
     pub use_lag: bool,
-}
-
-fn yes() -> bool {
-    true
 }
 
 fn eta_tolerance() -> f64 {

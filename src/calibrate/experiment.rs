@@ -104,6 +104,16 @@ impl Default for CalibrationRequest {
     }
 }
 
+/// How many of `rows` a calibration with `settings` can use.
+fn usable_runs<'a>(
+    rows: impl IntoIterator<Item = &'a FrfRow>,
+    settings: &CalibrationSettings,
+) -> usize {
+    rows.into_iter()
+        .filter(|r| super::MeasuredPoint::from_row(r, settings).is_some())
+        .count()
+}
+
 /// The rows of one level, in order.
 pub(super) fn level_rows_of(rows: &[FrfRow], level: &str) -> Vec<FrfRow> {
     rows.iter().filter(|r| r.level == level).cloned().collect()
@@ -346,11 +356,7 @@ fn time_scale_level<'a>(
     settings: &CalibrationSettings,
 ) -> Option<&'a Level> {
     let curve_capable = |l: &Level| {
-        let usable = rows
-            .iter()
-            .filter(|r| r.level == l.name)
-            .filter(|r| super::MeasuredPoint::from_row(r, settings).is_some())
-            .count();
+        let usable = usable_runs(rows.iter().filter(|r| r.level == l.name), settings);
         // the time scale is fitted with `curve` whatever η_d is then fitted with
         manifest.level_problems(l).is_empty() && Objective::Auto.resolve(usable) != Objective::Peak
     };
@@ -443,10 +449,7 @@ fn fit_damping(
         model,
         ..provisional.clone()
     };
-    let usable = level_rows
-        .iter()
-        .filter(|r| super::MeasuredPoint::from_row(r, &settings).is_some())
-        .count();
+    let usable = usable_runs(level_rows, &settings);
     let (cal, time_scale_fit) = match fitted {
         Some((cal, _, fit))
             if fit.level == level.name

@@ -129,7 +129,7 @@ pub struct CalibrationSettings {
     pub lag_floor_deg: f64,
 }
 
-fn yes() -> bool {
+pub(crate) fn yes() -> bool {
     true
 }
 
@@ -665,15 +665,14 @@ pub fn calibrate(
         // widen on a log scale: the bracket's log-width doubles
         factor *= factor;
     };
-    // `peak` with the lag compares two values at its run, and η_d need not meet both.
-    let overdetermined = objective != Objective::Peak || runs[0].w_lag_deg.is_some();
     let mut warnings = warnings(
         fit.eta,
         fit.sigma,
         &points,
         est.response.peak().map(|p| p.f_hz),
     );
-    if objective == Objective::Peak && overdetermined && fit.reduced_chi2 > 9.0 {
+    // `peak` with the lag compares two values at its run, and η_d need not meet both
+    if objective == Objective::Peak && fit.overdetermined && fit.reduced_chi2 > 9.0 {
         warnings.push(format!(
             "at the peak run the amplitude and the lag behind the base ask for different eta_d (chi2 {:.1} against 1): the model's natural frequency is likely off (give [beam] natural_frequency_hz or --time-scale fit), or the base's timing (--amplitudes-only matches the amplitude alone)",
             fit.reduced_chi2
@@ -684,7 +683,7 @@ pub fn calibrate(
         eta_d_sigma: fit.sigma,
         objective,
         objective_value: fit.best,
-        reduced_chi2: overdetermined.then_some(fit.reduced_chi2),
+        reduced_chi2: fit.overdetermined.then_some(fit.reduced_chi2),
         model: settings.model,
         a_z,
         eta_first_estimate: est.eta,

@@ -7,8 +7,8 @@
 
 use super::{CalibrationSettings, EtaTable, Objective};
 use crate::experiment::frf::FrfRow;
-use crate::experiment::steady::wrap_deg;
 use crate::minimise::golden_section_min;
+use crate::special::wrap_deg;
 use serde::{Deserialize, Serialize};
 
 /// A measured run as the calibration sees it.
@@ -116,6 +116,9 @@ pub struct BracketFit {
     pub best: f64,
     /// `best` per degree of freedom.
     pub reduced_chi2: f64,
+    /// More values are compared than η_d can meet (every `curve`; `peak` with its run's
+    /// lag): `reduced_chi2` then says how well they agree.
+    pub overdetermined: bool,
     /// NaN where the profile never rises by the criterion on either side.
     pub sigma: f64,
     /// The objective at 81 values of η over the bracket, and 49 more within 6σ of the
@@ -220,6 +223,7 @@ pub fn fit_over_bracket(
         eta,
         best,
         reduced_chi2: reduced,
+        overdetermined,
         sigma,
         profile,
         at_edge,

@@ -13,6 +13,7 @@
 
 use crate::minimise::golden_section_min;
 use crate::records::{FrameRecord, FrameStatus, RecordError, ShapeRecord};
+use crate::special::wrap_deg;
 use serde::Serialize;
 use std::f64::consts::PI;
 
@@ -311,11 +312,6 @@ fn series_peaks(
         w.lag_deg,
         w.harmonics.max(u.harmonics).max(rot.harmonics),
     )
-}
-
-/// An angle difference (degrees) brought into (−180, 180].
-pub fn wrap_deg(d: f64) -> f64 {
-    d - 360.0 * ((d + 180.0) / 360.0).ceil() + 360.0
 }
 
 fn std_dev(v: &[f64]) -> f64 {

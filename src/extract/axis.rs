@@ -19,6 +19,7 @@ use super::clamp::{roll_of_axis, ClampGeometry};
 use super::image::{Image, Rect};
 use super::{ExtractError, Setup, Tracked};
 use crate::footage::FrameSource;
+use crate::special::wrap_deg;
 use serde::Serialize;
 
 /// Frames of the recording the first estimate of the axis is taken from.
@@ -655,11 +656,6 @@ pub fn choose_axis(
 fn axis_of_roll(roll_deg: f64) -> [f64; 2] {
     let r = roll_deg.to_radians();
     [-r.sin(), -r.cos()]
-}
-
-/// An angle difference brought into (−180°, 180°].
-fn wrap_deg(d: f64) -> f64 {
-    d - 360.0 * ((d + 180.0) / 360.0).ceil() + 360.0
 }
 
 #[cfg(test)]
