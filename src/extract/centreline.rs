@@ -300,6 +300,51 @@ struct TailLine {
     s_mean: f64,
 }
 
+/// A free end's shape over the tail ([`Curve::free_end_fit`]): in the frame of a line
+/// through the tail, y = a + b t + c₄ t⁴ + c₅ t⁵, t the distance from the free end along
+/// the line over `scale`.
+#[derive(Debug, Clone, Copy)]
+pub struct FreeEndFit {
+    centre: [f64; 2],
+    /// Unit, towards the free end.
+    direction: [f64; 2],
+    /// The free end's coordinate along the line from `centre`, px.
+    x_end: f64,
+    scale: f64,
+    /// a, b, c₄, c₅ (px).
+    coefficients: [f64; 4],
+}
+
+impl FreeEndFit {
+    /// The free end (t = 0), image px.
+    pub fn end(&self) -> [f64; 2] {
+        let (d, a) = (self.direction, self.coefficients[0]);
+        [
+            self.centre[0] + self.x_end * d[0] - a * d[1],
+            self.centre[1] + self.x_end * d[1] + a * d[0],
+        ]
+    }
+
+    /// Direction (unit, towards the free end) of the least-squares line through the fitted
+    /// shape over the last `span` px.
+    ///
+    /// For points spread evenly over t ∈ [0, T], the line through tᵏ has the slope
+    /// 6k/((k + 1)(k + 2)) Tᵏ⁻¹; the tail's slope in t is the sum of its terms'.
+    pub fn direction_over(&self, span: f64) -> [f64; 2] {
+        let big_t = span / self.scale;
+        let slope_of = |k: i32| 6.0 * k as f64 / ((k + 1) * (k + 2)) as f64 * big_t.powi(k - 1);
+        let [_, b, c4, c5] = self.coefficients;
+        let dy_dt = b + c4 * slope_of(4) + c5 * slope_of(5);
+        // t grows away from the end, x towards it
+        let dy_dx = -dy_dt / self.scale;
+        let d = self.direction;
+        let n = [-d[1], d[0]];
+        let v = [d[0] + dy_dx * n[0], d[1] + dy_dx * n[1]];
+        let l = v[0].hypot(v[1]);
+        [v[0] / l, v[1] / l]
+    }
+}
+
 /// Points closer than this to the detected free end are dropped, px.
 pub const END_TRIM_PX: f64 = 3.5;
 
@@ -386,6 +431,53 @@ impl Curve {
             l.centre[0] + f * l.direction[0],
             l.centre[1] + f * l.direction[1],
         ])
+    }
+
+    /// The free end's shape fitted to the detected points from arc length `from` on, the
+    /// free end at arc length `end` ([`FreeEndFit`]); None with fewer than eight points
+    /// there.
+    ///
+    /// At a free end the bending moment and the shear vanish, and so, to first order,
+    /// does the change of the distributed load (inertia and gravity) along the beam: the
+    /// curvature grows as t² + t³ with the distance t from the end. In the frame of a line
+    /// through the tail, the centreline is then y = a + b t + c₄ t⁴ + c₅ t⁵ up to terms
+    /// in t⁶. The fit over a longer tail averages several times the points the last 5 %
+    /// hold, and the line the paper fits to those 5 % follows from it exactly.
+    pub fn free_end_fit(&self, from: f64, end: f64) -> Option<FreeEndFit> {
+        let line = self.tail_line(from)?;
+        let d = line.direction;
+        let n = [-d[1], d[0]];
+        // the free end along the line: the tail is straight to far below a pixel over the
+        // few px past the last point, so arc length and chord agree
+        let x_end = end - line.s_mean;
+        let scale = (end - from).max(1.0);
+        let mut m = nalgebra::Matrix4::<f64>::zeros();
+        let mut v = nalgebra::Vector4::<f64>::zeros();
+        let mut count = 0;
+        for (p, s) in self.points.iter().zip(&self.s) {
+            if *s < from {
+                continue;
+            }
+            let q = [p[0] - line.centre[0], p[1] - line.centre[1]];
+            let t = (x_end - (q[0] * d[0] + q[1] * d[1])) / scale;
+            let y = q[0] * n[0] + q[1] * n[1];
+            let t4 = t * t * t * t;
+            let b = nalgebra::Vector4::new(1.0, t, t4, t4 * t);
+            m += b * b.transpose();
+            v += b * y;
+            count += 1;
+        }
+        if count < 8 {
+            return None;
+        }
+        let c = m.try_inverse()? * v;
+        Some(FreeEndFit {
+            centre: line.centre,
+            direction: d,
+            x_end,
+            scale,
+            coefficients: [c[0], c[1], c[2], c[3]],
+        })
     }
 
     /// Direction (unit) of the TLS line through the curve between arc lengths a and b,
@@ -603,5 +695,104 @@ mod tests {
             "end at {} px, the line's half depth at {half_depth_end} px",
             c.end_s
         );
+    }
+
+    /// A cantilever's first mode bent until its tip turns 100°, ψ ∝ φ₁′: its tangent
+    /// satisfies the free end's conditions (ψ′ = ψ″ = 0 at the tip). Points every px of
+    /// a 630 px beam up to 3.5 px short of the tip, as tracking hands them over.
+    fn first_mode_tail(noise: impl Fn(usize) -> f64) -> (Curve, Vec<[f64; 2]>) {
+        let len = 630.0;
+        let beta = 1.875_104_068_7_f64;
+        let sigma = (beta.cosh() + beta.cos()) / (beta.sinh() + beta.sin());
+        let slope = |x: f64| {
+            (beta * x).sinh() + (beta * x).sin() - sigma * ((beta * x).cosh() - (beta * x).cos())
+        };
+        let psi = |s: f64| 100f64.to_radians() * slope(s / len) / slope(1.0);
+        // the exact centreline at every 1/16 px, by the midpoint rule
+        let mut exact = vec![[0.0, 0.0]];
+        let h = 1.0 / 16.0;
+        for i in 0..(len / h) as usize {
+            let (sn, cs) = psi((i as f64 + 0.5) * h).sin_cos();
+            let [x, y] = exact[i];
+            exact.push([x + h * sn, y + h * cs]);
+        }
+        let at = |s: f64| exact[(s / h).round() as usize];
+        let mut points = Vec::new();
+        let mut s = Vec::new();
+        for i in 0..=(len - END_TRIM_PX) as usize {
+            let (p, t) = (at(i as f64), psi(i as f64));
+            // displaced across the tangent
+            let e = noise(i);
+            points.push([p[0] + e * t.cos(), p[1] - e * t.sin()]);
+            s.push(i as f64);
+        }
+        let curve = Curve {
+            points,
+            s,
+            end_s: len,
+            residual_px: 0.0,
+            end_blur_px: None,
+            end_on_block: false,
+        };
+        (curve, exact)
+    }
+
+    fn angle_between(a: [f64; 2], b: [f64; 2]) -> f64 {
+        (a[0] * b[1] - a[1] * b[0])
+            .atan2(a[0] * b[0] + a[1] * b[1])
+            .to_degrees()
+    }
+
+    #[test]
+    fn the_free_ends_shape_gives_the_last_5_percents_line_from_a_longer_tail() {
+        let len = 630.0;
+        let (curve, exact) = first_mode_tail(|_| 0.0);
+        // the truth: the line through the exact centreline's last 5 %
+        let from = ((0.95 * len) * 16.0) as usize;
+        let (_, truth) = super::super::clamp::fit_line(&exact[from..]).unwrap();
+        let truth = if truth[0] * (exact[exact.len() - 1][0] - exact[from][0]) < 0.0 {
+            [-truth[0], -truth[1]]
+        } else {
+            truth
+        };
+        let fit = curve.free_end_fit(0.8 * len, len).unwrap();
+        let off = angle_between(truth, fit.direction_over(0.05 * len));
+        assert!(
+            off.abs() < 0.005,
+            "the 5 % line from the fit is {off:.4}° off"
+        );
+        let end = fit.end();
+        let tip = exact[exact.len() - 1];
+        let miss = (end[0] - tip[0]).hypot(end[1] - tip[1]);
+        assert!(miss < 0.02, "the free end is {miss:.3} px off");
+        // with 0.1 px of independent noise on every point: the rotation's error against
+        // the line through the last 5 %'s points alone (the ratio the fit's basis
+        // predicts is 0.38 for a tail of 20 %)
+        let mut seed = 7u64;
+        let mut gauss = move || {
+            let mut u = || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            let (a, b) = (u(), u());
+            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+        };
+        let (mut by_fit, mut by_line) = (0.0, 0.0);
+        let trials = 200;
+        for _ in 0..trials {
+            let draws: Vec<f64> = (0..700).map(|_| 0.1 * gauss()).collect();
+            let (noisy, _) = first_mode_tail(|i| draws[i]);
+            let fit = noisy.free_end_fit(0.8 * len, len).unwrap();
+            by_fit += angle_between(truth, fit.direction_over(0.05 * len)).powi(2);
+            by_line += angle_between(truth, noisy.direction_between(0.95 * len, len)).powi(2);
+        }
+        let (by_fit, by_line) = (
+            (by_fit / trials as f64).sqrt(),
+            (by_line / trials as f64).sqrt(),
+        );
+        eprintln!("rotation RMS: {by_fit:.4}° by the fit, {by_line:.4}° by the 5 % line");
+        assert!(by_fit < 0.5 * by_line, "{by_fit:.4}° against {by_line:.4}°");
     }
 }

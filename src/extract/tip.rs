@@ -4,10 +4,13 @@
 //!
 //! The root is each frame's first centreline point, moved across the axis by the offset
 //! the clamp condition implies (the median over frames of `Curve::root_offset`). The tip
-//! rotation is the direction of a straight line fitted to the last 5 % of the length
-//! (`Curve::direction_between`), as in the reference paper, measured from the rest axis
-//! towards +w and unwrapped along the beam ([`tangent_turn`]). The tip itself is the point
-//! at arc length L on that line (`Curve::on_tail_line`, docs/decisions/0019).
+//! rotation is the direction of a straight line fitted to the last 5 % of the length, as
+//! in the reference paper, measured from the rest axis towards +w and unwrapped along the
+//! beam ([`tangent_turn`]). Both the tip and that line
+//! come from the free end's shape fitted to the last 20 % (`Curve::free_end_fit`,
+//! docs/decisions/0020); where it cannot be fitted (a block at the end, a tail not
+//! detected), the line is fitted to the last 5 %'s points and the tip is the point at arc
+//! length L on it (`Curve::on_tail_line`, docs/decisions/0019).
 
 use super::centreline::Curve;
 use super::clamp::ClampGeometry;
@@ -15,8 +18,14 @@ use crate::records::SHAPE_STATIONS;
 use std::f64::consts::TAU;
 
 /// The share of the length at the free end that the tip rotation's line is fitted to (the
-/// paper's 5 %); the tip itself is placed on that line.
+/// paper's 5 %).
 const TIP_FIT_SHARE: f64 = 0.05;
+/// The share of the length the free end's shape is fitted to (`Curve::free_end_fit`), from
+/// which the tip and the 5 % line follow. On the 1024² scenes of `bench/axis.json` at
+/// 0.5 g, the tip rotation's error was 0.15–0.17° RMS from the 5 %'s points alone, 0.09°
+/// from 15 %, 0.057° from 20 % and 0.038° from 25 %; no bias showed at any of them
+/// (docs/decisions/0020).
+const FREE_END_FIT_SHARE: f64 = 0.2;
 
 /// One frame's shape and tip, in the clamp's frame.
 #[derive(Debug, Clone)]
@@ -67,19 +76,28 @@ impl LabFrame {
             )
         };
         let tail_from = (1.0 - TIP_FIT_SHARE) * l_px;
+        // the free end's shape over the last 20 %, where the detected points reach into
+        // the last 5 % and the end carries no block (a tip mass has a shear of its own)
+        let reaches_the_tail = curve.s.last().is_some_and(|&s| s >= tail_from);
+        let free_end = (reaches_the_tail && !c.end_on_block)
+            .then(|| c.free_end_fit((1.0 - FREE_END_FIT_SHARE) * l_px, l_px))
+            .flatten();
         let stations: Vec<[f64; 2]> = (0..SHAPE_STATIONS)
             .map(|k| {
                 let s = k as f64 / (SHAPE_STATIONS - 1) as f64 * l_px;
-                let p = if k == SHAPE_STATIONS - 1 {
-                    c.on_tail_line(tail_from, l_px).unwrap_or_else(|| c.at(s))
-                } else {
-                    c.at(s)
+                let p = match (k == SHAPE_STATIONS - 1, free_end) {
+                    (true, Some(f)) => f.end(),
+                    (true, None) => c.on_tail_line(tail_from, l_px).unwrap_or_else(|| c.at(s)),
+                    (false, _) => c.at(s),
                 };
                 let (x, w) = lab(p);
                 [w / l_px, (x - s) / l_px]
             })
             .collect();
-        let dir = c.direction_between(tail_from, l_px);
+        let dir = match free_end {
+            Some(f) => f.direction_over(TIP_FIT_SHARE * l_px),
+            None => c.direction_between(tail_from, l_px),
+        };
         let fitted = (dir[0] * self.w_dir[0] + dir[1] * self.w_dir[1])
             .atan2(dir[0] * self.axis[0] + dir[1] * self.axis[1]);
         // The turn is counted along the beam, not in time: the tangent is 0 at the clamp
