@@ -214,7 +214,8 @@ pub fn bench_extract(path: &Path) -> anyhow::Result<Figure> {
 
 /// The rest axis's benchmark from `bench/axis.json` (scripts/bench/axis.sh): the tip's
 /// transverse error against the roll error, for the beam's axis and the block's on every
-/// scene; and the roll error against the frames the beam's axis was taken from.
+/// scene; and the roll error and the tip's error against the frames the beam's axis was
+/// taken from.
 pub fn bench_axis(path: &Path) -> anyhow::Result<Figure> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -282,11 +283,28 @@ pub fn bench_axis(path: &Path) -> anyhow::Result<Figure> {
         Series::new(format!("target {roll_target}°"), Mark::Dashed, GREY)
             .with_points(vec![(f0, roll_target), (f1, roll_target)]),
     );
+    // what the axis's frames cost at the tip: the measure, beside the roll's
+    let mut tip_by_frames = Vec::new();
+    for (source, name, colour) in [
+        ("steady_motion", "the beam's axis", BLUE),
+        ("block", "too few cycles: the block's", ORANGE),
+    ] {
+        let pts: Vec<_> = cuts
+            .iter()
+            .filter(|c| c["source"] == source)
+            .filter_map(|c| Some((c["frames"].as_f64()?, c["tip_w_rms_px"].as_f64()?.max(1e-4))))
+            .collect();
+        tip_by_frames.push(Series::new(name, Mark::Circle, colour).with_points(pts));
+    }
+    tip_by_frames.push(
+        Series::new(format!("target {tip_target} px"), Mark::Dashed, GREY)
+            .with_points(vec![(f0, tip_target), (f1, tip_target)]),
+    );
     Ok(Figure {
         name: "bench_axis".into(),
         caption: "The rest axis on rendered 1024² scenes, the scale given (bench/axis.json)".into(),
-        columns: 2,
-        size: (1500, 640),
+        columns: 3,
+        size: (2100, 640),
         panels: vec![
             Panel {
                 title: "tip error against roll error, every scene".into(),
@@ -304,6 +322,14 @@ pub fn bench_axis(path: &Path) -> anyhow::Result<Figure> {
                 y_label: "|roll error| (deg)".into(),
                 y_log: true,
                 series: by_frames,
+                ..Default::default()
+            },
+            Panel {
+                title: "tip error against frames for the axis (askew scene)".into(),
+                x_label: "frames (400 frames/s, 43.5 a cycle)".into(),
+                y_label: "tip w RMS error (px)".into(),
+                y_log: true,
+                series: tip_by_frames,
                 ..Default::default()
             },
         ],
