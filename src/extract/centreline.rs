@@ -292,6 +292,7 @@ fn block_at_end(img: &Image, pol: Polarity, raw: &[[f64; 2]]) -> Option<EndBlock
 }
 
 /// A straight line through the tail's detected points ([`Curve::tail_line`]).
+#[derive(Debug, Clone, Copy)]
 struct TailLine {
     centre: [f64; 2],
     /// Unit, towards the free end.
@@ -300,9 +301,21 @@ struct TailLine {
     s_mean: f64,
 }
 
+/// What the end of the line carries, and so which powers of t its shape holds
+/// ([`Curve::free_end_fit`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndLoad {
+    /// A bare free end: no moment, no shear; y = a + b t + c₄ t⁴ + c₅ t⁵.
+    Free,
+    /// A shear at the end (a point load: a small tip mass, a marker, a bend imposed from
+    /// outside); y = a + b t + c₃ t³ + c₄ t⁴ + c₅ t⁵.
+    Sheared,
+}
+
 /// A free end's shape over the tail ([`Curve::free_end_fit`]): in the frame of a line
-/// through the tail, y = a + b t + c₄ t⁴ + c₅ t⁵, t the distance from the free end along
-/// the line over `scale`.
+/// through the tail, y = Σ cₖ tᵏ over the powers its [`EndLoad`] allows, t the distance
+/// from the free end along the line over `scale`.
 #[derive(Debug, Clone, Copy)]
 pub struct FreeEndFit {
     centre: [f64; 2],
@@ -311,8 +324,8 @@ pub struct FreeEndFit {
     /// The free end's coordinate along the line from `centre`, px.
     x_end: f64,
     scale: f64,
-    /// a, b, c₄, c₅ (px).
-    coefficients: [f64; 4],
+    /// c₀ … c₅ (px); those the load does not allow are 0.
+    coefficients: [f64; 6],
 }
 
 impl FreeEndFit {
@@ -332,9 +345,12 @@ impl FreeEndFit {
     /// 6k/((k + 1)(k + 2)) Tᵏ⁻¹; the tail's slope in t is the sum of its terms'.
     pub fn direction_over(&self, span: f64) -> [f64; 2] {
         let big_t = span / self.scale;
-        let slope_of = |k: i32| 6.0 * k as f64 / ((k + 1) * (k + 2)) as f64 * big_t.powi(k - 1);
-        let [_, b, c4, c5] = self.coefficients;
-        let dy_dt = b + c4 * slope_of(4) + c5 * slope_of(5);
+        let dy_dt: f64 = (1..6)
+            .map(|k: i32| {
+                let slope = 6.0 * k as f64 / ((k + 1) * (k + 2)) as f64 * big_t.powi(k - 1);
+                self.coefficients[k as usize] * slope
+            })
+            .sum();
         // t grows away from the end, x towards it
         let dy_dx = -dy_dt / self.scale;
         let d = self.direction;
@@ -342,6 +358,49 @@ impl FreeEndFit {
         let v = [d[0] + dy_dx * n[0], d[1] + dy_dx * n[1]];
         let l = v[0].hypot(v[1]);
         [v[0] / l, v[1] / l]
+    }
+}
+
+/// The sums a tail's shape is fitted from ([`Curve::tail_moments`]).
+#[derive(Debug, Clone, Copy)]
+pub struct TailMoments {
+    line: TailLine,
+    x_end: f64,
+    scale: f64,
+    /// Σ tⁱ, i = 0 … 10.
+    t_powers: [f64; 11],
+    /// Σ y tⁱ, i = 0 … 5.
+    y_t_powers: [f64; 6],
+    count: usize,
+}
+
+impl TailMoments {
+    /// The least-squares shape the load allows ([`FreeEndFit`]).
+    pub fn fit(&self, load: EndLoad) -> Option<FreeEndFit> {
+        let mut coefficients = [0.0; 6];
+        match load {
+            EndLoad::Free => self.solve([0, 1, 4, 5], &mut coefficients)?,
+            EndLoad::Sheared => self.solve([0, 1, 3, 4, 5], &mut coefficients)?,
+        }
+        Some(FreeEndFit {
+            centre: self.line.centre,
+            direction: self.line.direction,
+            x_end: self.x_end,
+            scale: self.scale,
+            coefficients,
+        })
+    }
+
+    /// The normal equations over the given powers of t, solved into `out[power]`.
+    fn solve<const N: usize>(&self, powers: [usize; N], out: &mut [f64; 6]) -> Option<()> {
+        let m =
+            nalgebra::SMatrix::<f64, N, N>::from_fn(|i, j| self.t_powers[powers[i] + powers[j]]);
+        let v = nalgebra::SVector::<f64, N>::from_fn(|i, _| self.y_t_powers[powers[i]]);
+        let c = m.cholesky()?.solve(&v);
+        for (&k, ck) in powers.iter().zip(c.iter()) {
+            out[k] = *ck;
+        }
+        Some(())
     }
 }
 
@@ -441,9 +500,16 @@ impl Curve {
     /// does the change of the distributed load (inertia and gravity) along the beam: the
     /// curvature grows as t² + t³ with the distance t from the end. In the frame of a line
     /// through the tail, the centreline is then y = a + b t + c₄ t⁴ + c₅ t⁵ up to terms
-    /// in t⁶. The fit over a longer tail averages several times the points the last 5 %
-    /// hold, and the line the paper fits to those 5 % follows from it exactly.
-    pub fn free_end_fit(&self, from: f64, end: f64) -> Option<FreeEndFit> {
+    /// in t⁶. A shear at the end (`EndLoad::Sheared`) adds c₃ t³. The fit over a longer
+    /// tail averages several times the points the last 5 % hold, and the line the paper
+    /// fits to those 5 % follows from it exactly.
+    pub fn free_end_fit(&self, from: f64, end: f64, load: EndLoad) -> Option<FreeEndFit> {
+        self.tail_moments(from, end)?.fit(load)
+    }
+
+    /// The sums over the tail's points that any [`FreeEndFit`] needs: Σ tⁱ (i ≤ 10) and
+    /// Σ y tⁱ (i ≤ 5), in the frame of the tail's line. Both loads' fits come from one pass.
+    pub fn tail_moments(&self, from: f64, end: f64) -> Option<TailMoments> {
         let line = self.tail_line(from)?;
         let d = line.direction;
         let n = [-d[1], d[0]];
@@ -451,33 +517,32 @@ impl Curve {
         // few px past the last point, so arc length and chord agree
         let x_end = end - line.s_mean;
         let scale = (end - from).max(1.0);
-        let mut m = nalgebra::Matrix4::<f64>::zeros();
-        let mut v = nalgebra::Vector4::<f64>::zeros();
-        let mut count = 0;
-        for (p, s) in self.points.iter().zip(&self.s) {
+        let mut moments = TailMoments {
+            line,
+            x_end,
+            scale,
+            t_powers: [0.0; 11],
+            y_t_powers: [0.0; 6],
+            count: 0,
+        };
+        for (q, s) in self.points.iter().zip(&self.s) {
             if *s < from {
                 continue;
             }
-            let q = [p[0] - line.centre[0], p[1] - line.centre[1]];
+            let q = [q[0] - line.centre[0], q[1] - line.centre[1]];
             let t = (x_end - (q[0] * d[0] + q[1] * d[1])) / scale;
             let y = q[0] * n[0] + q[1] * n[1];
-            let t4 = t * t * t * t;
-            let b = nalgebra::Vector4::new(1.0, t, t4, t4 * t);
-            m += b * b.transpose();
-            v += b * y;
-            count += 1;
+            let mut power = 1.0;
+            for (i, sum) in moments.t_powers.iter_mut().enumerate() {
+                *sum += power;
+                if i < 6 {
+                    moments.y_t_powers[i] += y * power;
+                }
+                power *= t;
+            }
+            moments.count += 1;
         }
-        if count < 8 {
-            return None;
-        }
-        let c = m.try_inverse()? * v;
-        Some(FreeEndFit {
-            centre: line.centre,
-            direction: d,
-            x_end,
-            scale,
-            coefficients: [c[0], c[1], c[2], c[3]],
-        })
+        (moments.count >= 8).then_some(moments)
     }
 
     /// Direction (unit) of the TLS line through the curve between arc lengths a and b,
@@ -697,17 +762,34 @@ mod tests {
         );
     }
 
-    /// A cantilever's first mode bent until its tip turns 100°, ψ ∝ φ₁′: its tangent
-    /// satisfies the free end's conditions (ψ′ = ψ″ = 0 at the tip). Points every px of
-    /// a 630 px beam up to 3.5 px short of the tip, as tracking hands them over.
-    fn first_mode_tail(noise: impl Fn(usize) -> f64) -> (Curve, Vec<[f64; 2]>) {
-        let len = 630.0;
+    const TAIL_LEN: f64 = 630.0;
+
+    /// The first mode's tangent, ψ ∝ φ₁′, scaled to `tip_deg` at the tip: it satisfies
+    /// the free end's conditions (ψ′ = ψ″ = 0 at the tip).
+    fn first_mode(tip_deg: f64) -> impl Fn(f64) -> f64 {
         let beta = 1.875_104_068_7_f64;
         let sigma = (beta.cosh() + beta.cos()) / (beta.sinh() + beta.sin());
-        let slope = |x: f64| {
+        let slope = move |x: f64| {
             (beta * x).sinh() + (beta * x).sin() - sigma * ((beta * x).cosh() - (beta * x).cos())
         };
-        let psi = |s: f64| 100f64.to_radians() * slope(s / len) / slope(1.0);
+        move |x| tip_deg.to_radians() * slope(x) / slope(1.0)
+    }
+
+    /// A cantilever bent by a point load at its tip, ψ = θ (2x − x²): no moment at the end
+    /// (ψ′ = 0) but a shear (ψ″ ≠ 0).
+    fn tip_loaded(tip_deg: f64) -> impl Fn(f64) -> f64 {
+        move |x| tip_deg.to_radians() * (2.0 * x - x * x)
+    }
+
+    /// A beam of 630 px whose tangent is ψ(s / L): points every px up to 3.5 px short of
+    /// the tip, as tracking hands them over, each displaced across the tangent by
+    /// `noise(i)`; and the exact centreline every 1/16 px.
+    fn bent_tail(
+        psi: &impl Fn(f64) -> f64,
+        noise: impl Fn(usize) -> f64,
+    ) -> (Curve, Vec<[f64; 2]>) {
+        let len = TAIL_LEN;
+        let psi = |s: f64| psi(s / len);
         // the exact centreline at every 1/16 px, by the midpoint rule
         let mut exact = vec![[0.0, 0.0]];
         let h = 1.0 / 16.0;
@@ -721,7 +803,6 @@ mod tests {
         let mut s = Vec::new();
         for i in 0..=(len - END_TRIM_PX) as usize {
             let (p, t) = (at(i as f64), psi(i as f64));
-            // displaced across the tangent
             let e = noise(i);
             points.push([p[0] + e * t.cos(), p[1] - e * t.sin()]);
             s.push(i as f64);
@@ -737,39 +818,30 @@ mod tests {
         (curve, exact)
     }
 
+    /// The line through the exact centreline's last 5 %, towards the tip.
+    fn five_percent_line(exact: &[[f64; 2]]) -> [f64; 2] {
+        let from = ((0.95 * TAIL_LEN) * 16.0) as usize;
+        let (_, d) = super::super::clamp::fit_line(&exact[from..]).unwrap();
+        let run = [
+            exact[exact.len() - 1][0] - exact[from][0],
+            exact[exact.len() - 1][1] - exact[from][1],
+        ];
+        if d[0] * run[0] + d[1] * run[1] < 0.0 {
+            [-d[0], -d[1]]
+        } else {
+            d
+        }
+    }
+
     fn angle_between(a: [f64; 2], b: [f64; 2]) -> f64 {
         (a[0] * b[1] - a[1] * b[0])
             .atan2(a[0] * b[0] + a[1] * b[1])
             .to_degrees()
     }
 
-    #[test]
-    fn the_free_ends_shape_gives_the_last_5_percents_line_from_a_longer_tail() {
-        let len = 630.0;
-        let (curve, exact) = first_mode_tail(|_| 0.0);
-        // the truth: the line through the exact centreline's last 5 %
-        let from = ((0.95 * len) * 16.0) as usize;
-        let (_, truth) = super::super::clamp::fit_line(&exact[from..]).unwrap();
-        let truth = if truth[0] * (exact[exact.len() - 1][0] - exact[from][0]) < 0.0 {
-            [-truth[0], -truth[1]]
-        } else {
-            truth
-        };
-        let fit = curve.free_end_fit(0.8 * len, len).unwrap();
-        let off = angle_between(truth, fit.direction_over(0.05 * len));
-        assert!(
-            off.abs() < 0.005,
-            "the 5 % line from the fit is {off:.4}° off"
-        );
-        let end = fit.end();
-        let tip = exact[exact.len() - 1];
-        let miss = (end[0] - tip[0]).hypot(end[1] - tip[1]);
-        assert!(miss < 0.02, "the free end is {miss:.3} px off");
-        // with 0.1 px of independent noise on every point: the rotation's error against
-        // the line through the last 5 %'s points alone (the ratio the fit's basis
-        // predicts is 0.38 for a tail of 20 %)
-        let mut seed = 7u64;
-        let mut gauss = move || {
+    /// Standard normal draws from a fixed seed (an LCG and Box–Muller).
+    fn gaussians(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
             let mut u = || {
                 seed = seed
                     .wrapping_mul(6364136223846793005)
@@ -778,13 +850,40 @@ mod tests {
             };
             let (a, b) = (u(), u());
             (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-        };
+        }
+    }
+
+    /// The 5 % line's error from the fit, without noise, and the free end's miss, px.
+    fn fit_errors(psi: &impl Fn(f64) -> f64, load: EndLoad) -> (f64, f64) {
+        let len = TAIL_LEN;
+        let (curve, exact) = bent_tail(psi, |_| 0.0);
+        let fit = curve.free_end_fit(0.8 * len, len, load).unwrap();
+        let off = angle_between(five_percent_line(&exact), fit.direction_over(0.05 * len));
+        let (end, tip) = (fit.end(), exact[exact.len() - 1]);
+        (off, (end[0] - tip[0]).hypot(end[1] - tip[1]))
+    }
+
+    #[test]
+    fn the_free_ends_shape_gives_the_last_5_percents_line_from_a_longer_tail() {
+        let len = TAIL_LEN;
+        let mode = first_mode(100.0);
+        let (off, miss) = fit_errors(&mode, EndLoad::Free);
+        assert!(
+            off.abs() < 0.005,
+            "the 5 % line from the fit is {off:.4}° off"
+        );
+        assert!(miss < 0.02, "the free end is {miss:.3} px off");
+        // with 0.1 px of independent noise on every point: the rotation's error against
+        // the line through the last 5 %'s points alone (the ratio the fit's basis
+        // predicts is 0.38 for a tail of 20 %)
+        let truth = five_percent_line(&bent_tail(&mode, |_| 0.0).1);
+        let mut gauss = gaussians(7);
         let (mut by_fit, mut by_line) = (0.0, 0.0);
         let trials = 200;
         for _ in 0..trials {
             let draws: Vec<f64> = (0..700).map(|_| 0.1 * gauss()).collect();
-            let (noisy, _) = first_mode_tail(|i| draws[i]);
-            let fit = noisy.free_end_fit(0.8 * len, len).unwrap();
+            let (noisy, _) = bent_tail(&mode, |i| draws[i]);
+            let fit = noisy.free_end_fit(0.8 * len, len, EndLoad::Free).unwrap();
             by_fit += angle_between(truth, fit.direction_over(0.05 * len)).powi(2);
             by_line += angle_between(truth, noisy.direction_between(0.95 * len, len)).powi(2);
         }
@@ -794,5 +893,27 @@ mod tests {
         );
         eprintln!("rotation RMS: {by_fit:.4}° by the fit, {by_line:.4}° by the 5 % line");
         assert!(by_fit < 0.5 * by_line, "{by_fit:.4}° against {by_line:.4}°");
+    }
+
+    /// A shear at the end (a point load at the tip) leaves a t³ term that the free end's
+    /// shape has no place for: its 5 % line is then off by about 0.07 % of the tip's
+    /// angle, which the sheared shape takes back.
+    #[test]
+    fn a_shear_at_the_end_is_fitted_where_the_free_ends_shape_would_miss_it() {
+        let loaded = tip_loaded(120.0);
+        let (free_off, _) = fit_errors(&loaded, EndLoad::Free);
+        assert!(
+            (0.05..0.12).contains(&free_off.abs()),
+            "the free end's shape on a sheared end: {free_off:.4}°"
+        );
+        let (off, miss) = fit_errors(&loaded, EndLoad::Sheared);
+        assert!(
+            off.abs() < 0.005,
+            "the sheared shape's 5 % line is {off:.4}° off"
+        );
+        assert!(miss < 0.02, "the sheared shape's end is {miss:.3} px off");
+        // and on a free end the sheared shape is unbiased too, only noisier
+        let (off, miss) = fit_errors(&first_mode(100.0), EndLoad::Sheared);
+        assert!(off.abs() < 0.005 && miss < 0.02, "{off:.4}°, {miss:.3} px");
     }
 }

@@ -285,6 +285,8 @@ pub struct Totals {
     pub median_end_minus_length_px: Option<f64>,
     /// Frames searched whole rather than along the predicted line.
     pub reacquired: usize,
+    /// Whether the free end carries a shear, which sets the tip's fit.
+    pub end_shear: Option<tip::EndShearTest>,
 }
 
 impl Totals {
@@ -552,23 +554,37 @@ fn measure_frames(
     let l_px = l_mm / s_mm;
     let mut base = spill::Decimated::default();
     let mut offsets = spill::Decimated::default();
+    let mut shear_probes = spill::Decimated::default();
+    // the end's shear is judged before any frame is measured; the root's offset does not
+    // move the tail
+    let probe = LabFrame::new(&su.clamp, l_px, 0.0);
     let mut reacquired = 0;
     for t in log.iter() {
         reacquired += usize::from(t.acquired);
         if let Some(b) = t.base_px {
             base.push((clock.t_s(t.frame), b));
         }
-        let curve = log.curve(&t);
-        if let Some(o) = curve.and_then(|c| c.root_offset(su.clamp.axis, su.clamp.w_dir)) {
+        let Some(curve) = log.curve(&t) else {
+            continue;
+        };
+        if let Some(o) = curve.root_offset(su.clamp.axis, su.clamp.w_dir) {
             offsets.push(o);
+        }
+        if let Some(p) = probe.end_shear_probe(&curve) {
+            shear_probes.push(p);
         }
     }
     let (tt, bb): (Vec<f64>, Vec<f64>) = base.into_items().into_iter().unzip();
     let centre = base::base_centre(&tt, &bb);
-    let lab = LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets.into_items()));
+    let end_shear = tip::EndShearTest::decide(&shear_probes.into_items());
+    let lab = LabFrame {
+        end_load: end_shear.end_load,
+        ..LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets.into_items()))
+    };
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
     let mut totals = Totals {
         reacquired,
+        end_shear: Some(end_shear),
         ..Totals::default()
     };
     let mut ends = spill::Decimated::default();

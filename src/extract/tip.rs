@@ -12,7 +12,7 @@
 //! detected), the line is fitted to the last 5 %'s points and the tip is the point at arc
 //! length L on it (`Curve::on_tail_line`, docs/decisions/0019).
 
-use super::centreline::Curve;
+use super::centreline::{Curve, EndLoad, TailMoments};
 use super::clamp::ClampGeometry;
 use crate::records::SHAPE_STATIONS;
 use std::f64::consts::TAU;
@@ -26,6 +26,72 @@ const TIP_FIT_SHARE: f64 = 0.05;
 /// from 15 %, 0.057° from 20 % and 0.038° from 25 %; no bias showed at any of them
 /// (docs/decisions/0020).
 const FREE_END_FIT_SHARE: f64 = 0.2;
+
+/// Frames a recording needs before its end is judged to carry a shear ([`EndShearTest`]).
+const SHEAR_TEST_MIN_FRAMES: usize = 20;
+
+/// Whether a recording's free end carries a shear, and so which shape the tip's fit takes
+/// (decision 0020).
+///
+/// A bare beam's end has no shear: its tail is fitted as a + b t + c₄t⁴ + c₅t⁵, the
+/// efficient estimate. A small tip mass or marker that no block was found for, or a bend
+/// imposed from outside, leaves a c₃t³ term that this shape has no place for; the 5 % line
+/// is then off by up to 0.07 % of the tip's angle. Fitted with the term, the line is
+/// unbiased either way, but noisier.
+///
+/// The test compares the two, as Hausman's specification test does (J. A. Hausman,
+/// "Specification tests in econometrics", Econometrica 46, 1251–1271, 1978). On every frame
+/// whose tail reaches the last 5 %, d is the sheared fit's 5 % line less the free one's.
+/// Without a shear, d is noise whose variance is what the sheared fit costs in variance
+/// (for nested least squares, var(d) = var(sheared) − var(free)). A shear's bias follows the
+/// load, which follows the tip's deflection, so d = k w + noise. The sheared shape is
+/// taken where the bias it removes, k² mean(w²), exceeds the variance it adds, the
+/// variance of d about k w: the smaller expected error. The noise is so taken from the
+/// frames themselves, whatever its correlation along the line.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct EndShearTest {
+    /// Frames whose tail was tested.
+    pub frames: usize,
+    /// RMS over those frames of the free shape's bias, the part of d that follows the
+    /// tip's deflection, degrees.
+    pub free_bias_rms_deg: Option<f64>,
+    /// The noise the sheared shape adds to a frame's tip rotation, RMS, degrees.
+    pub sheared_noise_rms_deg: Option<f64>,
+    /// What the tip's fit then assumed.
+    pub end_load: EndLoad,
+}
+
+impl EndShearTest {
+    /// The test over frames' (tip w px, d degrees) pairs ([`LabFrame::end_shear_probe`]).
+    pub fn decide(pairs: &[(f64, f64)]) -> EndShearTest {
+        let pairs: Vec<(f64, f64)> = pairs
+            .iter()
+            .copied()
+            .filter(|(w, d)| w.is_finite() && d.is_finite())
+            .collect();
+        let n = pairs.len();
+        let sww: f64 = pairs.iter().map(|(w, _)| w * w).sum();
+        let mut test = EndShearTest {
+            frames: n,
+            free_bias_rms_deg: None,
+            sheared_noise_rms_deg: None,
+            end_load: EndLoad::Free,
+        };
+        if n < SHEAR_TEST_MIN_FRAMES || sww <= 0.0 {
+            return test;
+        }
+        let k = pairs.iter().map(|(w, d)| w * d).sum::<f64>() / sww;
+        let residual2 =
+            pairs.iter().map(|(w, d)| (d - k * w).powi(2)).sum::<f64>() / (n - 1) as f64;
+        let bias2 = k * k * sww / n as f64;
+        test.free_bias_rms_deg = Some(bias2.sqrt());
+        test.sheared_noise_rms_deg = Some(residual2.sqrt());
+        if bias2 > residual2 {
+            test.end_load = EndLoad::Sheared;
+        }
+        test
+    }
+}
 
 /// One frame's shape and tip, in the clamp's frame.
 #[derive(Debug, Clone)]
@@ -47,6 +113,8 @@ pub struct LabFrame {
     pub length_px: f64,
     /// Transverse offset of the root that the clamp condition implies, px along `w_dir`.
     pub root_offset_px: f64,
+    /// What the free end carries, which sets the tail's shape ([`EndShearTest`]).
+    pub end_load: EndLoad,
 }
 
 impl LabFrame {
@@ -56,7 +124,34 @@ impl LabFrame {
             w_dir: clamp.w_dir,
             length_px,
             root_offset_px,
+            end_load: EndLoad::Free,
         }
+    }
+
+    /// The free end's shape over the last 20 %, where the detected points reach into the
+    /// last 5 % and the end carries no block (a tip mass's face has a moment and a shear
+    /// of its own).
+    fn tail_moments(&self, c: &Curve) -> Option<TailMoments> {
+        let l_px = self.length_px;
+        let reaches_the_tail =
+            c.s.last()
+                .is_some_and(|&s| s >= (1.0 - TIP_FIT_SHARE) * l_px);
+        (reaches_the_tail && !c.end_on_block)
+            .then(|| c.tail_moments((1.0 - FREE_END_FIT_SHARE) * l_px, l_px))
+            .flatten()
+    }
+
+    /// This frame's tip w (px, from the curve's first point) and the sheared fit's 5 % line
+    /// less the free fit's (degrees), for [`EndShearTest`].
+    pub fn end_shear_probe(&self, curve: &Curve) -> Option<(f64, f64)> {
+        let moments = self.tail_moments(curve)?;
+        let (free, sheared) = (moments.fit(EndLoad::Free)?, moments.fit(EndLoad::Sheared)?);
+        let span = TIP_FIT_SHARE * self.length_px;
+        let (a, b) = (free.direction_over(span), sheared.direction_over(span));
+        let d = (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]);
+        let (end, root) = (free.end(), curve.points[0]);
+        let w = (end[0] - root[0]) * self.w_dir[0] + (end[1] - root[1]) * self.w_dir[1];
+        Some((w, d.to_degrees()))
     }
 
     /// The shape and tip of one frame's centreline.
@@ -76,12 +171,7 @@ impl LabFrame {
             )
         };
         let tail_from = (1.0 - TIP_FIT_SHARE) * l_px;
-        // the free end's shape over the last 20 %, where the detected points reach into
-        // the last 5 % and the end carries no block (a tip mass has a shear of its own)
-        let reaches_the_tail = curve.s.last().is_some_and(|&s| s >= tail_from);
-        let free_end = (reaches_the_tail && !c.end_on_block)
-            .then(|| c.free_end_fit((1.0 - FREE_END_FIT_SHARE) * l_px, l_px))
-            .flatten();
+        let free_end = self.tail_moments(&c).and_then(|m| m.fit(self.end_load));
         let stations: Vec<[f64; 2]> = (0..SHAPE_STATIONS)
             .map(|k| {
                 let s = k as f64 / (SHAPE_STATIONS - 1) as f64 * l_px;
@@ -181,5 +271,50 @@ mod tests {
                 "{deg}: {got} vs {last_chord}"
             );
         }
+    }
+
+    /// Pairs (w, d) as a recording gives them: w a sine of 80 px amplitude, d noise of
+    /// 0.05° plus k w.
+    fn probes(k_deg_per_px: f64) -> Vec<(f64, f64)> {
+        let mut seed = 3u64;
+        let mut noise = move || {
+            // a sum of twelve uniforms: near-normal, σ 1
+            (0..12)
+                .map(|_| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (seed >> 11) as f64 / (1u64 << 53) as f64
+                })
+                .sum::<f64>()
+                - 6.0
+        };
+        (0..400)
+            .map(|i| {
+                let w = 80.0 * (i as f64 * 0.15).sin();
+                (w, k_deg_per_px * w + 0.05 * noise())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sheared_shape_is_taken_only_where_its_bias_outweighs_its_noise() {
+        // no shear: the free shape, and the noise the sheared one would add is read back
+        let free = EndShearTest::decide(&probes(0.0));
+        assert_eq!(free.end_load, EndLoad::Free, "{free:?}");
+        let noise = free.sheared_noise_rms_deg.unwrap();
+        assert!((noise - 0.05).abs() < 0.006, "{free:?}");
+        assert!(free.free_bias_rms_deg.unwrap() < 0.01, "{free:?}");
+        // a bias of 0.0566° RMS (80 px / √2 × 0.001°/px) against 0.05° of noise: sheared
+        let sheared = EndShearTest::decide(&probes(0.001));
+        assert_eq!(sheared.end_load, EndLoad::Sheared, "{sheared:?}");
+        assert!((sheared.free_bias_rms_deg.unwrap() - 0.0566).abs() < 0.005);
+        // a real but smaller bias (0.028°) is cheaper kept than fitted
+        let small = EndShearTest::decide(&probes(0.0005));
+        assert_eq!(small.end_load, EndLoad::Free, "{small:?}");
+        // too few frames to judge
+        let few = EndShearTest::decide(&probes(0.01)[..SHEAR_TEST_MIN_FRAMES - 1]);
+        assert_eq!(few.end_load, EndLoad::Free);
+        assert_eq!(few.free_bias_rms_deg, None);
     }
 }

@@ -132,6 +132,8 @@ pub struct Trial {
     pub line_snr: Option<f64>,
     /// Why the extraction stopped, where it did.
     pub error: Option<String>,
+    /// What the tip's fit took the free end to carry (`extract::tip::EndShearTest`).
+    pub end_load: Option<crate::extract::centreline::EndLoad>,
 }
 
 /// The accuracy targets of the `ridge` detector (issue 4): centreline RMS 0.05 px, tip w
@@ -190,6 +192,7 @@ pub fn trial(
                 ok_but_over_1px: 0,
                 line_snr: None,
                 error: Some(e.to_string()),
+                end_load: None,
             })
         }
     };
@@ -208,6 +211,7 @@ pub fn trial(
         ok_but_over_1px,
         line_snr: Some(ex.setup.beam_strength / ex.setup.strength_noise),
         error: None,
+        end_load: ex.totals.end_shear.map(|t| t.end_load),
         accuracy,
     })
 }

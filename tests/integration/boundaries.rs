@@ -6,6 +6,7 @@
 //!
 //! Each trial renders the reference scene with one parameter changed (`synth::sweep`).
 
+use beamscope::extract::centreline::EndLoad;
 use beamscope::extract::{ExtractOptions, Method};
 use beamscope::synth::evaluate::{trial, Targets, Trial, CANNY_TARGETS, RIDGE_TARGETS};
 use beamscope::synth::sweep::{scene_with, Knob};
@@ -44,7 +45,7 @@ fn targets(method: Method) -> Targets {
 }
 
 /// Just inside: the targets hold, over every frame.
-fn holds(knob: Knob, value: f64, method: Method) {
+fn holds(knob: Knob, value: f64, method: Method) -> Trial {
     let t = run(knob, value, method);
     assert!(
         t.meets(&targets(method)),
@@ -53,6 +54,7 @@ fn holds(knob: Knob, value: f64, method: Method) {
         t.accuracy
     );
     assert_eq!(t.ok_but_over_1px, 0);
+    t
 }
 
 /// Just outside: the targets fail, and the extraction says so.
@@ -103,18 +105,29 @@ fn ridge_optical_blur_boundary() {
 
 #[test]
 fn ridge_shutter_boundary() {
-    // 1/4000 s: tip u 0.052 px, rotation 0.10°; 1/3200 s still meets, but its rotation
-    // (0.200°) sits on the target, too close for a noise realisation that differs between
-    // builds; 1/2400 s: tip w 0.97 px, the most smeared frames flagged (decision 0019 moved
-    // the boundary from between 1/4000 and 1/3200 s)
-    holds(Knob::Shutter, 4000.0, Method::Ridge);
+    // 1/3200 s: tip u 0.054 px, rotation 0.070° (0.200° before the free end's shape,
+    // decision 0020, when 1/4000 s was held here for margin); 1/2400 s: tip w 0.98 px, the
+    // most smeared frames flagged (decision 0019 moved the boundary from between 1/4000
+    // and 1/3200 s)
+    let bare = holds(Knob::Shutter, 3200.0, Method::Ridge);
+    // the moderate scene's end is bare, smeared or not
+    assert_eq!(bare.end_load, Some(EndLoad::Free));
     flagged(Knob::Shutter, 2400.0, Method::Ridge);
 }
 
 #[test]
 fn ridge_bend_boundary() {
-    // 120°: rotation 0.14°; 150°: tip w 0.13 px, rotation 0.28°
-    holds(Knob::Bend, 120.0, Method::Ridge);
+    // 120°: rotation 0.10°, the end's shear fitted (decision 0020); 150°: tip w 0.13 px,
+    // rotation 0.27°
+    let bent = holds(Knob::Bend, 120.0, Method::Ridge);
+    // the bend ψ = θ(2s − s²) is a tip-loaded cantilever's: its end carries a shear, which
+    // the recording shows, and without which the rotation was 0.19°
+    assert_eq!(bent.end_load, Some(EndLoad::Sheared));
+    assert!(
+        bent.accuracy.tip_rotation_rms_deg < 0.15,
+        "{:?}",
+        bent.accuracy
+    );
     flagged(Knob::Bend, 150.0, Method::Ridge);
 }
 
