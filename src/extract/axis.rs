@@ -419,12 +419,14 @@ pub fn axis_from_beam(
         / 2;
     // each frame's number and stations, taken as its curve is read (a parked curve is
     // read once)
-    let frames: Vec<(usize, Vec<[f64; 2]>)> = log
+    let rows = log
         .iter()
-        .filter(|t| usable(t))
+        .filter(move |t| usable(t))
         .skip(skip)
-        .take(AXIS_MAX_FRAMES)
-        .filter_map(|t| Some((t.frame, stations_of(&*log.curve(&t)?, clamp, l_px))))
+        .take(AXIS_MAX_FRAMES);
+    let frames: Vec<(usize, Vec<[f64; 2]>)> = log
+        .par_map(rows, |t, c| Some((t.frame, stations_of(&*c?, clamp, l_px))))
+        .flatten()
         .collect();
     if let Some([a, b]) = rest_frames {
         let shapes: Vec<Vec<[f64; 2]>> = frames.into_iter().map(|(_, s)| s).collect();

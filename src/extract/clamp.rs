@@ -74,10 +74,11 @@ impl Scan {
         }
     }
 
-    fn at(self, img: &Image, u: i64, v: i64) -> f32 {
+    /// Scan line `v` from `u0` on, `out.len()` pixels, into `out`.
+    fn line_into(self, img: &Image, u0: i64, v: i64, out: &mut [f32]) {
         match self {
-            Scan::Rows => img.at(u, v),
-            Scan::Columns => img.at(v, u),
+            Scan::Rows => img.line_into((u0, v), (1, 0), out),
+            Scan::Columns => img.line_into((v, u0), (0, 1), out),
         }
     }
 
@@ -544,6 +545,7 @@ impl ClampGeometry {
         let half = block.half_width_px / cos;
         let margin = 12.0;
         let mut out = Vec::new();
+        let mut line = Vec::new();
         // rows whose midline point lies 3 px below the face to the tracked depth
         let (t0, t1) = (3.0, (block.depth_px - 3.0).max(4.0));
         let ya = root[1] - t0 * a[1];
@@ -563,23 +565,23 @@ impl ClampGeometry {
             if x0 < 0 || x1 >= extent_u {
                 continue;
             }
+            line.resize((x1 - x0 + 1) as usize, 0.0);
+            scan.line_into(img, x0, y, &mut line);
             // background from the outer 6 px of each margin, as a straight line across
             // medians: a hot pixel in a margin must not tilt the row's background
-            let med6 = |f: &dyn Fn(i64) -> f32| -> f64 {
+            let med6 = |six: &[f32]| -> f64 {
                 let mut v = [0.0f32; 6];
-                for (i, o) in v.iter_mut().enumerate() {
-                    *o = f(i as i64);
-                }
+                v.copy_from_slice(six);
                 v.sort_unstable_by(|a, b| a.total_cmp(b));
                 0.5 * (v[2] + v[3]) as f64
             };
-            let bl = med6(&|i| scan.at(img, x0 + i, y));
-            let br = med6(&|i| scan.at(img, x1 - i, y));
+            let bl = med6(&line[..6]);
+            let br = med6(&line[line.len() - 6..]);
             let (xl, xr) = (x0 as f64 + 2.5, x1 as f64 - 2.5);
             let (mut sw, mut swx) = (0.0, 0.0);
-            for x in x0..=x1 {
+            for (x, &value) in (x0..=x1).zip(&line) {
                 let bgx = bl + (br - bl) * (x as f64 - xl) / (xr - xl);
-                let v = sign * (bgx - scan.at(img, x, y) as f64);
+                let v = sign * (bgx - value as f64);
                 sw += v;
                 swx += v * x as f64;
             }

@@ -311,16 +311,114 @@ impl<'a> Image<'a> {
 
     /// Reads a pixel of every row within `reach` of each point, so that the memory the
     /// measurements along them will read is in the cache before they start: the loads are
-    /// independent and overlap, where the measurements' own would wait one by one.
+    /// independent and overlap, where the measurements' own would wait one by one. The
+    /// stored samples are touched as they are (no scale, no stuck pixel corrected), with
+    /// one dispatch on their type: through `at`, the touch had cost a fifth of a 1024²
+    /// frame's tracking.
     pub fn prefetch_along(&self, points: impl Iterator<Item = [f64; 2]>, reach: i64) {
-        let mut sum = 0.0f32;
-        for p in points {
+        let v = self.valid;
+        let index = |x: i64, y: i64| {
+            let x = x.clamp(v.x0 as i64, v.x1 as i64 - 1) as usize;
+            let y = y.clamp(v.y0 as i64, v.y1 as i64 - 1) as usize;
+            self.row_start(y) + x
+        };
+        // Rows each point's column needs that the previous point's did not: along a line
+        // the columns overlap, and a row's cache line holds 32 pixels or more of any kind.
+        let mut last: Option<(i64, i64)> = None;
+        let rows = move |p: [f64; 2]| {
             let (x, y) = (p[0].round() as i64, p[1].round() as i64);
-            for dy in -reach..=reach {
-                sum += self.at(x, y + dy);
+            let (lo, hi) = match last {
+                Some((line, py)) if line == x >> 5 && (y - py).abs() <= 2 * reach => {
+                    if y >= py {
+                        (py + reach + 1, y + reach)
+                    } else {
+                        (y - reach, py - reach - 1)
+                    }
+                }
+                _ => (y - reach, y + reach),
+            };
+            last = Some((x >> 5, y));
+            (x, lo..=hi)
+        };
+        let mut sum = 0.0f32;
+        with_samples!(
+            self,
+            d,
+            _s,
+            {
+                for (x, ys) in points.map(rows) {
+                    for y in ys {
+                        sum += d[index(x, y)].f32();
+                    }
+                }
+            },
+            packed(unpack) => {
+                for (x, ys) in points.map(rows) {
+                    for y in ys {
+                        sum += unpack(d, index(x, y)) as f32;
+                    }
+                }
+            }
+        );
+        std::hint::black_box(sum);
+    }
+
+    /// The pixels (x, y) + i·step for i < `out.len()`, as [`Image::at`] reads them, into
+    /// `out`, with one dispatch on the pixel type where the whole line lies in the valid
+    /// region (its stuck pixels corrected after): a clamp block's scan lines, read every
+    /// frame.
+    pub fn line_into(&self, (x, y): (i64, i64), step: (i64, i64), out: &mut [f32]) {
+        let n = out.len() as i64;
+        if n == 0 {
+            return;
+        }
+        let (xe, ye) = (x + (n - 1) * step.0, y + (n - 1) * step.1);
+        let v = self.valid;
+        let inside = |x: i64, y: i64| {
+            x >= v.x0 as i64 && x < v.x1 as i64 && y >= v.y0 as i64 && y < v.y1 as i64
+        };
+        if !inside(x, y) || !inside(xe, ye) {
+            for (i, o) in out.iter_mut().enumerate() {
+                let i = i as i64;
+                *o = self.at(x + i * step.0, y + i * step.1);
+            }
+            return;
+        }
+        let index = |i: usize| {
+            let (px, py) = (x + i as i64 * step.0, y + i as i64 * step.1);
+            self.row_start(py as usize) + px as usize
+        };
+        with_samples!(
+            self,
+            d,
+            s,
+            {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = d[index(i)].f32() * s;
+                }
+            },
+            packed(unpack) => {
+                for (i, o) in out.iter_mut().enumerate() {
+                    *o = unpack(d, index(i)) as f32 * s;
+                }
+            }
+        );
+        // the few stuck pixels on the line, corrected as `at` corrects them
+        if let Some(defects) = &self.defects {
+            let (x0, x1) = (x.min(xe) as usize, x.max(xe) as usize);
+            let (y0, y1) = (y.min(ye) as usize, y.max(ye) as usize);
+            for [dx, dy] in defects.in_window(x0, y0, x1, y1) {
+                let (ox, oy) = (dx as i64 - x, dy as i64 - y);
+                let i = match step {
+                    (0, 0) => 0,
+                    (0, sy) => oy / sy,
+                    (sx, _) => ox / sx,
+                };
+                if (0..n).contains(&i) && i * step.0 == ox && i * step.1 == oy {
+                    out[i as usize] = self.corrected(defects, dx as i64, dy as i64);
+                }
             }
         }
-        std::hint::black_box(sum);
     }
 
     /// Row `y` in [0, 1] into `out` (the image's width long).
@@ -743,6 +841,46 @@ mod tests {
             }
         }
         assert!(!unpack_run(&Samples::U8(&bytes, 1.0), 0, &mut [0u16; 4]));
+    }
+
+    /// A line read at once equals the same pixels read one by one, stuck pixels corrected
+    /// alike, for each stored sample kind, along rows and columns, inside and past the edge.
+    #[test]
+    fn lines_read_as_pixels_do() {
+        let (w, h) = (24usize, 16usize);
+        let bytes: Vec<u8> = (0..w * h * 2)
+            .map(|i| (i as u32).wrapping_mul(2654435761).rotate_right(11) as u8)
+            .collect();
+        let words: Vec<u16> = bytes
+            .chunks(2)
+            .map(|c| u16::from(c[0]) << 4 | u16::from(c[1] >> 4))
+            .collect();
+        let stuck = Arc::new(DefectMap::new(&[[5, 3], [6, 3], [9, 7], [0, 2], [23, 15]]));
+        let images = [
+            Image::from_u8(w, h, 8, &bytes[..w * h]),
+            Image::from_u16(w, h, 12, &words[..w * h]),
+            Image::from_packed12(w, h, 12, &bytes[..w * h * 3 / 2]),
+        ];
+        for img in images {
+            let img = img.with_defects(&stuck);
+            let mut line = vec![0.0f32; 12];
+            for (start, step) in [
+                ((0, 3), (1, 0)),
+                ((2, 7), (1, 0)),
+                ((9, 0), (0, 1)),
+                ((0, 2), (0, 1)),
+                ((5, 1), (0, 1)),
+                ((18, 15), (1, 0)),
+                ((-3, 2), (1, 0)),
+            ] {
+                img.line_into(start, step, &mut line);
+                for (i, &v) in line.iter().enumerate() {
+                    let i = i as i64;
+                    let one = img.at(start.0 + i * step.0, start.1 + i * step.1);
+                    assert_eq!(v, one, "line from {start:?} by {step:?}, pixel {i}");
+                }
+            }
+        }
     }
 
     fn quadratic(w: usize, h: usize) -> Image<'static> {

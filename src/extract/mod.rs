@@ -537,6 +537,16 @@ fn rerooted(tracked_in: ClampGeometry, clamp: ClampGeometry) -> Option<spill::Re
     }))
 }
 
+/// What the records take of one frame's curve, measured apart from its neighbours.
+struct CurveMeasures {
+    tip: tip::TipMeasurement,
+    /// The curve's point at the beam's length, px.
+    tip_px: [f64; 2],
+    residual_px: f64,
+    end_s: f64,
+    last_s: f64,
+}
+
 /// Tracked frames to records: the base about its centre, the shape and tip in the
 /// clamp's frame at the known scale, and each frame's quality. Two passes over the log:
 /// the base's centre and the root's offset need every frame before the first is measured.
@@ -559,18 +569,22 @@ fn measure_frames(
     // move the tail
     let probe = LabFrame::new(&su.clamp, l_px, 0.0);
     let mut reacquired = 0;
-    for t in log.iter() {
-        reacquired += usize::from(t.acquired);
-        if let Some(b) = t.base_px {
-            base.push((clock.t_s(t.frame), b));
+    let firsts = log.par_map(log.iter(), |t, curve| {
+        let (offset, shear) = curve.map_or((None, None), |c| {
+            let offset = c.root_offset(su.clamp.axis, su.clamp.w_dir);
+            (offset, probe.end_shear_probe(&c))
+        });
+        (t.acquired, t.frame, t.base_px, offset, shear)
+    });
+    for (acquired, frame, base_px, offset, shear) in firsts {
+        reacquired += usize::from(acquired);
+        if let Some(b) = base_px {
+            base.push((clock.t_s(frame), b));
         }
-        let Some(curve) = log.curve(&t) else {
-            continue;
-        };
-        if let Some(o) = curve.root_offset(su.clamp.axis, su.clamp.w_dir) {
+        if let Some(o) = offset {
             offsets.push(o);
         }
-        if let Some(p) = probe.end_shear_probe(&curve) {
+        if let Some(p) = shear {
             shear_probes.push(p);
         }
     }
@@ -588,13 +602,19 @@ fn measure_frames(
         ..Totals::default()
     };
     let mut ends = spill::Decimated::default();
-    let with_curves = log.iter().map(|t| {
-        let c = log.curve(&t);
+    // each frame's curve measured on every core; its smear then needs its neighbours' tips
+    let measured = log.par_map(log.iter(), |t, c| {
+        let c = c.map(|c| CurveMeasures {
+            tip: lab.measure(&c),
+            tip_px: c.at(l_px),
+            residual_px: c.residual_px,
+            end_s: c.end_s,
+            last_s: c.s.last().copied().unwrap_or(0.0),
+        });
         (t, c)
     });
-    // each frame's smear needs its neighbours' tips
-    let tip_of = |(_, c): &(_, Option<std::borrow::Cow<Curve>>)| c.as_ref().map(|c| c.at(l_px));
-    for (before, (t, c), after) in spill::with_neighbours(with_curves, tip_of) {
+    let tip_of = |(_, c): &(_, Option<CurveMeasures>)| c.as_ref().map(|c| c.tip_px);
+    for (before, (t, c), after) in spill::with_neighbours(measured, tip_of) {
         let mut record = FrameRecord {
             frame: t.frame,
             t_s: clock.t_s(t.frame),
@@ -612,17 +632,17 @@ fn measure_frames(
             sink.put(record, None, None)?;
             continue;
         };
-        let m = lab.measure(&c);
+        let m = c.tip;
         let end_s = free_end.corrected_end_px(c.end_s, t.end_on_block);
         let dev = end_s - l_px;
-        let tips = [before.flatten(), Some(c.at(l_px)), after.flatten()];
+        let tips = [before.flatten(), Some(c.tip_px), after.flatten()];
         let q = FrameQuality::assess(&QualityInputs {
             method: opts.method,
             found_fraction: t.found_fraction,
             residual_px: c.residual_px,
             end_minus_length_px: if t.end_cut { 0.0 } else { dev },
             line_snr: t.median_strength / su.strength_noise,
-            tip_extrapolated_px: l_px - c.s.last().copied().unwrap_or(0.0),
+            tip_extrapolated_px: l_px - c.last_s,
             tip_smear_px: quality::tip_smear_px(&tips, 1, fps, shutter_s),
             width_ratio,
             sigma_px,

@@ -14,6 +14,7 @@
 
 use super::centreline::Curve;
 use super::Tracked;
+use rayon::prelude::*;
 use std::borrow::Cow;
 use std::io::Write;
 use std::os::unix::fs::FileExt;
@@ -196,7 +197,7 @@ impl Segment {
 }
 
 /// Moves a curve tracked on the setup's axis onto the final one.
-pub type Reroot = Box<dyn Fn(&Curve) -> Curve>;
+pub type Reroot = Box<dyn Fn(&Curve) -> Curve + Send + Sync>;
 
 /// Every tracked frame in order, and its curve on the final rest axis once
 /// [`TrackLog::reroot_all`] has set it. A row or curve that cannot be read back is taken as
@@ -274,6 +275,33 @@ impl TrackLog {
             },
             _ => None,
         }
+    }
+
+    /// `f` of each of `rows` (this log's, in frame order) and its curve, on every core
+    /// [`ROW_BLOCK`] rows at a time, parked curves read back and rerooted there too; the
+    /// results are handed on in frame order. The passes after tracking measure every
+    /// frame's curve; on one core they were most of the slowdown that decision 0020's
+    /// "Speed" measured.
+    pub fn par_map<'l, R: Send + 'l>(
+        &'l self,
+        mut rows: impl Iterator<Item = Cow<'l, Tracked>> + 'l,
+        f: impl Fn(Cow<'l, Tracked>, Option<Cow<'l, Curve>>) -> R + Sync + 'l,
+    ) -> impl Iterator<Item = R> + 'l {
+        std::iter::from_fn(move || {
+            let block: Vec<Cow<'l, Tracked>> = rows.by_ref().take(ROW_BLOCK).collect();
+            if block.is_empty() {
+                return None;
+            }
+            let results: Vec<R> = block
+                .into_par_iter()
+                .map(|t| {
+                    let c = self.curve(&t);
+                    f(t, c)
+                })
+                .collect();
+            Some(results)
+        })
+        .flatten()
     }
 
     /// Moves every curve onto the final axis: those in memory now, once; parked ones as
