@@ -589,7 +589,16 @@ fn block_at_either_end(
             dir0 = [other[0] - end[0], other[1] - end[1]];
         }
         let l = (dir0[0] * dir0[0] + dir0[1] * dir0[1]).sqrt();
-        let chain = map.walk(end, [dir0[0] / l, dir0[1] / l], 4.0, 60.0);
+        let mut chain = map.walk(end, [dir0[0] / l, dir0[1] / l], 4.0, 60.0);
+        if chain.len() < 8 {
+            // A block's face within 6 px of the end pulls those points' centroid across
+            // the beam: ridge at σ 0.8 px on the moderate scene's 2.4 px line walked one
+            // point from the clamp end that way and took the free end for the root. The
+            // direction to the other end is coarse but never across the beam.
+            let d = [other[0] - end[0], other[1] - end[1]];
+            let l = d[0].hypot(d[1]).max(1e-9);
+            chain = map.walk(end, [d[0] / l, d[1] / l], 4.0, 60.0);
+        }
         if chain.len() < 8 {
             continue;
         }

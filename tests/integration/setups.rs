@@ -328,6 +328,41 @@ fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
     assert!(!dir.path().join("bad.png").exists());
 }
 
+/// Regression: ridge at σ 0.8 px on the moderate scene at its own 1024², 0.14 mm/px (a line
+/// 2.4 px wide, the `bench/extract.json` setting `ridge --sigma-px 0.8`). The block's face
+/// lay within 6 px of the line's clamp end, its points pulled the end's direction across
+/// the beam, the walk from that end stopped after one point, and the free end was taken
+/// for the root: "no clamp found".
+#[test]
+fn the_clamp_end_is_found_where_the_blocks_face_skews_its_direction() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenes/moderate.toml");
+    let mut s = Scene::from_toml_file(&path).unwrap();
+    s.frames = 6;
+    let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["setup", "--json", "--method", "ridge", "--sigma-px", "0.8"])
+        .args(["--mm-per-px", "0.14", "-o"])
+        .arg(dir.path().join("setup.png"))
+        .arg(&footage)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let root = &p["setup"]["clamp"]["root"];
+    let size = s.camera.width as f64;
+    let truth = [0.5 * (size - 1.0), 0.92 * size];
+    let (x, y) = (root[0].as_f64().unwrap(), root[1].as_f64().unwrap());
+    assert!(
+        (x - truth[0]).abs() < 1.0 && (y - truth[1]).abs() < 1.0,
+        "root ({x}, {y}) against {truth:?}"
+    );
+}
+
 /// A stuck pixel on the tip's path: the beam passes over it at the same phase of every
 /// cycle, so its error does not average out (one under the tip's turning point put the tip
 /// 1.4 px off there, in frames marked `ok`, and a run's w_d 2.6 % high). A hot pixel at
