@@ -320,7 +320,15 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
         env!("CARGO_BIN_EXE_beamscope-video"),
         clip
     );
-    let mut parent = Command::new("sh").args(["-c", &script]).spawn().unwrap();
+    // the pipeline's `sleep` outlives the shell: with the test's pipes it held them open
+    // past the test's end (nextest's LEAK)
+    let mut parent = Command::new("sh")
+        .args(["-c", &script])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let helper = (0..200)
         .find_map(|_| {
             std::thread::sleep(Duration::from_millis(20));
