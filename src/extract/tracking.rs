@@ -176,19 +176,67 @@ impl<'a> Tracker<'a> {
         })
     }
 
-    fn acquire(&self, img: &Image, root: [f64; 2]) -> Vec<[f64; 2]> {
+    /// The line searched afresh from the root, within the beam's reach; where the last
+    /// frame's curve is `near`, first within its box and a margin.
+    fn acquire(&self, img: &Image, root: [f64; 2], near: Option<&Prediction>) -> Vec<[f64; 2]> {
+        let r = self.reach_px;
+        // a root predicted off the image (a block run out of view) has nothing to search
+        if !(root[0].is_finite() && root[1].is_finite()) {
+            return Vec::new();
+        }
+        let full = [
+            (root[0] - r).floor().max(0.0),
+            (root[1] - r).floor().max(0.0),
+            (root[0] + r).ceil().min(img.width as f64 - 1.0),
+            (root[1] + r).ceil().min(img.height as f64 - 1.0),
+        ];
+        if let Some(box_) = near.and_then(|p| self.near_box(root, p, full)) {
+            // The beam moves a few px a frame, so the last curve's box holds it at a
+            // fraction of the reach's area (a compressed clip whose faint tip the tracker
+            // lost every fifth frame spent most of its time searching). A line that comes
+            // near a side of the box that is not the reach's may go on past it: then the
+            // reach is searched. The detector's response further in than its kernel is
+            // the same in either crop, so the line found is the same.
+            let chain = self.acquire_in(img, root, box_);
+            let edge = self.k.radius as f64 + 8.0;
+            let clear = |p: &[f64; 2]| {
+                (box_[0] == full[0] || p[0] - box_[0] > edge)
+                    && (box_[1] == full[1] || p[1] - box_[1] > edge)
+                    && (box_[2] == full[2] || box_[2] - p[0] > edge)
+                    && (box_[3] == full[3] || box_[3] - p[1] > edge)
+            };
+            if chain.len() > 8 && chain.iter().all(clear) {
+                return chain;
+            }
+        }
+        self.acquire_in(img, root, full)
+    }
+
+    /// The box [x0, y0, x1, y1] of the predicted curve and the root, with a margin for
+    /// the frame's motion and the detector, inside `full`; None where it saves little.
+    fn near_box(&self, root: [f64; 2], p: &Prediction, full: [f64; 4]) -> Option<[f64; 4]> {
+        let m = 40.0 + 2.0 * self.k.radius as f64;
+        let mut b = [root[0], root[1], root[0], root[1]];
+        for q in &p.points {
+            let (x, y) = (root[0] + q[0], root[1] + q[1]);
+            b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+        }
+        let b = [
+            (b[0] - m).floor().max(full[0]),
+            (b[1] - m).floor().max(full[1]),
+            (b[2] + m).ceil().min(full[2]),
+            (b[3] + m).ceil().min(full[3]),
+        ];
+        let area = |b: [f64; 4]| (b[2] - b[0]) * (b[3] - b[1]);
+        (b.iter().all(|v| v.is_finite()) && area(b) < 0.7 * area(full)).then_some(b)
+    }
+
+    /// The line searched from the root within the box [x0, y0, x1, y1] (whole pixels).
+    fn acquire_in(&self, img: &Image, root: [f64; 2], box_: [f64; 4]) -> Vec<[f64; 2]> {
         let axis = self.setup.clamp.axis;
         let r = self.reach_px;
-        let (x0, y0) = (
-            ((root[0] - r).floor().max(0.0)) as usize,
-            ((root[1] - r).floor().max(0.0)) as usize,
-        );
-        let (x1, y1) = (
-            ((root[0] + r).ceil() as usize).min(img.width - 1),
-            ((root[1] + r).ceil() as usize).min(img.height - 1),
-        );
-        // a root predicted off the image (a block run out of view) has nothing to search
-        if !(root[0].is_finite() && root[1].is_finite()) || x0 >= x1 || y0 >= y1 {
+        let [x0, y0, x1, y1] = box_.map(|v| v.max(0.0) as usize);
+        if x0 >= x1 || y0 >= y1 {
             return Vec::new();
         }
         let crop = img.crop(x0, y0, x1 + 1, y1 + 1);
@@ -451,7 +499,7 @@ impl<'a> Tracker<'a> {
         let (mut raw, mut frac, mut med) = (Vec::new(), 0.0, 0.0);
         if self.opts.method == Method::Canny {
             // Frame by frame, as the paper does: no prediction, no ridge refinement.
-            raw = self.acquire(img, root);
+            raw = self.acquire(img, root, None);
             acquired = true;
             frac = if raw.len() > 8 { 1.0 } else { 0.0 };
             med = self.setup.beam_strength;
@@ -462,7 +510,7 @@ impl<'a> Tracker<'a> {
             return None;
         }
         if frac < 0.7 && self.opts.method != Method::Canny {
-            raw = self.acquire(img, root);
+            raw = self.acquire(img, root, plan.prediction.as_ref());
             acquired = true;
             frac = if raw.len() > 8 { 1.0 } else { 0.0 };
             med = self.setup.beam_strength;
