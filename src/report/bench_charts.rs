@@ -258,23 +258,25 @@ pub fn bench_axis(path: &Path) -> anyhow::Result<Figure> {
         s.legend = false;
         s
     });
-    let mut by_frames = Vec::new();
-    for (source, name, colour) in [
-        ("steady_motion", "the beam's axis", BLUE),
-        ("block", "too few cycles: the block's", ORANGE),
-    ] {
-        let pts: Vec<_> = cuts
-            .iter()
-            .filter(|c| c["source"] == source)
-            .filter_map(|c| {
-                Some((
-                    c["frames"].as_f64()?,
-                    c["roll_error_deg"].as_f64()?.abs().max(floor),
-                ))
-            })
-            .collect();
-        by_frames.push(Series::new(name, Mark::Circle, colour).with_points(pts));
-    }
+    // one series per source of the axis, of `field` (floored for the log axis) against
+    // the frames used
+    let against_frames = |field: &str, floor: f64| -> Vec<Series> {
+        [
+            ("steady_motion", "the beam's axis", BLUE),
+            ("block", "too few cycles: the block's", ORANGE),
+        ]
+        .into_iter()
+        .map(|(source, name, colour)| {
+            let pts: Vec<_> = cuts
+                .iter()
+                .filter(|c| c["source"] == source)
+                .filter_map(|c| Some((c["frames"].as_f64()?, c[field].as_f64()?.abs().max(floor))))
+                .collect();
+            Series::new(name, Mark::Circle, colour).with_points(pts)
+        })
+        .collect()
+    };
+    let mut by_frames = against_frames("roll_error_deg", floor);
     let frames: Vec<f64> = cuts.iter().filter_map(|c| c["frames"].as_f64()).collect();
     let (f0, f1) = frames
         .iter()
@@ -284,18 +286,7 @@ pub fn bench_axis(path: &Path) -> anyhow::Result<Figure> {
             .with_points(vec![(f0, roll_target), (f1, roll_target)]),
     );
     // what the axis's frames cost at the tip: the measure, beside the roll's
-    let mut tip_by_frames = Vec::new();
-    for (source, name, colour) in [
-        ("steady_motion", "the beam's axis", BLUE),
-        ("block", "too few cycles: the block's", ORANGE),
-    ] {
-        let pts: Vec<_> = cuts
-            .iter()
-            .filter(|c| c["source"] == source)
-            .filter_map(|c| Some((c["frames"].as_f64()?, c["tip_w_rms_px"].as_f64()?.max(1e-4))))
-            .collect();
-        tip_by_frames.push(Series::new(name, Mark::Circle, colour).with_points(pts));
-    }
+    let mut tip_by_frames = against_frames("tip_w_rms_px", 1e-4);
     tip_by_frames.push(
         Series::new(format!("target {tip_target} px"), Mark::Dashed, GREY)
             .with_points(vec![(f0, tip_target), (f1, tip_target)]),

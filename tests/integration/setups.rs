@@ -255,17 +255,14 @@ fn a_tip_mass_or_marker_ends_the_free_length_at_its_near_face() {
 /// `beamscope setup` on a rendered scene: the findings name the root and the roll the scene
 /// was drawn with, the image is the frame with its legend beneath, and a hint outside the
 /// image is refused by name with a non-zero exit.
-#[test]
-fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
-    let dir = tempfile::tempdir().unwrap();
-    let mut s = base_scene();
-    s.frames = 8;
-    let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
-    let png = dir.path().join("setup.png");
+/// `beamscope setup --json ARGS -o PNG FOOTAGE`, which must succeed, as JSON.
+fn setup_json(args: &[&str], png: &Path, footage: &Path) -> serde_json::Value {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
-        .args(["setup", "--json", "--mm-per-px", "0.2", "-o"])
-        .arg(&png)
-        .arg(&footage)
+        .args(["setup", "--json"])
+        .args(args)
+        .arg("-o")
+        .arg(png)
+        .arg(footage)
         .output()
         .unwrap();
     assert!(
@@ -273,7 +270,17 @@ fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn setup_reports_the_scenes_root_and_roll_and_draws_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = base_scene();
+    s.frames = 8;
+    let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
+    let png = dir.path().join("setup.png");
+    let p = setup_json(&["--mm-per-px", "0.2"], &png, &footage);
     let clamp = &p["setup"]["clamp"];
     let root = [
         clamp["root"][0].as_f64().unwrap(),
@@ -340,19 +347,15 @@ fn the_clamp_end_is_found_where_the_blocks_face_skews_its_direction() {
     let mut s = Scene::from_toml_file(&path).unwrap();
     s.frames = 6;
     let footage = render(&s, dir.path(), |_, _| {}).unwrap().footage;
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
-        .args(["setup", "--json", "--method", "ridge", "--sigma-px", "0.8"])
-        .args(["--mm-per-px", "0.14", "-o"])
-        .arg(dir.path().join("setup.png"))
-        .arg(&footage)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let args = [
+        "--method",
+        "ridge",
+        "--sigma-px",
+        "0.8",
+        "--mm-per-px",
+        "0.14",
+    ];
+    let p = setup_json(&args, &dir.path().join("setup.png"), &footage);
     let root = &p["setup"]["clamp"]["root"];
     let size = s.camera.width as f64;
     let truth = [0.5 * (size - 1.0), 0.92 * size];
