@@ -839,20 +839,6 @@ mod tests {
             .to_degrees()
     }
 
-    /// Standard normal draws from a fixed seed (an LCG and Box–Muller).
-    fn gaussians(mut seed: u64) -> impl FnMut() -> f64 {
-        move || {
-            let mut u = || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
-            let (a, b) = (u(), u());
-            (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
-        }
-    }
-
     /// The 5 % line's error from the fit, without noise, and the free end's miss, px.
     fn fit_errors(psi: &impl Fn(f64) -> f64, load: EndLoad) -> (f64, f64) {
         let len = TAIL_LEN;
@@ -877,11 +863,11 @@ mod tests {
         // the line through the last 5 %'s points alone (the ratio the fit's basis
         // predicts is 0.38 for a tail of 20 %)
         let truth = five_percent_line(&bent_tail(&mode, |_| 0.0).1);
-        let mut gauss = gaussians(7);
+        let mut rng = crate::synth::raster::Rng::new(7);
         let (mut by_fit, mut by_line) = (0.0, 0.0);
         let trials = 200;
         for _ in 0..trials {
-            let draws: Vec<f64> = (0..700).map(|_| 0.1 * gauss()).collect();
+            let draws: Vec<f64> = (0..700).map(|_| 0.1 * rng.normal()).collect();
             let (noisy, _) = bent_tail(&mode, |i| draws[i]);
             let fit = noisy.free_end_fit(0.8 * len, len, EndLoad::Free).unwrap();
             by_fit += angle_between(truth, fit.direction_over(0.05 * len)).powi(2);

@@ -276,23 +276,11 @@ mod tests {
     /// Pairs (w, d) as a recording gives them: w a sine of 80 px amplitude, d noise of
     /// 0.05° plus k w.
     fn probes(k_deg_per_px: f64) -> Vec<(f64, f64)> {
-        let mut seed = 3u64;
-        let mut noise = move || {
-            // a sum of twelve uniforms: near-normal, σ 1
-            (0..12)
-                .map(|_| {
-                    seed = seed
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    (seed >> 11) as f64 / (1u64 << 53) as f64
-                })
-                .sum::<f64>()
-                - 6.0
-        };
+        let mut rng = crate::synth::raster::Rng::new(3);
         (0..400)
             .map(|i| {
                 let w = 80.0 * (i as f64 * 0.15).sin();
-                (w, k_deg_per_px * w + 0.05 * noise())
+                (w, k_deg_per_px * w + 0.05 * rng.normal())
             })
             .collect()
     }
