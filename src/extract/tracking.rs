@@ -322,6 +322,9 @@ impl<'a> Tracker<'a> {
         let mut i = skip;
         let mut last_dir = [0.0, 0.0];
         let mut extra: Vec<[f64; 2]> = Vec::new();
+        // the trailing points much fainter than the line before them, and which of them
+        // were predicted stations (counted in `found`)
+        let mut fading: Vec<bool> = Vec::new();
         loop {
             let (c, t) = if i < n {
                 let a = pred_rel[i.saturating_sub(1)];
@@ -395,6 +398,8 @@ impl<'a> Tracker<'a> {
                             last_dir = [dx / d, dy / d];
                         }
                     }
+                    let faint =
+                        fades_out(&strengths[..strengths.len() - fading.len()], lp.strength);
                     pts.push(lp.p);
                     strengths.push(lp.strength);
                     if i < n {
@@ -403,6 +408,15 @@ impl<'a> Tracker<'a> {
                         extra.clear();
                     }
                     misses = 0;
+                    if faint {
+                        fading.push(i < n);
+                        // within the prediction a line may come back after a dip
+                        if i >= n && fading.len() >= FADED_POINTS {
+                            break;
+                        }
+                    } else {
+                        fading.clear();
+                    }
                 }
                 _ => {
                     misses += 1;
@@ -418,6 +432,17 @@ impl<'a> Tracker<'a> {
             if i > n + 40 {
                 break;
             }
+        }
+        // Past the free end a compressed clip's block edges still answer the detector, at
+        // a fifth of the line's strength, and the search walked on along them for up to
+        // 40 stations (a 640×420 H.264 clip's lines ran 18 px long, and their length,
+        // learnt as the longest recent one, carried every next prediction further out).
+        // The line ends where it fades: the free end is then found from its last strong
+        // point by the half-depth criterion.
+        for predicted in fading.drain(..) {
+            pts.pop();
+            strengths.pop();
+            found -= usize::from(predicted);
         }
         // drop points that jump against their neighbours (a station caught on another
         // part of the beam)
@@ -587,6 +612,27 @@ impl<'a> Tracker<'a> {
             }),
         })
     }
+}
+
+/// Consecutive faded points that end a line ([`fades_out`]): one or two faint stations are
+/// a dip along the line (a compression block across it), three are past its end.
+const FADED_POINTS: usize = 3;
+
+/// A point is past the line's end when its strength is under 40 % of the median of the
+/// (up to) ten points before it. The line's own fall at a free end is over a blur's width
+/// (its last stations read 0.35–0.45 of the line); the block edges a codec leaves beyond
+/// it read 0.12–0.30 (measured on a 640×420 H.264 clip).
+fn fades_out(before: &[f64], strength: f64) -> bool {
+    if before.len() < 5 {
+        return false;
+    }
+    let mut recent = [0.0f64; 10];
+    let k = before.len().min(recent.len());
+    recent[..k].copy_from_slice(&before[before.len() - k..]);
+    let recent = &mut recent[..k];
+    let mid = k / 2;
+    let (_, median, _) = recent.select_nth_unstable_by(mid, f64::total_cmp);
+    strength < 0.4 * *median
 }
 
 /// How far from the root a whole-frame search for the beam reaches, px: a little past the

@@ -355,8 +355,7 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
 /// H.264 at libx264's defaults smooths the camera's pixel noise away: the noise threshold
 /// then falls to nothing and the block edges pass as lines. The beam must still be found
 /// and measured. (At 1024² the frames reported `ok` were measured within 0.97 px of the
-/// truth, the codec's own loss; at 640×420 the tracker runs past the tip into the block
-/// edges: KNOWN_LIMITS.md.)
+/// truth, the codec's own loss; at 640×420, below.)
 #[test]
 fn h264_footage_without_pixel_noise_is_measured() {
     use beamscope::records::FrameStatus;
@@ -384,4 +383,51 @@ fn h264_footage_without_pixel_noise_is_measured() {
     assert!(ok.len() >= 36, "{} of 40 frames ok", ok.len());
     let worst = ok.iter().copied().fold(0.0, f64::max);
     assert!(worst < 1.5, "an ok frame {worst} px off the truth");
+}
+
+/// At 640×420 the beam images 1.5 px thick and libx264 leaves block edges beyond its free
+/// end that answer the ridge detector at a fifth of the line's strength. The tracker
+/// walked on along them: lines ran up to 18 px long, the length learnt from them carried
+/// every next prediction further out, and a fifth of the frames were searched afresh
+/// (320 frames: centreline 1.18 px RMS, tip w 3.5 px, rotation 11.7°, 268 frames
+/// flagged). The line now ends where it fades.
+#[test]
+fn h264_at_640x420_ends_the_line_at_the_free_end_not_in_the_block_edges_past_it() {
+    use beamscope::records::FrameStatus;
+    use beamscope::synth::build_motion;
+    use beamscope::synth::evaluate::evaluate;
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
+    scene.frames = 320;
+    scene.format = OutputFormat::Mp4;
+    (scene.camera.width, scene.camera.height) = (640, 420);
+    scene.camera.mm_per_px = 0.32;
+    let clip = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
+    let opts = ExtractOptions {
+        fps: Some(scene.camera.fps),
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&clip).unwrap(), &opts, |_, _| {}).unwrap();
+    let acc = evaluate(
+        &scene,
+        &build_motion(&scene).unwrap(),
+        &ex.frames,
+        &ex.shapes,
+        false,
+    );
+    eprintln!("{acc:?}, {} frames searched afresh", ex.reacquired_frames);
+    // measured: centreline 0.28 px, tip w 0.43 px, 3 frames searched afresh
+    assert!(acc.centreline_rms_px < 0.35, "{acc:?}");
+    assert!(acc.tip_w_rms_px < 0.7, "{acc:?}");
+    assert!(ex.reacquired_frames < 10, "{}", ex.reacquired_frames);
+    // the scale from the detected length: the length is the beam's, not the block edges'
+    let truth_mm_per_px = scene.camera.mm_per_px;
+    let scale_error = ex.scale.mm_per_px / truth_mm_per_px - 1.0;
+    assert!(scale_error.abs() < 0.005, "scale {scale_error:+.4} off");
+    let ok = ex
+        .frames
+        .iter()
+        .filter(|f| f.status == FrameStatus::Ok)
+        .count();
+    assert!(ok >= 240, "{ok} of 320 frames ok");
 }
