@@ -327,6 +327,7 @@ pub fn extract_to(
         "rest_axis": ex.axis,
         "free_end": ex.free_end,
         "end_shear": totals.end_shear,
+        "tail_span": totals.tail_span,
         "hints_used": opts.hints.describe(),
         "setup_preview": ex.preview,
         "status_counts": { "ok": totals.ok, "low_quality": totals.low_quality, "lost": totals.lost },

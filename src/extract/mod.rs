@@ -32,6 +32,7 @@ pub mod ridge;
 pub mod scale;
 pub mod setup;
 pub mod spill;
+pub mod tail_span;
 pub mod tip;
 pub mod tracking;
 
@@ -287,6 +288,8 @@ pub struct Totals {
     pub reacquired: usize,
     /// Whether the free end carries a shear, which sets the tip's fit.
     pub end_shear: Option<tip::EndShearTest>,
+    /// How much of the length the tip's fit spans.
+    pub tail_span: Option<tail_span::SpanTest>,
 }
 
 impl Totals {
@@ -570,13 +573,17 @@ fn measure_frames(
     let probe = LabFrame::new(&su.clamp, l_px, 0.0);
     let mut reacquired = 0;
     let firsts = log.par_map(log.iter(), |t, curve| {
-        let (offset, shear) = curve.map_or((None, None), |c| {
+        let (offset, shear, span) = curve.map_or((None, None, None), |c| {
             let offset = c.root_offset(su.clamp.axis, su.clamp.w_dir);
-            (offset, probe.end_shear_probe(&c))
+            (offset, probe.end_shear_probe(&c), probe.span_probe(&c))
         });
-        (t.acquired, t.frame, t.base_px, offset, shear)
+        (t.acquired, t.frame, t.base_px, offset, shear, span)
     });
-    for (acquired, frame, base_px, offset, shear) in firsts {
+    let mut span_probes = tail_span::SpanProbes::default();
+    for (acquired, frame, base_px, offset, shear, span) in firsts {
+        if let Some((w, d)) = span {
+            span_probes.push(frame, d, w);
+        }
         reacquired += usize::from(acquired);
         if let Some(b) = base_px {
             base.push((clock.t_s(frame), b));
@@ -591,14 +598,20 @@ fn measure_frames(
     let (tt, bb): (Vec<f64>, Vec<f64>) = base.into_items().into_iter().unzip();
     let centre = base::base_centre(&tt, &bb);
     let end_shear = tip::EndShearTest::decide(&shear_probes.into_items());
+    let span = tail_span::SpanTest::decide(
+        &span_probes,
+        end_shear.end_load == centreline::EndLoad::Sheared,
+    );
     let lab = LabFrame {
         end_load: end_shear.end_load,
+        free_end_share: span.share,
         ..LabFrame::new(&su.clamp, l_px, tip::root_offset_px(offsets.into_items()))
     };
     let width_ratio = su.line_width_px / (2.0 * 3f64.sqrt() * sigma_px);
     let mut totals = Totals {
         reacquired,
         end_shear: Some(end_shear),
+        tail_span: Some(span),
         ..Totals::default()
     };
     let mut ends = spill::Decimated::default();

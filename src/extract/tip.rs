@@ -8,7 +8,8 @@
 //! in the reference paper, measured from the rest axis towards +w and unwrapped along the
 //! beam ([`tangent_turn`]). Both the tip and that line
 //! come from the free end's shape fitted to the last 20 % (`Curve::free_end_fit`,
-//! docs/decisions/0020); where it cannot be fitted (a block at the end, a tail not
+//! docs/decisions/0020), or 30 % where the recording allows it ([`super::tail_span`],
+//! decision 0021); where it cannot be fitted (a block at the end, a tail not
 //! detected), the line is fitted to the last 5 %'s points and the tip is the point at arc
 //! length L on it (`Curve::on_tail_line`, docs/decisions/0019).
 
@@ -20,12 +21,12 @@ use std::f64::consts::TAU;
 /// The share of the length at the free end that the tip rotation's line is fitted to (the
 /// paper's 5 %).
 const TIP_FIT_SHARE: f64 = 0.05;
-/// The share of the length the free end's shape is fitted to (`Curve::free_end_fit`), from
-/// which the tip and the 5 % line follow. On the 1024² scenes of `bench/axis.json` at
-/// 0.5 g, the tip rotation's error was 0.15–0.17° RMS from the 5 %'s points alone, 0.09°
-/// from 15 %, 0.057° from 20 % and 0.038° from 25 %; no bias showed at any of them
-/// (docs/decisions/0020).
-const FREE_END_FIT_SHARE: f64 = 0.2;
+// The share of the length the free end's shape is fitted to (`Curve::free_end_fit`), from
+// which the tip and the 5 % line follow, is 20 % (decision 0020: on the 1024² scenes of
+// `bench/axis.json` at 0.5 g the tip rotation's error was 0.15–0.17° RMS from the 5 %'s
+// points alone, 0.057° from 20 %), or 30 % where the recording shows that the longer span
+// costs less than it saves (`super::tail_span`, decision 0021).
+use super::tail_span::{LONG_SHARE, SHORT_SHARE};
 
 /// Frames a recording needs before its end is judged to carry a shear ([`EndShearTest`]).
 const SHEAR_TEST_MIN_FRAMES: usize = 20;
@@ -115,6 +116,9 @@ pub struct LabFrame {
     pub root_offset_px: f64,
     /// What the free end carries, which sets the tail's shape ([`EndShearTest`]).
     pub end_load: EndLoad,
+    /// The share of the length the free end's shape is fitted to
+    /// ([`super::tail_span::SpanTest`]).
+    pub free_end_share: f64,
 }
 
 impl LabFrame {
@@ -125,30 +129,45 @@ impl LabFrame {
             length_px,
             root_offset_px,
             end_load: EndLoad::Free,
+            free_end_share: SHORT_SHARE,
         }
     }
 
-    /// The free end's shape over the last 20 %, where the detected points reach into the
-    /// last 5 % and the end carries no block (a tip mass's face has a moment and a shear
-    /// of its own).
-    fn tail_moments(&self, c: &Curve) -> Option<TailMoments> {
+    /// The free end's shape over the last `share` of the length, where the detected points
+    /// reach into the last 5 % and the end carries no block (a tip mass's face has a
+    /// moment and a shear of its own).
+    fn tail_moments(&self, c: &Curve, share: f64) -> Option<TailMoments> {
         let l_px = self.length_px;
         let reaches_the_tail =
             c.s.last()
                 .is_some_and(|&s| s >= (1.0 - TIP_FIT_SHARE) * l_px);
         (reaches_the_tail && !c.end_on_block)
-            .then(|| c.tail_moments((1.0 - FREE_END_FIT_SHARE) * l_px, l_px))
+            .then(|| c.tail_moments((1.0 - share) * l_px, l_px))
             .flatten()
+    }
+
+    /// This frame's tip w (px, from the curve's first point) and what the free shape
+    /// fitted over 30 % gives less what it gives over 20 %: the 5 % line (degrees) and the
+    /// tip's w (px), for [`super::tail_span::SpanTest`].
+    pub fn span_probe(&self, curve: &Curve) -> Option<(f64, [f64; 2])> {
+        let fit = |share| self.tail_moments(curve, share)?.fit(EndLoad::Free);
+        let (short, long) = (fit(SHORT_SHARE)?, fit(LONG_SHARE)?);
+        let span = TIP_FIT_SHARE * self.length_px;
+        let d_rotation = signed_angle(short.direction_over(span), long.direction_over(span));
+        let root = curve.points[0];
+        let w_of =
+            |p: [f64; 2]| (p[0] - root[0]) * self.w_dir[0] + (p[1] - root[1]) * self.w_dir[1];
+        let w = w_of(short.end());
+        Some((w, [d_rotation.to_degrees(), w_of(long.end()) - w]))
     }
 
     /// This frame's tip w (px, from the curve's first point) and the sheared fit's 5 % line
     /// less the free fit's (degrees), for [`EndShearTest`].
     pub fn end_shear_probe(&self, curve: &Curve) -> Option<(f64, f64)> {
-        let moments = self.tail_moments(curve)?;
+        let moments = self.tail_moments(curve, SHORT_SHARE)?;
         let (free, sheared) = (moments.fit(EndLoad::Free)?, moments.fit(EndLoad::Sheared)?);
         let span = TIP_FIT_SHARE * self.length_px;
-        let (a, b) = (free.direction_over(span), sheared.direction_over(span));
-        let d = (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]);
+        let d = signed_angle(free.direction_over(span), sheared.direction_over(span));
         let (end, root) = (free.end(), curve.points[0]);
         let w = (end[0] - root[0]) * self.w_dir[0] + (end[1] - root[1]) * self.w_dir[1];
         Some((w, d.to_degrees()))
@@ -171,7 +190,9 @@ impl LabFrame {
             )
         };
         let tail_from = (1.0 - TIP_FIT_SHARE) * l_px;
-        let free_end = self.tail_moments(&c).and_then(|m| m.fit(self.end_load));
+        let free_end = self
+            .tail_moments(&c, self.free_end_share)
+            .and_then(|m| m.fit(self.end_load));
         let stations: Vec<[f64; 2]> = (0..SHAPE_STATIONS)
             .map(|k| {
                 let s = k as f64 / (SHAPE_STATIONS - 1) as f64 * l_px;
@@ -201,6 +222,11 @@ impl LabFrame {
             stations,
         }
     }
+}
+
+/// The angle that turns direction `a` onto `b`, radians, in (−π, π].
+fn signed_angle(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1])
 }
 
 /// The root's transverse correction: the median over frames of the offset each curve's
