@@ -157,6 +157,28 @@ fn free_end_offset(
     None
 }
 
+/// The points smoothed over ±3 where they scatter as on clean footage (0.016–0.025 px RMS
+/// about the smoothed line on the rendered 1024² scenes).
+const SMOOTH_HALF: usize = 3;
+
+/// How many points either side the smoothing takes, from the points' scatter about the
+/// ±3 smoothing (`residual_px`): ±3 on clean footage, growing with the scatter to ±9. A
+/// codec moves the line by tenths of a pixel, at times a whole one, at its block
+/// boundaries (H.264: 0.04–0.06 px RMS): ±3 points (±4.5 px) followed those steps, and
+/// the zigzag lengthened the arc, which biased the tip's u. On H.264 at 640² (480 frames)
+/// ±6 gave tip u 0.45 → 0.18 px and the centreline 0.18 → 0.16 px, ±10 gave 0.11 px and
+/// 0.15 px; on the clean scenes ±10 cost up to 0.01° of rotation (`extreme`, `thick`),
+/// ±6 nothing measurable.
+fn smoothing_half(residual_px: f64) -> usize {
+    const CLEAN_RESIDUAL_PX: f64 = 0.02;
+    let half = (SMOOTH_HALF as f64 * residual_px / CLEAN_RESIDUAL_PX).round();
+    if half.is_finite() {
+        (half as usize).clamp(SMOOTH_HALF, 9)
+    } else {
+        SMOOTH_HALF
+    }
+}
+
 /// Builds the curve from root and ordered raw points; finds the free end by the
 /// half-depth criterion along the last tangent.
 pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Option<Curve> {
@@ -167,7 +189,7 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
     let block = block_at_end(img, pol, raw).filter(|b| b.start >= 8);
     let raw = &raw[..block.map_or(raw.len(), |b| b.start)];
     let s_raw = chord_lengths(root, raw);
-    let sm = smooth(raw, &s_raw, 3);
+    let sm = smooth(raw, &s_raw, SMOOTH_HALF);
     let residual = (raw
         .iter()
         .zip(&sm)
@@ -175,6 +197,12 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
         .sum::<f64>()
         / raw.len() as f64)
         .sqrt();
+    let half = smoothing_half(residual);
+    let sm = if half > SMOOTH_HALF {
+        smooth(raw, &s_raw, half)
+    } else {
+        sm
+    };
     let mut points = vec![root];
     points.extend_from_slice(&sm);
     let mut s = vec![0.0];

@@ -1,9 +1,9 @@
 //! The set-ups labs have, rendered with known truth: front-lit, hanging, horizontal from the
 //! left, a thin clamp bar, a clamp out of view with the root given, a second parallel line
 //! in view, colour footage, a tip mass or marker, a highlight sliding along a front-lit
-//! strip. Each is measured as a user would run
+//! strip, H.264 at a typical quality. Each is measured as a user would run
 //! it (the scale and the length given, hints only where the scene needs them) and held to
-//! the targets: centreline ≤ 0.1 px RMS, tip rotation ≤ 0.3°
+//! the targets: centreline ≤ 0.1 px RMS (0.3 px compressed), tip rotation ≤ 0.3°
 //! RMS, and no frame more than 1 px off reported `ok`.
 
 use beamscope::extract::hints::{AxisHint, Hints};
@@ -151,6 +151,25 @@ fn colour_footage_is_read_as_grey_and_measured_as_grey_is() {
         tip_rotation_deg: 0.5,
     };
     check("colour mjpeg", &s, Hints::default(), &mjpeg);
+}
+
+/// H.264 at libx264's defaults (the project's writer): the codec moves the 2-px line by
+/// tenths of a pixel at its block boundaries, and its edges stand beyond the free end.
+/// 480 frames (2.8 cycles), so that the rest axis comes from the beam: the clamp block's
+/// compressed edges give it 0.15° off. Measured: centreline 0.18 px, rotation 0.24° (0.46°
+/// with the free end fitted over 20 %: decision 0021).
+#[test]
+fn h264_at_a_typical_quality_is_measured_to_the_compressed_targets() {
+    let mut s = base_scene();
+    s.frames = 480;
+    s.format = beamscope::synth::OutputFormat::Mp4;
+    let compressed = Targets {
+        centreline_px: 0.3,
+        tip_rotation_deg: 0.3,
+    };
+    let (ex, ..) = check("h264", &s, Hints::default(), &compressed);
+    let span = ex.totals.tail_span.expect("the span was judged");
+    assert_eq!(span.share, 0.3, "{span:?}");
 }
 
 #[test]
