@@ -164,8 +164,8 @@ const SMOOTH_HALF: usize = 3;
 /// How many points either side the smoothing takes, from the points' scatter about the
 /// ±3 smoothing (`residual_px`): ±3 on clean footage, growing with the scatter to ±9. A
 /// codec moves the line by tenths of a pixel, at times a whole one, at its block
-/// boundaries (H.264: 0.04–0.06 px RMS): ±3 points (±4.5 px) followed those steps, and
-/// the zigzag lengthened the arc, which biased the tip's u. On H.264 at 640² (480 frames)
+/// boundaries (H.264: 0.04–0.06 px RMS): ±3 points (±4.5 px) followed those steps, which
+/// lengthened the arc and so biased the tip's u. On H.264 at 640² (480 frames)
 /// ±6 gave tip u 0.45 → 0.18 px and the centreline 0.18 → 0.16 px, ±10 gave 0.11 px and
 /// 0.15 px; on the clean scenes ±10 cost up to 0.01° of rotation (`extreme`, `thick`),
 /// ±6 nothing measurable.
@@ -677,6 +677,59 @@ impl Curve {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Points 1.5 px apart along an arc of radius 400 px, moved across it as a codec's
+    /// blocks move a line: by `sigma` at random, one offset for each run of 5 points
+    /// (7.5 px, about an 8-px block). The arc's length from the smoothing, less the true
+    /// length, px, and the smoothing's half-width (None: the one the scatter chooses).
+    fn arc_excess(sigma: f64, half: Option<usize>) -> (f64, usize) {
+        let mut rng = crate::synth::raster::Rng::new(11);
+        let (root, r, n) = ([0.0, 0.0], 400.0, 170);
+        let mut e = 0.0;
+        let raw: Vec<[f64; 2]> = (1..=n)
+            .map(|k| {
+                let (p, t) = arc(root, r, 1.5 * k as f64);
+                if k % 5 == 1 {
+                    e = sigma * rng.normal();
+                }
+                [p[0] - e * t[1], p[1] + e * t[0]]
+            })
+            .collect();
+        let s_raw = chord_lengths(root, &raw);
+        let sm = smooth(&raw, &s_raw, SMOOTH_HALF);
+        let residual = (raw
+            .iter()
+            .zip(&sm)
+            .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
+            .sum::<f64>()
+            / n as f64)
+            .sqrt();
+        let half = half.unwrap_or_else(|| smoothing_half(residual));
+        let sm = smooth(&raw, &s_raw, half);
+        let s = chord_lengths(root, &sm);
+        // the true arc length to the last point's foot
+        (s[n - 1] - 1.5 * n as f64, half)
+    }
+
+    /// Steps across the line lengthen the arc through the points (each by about the
+    /// step squared over twice the run it is taken over): ±3 points followed a codec's
+    /// steps and biased the tip's u. The smoothing widens with the scatter and takes most
+    /// of that bias away; points as clean footage scatters them keep ±3.
+    #[test]
+    fn the_smoothing_widens_with_the_points_scatter_and_keeps_the_arc_length() {
+        let (clean, half) = arc_excess(0.01, None);
+        assert_eq!(half, SMOOTH_HALF, "clean points keep ±3");
+        assert!(clean.abs() < 0.05, "{clean} px");
+        let (narrow, _) = arc_excess(0.4, Some(SMOOTH_HALF));
+        let (adaptive, half) = arc_excess(0.4, None);
+        eprintln!("±3: {narrow} px, ±{half}: {adaptive} px");
+        assert!(half >= 6, "±{half}");
+        assert!(narrow > 0.3, "±3 over 0.4 px steps: {narrow} px long");
+        assert!(
+            adaptive.abs() < 0.5 * narrow,
+            "{adaptive} against {narrow} px"
+        );
+    }
 
     /// An arc of radius `r` px from `root`, starting upwards and bending towards +x:
     /// the point at arc length `s`, and its unit tangent.
