@@ -134,23 +134,22 @@ fn a_highlight_sliding_along_a_front_lit_strip_is_measured_through() {
 }
 
 /// Colour footage under a warm light (red 1.0, green 0.8, blue 0.55 of the grey image, each
-/// channel with its own read noise): a colour PNG sequence (0.069 px, 0.18°: the channels'
-/// noise and rounding cost a little against grey), and the same frames as MJPEG, whose
-/// colour is subsampled and compressed, both read as grey.
+/// channel with its own read noise): a colour PNG sequence (0.068 px, 0.055°: the channels'
+/// noise and rounding cost a little against grey), and MJPEG, whose colour is subsampled
+/// and compressed (60 frames: 0.048 px, 0.084°), both read as grey.
 #[test]
 fn colour_footage_is_read_as_grey_and_measured_as_grey_is() {
     let mut s = base_scene();
     s.optics.colour = Some([1.0, 0.8, 0.55]);
     s.format = beamscope::synth::OutputFormat::Png;
     check("colour png", &s, Hints::default(), &UNCOMPRESSED);
-    // MJPEG's own loss sets the rotation here: the same frames in grey MJPEG give 0.34°
-    // (0.04 px), in colour 0.41° (0.07 px); the centreline target holds
+    // MJPEG's own loss sets the rotation here: over 40 frames (too few to judge the free
+    // end's span, decision 0021) the same frames in grey MJPEG gave 0.34° (0.04 px), in
+    // colour 0.41° (0.07 px). Over 60 the span is judged: 0.084°.
+    s.frames = 60;
     s.format = beamscope::synth::OutputFormat::Avi;
-    let mjpeg = Targets {
-        centreline_px: 0.1,
-        tip_rotation_deg: 0.5,
-    };
-    check("colour mjpeg", &s, Hints::default(), &mjpeg);
+    let (ex, ..) = check("colour mjpeg", &s, Hints::default(), &UNCOMPRESSED);
+    assert_eq!(ex.totals.tail_span.map(|t| t.share), Some(0.3));
 }
 
 /// H.264 at libx264's defaults (the project's writer): the codec moves the 2-px line by
