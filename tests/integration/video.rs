@@ -352,19 +352,26 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
     assert!(gone_after < Duration::from_secs(1), "{gone_after:?}");
 }
 
-/// H.264 at libx264's defaults smooths the camera's pixel noise away: the noise threshold
-/// then falls to nothing and the block edges pass as lines. The beam must still be found
-/// and measured. (At 1024² the frames reported `ok` were measured within 0.97 px of the
-/// truth, the codec's own loss; at 640×420, below.)
-#[test]
-fn h264_footage_without_pixel_noise_is_measured() {
-    use beamscope::records::FrameStatus;
+/// The moderate scene as H.264 (the project's writer) with `frames` frames, `size` and
+/// scale, extracted as a user would (the rate given, the scale not), and its accuracy.
+fn h264_extraction(
+    frames: usize,
+    size: Option<(usize, usize, f64)>,
+) -> (
+    Scene,
+    beamscope::extract::Extraction,
+    beamscope::synth::evaluate::Accuracy,
+) {
     use beamscope::synth::build_motion;
     use beamscope::synth::evaluate::evaluate;
     let dir = tempfile::tempdir().unwrap();
     let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
-    scene.frames = 40;
+    scene.frames = frames;
     scene.format = OutputFormat::Mp4;
+    if let Some((w, h, mm_per_px)) = size {
+        (scene.camera.width, scene.camera.height) = (w, h);
+        scene.camera.mm_per_px = mm_per_px;
+    }
     let clip = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
     let opts = ExtractOptions {
         fps: Some(scene.camera.fps),
@@ -373,6 +380,17 @@ fn h264_footage_without_pixel_noise_is_measured() {
     let ex = extract(footage::open(&clip).unwrap(), &opts, |_, _| {}).unwrap();
     let motion = build_motion(&scene).unwrap();
     let acc = evaluate(&scene, &motion, &ex.frames, &ex.shapes, false);
+    (scene, ex, acc)
+}
+
+/// H.264 at libx264's defaults smooths the camera's pixel noise away: the noise threshold
+/// then falls to nothing and the block edges pass as lines. The beam must still be found
+/// and measured. (At 1024² the frames reported `ok` were measured within 0.97 px of the
+/// truth, the codec's own loss; at 640×420, below.)
+#[test]
+fn h264_footage_without_pixel_noise_is_measured() {
+    use beamscope::records::FrameStatus;
+    let (_, ex, acc) = h264_extraction(40, None);
     let ok: Vec<f64> = ex
         .frames
         .iter()
@@ -394,27 +412,7 @@ fn h264_footage_without_pixel_noise_is_measured() {
 #[test]
 fn h264_at_640x420_ends_the_line_at_the_free_end_not_in_the_block_edges_past_it() {
     use beamscope::records::FrameStatus;
-    use beamscope::synth::build_motion;
-    use beamscope::synth::evaluate::evaluate;
-    let dir = tempfile::tempdir().unwrap();
-    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
-    scene.frames = 320;
-    scene.format = OutputFormat::Mp4;
-    (scene.camera.width, scene.camera.height) = (640, 420);
-    scene.camera.mm_per_px = 0.32;
-    let clip = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
-    let opts = ExtractOptions {
-        fps: Some(scene.camera.fps),
-        ..Default::default()
-    };
-    let ex = extract(footage::open(&clip).unwrap(), &opts, |_, _| {}).unwrap();
-    let acc = evaluate(
-        &scene,
-        &build_motion(&scene).unwrap(),
-        &ex.frames,
-        &ex.shapes,
-        false,
-    );
+    let (scene, ex, acc) = h264_extraction(320, Some((640, 420, 0.32)));
     eprintln!("{acc:?}, {} frames searched afresh", ex.reacquired_frames);
     // measured: centreline 0.28 px, tip w 0.43 px, 3 frames searched afresh
     assert!(acc.centreline_rms_px < 0.35, "{acc:?}");
