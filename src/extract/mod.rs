@@ -573,15 +573,18 @@ fn measure_frames(
     let probe = LabFrame::new(&su.clamp, l_px, 0.0);
     let mut reacquired = 0;
     let firsts = log.par_map(log.iter(), |t, curve| {
-        let (offset, shear, span) = curve.map_or((None, None, None), |c| {
-            let offset = c.root_offset(su.clamp.axis, su.clamp.w_dir);
-            (offset, probe.end_shear_probe(&c), probe.span_probe(&c))
+        let (offset, tail) = curve.map_or((None, None), |c| {
+            (
+                c.root_offset(su.clamp.axis, su.clamp.w_dir),
+                probe.tail_probe(&c),
+            )
         });
-        (t.acquired, t.frame, t.base_px, offset, shear, span)
+        (t.acquired, t.frame, t.base_px, offset, tail)
     });
     let mut span_probes = tail_span::SpanProbes::default();
-    for (acquired, frame, base_px, offset, shear, span) in firsts {
-        if let Some((w, d)) = span {
+    for (acquired, frame, base_px, offset, tail) in firsts {
+        let w = tail.map(|p| p.tip_w_px);
+        if let (Some(w), Some(d)) = (w, tail.and_then(|p| p.longer_less_shorter)) {
             span_probes.push(frame, d, w);
         }
         reacquired += usize::from(acquired);
@@ -591,8 +594,8 @@ fn measure_frames(
         if let Some(o) = offset {
             offsets.push(o);
         }
-        if let Some(p) = shear {
-            shear_probes.push(p);
+        if let (Some(w), Some(d)) = (w, tail.and_then(|p| p.sheared_less_free_deg)) {
+            shear_probes.push((w, d));
         }
     }
     let (tt, bb): (Vec<f64>, Vec<f64>) = base.into_items().into_iter().unzip();

@@ -24,7 +24,7 @@
 //! recording too short to judge, and one whose end carries a shear (its fit has a c₃t³
 //! term, and the shear test already chose the more cautious shape).
 //!
-//! Flow: [`super::tip::LabFrame::span_probe`] per frame in the first pass over the track
+//! Flow: [`super::tip::LabFrame::tail_probe`] per frame in the first pass over the track
 //! → [`SpanProbes::push`] in frame order (constant memory) → [`SpanTest::decide`] → the
 //! chosen share in the `LabFrame` that measures every frame.
 

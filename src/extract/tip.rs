@@ -63,7 +63,7 @@ pub struct EndShearTest {
 }
 
 impl EndShearTest {
-    /// The test over frames' (tip w px, d degrees) pairs ([`LabFrame::end_shear_probe`]).
+    /// The test over frames' (tip w px, d degrees) pairs ([`LabFrame::tail_probe`]).
     pub fn decide(pairs: &[(f64, f64)]) -> EndShearTest {
         let pairs: Vec<(f64, f64)> = pairs
             .iter()
@@ -92,6 +92,18 @@ impl EndShearTest {
         }
         test
     }
+}
+
+/// One frame's tail as the end's two tests take it ([`LabFrame::tail_probe`]).
+#[derive(Debug, Clone, Copy)]
+pub struct TailProbe {
+    /// The tip's w by the free shape over 20 %, px from the curve's first point.
+    pub tip_w_px: f64,
+    /// The sheared shape's 5 % line less the free one's, degrees, for [`EndShearTest`].
+    pub sheared_less_free_deg: Option<f64>,
+    /// The free shape over 30 % less over 20 %: the 5 % line (degrees) and the tip's w
+    /// (px), for [`super::tail_span::SpanTest`].
+    pub longer_less_shorter: Option<[f64; 2]>,
 }
 
 /// One frame's shape and tip, in the clamp's frame.
@@ -146,31 +158,35 @@ impl LabFrame {
             .flatten()
     }
 
-    /// This frame's tip w (px, from the curve's first point) and what the free shape
-    /// fitted over 30 % gives less what it gives over 20 %: the 5 % line (degrees) and the
-    /// tip's w (px), for [`super::tail_span::SpanTest`].
-    pub fn span_probe(&self, curve: &Curve) -> Option<(f64, [f64; 2])> {
-        let fit = |share| self.tail_moments(curve, share)?.fit(EndLoad::Free);
-        let (short, long) = (fit(SHORT_SHARE)?, fit(LONG_SHARE)?);
+    /// What the first pass over the track takes of one frame's tail, for the end's two
+    /// tests: the free shape over 20 % is fitted once and compared with the sheared shape
+    /// ([`EndShearTest`]) and with the free shape over 30 % ([`super::tail_span::SpanTest`]).
+    pub fn tail_probe(&self, curve: &Curve) -> Option<TailProbe> {
+        let moments = self.tail_moments(curve, SHORT_SHARE)?;
+        let free = moments.fit(EndLoad::Free)?;
         let span = TIP_FIT_SHARE * self.length_px;
-        let d_rotation = signed_angle(short.direction_over(span), long.direction_over(span));
+        let line = free.direction_over(span);
         let root = curve.points[0];
         let w_of =
             |p: [f64; 2]| (p[0] - root[0]) * self.w_dir[0] + (p[1] - root[1]) * self.w_dir[1];
-        let w = w_of(short.end());
-        Some((w, [d_rotation.to_degrees(), w_of(long.end()) - w]))
-    }
-
-    /// This frame's tip w (px, from the curve's first point) and the sheared fit's 5 % line
-    /// less the free fit's (degrees), for [`EndShearTest`].
-    pub fn end_shear_probe(&self, curve: &Curve) -> Option<(f64, f64)> {
-        let moments = self.tail_moments(curve, SHORT_SHARE)?;
-        let (free, sheared) = (moments.fit(EndLoad::Free)?, moments.fit(EndLoad::Sheared)?);
-        let span = TIP_FIT_SHARE * self.length_px;
-        let d = signed_angle(free.direction_over(span), sheared.direction_over(span));
-        let (end, root) = (free.end(), curve.points[0]);
-        let w = (end[0] - root[0]) * self.w_dir[0] + (end[1] - root[1]) * self.w_dir[1];
-        Some((w, d.to_degrees()))
+        let tip_w_px = w_of(free.end());
+        let sheared_less_free_deg = moments
+            .fit(EndLoad::Sheared)
+            .map(|sheared| signed_angle(line, sheared.direction_over(span)).to_degrees());
+        let longer_less_shorter = self
+            .tail_moments(curve, LONG_SHARE)
+            .and_then(|m| m.fit(EndLoad::Free))
+            .map(|long| {
+                [
+                    signed_angle(line, long.direction_over(span)).to_degrees(),
+                    w_of(long.end()) - tip_w_px,
+                ]
+            });
+        Some(TailProbe {
+            tip_w_px,
+            sheared_less_free_deg,
+            longer_less_shorter,
+        })
     }
 
     /// The shape and tip of one frame's centreline.
