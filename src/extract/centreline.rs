@@ -179,6 +179,26 @@ fn smoothing_half(residual_px: f64) -> usize {
     }
 }
 
+/// The points smoothed over the width their scatter asks for ([`smoothing_half`]), with
+/// that scatter (the RMS distance of the points from their ±3 smoothing, px) and the
+/// half-width taken.
+fn smooth_to_scatter(raw: &[[f64; 2]], s_raw: &[f64]) -> (Vec<[f64; 2]>, f64, usize) {
+    let sm = smooth(raw, s_raw, SMOOTH_HALF);
+    let residual = (raw
+        .iter()
+        .zip(&sm)
+        .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
+        .sum::<f64>()
+        / raw.len() as f64)
+        .sqrt();
+    let half = smoothing_half(residual);
+    if half > SMOOTH_HALF {
+        (smooth(raw, s_raw, half), residual, half)
+    } else {
+        (sm, residual, half)
+    }
+}
+
 /// Builds the curve from root and ordered raw points; finds the free end by the
 /// half-depth criterion along the last tangent.
 pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Option<Curve> {
@@ -189,20 +209,7 @@ pub fn build(img: &Image, pol: Polarity, root: [f64; 2], raw: &[[f64; 2]]) -> Op
     let block = block_at_end(img, pol, raw).filter(|b| b.start >= 8);
     let raw = &raw[..block.map_or(raw.len(), |b| b.start)];
     let s_raw = chord_lengths(root, raw);
-    let sm = smooth(raw, &s_raw, SMOOTH_HALF);
-    let residual = (raw
-        .iter()
-        .zip(&sm)
-        .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
-        .sum::<f64>()
-        / raw.len() as f64)
-        .sqrt();
-    let half = smoothing_half(residual);
-    let sm = if half > SMOOTH_HALF {
-        smooth(raw, &s_raw, half)
-    } else {
-        sm
-    };
+    let (sm, residual, _) = smooth_to_scatter(raw, &s_raw);
     let mut points = vec![root];
     points.extend_from_slice(&sm);
     let mut s = vec![0.0];
@@ -696,16 +703,13 @@ mod tests {
             })
             .collect();
         let s_raw = chord_lengths(root, &raw);
-        let sm = smooth(&raw, &s_raw, SMOOTH_HALF);
-        let residual = (raw
-            .iter()
-            .zip(&sm)
-            .map(|(a, b)| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2))
-            .sum::<f64>()
-            / n as f64)
-            .sqrt();
-        let half = half.unwrap_or_else(|| smoothing_half(residual));
-        let sm = smooth(&raw, &s_raw, half);
+        let (sm, half) = match half {
+            Some(h) => (smooth(&raw, &s_raw, h), h),
+            None => {
+                let (sm, _, h) = smooth_to_scatter(&raw, &s_raw);
+                (sm, h)
+            }
+        };
         let s = chord_lengths(root, &sm);
         // the true arc length to the last point's foot
         (s[n - 1] - 1.5 * n as f64, half)
