@@ -443,28 +443,37 @@ fn setup_polarity(
     let no_beam = |why: String| ExtractError::NoBeam(path.into(), why);
     let (comp, clamp) = match hints.root_px {
         Some(root) => {
+            let mount = mount_at_root(img, map, root, hints);
+            // The line that leaves the root along the mount's axis: nearest the root and a
+            // point 40 px up that axis. The nearest to the root alone, the first rule, took
+            // a fork's handle edge that meets the tine at its root.
+            let up = [
+                root[0] + 40.0 * mount.axis[0],
+                root[1] + 40.0 * mount.axis[1],
+            ];
+            let distance_to = |c: &[usize], q: [f64; 2]| {
+                c.iter()
+                    .map(|&i| {
+                        let p = map.points[i].p;
+                        (p[0] - q[0]).hypot(p[1] - q[1])
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
             let near = comps
                 .iter()
                 .filter(|c| c.len() >= MIN_BEAM_POINTS / 2)
-                .map(|c| {
-                    let d = c
-                        .iter()
-                        .map(|&i| {
-                            let p = map.points[i].p;
-                            (p[0] - root[0]).hypot(p[1] - root[1])
-                        })
-                        .fold(f64::INFINITY, f64::min);
-                    (d, c)
-                })
+                .map(|c| (distance_to(c, root), c))
                 .filter(|(d, _)| *d <= ROOT_HINT_REACH_PX)
-                .min_by(|a, b| a.0.total_cmp(&b.0));
+                .min_by(|a, b| {
+                    (a.0 + distance_to(a.1, up)).total_cmp(&(b.0 + distance_to(b.1, up)))
+                });
             let Some((_, comp)) = near else {
                 return Err(no_beam(format!(
                     "no line within {ROOT_HINT_REACH_PX} px of the root given at ({:.0}, {:.0})",
                     root[0], root[1]
                 )));
             };
-            (comp, mount_at_root(img, map, root, hints))
+            (comp, mount)
         }
         None => {
             // the longest line with a block at one end: a longer line without one (a
@@ -501,7 +510,13 @@ fn setup_polarity(
         .copied()
         .unwrap_or(beam_strength)
         .max(1e-6);
-    let line_width_px = line_width(img, pol, map, comp, clamp.root);
+    let mut line_width_px = line_width(img, pol, map, comp, clamp.root);
+    if line_width_px.is_nan() && hints.root_px.is_some() {
+        // The line found at the root is a short piece (a wide band with a highlight down
+        // its middle splits, at a small scale, into two lines that break near a junction):
+        // across the axis the band itself is still measured, and sets the scale.
+        line_width_px = line_width_along(img, pol, clamp.root, clamp.axis);
+    }
     Ok((
         comp.len(),
         Setup {
@@ -526,22 +541,9 @@ fn mount_at_root(
     root: [f64; 2],
     hints: &Hints,
 ) -> ClampGeometry {
-    let near = map.near(root, 12.0);
-    let local: Vec<[f64; 2]> = near.iter().map(|&i| map.points[i].p).collect();
-    let guess = hints.axis_unit().unwrap_or_else(|| {
-        // away from the root, towards the line points around it
-        let (cx, cy) = local
-            .iter()
-            .fold((0.0, 0.0), |a, p| (a.0 + p[0], a.1 + p[1]));
-        let n = local.len().max(1) as f64;
-        let d = [cx / n - root[0], cy / n - root[1]];
-        let l = d[0].hypot(d[1]);
-        if l > 0.5 {
-            [d[0] / l, d[1] / l]
-        } else {
-            [0.0, -1.0]
-        }
-    });
+    let guess = hints
+        .axis_unit()
+        .unwrap_or_else(|| longest_line_from(map, root));
     let chain = map.walk(root, guess, 4.0, 60.0);
     let axis = hints.axis_unit().unwrap_or_else(|| {
         super::clamp::line_direction(&chain)
@@ -563,6 +565,58 @@ fn mount_at_root(
     }
     ClampGeometry::fixed(root, axis)
 }
+
+/// The direction from `root` in which the longest line leaves it: the beam is the longest
+/// line that starts at its root. The centroid of the line points around the root, the
+/// first rule, sat at a junction (a fork's tine meeting its stem and the dark handle) where
+/// the handle's edge pulled it 40° off; one grey level of difference between two decoders
+/// of the same clip tipped it between the tine and the edge.
+fn longest_line_from(map: &ridge::PointMap, root: [f64; 2]) -> [f64; 2] {
+    let unit = |d: [f64; 2]| {
+        let l = d[0].hypot(d[1]);
+        (l > 0.5).then(|| [d[0] / l, d[1] / l])
+    };
+    let near: Vec<[f64; 2]> = map
+        .near(root, 12.0)
+        .iter()
+        .map(|&i| map.points[i].p)
+        .collect();
+    let (sx, sy) = near
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p[0], a.1 + p[1]));
+    let n = near.len().max(1) as f64;
+    let centroid = unit([sx / n - root[0], sy / n - root[1]]);
+    // the centroid's direction first, so that it wins a tie; then one direction per 15°
+    // towards the points around the root
+    let mut guesses: Vec<[f64; 2]> = centroid.into_iter().collect();
+    for p in &near {
+        if let Some(d) = unit([p[0] - root[0], p[1] - root[1]]) {
+            if guesses.iter().all(|g| g[0] * d[0] + g[1] * d[1] < 0.966) {
+                guesses.push(d);
+            }
+        }
+    }
+    let reach = |d: [f64; 2]| {
+        let chain = map.walk(root, d, 4.0, 400.0);
+        chain
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .sum::<f64>()
+    };
+    let mut best: Option<([f64; 2], f64)> = None;
+    for g in guesses {
+        let r = reach(g);
+        if best.is_none_or(|b| r > b.1 + 1.0) {
+            best = Some((g, r));
+        }
+    }
+    best.map_or([0.0, -1.0], |b| b.0)
+}
+
+/// Least cosine between a block's axis and the line leaving it (35°): the first 12 line
+/// points from the block bend little even at the largest tip rotations, where the beam's
+/// slope at the clamp is still zero.
+const MIN_AXIS_ALONG_LINE_COS: f64 = 0.82;
 
 /// The clamp block at whichever end of the beam has one; where both ends have one (a tip
 /// mass or a marker at the free end), the wider: a clamp holds the strip across its whole
@@ -606,6 +660,17 @@ fn block_at_either_end(
         let into = [end[0] - inner[0], end[1] - inner[1]];
         let il = (into[0] * into[0] + into[1] * into[1]).sqrt();
         match ClampGeometry::find(img, end, [into[0] / il, into[1] / il], &chain) {
+            // A clamp holds its beam square to its face, and a clamped beam leaves it so
+            // however far it bends: a block whose axis crosses the line leaving it is some
+            // other dark shape there (a fork's stem took 55° off the tine for a bar).
+            Ok(g)
+                if -(g.axis[0] * into[0] + g.axis[1] * into[1]) / il < MIN_AXIS_ALONG_LINE_COS =>
+            {
+                errors.push(ClampError::NotFound(format!(
+                    "the dark shape at ({:.0}, {:.0}) lies across the line, not square to it",
+                    end[0], end[1]
+                )));
+            }
             Ok(g) => {
                 let width = g.block.as_ref().map_or(0.0, |b| b.half_width_px);
                 if found.as_ref().map(|f| width > f.0).unwrap_or(true) {
@@ -631,56 +696,73 @@ fn line_width(
     comp: &[usize],
     root: [f64; 2],
 ) -> f64 {
-    let mut widths = Vec::new();
     let step = (comp.len() / 24).max(1);
-    for &i in comp.iter().step_by(step) {
+    let widths = comp.iter().step_by(step).filter_map(|&i| {
         let lp = map.points[i];
-        if (lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) < 40.0
-            || !img.inside(lp.p[0], lp.p[1], 14.0)
-        {
-            continue;
-        }
-        let at =
-            |d: f64| pol.sign() * img.bilinear(lp.p[0] + d * lp.n[0], lp.p[1] + d * lp.n[1]) as f64;
-        let ds: Vec<f64> = (-48..=48).map(|j| j as f64 * 0.25).collect();
-        let mut outer: Vec<f64> = ds
-            .iter()
-            .filter(|d| d.abs() >= 9.0)
-            .map(|&d| at(d))
-            .collect();
-        let bg = median(&mut outer);
-        let depth: Vec<f64> = ds.iter().map(|&d| bg - at(d)).collect();
-        // the deepest point within 8 px (a wide bar's ridge points may sit at an edge)
-        let (jm, &peak) = depth
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| ds[*j].abs() <= 8.0)
-            .max_by(|a, b| a.1.total_cmp(b.1))
-            .unwrap();
-        if peak <= 0.0 {
-            continue;
-        }
-        let half = 0.5 * peak;
-        let cross = |range: &mut dyn Iterator<Item = usize>| -> Option<f64> {
-            let mut prev = jm;
-            for j in range {
-                if depth[j] < half {
-                    let f = (depth[prev] - half) / (depth[prev] - depth[j]).max(1e-12);
-                    return Some(ds[prev] + f * (ds[j] - ds[prev]));
-                }
-                prev = j;
-            }
-            None
-        };
-        if let (Some(a), Some(b)) = (cross(&mut (0..jm).rev()), cross(&mut (jm + 1..ds.len()))) {
-            widths.push(b - a);
-        }
-    }
-    if widths.is_empty() {
+        ((lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) >= 40.0)
+            .then(|| width_across(img, pol, lp.p, lp.n))
+            .flatten()
+    });
+    median_or_nan(widths.collect())
+}
+
+/// Full width at half depth across the rest axis, 40 to 136 px from the root along it.
+fn line_width_along(img: &Image, pol: Polarity, root: [f64; 2], axis: [f64; 2]) -> f64 {
+    let normal = [-axis[1], axis[0]];
+    let widths = (0..24).filter_map(|j| {
+        let t = 40.0 + 4.0 * j as f64;
+        let p = [root[0] + t * axis[0], root[1] + t * axis[1]];
+        width_across(img, pol, p, normal)
+    });
+    median_or_nan(widths.collect())
+}
+
+fn median_or_nan(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
         f64::NAN
     } else {
-        median(&mut widths)
+        median(&mut v)
     }
+}
+
+/// Full width at half depth of the line through `p` across `normal`: from the deepest
+/// point within 8 px to where the depth below the background (the median beyond 9 px)
+/// falls to half. None near the image's edge or where no line is there.
+fn width_across(img: &Image, pol: Polarity, p: [f64; 2], normal: [f64; 2]) -> Option<f64> {
+    if !img.inside(p[0], p[1], 14.0) {
+        return None;
+    }
+    let at = |d: f64| pol.sign() * img.bilinear(p[0] + d * normal[0], p[1] + d * normal[1]) as f64;
+    let ds: Vec<f64> = (-48..=48).map(|j| j as f64 * 0.25).collect();
+    let mut outer: Vec<f64> = ds
+        .iter()
+        .filter(|d| d.abs() >= 9.0)
+        .map(|&d| at(d))
+        .collect();
+    let bg = median(&mut outer);
+    let depth: Vec<f64> = ds.iter().map(|&d| bg - at(d)).collect();
+    // the deepest point within 8 px (a wide bar's ridge points may sit at an edge)
+    let (jm, &peak) = depth
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| ds[*j].abs() <= 8.0)
+        .max_by(|a, b| a.1.total_cmp(b.1))?;
+    if peak <= 0.0 {
+        return None;
+    }
+    let half = 0.5 * peak;
+    let cross = |range: &mut dyn Iterator<Item = usize>| -> Option<f64> {
+        let mut prev = jm;
+        for j in range {
+            if depth[j] < half {
+                let f = (depth[prev] - half) / (depth[prev] - depth[j]).max(1e-12);
+                return Some(ds[prev] + f * (ds[j] - ds[prev]));
+            }
+            prev = j;
+        }
+        None
+    };
+    Some(cross(&mut (jm + 1..ds.len()))? - cross(&mut (0..jm).rev())?)
 }
 
 /// Robust σ of the line strength over background pixels (a grid of samples).
