@@ -1,6 +1,8 @@
 //! Puts the commit the binary was built from into `--version` (`BEAMSCOPE_COMMIT`): the
-//! short hash from git, or `unknown` outside a checkout. Nothing else is done at build
-//! time.
+//! short hash from git, or `unknown` outside a checkout; and compiles the video helper's
+//! luma decoder (`src/footage/video/luma.c`) against the system's FFmpeg, found with
+//! pkg-config (Debian's `libavformat-dev` and `libavcodec-dev`, which `libopencv-dev`
+//! already brings).
 
 use std::process::Command;
 
@@ -22,4 +24,20 @@ fn main() {
         }
     }
     println!("cargo:rerun-if-changed=build.rs");
+    luma_decoder();
+}
+
+fn luma_decoder() {
+    let mut build = cc::Build::new();
+    for lib in ["libavformat", "libavcodec", "libavutil"] {
+        let found = pkg_config::Config::new()
+            .probe(lib)
+            .unwrap_or_else(|e| panic!("{lib} not found (install libavformat-dev): {e}"));
+        build.includes(&found.include_paths);
+    }
+    build
+        .file("src/footage/video/luma.c")
+        .warnings(true)
+        .compile("beamscope_luma");
+    println!("cargo:rerun-if-changed=src/footage/video/luma.c");
 }

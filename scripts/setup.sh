@@ -2,9 +2,11 @@
 # Installs the system packages beamscope needs, only where they are missing.
 # Debian: apt-get is available as root; run `apt-get update` once before installing.
 set -euo pipefail
-# Always: OpenCV (video files, Canny, overlay videos) and the clang the opencv crate's
-# binding generator needs. Callers add more (test.sh adds chromium for the report test).
-packages=(libopencv-dev clang libclang-dev pkg-config "$@")
+# Always: OpenCV (video files, Canny, overlay videos), the clang the opencv crate's
+# binding generator needs, and FFmpeg's headers for the helper's luma decoder (OpenCV's
+# highgui brings them today; named so that a change there does not break the build).
+# Callers add more (test.sh adds chromium for the report test).
+packages=(libopencv-dev clang libclang-dev pkg-config libavformat-dev libavcodec-dev libavutil-dev "$@")
 need=()
 for pkg in "${packages[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")

@@ -247,3 +247,76 @@ fn the_fork_without_hints_fails_fast_naming_the_lines_it_saw_and_the_hint_to_giv
     assert!(e.contains("--root"), "the hint: {e}");
     eprintln!("failed in {:.2} s", started.elapsed().as_secs_f64());
 }
+
+/// What setup finds on the 128 Hz fork with the hints a user gives, as `setup --json` prints
+/// it, the grey decoded as the helper chooses or, with `opencv`, by OpenCV.
+fn fork_setup(opencv: bool) -> serde_json::Value {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"));
+    if opencv {
+        command.env("BEAMSCOPE_VIDEO_DECODER", "opencv");
+    }
+    let out_png = tempfile::tempdir().unwrap();
+    let done = command
+        .arg("setup")
+        .arg(clip("fork128_rec1000fps.mp4"))
+        .args(["--root", "309,338", "--roi", "270,141,390,400"])
+        .args(["--mm-per-px", "0.1", "--length-mm", "19.4", "--json", "-o"])
+        .arg(out_png.path().join("setup.png"))
+        .env(
+            "BEAMSCOPE_VIDEO_HELPER",
+            env!("CARGO_BIN_EXE_beamscope-video"),
+        )
+        .output()
+        .unwrap();
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    serde_json::from_slice(&done.stdout).unwrap()
+}
+
+/// Regression: the fork's colour H.264 read as its luma plane is 2.7 levels brighter than
+/// OpenCV's grey of its BGR (saturated colours clip in BGR, not in luma). That tipped setup
+/// at the tine's root, where the dark handle's edge meets it: it took a 21-point piece for
+/// the beam, measured no width, kept σ = 1.2 px, on which the 7.5 px tine is two edges, and
+/// 3308 of 3336 frames were lost. What setup finds must not hang on a level or two.
+#[test]
+fn the_forks_setup_is_the_same_whichever_decoder_gives_its_grey() {
+    let (luma, opencv) = (fork_setup(false), fork_setup(true));
+    let f = |v: &serde_json::Value, key: &str| v["setup"][key].as_f64().unwrap();
+    let width = [f(&luma, "line_width_px"), f(&opencv, "line_width_px")];
+    assert!(
+        (width[0] - 7.5).abs() < 0.3 && (width[1] - 7.5).abs() < 0.3,
+        "{width:?}"
+    );
+    let sigma = [
+        luma["sigma_px"].as_f64().unwrap(),
+        opencv["sigma_px"].as_f64().unwrap(),
+    ];
+    assert!((sigma[0] - sigma[1]).abs() < 0.1, "{sigma:?}");
+    let roll = |v: &serde_json::Value| v["setup"]["clamp"]["roll_deg"].as_f64().unwrap();
+    assert!(
+        (roll(&luma) - roll(&opencv)).abs() < 0.5,
+        "{} {}",
+        roll(&luma),
+        roll(&opencv)
+    );
+    // the line followed up the tine to the region's top edge, 197 px above the root
+    let reach = |v: &serde_json::Value| {
+        let end = v["centreline_px"]
+            .as_array()
+            .unwrap()
+            .last()
+            .unwrap()
+            .clone();
+        let (x, y) = (end[0].as_f64().unwrap(), end[1].as_f64().unwrap());
+        (x - 309.0).hypot(y - 338.0)
+    };
+    assert!(
+        reach(&luma) > 180.0 && reach(&opencv) > 180.0,
+        "{} {}",
+        reach(&luma),
+        reach(&opencv)
+    );
+}

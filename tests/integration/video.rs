@@ -429,3 +429,93 @@ fn h264_at_640x420_ends_the_line_at_the_free_end_not_in_the_block_edges_past_it(
         .count();
     assert!(ok >= 240, "{ok} of 320 frames ok");
 }
+
+/// `beamscope frame INDEX` of `clip` as grey levels, decoded as the helper chooses or, with
+/// `opencv`, by OpenCV for every frame.
+fn frame_levels(clip: &Path, index: usize, opencv: bool, out: &Path) -> Vec<u8> {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_beamscope"));
+    if opencv {
+        command.env("BEAMSCOPE_VIDEO_DECODER", "opencv");
+    }
+    let done = command
+        .args(["frame".as_ref(), clip.as_os_str(), "-i".as_ref()])
+        .arg(index.to_string())
+        .args(["-o".as_ref(), out.as_os_str()])
+        .env(
+            "BEAMSCOPE_VIDEO_HELPER",
+            env!("CARGO_BIN_EXE_beamscope-video"),
+        )
+        .output()
+        .unwrap();
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    image::open(out).unwrap().into_luma8().into_raw()
+}
+
+/// H.264 (MPEG range) and MJPEG (JPEG range) are read as FFmpeg decodes their luma plane,
+/// not through OpenCV's BGR: the grey must be the one OpenCV computes from that BGR, within
+/// the level its rounding and the range's spreading leave, and an extraction must read every
+/// frame that way, once, in order.
+#[test]
+fn h264_and_mjpeg_are_read_as_their_luma_plane_the_grey_opencv_gives() {
+    let dir = tempfile::tempdir().unwrap();
+    for format in [OutputFormat::Mp4, OutputFormat::Avi] {
+        let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
+        (scene.frames, scene.format) = (24, format);
+        (scene.camera.width, scene.camera.height) = (320, 320);
+        let clip = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
+        let png = dir.path().join("frame.png");
+        for index in [0, 7, 23] {
+            let luma = frame_levels(&clip, index, false, &png);
+            let opencv = frame_levels(&clip, index, true, &png);
+            let worst = luma
+                .iter()
+                .zip(&opencv)
+                .map(|(a, b)| a.abs_diff(*b))
+                .max()
+                .unwrap();
+            let mean = luma
+                .iter()
+                .zip(&opencv)
+                .map(|(&a, &b)| a as f64 - b as f64)
+                .sum::<f64>()
+                / luma.len() as f64;
+            assert!(
+                worst <= 1 && mean.abs() < 0.5,
+                "{format:?} frame {index}: {worst} {mean}"
+            );
+        }
+        let stats = dir.path().join(format!("stats-{format:?}"));
+        std::fs::create_dir(&stats).unwrap();
+        let out_dir = dir.path().join(format!("out-{format:?}"));
+        let args: Vec<&std::ffi::OsStr> = vec![
+            "extract".as_ref(),
+            clip.as_os_str(),
+            "--fps".as_ref(),
+            "1600".as_ref(),
+            "-o".as_ref(),
+            out_dir.as_os_str(),
+        ];
+        let out = beamscope_with_stats(&args, &stats, false);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = decoder_stats(&stats);
+        assert_eq!(s.len(), 1, "one helper: {s:?}");
+        assert_eq!(
+            (s[0]["decoded"].as_u64(), s[0]["luma_frames"].as_u64()),
+            (Some(24), Some(24)),
+            "{s:?}"
+        );
+        assert_eq!(
+            (s[0]["seeks"].as_u64(), s[0]["reopens"].as_u64()),
+            (Some(0), Some(0)),
+            "{s:?}"
+        );
+    }
+}

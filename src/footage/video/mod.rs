@@ -15,6 +15,7 @@
 //! speak to it over its standard input and output, and behave as an in-process reader and
 //! writer would (the same errors, naming the same files).
 
+mod luma;
 pub mod opencv;
 pub mod ring;
 pub mod wire;

@@ -8,6 +8,7 @@
 //! extracting a thousand frames. Only this helper pays it, and only when footage or output
 //! is a video file.
 
+use super::luma::LumaDecoder;
 use super::ring::HelperRing;
 use super::wire::{self, Request};
 use super::Codec;
@@ -40,6 +41,9 @@ pub struct OpenCvReader {
     container_rate_hz: Option<f64>,
     /// Frame 0, decoded at opening, until it is asked for (a second decode would reopen).
     first: Option<Frame>,
+    /// FFmpeg's own decoder of the luma plane, for reading in order where the stream's
+    /// pixel format has one (`luma.rs`); OpenCV serves everything else.
+    luma: Option<LumaDecoder>,
     /// What the decoder has done: seeks, frames decoded (or stepped over), reopens.
     pub stats: DecoderStats,
 }
@@ -52,6 +56,8 @@ pub struct DecoderStats {
     pub reopens: usize,
     /// Frames handed over in the shared ring rather than on the pipe.
     pub ring_frames: usize,
+    /// Frames whose grey was the luma plane FFmpeg decoded, not OpenCV's BGR made grey.
+    pub luma_frames: usize,
 }
 
 fn open_capture(path: &Path) -> opencv::Result<videoio::VideoCapture> {
@@ -136,8 +142,22 @@ impl OpenCvReader {
             end: None,
             container_rate_hz,
             first: None,
+            luma: None,
             stats: DecoderStats::default(),
         };
+        file.open_luma();
+        if let Some(first) = file.first.as_ref() {
+            file.info.sources.insert(
+                "grey".into(),
+                "the luma plane as FFmpeg decodes it, spread to 0-255".into(),
+            );
+            debug_assert_eq!(first.index, 0);
+            return Ok(file);
+        }
+        file.info.sources.insert(
+            "grey".into(),
+            "OpenCV's BGR (or grey) picture, made grey".into(),
+        );
         // Depth: 16-bit grey codecs (FFV1 gray16) come through as CV_16U.
         let first = file.decode(0).map_err(|e| match e {
             FootageError::EndOfStream { .. } => FootageError::Unsupported {
@@ -157,6 +177,86 @@ impl OpenCvReader {
     /// The rate the container plays at (not the recording rate).
     pub fn container_rate_hz(&self) -> Option<f64> {
         self.container_rate_hz
+    }
+
+    /// Sets up the luma decoder where the stream has a luma plane, with frame 0 decoded
+    /// by it as `first`; leaves both unset where it has none or that frame will not
+    /// decode (OpenCV then reads the file, as it does any other).
+    fn open_luma(&mut self) {
+        // the escape hatch, and the benchmark's A/B: OpenCV for every frame
+        if std::env::var_os("BEAMSCOPE_VIDEO_DECODER").is_some_and(|v| v == "opencv") {
+            return;
+        }
+        let Ok(mut luma) = LumaDecoder::open(&self.info.path) else {
+            return;
+        };
+        let mut grey = Vec::new();
+        if luma.next_into((self.info.width, self.info.height), &mut grey) != Ok(true) {
+            return;
+        }
+        self.stats.decoded += 1;
+        self.stats.luma_frames += 1;
+        self.first = Some(Frame {
+            index: 0,
+            time_s: time_of(0, self.info.recording_rate_hz),
+            width: self.info.width,
+            height: self.info.height,
+            bit_depth: 8,
+            pixels: Pixels::U8(grey),
+        });
+        self.luma = Some(luma);
+    }
+
+    /// Frame `index`'s grey into `grey` by the luma decoder, where it can get there in
+    /// order (stepping over a few frames, or reopening for an early one); None where it
+    /// cannot, and OpenCV is to read the frame.
+    fn decode_luma(&mut self, index: usize, grey: &mut Vec<u8>) -> Option<Result<()>> {
+        let luma = self.luma.as_mut()?;
+        if index < luma.next_index {
+            if index > STEP_FORWARD_FRAMES {
+                return None;
+            }
+            match LumaDecoder::open(&self.info.path) {
+                Ok(fresh) => *luma = fresh,
+                Err(_) => {
+                    self.luma = None;
+                    return None;
+                }
+            }
+            self.stats.reopens += 1;
+        }
+        if index - luma.next_index > STEP_FORWARD_FRAMES {
+            return None;
+        }
+        let path = &self.info.path;
+        let size = (self.info.width, self.info.height);
+        let end_of_stream = |end| FootageError::EndOfStream {
+            path: path.clone(),
+            index: end,
+            announced: self.info.frames,
+        };
+        if let Some(end) = self.end.filter(|&e| index >= e) {
+            return Some(Err(end_of_stream(end)));
+        }
+        while luma.next_index <= index {
+            let at = luma.next_index;
+            match luma.next_into(size, grey) {
+                Ok(true) => self.stats.decoded += 1,
+                Ok(false) => {
+                    self.end = Some(at);
+                    return Some(Err(end_of_stream(at)));
+                }
+                Err(reason) => {
+                    return Some(Err(FootageError::BadFrame {
+                        path: path.clone(),
+                        index: at,
+                        reason,
+                    }))
+                }
+            }
+        }
+        self.stats.luma_frames += 1;
+        Some(Ok(()))
     }
 
     fn reopen(&mut self) -> opencv::Result<()> {
@@ -538,6 +638,8 @@ enum Answer {
         index: usize,
         image: Mat,
     },
+    /// A frame's grey from the luma decoder.
+    Luma(Vec<u8>),
     /// A frame already grey (frame 0, decoded at opening).
     Grey(Frame),
     Error(FootageError),
@@ -560,6 +662,7 @@ fn answer_reads<R: std::io::Read>(
     // two images in flight, and their buffers handed back to be decoded into again
     let (answers, replies) = std::sync::mpsc::sync_channel::<Answer>(2);
     let (recycle, recycled) = std::sync::mpsc::channel::<Mat>();
+    let (recycle_grey, recycled_grey) = std::sync::mpsc::channel::<Vec<u8>>();
     // the client's ring, once it has set one up: kept here so that its count survives a
     // client that went mid-answer
     let mut ring: Option<HelperRing> = None;
@@ -567,7 +670,7 @@ fn answer_reads<R: std::io::Read>(
         let ring = &mut ring;
         let replying = scope.spawn(move || {
             let size = (info_width, info_height);
-            reply_all(path, size, replies, recycle, out, ring)
+            reply_all(path, size, replies, (recycle, recycle_grey), out, ring)
         });
         let mut served = Ok(());
         loop {
@@ -583,10 +686,18 @@ fn answer_reads<R: std::io::Read>(
                 Some(Request::Frame(index)) => match reader.first.take() {
                     Some(f) if index == 0 => Answer::Grey(f),
                     _ => {
-                        let mut image = recycled.try_recv().unwrap_or_default();
-                        match reader.decode_image(index, &mut image) {
-                            Ok(()) => Answer::Image { index, image },
-                            Err(e) => Answer::Error(e),
+                        let mut grey = recycled_grey.try_recv().unwrap_or_default();
+                        if let Some(got) = reader.decode_luma(index, &mut grey) {
+                            match got {
+                                Ok(()) => Answer::Luma(grey),
+                                Err(e) => Answer::Error(e),
+                            }
+                        } else {
+                            let mut image = recycled.try_recv().unwrap_or_default();
+                            match reader.decode_image(index, &mut image) {
+                                Ok(()) => Answer::Image { index, image },
+                                Err(e) => Answer::Error(e),
+                            }
                         }
                     }
                 },
@@ -616,7 +727,10 @@ fn reply_all(
     path: &Path,
     size: (usize, usize),
     answers: std::sync::mpsc::Receiver<Answer>,
-    recycle: std::sync::mpsc::Sender<Mat>,
+    (recycle, recycle_grey): (
+        std::sync::mpsc::Sender<Mat>,
+        std::sync::mpsc::Sender<Vec<u8>>,
+    ),
     out: &mut impl std::io::Write,
     ring: &mut Option<HelperRing>,
 ) -> std::io::Result<()> {
@@ -632,6 +746,10 @@ fn reply_all(
                     Err(e) => wire::send_err(out, &e)?,
                 }
                 let _ = recycle.send(image);
+            }
+            Answer::Luma(grey) => {
+                send_frame(out, size, 8, GreyView::U8(&grey), ring.as_mut())?;
+                let _ = recycle_grey.send(grey);
             }
             Answer::Grey(f) => {
                 let view = GreyView::from(&f.pixels);
@@ -721,6 +839,7 @@ fn write_stats(path: &Path, s: DecoderStats) {
         "decoded": s.decoded,
         "reopens": s.reopens,
         "ring_frames": s.ring_frames,
+        "luma_frames": s.luma_frames,
     });
     let file = Path::new(&dir).join(format!("{}.json", std::process::id()));
     if let Err(e) = std::fs::write(&file, json.to_string()) {
