@@ -9,7 +9,7 @@
  * and the caller keeps OpenCV.
  *
  * Written in C because the fields read here (AVFrame, AVCodecParameters, AVStream) are
- * laid out by the system's FFmpeg headers; the Rust side sees only these six functions. */
+ * laid out by the system's FFmpeg headers; the Rust side sees only these four functions. */
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
 #include <libavutil/pixdesc.h>
