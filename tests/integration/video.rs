@@ -519,3 +519,52 @@ fn h264_and_mjpeg_are_read_as_their_luma_plane_the_grey_opencv_gives() {
         );
     }
 }
+
+/// A phone's clip carries how it is to be displayed (the MP4 track's matrix): OpenCV turns
+/// its pictures so, and a user gives hints on what they see. The luma plane would be the
+/// picture unturned, so such a stream is read through OpenCV, turned.
+#[test]
+fn a_clip_displayed_turned_is_read_turned_as_opencv_shows_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
+    (scene.frames, scene.format) = (8, OutputFormat::Mp4);
+    (scene.camera.width, scene.camera.height) = (320, 240);
+    let upright = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
+    // the track header's matrix (after version/flags, times, track id, duration, layer,
+    // group, volume) set to a half turn about the picture's centre
+    let mut bytes = std::fs::read(&upright).unwrap();
+    let tkhd = bytes.windows(4).position(|w| w == b"tkhd").unwrap();
+    let times = if bytes[tkhd + 4] == 1 { 32 } else { 20 };
+    let matrix = tkhd + 8 + times + 8 + 8;
+    let half_turn: [i32; 9] = [-65536, 0, 0, 0, -65536, 0, 320 << 16, 240 << 16, 1 << 30];
+    for (k, v) in half_turn.iter().enumerate() {
+        bytes[matrix + 4 * k..matrix + 4 * k + 4].copy_from_slice(&v.to_be_bytes());
+    }
+    let turned = dir.path().join("turned.mp4");
+    std::fs::write(&turned, &bytes).unwrap();
+    let probe = Command::new(env!("CARGO_BIN_EXE_beamscope"))
+        .args(["probe".as_ref(), turned.as_os_str()])
+        .env(
+            "BEAMSCOPE_VIDEO_HELPER",
+            env!("CARGO_BIN_EXE_beamscope-video"),
+        )
+        .output()
+        .unwrap();
+    let info: serde_json::Value = serde_json::from_slice(&probe.stdout).unwrap();
+    assert!(
+        info["sources"]["grey"].as_str().unwrap().contains("OpenCV"),
+        "{info}"
+    );
+    let png = dir.path().join("frame.png");
+    for index in [0, 5] {
+        let a = frame_levels(&upright, index, false, &png);
+        let b = frame_levels(&turned, index, false, &png);
+        // b is a turned half way round
+        let worst = a
+            .iter()
+            .zip(b.iter().rev())
+            .map(|(x, y)| x.abs_diff(*y))
+            .max();
+        assert!(worst <= Some(1), "frame {index}: {worst:?}");
+    }
+}

@@ -5,8 +5,8 @@
  * its Mat; the tracker then wants grey, which cost a second conversion. For the formats
  * whose first plane is the luma (planar YUV, NV12, grey: what H.264, HEVC, VP9 and MJPEG
  * decode to) the picture's grey is that plane as decoded, so this file hands it over as
- * it is and leaves the range to the caller. Any other pixel format is refused at opening,
- * and the caller keeps OpenCV.
+ * it is and leaves the range to the caller. Any other pixel format, and a stream displayed
+ * turned, is refused at opening, and the caller keeps OpenCV.
  *
  * Written in C because the fields read here (AVFrame, AVCodecParameters, AVStream) are
  * laid out by the system's FFmpeg headers; the Rust side sees only these four functions. */
@@ -75,7 +75,15 @@ bs_luma *bs_luma_open(const char *path, char *err, size_t len) {
         say(err, len, "no video stream FFmpeg can decode", v->stream);
         goto fail;
     }
-    AVCodecParameters *par = v->format->streams[v->stream]->codecpar;
+    AVStream *st = v->format->streams[v->stream];
+    /* A phone's clip displayed turned (its display matrix): OpenCV turns the pictures, so
+     * its frames are the ones a user sees and gives hints on; here they would not be. */
+    const int32_t *m = (const int32_t *)av_stream_get_side_data(st, AV_PKT_DATA_DISPLAYMATRIX, NULL);
+    if (m && !(m[0] == 1 << 16 && m[1] == 0 && m[3] == 0 && m[4] == 1 << 16)) {
+        snprintf(err, len, "the stream is displayed turned or mirrored (its display matrix)");
+        goto fail;
+    }
+    AVCodecParameters *par = st->codecpar;
     if (!luma_first(par->format)) {
         const char *name = av_get_pix_fmt_name(par->format);
         snprintf(err, len, "pixel format %s has no 8-bit luma plane", name ? name : "unknown");
