@@ -626,13 +626,12 @@ fn fades_out(before: &[f64], strength: f64) -> bool {
     if before.len() < 5 {
         return false;
     }
-    let mut recent = [0.0f64; 10];
-    let k = before.len().min(recent.len());
-    recent[..k].copy_from_slice(&before[before.len() - k..]);
-    let recent = &mut recent[..k];
-    let mid = k / 2;
-    let (_, median, _) = recent.select_nth_unstable_by(mid, f64::total_cmp);
-    strength < 0.4 * *median
+    let recent = &before[before.len() - before.len().min(10)..];
+    // The median (the element at k/2 of the sorted k) is above a level exactly where at
+    // least k − k/2 of them are: a count, where a selection per point was 5 % of tracking.
+    let k = recent.len();
+    let above = recent.iter().filter(|&&x| 0.4 * x > strength).count();
+    above >= k - k / 2
 }
 
 /// How far from the root a whole-frame search for the beam reaches, px: a little past the
@@ -927,4 +926,44 @@ fn track_chunk(
         report_done();
     }
     out.done(false).map_err(parking)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fades_out;
+
+    /// The count is the median's comparison: checked against sorting, on strengths with
+    /// ties and on the values either side of 40 % of the median.
+    #[test]
+    fn fading_is_the_median_comparison() {
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 40) % 20) as f64 * 0.05
+        };
+        for n in 0..400 {
+            let before: Vec<f64> = (0..5 + n % 14).map(|_| next()).collect();
+            let mut recent = before[before.len() - before.len().min(10)..].to_vec();
+            recent.sort_by(f64::total_cmp);
+            let median = recent[recent.len() / 2];
+            for strength in [
+                0.4 * median,
+                0.4 * median - 1e-9,
+                0.4 * median + 1e-9,
+                next(),
+            ] {
+                assert_eq!(
+                    fades_out(&before, strength),
+                    strength < 0.4 * median,
+                    "{before:?} {strength}"
+                );
+            }
+        }
+        assert!(
+            !fades_out(&[1.0; 4], 0.0),
+            "fewer than five points never fade"
+        );
+    }
 }
