@@ -449,6 +449,7 @@ pub fn extract_into(
     let tracking::Tracking {
         mut log,
         stream_end_note,
+        closing,
     } = tracking::track_all(src, &su, opts, &kernels, progress)?;
     let free_end = free_end::FreeEnd::assess(
         opts.hints.free_end.unwrap_or_default(),
@@ -501,6 +502,7 @@ pub fn extract_into(
         (method_used, method_note.clone(), kernels.sigma),
         setup_frame.as_ref(),
     );
+    drop(closing);
     if let Some(e) = log.failure() {
         return Err(ExtractError::Invalid(path, e));
     }

@@ -681,6 +681,33 @@ pub struct Tracking {
     pub log: TrackLog,
     /// Decoding stopped before (or after) the container's estimate: a note saying where.
     pub stream_end_note: Option<String>,
+    /// The footage, being closed beside the work that follows tracking.
+    pub closing: Closing,
+}
+
+/// A source closed on a thread of its own, waited for when this is dropped. A video's
+/// helper takes 15–30 ms to exit (its decoder threads, its libraries' exit handlers);
+/// measuring the frames needs no footage, so that time now overlaps it instead of
+/// following it, and the helper has still exited (its files written) by the time the
+/// extraction returns.
+pub struct Closing(Option<std::thread::JoinHandle<()>>);
+
+impl Closing {
+    fn start(src: Box<dyn FrameSource>) -> Closing {
+        let closing = std::thread::Builder::new()
+            .name("footage closing".into())
+            .spawn(move || drop(src));
+        // without a thread the source was dropped with the closure: closed, here
+        Closing(closing.ok())
+    }
+}
+
+impl Drop for Closing {
+    fn drop(&mut self) {
+        if let Some(t) = self.0.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 /// Frames a chunk of a recording tracked in parallel holds: long enough that acquiring
@@ -774,9 +801,11 @@ pub fn track_all(
             log.len()
         )
     });
+    let src = shared.into_inner().unwrap_or_else(|e| e.into_inner());
     Ok(Tracking {
         log,
         stream_end_note,
+        closing: Closing::start(src),
     })
 }
 

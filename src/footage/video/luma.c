@@ -54,7 +54,7 @@ void bs_luma_close(bs_luma *v) {
     av_free(v);
 }
 
-bs_luma *bs_luma_open(const char *path, char *err, size_t len) {
+bs_luma *bs_luma_open(const char *path, int threads, char *err, size_t len) {
     bs_luma *v = av_mallocz(sizeof *v);
     if (!v) {
         say(err, len, "out of memory", 0);
@@ -100,8 +100,10 @@ bs_luma *bs_luma_open(const char *path, char *err, size_t len) {
         say(err, len, "FFmpeg could not set up the decoder", r);
         goto fail;
     }
-    /* as OpenCV sets it: one thread a core, frames decoded in parallel */
-    v->codec->thread_count = 0;
+    /* threads 0 (and unset): FFmpeg's choice, a thread a core and one more. One core left
+     * to the tracker was tried for H.264 on 2 cores and was no better taken over clips
+     * (decision 0022); FFV1, slow to decode, lost a third of its rate. */
+    v->codec->thread_count = threads > 0 ? threads : 0;
     v->codec->thread_type = FF_THREAD_FRAME | FF_THREAD_SLICE;
     if ((r = avcodec_open2(v->codec, decoder, NULL)) < 0) {
         say(err, len, "FFmpeg could not open the decoder", r);

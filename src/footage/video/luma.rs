@@ -21,7 +21,12 @@ struct RawLuma {
 }
 
 extern "C" {
-    fn bs_luma_open(path: *const c_char, err: *mut c_char, len: usize) -> *mut RawLuma;
+    fn bs_luma_open(
+        path: *const c_char,
+        threads: c_int,
+        err: *mut c_char,
+        len: usize,
+    ) -> *mut RawLuma;
     fn bs_luma_next(v: *mut RawLuma, err: *mut c_char, len: usize) -> c_int;
     fn bs_luma_plane(
         v: *const RawLuma,
@@ -34,6 +39,18 @@ extern "C" {
 }
 
 const ERR_LEN: usize = 256;
+
+/// `BEAMSCOPE_VIDEO_THREADS=N` sets the decoder's threads; unset or 0, FFmpeg chooses (a
+/// thread a core and one more). For a machine shared with other work, and for an A/B of
+/// the thread count (decision 0022).
+pub const THREADS_ENV: &str = "BEAMSCOPE_VIDEO_THREADS";
+
+fn decoder_threads() -> c_int {
+    std::env::var(THREADS_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<u16>().ok())
+        .map_or(0, c_int::from)
+}
 
 fn message(err: &[c_char; ERR_LEN]) -> String {
     // SAFETY: the C side always writes a terminated string into the buffer it was given
@@ -62,7 +79,14 @@ impl LumaDecoder {
             .map_err(|_| "the path holds a NUL byte".to_string())?;
         let mut err = [0 as c_char; ERR_LEN];
         // SAFETY: both pointers live across the call; the C side copies what it keeps.
-        let raw = unsafe { bs_luma_open(c_path.as_ptr(), err.as_mut_ptr(), ERR_LEN) };
+        let raw = unsafe {
+            bs_luma_open(
+                c_path.as_ptr(),
+                decoder_threads(),
+                err.as_mut_ptr(),
+                ERR_LEN,
+            )
+        };
         NonNull::new(raw)
             .map(|raw| LumaDecoder { raw, next_index: 0 })
             .ok_or_else(|| message(&err))
