@@ -50,10 +50,14 @@ pub enum QualityFactor {
     TipExtrapolated,
     /// The tip moved over more pixels during the exposure than the detector resolves.
     TipSmear,
+    /// The beam leaves its clamp at an angle to the rest axis the shapes are measured in
+    /// (a cantilever's slope at its root is zero): the axis, the block's or the one
+    /// given, is wrong, and every frame with it.
+    RestAxis,
 }
 
 impl QualityFactor {
-    pub const ALL: [QualityFactor; 8] = [
+    pub const ALL: [QualityFactor; 9] = [
         QualityFactor::NoLine,
         QualityFactor::StationsFound,
         QualityFactor::LineWidth,
@@ -62,6 +66,7 @@ impl QualityFactor {
         QualityFactor::LineSnr,
         QualityFactor::TipExtrapolated,
         QualityFactor::TipSmear,
+        QualityFactor::RestAxis,
     ];
 
     pub fn name(self) -> &'static str {
@@ -74,6 +79,7 @@ impl QualityFactor {
             QualityFactor::LineSnr => "line_snr",
             QualityFactor::TipExtrapolated => "tip_extrapolated",
             QualityFactor::TipSmear => "tip_smear",
+            QualityFactor::RestAxis => "rest_axis",
         }
     }
 

@@ -185,7 +185,56 @@ pub struct AxisReport {
     /// off-centre in its block.
     pub askew: bool,
     pub note: String,
+    /// The beam's tangent where it leaves the clamp against the axis used, degrees
+    /// towards +w, the median over the frames, and its robust σ ([`root_departure`]):
+    /// zero for a right axis. None without a clamp block (a fork's base is no clamp).
+    pub root_departure_deg: Option<f64>,
+    pub root_departure_sigma_deg: Option<f64>,
 }
+
+impl AxisReport {
+    /// The departure beyond twice its σ, degrees: what the `rest_axis` quality factor
+    /// judges; 0 where it was not measured.
+    pub fn root_departure_excess_deg(&self) -> f64 {
+        match (self.root_departure_deg, self.root_departure_sigma_deg) {
+            (Some(d), Some(s)) => (d.abs() - 2.0 * s).max(0.0),
+            _ => 0.0,
+        }
+    }
+
+    /// True where the root's departure marks the axis wrong.
+    pub fn axis_doubtful(&self) -> bool {
+        self.root_departure_excess_deg() >= ROOT_DEPARTURE_WARN_DEG
+    }
+
+    /// Measures the root departure against `clamp`'s final axis, and says so in the note
+    /// where it marks the axis wrong.
+    pub fn check_root(&mut self, log: &super::spill::TrackLog, clamp: &ClampGeometry, l_px: f64) {
+        if clamp.block.is_none() {
+            return;
+        }
+        let Some((d, sigma, frames)) = root_departure(log, clamp, l_px) else {
+            return;
+        };
+        self.root_departure_deg = Some(d);
+        self.root_departure_sigma_deg = Some(sigma);
+        if self.axis_doubtful() {
+            let what = if self.source == AxisSource::Hint {
+                "the axis given is wrong"
+            } else {
+                "the axis is wrong (a backdrop folded or graded behind the clamp tilts the block's; give --axis, or --rest-frames)"
+            };
+            self.note = format!(
+                "{}; but the beam leaves its clamp {d:+.2}° (σ {sigma:.2}°, {frames} frames) off it, where a clamped beam leaves along its axis: {what}, and every frame is flagged `rest_axis`",
+                self.note
+            );
+        }
+    }
+}
+
+/// The departure beyond 2σ, degrees, past which the axis is said to be wrong: where the
+/// `rest_axis` factor falls below `ok` (quality.rs).
+pub const ROOT_DEPARTURE_WARN_DEG: f64 = 0.5;
 
 /// The block's systematic uncertainty, degrees: its side edges gave rolls 0.006–0.019°
 /// off on independently rendered scenes, whatever the number of frames.
@@ -550,6 +599,8 @@ impl AxisReport {
             beam_minus_block_deg: None,
             askew: false,
             note: "the axis given (--axis)".into(),
+            root_departure_deg: None,
+            root_departure_sigma_deg: None,
         }
     }
 }
@@ -581,6 +632,8 @@ pub fn choose_axis(
         beam_minus_block_deg: None,
         askew: false,
         note: String::new(),
+        root_departure_deg: None,
+        root_departure_sigma_deg: None,
     };
     let beam = match beam {
         Ok(b) => b,
@@ -652,6 +705,78 @@ pub fn choose_axis(
     report.roll_deg = roll;
     clamp.set_direction(axis_of_roll(roll));
     report
+}
+
+/// Where the beam leaves its clamp, its tangent is the clamp's axis whatever its load: a
+/// cantilever's slope at a rigid root is zero. Each frame's tangent there, against the
+/// axis the shapes are measured in, is extrapolated to the root from the centreline over
+/// [`ROOT_WINDOW`] of the length (x and w each a quadratic in arc length, which takes out
+/// the curvature the load puts there); the frames' median, degrees, positive towards +w,
+/// its σ (the median's robust σ with [`ROOT_BIAS_PX`] in quadrature), and the frames.
+/// None with fewer than 8 frames tracked past the window.
+pub fn root_departure(
+    log: &super::spill::TrackLog,
+    clamp: &ClampGeometry,
+    l_px: f64,
+) -> Option<(f64, f64, usize)> {
+    let (a, b) = (ROOT_WINDOW[0] * l_px, ROOT_WINDOW[1] * l_px);
+    let angles: Vec<f64> = log
+        .par_map(log.iter(), |_, c| {
+            let c = c?;
+            (c.end_s >= b)
+                .then(|| root_tangent_deg(&c, clamp, a, b))
+                .flatten()
+        })
+        .flatten()
+        .collect();
+    if angles.len() < 8 {
+        return None;
+    }
+    let mut sorted = angles.clone();
+    let med = super::median(&mut sorted);
+    let mut dev: Vec<f64> = angles.iter().map(|v| (v - med).abs()).collect();
+    let mad = super::median(&mut dev);
+    let statistical = 1.4826 * mad / (angles.len() as f64).sqrt();
+    // A bias no number of frames averages away: a tenth of a pixel across the window
+    // (the block face's blur, the bend the quadratic misses). On rendered scenes the right
+    // axis departed 0.53° at 192² (a 14 px window) and 0.02–0.40° at 640² and 1024².
+    let systematic = (ROOT_BIAS_PX / (b - a)).atan().to_degrees();
+    Some((med, statistical.hypot(systematic), angles.len()))
+}
+
+/// The systematic error of a root tangent, px across its window ([`root_departure`]).
+const ROOT_BIAS_PX: f64 = 0.1;
+
+/// The arc lengths the root tangent is extrapolated from, as fractions of the length:
+/// beyond the block face's blur, and short enough that a quadratic holds the bend.
+const ROOT_WINDOW: [f64; 2] = [0.02, 0.12];
+
+fn root_tangent_deg(c: &Curve, clamp: &ClampGeometry, a: f64, b: f64) -> Option<f64> {
+    const N: usize = 24;
+    let r = c.points[0];
+    // least squares of x(s) and w(s) on 1, s, s²: the normal equations once, both sides
+    let (mut m, mut rx, mut rw) = ([[0.0f64; 3]; 3], [0.0f64; 3], [0.0f64; 3]);
+    for k in 0..N {
+        let s = a + (b - a) * k as f64 / (N - 1) as f64;
+        let p = c.at(s);
+        let d = [p[0] - r[0], p[1] - r[1]];
+        let x = d[0] * clamp.axis[0] + d[1] * clamp.axis[1];
+        let w = d[0] * clamp.w_dir[0] + d[1] * clamp.w_dir[1];
+        let basis = [1.0, s / b, (s / b) * (s / b)];
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] += basis[i] * basis[j];
+            }
+            rx[i] += basis[i] * x;
+            rw[i] += basis[i] * w;
+        }
+    }
+    let m = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    let lu = m.lu();
+    let cx = lu.solve(&nalgebra::Vector3::from(rx))?;
+    let cw = lu.solve(&nalgebra::Vector3::from(rw))?;
+    // the tangent at s = 0 is the linear coefficients' direction
+    Some(cw[1].atan2(cx[1]).to_degrees())
 }
 
 /// The unit axis of a roll (degrees, as [`ClampGeometry::roll_deg`]).

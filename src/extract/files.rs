@@ -260,8 +260,9 @@ pub struct Report {
     pub mm_per_px: f64,
     pub scale_source: String,
     pub outputs: Outputs,
-    /// The footage's warnings: what its header held that was not used, and what reading
-    /// it found that the header did not say (a recording cut short).
+    /// The footage's warnings (what its header held that was not used, what reading it
+    /// found that the header did not say: a recording cut short), and a rest axis the
+    /// beam's root marks wrong.
     pub footage_notes: Vec<String>,
 }
 
@@ -303,6 +304,10 @@ pub fn extract_to(
         .chain(&ex.footage_notes)
         .cloned()
         .collect();
+    let axis_warning = ex
+        .axis
+        .axis_doubtful()
+        .then(|| format!("rest axis: {}", ex.axis.note));
     let summary = json!({
         "footage": crate::io::lossless_path::value(path),
         "format": info.format,
@@ -351,6 +356,6 @@ pub fn extract_to(
         mm_per_px: ex.scale.mm_per_px,
         scale_source: ex.scale.source.clone(),
         outputs,
-        footage_notes: footage_warnings,
+        footage_notes: footage_warnings.into_iter().chain(axis_warning).collect(),
     })
 }

@@ -467,7 +467,7 @@ pub fn extract_into(
             })?,
     };
     let tracked_in = su.clamp.clone();
-    let axis = if hinted_axis.is_some() {
+    let mut axis = if hinted_axis.is_some() {
         axis::AxisReport::hinted(&su.clamp)
     } else {
         let midlines = axis::Midlines::of(&log);
@@ -478,6 +478,7 @@ pub fn extract_into(
         let horizontal = su.orientation(opts.hints.gravity) == "horizontal";
         axis::choose_axis(&mut su.clamp, horizontal, block, beam)
     };
+    axis.check_root(&log, &su.clamp, opts.length_mm / scale.mm_per_px);
     log.reroot_all(rerooted(tracked_in, su.clamp.clone()));
     let measured = measure_frames(
         &log,
@@ -485,7 +486,7 @@ pub fn extract_into(
         &scale,
         opts,
         (&clock, shutter_s, &free_end),
-        kernels.sigma,
+        (kernels.sigma, axis.root_departure_excess_deg()),
         sink,
     )
     .map_err(|e| {
@@ -561,7 +562,7 @@ fn measure_frames(
     scale: &ScaleReport,
     opts: &ExtractOptions,
     (clock, shutter_s, free_end): (&Clock, Option<f64>, &free_end::FreeEnd),
-    sigma_px: f64,
+    (sigma_px, root_departure_excess_deg): (f64, f64),
     sink: &mut dyn FrameSink,
 ) -> std::io::Result<Totals> {
     let fps = clock.fps;
@@ -664,6 +665,7 @@ fn measure_frames(
             tip_smear_px: quality::tip_smear_px(&tips, 1, fps, shutter_s),
             width_ratio,
             sigma_px,
+            root_departure_excess_deg,
         });
         let tip = m.stations[SHAPE_STATIONS - 1];
         record.tip_w_mm = Some(tip[0] * l_mm);

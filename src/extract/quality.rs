@@ -1,4 +1,4 @@
-//! Each frame's quality: seven factors in [0, 1], each a ramp between where the method is
+//! Each frame's quality: eight factors in [0, 1], each a ramp between where the method is
 //! known to measure well and where it is known not to (thresholds measured on rendered
 //! truth, `bench/boundaries.json`). A frame's quality is the lowest factor, and the factor
 //! that set it is kept, so a flagged frame says why (`frames.csv`'s `flag` column).
@@ -23,6 +23,7 @@ pub struct FrameQuality {
     pub line_snr: f64,
     pub tip_extrapolated: f64,
     pub tip_smear: f64,
+    pub rest_axis: f64,
 }
 
 /// What one frame's quality is judged from.
@@ -46,6 +47,10 @@ pub struct QualityInputs {
     pub width_ratio: f64,
     /// The detector's scale, px.
     pub sigma_px: f64,
+    /// How far the beam's tangent at the clamp departs from the rest axis beyond twice
+    /// its σ, degrees (0 where there is no clamp to depart from): the same for every
+    /// frame of a recording ([`super::axis::root_departure`]).
+    pub root_departure_excess_deg: f64,
 }
 
 fn ramp_down(v: f64, good_below: f64, span: f64) -> f64 {
@@ -88,10 +93,15 @@ impl FrameQuality {
                 .tip_smear_px
                 .map(|m| ramp_down(m / q.sigma_px, 4.6, 1.6))
                 .unwrap_or(1.0),
+            // Rendered scenes with the right axis depart 0.02–0.40° (the tangent's
+            // extrapolation through a tight bend, the block face's blur), at most 0.12°
+            // beyond 2σ; an axis 0.5° off puts a point 400 px out 3.5 px off. Not `ok`
+            // from 0.5° beyond 2σ (axis::ROOT_DEPARTURE_WARN_DEG).
+            rest_axis: ramp_down(q.root_departure_excess_deg, 0.3, 0.4),
         }
     }
 
-    pub fn factors(&self) -> [(QualityFactor, f64); 7] {
+    pub fn factors(&self) -> [(QualityFactor, f64); 8] {
         [
             (QualityFactor::StationsFound, self.stations_found),
             (QualityFactor::LineWidth, self.line_width),
@@ -100,6 +110,7 @@ impl FrameQuality {
             (QualityFactor::LineSnr, self.line_snr),
             (QualityFactor::TipExtrapolated, self.tip_extrapolated),
             (QualityFactor::TipSmear, self.tip_smear),
+            (QualityFactor::RestAxis, self.rest_axis),
         ]
     }
 
@@ -171,6 +182,7 @@ mod tests {
             tip_smear_px: Some(0.5),
             width_ratio: 0.4,
             sigma_px: 1.2,
+            root_departure_excess_deg: 0.0,
         }
     }
 
@@ -185,7 +197,7 @@ mod tests {
     #[test]
     fn each_factor_flags_the_frame_it_spoils_and_is_named() {
         type Spoil = fn(&mut QualityInputs);
-        let cases: [(QualityFactor, Spoil); 7] = [
+        let cases: [(QualityFactor, Spoil); 8] = [
             (QualityFactor::StationsFound, |q| q.found_fraction = 0.8),
             (QualityFactor::LineWidth, |q| q.width_ratio = 1.0),
             (QualityFactor::SmoothingResidual, |q| q.residual_px = 0.6),
@@ -195,6 +207,9 @@ mod tests {
                 q.tip_extrapolated_px = 14.0
             }),
             (QualityFactor::TipSmear, |q| q.tip_smear_px = Some(7.0)),
+            (QualityFactor::RestAxis, |q| {
+                q.root_departure_excess_deg = 0.8
+            }),
         ];
         for (factor, spoil) in cases {
             let mut inputs = clean();

@@ -467,3 +467,51 @@ fn stuck_pixels_on_the_tips_path_are_found_and_read_as_their_neighbours() {
         .collect();
     assert_eq!(found, vec![stuck[0].1, stuck[1].1], "{found:?}");
 }
+
+/// A cantilever leaves a rigid clamp along its rest axis, whatever its load: the beam's
+/// tangent at the root checks the axis the shapes are measured in. The moderate scene's
+/// axis, from its block, departs by 0.03° (statistical σ 0.05°, 0.15° with the systematic
+/// part); given 1° off (`--axis`, as a user who misread the camera's roll would), the
+/// departure reads that 1° to 0.05°, and every frame
+/// is flagged (`rest_axis`) instead of 4 px off and `ok`.
+#[test]
+fn an_axis_the_beam_does_not_leave_its_clamp_along_flags_every_frame() {
+    let s = base_scene();
+    let (ex, _dir, footage) = check("root departure", &s, Hints::default(), &UNCOMPRESSED);
+    let d = ex.axis.root_departure_deg.expect("a block, so a departure");
+    assert!(d.abs() < 0.15, "the block's axis departs {d}°");
+    assert!(!ex.axis.axis_doubtful(), "{:?}", ex.axis);
+    let root = ex.setup.clamp.root;
+    let wrong = (s.camera.roll_deg + 1.0).to_radians();
+    let toward = [root[0] - 300.0 * wrong.sin(), root[1] - 300.0 * wrong.cos()];
+    let opts = ExtractOptions {
+        fps: Some(s.camera.fps),
+        mm_per_px: Some(s.camera.mm_per_px),
+        length_mm: s.beam.length_mm,
+        hints: Hints {
+            root_px: Some(root),
+            axis: Some(AxisHint::Toward(toward)),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let off = extract(footage::open(&footage).unwrap(), &opts, |_, _| {}).unwrap();
+    let d = off.axis.root_departure_deg.unwrap();
+    assert!((d - 1.0).abs() < 0.1, "an axis 1° off departs {d}°");
+    assert!(off.axis.axis_doubtful() && off.axis.note.contains("rest_axis"));
+    // a frame another factor already flagged keeps that flag (the first of equals)
+    let flagged_before = ex.frames.iter().filter(|f| f.flag.is_some()).count();
+    let rest_axis = off
+        .frames
+        .iter()
+        .filter(|f| f.flag == Some(beamscope::records::QualityFactor::RestAxis))
+        .count();
+    assert!(off
+        .frames
+        .iter()
+        .all(|f| f.status == FrameStatus::LowQuality));
+    assert!(
+        rest_axis + flagged_before >= off.frames.len(),
+        "{rest_axis} flagged rest_axis"
+    );
+}
