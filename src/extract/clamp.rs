@@ -335,8 +335,18 @@ impl ClampGeometry {
         inside.sort_by(|a, b| a.total_cmp(b));
         let block = inside[inside.len() / 2];
         if (block - bg).abs() < contrast_floor {
+            // a floor set by the backdrop's spread (a folded or graded one) is not the
+            // block's fault: say which it was
+            let why = if contrast_floor > 0.04 && (block - bg).abs() >= 0.04 {
+                format!(
+                    "a contrast of {:.2} against the background {bg:.2}, under the {contrast_floor:.2} (8σ) that the background's spread beside the root (σ {spread:.3}, a folded or uneven backdrop?) asks of a block",
+                    (block - bg).abs()
+                )
+            } else {
+                format!("level {block:.2}, too close to the background {bg:.2}")
+            };
             return Err(ClampError::NotFound(format!(
-                "the region beyond the beam's root end at ({:.0}, {:.0}) has level {block:.2}, too close to the background {bg:.2}",
+                "the region beyond the beam's root end at ({:.0}, {:.0}) has {why}",
                 root_end[0], root_end[1]
             )));
         }

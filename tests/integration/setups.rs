@@ -515,3 +515,35 @@ fn an_axis_the_beam_does_not_leave_its_clamp_along_flags_every_frame() {
         "{rest_axis} flagged rest_axis"
     );
 }
+
+/// A backdrop folded behind the clamp (30 % pleats every 60 px): the background beside the
+/// root spreads by σ 0.2, and the 8σ asked of a block is more than the black block's 0.63.
+/// Setup stops (KNOWN_LIMITS.md), and its error says it was the backdrop's spread, not a
+/// block too close to the background, which is what it said before of 0.17 against 0.80.
+#[test]
+fn a_folded_backdrop_that_hides_the_clamp_is_named_in_the_error() {
+    let mut s = base_scene();
+    s.frames = 8;
+    s.optics.folds = 0.3;
+    s.optics.fold_period_px = 60.0;
+    let dir = tempfile::tempdir().unwrap();
+    let summary = render(&s, dir.path(), |_, _| {}).unwrap();
+    let opts = ExtractOptions {
+        fps: Some(s.camera.fps),
+        mm_per_px: Some(s.camera.mm_per_px),
+        hints: Hints {
+            polarity: Some(beamscope::extract::ridge::Polarity::Dark),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let e = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {})
+        .map(|_| ())
+        .expect_err("the clamp is not found")
+        .to_string();
+    assert!(
+        e.contains("no clamp found") && e.contains("backdrop"),
+        "{e}"
+    );
+    assert!(e.contains("--root"), "the hint that settles it: {e}");
+}
