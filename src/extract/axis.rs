@@ -259,18 +259,23 @@ const MAX_ASYMMETRY: f64 = 0.02;
 /// Each curve's stations relative to its first point, (x along `clamp.axis`, w along
 /// `clamp.w_dir`), px, at arc lengths spread over the outer 90 % of `l_px`.
 fn stations_of(curve: &Curve, clamp: &ClampGeometry, l_px: f64) -> Vec<[f64; 2]> {
-    let r = curve.points[0];
     (0..AXIS_STATIONS)
         .map(|k| {
             let s = l_px * (0.1 + 0.9 * (k + 1) as f64 / AXIS_STATIONS as f64);
-            let p = curve.at(s);
-            let d = [p[0] - r[0], p[1] - r[1]];
-            [
-                d[0] * clamp.axis[0] + d[1] * clamp.axis[1],
-                d[0] * clamp.w_dir[0] + d[1] * clamp.w_dir[1],
-            ]
+            in_axis_frame(curve, clamp, s)
         })
         .collect()
+}
+
+/// The curve's point at arc length `s` relative to its first point, (x along
+/// `clamp.axis`, w along `clamp.w_dir`), px.
+fn in_axis_frame(curve: &Curve, clamp: &ClampGeometry, s: f64) -> [f64; 2] {
+    let (r, p) = (curve.points[0], curve.at(s));
+    let d = [p[0] - r[0], p[1] - r[1]];
+    [
+        d[0] * clamp.axis[0] + d[1] * clamp.axis[1],
+        d[0] * clamp.w_dir[0] + d[1] * clamp.w_dir[1],
+    ]
 }
 
 /// The roll correction δ (radians, towards +w) that makes the mean shape straight along
@@ -753,15 +758,11 @@ const ROOT_WINDOW: [f64; 2] = [0.02, 0.12];
 
 fn root_tangent_deg(c: &Curve, clamp: &ClampGeometry, a: f64, b: f64) -> Option<f64> {
     const N: usize = 24;
-    let r = c.points[0];
     // least squares of x(s) and w(s) on 1, s, s²: the normal equations once, both sides
     let (mut m, mut rx, mut rw) = ([[0.0f64; 3]; 3], [0.0f64; 3], [0.0f64; 3]);
     for k in 0..N {
         let s = a + (b - a) * k as f64 / (N - 1) as f64;
-        let p = c.at(s);
-        let d = [p[0] - r[0], p[1] - r[1]];
-        let x = d[0] * clamp.axis[0] + d[1] * clamp.axis[1];
-        let w = d[0] * clamp.w_dir[0] + d[1] * clamp.w_dir[1];
+        let [x, w] = in_axis_frame(c, clamp, s);
         let basis = [1.0, s / b, (s / b) * (s / b)];
         for i in 0..3 {
             for j in 0..3 {

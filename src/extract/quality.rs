@@ -96,8 +96,12 @@ impl FrameQuality {
             // Rendered scenes with the right axis depart 0.02–0.40° (the tangent's
             // extrapolation through a tight bend, the block face's blur), at most 0.12°
             // beyond 2σ; an axis 0.5° off puts a point 400 px out 3.5 px off. Not `ok`
-            // from 0.5° beyond 2σ (axis::ROOT_DEPARTURE_WARN_DEG).
-            rest_axis: ramp_down(q.root_departure_excess_deg, 0.3, 0.4),
+            // from axis::ROOT_DEPARTURE_WARN_DEG beyond 2σ, where the note says so.
+            rest_axis: ramp_down(
+                q.root_departure_excess_deg,
+                super::axis::ROOT_DEPARTURE_WARN_DEG - 0.2,
+                0.4,
+            ),
         }
     }
 
