@@ -586,19 +586,7 @@ fn without_its_helper_a_video_is_a_named_error_and_the_helper_refuses_nonsense()
     assert!(!out.status.success());
     assert!(e.contains("run.mkv") && e.contains("no-such-helper"), "{e}");
     // with it, the same command reads the video
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"))
-        .args(["probe".as_ref(), video.as_os_str()])
-        .env(
-            "BEAMSCOPE_VIDEO_HELPER",
-            env!("CARGO_BIN_EXE_beamscope-video"),
-        )
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = crate::succeeded(crate::beamscope().args(["probe".as_ref(), video.as_os_str()]));
     assert!(String::from_utf8_lossy(&out.stdout).contains("\"width\": 8"));
     // the helper itself: a usage error, and an unknown request answered with an error
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope-video"))

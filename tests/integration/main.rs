@@ -17,3 +17,25 @@ mod rest_axis;
 mod setups;
 mod synth;
 mod video;
+
+/// The `beamscope` binary with its video helper named, as an installed copy finds it
+/// beside itself.
+pub(crate) fn beamscope() -> std::process::Command {
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"));
+    command.env(
+        "BEAMSCOPE_VIDEO_HELPER",
+        env!("CARGO_BIN_EXE_beamscope-video"),
+    );
+    command
+}
+
+/// Runs `command`, which must succeed; its standard error is the failure's message.
+pub(crate) fn succeeded(command: &mut std::process::Command) -> std::process::Output {
+    let out = command.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}

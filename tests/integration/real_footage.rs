@@ -251,27 +251,18 @@ fn the_fork_without_hints_fails_fast_naming_the_lines_it_saw_and_the_hint_to_giv
 /// What setup finds on the 128 Hz fork with the hints a user gives, as `setup --json` prints
 /// it, the grey decoded as the helper chooses or, with `opencv`, by OpenCV.
 fn fork_setup(opencv: bool) -> serde_json::Value {
-    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_beamscope"));
+    let mut command = crate::beamscope();
     if opencv {
         command.env("BEAMSCOPE_VIDEO_DECODER", "opencv");
     }
     let out_png = tempfile::tempdir().unwrap();
-    let done = command
-        .arg("setup")
-        .arg(clip("fork128_rec1000fps.mp4"))
-        .args(["--root", "309,338", "--roi", "270,141,390,400"])
-        .args(["--mm-per-px", "0.1", "--length-mm", "19.4", "--json", "-o"])
-        .arg(out_png.path().join("setup.png"))
-        .env(
-            "BEAMSCOPE_VIDEO_HELPER",
-            env!("CARGO_BIN_EXE_beamscope-video"),
-        )
-        .output()
-        .unwrap();
-    assert!(
-        done.status.success(),
-        "{}",
-        String::from_utf8_lossy(&done.stderr)
+    let done = crate::succeeded(
+        command
+            .arg("setup")
+            .arg(clip("fork128_rec1000fps.mp4"))
+            .args(["--root", "309,338", "--roi", "270,141,390,400"])
+            .args(["--mm-per-px", "0.1", "--length-mm", "19.4", "--json", "-o"])
+            .arg(out_png.path().join("setup.png")),
     );
     serde_json::from_slice(&done.stdout).unwrap()
 }

@@ -144,25 +144,17 @@ fn a_clip_cut_short_keeps_its_whole_frames() {
 
 /// Runs `beamscope ARGS` with the helper's decoder counts left in `stats`, every frame on
 /// the pipe where `pipe`.
-fn beamscope_with_stats(
-    args: &[&std::ffi::OsStr],
-    stats: &Path,
-    pipe: bool,
-) -> std::process::Output {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_beamscope"));
+fn extract_with_stats(clip: &Path, out_dir: &Path, stats: &Path, pipe: bool) {
+    let mut command = crate::beamscope();
     if pipe {
         command.env("BEAMSCOPE_VIDEO_TRANSPORT", "pipe");
     }
     command
-        .args(args)
-        .env(
-            "BEAMSCOPE_VIDEO_HELPER",
-            env!("CARGO_BIN_EXE_beamscope-video"),
-        )
+        .args(["extract".as_ref(), clip.as_os_str(), "--fps".as_ref()])
+        .args(["1600".as_ref(), "-o".as_ref(), out_dir.as_os_str()])
         .env("BEAMSCOPE_VIDEO_STATS", stats)
-        .env("CI", "1")
-        .output()
-        .unwrap()
+        .env("CI", "1");
+    crate::succeeded(&mut command);
 }
 
 fn decoder_stats(stats: &Path) -> Vec<serde_json::Value> {
@@ -185,20 +177,7 @@ fn a_clip_without_a_seek_index_is_extracted_decoding_each_frame_once_in_order() 
         let stats = dir.path().join(format!("stats-{transport}"));
         std::fs::create_dir(&stats).unwrap();
         let out_dir = dir.path().join(format!("out-{transport}"));
-        let args: Vec<&std::ffi::OsStr> = vec![
-            "extract".as_ref(),
-            clip.as_os_str(),
-            "--fps".as_ref(),
-            "1600".as_ref(),
-            "-o".as_ref(),
-            out_dir.as_os_str(),
-        ];
-        let out = beamscope_with_stats(&args, &stats, transport == "pipe");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        extract_with_stats(&clip, &out_dir, &stats, transport == "pipe");
         let s = decoder_stats(&stats);
         assert_eq!(s.len(), 1, "one helper: {s:?}");
         assert_eq!(s[0]["seeks"], 0, "{s:?}");
@@ -230,20 +209,11 @@ fn probe_of_a_file_whose_duration_lies_returns_at_once_with_the_estimate() {
     let clip = rendered_mkv(dir.path(), 12);
     // a billion frames announced
     set_duration(&clip, 1e9);
-    let out = Command::new(env!("CARGO_BIN_EXE_beamscope"))
-        .args(["probe".as_ref(), clip.as_os_str()])
-        .env(
-            "BEAMSCOPE_VIDEO_HELPER",
-            env!("CARGO_BIN_EXE_beamscope-video"),
-        )
-        // a probe that walked the stream would hang past this and fail
-        .env("BEAMSCOPE_VIDEO_TIMEOUT_S", "20")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = crate::succeeded(
+        crate::beamscope()
+            .args(["probe".as_ref(), clip.as_os_str()])
+            // a probe that walked the stream would hang past this and fail
+            .env("BEAMSCOPE_VIDEO_TIMEOUT_S", "20"),
     );
     let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(info["frames"], 1_000_000_000u64, "{info}");
@@ -433,24 +403,15 @@ fn h264_at_640x420_ends_the_line_at_the_free_end_not_in_the_block_edges_past_it(
 /// `beamscope frame INDEX` of `clip` as grey levels, decoded as the helper chooses or, with
 /// `opencv`, by OpenCV for every frame.
 fn frame_levels(clip: &Path, index: usize, opencv: bool, out: &Path) -> Vec<u8> {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_beamscope"));
+    let mut command = crate::beamscope();
     if opencv {
         command.env("BEAMSCOPE_VIDEO_DECODER", "opencv");
     }
-    let done = command
-        .args(["frame".as_ref(), clip.as_os_str(), "-i".as_ref()])
-        .arg(index.to_string())
-        .args(["-o".as_ref(), out.as_os_str()])
-        .env(
-            "BEAMSCOPE_VIDEO_HELPER",
-            env!("CARGO_BIN_EXE_beamscope-video"),
-        )
-        .output()
-        .unwrap();
-    assert!(
-        done.status.success(),
-        "{}",
-        String::from_utf8_lossy(&done.stderr)
+    crate::succeeded(
+        command
+            .args(["frame".as_ref(), clip.as_os_str(), "-i".as_ref()])
+            .arg(index.to_string())
+            .args(["-o".as_ref(), out.as_os_str()]),
     );
     image::open(out).unwrap().into_luma8().into_raw()
 }
@@ -491,20 +452,7 @@ fn h264_and_mjpeg_are_read_as_their_luma_plane_the_grey_opencv_gives() {
         let stats = dir.path().join(format!("stats-{format:?}"));
         std::fs::create_dir(&stats).unwrap();
         let out_dir = dir.path().join(format!("out-{format:?}"));
-        let args: Vec<&std::ffi::OsStr> = vec![
-            "extract".as_ref(),
-            clip.as_os_str(),
-            "--fps".as_ref(),
-            "1600".as_ref(),
-            "-o".as_ref(),
-            out_dir.as_os_str(),
-        ];
-        let out = beamscope_with_stats(&args, &stats, false);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        extract_with_stats(&clip, &out_dir, &stats, false);
         let s = decoder_stats(&stats);
         assert_eq!(s.len(), 1, "one helper: {s:?}");
         assert_eq!(
@@ -542,12 +490,8 @@ fn a_clip_displayed_turned_is_read_turned_as_opencv_shows_it() {
     }
     let turned = dir.path().join("turned.mp4");
     std::fs::write(&turned, &bytes).unwrap();
-    let probe = Command::new(env!("CARGO_BIN_EXE_beamscope"))
+    let probe = crate::beamscope()
         .args(["probe".as_ref(), turned.as_os_str()])
-        .env(
-            "BEAMSCOPE_VIDEO_HELPER",
-            env!("CARGO_BIN_EXE_beamscope-video"),
-        )
         .output()
         .unwrap();
     let info: serde_json::Value = serde_json::from_slice(&probe.stdout).unwrap();
