@@ -152,8 +152,8 @@ pub fn shapes_csv(rows: &[ShapeRecord]) -> String {
 }
 
 /// The rows of `shapes.csv` for `block` (no header). Formatting 150 numbers a frame is most
-/// of writing the file, so frames are formatted in parallel; a writer streaming a long
-/// recording hands over a block at a time.
+/// of writing the file, so frames are formatted in parallel, through [`push_fixed`]; a
+/// writer streaming a long recording hands over a block at a time.
 pub fn write_shape_rows(w: &mut impl std::io::Write, block: &[ShapeRecord]) -> std::io::Result<()> {
     use rayon::prelude::*;
     let parts: Vec<String> = block
@@ -162,13 +162,17 @@ pub fn write_shape_rows(w: &mut impl std::io::Write, block: &[ShapeRecord]) -> s
             let mut s = String::with_capacity(chunk.len() * 51 * 36);
             for r in chunk {
                 let n = r.stations.len().max(2) - 1;
-                for (k, [wd, ud]) in r.stations.iter().enumerate() {
-                    let _ = writeln!(
-                        s,
-                        "{},{k},{:.4},{wd:.9},{ud:.9}",
-                        r.frame,
-                        k as f64 / n as f64
-                    );
+                for (k, &[wd, ud]) in r.stations.iter().enumerate() {
+                    push_uint(&mut s, r.frame as u64);
+                    s.push(',');
+                    push_uint(&mut s, k as u64);
+                    s.push(',');
+                    push_fixed(&mut s, k as f64 / n as f64, 4);
+                    s.push(',');
+                    push_fixed(&mut s, wd, 9);
+                    s.push(',');
+                    push_fixed(&mut s, ud, 9);
+                    s.push('\n');
                 }
             }
             s
@@ -368,4 +372,156 @@ fn shape_station(
         |k: usize, name: &str| parse_field(path, line, name, f[k]).map(|v| v.unwrap_or(f64::NAN));
     let frame = num(0, "frame")? as usize;
     Ok(Some((frame, [num(3, "w_d")?, num(4, "u_d")?])))
+}
+
+/// Appends `v` with `decimals` (at most 9) digits after the point, the same characters as
+/// `format!("{v:.decimals$}")`. Formatting is most of writing `shapes.csv` (150 numbers a
+/// frame), and the standard library's exact fixed-point path runs a general bignum
+/// algorithm: here `v = m·2^e` with `m` below 2^53 is scaled by 10^decimals in a `u128`,
+/// which is exact, and rounded half to even on the exact remainder, as the standard
+/// library rounds. Values it cannot hold that way (|v| ≥ 2^52, below 2^-70, not finite)
+/// go to the standard library.
+pub fn push_fixed(out: &mut String, v: f64, decimals: u32) {
+    debug_assert!(decimals <= 9);
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let fraction = bits & ((1u64 << 52) - 1);
+    let (m, e) = if biased == 0 {
+        (fraction, -1074)
+    } else {
+        (fraction | (1u64 << 52), biased - 1075)
+    };
+    if biased == 0x7ff || !(-70..0).contains(&e) || decimals > 9 {
+        let _ = write!(out, "{v:.*}", decimals as usize);
+        return;
+    }
+    let scale = 10u64.pow(decimals);
+    let scaled = m as u128 * scale as u128;
+    let shift = (-e) as u32;
+    let mut q = scaled >> shift;
+    let remainder = scaled & ((1u128 << shift) - 1);
+    let half = 1u128 << (shift - 1);
+    if remainder > half || (remainder == half && q & 1 == 1) {
+        q += 1;
+    }
+    if bits >> 63 == 1 {
+        out.push('-');
+    }
+    // q < 2^53 · 10^9 / 2 fits a u64 after the division by scale; the fraction below 10^9
+    let (int, frac) = ((q / scale as u128) as u64, (q % scale as u128) as u64);
+    push_uint(out, int);
+    if decimals > 0 {
+        out.push('.');
+        let mut digits = [b'0'; 9];
+        let mut f = frac;
+        for d in digits[..decimals as usize].iter_mut().rev() {
+            *d = b'0' + (f % 10) as u8;
+            f /= 10;
+        }
+        // ASCII digits
+        out.push_str(std::str::from_utf8(&digits[..decimals as usize]).unwrap_or_default());
+    }
+}
+
+/// Appends `n` in decimal.
+pub fn push_uint(out: &mut String, mut n: u64) {
+    let mut digits = [0u8; 20];
+    let mut at = digits.len();
+    loop {
+        at -= 1;
+        digits[at] = b'0' + (n % 10) as u8;
+        n /= 10;
+        if n == 0 {
+            break;
+        }
+    }
+    out.push_str(std::str::from_utf8(&digits[at..]).unwrap_or_default());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn same_as_std(v: f64, decimals: u32) {
+        let mut ours = String::new();
+        push_fixed(&mut ours, v, decimals);
+        let theirs = format!("{v:.*}", decimals as usize);
+        assert_eq!(
+            ours,
+            theirs,
+            "{v:e} ({:#x}) to {decimals} decimals",
+            v.to_bits()
+        );
+    }
+
+    /// The standard library is the truth: values a shape takes, ties at every digit, the
+    /// edges of the exact range, and a million bit patterns spread over magnitudes.
+    #[test]
+    fn fixed_point_matches_the_standard_library() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for decimals in [0, 1, 4, 6, 9] {
+            for v in [
+                0.0,
+                -0.0,
+                1.0,
+                -1.0,
+                0.5,
+                1.5,
+                2.5,
+                -2.5,
+                0.125,
+                0.375,
+                1e-9,
+                5e-10,
+                -5e-10,
+                4.5e-10,
+                0.999_999_999_5,
+                9.999_999_999_5,
+                123.456_789_012_5,
+                f64::MIN_POSITIVE,
+                5e-324,
+                2f64.powi(-70),
+                2f64.powi(-71),
+                2f64.powi(52),
+                2f64.powi(52) - 0.5,
+                4503599627370495.5,
+                1e300,
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ] {
+                same_as_std(v, decimals);
+            }
+            // exact ties: k/2^j is a tie at some digit for small j
+            for k in 0..2000u32 {
+                for j in 1..12 {
+                    let v = f64::from(k) / f64::from(1u32 << j);
+                    same_as_std(v, decimals);
+                    same_as_std(-v, decimals);
+                }
+            }
+        }
+        for _ in 0..1_000_000 {
+            let r = next();
+            // exponents spanning 2^-80 .. 2^60, both signs
+            let biased = 1023 - 80 + (r >> 52) % 141;
+            let v = f64::from_bits((r & (1u64 << 63)) | (biased << 52) | (r & ((1u64 << 52) - 1)));
+            same_as_std(v, (next() % 10) as u32);
+        }
+    }
+
+    #[test]
+    fn unsigned_integers_match_the_standard_library() {
+        for n in [0u64, 1, 9, 10, 99, 100, 12_345, u64::MAX] {
+            let mut s = String::new();
+            push_uint(&mut s, n);
+            assert_eq!(s, n.to_string());
+        }
+    }
 }
