@@ -54,10 +54,14 @@ pub enum QualityFactor {
     /// (a cantilever's slope at its root is zero): the axis, the block's or the one
     /// given, is wrong, and every frame with it.
     RestAxis,
+    /// The tip leaves the path its neighbouring frames draw (a second difference over
+    /// three consecutive frames) by more than the recording's own scatter allows: a frame
+    /// that compression or a passing shadow spoiled at the free end, or one beside it.
+    TipJump,
 }
 
 impl QualityFactor {
-    pub const ALL: [QualityFactor; 9] = [
+    pub const ALL: [QualityFactor; 10] = [
         QualityFactor::NoLine,
         QualityFactor::StationsFound,
         QualityFactor::LineWidth,
@@ -67,6 +71,7 @@ impl QualityFactor {
         QualityFactor::TipExtrapolated,
         QualityFactor::TipSmear,
         QualityFactor::RestAxis,
+        QualityFactor::TipJump,
     ];
 
     pub fn name(self) -> &'static str {
@@ -80,6 +85,7 @@ impl QualityFactor {
             QualityFactor::TipExtrapolated => "tip_extrapolated",
             QualityFactor::TipSmear => "tip_smear",
             QualityFactor::RestAxis => "rest_axis",
+            QualityFactor::TipJump => "tip_jump",
         }
     }
 

@@ -202,6 +202,11 @@ impl AxisReport {
         }
     }
 
+    /// The axis's 1σ as a transverse error at `l_px` from the root, px (0 for a hint).
+    pub fn tip_sigma_px(&self, l_px: f64) -> f64 {
+        self.sigma_deg.unwrap_or(0.0).to_radians() * l_px
+    }
+
     /// True where the root's departure marks the axis wrong.
     pub fn axis_doubtful(&self) -> bool {
         self.root_departure_excess_deg() >= ROOT_DEPARTURE_WARN_DEG
@@ -580,12 +585,21 @@ pub struct BeamAxis {
 }
 
 /// The block's roll over every tracked frame's midline and its 1σ (degrees): the spread
-/// of the frames' directions over √n, with [`BLOCK_FLOOR_DEG`] added in quadrature.
+/// of the frames' directions over √n, with [`BLOCK_FLOOR_DEG`] added in quadrature. In
+/// front of an uneven backdrop the spread itself: there a frame's error is mostly the
+/// backdrop under the block's edges, which moves with the block rather than averaging
+/// out (the folded scene's 40 frames: spread 0.18°, over √n 0.03°, error 0.12°).
 pub fn block_roll(midlines: &Midlines, clamp: &ClampGeometry) -> Option<(f64, f64)> {
-    if midlines.count() < 8 || clamp.block.is_none() {
+    let block = clamp.block.as_ref()?;
+    if midlines.count() < 8 {
         return None;
     }
-    let spread = spread_deg(midlines.sample.items(), clamp.axis) / (midlines.count() as f64).sqrt();
+    let per_frame = spread_deg(midlines.sample.items(), clamp.axis);
+    let spread = if block.uneven_backdrop {
+        per_frame
+    } else {
+        per_frame / (midlines.count() as f64).sqrt()
+    };
     Some((clamp.roll_deg, spread.hypot(BLOCK_FLOOR_DEG)))
 }
 

@@ -304,10 +304,24 @@ pub fn extract_to(
         .chain(&ex.footage_notes)
         .cloned()
         .collect();
-    let axis_warning = ex
-        .axis
-        .axis_doubtful()
-        .then(|| format!("rest axis: {}", ex.axis.note));
+    let axis_tip_sigma_px = ex.axis.tip_sigma_px(opts.length_mm / ex.scale.mm_per_px);
+    let axis_warning = if ex.axis.axis_doubtful() {
+        Some(format!("rest axis: {}", ex.axis.note))
+    } else if axis_tip_sigma_px > 0.75 {
+        let uneven = ex
+            .setup
+            .clamp
+            .block
+            .as_ref()
+            .is_some_and(|b| b.uneven_backdrop);
+        Some(format!(
+            "rest axis: its σ of {:.2}° puts the tip {axis_tip_sigma_px:.1} px out{}; every frame is flagged `rest_axis`: give --axis, or --rest-frames",
+            ex.axis.sigma_deg.unwrap_or(0.0),
+            if uneven { " (the uneven backdrop behind the clamp block moves its edges)" } else { "" }
+        ))
+    } else {
+        None
+    };
     let summary = json!({
         "footage": crate::io::lossless_path::value(path),
         "format": info.format,

@@ -486,7 +486,11 @@ pub fn extract_into(
         &scale,
         opts,
         (&clock, shutter_s, &free_end),
-        (kernels.sigma, axis.root_departure_excess_deg()),
+        (
+            kernels.sigma,
+            axis.root_departure_excess_deg(),
+            axis.tip_sigma_px(opts.length_mm / scale.mm_per_px),
+        ),
         sink,
     )
     .map_err(|e| {
@@ -548,9 +552,50 @@ struct CurveMeasures {
     tip: tip::TipMeasurement,
     /// The curve's point at the beam's length, px.
     tip_px: [f64; 2],
+    /// It less the root, px.
+    tip_from_root_px: [f64; 2],
     residual_px: f64,
     end_s: f64,
     last_s: f64,
+}
+
+/// A measured frame waiting for the next frame's tip jump ([`QualityInputs::tip_jump_px`]).
+struct Pending {
+    record: FrameRecord,
+    inputs: QualityInputs,
+    shape: ShapeRecord,
+    root_px: [f64; 2],
+    end_minus_length_px: f64,
+}
+
+impl Pending {
+    /// Judges the frame's quality with the next frame's jump known, and hands it on.
+    fn finish(
+        mut self,
+        next_jump: Option<f64>,
+        jump_limit_px: f64,
+        totals: &mut Totals,
+        ends: &mut spill::Decimated<f64>,
+        sink: &mut dyn FrameSink,
+    ) -> std::io::Result<()> {
+        self.inputs.tip_jump_px = max_of(self.inputs.tip_jump_px, next_jump);
+        self.inputs.tip_jump_limit_px = jump_limit_px;
+        let q = FrameQuality::assess(&self.inputs);
+        self.record.quality = q.value();
+        self.record.status = q.status();
+        self.record.flag = q.flag();
+        totals.add(self.record.status);
+        sink.put(self.record, Some(self.shape), Some(self.root_px))?;
+        ends.push(self.end_minus_length_px);
+        Ok(())
+    }
+}
+
+fn max_of(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    }
 }
 
 /// Tracked frames to records: the base about its centre, the shape and tip in the
@@ -562,7 +607,7 @@ fn measure_frames(
     scale: &ScaleReport,
     opts: &ExtractOptions,
     (clock, shutter_s, free_end): (&Clock, Option<f64>, &free_end::FreeEnd),
-    (sigma_px, root_departure_excess_deg): (f64, f64),
+    (sigma_px, root_departure_excess_deg, axis_tip_sigma_px): (f64, f64, f64),
     sink: &mut dyn FrameSink,
 ) -> std::io::Result<Totals> {
     let fps = clock.fps;
@@ -626,14 +671,39 @@ fn measure_frames(
         let c = c.map(|c| CurveMeasures {
             tip: lab.measure(&c),
             tip_px: c.at(l_px),
+            tip_from_root_px: {
+                let (tip, root) = (c.at(l_px), c.points[0]);
+                [tip[0] - root[0], tip[1] - root[1]]
+            },
             residual_px: c.residual_px,
             end_s: c.end_s,
             last_s: c.s.last().copied().unwrap_or(0.0),
         });
         (t, c)
     });
-    let tip_of = |(_, c): &(_, Option<CurveMeasures>)| c.as_ref().map(|c| c.tip_px);
+    // the tip in the image (its smear), and from the root (its jump)
+    let tip_of = |(t, c): &(std::borrow::Cow<Tracked>, Option<CurveMeasures>)| {
+        c.as_ref().map(|c| (t.frame, c.tip_px, c.tip_from_root_px))
+    };
+    let mut jumps = quality::TipJumps::default();
+    // each frame waits for the next one's jump before its quality is judged
+    let mut pending: Option<Pending> = None;
+    let mut last_jump: Option<f64> = None;
     for (before, (t, c), after) in spill::with_neighbours(measured, tip_of) {
+        let (before, after) = (before.flatten(), after.flatten());
+        let jump = c.as_ref().and_then(|c| match (before, after) {
+            (Some((fb, _, b)), Some((fa, _, a))) if fb + 1 == t.frame && t.frame + 1 == fa => {
+                let m = c.tip_from_root_px;
+                Some((b[0] - 2.0 * m[0] + a[0]).hypot(b[1] - 2.0 * m[1] + a[1]))
+            }
+            _ => None,
+        });
+        if let Some(j) = jump {
+            jumps.push(j);
+        }
+        if let Some(p) = pending.take() {
+            p.finish(jump, jumps.limit_px(), &mut totals, &mut ends, sink)?;
+        }
         let mut record = FrameRecord {
             frame: t.frame,
             t_s: clock.t_s(t.frame),
@@ -649,13 +719,14 @@ fn measure_frames(
         let Some(c) = c else {
             totals.add(record.status);
             sink.put(record, None, None)?;
+            last_jump = None;
             continue;
         };
         let m = c.tip;
         let end_s = free_end.corrected_end_px(c.end_s, t.end_on_block);
         let dev = end_s - l_px;
-        let tips = [before.flatten(), Some(c.tip_px), after.flatten()];
-        let q = FrameQuality::assess(&QualityInputs {
+        let tips = [before.map(|b| b.1), Some(c.tip_px), after.map(|a| a.1)];
+        let inputs = QualityInputs {
             method: opts.method,
             found_fraction: t.found_fraction,
             residual_px: c.residual_px,
@@ -666,22 +737,29 @@ fn measure_frames(
             width_ratio,
             sigma_px,
             root_departure_excess_deg,
-        });
+            axis_tip_sigma_px,
+            tip_jump_px: max_of(last_jump, jump),
+            tip_jump_limit_px: f64::INFINITY,
+        };
         let tip = m.stations[SHAPE_STATIONS - 1];
         record.tip_w_mm = Some(tip[0] * l_mm);
         record.tip_u_mm = Some(tip[1] * l_mm);
         record.tip_rot_deg = Some(m.tip_rotation_rad.to_degrees());
         record.length_mm = Some(end_s * s_mm);
-        record.quality = q.value();
-        record.status = q.status();
-        record.flag = q.flag();
-        totals.add(record.status);
-        let shape = ShapeRecord {
-            frame: t.frame,
-            stations: m.stations,
-        };
-        sink.put(record, Some(shape), Some(m.root_px))?;
-        ends.push(dev);
+        pending = Some(Pending {
+            record,
+            inputs,
+            shape: ShapeRecord {
+                frame: t.frame,
+                stations: m.stations,
+            },
+            root_px: m.root_px,
+            end_minus_length_px: dev,
+        });
+        last_jump = jump;
+    }
+    if let Some(p) = pending.take() {
+        p.finish(None, jumps.limit_px(), &mut totals, &mut ends, sink)?;
     }
     let mut ends = ends.into_items();
     if !ends.is_empty() {

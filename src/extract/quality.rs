@@ -24,6 +24,7 @@ pub struct FrameQuality {
     pub tip_extrapolated: f64,
     pub tip_smear: f64,
     pub rest_axis: f64,
+    pub tip_jump: f64,
 }
 
 /// What one frame's quality is judged from.
@@ -51,6 +52,54 @@ pub struct QualityInputs {
     /// its σ, degrees (0 where there is no clamp to depart from): the same for every
     /// frame of a recording ([`super::axis::root_departure`]).
     pub root_departure_excess_deg: f64,
+    /// The rest axis's 1σ as a transverse error at the tip, px (σ in radians × L in px):
+    /// an axis that uncertain moves every frame's tip that far, whatever the frame.
+    pub axis_tip_sigma_px: f64,
+    /// The largest norm of the tip's second difference over the three triples of
+    /// consecutive frames this frame is in, px (None where it is in none), and the most
+    /// the recording's scatter allows ([`TipJumps::limit_px`]). A jump cannot say which of
+    /// its three frames moved, so it marks all three; one spoiled frame is in three
+    /// triples, and the two frames either side of it lose `ok` with it.
+    pub tip_jump_px: Option<f64>,
+    pub tip_jump_limit_px: f64,
+}
+
+/// The tip's second differences over the recording so far, for the largest one a frame
+/// may have and stay `ok` ([`TipJumps::limit_px`]).
+#[derive(Debug, Default)]
+pub struct TipJumps {
+    recent: std::collections::VecDeque<f64>,
+}
+
+/// Second differences [`TipJumps`] judges by: the last 255, so a limit follows the
+/// recording's scatter where it changes (a zoom, a light) and memory does not grow.
+const TIP_JUMP_WINDOW: usize = 255;
+
+impl TipJumps {
+    /// The norm of the tip's second difference (px, the tip from the root in the image)
+    /// over three consecutive frames.
+    pub fn push(&mut self, second_difference_px: f64) {
+        if self.recent.len() == TIP_JUMP_WINDOW {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(second_difference_px);
+    }
+
+    /// 6σ of the recent second differences, and not under half a pixel. The norm of a
+    /// second difference with Gaussian scatter σ in each direction is Rayleigh, with
+    /// median 1.1774 σ. At 1600 frames/s the true motion's second difference is
+    /// hundredths of a pixel and the scatter is the measurement's; at a low frame rate the
+    /// motion's own sets the limit high, so no frame is flagged for moving. Infinite until
+    /// 20 are known.
+    pub fn limit_px(&self) -> f64 {
+        if self.recent.len() < 20 {
+            return f64::INFINITY;
+        }
+        let mut d: Vec<f64> = self.recent.iter().copied().collect();
+        let mid = d.len() / 2;
+        let (_, median, _) = d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+        (6.0 * *median / 1.1774).max(0.5)
+    }
 }
 
 fn ramp_down(v: f64, good_below: f64, span: f64) -> f64 {
@@ -97,15 +146,24 @@ impl FrameQuality {
             // extrapolation through a tight bend, the block face's blur), at most 0.12°
             // beyond 2σ; an axis 0.5° off puts a point 400 px out 3.5 px off. Not `ok`
             // from axis::ROOT_DEPARTURE_WARN_DEG beyond 2σ, where the note says so.
+            // And not `ok` where the axis's own σ puts the tip 0.75 px out: a frame `ok`
+            // is within 1 px.
             rest_axis: ramp_down(
                 q.root_departure_excess_deg,
                 super::axis::ROOT_DEPARTURE_WARN_DEG - 0.2,
                 0.4,
-            ),
+            )
+            .min(ramp_down(q.axis_tip_sigma_px, 0.5, 0.5)),
+            // Beyond the limit by a quarter, the frame is not `ok`: the measured 640×420
+            // H.264 frames whose tip jumped 2.6–7.6 px off were all `ok` before.
+            tip_jump: q
+                .tip_jump_px
+                .map(|j| ramp_down(j / q.tip_jump_limit_px, 1.0, 0.5))
+                .unwrap_or(1.0),
         }
     }
 
-    pub fn factors(&self) -> [(QualityFactor, f64); 8] {
+    pub fn factors(&self) -> [(QualityFactor, f64); 9] {
         [
             (QualityFactor::StationsFound, self.stations_found),
             (QualityFactor::LineWidth, self.line_width),
@@ -115,6 +173,7 @@ impl FrameQuality {
             (QualityFactor::TipExtrapolated, self.tip_extrapolated),
             (QualityFactor::TipSmear, self.tip_smear),
             (QualityFactor::RestAxis, self.rest_axis),
+            (QualityFactor::TipJump, self.tip_jump),
         ]
     }
 
@@ -187,6 +246,9 @@ mod tests {
             width_ratio: 0.4,
             sigma_px: 1.2,
             root_departure_excess_deg: 0.0,
+            axis_tip_sigma_px: 0.0,
+            tip_jump_px: Some(0.05),
+            tip_jump_limit_px: 0.5,
         }
     }
 
@@ -198,10 +260,46 @@ mod tests {
         assert_eq!(q.flag(), None);
     }
 
+    /// Rayleigh-distributed second differences (σ 0.2 px in each direction): the limit is
+    /// 6σ within 10 %, half a pixel where the scatter is tiny, and none before 20 are known.
+    #[test]
+    fn the_tip_jump_limit_is_six_sigma_of_the_recent_scatter() {
+        let mut jumps = TipJumps::default();
+        for i in 0..19 {
+            jumps.push(0.1 + i as f64 * 1e-3);
+        }
+        assert_eq!(jumps.limit_px(), f64::INFINITY);
+        // quantiles of a Rayleigh of σ 0.2, σ √(−2 ln(1 − p)), in a scrambled order (the
+        // window keeps the last 255)
+        for i in 0..1000 {
+            let p = ((i * 769) % 1000) as f64 / 1000.0 + 0.0005;
+            jumps.push(0.2 * (-2.0 * (1.0 - p).ln()).sqrt());
+        }
+        let limit = jumps.limit_px();
+        assert!((limit - 1.2).abs() < 0.12, "limit {limit} px");
+        let mut still = TipJumps::default();
+        for _ in 0..100 {
+            still.push(0.01);
+        }
+        assert_eq!(still.limit_px(), 0.5);
+    }
+
+    #[test]
+    fn an_axis_too_uncertain_for_the_tip_flags_the_frame() {
+        let mut q = clean();
+        q.axis_tip_sigma_px = 0.4;
+        assert_eq!(FrameQuality::assess(&q).flag(), None);
+        q.axis_tip_sigma_px = 1.0;
+        assert_eq!(
+            FrameQuality::assess(&q).flag(),
+            Some(QualityFactor::RestAxis)
+        );
+    }
+
     #[test]
     fn each_factor_flags_the_frame_it_spoils_and_is_named() {
         type Spoil = fn(&mut QualityInputs);
-        let cases: [(QualityFactor, Spoil); 8] = [
+        let cases: [(QualityFactor, Spoil); 9] = [
             (QualityFactor::StationsFound, |q| q.found_fraction = 0.8),
             (QualityFactor::LineWidth, |q| q.width_ratio = 1.0),
             (QualityFactor::SmoothingResidual, |q| q.residual_px = 0.6),
@@ -214,6 +312,7 @@ mod tests {
             (QualityFactor::RestAxis, |q| {
                 q.root_departure_excess_deg = 0.8
             }),
+            (QualityFactor::TipJump, |q| q.tip_jump_px = Some(0.8)),
         ];
         for (factor, spoil) in cases {
             let mut inputs = clean();

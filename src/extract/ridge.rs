@@ -51,8 +51,50 @@ pub struct LinePoint {
     pub strength: f64,
 }
 
+/// What lies behind the line, as far as its centre is concerned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backdrop {
+    /// Level across the line: Steger's offset as it is.
+    Even,
+    /// Sloped across the line (folds, a gradient): a backdrop's slope g adds g to the
+    /// smoothed profile's derivative and moves Steger's zero by g/r″, a pixel for a thin
+    /// dark strip crossing a fold; so the slope is measured beside the line and taken off
+    /// ([`backdrop_slope`]). It costs two more jets a point and some noise on an even
+    /// backdrop (the 640² moderate scene: 0.025 → 0.030 px), so only where setup found
+    /// the backdrop uneven.
+    Sloped,
+}
+
+/// The backdrop's slope along `n` at pixel `q`: the mean of the smoothed derivative along
+/// `n` at two pixels symmetric about `q`, 3σ + 2 px out. A symmetric line's own
+/// derivative is odd about its centre and cancels in the mean (its tail there is under
+/// e^−4.5 of its peak); a backdrop's is even, and the mean of two symmetric samples of a
+/// derivative is its value at the centre for any quadratic backdrop. Where either pixel
+/// is outside the image, 0 (Steger's offset as it is).
+fn backdrop_slope(img: &Image, k: &Kernels, (qx, qy): (i64, i64), n: [f64; 2]) -> f64 {
+    let reach = (3.0 * k.sigma + 2.0).ceil();
+    let (ox, oy) = ((reach * n[0]).round() as i64, (reach * n[1]).round() as i64);
+    let v = img.valid;
+    let inside = |x: i64, y: i64| {
+        x > v.x0 as i64 && y > v.y0 as i64 && x < v.x1 as i64 - 1 && y < v.y1 as i64 - 1
+    };
+    if !(inside(qx + ox, qy + oy) && inside(qx - ox, qy - oy)) {
+        return 0.0;
+    }
+    let (a, b) = (
+        Jet::at(img, k, qx + ox, qy + oy),
+        Jet::at(img, k, qx - ox, qy - oy),
+    );
+    0.5 * ((a.rx + b.rx) * n[0] + (a.ry + b.ry) * n[1])
+}
+
 /// Refines a guess to the line centre by Steger's criterion, moving at most two pixels.
-pub fn refine(img: &Image, k: &Kernels, pol: Polarity, guess: [f64; 2]) -> Option<LinePoint> {
+pub fn refine(
+    img: &Image,
+    k: &Kernels,
+    (pol, backdrop): (Polarity, Backdrop),
+    guess: [f64; 2],
+) -> Option<LinePoint> {
     let (mut qx, mut qy) = (guess[0].round() as i64, guess[1].round() as i64);
     for _ in 0..3 {
         let v = img.valid;
@@ -68,7 +110,10 @@ pub fn refine(img: &Image, k: &Kernels, pol: Polarity, guess: [f64; 2]) -> Optio
         if l * pol.sign() <= 0.0 {
             return None;
         }
-        let t = jet.line_offset(n)?;
+        let t = match backdrop {
+            Backdrop::Even => jet.line_offset(n)?,
+            Backdrop::Sloped => jet.line_offset_on_slope(n, backdrop_slope(img, k, (qx, qy), n))?,
+        };
         let (dx, dy) = (t * n[0], t * n[1]);
         // 0.55, not 0.5: a line exactly between two pixel centres is ±0.5 from both, and a
         // strict test would reject it from both sides. The Taylor step overshoots a
@@ -98,7 +143,7 @@ pub fn refine(img: &Image, k: &Kernels, pol: Polarity, guess: [f64; 2]) -> Optio
 pub fn search_normal(
     img: &Image,
     k: &Kernels,
-    pol: Polarity,
+    (pol, backdrop): (Polarity, Backdrop),
     c: [f64; 2],
     n: [f64; 2],
     band: f64,
@@ -132,7 +177,7 @@ pub fn search_normal(
         return None;
     }
     let j = best.1 as f64;
-    let lp = refine(img, k, pol, [c[0] + j * n[0], c[1] + j * n[1]])?;
+    let lp = refine(img, k, (pol, backdrop), [c[0] + j * n[0], c[1] + j * n[1]])?;
     // must lie within the band of the prediction
     let off = (lp.p[0] - c[0]) * n[0] + (lp.p[1] - c[1]) * n[1];
     (off.abs() <= band + 0.5).then_some(lp)
@@ -489,6 +534,40 @@ impl PointMap {
 mod tests {
     use super::*;
 
+    /// A dark line (σ_line 1 px, 0.25 deep) vertical at x0 on a backdrop sloping 0.03 a
+    /// pixel across it (a fold's steepest, 30 % of 0.8 every 60 px): Steger's zero moves
+    /// by the slope over the profile's curvature, a large share of a pixel; taken against
+    /// the slope beside the line it is back within the detector's pixel locking.
+    #[test]
+    fn a_sloped_backdrop_does_not_move_the_line_once_its_slope_is_taken_off() {
+        let (w, h) = (64, 64);
+        let k = Kernels::new(1.2);
+        let mut worst = [0.0f64; 2];
+        for step in 0..8 {
+            // off the half-pixel, where the Taylor step overshoots 0.55 from both sides
+            let x0 = 31.0 + (step as f64 + 0.5) / 8.0;
+            let mut data = vec![0f32; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    let d = x as f64 - x0;
+                    data[y * w + x] = (0.6 + 0.03 * d - 0.25 * (-d * d / 2.0).exp()) as f32;
+                }
+            }
+            let img = Image::new(w, h, data);
+            for (i, backdrop) in [Backdrop::Even, Backdrop::Sloped].into_iter().enumerate() {
+                let lp = refine(&img, &k, (Polarity::Dark, backdrop), [x0.round(), 32.0])
+                    .unwrap_or_else(|| panic!("{backdrop:?} at {x0}: no line"));
+                worst[i] = worst[i].max((lp.p[0] - x0).abs());
+            }
+        }
+        assert!(
+            worst[0] > 0.2,
+            "the slope moves Steger's centre: {} px",
+            worst[0]
+        );
+        assert!(worst[1] < 0.06, "taken off, it does not: {} px", worst[1]);
+    }
+
     /// A straight dark line of Gaussian profile (σ_line = 1 px, 40 % deep) on a level
     /// background, through (x0, 32) at `tilt_deg` from the image's vertical.
     fn line_image(x0: f64, tilt_deg: f64) -> (Image<'static>, [f64; 2]) {
@@ -535,7 +614,7 @@ mod tests {
                 // 0.9 px of the line (further it overshoots; the normal search is for that)
                 for start in [-0.4, 0.0, 0.4] {
                     let guess = [x0 + start * n[0], 32.0 + start * n[1]];
-                    let lp = refine(&img, &k, Polarity::Dark, guess)
+                    let lp = refine(&img, &k, (Polarity::Dark, Backdrop::Even), guess)
                         .unwrap_or_else(|| panic!("no line from {guess:?}"));
                     let d = (lp.p[0] - x0) * n[0] + (lp.p[1] - 32.0) * n[1];
                     assert!((lp.n[0] * n[0] + lp.n[1] * n[1]).abs() > 0.9999);
@@ -552,7 +631,7 @@ mod tests {
                     worst = worst.max(d.abs());
                 }
                 // the wrong polarity sees no line
-                assert!(refine(&img, &k, Polarity::Bright, [x0, 32.0]).is_none());
+                assert!(refine(&img, &k, (Polarity::Bright, Backdrop::Even), [x0, 32.0]).is_none());
             }
         }
         // measured: 0.072 px at 30° of tilt, where the nearest pixel can be 0.6 px off
@@ -560,21 +639,36 @@ mod tests {
         // A line exactly half-way between pixel centres is rejected from both (see the
         // acceptance test in `refine`): the tracker misses that station.
         let (img, _) = line_image(30.5, 0.0);
-        assert!(refine(&img, &k, Polarity::Dark, [30.5, 32.0]).is_none());
-        assert!(refine(&img, &k, Polarity::Dark, [30.45, 32.0]).is_none());
+        assert!(refine(&img, &k, (Polarity::Dark, Backdrop::Even), [30.5, 32.0]).is_none());
+        assert!(refine(&img, &k, (Polarity::Dark, Backdrop::Even), [30.45, 32.0]).is_none());
     }
 
     #[test]
     fn the_normal_search_finds_the_line_within_its_band_and_not_beyond() {
         let k = Kernels::new(1.2);
         let (img, _) = line_image(35.3, 0.0);
-        let found = search_normal(&img, &k, Polarity::Dark, [31.0, 32.0], [1.0, 0.0], 6.0)
-            .expect("4.3 px away in a 6 px band");
+        let found = search_normal(
+            &img,
+            &k,
+            (Polarity::Dark, Backdrop::Even),
+            [31.0, 32.0],
+            [1.0, 0.0],
+            6.0,
+        )
+        .expect("4.3 px away in a 6 px band");
         assert!(
             has_the_taylor_bias(found.p[0] - 35.3, 35.0 - 35.3),
             "{:?}",
             found.p
         );
-        assert!(search_normal(&img, &k, Polarity::Dark, [25.0, 32.0], [1.0, 0.0], 3.0).is_none());
+        assert!(search_normal(
+            &img,
+            &k,
+            (Polarity::Dark, Backdrop::Even),
+            [25.0, 32.0],
+            [1.0, 0.0],
+            3.0
+        )
+        .is_none());
     }
 }

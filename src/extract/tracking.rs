@@ -62,6 +62,15 @@ fn extrapolate(h: &VecDeque<f64>) -> Option<f64> {
 }
 
 impl<'a> Tracker<'a> {
+    /// The backdrop behind the beam as the clamp's surroundings showed it: sloped where
+    /// the backdrop beside the root spread beyond its noise (a folded or graded one).
+    fn backdrop(&self) -> ridge::Backdrop {
+        match &self.setup.clamp.block {
+            Some(b) if b.uneven_backdrop => ridge::Backdrop::Sloped,
+            _ => ridge::Backdrop::Even,
+        }
+    }
+
     fn new(setup: &'a Setup, opts: &'a ExtractOptions, k: Kernels, reach_px: f64) -> Self {
         Tracker {
             defects: Arc::new(DefectMap::new(&setup.defective_pixels)),
@@ -360,7 +369,7 @@ impl<'a> Tracker<'a> {
                 .copied()
                 .unwrap_or(f64::INFINITY);
             let direct = if i < n && steady < 1.5 {
-                ridge::refine(img, &self.k, pol, c).filter(|lp| {
+                ridge::refine(img, &self.k, (pol, self.backdrop()), c).filter(|lp| {
                     let off = (lp.p[0] - c[0]) * nrm[0] + (lp.p[1] - c[1]) * nrm[1];
                     off.abs() <= 1.5
                 })
@@ -368,7 +377,9 @@ impl<'a> Tracker<'a> {
                 None
             };
             let hit = direct
-                .or_else(|| ridge::search_normal(img, &self.k, pol, c, nrm, band))
+                .or_else(|| {
+                    ridge::search_normal(img, &self.k, (pol, self.backdrop()), c, nrm, band)
+                })
                 .filter(|lp| {
                     if !self.opts.hints.in_roi(lp.p[0], lp.p[1]) {
                         return false;

@@ -84,12 +84,7 @@ fn check(
         "{name}: tip rotation {}° RMS",
         acc.tip_rotation_rms_deg
     );
-    for (worst, status) in acc.frame_max_px.iter().zip(&acc.status) {
-        assert!(
-            *status != FrameStatus::Ok || *worst <= 1.0,
-            "{name}: a frame {worst:.2} px off is reported ok"
-        );
-    }
+    assert_ok_frames_within_a_pixel(name, &acc);
     assert!(ok * 10 >= acc.frames * 9, "{name}: {ok} frames ok");
     (ex, dir, summary.footage)
 }
@@ -516,34 +511,162 @@ fn an_axis_the_beam_does_not_leave_its_clamp_along_flags_every_frame() {
     );
 }
 
-/// A backdrop folded behind the clamp (30 % pleats every 60 px): the background beside the
-/// root spreads by σ 0.2, and the 8σ asked of a block is more than the black block's 0.63.
-/// Setup stops (KNOWN_LIMITS.md), and its error says it was the backdrop's spread, not a
-/// block too close to the background, which is what it said before of 0.17 against 0.80.
+/// A backdrop folded behind the clamp (30 % pleats every 60 px, slanted 20°) with the
+/// moderate scene's dark strip and block in front. The backdrop beside the root spreads by
+/// σ 0.2, far beyond its pixel noise: before, that spread set the block's contrast floor
+/// (8σ = 1.6, over the black block's 0.63) and setup stopped at "no clamp found"; with a
+/// block found, its row centroids against one line across the block put its roll 2.4° off.
+/// Now the floor is from the pixel noise, the block's rows are centred between its edges
+/// against the backdrop just outside each, and the strip's centre is taken against the
+/// backdrop's slope across it. Measured: roll 0.730° (truth 0.70°), centreline 0.14 px RMS,
+/// tip rotation 0.30°, 26 of 40 frames ok, the worst of them 0.43 px off.
 #[test]
-fn a_folded_backdrop_that_hides_the_clamp_is_named_in_the_error() {
+fn a_folded_backdrop_behind_a_dark_strip_is_measured_through() {
     let mut s = base_scene();
-    s.frames = 8;
     s.optics.folds = 0.3;
     s.optics.fold_period_px = 60.0;
-    let dir = tempfile::tempdir().unwrap();
-    let summary = render(&s, dir.path(), |_, _| {}).unwrap();
-    let opts = ExtractOptions {
-        fps: Some(s.camera.fps),
-        mm_per_px: Some(s.camera.mm_per_px),
-        hints: Hints {
-            polarity: Some(beamscope::extract::ridge::Polarity::Dark),
-            ..Default::default()
-        },
+    let name = "folded backdrop, dark strip";
+    let (ex, acc) = extract_and_evaluate(&s, Hints::default());
+    let block = ex
+        .setup
+        .clamp
+        .block
+        .as_ref()
+        .expect("the clamp block is found");
+    assert!(block.uneven_backdrop, "{name}: the backdrop is seen uneven");
+    let roll_error = ex.setup.clamp.roll_deg - s.camera.roll_deg;
+    assert!(
+        roll_error.abs() <= 0.1,
+        "{name}: roll {roll_error:+.3}° off"
+    );
+    assert!(
+        acc.centreline_rms_px <= 0.2,
+        "{name}: centreline {} px",
+        acc.centreline_rms_px
+    );
+    assert!(
+        acc.tip_rotation_rms_deg <= 0.35,
+        "{name}: rotation {}°",
+        acc.tip_rotation_rms_deg
+    );
+    assert_ok_frames_within_a_pixel(name, &acc);
+    let ok = acc.status.iter().filter(|s| **s == FrameStatus::Ok).count();
+    assert!(
+        ok * 2 >= acc.frames,
+        "{name}: {ok} of {} frames ok",
+        acc.frames
+    );
+}
+
+/// The same folds on a dark backdrop behind a bright strip, where the block (0.17) stands
+/// only 0.09 above the backdrop: its edges against the folds leave its roll 0.04° off but
+/// with a σ of 0.20° a frame, which does not shrink with more frames (the backdrop under
+/// the edges moves with the block), so the block's axis cannot place the tip within a pixel
+/// (1.4 px at 1σ): every frame is flagged `rest_axis`. With the axis given, the strip is
+/// measured to 0.05 px and 0.05°, 39 of 40 frames ok.
+#[test]
+fn a_folded_dark_backdrop_flags_the_blocks_axis_and_a_given_axis_measures() {
+    let mut s = base_scene();
+    s.optics.folds = 0.3;
+    s.optics.fold_period_px = 60.0;
+    s.optics.polarity = Polarity::Bright;
+    let (ex, acc) = extract_and_evaluate(&s, Hints::default());
+    let l_px = s.beam.length_mm / MM_PER_PX;
+    assert!(
+        ex.axis.tip_sigma_px(l_px) > 0.75,
+        "the block's axis σ {:?}° is too small to be honest",
+        ex.axis.sigma_deg
+    );
+    assert!(ex.frames.iter().all(|f| f.status != FrameStatus::Ok));
+    assert!(ex
+        .frames
+        .iter()
+        .any(|f| f.flag == Some(beamscope::records::QualityFactor::RestAxis)));
+    assert!(acc.frames_measured == acc.frames);
+    let axis = format!("{}", 90.0 + s.camera.roll_deg);
+    let hints = Hints {
+        axis: Some(AxisHint::Direction(axis.parse().unwrap())),
         ..Default::default()
     };
-    let e = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {})
-        .map(|_| ())
-        .expect_err("the clamp is not found")
-        .to_string();
-    assert!(
-        e.contains("no clamp found") && e.contains("backdrop"),
-        "{e}"
+    check("folded dark backdrop, axis given", &s, hints, &UNCOMPRESSED);
+}
+
+/// A frame whose free end is spoiled, as a compressed frame's is by a wrong motion vector:
+/// in frame 20 of the moderate scene the 70 × 65 px around the tip is moved 3 px sideways,
+/// which puts its tip 4.2 px off. Every other measure passes it; the tip's second
+/// difference over its neighbours does not. Frames 19 to 22 lose `ok` with it (the limit
+/// needs 20 frames before it judges, so 18 keeps it), and no other frame does.
+#[test]
+fn a_frame_whose_free_end_jumps_off_its_neighbours_path_is_not_ok() {
+    let s = base_scene();
+    let dir = tempfile::tempdir().unwrap();
+    let summary = render(&s, dir.path(), |_, _| {}).unwrap();
+    let mraw = summary.footage.with_extension("mraw");
+    let mut bytes = std::fs::read(&mraw).unwrap();
+    let (w, h) = (SIZE, SIZE);
+    assert_eq!(
+        bytes.len(),
+        w * h * s.frames,
+        "8-bit frames, one after another"
     );
-    assert!(e.contains("--root"), "the hint that settles it: {e}");
+    let frame = 20 * w * h;
+    let original = bytes[frame..frame + w * h].to_vec();
+    for y in 150..215 {
+        for x in 265..335 {
+            bytes[frame + y * w + x + 3] = original[y * w + x];
+        }
+    }
+    std::fs::write(&mraw, &bytes).unwrap();
+    let opts = ExtractOptions {
+        fps: Some(s.camera.fps),
+        mm_per_px: Some(MM_PER_PX),
+        length_mm: s.beam.length_mm,
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {}).unwrap();
+    let motion = build_motion(&s).unwrap();
+    let acc = evaluate(&s, &motion, &ex.frames, &ex.shapes, false);
+    assert!(
+        acc.frame_max_px[20] > 2.0,
+        "the glitch moves the tip: {}",
+        acc.frame_max_px[20]
+    );
+    let jumped: Vec<usize> = ex
+        .frames
+        .iter()
+        .filter(|f| f.flag == Some(beamscope::records::QualityFactor::TipJump))
+        .map(|f| f.frame)
+        .collect();
+    assert!(jumped.contains(&20), "frames flagged tip_jump: {jumped:?}");
+    assert!(jumped.iter().all(|f| (18..=22).contains(f)), "{jumped:?}");
+    assert_ok_frames_within_a_pixel("glitched tip", &acc);
+}
+
+/// Extracts `scene` as a user would (scale, length and rate given) and evaluates it.
+fn extract_and_evaluate(
+    scene: &Scene,
+    hints: Hints,
+) -> (Extraction, beamscope::synth::evaluate::Accuracy) {
+    let dir = tempfile::tempdir().unwrap();
+    let summary = render(scene, dir.path(), |_, _| {}).unwrap();
+    let opts = ExtractOptions {
+        fps: Some(scene.camera.fps),
+        mm_per_px: Some(scene.camera.mm_per_px),
+        length_mm: scene.beam.length_mm,
+        hints,
+        ..Default::default()
+    };
+    let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {}).unwrap();
+    let motion = build_motion(scene).unwrap();
+    let acc = evaluate(scene, &motion, &ex.frames, &ex.shapes, false);
+    (ex, acc)
+}
+
+fn assert_ok_frames_within_a_pixel(name: &str, acc: &beamscope::synth::evaluate::Accuracy) {
+    for (worst, status) in acc.frame_max_px.iter().zip(&acc.status) {
+        assert!(
+            *status != FrameStatus::Ok || *worst <= 1.0,
+            "{name}: a frame {worst:.2} px off is reported ok"
+        );
+    }
 }

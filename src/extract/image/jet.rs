@@ -233,7 +233,13 @@ impl Jet {
 
     /// Steger's offset along normal n to where the first directional derivative vanishes.
     pub fn line_offset(&self, n: [f64; 2]) -> Option<f64> {
-        let d1 = self.rx * n[0] + self.ry * n[1];
+        self.line_offset_on_slope(n, 0.0)
+    }
+
+    /// Steger's offset with a backdrop's slope `slope` along `n` taken off the profile's
+    /// derivative first (see `ridge::Backdrop::Sloped`).
+    pub fn line_offset_on_slope(&self, n: [f64; 2], slope: f64) -> Option<f64> {
+        let d1 = self.rx * n[0] + self.ry * n[1] - slope;
         let d2 = self.rxx * n[0] * n[0] + 2.0 * self.rxy * n[0] * n[1] + self.ryy * n[1] * n[1];
         if d2.abs() < 1e-12 {
             return None;
