@@ -48,14 +48,7 @@ fn check(
 ) -> (Extraction, tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let summary = render(scene, dir.path(), |_, _| {}).unwrap();
-    let opts = ExtractOptions {
-        // video containers carry no recording rate a user could trust: it is given
-        fps: Some(scene.camera.fps),
-        mm_per_px: Some(scene.camera.mm_per_px),
-        length_mm: scene.beam.length_mm,
-        hints,
-        ..Default::default()
-    };
+    let opts = as_a_user_would(scene, hints);
     let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {})
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     let motion = build_motion(scene).unwrap();
@@ -617,12 +610,7 @@ fn a_frame_whose_free_end_jumps_off_its_neighbours_path_is_not_ok() {
         }
     }
     std::fs::write(&mraw, &bytes).unwrap();
-    let opts = ExtractOptions {
-        fps: Some(s.camera.fps),
-        mm_per_px: Some(MM_PER_PX),
-        length_mm: s.beam.length_mm,
-        ..Default::default()
-    };
+    let opts = as_a_user_would(&s, Hints::default());
     let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {}).unwrap();
     let motion = build_motion(&s).unwrap();
     let acc = evaluate(&s, &motion, &ex.frames, &ex.shapes, false);
@@ -642,20 +630,26 @@ fn a_frame_whose_free_end_jumps_off_its_neighbours_path_is_not_ok() {
     assert_ok_frames_within_a_pixel("glitched tip", &acc);
 }
 
-/// Extracts `scene` as a user would (scale, length and rate given) and evaluates it.
+/// The options a user gives for `scene`: its scale and length, and its recording rate
+/// (video containers carry none a user could trust), with `hints`.
+fn as_a_user_would(scene: &Scene, hints: Hints) -> ExtractOptions {
+    ExtractOptions {
+        fps: Some(scene.camera.fps),
+        mm_per_px: Some(scene.camera.mm_per_px),
+        length_mm: scene.beam.length_mm,
+        hints,
+        ..Default::default()
+    }
+}
+
+/// Extracts `scene` as a user would and evaluates it.
 fn extract_and_evaluate(
     scene: &Scene,
     hints: Hints,
 ) -> (Extraction, beamscope::synth::evaluate::Accuracy) {
     let dir = tempfile::tempdir().unwrap();
     let summary = render(scene, dir.path(), |_, _| {}).unwrap();
-    let opts = ExtractOptions {
-        fps: Some(scene.camera.fps),
-        mm_per_px: Some(scene.camera.mm_per_px),
-        length_mm: scene.beam.length_mm,
-        hints,
-        ..Default::default()
-    };
+    let opts = as_a_user_would(scene, hints);
     let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {}).unwrap();
     let motion = build_motion(scene).unwrap();
     let acc = evaluate(scene, &motion, &ex.frames, &ex.shapes, false);
