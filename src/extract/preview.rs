@@ -248,7 +248,12 @@ impl Seen<'_> {
                     ),
                     confidence: ramp(contrast, 0.04, 0.2),
                     why: format!(
-                        "the block's level differs from the background by {contrast:.2} of full scale"
+                        "the block's level differs from the background by {contrast:.2} of full scale{}",
+                        if b.uneven_backdrop {
+                            "; the backdrop beside it is uneven (folds or a gradient), so its rows are centred between its edges and the line is taken against the backdrop's slope"
+                        } else {
+                            ""
+                        }
                     ),
                 }
             }
