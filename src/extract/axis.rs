@@ -739,28 +739,33 @@ pub fn root_departure(
     l_px: f64,
 ) -> Option<(f64, f64, usize)> {
     let (a, b) = (ROOT_WINDOW[0] * l_px, ROOT_WINDOW[1] * l_px);
-    let angles: Vec<f64> = log
-        .par_map(log.iter(), |_, c| {
-            let c = c?;
-            (c.end_s >= b)
-                .then(|| root_tangent_deg(&c, clamp, a, b))
-                .flatten()
-        })
-        .flatten()
-        .collect();
-    if angles.len() < 8 {
+    // an even sample of the frames' angles, so that memory does not grow with the
+    // recording; the median's σ is over every frame measured
+    let mut sample = super::spill::Decimated::default();
+    let angles = log.par_map(log.iter(), |_, c| {
+        let c = c?;
+        (c.end_s >= b)
+            .then(|| root_tangent_deg(&c, clamp, a, b))
+            .flatten()
+    });
+    for angle in angles.flatten() {
+        sample.push(angle);
+    }
+    let frames = sample.seen();
+    if frames < 8 {
         return None;
     }
+    let angles = sample.into_items();
     let mut sorted = angles.clone();
     let med = super::median(&mut sorted);
     let mut dev: Vec<f64> = angles.iter().map(|v| (v - med).abs()).collect();
     let mad = super::median(&mut dev);
-    let statistical = 1.4826 * mad / (angles.len() as f64).sqrt();
+    let statistical = 1.4826 * mad / (frames as f64).sqrt();
     // A bias no number of frames averages away: a tenth of a pixel across the window
     // (the block face's blur, the bend the quadratic misses). On rendered scenes the right
     // axis departed 0.53° at 192² (a 14 px window) and 0.02–0.40° at 640² and 1024².
     let systematic = (ROOT_BIAS_PX / (b - a)).atan().to_degrees();
-    Some((med, statistical.hypot(systematic), angles.len()))
+    Some((med, statistical.hypot(systematic), frames))
 }
 
 /// The systematic error of a root tangent, px across its window ([`root_departure`]).
