@@ -559,7 +559,68 @@ struct CurveMeasures {
     last_s: f64,
 }
 
-/// A measured frame waiting for the next frame's tip jump ([`QualityInputs::tip_jump_px`]).
+/// Frames waiting for the tip jumps that judge them: the next frame's
+/// ([`QualityInputs::tip_jump_px`]), and, at the start, the 20 a limit needs
+/// ([`quality::TipJumps::limit_px`]), so that the first frames are judged too. At most
+/// [`MAX_WAITING_FRAMES`] wait; past that (a recording with few consecutive frames
+/// measured) they go on judged by what is known.
+#[derive(Default)]
+struct Waiting {
+    frames: std::collections::VecDeque<Option<Pending>>,
+    lost: std::collections::VecDeque<FrameRecord>,
+}
+
+const MAX_WAITING_FRAMES: usize = 64;
+
+impl Waiting {
+    /// A frame in order: measured, or lost (its record alone).
+    fn push(&mut self, frame: Result<Pending, FrameRecord>) {
+        match frame {
+            Ok(p) => self.frames.push_back(Some(p)),
+            Err(record) => {
+                self.frames.push_back(None);
+                self.lost.push_back(record);
+            }
+        }
+    }
+
+    /// The next frame's jump, for the frame before it.
+    fn next_jump(&mut self, jump: Option<f64>) {
+        if let Some(Some(p)) = self.frames.back_mut() {
+            p.inputs.tip_jump_px = max_of(p.inputs.tip_jump_px, jump);
+        }
+    }
+
+    /// Hands on every waiting frame, judged against the limit of `jumps`, once that limit
+    /// can judge (or with `force`, at the end, or where too many wait).
+    fn release(
+        &mut self,
+        jumps: &quality::TipJumps,
+        force: bool,
+        totals: &mut Totals,
+        ends: &mut spill::Decimated<f64>,
+        sink: &mut dyn FrameSink,
+    ) -> std::io::Result<()> {
+        if !(force || jumps.judges() || self.frames.len() > MAX_WAITING_FRAMES) {
+            return Ok(());
+        }
+        let limit_px = jumps.limit_px();
+        while let Some(frame) = self.frames.pop_front() {
+            match frame {
+                Some(p) => p.finish(limit_px, totals, ends, sink)?,
+                None => {
+                    if let Some(record) = self.lost.pop_front() {
+                        totals.add(record.status);
+                        sink.put(record, None, None)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A measured frame, its quality not yet judged.
 struct Pending {
     record: FrameRecord,
     inputs: QualityInputs,
@@ -569,16 +630,14 @@ struct Pending {
 }
 
 impl Pending {
-    /// Judges the frame's quality with the next frame's jump known, and hands it on.
+    /// Judges the frame's quality, its jumps known, and hands it on.
     fn finish(
         mut self,
-        next_jump: Option<f64>,
         jump_limit_px: f64,
         totals: &mut Totals,
         ends: &mut spill::Decimated<f64>,
         sink: &mut dyn FrameSink,
     ) -> std::io::Result<()> {
-        self.inputs.tip_jump_px = max_of(self.inputs.tip_jump_px, next_jump);
         self.inputs.tip_jump_limit_px = jump_limit_px;
         let q = FrameQuality::assess(&self.inputs);
         self.record.quality = q.value();
@@ -686,8 +745,7 @@ fn measure_frames(
         c.as_ref().map(|c| (t.frame, c.tip_px, c.tip_from_root_px))
     };
     let mut jumps = quality::TipJumps::default();
-    // each frame waits for the next one's jump before its quality is judged
-    let mut pending: Option<Pending> = None;
+    let mut waiting = Waiting::default();
     let mut last_jump: Option<f64> = None;
     for (before, (t, c), after) in spill::with_neighbours(measured, tip_of) {
         let (before, after) = (before.flatten(), after.flatten());
@@ -701,9 +759,8 @@ fn measure_frames(
         if let Some(j) = jump {
             jumps.push(j);
         }
-        if let Some(p) = pending.take() {
-            p.finish(jump, jumps.limit_px(), &mut totals, &mut ends, sink)?;
-        }
+        waiting.next_jump(jump);
+        waiting.release(&jumps, false, &mut totals, &mut ends, sink)?;
         let mut record = FrameRecord {
             frame: t.frame,
             t_s: clock.t_s(t.frame),
@@ -717,8 +774,7 @@ fn measure_frames(
             flag: Some(QualityFactor::NoLine),
         };
         let Some(c) = c else {
-            totals.add(record.status);
-            sink.put(record, None, None)?;
+            waiting.push(Err(record));
             last_jump = None;
             continue;
         };
@@ -746,7 +802,7 @@ fn measure_frames(
         record.tip_u_mm = Some(tip[1] * l_mm);
         record.tip_rot_deg = Some(m.tip_rotation_rad.to_degrees());
         record.length_mm = Some(end_s * s_mm);
-        pending = Some(Pending {
+        waiting.push(Ok(Pending {
             record,
             inputs,
             shape: ShapeRecord {
@@ -755,12 +811,10 @@ fn measure_frames(
             },
             root_px: m.root_px,
             end_minus_length_px: dev,
-        });
+        }));
         last_jump = jump;
     }
-    if let Some(p) = pending.take() {
-        p.finish(None, jumps.limit_px(), &mut totals, &mut ends, sink)?;
-    }
+    waiting.release(&jumps, true, &mut totals, &mut ends, sink)?;
     let mut ends = ends.into_items();
     if !ends.is_empty() {
         ends.sort_by(|a, b| a.total_cmp(b));

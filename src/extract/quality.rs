@@ -74,6 +74,8 @@ pub struct TipJumps {
 /// Second differences [`TipJumps`] judges by: the last 255, so a limit follows the
 /// recording's scatter where it changes (a zoom, a light) and memory does not grow.
 const TIP_JUMP_WINDOW: usize = 255;
+/// Second differences a limit needs before it judges.
+const TIP_JUMPS_TO_JUDGE: usize = 20;
 
 impl TipJumps {
     /// The norm of the tip's second difference (px, the tip from the root in the image)
@@ -85,6 +87,11 @@ impl TipJumps {
         self.recent.push_back(second_difference_px);
     }
 
+    /// Whether enough second differences are known for [`TipJumps::limit_px`] to judge.
+    pub fn judges(&self) -> bool {
+        self.recent.len() >= TIP_JUMPS_TO_JUDGE
+    }
+
     /// 6σ of the recent second differences, and not under half a pixel. The norm of a
     /// second difference with Gaussian scatter σ in each direction is Rayleigh, with
     /// median 1.1774 σ. At 1600 frames/s the true motion's second difference is
@@ -92,7 +99,7 @@ impl TipJumps {
     /// motion's own sets the limit high, so no frame is flagged for moving. Infinite until
     /// 20 are known.
     pub fn limit_px(&self) -> f64 {
-        if self.recent.len() < 20 {
+        if !self.judges() {
             return f64::INFINITY;
         }
         let mut d: Vec<f64> = self.recent.iter().copied().collect();

@@ -584,11 +584,12 @@ fn a_folded_dark_backdrop_flags_the_blocks_axis_and_a_given_axis_measures() {
     check("folded dark backdrop, axis given", &s, hints, &UNCOMPRESSED);
 }
 
-/// A frame whose free end is spoiled, as a compressed frame's is by a wrong motion vector:
-/// in frame 20 of the moderate scene the 70 × 65 px around the tip is moved 3 px sideways,
-/// which puts its tip 4.2 px off. Every other measure passes it; the tip's second
-/// difference over its neighbours does not. Frames 19 to 22 lose `ok` with it (the limit
-/// needs 20 frames before it judges, so 18 keeps it), and no other frame does.
+/// Frames whose free end is spoiled, as a compressed frame's is by a wrong motion vector:
+/// in frames 5 and 20 of the moderate scene the 70 × 65 px around the tip is moved 3 px
+/// sideways, which puts the tip 4.2 px off in frame 20. Every other measure passes them;
+/// the tip's second difference over their neighbours does not. Each loses `ok` with the
+/// two frames either side of it (they share its triples), and no other frame does: frame 5
+/// too, although a limit needs 20 frames' scatter, since the first frames wait for it.
 #[test]
 fn a_frame_whose_free_end_jumps_off_its_neighbours_path_is_not_ok() {
     let s = base_scene();
@@ -602,11 +603,14 @@ fn a_frame_whose_free_end_jumps_off_its_neighbours_path_is_not_ok() {
         w * h * s.frames,
         "8-bit frames, one after another"
     );
-    let frame = 20 * w * h;
-    let original = bytes[frame..frame + w * h].to_vec();
-    for y in 150..215 {
-        for x in 265..335 {
-            bytes[frame + y * w + x + 3] = original[y * w + x];
+    // each frame's tip region (x, y ranges)
+    for (glitched, xs, ys) in [(5, 115..185, 195..260), (20, 265..335, 150..215)] {
+        let frame = glitched * w * h;
+        let original = bytes[frame..frame + w * h].to_vec();
+        for y in ys {
+            for x in xs.clone() {
+                bytes[frame + y * w + x + 3] = original[y * w + x];
+            }
         }
     }
     std::fs::write(&mraw, &bytes).unwrap();
@@ -614,19 +618,29 @@ fn a_frame_whose_free_end_jumps_off_its_neighbours_path_is_not_ok() {
     let ex = extract(footage::open(&summary.footage).unwrap(), &opts, |_, _| {}).unwrap();
     let motion = build_motion(&s).unwrap();
     let acc = evaluate(&s, &motion, &ex.frames, &ex.shapes, false);
-    assert!(
-        acc.frame_max_px[20] > 2.0,
-        "the glitch moves the tip: {}",
-        acc.frame_max_px[20]
-    );
+    for glitched in [5, 20] {
+        assert!(
+            acc.frame_max_px[glitched] > 1.0,
+            "the glitch moves frame {glitched}'s tip: {}",
+            acc.frame_max_px[glitched]
+        );
+    }
     let jumped: Vec<usize> = ex
         .frames
         .iter()
         .filter(|f| f.flag == Some(beamscope::records::QualityFactor::TipJump))
         .map(|f| f.frame)
         .collect();
-    assert!(jumped.contains(&20), "frames flagged tip_jump: {jumped:?}");
-    assert!(jumped.iter().all(|f| (18..=22).contains(f)), "{jumped:?}");
+    assert!(
+        jumped.contains(&5) && jumped.contains(&20),
+        "flagged tip_jump: {jumped:?}"
+    );
+    assert!(
+        jumped
+            .iter()
+            .all(|f| (3..=7).contains(f) || (18..=22).contains(f)),
+        "{jumped:?}"
+    );
     assert_ok_frames_within_a_pixel("glitched tip", &acc);
 }
 
