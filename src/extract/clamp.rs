@@ -490,6 +490,11 @@ impl ClampGeometry {
         }
     }
 
+    /// Whether a block was found in front of an uneven backdrop ([`Block::uneven_backdrop`]).
+    pub fn uneven_backdrop(&self) -> bool {
+        self.block.as_ref().is_some_and(|b| b.uneven_backdrop)
+    }
+
     /// Takes `axis` (unit, clamp → tip) as the rest axis: +w and the roll follow from it.
     pub fn set_direction(&mut self, axis: [f64; 2]) {
         self.axis = axis;

@@ -566,27 +566,20 @@ struct CurveMeasures {
 /// measured) they go on judged by what is known.
 #[derive(Default)]
 struct Waiting {
-    frames: std::collections::VecDeque<Option<Pending>>,
-    lost: std::collections::VecDeque<FrameRecord>,
+    /// In frame order: measured, or lost (its record alone).
+    frames: std::collections::VecDeque<Result<Pending, FrameRecord>>,
 }
 
 const MAX_WAITING_FRAMES: usize = 64;
 
 impl Waiting {
-    /// A frame in order: measured, or lost (its record alone).
     fn push(&mut self, frame: Result<Pending, FrameRecord>) {
-        match frame {
-            Ok(p) => self.frames.push_back(Some(p)),
-            Err(record) => {
-                self.frames.push_back(None);
-                self.lost.push_back(record);
-            }
-        }
+        self.frames.push_back(frame);
     }
 
     /// The next frame's jump, for the frame before it.
     fn next_jump(&mut self, jump: Option<f64>) {
-        if let Some(Some(p)) = self.frames.back_mut() {
+        if let Some(Ok(p)) = self.frames.back_mut() {
             p.inputs.tip_jump_px = max_of(p.inputs.tip_jump_px, jump);
         }
     }
@@ -607,12 +600,10 @@ impl Waiting {
         let limit_px = jumps.limit_px();
         while let Some(frame) = self.frames.pop_front() {
             match frame {
-                Some(p) => p.finish(limit_px, totals, ends, sink)?,
-                None => {
-                    if let Some(record) = self.lost.pop_front() {
-                        totals.add(record.status);
-                        sink.put(record, None, None)?;
-                    }
+                Ok(p) => p.finish(limit_px, totals, ends, sink)?,
+                Err(lost) => {
+                    totals.add(lost.status);
+                    sink.put(lost, None, None)?;
                 }
             }
         }
@@ -727,16 +718,16 @@ fn measure_frames(
     let mut ends = spill::Decimated::default();
     // each frame's curve measured on every core; its smear then needs its neighbours' tips
     let measured = log.par_map(log.iter(), |t, c| {
-        let c = c.map(|c| CurveMeasures {
-            tip: lab.measure(&c),
-            tip_px: c.at(l_px),
-            tip_from_root_px: {
-                let (tip, root) = (c.at(l_px), c.points[0]);
-                [tip[0] - root[0], tip[1] - root[1]]
-            },
-            residual_px: c.residual_px,
-            end_s: c.end_s,
-            last_s: c.s.last().copied().unwrap_or(0.0),
+        let c = c.map(|c| {
+            let (tip, root) = (c.at(l_px), c.points[0]);
+            CurveMeasures {
+                tip: lab.measure(&c),
+                tip_px: tip,
+                tip_from_root_px: [tip[0] - root[0], tip[1] - root[1]],
+                residual_px: c.residual_px,
+                end_s: c.end_s,
+                last_s: c.s.last().copied().unwrap_or(0.0),
+            }
         });
         (t, c)
     });

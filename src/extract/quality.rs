@@ -64,6 +64,10 @@ pub struct QualityInputs {
     pub tip_jump_limit_px: f64,
 }
 
+/// The rest axis's σ at the tip, px, from which no frame is `ok` (a frame `ok` is within
+/// 1 px) and extraction warns.
+pub const AXIS_TIP_SIGMA_WARN_PX: f64 = 0.75;
+
 /// The tip's second differences over the recording so far, for the largest one a frame
 /// may have and stay `ok` ([`TipJumps::limit_px`]).
 #[derive(Debug, Default)]
@@ -153,14 +157,17 @@ impl FrameQuality {
             // extrapolation through a tight bend, the block face's blur), at most 0.12°
             // beyond 2σ; an axis 0.5° off puts a point 400 px out 3.5 px off. Not `ok`
             // from axis::ROOT_DEPARTURE_WARN_DEG beyond 2σ, where the note says so.
-            // And not `ok` where the axis's own σ puts the tip 0.75 px out: a frame `ok`
-            // is within 1 px.
+            // And not `ok` where the axis's own σ puts the tip AXIS_TIP_SIGMA_WARN_PX out.
             rest_axis: ramp_down(
                 q.root_departure_excess_deg,
                 super::axis::ROOT_DEPARTURE_WARN_DEG - 0.2,
                 0.4,
             )
-            .min(ramp_down(q.axis_tip_sigma_px, 0.5, 0.5)),
+            .min(ramp_down(
+                q.axis_tip_sigma_px,
+                AXIS_TIP_SIGMA_WARN_PX - 0.25,
+                0.5,
+            )),
             // Beyond the limit by a quarter, the frame is not `ok`: the measured 640×420
             // H.264 frames whose tip jumped 2.6–7.6 px off were all `ok` before.
             tip_jump: q

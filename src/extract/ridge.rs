@@ -74,11 +74,7 @@ pub enum Backdrop {
 fn backdrop_slope(img: &Image, k: &Kernels, (qx, qy): (i64, i64), n: [f64; 2]) -> f64 {
     let reach = (3.0 * k.sigma + 2.0).ceil();
     let (ox, oy) = ((reach * n[0]).round() as i64, (reach * n[1]).round() as i64);
-    let v = img.valid;
-    let inside = |x: i64, y: i64| {
-        x > v.x0 as i64 && y > v.y0 as i64 && x < v.x1 as i64 - 1 && y < v.y1 as i64 - 1
-    };
-    if !(inside(qx + ox, qy + oy) && inside(qx - ox, qy - oy)) {
+    if !(jet_fits(img, qx + ox, qy + oy) && jet_fits(img, qx - ox, qy - oy)) {
         return 0.0;
     }
     let (a, b) = (
@@ -86,6 +82,13 @@ fn backdrop_slope(img: &Image, k: &Kernels, (qx, qy): (i64, i64), n: [f64; 2]) -
         Jet::at(img, k, qx - ox, qy - oy),
     );
     0.5 * ((a.rx + b.rx) * n[0] + (a.ry + b.ry) * n[1])
+}
+
+/// Whether a pixel lies a pixel inside the image's valid region, where [`refine`] takes
+/// a jet.
+fn jet_fits(img: &Image, x: i64, y: i64) -> bool {
+    let v = img.valid;
+    x > v.x0 as i64 && y > v.y0 as i64 && x < v.x1 as i64 - 1 && y < v.y1 as i64 - 1
 }
 
 /// Refines a guess to the line centre by Steger's criterion, moving at most two pixels.
@@ -97,12 +100,7 @@ pub fn refine(
 ) -> Option<LinePoint> {
     let (mut qx, mut qy) = (guess[0].round() as i64, guess[1].round() as i64);
     for _ in 0..3 {
-        let v = img.valid;
-        if qx < v.x0 as i64 + 1
-            || qy < v.y0 as i64 + 1
-            || qx >= v.x1 as i64 - 1
-            || qy >= v.y1 as i64 - 1
-        {
+        if !jet_fits(img, qx, qy) {
             return None;
         }
         let jet = Jet::at(img, k, qx, qy);

@@ -63,9 +63,10 @@ impl<'a> Tracker<'a> {
     /// The backdrop behind the beam as the clamp's surroundings showed it: sloped where
     /// the backdrop beside the root spread beyond its noise (a folded or graded one).
     fn backdrop(&self) -> ridge::Backdrop {
-        match &self.setup.clamp.block {
-            Some(b) if b.uneven_backdrop => ridge::Backdrop::Sloped,
-            _ => ridge::Backdrop::Even,
+        if self.setup.clamp.uneven_backdrop() {
+            ridge::Backdrop::Sloped
+        } else {
+            ridge::Backdrop::Even
         }
     }
 
