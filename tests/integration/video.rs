@@ -281,15 +281,22 @@ fn children_of(pid: u32) -> Vec<u32> {
 /// The helper's input stays open (a `sleep` writes to it), so only its watch on its parent
 /// can end it when the parent is killed. The parent names itself as beamscope does: on a
 /// busy machine the helper may still be loading when its parent dies.
+/// Both helpers: the OpenCV one and the luma reader.
 #[test]
 fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
     let dir = tempfile::tempdir().unwrap();
     let clip = rendered_mkv(dir.path(), 4);
-    let script = format!(
-        "sleep 10 | BEAMSCOPE_VIDEO_PARENT=$$ {:?} read {:?} > /dev/null",
+    for helper in [
         env!("CARGO_BIN_EXE_beamscope-video"),
-        clip
-    );
+        env!("CARGO_BIN_EXE_beamscope-luma"),
+    ] {
+        helper_dies_with_its_parent(helper, &clip);
+    }
+}
+
+fn helper_dies_with_its_parent(program: &str, clip: &Path) {
+    let script =
+        format!("sleep 10 | BEAMSCOPE_VIDEO_PARENT=$$ {program:?} read {clip:?} > /dev/null");
     // the pipeline's `sleep` outlives the shell: with the test's pipes it held them open
     // past the test's end (nextest's LEAK)
     let mut parent = Command::new("sh")
@@ -304,13 +311,13 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
             std::thread::sleep(Duration::from_millis(20));
             children_of(parent.id()).into_iter().find(|&c| {
                 std::fs::read_to_string(format!("/proc/{c}/comm"))
-                    .is_ok_and(|n| n.starts_with("beamscope-vid"))
+                    .is_ok_and(|n| n.starts_with("beamscope-"))
             })
         })
         .expect("the helper started");
     // it has opened the clip and waits for requests
     std::thread::sleep(Duration::from_millis(300));
-    assert!(alive(helper));
+    assert!(alive(helper), "{program}");
     parent.kill().unwrap();
     parent.wait().unwrap();
     let killed = Instant::now();
@@ -318,8 +325,11 @@ fn a_killed_parent_takes_its_helper_with_it_within_a_second() {
         std::thread::sleep(Duration::from_millis(10));
     }
     let gone_after = killed.elapsed();
-    assert!(!alive(helper), "the helper outlived its parent by 3 s");
-    assert!(gone_after < Duration::from_secs(1), "{gone_after:?}");
+    assert!(!alive(helper), "{program} outlived its parent by 3 s");
+    assert!(
+        gone_after < Duration::from_secs(1),
+        "{program}: {gone_after:?}"
+    );
 }
 
 /// The moderate scene as H.264 (the project's writer) with `frames` frames, `size` and
@@ -455,6 +465,8 @@ fn h264_and_mjpeg_are_read_as_their_luma_plane_the_grey_opencv_gives() {
         extract_with_stats(&clip, &out_dir, &stats, false);
         let s = decoder_stats(&stats);
         assert_eq!(s.len(), 1, "one helper: {s:?}");
+        // the reader that does not load OpenCV's video libraries
+        assert_eq!(s[0]["helper"], "beamscope-luma", "{s:?}");
         assert_eq!(
             (s[0]["decoded"].as_u64(), s[0]["luma_frames"].as_u64()),
             (Some(24), Some(24)),
@@ -465,6 +477,55 @@ fn h264_and_mjpeg_are_read_as_their_luma_plane_the_grey_opencv_gives() {
             (Some(0), Some(0)),
             "{s:?}"
         );
+    }
+}
+
+/// The luma reader decodes only forward. A frame past its reach (more than 96 ahead, or
+/// an early one once it has gone past the first 96) is read by OpenCV, which seeks: the same
+/// frame within the level that OpenCV's BGR rounding leaves, and reading goes on in order
+/// from there.
+#[test]
+fn a_jump_past_the_luma_readers_reach_is_read_by_opencv_the_same_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scene = Scene::from_toml_file(&fixtures().join("scenes/moderate.toml")).unwrap();
+    (scene.frames, scene.format) = (140, OutputFormat::Mp4);
+    (scene.camera.width, scene.camera.height) = (160, 160);
+    let clip = render(&scene, dir.path(), |_, _| {}).unwrap().footage;
+    let mut in_order = footage::open(&clip).unwrap();
+    let (all, end) = frames_in_order(&mut *in_order);
+    drop(in_order);
+    assert_eq!(all.len(), 140, "{end:?}");
+    let mut jumping = footage::open(&clip).unwrap();
+    // in reach, then past it forward, on in order, and back to an early frame
+    for index in [0, 1, 2, 120, 121, 122, 139, 3, 4] {
+        let got = jumping.read_frame(index).unwrap();
+        let (Pixels::U8(a), Pixels::U8(b)) = (&got.pixels, &all[index]) else {
+            panic!("8-bit frames");
+        };
+        let worst = a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max();
+        assert!(worst <= Some(1), "frame {index}: {worst:?}");
+    }
+    // which helpers read: frame 50 is in the luma reader's reach from the start, 120 not
+    for (index, want) in [
+        (50, vec!["beamscope-luma"]),
+        (120, vec!["beamscope-luma", "beamscope-video"]),
+    ] {
+        let stats = dir.path().join(format!("stats-{index}"));
+        std::fs::create_dir(&stats).unwrap();
+        let png = dir.path().join("frame.png");
+        crate::succeeded(
+            crate::beamscope()
+                .args(["frame".as_ref(), clip.as_os_str(), "-i".as_ref()])
+                .arg(index.to_string())
+                .args(["-o".as_ref(), png.as_os_str()])
+                .env("BEAMSCOPE_VIDEO_STATS", &stats),
+        );
+        let mut helpers: Vec<String> = decoder_stats(&stats)
+            .iter()
+            .map(|s| s["helper"].as_str().unwrap().to_string())
+            .collect();
+        helpers.sort();
+        assert_eq!(helpers, want, "frame {index}");
     }
 }
 

@@ -1,18 +1,19 @@
 /* Sequential decoding of a video's luma plane with FFmpeg's libraries, for the
- * `beamscope-video` helper (see luma.rs, which owns the only caller).
+ * `beamscope-luma` helper (see luma.rs, which owns the only caller).
  *
  * OpenCV's read() converts every decoded picture to BGR with swscale and copies it into
  * its Mat; the tracker then wants grey, which cost a second conversion. For the formats
  * whose first plane is the luma (planar YUV, NV12, grey: what H.264, HEVC, VP9 and MJPEG
  * decode to) the picture's grey is that plane as decoded, so this file hands it over as
  * it is and leaves the range to the caller. Any other pixel format, and a stream displayed
- * turned, is refused at opening, and the caller keeps OpenCV.
+ * turned, is refused at opening, and the client reads through OpenCV instead.
  *
  * Written in C because the fields read here (AVFrame, AVCodecParameters, AVStream) are
- * laid out by the system's FFmpeg headers; the Rust side sees only these four functions. */
+ * laid out by the system's FFmpeg headers; the Rust side sees only these five functions. */
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
 #include <libavutil/pixdesc.h>
+#include <math.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -180,4 +181,32 @@ const uint8_t *bs_luma_plane(const bs_luma *v, int *stride, int *width, int *hei
                p == AV_PIX_FMT_YUVJ411P || p == AV_PIX_FMT_GRAY8;
     *full_range = jpeg || f->color_range == AVCOL_RANGE_JPEG;
     return f->data[0];
+}
+
+/* What the container says of the stream: its size, its frame count (0 where it gives
+ * none) and the rate it plays at (0/1 where it gives none). The count is the one OpenCV
+ * reports, so that both readers announce the same estimate: the stream's own count where
+ * the container keeps one, else its duration times its rate, rounded. Both are estimates;
+ * the stream ends where decoding stops. */
+void bs_luma_info(const bs_luma *v, int *width, int *height, int64_t *frames, int *rate_num,
+                  int *rate_den) {
+    AVStream *st = v->format->streams[v->stream];
+    *width = st->codecpar->width;
+    *height = st->codecpar->height;
+    AVRational rate = st->avg_frame_rate;
+    if (rate.num <= 0 || rate.den <= 0)
+        rate = av_guess_frame_rate(v->format, st, NULL);
+    if (rate.num <= 0 || rate.den <= 0)
+        rate = (AVRational){0, 1};
+    *rate_num = rate.num;
+    *rate_den = rate.den;
+    int64_t n = st->nb_frames;
+    if (n <= 0 && rate.num > 0) {
+        double seconds = v->format->duration > 0 ? (double)v->format->duration / AV_TIME_BASE
+                         : st->duration > 0      ? (double)st->duration * av_q2d(st->time_base)
+                                                 : 0.0;
+        double estimate = floor(seconds * av_q2d(rate) + 0.5);
+        n = estimate > 0 && estimate < 1e15 ? (int64_t)estimate : 0;
+    }
+    *frames = n > 0 ? n : 0;
 }

@@ -1,4 +1,4 @@
-//! A video's grey decoded by FFmpeg itself, in order, for the `beamscope-video` helper:
+//! A video's grey decoded by FFmpeg itself, in order, for the `beamscope-luma` helper:
 //! [`LumaDecoder`] wraps the C side (`luma.c`) and hands each picture's luma plane over as
 //! the frame's grey, its levels spread to 0–255.
 //!
@@ -7,9 +7,10 @@
 //! the copies were a third of the helper's time, as much again as the tracker. The luma a
 //! YUV picture carries is already the grey OpenCV computes (the BT.601 weights of the
 //! same R, G, B), so where a stream's pixel format has an 8-bit luma plane (H.264, HEVC,
-//! VP9, MJPEG, 8-bit grey) the helper reads frames in order through this decoder and keeps
-//! OpenCV for other formats and for random access. `decode-rate`, the benchmark's
-//! yardstick, stays OpenCV's `read()` loop.
+//! VP9, MJPEG, 8-bit grey) the frames are read in order through this decoder
+//! ([`super::luma_reader`], in a helper that does not load OpenCV) and OpenCV serves other
+//! formats and random access. `decode-rate`, the benchmark's yardstick, stays OpenCV's
+//! `read()` loop.
 
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::path::Path;
@@ -36,6 +37,25 @@ extern "C" {
         full_range: *mut c_int,
     ) -> *const u8;
     fn bs_luma_close(v: *mut RawLuma);
+    fn bs_luma_info(
+        v: *const RawLuma,
+        width: *mut c_int,
+        height: *mut c_int,
+        frames: *mut i64,
+        rate_num: *mut c_int,
+        rate_den: *mut c_int,
+    );
+}
+
+/// What the container says of a stream, before any frame is decoded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StreamInfo {
+    pub width: usize,
+    pub height: usize,
+    /// The container's count (or its duration times its rate): an estimate.
+    pub frames_estimate: Option<u64>,
+    /// The rate the container plays at, which is not the recording rate.
+    pub container_rate_hz: Option<f64>,
 }
 
 const ERR_LEN: usize = 256;
@@ -90,6 +110,29 @@ impl LumaDecoder {
         NonNull::new(raw)
             .map(|raw| LumaDecoder { raw, next_index: 0 })
             .ok_or_else(|| message(&err))
+    }
+
+    /// The stream's size, count and rate as its container gives them.
+    pub fn stream_info(&self) -> StreamInfo {
+        let (mut w, mut h, mut n, mut num, mut den) = (0, 0, 0i64, 0, 1);
+        // SAFETY: `raw` is open; the C side writes only the five values.
+        unsafe {
+            bs_luma_info(
+                self.raw.as_ptr(),
+                &mut w,
+                &mut h,
+                &mut n,
+                &mut num,
+                &mut den,
+            )
+        };
+        let rate = (num > 0 && den > 0).then(|| f64::from(num) / f64::from(den));
+        StreamInfo {
+            width: w.max(0) as usize,
+            height: h.max(0) as usize,
+            frames_estimate: (n > 0).then_some(n as u64),
+            container_rate_hz: rate.filter(|r| r.is_finite()),
+        }
     }
 
     /// Decodes the next picture's grey into `grey` (resized to `width`·`height`): true, or

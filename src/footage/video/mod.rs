@@ -13,11 +13,16 @@
 //! symbols cost every beamscope command 0.12 s at start, video or not. The helper
 //! ([`opencv`], protocol in [`wire`]) is started only for a video file; the types here
 //! speak to it over its standard input and output, and behave as an in-process reader and
-//! writer would (the same errors, naming the same files).
+//! writer would (the same errors, naming the same files). A stream with an 8-bit luma
+//! plane is read in order by a lighter helper, `beamscope-luma` ([`luma_reader`]), which
+//! loads FFmpeg alone; a [`VideoFile`] moves to the OpenCV helper for a frame the luma
+//! reader cannot reach going forward.
 
 mod luma;
+mod luma_reader;
 pub mod opencv;
 pub mod ring;
+mod serve;
 pub mod wire;
 
 use super::{apply_rate, time_of, FootageError, FootageInfo, Frame, FrameSource};
@@ -110,6 +115,34 @@ pub fn partial_path(path: &Path, writer_pid: u32) -> PathBuf {
 /// The helper's file name.
 pub const HELPER: &str = "beamscope-video";
 
+/// The file name of the helper that reads a stream's luma plane forward, without OpenCV
+/// ([`luma_reader`]); it is looked for beside [`HELPER`].
+pub const LUMA_HELPER: &str = "beamscope-luma";
+
+/// Frames a decoder steps forward through rather than seek over: decoding a few dozen
+/// frames costs less than a seek, which in a file without a seek index costs about a second.
+const STEP_FORWARD_FRAMES: usize = 96;
+
+/// Whether a decoder that reads only forward, next returning frame `next`, can give frame
+/// `index`: by stepping a few frames on, or by reopening for one of the first frames.
+fn luma_reaches(next: usize, index: usize) -> bool {
+    if index >= next {
+        index - next <= STEP_FORWARD_FRAMES
+    } else {
+        index <= STEP_FORWARD_FRAMES
+    }
+}
+
+/// The luma helper beside the OpenCV one, unless `BEAMSCOPE_VIDEO_DECODER=opencv` asks
+/// for OpenCV alone (the escape hatch, and the benchmark's A/B).
+fn luma_helper_program() -> Option<PathBuf> {
+    if std::env::var_os("BEAMSCOPE_VIDEO_DECODER").is_some_and(|v| v == "opencv") {
+        return None;
+    }
+    let beside = helper_program()?.parent()?.join(LUMA_HELPER);
+    beside.is_file().then_some(beside)
+}
+
 /// Where the helper is: `BEAMSCOPE_VIDEO_HELPER`, else beside the running program (or one
 /// folder up, where cargo puts test programs), else on `PATH`.
 fn helper_program() -> Option<PathBuf> {
@@ -178,10 +211,6 @@ struct Helper {
 }
 
 impl Helper {
-    fn start(path: &Path, args: Vec<OsString>, share: Option<&ring::SharedFile>) -> Result<Helper> {
-        Self::start_program(None, path, args, share)
-    }
-
     fn start_program(
         program: Option<&Path>,
         path: &Path,
@@ -403,6 +432,9 @@ pub struct VideoFile {
     info: FootageInfo,
     container_rate_hz: Option<f64>,
     helper: Helper,
+    /// While the luma helper reads (`beamscope-luma`), the frame its decoder gives next
+    /// once every request sent is answered; None once the OpenCV helper reads.
+    luma_next: Option<usize>,
     /// Frames asked for and not yet read, in the order asked.
     requested: VecDeque<usize>,
     /// The stream's first frames as read, up to [`RECENT_FRAMES_BYTES`]: extraction's setup
@@ -423,23 +455,59 @@ impl VideoFile {
                 std::io::Error::from(std::io::ErrorKind::NotFound),
             ));
         }
-        let share = ring::SharedFile::create();
-        let args = vec!["read".into(), path.as_os_str().into()];
-        let mut helper = Helper::start(path, args, share.as_ref())?;
-        let fields = helper.reply("opening the video")?;
-        let opened: wire::Opened = serde_json::from_str(&fields).map_err(|e| helper.broken(e))?;
-        if let Some(share) = share {
-            helper.share_ring(share, &opened.info)?;
-        }
+        // the luma helper where it can read the stream, else (its error is OpenCV's to
+        // give, in its own words) the OpenCV one
+        let on_luma = luma_helper_program().and_then(|p| Self::start_reader(Some(&p), path).ok());
+        let luma_next = on_luma.is_some().then_some(1);
+        let (helper, opened) = match on_luma {
+            Some(started) => started,
+            None => Self::start_reader(None, path)?,
+        };
         Ok(VideoFile {
             info: opened.info,
             container_rate_hz: opened.container_rate_hz,
             helper,
+            luma_next,
             requested: VecDeque::new(),
             recent: VecDeque::new(),
             last_read: None,
             end: None,
         })
+    }
+
+    /// A reading helper (`program`, else the OpenCV one) started on `path`, with its
+    /// shared ring set up, and what it says of the video.
+    fn start_reader(program: Option<&Path>, path: &Path) -> Result<(Helper, wire::Opened)> {
+        let share = ring::SharedFile::create();
+        let args = vec!["read".into(), path.as_os_str().into()];
+        let mut helper = Helper::start_program(program, path, args, share.as_ref())?;
+        let fields = helper.reply("opening the video")?;
+        let opened: wire::Opened = serde_json::from_str(&fields).map_err(|e| helper.broken(e))?;
+        if let Some(share) = share {
+            helper.share_ring(share, &opened.info)?;
+        }
+        Ok((helper, opened))
+    }
+
+    /// Hands reading over from the luma helper to the OpenCV one, for a frame the luma
+    /// helper cannot reach going forward: OpenCV seeks. What is known of the video (its
+    /// rate, its end) stays; OpenCV must see the frames at the same size.
+    fn move_to_opencv(&mut self) -> Result<()> {
+        self.drain()?;
+        let (helper, opened) = Self::start_reader(None, &self.info.path)?;
+        let (w, h) = (opened.info.width, opened.info.height);
+        if (w, h) != (self.info.width, self.info.height) || opened.info.storage_bits > 8 {
+            return Err(FootageError::Unsupported {
+                path: self.info.path.clone(),
+                reason: format!(
+                    "OpenCV reads this video as {w}×{h} at {} bits, FFmpeg's luma decoder as {}×{} at 8 bits",
+                    opened.info.storage_bits, self.info.width, self.info.height
+                ),
+            });
+        }
+        self.helper = helper;
+        self.luma_next = None;
+        Ok(())
     }
 
     /// The rate the container plays at (not the recording rate).
@@ -462,6 +530,9 @@ impl VideoFile {
     fn ask(&mut self, index: usize) -> Result<()> {
         self.helper.send(&format!("frame {index}"), &[])?;
         self.requested.push_back(index);
+        if let Some(next) = self.luma_next.as_mut() {
+            *next = index + 1;
+        }
         Ok(())
     }
 
@@ -538,6 +609,12 @@ impl FrameSource for VideoFile {
         let in_order = self.last_read.is_some_and(|i| i + 1 == index);
         if self.requested.front() != Some(&index) {
             self.drain()?;
+            if self
+                .luma_next
+                .is_some_and(|next| !luma_reaches(next, index))
+            {
+                self.move_to_opencv()?;
+            }
             self.ask(index)?;
         }
         if in_order || index == 0 {
@@ -761,6 +838,31 @@ pub fn serve_helper(args: Vec<OsString>) -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         // the client has gone: nothing to tell it
         Err(_) => std::process::ExitCode::FAILURE,
+    }
+}
+
+/// The luma helper's side: `beamscope-luma read PATH` (see [`luma_reader`]).
+pub fn serve_luma_helper(args: Vec<OsString>) -> std::process::ExitCode {
+    watch_parent();
+    let stdin = std::io::stdin().lock();
+    let (mut input, mut output) = (BufReader::new(stdin), BufWriter::new(protocol_output()));
+    match (
+        args.first().and_then(|a| a.to_str()),
+        args.get(1),
+        args.len(),
+    ) {
+        (Some("read"), Some(path), 2) => {
+            match luma_reader::serve_read(Path::new(path), &mut input, &mut output) {
+                Ok(()) => std::process::ExitCode::SUCCESS,
+                Err(_) => std::process::ExitCode::FAILURE,
+            }
+        }
+        _ => {
+            eprintln!(
+                "{LUMA_HELPER}: beamscope's reader of a video's luma plane, started by beamscope itself.\nusage: {LUMA_HELPER} read PATH"
+            );
+            std::process::ExitCode::from(2)
+        }
     }
 }
 

@@ -6,12 +6,13 @@
 //! Linking OpenCV's video I/O pulls in some 240 shared libraries (FFmpeg, GStreamer, GDAL,
 //! …) whose symbol resolution took 0.12 s at every start of every command, more than
 //! extracting a thousand frames. Only this helper pays it, and only when footage or output
-//! is a video file.
+//! is a video file; and where the stream has an 8-bit luma plane, not even then for reading
+//! in order (`luma_reader.rs`, decision 0026).
 
-use super::luma::LumaDecoder;
 use super::ring::HelperRing;
+use super::serve::{self, DecoderStats, GreyView};
 use super::wire::{self, Request};
-use super::Codec;
+use super::{Codec, STEP_FORWARD_FRAMES};
 use crate::footage::{time_of, FootageError, FootageInfo, Frame, Pixels, Result};
 use opencv::core::{Mat, Size, Vec3b, CV_16U, CV_8U};
 use opencv::prelude::*;
@@ -26,10 +27,6 @@ fn cv_error(path: &Path, what: &str, e: opencv::Error) -> FootageError {
     }
 }
 
-/// Frames the decoder steps forward through rather than seek over: decoding a few dozen
-/// frames costs less than a seek, which in a file without a seek index costs about a second.
-const STEP_FORWARD_FRAMES: usize = 96;
-
 /// A video file decoded by OpenCV.
 pub struct OpenCvReader {
     info: FootageInfo,
@@ -41,23 +38,8 @@ pub struct OpenCvReader {
     container_rate_hz: Option<f64>,
     /// Frame 0, decoded at opening, until it is asked for (a second decode would reopen).
     first: Option<Frame>,
-    /// FFmpeg's own decoder of the luma plane, for reading in order where the stream's
-    /// pixel format has one (`luma.rs`); OpenCV serves everything else.
-    luma: Option<LumaDecoder>,
     /// What the decoder has done: seeks, frames decoded (or stepped over), reopens.
     pub stats: DecoderStats,
-}
-
-/// Counts of the decoder's work, for checking that a file was read once, in order.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct DecoderStats {
-    pub seeks: usize,
-    pub decoded: usize,
-    pub reopens: usize,
-    /// Frames handed over in the shared ring rather than on the pipe.
-    pub ring_frames: usize,
-    /// Frames whose grey was the luma plane FFmpeg decoded, not OpenCV's BGR made grey.
-    pub luma_frames: usize,
 }
 
 fn open_capture(path: &Path) -> opencv::Result<videoio::VideoCapture> {
@@ -142,18 +124,8 @@ impl OpenCvReader {
             end: None,
             container_rate_hz,
             first: None,
-            luma: None,
             stats: DecoderStats::default(),
         };
-        file.open_luma();
-        if let Some(first) = file.first.as_ref() {
-            file.info.sources.insert(
-                "grey".into(),
-                "the luma plane as FFmpeg decodes it, spread to 0-255".into(),
-            );
-            debug_assert_eq!(first.index, 0);
-            return Ok(file);
-        }
         file.info.sources.insert(
             "grey".into(),
             "OpenCV's BGR (or grey) picture, made grey".into(),
@@ -177,86 +149,6 @@ impl OpenCvReader {
     /// The rate the container plays at (not the recording rate).
     pub fn container_rate_hz(&self) -> Option<f64> {
         self.container_rate_hz
-    }
-
-    /// Sets up the luma decoder where the stream has a luma plane, with frame 0 decoded
-    /// by it as `first`; leaves both unset where it has none or that frame will not
-    /// decode (OpenCV then reads the file, as it does any other).
-    fn open_luma(&mut self) {
-        // the escape hatch, and the benchmark's A/B: OpenCV for every frame
-        if std::env::var_os("BEAMSCOPE_VIDEO_DECODER").is_some_and(|v| v == "opencv") {
-            return;
-        }
-        let Ok(mut luma) = LumaDecoder::open(&self.info.path) else {
-            return;
-        };
-        let mut grey = Vec::new();
-        if luma.next_into((self.info.width, self.info.height), &mut grey) != Ok(true) {
-            return;
-        }
-        self.stats.decoded += 1;
-        self.stats.luma_frames += 1;
-        self.first = Some(Frame {
-            index: 0,
-            time_s: time_of(0, self.info.recording_rate_hz),
-            width: self.info.width,
-            height: self.info.height,
-            bit_depth: 8,
-            pixels: Pixels::U8(grey),
-        });
-        self.luma = Some(luma);
-    }
-
-    /// Frame `index`'s grey into `grey` by the luma decoder, where it can get there in
-    /// order (stepping over a few frames, or reopening for an early one); None where it
-    /// cannot, and OpenCV is to read the frame.
-    fn decode_luma(&mut self, index: usize, grey: &mut Vec<u8>) -> Option<Result<()>> {
-        let luma = self.luma.as_mut()?;
-        if index < luma.next_index {
-            if index > STEP_FORWARD_FRAMES {
-                return None;
-            }
-            match LumaDecoder::open(&self.info.path) {
-                Ok(fresh) => *luma = fresh,
-                Err(_) => {
-                    self.luma = None;
-                    return None;
-                }
-            }
-            self.stats.reopens += 1;
-        }
-        if index - luma.next_index > STEP_FORWARD_FRAMES {
-            return None;
-        }
-        let path = &self.info.path;
-        let size = (self.info.width, self.info.height);
-        let end_of_stream = |end| FootageError::EndOfStream {
-            path: path.clone(),
-            index: end,
-            announced: self.info.frames,
-        };
-        if let Some(end) = self.end.filter(|&e| index >= e) {
-            return Some(Err(end_of_stream(end)));
-        }
-        while luma.next_index <= index {
-            let at = luma.next_index;
-            match luma.next_into(size, grey) {
-                Ok(true) => self.stats.decoded += 1,
-                Ok(false) => {
-                    self.end = Some(at);
-                    return Some(Err(end_of_stream(at)));
-                }
-                Err(reason) => {
-                    return Some(Err(FootageError::BadFrame {
-                        path: path.clone(),
-                        index: at,
-                        reason,
-                    }))
-                }
-            }
-        }
-        self.stats.luma_frames += 1;
-        Some(Ok(()))
     }
 
     fn reopen(&mut self) -> opencv::Result<()> {
@@ -412,22 +304,6 @@ fn grey_view<'m>(path: &Path, index: usize, grey: &'m Mat) -> Result<(GreyView<'
             index,
             reason: format!("unsupported pixel depth (OpenCV depth code {d})"),
         }),
-    }
-}
-
-/// A decoded frame's pixels, borrowed.
-#[derive(Clone, Copy)]
-pub(super) enum GreyView<'a> {
-    U8(&'a [u8]),
-    U16(&'a [u16]),
-}
-
-impl<'a> From<&'a Pixels> for GreyView<'a> {
-    fn from(p: &'a Pixels) -> Self {
-        match p {
-            Pixels::U8(p) => GreyView::U8(p),
-            Pixels::U16(p) => GreyView::U16(p),
-        }
     }
 }
 
@@ -627,7 +503,7 @@ pub(super) fn serve_read<R: std::io::Read>(
     out.flush()?;
     // the counts are left however the client went (it may close its end mid-answer)
     let served = answer_reads(path, &mut reader, input, out);
-    write_stats(path, reader.stats);
+    serve::write_stats(path, reader.stats);
     served
 }
 
@@ -638,8 +514,6 @@ enum Answer {
         index: usize,
         image: Mat,
     },
-    /// A frame's grey from the luma decoder.
-    Luma(Vec<u8>),
     /// A frame already grey (frame 0, decoded at opening).
     Grey(Frame),
     Error(FootageError),
@@ -662,7 +536,6 @@ fn answer_reads<R: std::io::Read>(
     // two images in flight, and their buffers handed back to be decoded into again
     let (answers, replies) = std::sync::mpsc::sync_channel::<Answer>(2);
     let (recycle, recycled) = std::sync::mpsc::channel::<Mat>();
-    let (recycle_grey, recycled_grey) = std::sync::mpsc::channel::<Vec<u8>>();
     // the client's ring, once it has set one up: kept here so that its count survives a
     // client that went mid-answer
     let mut ring: Option<HelperRing> = None;
@@ -670,7 +543,7 @@ fn answer_reads<R: std::io::Read>(
         let ring = &mut ring;
         let replying = scope.spawn(move || {
             let size = (info_width, info_height);
-            reply_all(path, size, replies, (recycle, recycle_grey), out, ring)
+            reply_all(path, size, replies, recycle, out, ring)
         });
         let mut served = Ok(());
         loop {
@@ -686,25 +559,17 @@ fn answer_reads<R: std::io::Read>(
                 Some(Request::Frame(index)) => match reader.first.take() {
                     Some(f) if index == 0 => Answer::Grey(f),
                     _ => {
-                        let mut grey = recycled_grey.try_recv().unwrap_or_default();
-                        if let Some(got) = reader.decode_luma(index, &mut grey) {
-                            match got {
-                                Ok(()) => Answer::Luma(grey),
-                                Err(e) => Answer::Error(e),
-                            }
-                        } else {
-                            let mut image = recycled.try_recv().unwrap_or_default();
-                            match reader.decode_image(index, &mut image) {
-                                Ok(()) => Answer::Image { index, image },
-                                Err(e) => Answer::Error(e),
-                            }
+                        let mut image = recycled.try_recv().unwrap_or_default();
+                        match reader.decode_image(index, &mut image) {
+                            Ok(()) => Answer::Image { index, image },
+                            Err(e) => Answer::Error(e),
                         }
                     }
                 },
                 Some(Request::Ring { slots, slot_bytes }) => {
                     Answer::Ring(HelperRing::open(slots, slot_bytes))
                 }
-                _ => Answer::Error(protocol_error(path, &line)),
+                _ => Answer::Error(serve::protocol_error(path, &line)),
             };
             // the replying thread has stopped: the client has gone
             if answers.send(answer).is_err() {
@@ -727,10 +592,7 @@ fn reply_all(
     path: &Path,
     size: (usize, usize),
     answers: std::sync::mpsc::Receiver<Answer>,
-    (recycle, recycle_grey): (
-        std::sync::mpsc::Sender<Mat>,
-        std::sync::mpsc::Sender<Vec<u8>>,
-    ),
+    recycle: std::sync::mpsc::Sender<Mat>,
     out: &mut impl std::io::Write,
     ring: &mut Option<HelperRing>,
 ) -> std::io::Result<()> {
@@ -742,18 +604,16 @@ fn reply_all(
                 match to_grey(path, index, size, &image, &mut grey)
                     .and_then(|()| grey_view(path, index, &grey))
                 {
-                    Ok((view, bit_depth)) => send_frame(out, size, bit_depth, view, ring.as_mut())?,
+                    Ok((view, bit_depth)) => {
+                        serve::send_frame(out, size, bit_depth, view, ring.as_mut())?
+                    }
                     Err(e) => wire::send_err(out, &e)?,
                 }
                 let _ = recycle.send(image);
             }
-            Answer::Luma(grey) => {
-                send_frame(out, size, 8, GreyView::U8(&grey), ring.as_mut())?;
-                let _ = recycle_grey.send(grey);
-            }
             Answer::Grey(f) => {
                 let view = GreyView::from(&f.pixels);
-                send_frame(out, (f.width, f.height), f.bit_depth, view, ring.as_mut())?
+                serve::send_frame(out, (f.width, f.height), f.bit_depth, view, ring.as_mut())?
             }
             Answer::Error(e) => wire::send_err(out, &e)?,
             Answer::Ring(Ok(r)) => {
@@ -778,80 +638,6 @@ fn reply_all(
         };
     }
     out.flush()
-}
-
-/// A frame's header, and its pixels into the ring where they fit, else after the header.
-fn send_frame(
-    out: &mut impl std::io::Write,
-    (width, height): (usize, usize),
-    bit_depth: u32,
-    pixels: GreyView<'_>,
-    ring: Option<&mut HelperRing>,
-) -> std::io::Result<()> {
-    let fill = |to: &mut [u8]| match pixels {
-        GreyView::U8(p) => to.copy_from_slice(p),
-        GreyView::U16(p) => {
-            for (b, v) in to.chunks_exact_mut(2).zip(p) {
-                b.copy_from_slice(&v.to_le_bytes());
-            }
-        }
-    };
-    let mut header = wire::FrameHeader {
-        width,
-        height,
-        bit_depth,
-        bytes_per_px: pixels.bytes_per_px(),
-        slot: None,
-    };
-    let len = header.payload_len();
-    header.slot = ring.and_then(|r| r.put(len, fill));
-    wire::send_frame(out, &header)?;
-    match (header.slot, pixels) {
-        (Some(_), _) => Ok(()),
-        (None, GreyView::U8(p)) => out.write_all(p),
-        (None, GreyView::U16(_)) => {
-            let mut bytes = vec![0u8; len];
-            fill(&mut bytes);
-            out.write_all(&bytes)
-        }
-    }
-}
-
-impl GreyView<'_> {
-    fn bytes_per_px(self) -> usize {
-        match self {
-            GreyView::U8(_) => 1,
-            GreyView::U16(_) => 2,
-        }
-    }
-}
-
-/// With `BEAMSCOPE_VIDEO_STATS` naming a folder, the decoder's counts are left there as
-/// `<pid>.json` when the client is done: how tests see that a whole extraction read its
-/// video once, in order.
-fn write_stats(path: &Path, s: DecoderStats) {
-    let Some(dir) = std::env::var_os("BEAMSCOPE_VIDEO_STATS") else {
-        return;
-    };
-    let json = serde_json::json!({
-        "path": path,
-        "seeks": s.seeks,
-        "decoded": s.decoded,
-        "reopens": s.reopens,
-        "ring_frames": s.ring_frames,
-        "luma_frames": s.luma_frames,
-    });
-    let file = Path::new(&dir).join(format!("{}.json", std::process::id()));
-    if let Err(e) = std::fs::write(&file, json.to_string()) {
-        eprintln!("{}: {e}", file.display());
-    }
-}
-
-fn protocol_error(path: &Path, line: &str) -> FootageError {
-    FootageError::Unsupported {
-        path: path.to_path_buf(),
-        reason: format!("the video helper got a request it does not know: {line:?}"),
-    }
 }
 
 /// Answers a writer's requests: frames to encode, then `finish`. Input ending before
@@ -889,7 +675,7 @@ pub(super) fn serve_write(
                 }
                 return out.flush();
             }
-            _ => wire::send_err(out, &protocol_error(path, &line))?,
+            _ => wire::send_err(out, &serve::protocol_error(path, &line))?,
         }
         out.flush()?;
     }

@@ -1,0 +1,115 @@
+//! What both video helpers do alike, whichever decoder serves the frames
+//! (`opencv.rs` in `beamscope-video`, `luma_reader.rs` in `beamscope-luma`): a frame's
+//! header and pixels onto the pipe or into the shared ring, the decoder's counts for the
+//! tests, and the error for a request the helper does not know.
+
+use super::ring::HelperRing;
+use super::wire;
+use crate::footage::{FootageError, Pixels};
+use std::path::Path;
+
+/// Counts of the decoder's work, for checking that a file was read once, in order.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DecoderStats {
+    pub seeks: usize,
+    pub decoded: usize,
+    pub reopens: usize,
+    /// Frames handed over in the shared ring rather than on the pipe.
+    pub ring_frames: usize,
+    /// Frames whose grey was the luma plane FFmpeg decoded, not OpenCV's BGR made grey.
+    pub luma_frames: usize,
+}
+
+/// A decoded frame's pixels, borrowed.
+#[derive(Clone, Copy)]
+pub enum GreyView<'a> {
+    U8(&'a [u8]),
+    U16(&'a [u16]),
+}
+
+impl<'a> From<&'a Pixels> for GreyView<'a> {
+    fn from(p: &'a Pixels) -> Self {
+        match p {
+            Pixels::U8(p) => GreyView::U8(p),
+            Pixels::U16(p) => GreyView::U16(p),
+        }
+    }
+}
+
+/// A frame's header, and its pixels into the ring where they fit, else after the header.
+pub fn send_frame(
+    out: &mut impl std::io::Write,
+    (width, height): (usize, usize),
+    bit_depth: u32,
+    pixels: GreyView<'_>,
+    ring: Option<&mut HelperRing>,
+) -> std::io::Result<()> {
+    let fill = |to: &mut [u8]| match pixels {
+        GreyView::U8(p) => to.copy_from_slice(p),
+        GreyView::U16(p) => {
+            for (b, v) in to.chunks_exact_mut(2).zip(p) {
+                b.copy_from_slice(&v.to_le_bytes());
+            }
+        }
+    };
+    let mut header = wire::FrameHeader {
+        width,
+        height,
+        bit_depth,
+        bytes_per_px: pixels.bytes_per_px(),
+        slot: None,
+    };
+    let len = header.payload_len();
+    header.slot = ring.and_then(|r| r.put(len, fill));
+    wire::send_frame(out, &header)?;
+    match (header.slot, pixels) {
+        (Some(_), _) => Ok(()),
+        (None, GreyView::U8(p)) => out.write_all(p),
+        (None, GreyView::U16(_)) => {
+            let mut bytes = vec![0u8; len];
+            fill(&mut bytes);
+            out.write_all(&bytes)
+        }
+    }
+}
+
+impl GreyView<'_> {
+    fn bytes_per_px(self) -> usize {
+        match self {
+            GreyView::U8(_) => 1,
+            GreyView::U16(_) => 2,
+        }
+    }
+}
+
+/// With `BEAMSCOPE_VIDEO_STATS` naming a folder, the decoder's counts are left there as
+/// `<pid>.json` when the client is done: how tests see that a whole extraction read its
+/// video once, in order.
+pub fn write_stats(path: &Path, s: DecoderStats) {
+    let Some(dir) = std::env::var_os("BEAMSCOPE_VIDEO_STATS") else {
+        return;
+    };
+    let helper = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.file_stem().map(|n| n.to_string_lossy().into_owned()));
+    let json = serde_json::json!({
+        "helper": helper,
+        "path": path,
+        "seeks": s.seeks,
+        "decoded": s.decoded,
+        "reopens": s.reopens,
+        "ring_frames": s.ring_frames,
+        "luma_frames": s.luma_frames,
+    });
+    let file = Path::new(&dir).join(format!("{}.json", std::process::id()));
+    if let Err(e) = std::fs::write(&file, json.to_string()) {
+        eprintln!("{}: {e}", file.display());
+    }
+}
+
+pub fn protocol_error(path: &Path, line: &str) -> FootageError {
+    FootageError::Unsupported {
+        path: path.to_path_buf(),
+        reason: format!("the video helper got a request it does not know: {line:?}"),
+    }
+}
