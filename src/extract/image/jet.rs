@@ -133,6 +133,8 @@ impl Jet {
                     match r {
                         3 => Jet::folded::<3, _>(k, s, row),
                         4 => Jet::folded::<4, _>(k, s, row),
+                        5 => Jet::folded::<5, _>(k, s, row),
+                        6 => Jet::folded::<6, _>(k, s, row),
                         _ => Jet::folded::<0, _>(k, s, row),
                     }
                 }
@@ -306,9 +308,47 @@ mod tests {
         out
     }
 
+    /// Packed 12-bit and 10-bit frames built from `raw`, read in place, against the sum
+    /// over pixels decoded one at a time.
+    fn packed_jets_match_the_direct_sum(raw: &[u32], (w, h): (usize, usize), k: &Kernels) {
+        use crate::footage::packed;
+        let bytes: Vec<u8> = raw
+            .iter()
+            .flat_map(|v| [(v >> 8) as u8, (v >> 20) as u8])
+            .collect();
+        let lut = crate::footage::cine::p10_table();
+        let p12 = &bytes[..w * h * 3 / 2];
+        let p10 = &bytes[..w * h * 5 / 4];
+        let p12_value = |i| packed::p12(p12, i);
+        let p10_value = |i| packed::p10(p10, lut, i);
+        let images: [(Image, &dyn Fn(usize) -> u16); 2] = [
+            (Image::from_packed12(w, h, 12, p12), &p12_value),
+            (Image::from_packed10(w, h, 12, p10), &p10_value),
+        ];
+        for (n, (img, value)) in images.iter().enumerate() {
+            let px = |x: i64, y: i64| {
+                let x = x.clamp(0, w as i64 - 1) as usize;
+                let y = y.clamp(0, h as i64 - 1) as usize;
+                value(y * w + x) as f64 / 4095.0
+            };
+            for (x, y) in [(18, 14), (10, 12), (0, 0), (2, 27), (36, 6), (4, 6)] {
+                let j = Jet::at(img, k, x, y);
+                let want = direct_jet(&px, k, x, y);
+                let got = [j.v, j.rx, j.ry, j.rxx, j.rxy, j.ryy];
+                for (g, e) in got.iter().zip(&want) {
+                    assert!(
+                        (g - e).abs() < 1e-5,
+                        "packing {n}, ({x}, {y}): {got:?} vs {want:?}"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn jets_of_a_frame_read_in_place_match_the_direct_sum() {
-        let (w, h) = (37, 29);
+        // a width whose rows end mid packed group, a pixel count the packings divide
+        let (w, h) = (38, 30);
         // a deterministic pseudo-random texture
         let mut state = 12345u64;
         let mut next = || {
@@ -345,8 +385,10 @@ mod tests {
                 y1: 21,
             },
         ];
-        for sigma in [0.8, 1.2, 2.0] {
+        // window radii 3, 4, 5 and 6, each with a loop of its own length
+        for sigma in [0.8, 1.2, 1.6, 2.0] {
             let k = Kernels::new(sigma);
+            packed_jets_match_the_direct_sum(&raw, (w, h), &k);
             for f in &frames {
                 let unit = 1.0 / ((1u64 << f.bit_depth) - 1) as f64;
                 for valid in valids {
