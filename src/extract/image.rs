@@ -61,7 +61,7 @@ enum Samples<'a> {
     Packed12(&'a [u8], f32),
     /// 10-bit codes packed four to five bytes, each read through Phantom's 10→12-bit table
     /// (the second field).
-    Packed10(&'a [u8], &'static [u16], f32),
+    Packed10(&'a [u8], &'static packed::P10Table, f32),
 }
 
 /// Pixels `start..start + out.len()` of packed samples decoded as a run, a 12-bit pair or
@@ -121,7 +121,7 @@ macro_rules! with_samples {
                 $packed
             }
             Samples::Packed10(v, lut, sc) => {
-                let lut: &[u16] = lut;
+                let lut: &$crate::footage::packed::P10Table = lut;
                 let ($d, $s) = (*v, *sc);
                 let $unpack = |b: &[u8], i: usize| $crate::footage::packed::p10(b, lut, i);
                 $packed

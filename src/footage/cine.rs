@@ -31,12 +31,14 @@ fn p10_lut() -> Vec<u16> {
 
 /// The 10→12-bit table, parsed once: mapped packed 10-bit frames read every pixel
 /// through it.
-pub fn p10_table() -> &'static [u16] {
-    static TABLE: std::sync::OnceLock<Vec<u16>> = std::sync::OnceLock::new();
+pub fn p10_table() -> &'static packed::P10Table {
+    static TABLE: std::sync::OnceLock<packed::P10Table> = std::sync::OnceLock::new();
     // exactly one entry per 10-bit code, so that no code can index past it
     TABLE.get_or_init(|| {
-        let mut t = p10_lut();
-        t.resize(1024, 4095);
+        let mut t = [4095; 1024];
+        for (e, v) in t.iter_mut().zip(p10_lut()) {
+            *e = v;
+        }
         t
     })
 }

@@ -15,9 +15,12 @@ pub fn p12(b: &[u8], i: usize) -> u16 {
     }
 }
 
-/// Pixel `i` of packed 10-bit codes, through the table `lut` (1024 entries) to its value.
+/// A 10-bit code's value: one entry a code, so that a masked code indexes it unchecked.
+pub type P10Table = [u16; 1024];
+
+/// Pixel `i` of packed 10-bit codes, through the table `lut` to its value.
 #[inline(always)]
-pub fn p10(b: &[u8], lut: &[u16], i: usize) -> u16 {
+pub fn p10(b: &[u8], lut: &P10Table, i: usize) -> u16 {
     let bit = 10 * (i % 4);
     let at = 5 * (i / 4) + bit / 8;
     let code = ((((b[at] as u16) << 8) | b[at + 1] as u16) >> (6 - bit % 8)) & 0x3ff;
@@ -58,7 +61,7 @@ fn p10_group(b: &[u8], g: usize) -> u64 {
 /// at a time: each group loaded once, also the partial ones at either end of the run (the
 /// jet's window rows are 7–15 px, so the ends are most of a run; a pixel at a time there
 /// made unpacking a sixth of a packed 10-bit extraction).
-pub fn p10_run(b: &[u8], lut: &[u16], start: usize, out: &mut [u16]) {
+pub fn p10_run(b: &[u8], lut: &P10Table, start: usize, out: &mut [u16]) {
     let code = |v: u64, m: usize| lut[((v >> (30 - 10 * m)) & 0x3ff) as usize];
     let (n, mut g, mut k) = (out.len(), start / 4, 0);
     let first = start % 4;
@@ -105,7 +108,7 @@ mod tests {
     /// load must fall back), against the pixel-at-a-time readers.
     #[test]
     fn runs_decode_as_the_pixels_do_at_every_start_and_length() {
-        let lut: Vec<u16> = (0..1024u16).map(|c| c.wrapping_mul(37) % 4096).collect();
+        let lut: P10Table = std::array::from_fn(|c| (c as u16).wrapping_mul(37) % 4096);
         // 10-bit: 8 groups of four, 32 pixels in 40 bytes
         let b10 = bytes(40);
         let b12 = bytes(48);
@@ -122,7 +125,7 @@ mod tests {
         }
         // the codes' order within a group: 0x3ff, 0, 0x155, 0x2aa
         let group = [0xff, 0xc0, 0x05, 0x56, 0xaa];
-        let id: Vec<u16> = (0..1024).collect();
+        let id: P10Table = std::array::from_fn(|c| c as u16);
         let mut out = [0u16; 4];
         p10_run(&group, &id, 0, &mut out);
         assert_eq!(out, [0x3ff, 0, 0x155, 0x2aa]);
