@@ -33,6 +33,10 @@ pub struct ClampGeometry {
     /// measure of the axis. None for a root given as a hint with no block there (a clamp
     /// out of view, or a fixture such as a fork's base): the root is then fixed.
     pub block: Option<Block>,
+    /// With no block (a fixed root), whether the backdrop beside the beam's first pixels
+    /// is uneven, judged as a block's is ([`ClampGeometry::judge_backdrop_at_root`]).
+    #[serde(default)]
+    pub uneven_backdrop_at_root: bool,
 }
 
 /// A clamp block seen in the setup frame.
@@ -439,6 +443,7 @@ impl ClampGeometry {
                 uneven_backdrop: uneven_backdrop(noise, spread, (block - bg).abs()),
                 reference_rows: Vec::new(),
             }),
+            uneven_backdrop_at_root: false,
         };
         g.set_direction(axis);
         g.refine_axis_from_midline(img);
@@ -463,9 +468,25 @@ impl ClampGeometry {
             root,
             roll_deg: 0.0,
             block: None,
+            uneven_backdrop_at_root: false,
         };
         g.set_direction(normalize(axis));
         g
+    }
+
+    /// For a fixed root, judges the backdrop beside the beam's first pixels as a block's
+    /// is judged beside its root (spread over pixel noise, and over a share of
+    /// `line_contrast`, the beam's depth below the backdrop): behind a root given with no
+    /// block in view (a clamp out of frame on a folded cloth), the line's centre is then
+    /// taken against the backdrop's slope too. A block's own judgement is left as it is.
+    pub fn judge_backdrop_at_root(&mut self, img: &Image, line_contrast: f32) {
+        if self.block.is_some() {
+            return;
+        }
+        let into_clamp = [-self.axis[0], -self.axis[1]];
+        let noise = pixel_noise_beside(img, self.root, into_clamp);
+        let (_, spread) = background_beside(img, self.root, into_clamp);
+        self.uneven_backdrop_at_root = uneven_backdrop(noise, spread, line_contrast);
     }
 
     /// Refines the axis from the block's midline: row centroids lie on it exactly for any
@@ -490,9 +511,13 @@ impl ClampGeometry {
         }
     }
 
-    /// Whether a block was found in front of an uneven backdrop ([`Block::uneven_backdrop`]).
+    /// Whether the backdrop at the root is uneven: beside the block ([`Block::uneven_backdrop`]),
+    /// or with no block, beside the beam's first pixels.
     pub fn uneven_backdrop(&self) -> bool {
-        self.block.as_ref().is_some_and(|b| b.uneven_backdrop)
+        match &self.block {
+            Some(b) => b.uneven_backdrop,
+            None => self.uneven_backdrop_at_root,
+        }
     }
 
     /// Takes `axis` (unit, clamp → tip) as the rest axis: +w and the roll follow from it.

@@ -109,6 +109,13 @@ pub fn choose_method(
             let frame = src.read_frame(su.frame)?;
             let img = Image::from_frame(&frame);
             let mut needed = needed;
+            // the same beam at a larger scale: its polarity does not change with the
+            // scale. Left free, the fork's clip (no hints) swapped a dark line from a
+            // spurious block for a bright one 270 px away.
+            let same_beam = Hints {
+                polarity: Some(su.polarity),
+                ..opts.hints.clone()
+            };
             for _ in 0..3 {
                 if needed <= 1.02 * sigma_px || sigma_px >= image::MAX_SIGMA_PX {
                     break;
@@ -116,7 +123,7 @@ pub fn choose_method(
                 sigma_px = needed.min(image::MAX_SIGMA_PX);
                 k = Kernels::new(sigma_px);
                 let at = su.frame..su.frame + 1;
-                su = setup(&img, &k, su.frame, path, &opts.hints)
+                su = setup(&img, &k, su.frame, path, &same_beam)
                     .map_err(|f| explain(Some(f), path, at, &opts.hints))?;
                 needed = 1.15 * su.line_width_px / (2.0 * 3f64.sqrt());
             }
@@ -428,6 +435,12 @@ fn lines(
 
 /// The line nearest a given root, within this distance, px, is the beam.
 const ROOT_HINT_REACH_PX: f64 = 20.0;
+/// ... or within this distance where the line's nearest point lies on the mount's axis
+/// from the root (within [`ROOT_AXIS_CORRIDOR_PX`] of it): a faint strip whose first
+/// pixels cross a backdrop's bright folds breaks into short pieces there (on the folded
+/// clamp-out-of-view scene the line began 35 px up the axis).
+const ROOT_HINT_AXIAL_REACH_PX: f64 = 45.0;
+const ROOT_AXIS_CORRIDOR_PX: f64 = 6.0;
 
 #[allow(clippy::too_many_arguments)]
 fn setup_polarity(
@@ -459,17 +472,29 @@ fn setup_polarity(
                     })
                     .fold(f64::INFINITY, f64::min)
             };
+            // how far the line's nearest point to the root lies, and whether on the axis
+            let reach = |c: &[usize]| {
+                let nearest = c.iter().map(|&i| map.points[i].p).min_by(|a, b| {
+                    let d = |p: [f64; 2]| (p[0] - root[0]).hypot(p[1] - root[1]);
+                    d(*a).total_cmp(&d(*b))
+                })?;
+                let (dx, dy) = (nearest[0] - root[0], nearest[1] - root[1]);
+                let along = dx * mount.axis[0] + dy * mount.axis[1];
+                let off_axis = (dy * mount.axis[0] - dx * mount.axis[1]).abs();
+                let d = dx.hypot(dy);
+                let on_axis = along > 0.0 && off_axis <= ROOT_AXIS_CORRIDOR_PX;
+                (d <= ROOT_HINT_REACH_PX || (on_axis && d <= ROOT_HINT_AXIAL_REACH_PX)).then_some(d)
+            };
             let near = comps
                 .iter()
                 .filter(|c| c.len() >= MIN_BEAM_POINTS / 2)
-                .map(|c| (distance_to(c, root), c))
-                .filter(|(d, _)| *d <= ROOT_HINT_REACH_PX)
+                .filter_map(|c| Some((reach(c)?, c)))
                 .min_by(|a, b| {
                     (a.0 + distance_to(a.1, up)).total_cmp(&(b.0 + distance_to(b.1, up)))
                 });
             let Some((_, comp)) = near else {
                 return Err(no_beam(format!(
-                    "no line within {ROOT_HINT_REACH_PX} px of the root given at ({:.0}, {:.0})",
+                    "no line within {ROOT_HINT_REACH_PX} px of the root given at ({:.0}, {:.0}), nor within {ROOT_HINT_AXIAL_REACH_PX} px up its axis",
                     root[0], root[1]
                 )));
             };
@@ -501,6 +526,10 @@ fn setup_polarity(
     let mut clamp = clamp;
     if let Some(a) = hints.axis_unit() {
         clamp.set_direction(a);
+    }
+    let depth = line_depth(img, pol, map, comp, clamp.root);
+    if depth.is_finite() {
+        clamp.judge_backdrop_at_root(img, depth as f32);
     }
     let mut strengths: Vec<f64> = comp.iter().map(|&i| map.points[i].strength).collect();
     let beam_strength = median(&mut strengths).max(1e-6);
@@ -726,21 +755,35 @@ fn median_or_nan(mut v: Vec<f64>) -> f64 {
 }
 
 /// Full width at half depth of the line through `p` across `normal`: from the deepest
-/// point within 8 px to where the depth below the background (the median beyond 9 px)
-/// falls to half. None near the image's edge or where no line is there.
+/// point within 8 px to where the depth below the background falls to half. The
+/// background is the straight line through the medians of either side beyond 9 px: a
+/// backdrop's slope across the line (a fold, a gradient), taken as level, put the half
+/// depth far out on the downhill side, and a 2 px strip on 30 % folds measured 10.7 px,
+/// which sent setup to a scale at which the strip was not seen. None near the image's
+/// edge or where no line is there.
 fn width_across(img: &Image, pol: Polarity, p: [f64; 2], normal: [f64; 2]) -> Option<f64> {
+    across(img, pol, p, normal).map(|(width, _)| width)
+}
+
+/// The line's full width at half depth across it ([`width_across`]), and that depth.
+fn across(img: &Image, pol: Polarity, p: [f64; 2], normal: [f64; 2]) -> Option<(f64, f64)> {
     if !img.inside(p[0], p[1], 14.0) {
         return None;
     }
     let at = |d: f64| pol.sign() * img.bilinear(p[0] + d * normal[0], p[1] + d * normal[1]) as f64;
     let ds: Vec<f64> = (-48..=48).map(|j| j as f64 * 0.25).collect();
-    let mut outer: Vec<f64> = ds
-        .iter()
-        .filter(|d| d.abs() >= 9.0)
-        .map(|&d| at(d))
-        .collect();
-    let bg = median(&mut outer);
-    let depth: Vec<f64> = ds.iter().map(|&d| bg - at(d)).collect();
+    let side = |sign: f64| -> f64 {
+        let mut v: Vec<f64> = ds
+            .iter()
+            .filter(|&&d| d * sign >= 9.0)
+            .map(|&d| at(d))
+            .collect();
+        median(&mut v)
+    };
+    // each side's median stands at the middle of its samples, 10.5 px out
+    let (before, after) = (side(-1.0), side(1.0));
+    let bg = |d: f64| 0.5 * (before + after) + (after - before) * d / 21.0;
+    let depth: Vec<f64> = ds.iter().map(|&d| bg(d) - at(d)).collect();
     // the deepest point within 8 px (a wide bar's ridge points may sit at an edge)
     let (jm, &peak) = depth
         .iter()
@@ -762,7 +805,27 @@ fn width_across(img: &Image, pol: Polarity, p: [f64; 2], normal: [f64; 2]) -> Op
         }
         None
     };
-    Some(cross(&mut (jm + 1..ds.len()))? - cross(&mut (0..jm).rev())?)
+    let width = cross(&mut (jm + 1..ds.len()))? - cross(&mut (0..jm).rev())?;
+    Some((width, peak))
+}
+
+/// The line's depth below the backdrop (median over points spread along it, away from
+/// the root), in the image's units: the contrast a fixed root's backdrop is judged against.
+fn line_depth(
+    img: &Image,
+    pol: Polarity,
+    map: &ridge::PointMap,
+    comp: &[usize],
+    root: [f64; 2],
+) -> f64 {
+    let step = (comp.len() / 24).max(1);
+    let depths = comp.iter().step_by(step).filter_map(|&i| {
+        let lp = map.points[i];
+        ((lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) >= 40.0)
+            .then(|| across(img, pol, lp.p, lp.n).map(|(_, depth)| depth))
+            .flatten()
+    });
+    median_or_nan(depths.collect())
 }
 
 /// Robust σ of the line strength over background pixels (a grid of samples).
@@ -778,4 +841,55 @@ fn strength_noise(img: &Image, k: &Kernels, pol: Polarity) -> f64 {
     }
     v.sort_by(|a, b| a.total_cmp(b));
     (v[v.len() / 2] * 1.4826).max(1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dark line 2 px wide (a box blurred by σ 0.8 px), vertical, on a backdrop of
+    /// `slope` a pixel across it.
+    fn line_on_slope(slope: f32) -> Image<'static> {
+        let (w, h) = (64usize, 32usize);
+        let erf_box = |x: f32| {
+            // the box [-1, 1] under a Gaussian of σ 0.8, by the logistic approximation of
+            // the normal CDF (within 1 % of it, plenty for a width)
+            let cdf = |t: f32| 1.0 / (1.0 + (-1.702 * t / 0.8).exp());
+            cdf(x + 1.0) - cdf(x - 1.0)
+        };
+        let data = (0..w * h)
+            .map(|i| {
+                let x = (i % w) as f32 - 32.0;
+                0.6 + slope * x - 0.3 * erf_box(x)
+            })
+            .collect();
+        Image::new(w, h, data)
+    }
+
+    /// The width that sets the detector's scale is the line's, on a level backdrop and on
+    /// one that slopes across it as a fold's flank does (0.01 a pixel: a third of the
+    /// folded scenes' steepest). Against a level background, the depth on the downhill
+    /// side never fell to half within 12 px, and no width was measured at all.
+    #[test]
+    fn a_line_is_measured_as_wide_on_a_sloped_backdrop_as_on_a_level_one() {
+        let measure = |slope| {
+            width_across(
+                &line_on_slope(slope),
+                Polarity::Dark,
+                [32.0, 16.0],
+                [1.0, 0.0],
+            )
+            .unwrap()
+        };
+        let level = measure(0.0);
+        // a 2 px box under σ 0.8 px is 2.42 px wide at half depth
+        assert!((level - 2.42).abs() < 0.1, "{level}");
+        for slope in [0.01, -0.01, 0.03] {
+            let sloped = measure(slope);
+            assert!(
+                (sloped - level).abs() < 0.1 * level,
+                "slope {slope}: {sloped} px against {level} px"
+            );
+        }
+    }
 }

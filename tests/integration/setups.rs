@@ -189,6 +189,53 @@ fn a_thin_clamp_bar_is_a_clamp() {
 /// free-end bend of `bend150.toml` to 60°.
 #[test]
 fn a_clamp_out_of_view_is_measured_from_the_root_and_axis_given() {
+    let (s, hints) = clamp_out_of_view();
+    let (ex, _, _) = check("clamp out of view", &s, hints, &UNCOMPRESSED);
+    assert!(
+        !ex.setup.clamp.uneven_backdrop(),
+        "a plain backdrop is even"
+    );
+}
+
+/// The same on a folded backdrop (30 % folds every 60 px). The 0.3 px strip, faint where
+/// it crosses the folds' bright crests, broke into short pieces over its first 35 px, and
+/// the folds' slope across it read it 10.7 px wide: setup stopped with "no line within 20
+/// px of the root". Taken as on an even backdrop, its centre was 0.80 px RMS off and its
+/// tip rotation 1.45°.
+#[test]
+fn a_clamp_out_of_view_on_a_folded_backdrop_is_measured_from_the_root_given() {
+    let (mut s, hints) = clamp_out_of_view();
+    s.optics.folds = 0.3;
+    s.optics.fold_period_px = 60.0;
+    let name = "clamp out of view, folded backdrop";
+    let (ex, acc) = extract_and_evaluate(&s, hints);
+    assert!(ex.setup.clamp.block.is_none(), "{name}: no block");
+    assert!(
+        ex.setup.clamp.uneven_backdrop(),
+        "{name}: the backdrop at the root is seen uneven"
+    );
+    assert_eq!(
+        acc.frames_measured, acc.frames,
+        "{name}: every frame measured"
+    );
+    assert!(
+        acc.centreline_rms_px <= UNCOMPRESSED.centreline_px,
+        "{name}: centreline {} px RMS",
+        acc.centreline_rms_px
+    );
+    assert!(
+        acc.tip_rotation_rms_deg <= UNCOMPRESSED.tip_rotation_deg,
+        "{name}: tip rotation {}° RMS",
+        acc.tip_rotation_rms_deg
+    );
+    assert_ok_frames_within_a_pixel(name, &acc);
+    // 31 of 40: the others are flagged where the line is not found across a crest
+    let ok = acc.status.iter().filter(|s| **s == FrameStatus::Ok).count();
+    assert!(ok * 4 >= 3 * acc.frames, "{name}: {ok} frames ok");
+}
+
+/// The clamp-out-of-view scene and the hints a user gives it.
+fn clamp_out_of_view() -> (Scene, Hints) {
     use beamscope::synth::motion::Prescribed;
     use beamscope::synth::scene::MotionSpec;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenes/bend150.toml");
@@ -214,7 +261,7 @@ fn a_clamp_out_of_view_is_measured_from_the_root_and_axis_given() {
         axis: Some(AxisHint::Direction("up".parse().unwrap())),
         ..Default::default()
     };
-    check("clamp out of view", &s, hints, &UNCOMPRESSED);
+    (s, hints)
 }
 
 /// A still line beside the beam, as long as the beam's image and with no block at its end
