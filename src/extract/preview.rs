@@ -261,8 +261,14 @@ impl Seen<'_> {
                 part: "clamp".into(),
                 value: "none: the root is fixed".into(),
                 confidence: 1.0,
-                why: "the root was given and no block lies there; no base motion is measured"
-                    .into(),
+                why: format!(
+                    "the root was given and no block lies there; no base motion is measured{}",
+                    if su.clamp.uneven_backdrop_at_root {
+                        "; the backdrop beside the beam's first pixels is uneven (folds or a gradient), so the line is taken against the backdrop's slope"
+                    } else {
+                        ""
+                    }
+                ),
             },
         }
     }

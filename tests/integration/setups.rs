@@ -234,28 +234,12 @@ fn a_clamp_out_of_view_on_a_folded_backdrop_is_measured_from_the_root_given() {
     assert!(ok * 4 >= 3 * acc.frames, "{name}: {ok} frames ok");
 }
 
-/// The clamp-out-of-view scene and the hints a user gives it.
+/// The clamp-out-of-view scene (`clamp_out_of_view.toml`: the bend of `bend150.toml` to
+/// 60°, the base still) and the hints a user gives it.
 fn clamp_out_of_view() -> (Scene, Hints) {
-    use beamscope::synth::motion::Prescribed;
-    use beamscope::synth::scene::MotionSpec;
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenes/bend150.toml");
-    let mut s = Scene::from_toml_file(&path).unwrap();
-    s.frames = 40;
-    s.start_time_s = 0.1;
-    s.camera.width = SIZE;
-    s.camera.height = SIZE;
-    s.camera.mm_per_px = 0.25;
-    s.camera.roll_deg = 0.0;
-    s.camera.root_px = Some([319.5, 600.0]);
-    s.clamp.visible = false;
-    s.motion = MotionSpec::Prescribed {
-        shape: Prescribed::Bend {
-            max_tip_rotation_deg: 60.0,
-            frequency_hz: 2.0,
-        },
-        base_amplitude_mm: 0.0,
-        base_frequency_hz: 2.0,
-    };
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenes/clamp_out_of_view.toml");
+    let s = Scene::from_toml_file(&path).unwrap();
+    assert!(!s.clamp.visible && s.camera.root_px == Some([319.5, 600.0]));
     let hints = Hints {
         root_px: Some([319.5, 600.0]),
         axis: Some(AxisHint::Direction("up".parse().unwrap())),
