@@ -527,7 +527,7 @@ fn setup_polarity(
     if let Some(a) = hints.axis_unit() {
         clamp.set_direction(a);
     }
-    let depth = line_depth(img, pol, map, comp, clamp.root);
+    let (mut line_width_px, depth) = line_width_and_depth(img, pol, map, comp, clamp.root);
     if depth.is_finite() {
         clamp.judge_backdrop_at_root(img, depth as f32);
     }
@@ -539,7 +539,6 @@ fn setup_polarity(
         .copied()
         .unwrap_or(beam_strength)
         .max(1e-6);
-    let mut line_width_px = line_width(img, pol, map, comp, clamp.root);
     if line_width_px.is_nan() && hints.root_px.is_some() {
         // The line found at the root is a short piece (a wide band with a highlight down
         // its middle splits, at a small scale, into two lines that break near a junction):
@@ -716,23 +715,29 @@ fn block_at_either_end(
     })
 }
 
-/// Full width at half depth of the line across it (median over points spread along the
-/// component, away from the clamp): what sets the detector's scale.
-fn line_width(
+/// Full width at half depth of the line across it, and its depth below the backdrop
+/// (medians over points spread along the component, away from the clamp): the width sets
+/// the detector's scale; the depth is the contrast a fixed root's backdrop is judged
+/// against.
+fn line_width_and_depth(
     img: &Image,
     pol: Polarity,
     map: &ridge::PointMap,
     comp: &[usize],
     root: [f64; 2],
-) -> f64 {
+) -> (f64, f64) {
     let step = (comp.len() / 24).max(1);
-    let widths = comp.iter().step_by(step).filter_map(|&i| {
-        let lp = map.points[i];
-        ((lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) >= 40.0)
-            .then(|| width_across(img, pol, lp.p, lp.n))
-            .flatten()
-    });
-    median_or_nan(widths.collect())
+    let (widths, depths): (Vec<f64>, Vec<f64>) = comp
+        .iter()
+        .step_by(step)
+        .filter_map(|&i| {
+            let lp = map.points[i];
+            ((lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) >= 40.0)
+                .then(|| across(img, pol, lp.p, lp.n))
+                .flatten()
+        })
+        .unzip();
+    (median_or_nan(widths), median_or_nan(depths))
 }
 
 /// Full width at half depth across the rest axis, 40 to 136 px from the root along it.
@@ -807,25 +812,6 @@ fn across(img: &Image, pol: Polarity, p: [f64; 2], normal: [f64; 2]) -> Option<(
     };
     let width = cross(&mut (jm + 1..ds.len()))? - cross(&mut (0..jm).rev())?;
     Some((width, peak))
-}
-
-/// The line's depth below the backdrop (median over points spread along it, away from
-/// the root), in the image's units: the contrast a fixed root's backdrop is judged against.
-fn line_depth(
-    img: &Image,
-    pol: Polarity,
-    map: &ridge::PointMap,
-    comp: &[usize],
-    root: [f64; 2],
-) -> f64 {
-    let step = (comp.len() / 24).max(1);
-    let depths = comp.iter().step_by(step).filter_map(|&i| {
-        let lp = map.points[i];
-        ((lp.p[0] - root[0]).hypot(lp.p[1] - root[1]) >= 40.0)
-            .then(|| across(img, pol, lp.p, lp.n).map(|(_, depth)| depth))
-            .flatten()
-    });
-    median_or_nan(depths.collect())
 }
 
 /// Robust σ of the line strength over background pixels (a grid of samples).
