@@ -14,7 +14,7 @@
 use super::luma::LumaDecoder;
 use super::ring::HelperRing;
 use super::serve::{self, DecoderStats, GreyView};
-use super::wire::{self, Request};
+use super::wire;
 use super::{luma_reaches, FootageError, FootageInfo, Result};
 use std::collections::BTreeMap;
 use std::io::{BufReader, Read, Write};
@@ -31,13 +31,6 @@ struct LumaReader {
     /// The first index that did not decode, once decoding has stopped.
     end: Option<usize>,
     stats: DecoderStats,
-}
-
-/// The reply for a request, made on the decoding thread and sent on the replying one.
-enum Answer {
-    Grey(Vec<u8>),
-    Error(FootageError),
-    Ring(std::io::Result<HelperRing>),
 }
 
 impl LumaReader {
@@ -196,107 +189,28 @@ pub(super) fn serve_read<R: Read>(
     let json = serde_json::to_string(&opened).map_err(std::io::Error::other)?;
     wire::send_ok(out, &json)?;
     out.flush()?;
-    let served = answer_reads(path, &mut reader, input, out);
+    let size = (reader.info.width, reader.info.height);
+    // greys handed back by the replying thread, to be decoded into again
+    let (recycle, recycled) = mpsc::channel::<Vec<u8>>();
+    let decode = |index: usize| {
+        if index == 0 {
+            if let Some(first) = reader.first.take() {
+                return Ok(first);
+            }
+        }
+        // frame 0 kept from the opening is no use once the decoder has moved on
+        reader.first = None;
+        let mut grey = recycled.try_recv().unwrap_or_default();
+        reader.decode(index, &mut grey).map(|()| grey)
+    };
+    let send = move |grey: Vec<u8>, out: &mut _, ring: Option<&mut HelperRing>| {
+        serve::send_frame(out, size, 8, GreyView::U8(&grey), ring)?;
+        let _ = recycle.send(grey);
+        Ok(())
+    };
+    let (served, ring_frames) = serve::answer_reads(path, input, out, decode, send);
+    reader.stats.ring_frames = ring_frames;
     reader.stats.luma_frames = reader.stats.decoded;
     serve::write_stats(path, reader.stats);
     served
-}
-
-/// Answers frame requests until input ends: this thread decodes, a second puts each grey
-/// into the shared ring (or onto the pipe) and replies, so that the copies overlap the
-/// decoding of the next frame.
-fn answer_reads<R: Read>(
-    path: &Path,
-    reader: &mut LumaReader,
-    input: &mut BufReader<R>,
-    out: &mut (impl Write + Send),
-) -> std::io::Result<()> {
-    let size = (reader.info.width, reader.info.height);
-    let (answers, replies) = mpsc::sync_channel::<Answer>(2);
-    let (recycle, recycled) = mpsc::channel::<Vec<u8>>();
-    let mut ring: Option<HelperRing> = None;
-    let served = std::thread::scope(|scope| {
-        let ring = &mut ring;
-        let replying = scope.spawn(move || reply_all(path, size, replies, recycle, out, ring));
-        let mut served = Ok(());
-        loop {
-            let line = match super::next_request(input) {
-                Ok(Some(line)) => line,
-                Ok(None) => break,
-                Err(e) => {
-                    served = Err(e);
-                    break;
-                }
-            };
-            let answer = match wire::parse_request(&line) {
-                Some(Request::Frame(0)) if reader.first.is_some() => {
-                    Answer::Grey(reader.first.take().unwrap_or_default())
-                }
-                Some(Request::Frame(index)) => {
-                    // frame 0 kept from the opening is no use once the decoder has moved on
-                    reader.first = None;
-                    let mut grey = recycled.try_recv().unwrap_or_default();
-                    match reader.decode(index, &mut grey) {
-                        Ok(()) => Answer::Grey(grey),
-                        Err(e) => Answer::Error(e),
-                    }
-                }
-                Some(Request::Ring { slots, slot_bytes }) => {
-                    Answer::Ring(HelperRing::open(slots, slot_bytes))
-                }
-                _ => Answer::Error(serve::protocol_error(path, &line)),
-            };
-            if answers.send(answer).is_err() {
-                break;
-            }
-        }
-        drop(answers);
-        let replied = replying
-            .join()
-            .unwrap_or_else(|_| Err(std::io::Error::other("the replying thread panicked")));
-        served.and(replied)
-    });
-    reader.stats.ring_frames = ring.map_or(0, |r| r.written());
-    served
-}
-
-/// The replying thread of [`answer_reads`], flushing whenever no other answer waits.
-fn reply_all(
-    path: &Path,
-    size: (usize, usize),
-    answers: mpsc::Receiver<Answer>,
-    recycle: mpsc::Sender<Vec<u8>>,
-    out: &mut impl Write,
-    ring: &mut Option<HelperRing>,
-) -> std::io::Result<()> {
-    let mut next = answers.recv().ok();
-    while let Some(answer) = next {
-        match answer {
-            Answer::Grey(grey) => {
-                serve::send_frame(out, size, 8, GreyView::U8(&grey), ring.as_mut())?;
-                let _ = recycle.send(grey);
-            }
-            Answer::Error(e) => wire::send_err(out, &e)?,
-            Answer::Ring(Ok(r)) => {
-                *ring = Some(r);
-                wire::send_ok(out, "")?
-            }
-            Answer::Ring(Err(e)) => wire::send_err(
-                out,
-                &FootageError::Unsupported {
-                    path: path.to_path_buf(),
-                    reason: format!("no shared ring: {e}"),
-                },
-            )?,
-        }
-        next = match answers.try_recv() {
-            Ok(a) => Some(a),
-            Err(mpsc::TryRecvError::Empty) => {
-                out.flush()?;
-                answers.recv().ok()
-            }
-            Err(mpsc::TryRecvError::Disconnected) => None,
-        };
-    }
-    out.flush()
 }

@@ -507,137 +507,55 @@ pub(super) fn serve_read<R: std::io::Read>(
     served
 }
 
-/// What the decoding thread hands the replying thread, in the order of the requests.
-enum Answer {
-    /// Frame `index` as the decoder gave it (BGR, BGRA or grey), to be turned grey.
-    Image {
-        index: usize,
-        image: Mat,
-    },
+/// A frame as the decoding thread hands it to the replying one.
+enum Decoded {
+    /// Frame `index` as the decoder gave it (BGR, BGRA or grey), to be turned grey on the
+    /// replying thread.
+    Image { index: usize, image: Mat },
     /// A frame already grey (frame 0, decoded at opening).
     Grey(Frame),
-    Error(FootageError),
-    /// The shared ring the client set up, or why it cannot be used.
-    Ring(std::io::Result<HelperRing>),
 }
 
-/// Answers frame requests until input ends, on two threads: this one reads requests and
-/// decodes, a second turns each image grey, puts it into the shared ring (once the client
-/// has set one up, else after its header on the pipe) and writes the reply. The decoder
-/// is the slow part of reading a video; with the conversion and the copies beside it
-/// rather than after it, the helper serves frames at nearly the rate OpenCV decodes them.
+/// Answers frame requests until input ends ([`serve::answer_reads`]): OpenCV decodes on
+/// this thread, and the replying thread turns each image grey.
 fn answer_reads<R: std::io::Read>(
     path: &Path,
     reader: &mut OpenCvReader,
     input: &mut std::io::BufReader<R>,
     out: &mut (impl std::io::Write + Send),
 ) -> std::io::Result<()> {
-    let (info_width, info_height) = (reader.info.width, reader.info.height);
-    // two images in flight, and their buffers handed back to be decoded into again
-    let (answers, replies) = std::sync::mpsc::sync_channel::<Answer>(2);
+    let size = (reader.info.width, reader.info.height);
+    // images handed back by the replying thread, to be decoded into again
     let (recycle, recycled) = std::sync::mpsc::channel::<Mat>();
-    // the client's ring, once it has set one up: kept here so that its count survives a
-    // client that went mid-answer
-    let mut ring: Option<HelperRing> = None;
-    let served = std::thread::scope(|scope| {
-        let ring = &mut ring;
-        let replying = scope.spawn(move || {
-            let size = (info_width, info_height);
-            reply_all(path, size, replies, recycle, out, ring)
-        });
-        let mut served = Ok(());
-        loop {
-            let line = match super::next_request(input) {
-                Ok(Some(line)) => line,
-                Ok(None) => break,
-                Err(e) => {
-                    served = Err(e);
-                    break;
-                }
-            };
-            let answer = match wire::parse_request(&line) {
-                Some(Request::Frame(index)) => match reader.first.take() {
-                    Some(f) if index == 0 => Answer::Grey(f),
-                    _ => {
-                        let mut image = recycled.try_recv().unwrap_or_default();
-                        match reader.decode_image(index, &mut image) {
-                            Ok(()) => Answer::Image { index, image },
-                            Err(e) => Answer::Error(e),
-                        }
-                    }
-                },
-                Some(Request::Ring { slots, slot_bytes }) => {
-                    Answer::Ring(HelperRing::open(slots, slot_bytes))
-                }
-                _ => Answer::Error(serve::protocol_error(path, &line)),
-            };
-            // the replying thread has stopped: the client has gone
-            if answers.send(answer).is_err() {
-                break;
-            }
+    let decode = |index: usize| match reader.first.take() {
+        Some(f) if index == 0 => Ok(Decoded::Grey(f)),
+        _ => {
+            let mut image = recycled.try_recv().unwrap_or_default();
+            reader
+                .decode_image(index, &mut image)
+                .map(|()| Decoded::Image { index, image })
         }
-        drop(answers);
-        let replied = replying
-            .join()
-            .unwrap_or_else(|_| Err(std::io::Error::other("the replying thread panicked")));
-        served.and(replied)
-    });
-    reader.stats.ring_frames = ring.map_or(0, |r| r.written());
-    served
-}
-
-/// The replying thread of [`answer_reads`]: every answer in order, flushed whenever no
-/// other is waiting, so that the pipe carries replies in as few writes as it can.
-fn reply_all(
-    path: &Path,
-    size: (usize, usize),
-    answers: std::sync::mpsc::Receiver<Answer>,
-    recycle: std::sync::mpsc::Sender<Mat>,
-    out: &mut impl std::io::Write,
-    ring: &mut Option<HelperRing>,
-) -> std::io::Result<()> {
+    };
     let mut grey = Mat::default();
-    let mut next = answers.recv().ok();
-    while let Some(answer) = next {
-        match answer {
-            Answer::Image { index, image } => {
-                match to_grey(path, index, size, &image, &mut grey)
-                    .and_then(|()| grey_view(path, index, &grey))
-                {
-                    Ok((view, bit_depth)) => {
-                        serve::send_frame(out, size, bit_depth, view, ring.as_mut())?
-                    }
-                    Err(e) => wire::send_err(out, &e)?,
-                }
-                let _ = recycle.send(image);
+    let send = move |frame: Decoded, out: &mut _, ring: Option<&mut HelperRing>| match frame {
+        Decoded::Image { index, image } => {
+            match to_grey(path, index, size, &image, &mut grey)
+                .and_then(|()| grey_view(path, index, &grey))
+            {
+                Ok((view, bit_depth)) => serve::send_frame(out, size, bit_depth, view, ring)?,
+                Err(e) => wire::send_err(out, &e)?,
             }
-            Answer::Grey(f) => {
-                let view = GreyView::from(&f.pixels);
-                serve::send_frame(out, (f.width, f.height), f.bit_depth, view, ring.as_mut())?
-            }
-            Answer::Error(e) => wire::send_err(out, &e)?,
-            Answer::Ring(Ok(r)) => {
-                *ring = Some(r);
-                wire::send_ok(out, "")?
-            }
-            Answer::Ring(Err(e)) => wire::send_err(
-                out,
-                &FootageError::Unsupported {
-                    path: path.to_path_buf(),
-                    reason: format!("no shared ring: {e}"),
-                },
-            )?,
+            let _ = recycle.send(image);
+            Ok(())
         }
-        next = match answers.try_recv() {
-            Ok(a) => Some(a),
-            Err(std::sync::mpsc::TryRecvError::Empty) => {
-                out.flush()?;
-                answers.recv().ok()
-            }
-            Err(std::sync::mpsc::TryRecvError::Disconnected) => None,
-        };
-    }
-    out.flush()
+        Decoded::Grey(f) => {
+            let view = GreyView::from(&f.pixels);
+            serve::send_frame(out, (f.width, f.height), f.bit_depth, view, ring)
+        }
+    };
+    let (served, ring_frames) = serve::answer_reads(path, input, out, decode, send);
+    reader.stats.ring_frames = ring_frames;
+    served
 }
 
 /// Answers a writer's requests: frames to encode, then `finish`. Input ending before

@@ -113,3 +113,111 @@ pub fn protocol_error(path: &Path, line: &str) -> FootageError {
         reason: format!("the video helper got a request it does not know: {line:?}"),
     }
 }
+
+/// What the decoding thread hands the replying thread, in the order of the requests.
+enum Answer<F> {
+    /// A frame as the helper's decoder gave it, for the helper's `send` to reply with.
+    Frame(F),
+    Error(FootageError),
+    /// The shared ring the client set up, or why it cannot be used.
+    Ring(std::io::Result<HelperRing>),
+}
+
+/// Answers a reader's frame requests until input ends, on two threads: this one reads
+/// requests and decodes (`decode`, frame by index), a second replies (`send`, which puts
+/// the frame into the shared ring once the client has set one up, else after its header
+/// on the pipe). The decoder is the slow part of reading a video; with the conversions and
+/// the copies beside it rather than after it, a helper serves frames at nearly the rate
+/// its decoder decodes them. Both helpers' reading loop: what differs is only what a
+/// decoded frame is and how it is turned into a reply. Gives, beside how the serving
+/// ended, the frames that went through the ring (counted however the client went).
+pub fn answer_reads<R, W, F>(
+    path: &Path,
+    input: &mut std::io::BufReader<R>,
+    out: &mut W,
+    mut decode: impl FnMut(usize) -> crate::footage::Result<F>,
+    send: impl FnMut(F, &mut W, Option<&mut HelperRing>) -> std::io::Result<()> + Send,
+) -> (std::io::Result<()>, usize)
+where
+    R: std::io::Read,
+    W: std::io::Write + Send,
+    F: Send,
+{
+    // two frames in flight
+    let (answers, replies) = std::sync::mpsc::sync_channel::<Answer<F>>(2);
+    let mut ring: Option<HelperRing> = None;
+    let served = std::thread::scope(|scope| {
+        let ring = &mut ring;
+        let replying = scope.spawn(move || reply_all(path, replies, send, out, ring));
+        let mut served = Ok(());
+        loop {
+            let line = match super::next_request(input) {
+                Ok(Some(line)) => line,
+                Ok(None) => break,
+                Err(e) => {
+                    served = Err(e);
+                    break;
+                }
+            };
+            let answer = match wire::parse_request(&line) {
+                Some(wire::Request::Frame(index)) => match decode(index) {
+                    Ok(frame) => Answer::Frame(frame),
+                    Err(e) => Answer::Error(e),
+                },
+                Some(wire::Request::Ring { slots, slot_bytes }) => {
+                    Answer::Ring(HelperRing::open(slots, slot_bytes))
+                }
+                _ => Answer::Error(protocol_error(path, &line)),
+            };
+            // the replying thread has stopped: the client has gone
+            if answers.send(answer).is_err() {
+                break;
+            }
+        }
+        drop(answers);
+        let replied = replying
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the replying thread panicked")));
+        served.and(replied)
+    });
+    (served, ring.map_or(0, |r| r.written()))
+}
+
+/// The replying thread of [`answer_reads`]: every answer in order, flushed whenever no
+/// other is waiting, so that the pipe carries replies in as few writes as it can.
+fn reply_all<W: std::io::Write, F>(
+    path: &Path,
+    answers: std::sync::mpsc::Receiver<Answer<F>>,
+    mut send: impl FnMut(F, &mut W, Option<&mut HelperRing>) -> std::io::Result<()>,
+    out: &mut W,
+    ring: &mut Option<HelperRing>,
+) -> std::io::Result<()> {
+    use std::sync::mpsc::TryRecvError;
+    let mut next = answers.recv().ok();
+    while let Some(answer) = next {
+        match answer {
+            Answer::Frame(frame) => send(frame, out, ring.as_mut())?,
+            Answer::Error(e) => wire::send_err(out, &e)?,
+            Answer::Ring(Ok(r)) => {
+                *ring = Some(r);
+                wire::send_ok(out, "")?
+            }
+            Answer::Ring(Err(e)) => wire::send_err(
+                out,
+                &FootageError::Unsupported {
+                    path: path.to_path_buf(),
+                    reason: format!("no shared ring: {e}"),
+                },
+            )?,
+        }
+        next = match answers.try_recv() {
+            Ok(a) => Some(a),
+            Err(TryRecvError::Empty) => {
+                out.flush()?;
+                answers.recv().ok()
+            }
+            Err(TryRecvError::Disconnected) => None,
+        };
+    }
+    out.flush()
+}
