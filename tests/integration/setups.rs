@@ -63,6 +63,14 @@ fn check(
         acc.frames,
         ex.setup.clamp.roll_deg
     );
+    assert_meets(name, &acc, t);
+    assert!(ok * 10 >= acc.frames * 9, "{name}: {ok} frames ok");
+    (ex, dir, summary.footage)
+}
+
+/// Every frame measured, the centreline and the tip rotation within `t`, and no frame
+/// more than a pixel off reported `ok`.
+fn assert_meets(name: &str, acc: &beamscope::synth::evaluate::Accuracy, t: &Targets) {
     assert_eq!(
         acc.frames_measured, acc.frames,
         "{name}: every frame measured"
@@ -77,9 +85,7 @@ fn check(
         "{name}: tip rotation {}° RMS",
         acc.tip_rotation_rms_deg
     );
-    assert_ok_frames_within_a_pixel(name, &acc);
-    assert!(ok * 10 >= acc.frames * 9, "{name}: {ok} frames ok");
-    (ex, dir, summary.footage)
+    assert_ok_frames_within_a_pixel(name, acc);
 }
 
 #[test]
@@ -214,21 +220,7 @@ fn a_clamp_out_of_view_on_a_folded_backdrop_is_measured_from_the_root_given() {
         ex.setup.clamp.uneven_backdrop(),
         "{name}: the backdrop at the root is seen uneven"
     );
-    assert_eq!(
-        acc.frames_measured, acc.frames,
-        "{name}: every frame measured"
-    );
-    assert!(
-        acc.centreline_rms_px <= UNCOMPRESSED.centreline_px,
-        "{name}: centreline {} px RMS",
-        acc.centreline_rms_px
-    );
-    assert!(
-        acc.tip_rotation_rms_deg <= UNCOMPRESSED.tip_rotation_deg,
-        "{name}: tip rotation {}° RMS",
-        acc.tip_rotation_rms_deg
-    );
-    assert_ok_frames_within_a_pixel(name, &acc);
+    assert_meets(name, &acc, &UNCOMPRESSED);
     // 31 of 40: the others are flagged where the line is not found across a crest
     let ok = acc.status.iter().filter(|s| **s == FrameStatus::Ok).count();
     assert!(ok * 4 >= 3 * acc.frames, "{name}: {ok} frames ok");
