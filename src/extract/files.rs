@@ -308,7 +308,13 @@ pub fn extract_to(
     let axis_warning = if ex.axis.axis_doubtful() {
         Some(format!("rest axis: {}", ex.axis.note))
     } else if axis_tip_sigma_px > super::quality::AXIS_TIP_SIGMA_WARN_PX {
-        let uneven = ex.setup.clamp.uneven_backdrop();
+        // the block's edges, not a fixed root's backdrop (which gives the axis no σ)
+        let uneven = ex
+            .setup
+            .clamp
+            .block
+            .as_ref()
+            .is_some_and(|b| b.uneven_backdrop);
         Some(format!(
             "rest axis: its σ of {:.2}° puts the tip {axis_tip_sigma_px:.1} px out{}; every frame is flagged `rest_axis`: give --axis, or --rest-frames",
             ex.axis.sigma_deg.unwrap_or(0.0),
