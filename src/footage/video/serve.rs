@@ -1,7 +1,8 @@
 //! What both video helpers do alike, whichever decoder serves the frames
-//! (`opencv.rs` in `beamscope-video`, `luma_reader.rs` in `beamscope-luma`): a frame's
-//! header and pixels onto the pipe or into the shared ring, the decoder's counts for the
-//! tests, and the error for a request the helper does not know.
+//! (`opencv.rs` in `beamscope-video`, `luma_reader.rs` in `beamscope-luma`): the loop
+//! that answers a reader's requests on two threads ([`answer_reads`]), a frame's header and
+//! pixels onto the pipe or into the shared ring, the decoder's counts for the tests, and
+//! the error for a request the helper does not know.
 
 use super::ring::HelperRing;
 use super::wire;
